@@ -1,0 +1,290 @@
+"""The embedded scene families: procedural stand-ins for Replica and Matterport3D.
+
+They mirror the thesis's datasets in scale and conventions, not in content: the homes are
+generated (see :mod:`sb3_davnav.world.floorplan`), not scanned.
+
+=============  ==============  ======  ===========  ===================
+family         floor area      grid    audio rate   splits (scenes)
+=============  ==============  ======  ===========  ===================
+replica_like   10 - 140 m^2    0.5 m   44.1 kHz     train 9, val 4, test 5
+mp3d_like      50 - 1500 m^2   1.0 m   16 kHz       train 59, val 10, test 12
+=============  ==============  ======  ===========  ===================
+
+A scene is addressed as ``(family, split, index)``. Built scenes are cached on disk under
+:func:`cache_dir` (``SB3_DAVNAV_CACHE`` overrides it) as ``.npz`` files written atomically
+(temporary file + rename) and carrying a checksum; a corrupt or partial file is detected
+and rebuilt, never used.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sb3_davnav.world.floorplan import (
+    Doorway,
+    FloorPlan,
+    Furniture,
+    PlanParameters,
+    Room,
+    generate_floorplan,
+)
+from sb3_davnav.world.scene import LRUCache, Scene
+
+__all__ = [
+    "SceneFamily",
+    "FAMILIES",
+    "SPLITS",
+    "load_scene",
+    "scene_count",
+    "cache_dir",
+    "floorplan_to_arrays",
+    "floorplan_from_arrays",
+]
+
+# Bump when the generator or the graph builder changes what a seed produces.
+CACHE_VERSION = 1
+SPLITS: tuple[str, ...] = ("train", "val", "test")
+
+
+@dataclass(frozen=True)
+class SceneFamily:
+    """A family of generated homes with its grid, audio rate and scene splits."""
+
+    name: str
+    params: PlanParameters
+    sample_rate: int
+    splits: dict[str, int]
+    stands_in_for: str
+
+    @property
+    def grid_size(self) -> float:
+        return self.params.grid_size
+
+
+FAMILIES: dict[str, SceneFamily] = {
+    "replica_like": SceneFamily(
+        name="replica_like",
+        params=PlanParameters(
+            grid_size=0.5,
+            min_area=10.0,
+            max_area=140.0,
+            max_room_area=22.0,
+            min_room_side=2.0,
+            door_width=1.0,
+            corridor_width=1.5,
+            corridor_min_area=70.0,
+            ceiling_range=(2.5, 2.8),
+        ),
+        sample_rate=44100,
+        splits={"train": 9, "val": 4, "test": 5},
+        stands_in_for="Replica (SoundSpaces 1.0)",
+    ),
+    "mp3d_like": SceneFamily(
+        name="mp3d_like",
+        params=PlanParameters(
+            grid_size=1.0,
+            min_area=50.0,
+            max_area=1500.0,
+            max_room_area=45.0,
+            min_room_side=3.0,
+            door_width=1.0,
+            corridor_width=2.0,
+            corridor_min_area=150.0,
+            ceiling_range=(2.5, 3.2),
+        ),
+        sample_rate=16000,
+        splits={"train": 59, "val": 10, "test": 12},
+        stands_in_for="Matterport3D (SoundSpaces 1.0)",
+    ),
+}
+
+
+def _family(family: str) -> SceneFamily:
+    if family not in FAMILIES:
+        raise ValueError(f"family must be one of {sorted(FAMILIES)}, got {family!r}")
+    return FAMILIES[family]
+
+
+def scene_count(family: str, split: str) -> int:
+    """How many scenes ``family`` has in ``split``."""
+    fam = _family(family)
+    if split not in fam.splits:
+        raise ValueError(f"split must be one of {list(fam.splits)}, got {split!r}")
+    return fam.splits[split]
+
+
+def scene_seed(family: str, split: str, index: int) -> int:
+    """The generator seed of a scene: a stable hash of its address."""
+    digest = hashlib.sha256(f"sb3-davnav/{family}/{split}/{index}".encode()).digest()
+    return int.from_bytes(digest[:4], "little")
+
+
+def cache_dir() -> Path:
+    """The on-disk cache folder: ``$SB3_DAVNAV_CACHE``, else ``$XDG_CACHE_HOME/sb3-davnav``,
+    else ``~/.cache/sb3-davnav``."""
+    env = os.environ.get("SB3_DAVNAV_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "sb3-davnav"
+
+
+# ------------------------------------------------------------------ serialisation
+def floorplan_to_arrays(plan: FloorPlan) -> dict[str, np.ndarray]:
+    """A floor plan as plain arrays (for ``np.savez``); inverse of :func:`floorplan_from_arrays`."""
+    return {
+        "rooms": np.array([[r.x0, r.y0, r.x1, r.y1] for r in plan.rooms], dtype=np.float64),
+        "room_kinds": np.array([r.kind for r in plan.rooms]),
+        "walls": plan.walls.astype(np.float64),
+        "wall_rooms": plan.wall_rooms.astype(np.int64),
+        "doorways": plan.doorway_array(),
+        "doorway_rooms": np.array([d.rooms for d in plan.doorways], dtype=np.int64).reshape(-1, 2),
+        "furniture": plan.furniture_array(),
+        "furniture_kinds": np.array([f.kind for f in plan.furniture] or [""])[: len(plan.furniture)],
+        "scalars": np.array([plan.ceiling_height, plan.width, plan.length, plan.seed], dtype=np.float64),
+    }
+
+
+def floorplan_from_arrays(a: dict[str, np.ndarray]) -> FloorPlan:
+    """Rebuild a :class:`FloorPlan` from :func:`floorplan_to_arrays`' output."""
+    rooms = tuple(
+        Room(*map(float, r), kind=str(k)) for r, k in zip(a["rooms"], a["room_kinds"])
+    )
+    doors = tuple(
+        Doorway(*map(float, d), rooms=(int(r[0]), int(r[1])))
+        for d, r in zip(a["doorways"], a["doorway_rooms"])
+    )
+    furniture = tuple(
+        Furniture(*map(float, f[:4]), height=float(f[4]), kind=str(k))
+        for f, k in zip(a["furniture"], a["furniture_kinds"])
+    )
+    ceiling, width, length, seed = a["scalars"].tolist()
+    return FloorPlan(
+        rooms=rooms,
+        walls=np.asarray(a["walls"], dtype=np.float64),
+        wall_rooms=np.asarray(a["wall_rooms"], dtype=np.int64),
+        doorways=doors,
+        furniture=furniture,
+        ceiling_height=float(ceiling),
+        width=float(width),
+        length=float(length),
+        seed=int(seed),
+    )
+
+
+def _checksum(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for key in sorted(arrays):
+        value = np.ascontiguousarray(arrays[key])
+        h.update(key.encode())
+        h.update(str(value.dtype).encode())
+        h.update(str(value.shape).encode())
+        h.update(value.tobytes())
+    return h.hexdigest()
+
+
+def write_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
+    """Write ``arrays`` plus their checksum to ``path`` atomically (temp file + rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = dict(arrays)
+    payload["checksum"] = np.array(_checksum(arrays))
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **payload)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def read_npz_checked(path: Path) -> dict[str, np.ndarray] | None:
+    """The arrays of a cache file, or None when it is missing, partial or corrupt."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError):
+        return None
+    stored = arrays.pop("checksum", None)
+    if stored is None or str(stored) != _checksum(arrays):
+        return None
+    return arrays
+
+
+# ------------------------------------------------------------------ scenes
+_SCENES = LRUCache(64)
+
+
+def _scene_path(family: str, split: str, index: int) -> Path:
+    return cache_dir() / "scenes" / f"v{CACHE_VERSION}" / f"{family}-{split}-{index:03d}.npz"
+
+
+def _build(family: SceneFamily, split: str, index: int) -> Scene:
+    plan = generate_floorplan(family.params, scene_seed(family.name, split, index))
+    return Scene(
+        plan,
+        grid_size=family.grid_size,
+        sample_rate=family.sample_rate,
+        family=family.name,
+        split=split,
+        index=index,
+    )
+
+
+def load_scene(family: str, split: str, index: int, *, use_cache: bool = True) -> Scene:
+    """The embedded scene ``(family, split, index)``.
+
+    Raises:
+        ValueError: for an unknown family or split, or an index out of range; the message
+            names the allowed values.
+    """
+    fam = _family(family)
+    count = scene_count(family, split)
+    if not isinstance(index, (int, np.integer)) or not 0 <= int(index) < count:
+        raise ValueError(
+            f"index for {family}/{split} must be an integer in [0, {count - 1}], got {index!r}"
+        )
+    index = int(index)
+    key = (family, split, index)
+    scene = _SCENES.get(key) if use_cache else None
+    if scene is not None:
+        return scene
+    path = _scene_path(family, split, index)
+    arrays = read_npz_checked(path) if use_cache else None
+    if arrays is not None:
+        scene = Scene(
+            floorplan_from_arrays(arrays),
+            grid_size=fam.grid_size,
+            sample_rate=fam.sample_rate,
+            family=family,
+            split=split,
+            index=index,
+            positions=arrays["positions"],
+            cells=arrays["cells"],
+            neighbors=arrays["neighbors"],
+        )
+    else:
+        scene = _build(fam, split, index)
+        if use_cache:
+            arrays = floorplan_to_arrays(scene.plan)
+            arrays.update(positions=scene.positions, cells=scene.cells, neighbors=scene.neighbors)
+            try:
+                write_npz_atomic(path, arrays)
+            except OSError:
+                pass  # A read-only cache folder costs speed only, never correctness.
+    if use_cache:
+        _SCENES.put(key, scene)
+    return scene

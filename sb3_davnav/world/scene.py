@@ -1,0 +1,321 @@
+"""Scene: the navigation graph of a floor plan, and what an agent sees and hears in it.
+
+Agents and sound sources stand on grid nodes only (as in SoundSpaces). Nodes are the
+centres of the ``grid_size`` cells of the plan that an agent of radius ``agent_radius``
+fits on; edges join 4-neighbours where the agent can pass between them (no wall in the
+way, doorways open, no furniture within the radius). Only the largest connected component
+is kept, so every node reaches every other.
+
+Headings are degrees counter-clockwise from +x (0 = east, 90 = north); only the four
+multiples of 90 occur. Geodesic distances are graph shortest paths, in hops times the grid
+size (metres), as SoundSpaces measures them.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from typing import TYPE_CHECKING, Any, Hashable
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components, shortest_path
+
+from sb3_davnav.world.floorplan import FloorPlan
+
+if TYPE_CHECKING:  # pragma: no cover
+    from sb3_davnav.world.acoustics import BinauralHearing
+    from sb3_davnav.world.depth import DepthRenderer
+
+__all__ = ["Scene", "HEADINGS", "LRUCache", "build_graph"]
+
+HEADINGS: tuple[int, ...] = (0, 90, 180, 270)
+# Unit grid steps per heading index (east, north, west, south).
+_STEPS = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.int64)
+
+
+class LRUCache:
+    """A small bounded mapping that forgets the least recently used entry first."""
+
+    def __init__(self, max_entries: int) -> None:
+        if max_entries < 1:
+            raise ValueError(f"LRUCache max_entries must be >= 1, got {max_entries}")
+        self.max_entries = int(max_entries)
+        self._data: OrderedDict[Hashable, Any] = OrderedDict()
+
+    def get(self, key: Hashable) -> Any:
+        value = self._data.get(key)
+        if value is not None:
+            self._data.move_to_end(key)
+        return value
+
+    def put(self, key: Hashable, value: Any) -> None:
+        self._data[key] = value
+        self._data.move_to_end(key)
+        while len(self._data) > self.max_entries:
+            self._data.popitem(last=False)
+
+    def clear(self) -> None:
+        self._data.clear()
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+
+def heading_index(heading: float) -> int:
+    """0..3 for a heading of 0/90/180/270 degrees (any multiple of 90 is accepted)."""
+    h = float(heading) % 360.0
+    k = int(round(h / 90.0)) % 4
+    if abs(h - 90.0 * round(h / 90.0)) > 1e-6:
+        raise ValueError(f"heading must be a multiple of 90 degrees, got {heading}")
+    return k
+
+
+def build_graph(
+    plan: FloorPlan, grid_size: float, agent_radius: float = 0.1
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Nodes and 4-neighbour edges of ``plan`` at ``grid_size``.
+
+    Returns ``(cells, positions, neighbors)``: integer cell coordinates (N, 2), node
+    positions in metres (N, 2), and the neighbour of each node per heading index (N, 4),
+    -1 where blocked. Only the largest connected component is kept.
+    """
+    nx_cells = int(round(plan.width / grid_size))
+    ny_cells = int(round(plan.length / grid_size))
+    ii, jj = np.meshgrid(np.arange(nx_cells), np.arange(ny_cells), indexing="ij")
+    cx = (ii + 0.5) * grid_size
+    cy = (jj + 0.5) * grid_size
+    r = agent_radius
+
+    # A node is free when the agent's disc touches no furniture and lies in a room.
+    free = plan.room_of(cx, cy) >= 0
+    for box in plan.furniture:
+        dx = np.maximum(np.maximum(box.x0 - cx, cx - box.x1), 0.0)
+        dy = np.maximum(np.maximum(box.y0 - cy, cy - box.y1), 0.0)
+        free &= np.hypot(dx, dy) > r
+
+    walls = plan.walls
+    vert = np.abs(walls[:, 0] - walls[:, 2]) < 1e-9
+    vwalls = walls[vert]  # x = const
+    hwalls = walls[~vert]  # y = const
+    furn = plan.furniture_array()
+
+    def blocked_east(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Is the move from (x, y) to (x + grid, y) blocked by a wall or furniture?"""
+        xb = x + grid_size
+        out = np.zeros(x.shape, dtype=bool)
+        if len(vwalls):
+            wx = vwalls[:, 0][None, :]
+            ylo = np.minimum(vwalls[:, 1], vwalls[:, 3])[None, :] - r
+            yhi = np.maximum(vwalls[:, 1], vwalls[:, 3])[None, :] + r
+            cross = (wx > x[:, None]) & (wx < xb[:, None]) & (y[:, None] > ylo) & (y[:, None] < yhi)
+            out |= cross.any(axis=1)
+        if len(furn):
+            hit = (
+                (y[:, None] > furn[None, :, 1] - r)
+                & (y[:, None] < furn[None, :, 3] + r)
+                & (xb[:, None] > furn[None, :, 0] - r)
+                & (x[:, None] < furn[None, :, 2] + r)
+            )
+            out |= hit.any(axis=1)
+        return out
+
+    def blocked_north(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        yb = y + grid_size
+        out = np.zeros(x.shape, dtype=bool)
+        if len(hwalls):
+            wy = hwalls[:, 1][None, :]
+            xlo = np.minimum(hwalls[:, 0], hwalls[:, 2])[None, :] - r
+            xhi = np.maximum(hwalls[:, 0], hwalls[:, 2])[None, :] + r
+            cross = (wy > y[:, None]) & (wy < yb[:, None]) & (x[:, None] > xlo) & (x[:, None] < xhi)
+            out |= cross.any(axis=1)
+        if len(furn):
+            hit = (
+                (x[:, None] > furn[None, :, 0] - r)
+                & (x[:, None] < furn[None, :, 2] + r)
+                & (yb[:, None] > furn[None, :, 1] - r)
+                & (y[:, None] < furn[None, :, 3] + r)
+            )
+            out |= hit.any(axis=1)
+        return out
+
+    fi, fj = np.nonzero(free)
+    index = -np.ones((nx_cells, ny_cells), dtype=np.int64)
+    index[fi, fj] = np.arange(len(fi))
+    x, y = (fi + 0.5) * grid_size, (fj + 0.5) * grid_size
+    rows, cols = [], []
+    # East edges.
+    ok = fi + 1 < nx_cells
+    cand = np.nonzero(ok)[0]
+    cand = cand[free[fi[cand] + 1, fj[cand]]]
+    cand = cand[~blocked_east(x[cand], y[cand])]
+    rows.append(cand)
+    cols.append(index[fi[cand] + 1, fj[cand]])
+    # North edges.
+    ok = fj + 1 < ny_cells
+    cand = np.nonzero(ok)[0]
+    cand = cand[free[fi[cand], fj[cand] + 1]]
+    cand = cand[~blocked_north(x[cand], y[cand])]
+    rows.append(cand)
+    cols.append(index[fi[cand], fj[cand] + 1])
+    src = np.concatenate(rows)
+    dst = np.concatenate(cols)
+    n = len(fi)
+    if n == 0:
+        raise ValueError(f"floor plan (seed {plan.seed}) has no navigable node at grid {grid_size}")
+    adj = csr_matrix((np.ones(len(src)), (src, dst)), shape=(n, n))
+    _, labels = connected_components(adj, directed=False)
+    keep_label = np.bincount(labels).argmax()
+    keep = np.nonzero(labels == keep_label)[0]
+
+    cells = np.stack([fi[keep], fj[keep]], axis=1).astype(np.int64)
+    new_index = -np.ones((nx_cells, ny_cells), dtype=np.int64)
+    new_index[cells[:, 0], cells[:, 1]] = np.arange(len(keep))
+    neighbors = -np.ones((len(keep), 4), dtype=np.int64)
+    edge_set = set(zip(src.tolist(), dst.tolist()))
+    old_of_new = keep
+    for k, old in enumerate(old_of_new.tolist()):
+        ci, cj = cells[k]
+        for h, (di, dj) in enumerate(_STEPS.tolist()):
+            ni, nj = ci + di, cj + dj
+            if not (0 <= ni < nx_cells and 0 <= nj < ny_cells):
+                continue
+            nb_new = new_index[ni, nj]
+            if nb_new < 0:
+                continue
+            nb_old = index[ni, nj]
+            a, b = (old, nb_old) if h in (0, 1) else (nb_old, old)
+            if (a, b) in edge_set:
+                neighbors[k, h] = nb_new
+    positions = (cells.astype(np.float64) + 0.5) * grid_size
+    return cells, positions, neighbors
+
+
+class Scene:
+    """One home: its floor plan, navigation graph, depth images and binaural audio.
+
+    Attributes:
+        plan: the :class:`~sb3_davnav.world.floorplan.FloorPlan`.
+        family, split, index, name: where the scene comes from (``name`` is unique).
+        grid_size: node spacing (m).
+        sample_rate: audio sample rate (Hz).
+        positions: (N, 2) float64 node positions (m), x east, y north.
+        cells: (N, 2) int64 grid cell of each node.
+        neighbors: (N, 4) int64 neighbour per heading index (0 E, 1 N, 2 W, 3 S), -1 blocked.
+    """
+
+    def __init__(
+        self,
+        plan: FloorPlan,
+        *,
+        grid_size: float,
+        sample_rate: int,
+        family: str = "custom",
+        split: str = "none",
+        index: int = 0,
+        positions: np.ndarray | None = None,
+        cells: np.ndarray | None = None,
+        neighbors: np.ndarray | None = None,
+        depth_cache_size: int = 8192,
+    ) -> None:
+        self.plan = plan
+        self.family = family
+        self.split = split
+        self.index = int(index)
+        self.name = f"{family}/{split}/{index:03d}"
+        self.grid_size = float(grid_size)
+        self.sample_rate = int(sample_rate)
+        if positions is None or cells is None or neighbors is None:
+            cells, positions, neighbors = build_graph(plan, grid_size)
+        self.positions = np.asarray(positions, dtype=np.float64)
+        self.cells = np.asarray(cells, dtype=np.int64)
+        self.neighbors = np.asarray(neighbors, dtype=np.int64)
+        self._cell_index = {(int(i), int(j)): k for k, (i, j) in enumerate(self.cells.tolist())}
+        self._hops: np.ndarray | None = None
+        self._depth_renderer: DepthRenderer | None = None
+        self._depth_cache = LRUCache(depth_cache_size)
+        self._hearing: BinauralHearing | None = None
+
+    # ---------------------------------------------------------------- graph
+    @property
+    def num_nodes(self) -> int:
+        return int(len(self.positions))
+
+    def _check_node(self, node: int, field: str = "node") -> int:
+        node = int(node)
+        if not 0 <= node < self.num_nodes:
+            raise ValueError(f"{field} must be in [0, {self.num_nodes - 1}] for {self.name}, got {node}")
+        return node
+
+    def forward_neighbor(self, node: int, heading: float) -> int | None:
+        """The node one step ahead of ``node`` facing ``heading``, or None where blocked."""
+        nb = int(self.neighbors[self._check_node(node), heading_index(heading)])
+        return None if nb < 0 else nb
+
+    def node_at(self, x: float, y: float) -> int | None:
+        """The node whose cell contains the point ``(x, y)`` (m), or None."""
+        key = (int(np.floor(x / self.grid_size)), int(np.floor(y / self.grid_size)))
+        return self._cell_index.get(key)
+
+    @property
+    def hops(self) -> np.ndarray:
+        """All-pairs shortest path lengths in graph hops, (N, N) int32 (computed once)."""
+        if self._hops is None:
+            n = self.num_nodes
+            src = np.repeat(np.arange(n), 4)
+            dst = self.neighbors.reshape(-1)
+            ok = dst >= 0
+            adj = csr_matrix((np.ones(ok.sum()), (src[ok], dst[ok])), shape=(n, n))
+            d = shortest_path(adj, method="D", directed=False, unweighted=True)
+            d[~np.isfinite(d)] = -1
+            self._hops = d.astype(np.int32)
+        return self._hops
+
+    def geodesic_distance(self, a: int, b: int) -> float:
+        """Shortest-path distance between nodes ``a`` and ``b`` in metres (inf if unreachable)."""
+        h = self.hops[self._check_node(a, "a"), self._check_node(b, "b")]
+        return float("inf") if h < 0 else float(h) * self.grid_size
+
+    def euclidean_distance(self, a: int, b: int) -> float:
+        """Straight-line distance between two nodes (m)."""
+        return float(np.hypot(*(self.positions[int(a)] - self.positions[int(b)])))
+
+    def shortest_path(self, a: int, b: int) -> list[int]:
+        """A shortest node path from ``a`` to ``b`` (both included), deterministic: among
+        equal choices the neighbour with the lowest heading index wins."""
+        a, b = self._check_node(a, "a"), self._check_node(b, "b")
+        hb = self.hops[b]
+        if hb[a] < 0:
+            return []
+        path = [a]
+        node = a
+        while node != b:
+            nbs = self.neighbors[node]
+            for nb in nbs:
+                if nb >= 0 and hb[nb] == hb[node] - 1:
+                    node = int(nb)
+                    break
+            path.append(node)
+        return path
+
+    # ---------------------------------------------------------------- vision
+    def depth(self, node: int, heading: float) -> np.ndarray:
+        """The depth image at ``node`` facing ``heading``: float32 (128, 128, 1) in [0, 1]
+        (perpendicular depth / 10 m), cached per (node, heading)."""
+        key = (self._check_node(node), heading_index(heading))
+        cached = self._depth_cache.get(key)
+        if cached is None:
+            if self._depth_renderer is None:
+                from sb3_davnav.world.depth import DepthRenderer
+
+                self._depth_renderer = DepthRenderer(self.plan)
+            x, y = self.positions[key[0]]
+            cached = self._depth_renderer.render(float(x), float(y), float(HEADINGS[key[1]]))
+            cached.setflags(write=False)
+            self._depth_cache.put(key, cached)
+        return cached
+
+    def __repr__(self) -> str:
+        return (
+            f"Scene({self.name!r}, nodes={self.num_nodes}, area={self.plan.area:.1f} m^2, "
+            f"grid={self.grid_size} m, rate={self.sample_rate} Hz)"
+        )
