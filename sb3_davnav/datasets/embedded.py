@@ -40,6 +40,8 @@ from sb3_davnav.world.scene import LRUCache, Scene
 
 __all__ = [
     "SceneFamily",
+    "SceneSource",
+    "EmbeddedSceneSource",
     "FAMILIES",
     "SPLITS",
     "load_scene",
@@ -288,3 +290,63 @@ def load_scene(family: str, split: str, index: int, *, use_cache: bool = True) -
     if use_cache:
         _SCENES.put(key, scene)
     return scene
+
+
+class SceneSource:
+    """Where an env takes its scenes from: a family's splits of :class:`Scene` objects.
+
+    The embedded families are sources (``EmbeddedSceneSource("replica_like")``); the
+    SoundSpaces reader provides another behind the same small interface.
+    """
+
+    name: str
+    grid_size: float
+    sample_rate: int
+
+    def splits(self) -> dict[str, int]:
+        raise NotImplementedError
+
+    def count(self, split: str) -> int:
+        counts = self.splits()
+        if split not in counts:
+            raise ValueError(f"split must be one of {list(counts)}, got {split!r}")
+        return counts[split]
+
+    def scene(self, split: str, index: int) -> Scene:
+        raise NotImplementedError
+
+    def locate(self, scene_id: str) -> tuple[str, int]:
+        """``(split, index)`` of a scene name as written in episode files."""
+        for split, count in self.splits().items():
+            for index in range(count):
+                if self.scene(split, index).name == scene_id:
+                    return split, index
+        raise ValueError(f"scene_id {scene_id!r} is not a scene of {self.name}")
+
+
+class EmbeddedSceneSource(SceneSource):
+    """The generated scenes of one embedded family."""
+
+    def __init__(self, family: str) -> None:
+        fam = _family(family)
+        self.name = fam.name
+        self.grid_size = fam.grid_size
+        self.sample_rate = fam.sample_rate
+        self._family = fam
+
+    def splits(self) -> dict[str, int]:
+        return dict(self._family.splits)
+
+    def scene(self, split: str, index: int) -> Scene:
+        return load_scene(self.name, split, index)
+
+    def locate(self, scene_id: str) -> tuple[str, int]:
+        parts = scene_id.split("/")
+        if len(parts) == 3 and parts[0] == self.name and parts[1] in self._family.splits:
+            index = int(parts[2])
+            if 0 <= index < self._family.splits[parts[1]]:
+                return parts[1], index
+        raise ValueError(f"scene_id {scene_id!r} is not a scene of {self.name}")
+
+    def __repr__(self) -> str:
+        return f"EmbeddedSceneSource({self.name!r})"

@@ -256,6 +256,11 @@ class Scene:
         key = (int(np.floor(x / self.grid_size)), int(np.floor(y / self.grid_size)))
         return self._cell_index.get(key)
 
+    def nearest_node(self, x: float, y: float) -> int:
+        """The node closest to the point ``(x, y)`` (m)."""
+        d = np.hypot(self.positions[:, 0] - x, self.positions[:, 1] - y)
+        return int(np.argmin(d))
+
     @property
     def hops(self) -> np.ndarray:
         """All-pairs shortest path lengths in graph hops, (N, N) int32 (computed once)."""
