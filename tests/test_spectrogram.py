@@ -95,6 +95,18 @@ def test_buffers_reused_across_lengths_do_not_leak():
     np.testing.assert_array_equal(binaural_spectrogram(long), first_copy)
 
 
+def test_concurrent_threads_get_correct_results():
+    from concurrent.futures import ThreadPoolExecutor
+
+    rng = np.random.default_rng(4)
+    clips = [rng.standard_normal((2, 16000)) for _ in range(8)]
+    expected = [binaural_spectrogram(c) for c in clips]
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        results = list(pool.map(binaural_spectrogram, clips * 4))
+    for i, result in enumerate(results):
+        np.testing.assert_array_equal(result, expected[i % len(clips)])
+
+
 def test_float64_and_float32_inputs_agree():
     rng = np.random.default_rng(3)
     audio = rng.standard_normal((2, 8000))
