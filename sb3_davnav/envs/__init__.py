@@ -1,0 +1,105 @@
+"""The AudioGoal environments and their Gymnasium registration.
+
+``AudioGoal-v0`` (static source) and ``DynamicAudioGoal-v0`` (moving source) are registered
+when :mod:`sb3_davnav` is imported. Their kwargs ``action_space``, ``waypoint_grid`` and
+``maps`` compose the wrappers of :mod:`sb3_davnav.envs.wrappers` around the bare
+:class:`AudioGoalEnv`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import gymnasium as gym
+
+from sb3_davnav.envs.audiogoal import (
+    ACTION_NAMES,
+    MOVE_FORWARD,
+    STOP,
+    TURN_LEFT,
+    TURN_RIGHT,
+    AudioGoalEnv,
+)
+
+__all__ = [
+    "AudioGoalEnv",
+    "make_audiogoal",
+    "register_envs",
+    "ENV_IDS",
+    "ACTION_NAMES",
+    "STOP",
+    "MOVE_FORWARD",
+    "TURN_LEFT",
+    "TURN_RIGHT",
+]
+
+ENV_IDS = ("AudioGoal-v0", "DynamicAudioGoal-v0")
+ACTION_SPACES = ("raw", "waypoints", "continuous")
+MAP_KINDS = ("geometric", "acoustic")
+
+
+def make_audiogoal(
+    *,
+    dynamic: bool = False,
+    action_space: str = "raw",
+    waypoint_grid: int = 3,
+    maps: Sequence[str] | str = (),
+    map_size: int = 200,
+    reward_scale: float | None = None,
+    **kwargs: Any,
+) -> gym.Env:
+    """Build an :class:`AudioGoalEnv` and compose its wrappers.
+
+    Args:
+        action_space: ``"raw"`` (Discrete(4)), ``"waypoints"`` (an S x S lattice with an
+            action mask, S = ``waypoint_grid``) or ``"continuous"`` (velocity, angular velocity).
+        waypoint_grid: S, odd, at least 3 (3 for DAV-Nav, 9 for AV-WaN).
+        maps: a subset of ``("geometric", "acoustic")`` added as observations.
+        map_size: side of the egocentric geometric-map crop in 0.1 m cells (200).
+        reward_scale: the geodesic progress weight; default 1.0 raw, 0.25 waypoints.
+        kwargs: passed to :class:`AudioGoalEnv`.
+    """
+    if action_space not in ACTION_SPACES:
+        raise ValueError(f"action_space must be one of {list(ACTION_SPACES)}, got {action_space!r}")
+    if isinstance(maps, str):
+        maps = (maps,)
+    maps = tuple(maps)
+    for m in maps:
+        if m not in MAP_KINDS:
+            raise ValueError(f"maps must be a subset of {list(MAP_KINDS)}, got {list(maps)!r}")
+    if len(set(maps)) != len(maps):
+        raise ValueError(f"maps must not repeat an entry, got {list(maps)!r}")
+    if not isinstance(waypoint_grid, int) or waypoint_grid < 3 or waypoint_grid % 2 == 0:
+        raise ValueError(f"waypoint_grid must be an odd integer >= 3, got {waypoint_grid!r}")
+    if reward_scale is None:
+        reward_scale = 0.25 if action_space == "waypoints" else 1.0
+    env: gym.Env = AudioGoalEnv(dynamic=dynamic, reward_scale=reward_scale, **kwargs)
+    if maps or action_space != "raw":
+        from sb3_davnav.envs import wrappers
+
+        if "geometric" in maps:
+            env = wrappers.GeometricMapObservation(env, map_size=map_size)
+        if "acoustic" in maps:
+            env = wrappers.AcousticMapObservation(env, map_size=waypoint_grid)
+        if action_space == "waypoints":
+            env = wrappers.WaypointActions(env, grid=waypoint_grid)
+        elif action_space == "continuous":
+            env = wrappers.ContinuousActions(env)
+    return env
+
+
+def _make_static(**kwargs: Any) -> gym.Env:
+    return make_audiogoal(dynamic=False, **kwargs)
+
+
+def _make_dynamic(**kwargs: Any) -> gym.Env:
+    return make_audiogoal(dynamic=True, **kwargs)
+
+
+def register_envs() -> None:
+    """Register the env ids with Gymnasium (idempotent)."""
+    registry = gym.envs.registration.registry
+    if "AudioGoal-v0" not in registry:
+        gym.register("AudioGoal-v0", entry_point="sb3_davnav.envs:_make_static")
+    if "DynamicAudioGoal-v0" not in registry:
+        gym.register("DynamicAudioGoal-v0", entry_point="sb3_davnav.envs:_make_dynamic")

@@ -29,6 +29,12 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["Scene", "HEADINGS", "LRUCache", "build_graph"]
 
 HEADINGS: tuple[int, ...] = (0, 90, 180, 270)
+# Process-wide bounds of the per-observation caches, shared by every scene (a training run
+# visits several scenes in each worker process): depth images are kept as float16 (5 mm
+# steps at 10 m), about 32 KiB each; spectrograms about 36 KiB at 44.1 kHz.
+DEPTH_CACHE_ENTRIES = 4096
+SPECTROGRAM_CACHE_ENTRIES = 4096
+RIR_CACHE_MB_PER_SCENE = 32.0
 # Unit grid steps per heading index (east, north, west, south).
 _STEPS = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.int64)
 
@@ -190,6 +196,10 @@ def build_graph(
     return cells, positions, neighbors
 
 
+_DEPTH_CACHE = LRUCache(DEPTH_CACHE_ENTRIES)
+_SPECTROGRAM_CACHE = LRUCache(SPECTROGRAM_CACHE_ENTRIES)
+
+
 class Scene:
     """One home: its floor plan, navigation graph, depth images and binaural audio.
 
@@ -215,7 +225,6 @@ class Scene:
         positions: np.ndarray | None = None,
         cells: np.ndarray | None = None,
         neighbors: np.ndarray | None = None,
-        depth_cache_size: int = 8192,
     ) -> None:
         self.plan = plan
         self.family = family
@@ -232,7 +241,6 @@ class Scene:
         self._cell_index = {(int(i), int(j)): k for k, (i, j) in enumerate(self.cells.tolist())}
         self._hops: np.ndarray | None = None
         self._depth_renderer: DepthRenderer | None = None
-        self._depth_cache = LRUCache(depth_cache_size)
         self._hearing: BinauralHearing | None = None
 
     # ---------------------------------------------------------------- graph
@@ -306,18 +314,69 @@ class Scene:
     def depth(self, node: int, heading: float) -> np.ndarray:
         """The depth image at ``node`` facing ``heading``: float32 (128, 128, 1) in [0, 1]
         (perpendicular depth / 10 m), cached per (node, heading)."""
-        key = (self._check_node(node), heading_index(heading))
-        cached = self._depth_cache.get(key)
+        key = (self.name, self._check_node(node), heading_index(heading))
+        cached = _DEPTH_CACHE.get(key)
         if cached is None:
             if self._depth_renderer is None:
                 from sb3_davnav.world.depth import DepthRenderer
 
                 self._depth_renderer = DepthRenderer(self.plan)
-            x, y = self.positions[key[0]]
-            cached = self._depth_renderer.render(float(x), float(y), float(HEADINGS[key[1]]))
-            cached.setflags(write=False)
-            self._depth_cache.put(key, cached)
-        return cached
+            x, y = self.positions[key[1]]
+            cached = self._depth_renderer.render(float(x), float(y), float(HEADINGS[key[2]]))
+            cached = cached.astype(np.float16)
+            _DEPTH_CACHE.put(key, cached)
+        return cached.astype(np.float32)
+
+    # ---------------------------------------------------------------- hearing
+    @property
+    def hearing(self) -> "BinauralHearing":
+        """The scene's :class:`~sb3_davnav.world.acoustics.BinauralHearing` (built on first use)."""
+        if self._hearing is None:
+            from sb3_davnav.world.acoustics import BinauralHearing, BinauralRIRModel
+
+            self._hearing = BinauralHearing(
+                BinauralRIRModel(self.plan, self.sample_rate), rir_cache_mb=RIR_CACHE_MB_PER_SCENE
+            )
+        return self._hearing
+
+    def _xy(self, node: int, field: str) -> tuple[float, float]:
+        x, y = self.positions[self._check_node(node, field)]
+        return float(x), float(y)
+
+    def binaural_rir(self, source_node: int, receiver_node: int, heading: float) -> np.ndarray:
+        """The binaural room impulse response from ``source_node`` to a listener on
+        ``receiver_node`` facing ``heading``: float32 (2, n) at :attr:`sample_rate`, channel
+        0 = left ear; sources and ears 1.5 m above the floor."""
+        heading_index(heading)
+        return self.hearing.model.rir(
+            self._xy(source_node, "source_node"), self._xy(receiver_node, "receiver_node"), float(heading) % 360
+        )
+
+    def hear_audio(
+        self, sound_key: Hashable, clip: np.ndarray, source_node: int, receiver_node: int, heading: float
+    ) -> np.ndarray:
+        """``clip`` played on ``source_node`` as heard on ``receiver_node`` facing ``heading``:
+        float32 (2, len(clip)), the clip convolved with the RIR, first len(clip) samples.
+        ``sound_key`` names the clip's samples (its cache key)."""
+        h = HEADINGS[heading_index(heading)]
+        return self.hearing.hear(
+            clip, self._xy(source_node, "source_node"), self._xy(receiver_node, "receiver_node"), h, sound_key
+        )
+
+    def hear(
+        self, sound_key: Hashable, clip: np.ndarray, source_node: int, receiver_node: int, heading: float
+    ) -> np.ndarray:
+        """The binaural spectrogram of :meth:`hear_audio`, float32 (65, T, 2), read-only,
+        cached per (sound, source, receiver, heading)."""
+        key = (self.name, sound_key, int(source_node), int(receiver_node), heading_index(heading))
+        spec = _SPECTROGRAM_CACHE.get(key)
+        if spec is None:
+            from sb3_davnav.world.spectrogram import binaural_spectrogram
+
+            spec = binaural_spectrogram(self.hear_audio(sound_key, clip, source_node, receiver_node, heading))
+            spec.setflags(write=False)
+            _SPECTROGRAM_CACHE.put(key, spec)
+        return spec
 
     def __repr__(self) -> str:
         return (

@@ -1,0 +1,497 @@
+"""AudioGoalEnv: walk to a (possibly moving) sound source and stop on it.
+
+The task of SoundSpaces' AudioGoal benchmark and of DAV-Nav's dynamic variant, as a
+Gymnasium env with Dict observations:
+
+* ``depth``: float32 (128, 128, 1) in [0, 1], perpendicular depth / 10 m.
+* ``spectrogram``: float32 (65, T, 2), the binaural log-magnitude spectrogram of what the
+  agent hears this step (T = 69 at 44.1 kHz, 26 at 16 kHz).
+
+Raw actions ``Discrete(4)``: STOP, MOVE_FORWARD, TURN_LEFT (+90 degrees), TURN_RIGHT. Success
+is STOP on the source's *current* node. Reward per step: ``-0.01 + scale * (d_prev - d_now)
++ 10 * success`` where both distances are geodesics to the source's current node (so the
+agent is neither rewarded nor punished for the source's own moves); ``scale`` is 1.0 for
+raw actions and 0.25 for waypoints.
+
+Episodes end on STOP (terminated) or after ``max_episode_steps`` primitive steps
+(truncated). Every step's ``info`` holds the episode's metrics so far (see :mod:`.metrics`):
+the values on the last step are the episode's, whichever wrapper ended it (``gym.make``
+consumes a ``max_episode_steps`` kwarg itself and applies a ``TimeLimit``; the metrics are
+there all the same). They cost a few microseconds: n* is computed once per episode.
+
+Map observations and waypoint actions are wrappers (:mod:`.wrappers`); the env's kwargs
+``action_space``, ``waypoint_grid`` and ``maps`` compose them when made through
+``gymnasium.make``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Sequence
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource, SceneSource
+from sb3_davnav.envs.episodes import Episode, make_episode_set, sample_episode
+from sb3_davnav.envs.metrics import EpisodeRecorder, least_action_count
+from sb3_davnav.envs.motion import MovingSource
+from sb3_davnav.envs.scenarios import EpisodeScenario, ScenarioConfig, spec_augment
+from sb3_davnav.world.scene import HEADINGS, Scene
+
+__all__ = ["AudioGoalEnv", "STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "ACTION_NAMES"]
+
+STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
+ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
+SOUND_SPLITS = ("heard", "val", "unheard")
+SPECTROGRAM_HIGH = 30.0  # log1p magnitudes stay far below this
+
+_SLACK_REWARD = -0.01
+_SUCCESS_REWARD = 10.0
+
+
+def _check_choice(field: str, value: Any, allowed: Sequence[Any]) -> Any:
+    if value not in allowed:
+        raise ValueError(f"{field} must be one of {list(allowed)}, got {value!r}")
+    return value
+
+
+class AudioGoalEnv(gym.Env):
+    """The AudioGoal task on the embedded simulator or any :class:`SceneSource`.
+
+    Args:
+        scenes: ``"replica_like"``, ``"mp3d_like"`` or a :class:`SceneSource`.
+        split: scene split, ``"train"``, ``"val"`` or ``"test"``.
+        sounds: ``"heard"``, ``"val"``, ``"unheard"`` (the bank's splits) or a
+            :class:`~sb3_davnav.world.sounds.SoundBank` (then ``sound_split`` picks its split).
+        dynamic: whether sources move (the ``DynamicAudioGoal-v0`` id sets it).
+        dynamic_fraction: share of episodes with a moving source when ``dynamic``; default
+            0.5 on the train split (the thesis trains on a 50/50 mix) and 1.0 otherwise.
+        move_probability: chance that a moving source advances after an agent step (0.3).
+        complex_scenarios: second sound, distractor and SpecAugment (thesis 5.3); True or a
+            :class:`ScenarioConfig`.
+        action_space, waypoint_grid, maps: the wrapper kwargs; on the bare env only the
+            defaults (``"raw"``, 3, ``()``) are valid - ``gymnasium.make`` applies the rest.
+        max_episode_steps: primitive steps before the episode is truncated (500).
+        reward_scale: weight of the geodesic progress term (default 1.0).
+        episodes: None to sample episodes, ``"fixed"`` for the split's fixed evaluation set
+            (val 500, test 1000, replayed in order), or a list of :class:`Episode`.
+        episode_seed: the seed of the fixed evaluation set.
+        render_mode: None or ``"rgb_array"`` (top-down view with paths).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(
+        self,
+        scenes: str | SceneSource = "replica_like",
+        split: str = "train",
+        sounds: Any = "heard",
+        *,
+        dynamic: bool = False,
+        dynamic_fraction: float | None = None,
+        move_probability: float = 0.3,
+        complex_scenarios: bool | ScenarioConfig = False,
+        action_space: str = "raw",
+        waypoint_grid: int = 3,
+        maps: Sequence[str] = (),
+        max_episode_steps: int = 500,
+        reward_scale: float = 1.0,
+        episodes: str | Sequence[Episode] | None = None,
+        episode_seed: int = 0,
+        sound_split: str = "heard",
+        render_mode: str | None = None,
+    ) -> None:
+        super().__init__()
+        if isinstance(scenes, str):
+            _check_choice("scenes", scenes, sorted(FAMILIES))
+            scenes = EmbeddedSceneSource(scenes)
+        elif not isinstance(scenes, SceneSource):
+            raise ValueError(
+                f"scenes must be one of {sorted(FAMILIES)} or a SceneSource, got {scenes!r}"
+            )
+        self.scene_source: SceneSource = scenes
+        self.split = _check_choice("split", split, list(scenes.splits()))
+        self._num_scenes = scenes.count(split)
+        if self._num_scenes < 1:
+            raise ValueError(f"split {split!r} of {scenes.name} has no scene")
+
+        from sb3_davnav.world.sounds import SoundBank
+
+        if isinstance(sounds, SoundBank):
+            self.bank = sounds
+            self.sound_split = _check_choice("sound_split", sound_split, SOUND_SPLITS)
+        else:
+            _check_choice("sounds", sounds, SOUND_SPLITS)
+            self.bank = SoundBank.default()
+            self.sound_split = sounds
+        self.sound_names: list[str] = list(self.bank.names(self.sound_split))
+        if not self.sound_names:
+            raise ValueError(f"sound split {self.sound_split!r} of the sound bank is empty")
+
+        if action_space != "raw" or waypoint_grid != 3 or tuple(maps) != ():
+            raise ValueError(
+                "action_space, waypoint_grid and maps other than the defaults are applied by "
+                "wrappers: make the env with gymnasium.make('AudioGoal-v0', ...) or wrap it with "
+                "sb3_davnav.envs.wrappers (got "
+                f"action_space={action_space!r}, waypoint_grid={waypoint_grid!r}, maps={maps!r})"
+            )
+        if not 0.0 <= move_probability <= 1.0:
+            raise ValueError(f"move_probability must be in [0, 1], got {move_probability!r}")
+        if dynamic_fraction is None:
+            dynamic_fraction = (0.5 if split == "train" else 1.0) if dynamic else 0.0
+        if not 0.0 <= dynamic_fraction <= 1.0:
+            raise ValueError(f"dynamic_fraction must be in [0, 1], got {dynamic_fraction!r}")
+        if not dynamic and dynamic_fraction > 0:
+            raise ValueError(
+                f"dynamic_fraction={dynamic_fraction} needs dynamic=True (use DynamicAudioGoal-v0)"
+            )
+        if int(max_episode_steps) < 1:
+            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
+        if render_mode is not None:
+            _check_choice("render_mode", render_mode, self.metadata["render_modes"])
+        if complex_scenarios is True:
+            complex_scenarios = ScenarioConfig()
+        elif complex_scenarios is False or complex_scenarios is None:
+            complex_scenarios = None
+        elif not isinstance(complex_scenarios, ScenarioConfig):
+            raise ValueError(
+                f"complex_scenarios must be a bool or a ScenarioConfig, got {complex_scenarios!r}"
+            )
+        self.dynamic = bool(dynamic)
+        self.dynamic_fraction = float(dynamic_fraction)
+        self.move_probability = float(move_probability)
+        self.scenario_config: ScenarioConfig | None = complex_scenarios
+        self.max_episode_steps = int(max_episode_steps)
+        self.reward_scale = float(reward_scale)
+        self.render_mode = render_mode
+
+        if episodes is None:
+            self._episodes: list[Episode] | None = None
+        elif isinstance(episodes, str):
+            _check_choice("episodes", episodes, ["fixed"])
+            self._episodes = make_episode_set(
+                self.scene_source,
+                split,
+                self.sound_names,
+                seed=episode_seed,
+                dynamic=self.dynamic_fraction > 0,
+                complex_scenarios=self.scenario_config,
+            )
+        else:
+            self._episodes = list(episodes)
+            if not self._episodes:
+                raise ValueError("episodes must not be empty")
+        self._episode_cursor = 0
+
+        self.sample_rate = int(scenes.sample_rate)
+        from sb3_davnav.world.spectrogram import spectrogram_shape
+
+        spec_shape = spectrogram_shape(self.sample_rate)
+        self.observation_space = spaces.Dict(
+            {
+                "depth": spaces.Box(0.0, 1.0, (128, 128, 1), np.float32),
+                "spectrogram": spaces.Box(0.0, SPECTROGRAM_HIGH, spec_shape, np.float32),
+            }
+        )
+        self.action_space = spaces.Discrete(4)
+        self._rng = np.random.default_rng()
+        self._scene: Scene | None = None
+        self.episode: Episode | None = None
+        # Called with the env after reset and after every primitive step (the maps of the
+        # wrappers follow the agent through them, also between waypoint decisions).
+        self.step_hooks: list[Callable[["AudioGoalEnv"], None]] = []
+
+    # ------------------------------------------------------------------ episode state
+    @property
+    def scene(self) -> Scene:
+        if self._scene is None:
+            raise RuntimeError("call reset() before using the env")
+        return self._scene
+
+    def _next_episode(self, options: dict | None) -> Episode:
+        if options and "episode" in options:
+            return options["episode"]
+        if self._episodes is not None:
+            ep = self._episodes[self._episode_cursor % len(self._episodes)]
+            self._episode_cursor += 1
+            return ep
+        index = int(self._rng.integers(self._num_scenes))
+        dynamic = self.dynamic and self._rng.random() < self.dynamic_fraction
+        return sample_episode(
+            self._rng,
+            self.scene_source.scene(self.split, index),
+            index,
+            self.sound_names,
+            dynamic=dynamic,
+            complex_scenarios=self.scenario_config,
+            split=self.split,
+        )
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+            self._episode_cursor = 0
+        ep = self._next_episode(options)
+        self.episode = ep
+        self._scene = self.scene_source.scene(ep.split, ep.scene_index)
+        # Every draw within the episode comes from its own seed: episodes replay exactly.
+        self._ep_rng = np.random.default_rng(ep.seed)
+        self.agent_node = int(ep.start_node)
+        self.agent_heading = int(ep.start_heading) % 360
+        self.source = MovingSource(
+            self._scene,
+            ep.source_node,
+            self.agent_node,
+            self.move_probability,
+            self._ep_rng,
+            static=not ep.dynamic,
+        )
+        self.scenario = ep.scenario if ep.scenario is not None else EpisodeScenario()
+        self._target_key, self._target_clip = self._clip_for(self.scenario.second_sound)
+        self._distractor_audible = False
+        self._draw_step_audio()
+        self.num_steps = 0
+        self.collision = False
+        self.agent_trajectory = [self.agent_node]
+        self.recorder = self._recorder(self._scene)
+        self.recorder.reset(self.agent_node, self.agent_heading, self.source.node)
+        self._done = False
+        for hook in self.step_hooks:
+            hook(self)
+        return self.observation(), self._info()
+
+    @staticmethod
+    def _recorder(scene: Scene) -> EpisodeRecorder:
+        """An episode recorder whose n* counts are computed once per (start, goal)."""
+        table, neighbors = scene.hops, scene.neighbors
+        memo: dict[tuple[int, float, int], int] = {}
+
+        def optimal_actions(start: int, heading: float, goal: int) -> int:
+            key = (start, heading, goal)
+            if key not in memo:
+                memo[key] = least_action_count(neighbors, start, heading, goal)
+            return memo[key]
+
+        return EpisodeRecorder(
+            hops=lambda a, b: int(table[a, b]),
+            positions=scene.positions,
+            grid_size=scene.grid_size,
+            optimal_actions=optimal_actions,
+        )
+
+    def _clip_for(self, second: str | None) -> tuple[str, np.ndarray]:
+        """The target's sound key and clip; a second sound at the target is mixed in."""
+        ep = self.episode
+        assert ep is not None
+        clip = self.bank.get(ep.sound, self.sample_rate)
+        if second is None:
+            return ep.sound, clip
+        return f"{ep.sound}+{second}", clip + self.bank.get(second, self.sample_rate)
+
+    def _draw_step_audio(self) -> None:
+        """Per-step draws of the complex scenarios: distractor audibility, SpecAugment."""
+        cfg = self.scenario_config
+        if cfg is None or self.episode is None or self.episode.scenario is None:
+            self._distractor_audible = False
+            self._spec_rng_state = None
+            return
+        self._distractor_audible = (
+            self.scenario.distractor_node is not None
+            and self._ep_rng.random() < cfg.distractor_audible_probability
+        )
+        # SpecAugment draws its own stream so that skipping an observation (waypoint
+        # wrappers observe once per decision) never shifts the motion draws.
+        self._spec_seed = int(self._ep_rng.integers(2**31 - 1))
+
+    # ------------------------------------------------------------------ dynamics
+    def primitive_step(self, action: int) -> tuple[float, bool, bool, dict]:
+        """Apply one raw action without computing an observation.
+
+        Returns ``(reward, terminated, truncated, info)``. Wrappers that take several
+        primitive steps per decision call this and :meth:`observation` once at the end.
+        """
+        if self._done:
+            raise RuntimeError("the episode has ended: call reset()")
+        action = int(action)
+        if not 0 <= action < 4:
+            raise ValueError(f"action must be in [0, 3] ({', '.join(ACTION_NAMES)}), got {action}")
+        scene = self.scene
+        hops = scene.hops
+        d_prev = hops[self.agent_node, self.source.node] * scene.grid_size
+        self.collision = False
+        if action == MOVE_FORWARD:
+            nb = scene.forward_neighbor(self.agent_node, self.agent_heading)
+            if nb is None:
+                self.collision = True
+            else:
+                self.agent_node = nb
+        elif action == TURN_LEFT:
+            self.agent_heading = (self.agent_heading + 90) % 360
+        elif action == TURN_RIGHT:
+            self.agent_heading = (self.agent_heading - 90) % 360
+        self.num_steps += 1
+        self.agent_trajectory.append(self.agent_node)
+        success = False
+        if action == STOP:
+            success = self.agent_node == self.source.node
+        else:
+            self.source.step(self.agent_node)
+        self.recorder.step(action, self.agent_node, self.agent_heading, self.source.node)
+        d_now = hops[self.agent_node, self.source.node] * scene.grid_size
+        reward = _SLACK_REWARD + self.reward_scale * float(d_prev - d_now)
+        if success:
+            reward += _SUCCESS_REWARD
+        terminated = action == STOP
+        truncated = not terminated and self.num_steps >= self.max_episode_steps
+        self._done = terminated or truncated
+        if not self._done:
+            self._draw_step_audio()
+        for hook in self.step_hooks:
+            hook(self)
+        info = self._info()
+        info.update(self.episode_metrics())
+        return reward, terminated, truncated, info
+
+    def idle_step(self) -> tuple[float, bool, bool, dict]:
+        """Let one step of time pass with the agent standing still (the continuous-action
+        wrapper's *idle*): the source may move, the slack reward applies, the step counts
+        toward ``max_episode_steps``; it is no agent action, so the metrics' action counts
+        and path length do not change."""
+        if self._done:
+            raise RuntimeError("the episode has ended: call reset()")
+        self.collision = False
+        self.num_steps += 1
+        self.source.step(self.agent_node)
+        # Both progress distances are to the source's current node and the agent stood
+        # still, so only the slack reward remains.
+        reward = _SLACK_REWARD
+        truncated = self.num_steps >= self.max_episode_steps
+        self._done = truncated
+        if not self._done:
+            self._draw_step_audio()
+        for hook in self.step_hooks:
+            hook(self)
+        info = self._info()
+        info.update(self.episode_metrics())
+        return reward, False, truncated, info
+
+    def full_observation(self) -> dict[str, np.ndarray]:
+        """The observation with every wrapper's additions; the bare env's is its own."""
+        return self.observation()
+
+    def step(self, action: int):
+        reward, terminated, truncated, info = self.primitive_step(action)
+        return self.observation(), reward, terminated, truncated, info
+
+    def episode_metrics(self) -> dict[str, float]:
+        """success, spl, sna, dspl, dsna, num_actions, path_length, geodesic_start, is_success."""
+        m = self.recorder.summary()
+        out = {
+            k: m[k]
+            for k in ("success", "spl", "sna", "dspl", "dsna", "num_actions", "path_length", "geodesic_start")
+        }
+        out["num_actions"] = int(out["num_actions"])
+        out["is_success"] = bool(m["success"])
+        out["dynamic"] = bool(self.episode.dynamic) if self.episode else False
+        return out
+
+    def _info(self) -> dict:
+        return {
+            "agent_node": int(self.agent_node),
+            "agent_heading": int(self.agent_heading),
+            "source_node": int(self.source.node),
+            "collision": bool(self.collision),
+        }
+
+    # ------------------------------------------------------------------ observations
+    def current_audio(self) -> np.ndarray:
+        """What the agent hears now: float32 (2, n), target (+ second sound) + distractor."""
+        scene = self.scene
+        audio = scene.hear_audio(
+            self._target_key, self._target_clip, self.source.node, self.agent_node, self.agent_heading
+        )
+        if self._distractor_audible:
+            d_sound = self.scenario.distractor_sound
+            assert d_sound is not None and self.scenario.distractor_node is not None
+            audio = audio + scene.hear_audio(
+                d_sound,
+                self.bank.get(d_sound, self.sample_rate),
+                self.scenario.distractor_node,
+                self.agent_node,
+                self.agent_heading,
+            )
+        return audio
+
+    def spectrogram(self) -> np.ndarray:
+        """The ``spectrogram`` observation of the current state."""
+        scene = self.scene
+        if self._distractor_audible:
+            from sb3_davnav.world.spectrogram import binaural_spectrogram
+
+            spec = binaural_spectrogram(self.current_audio())
+        else:
+            spec = scene.hear(
+                self._target_key, self._target_clip, self.source.node, self.agent_node, self.agent_heading
+            )
+        if self.scenario_config is not None and self.episode is not None and self.episode.scenario is not None:
+            cfg = self.scenario_config
+            spec, _ = spec_augment(
+                spec,
+                np.random.default_rng(self._spec_seed),
+                cfg.frequency_mask,
+                cfg.time_mask_for(self.sample_rate),
+            )
+        return np.minimum(spec, SPECTROGRAM_HIGH, dtype=np.float32)
+
+    def observation(self) -> dict[str, np.ndarray]:
+        """The observation of the current state (depth and spectrogram)."""
+        return {
+            "depth": self.scene.depth(self.agent_node, self.agent_heading),
+            "spectrogram": self.spectrogram(),
+        }
+
+    # ------------------------------------------------------------------ helpers
+    def oracle_action(self) -> int:
+        """The next raw action on a shortest path to the source's current node (STOP on it).
+
+        Among equally short next nodes it prefers the one needing the fewest turns.
+        """
+        scene = self.scene
+        if self.agent_node == self.source.node:
+            return STOP
+        to_goal = scene.hops[self.source.node]
+        here = to_goal[self.agent_node]
+        best_action, best_turns = STOP, 9
+        h_now = self.agent_heading // 90
+        for h, nb in enumerate(scene.neighbors[self.agent_node]):
+            if nb < 0 or to_goal[nb] != here - 1:
+                continue
+            diff = (h - h_now) % 4
+            turns = {0: 0, 1: 1, 2: 2, 3: 1}[diff]
+            if turns < best_turns:
+                best_turns = turns
+                best_action = {0: MOVE_FORWARD, 1: TURN_LEFT, 2: TURN_LEFT, 3: TURN_RIGHT}[diff]
+        return best_action
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        from sb3_davnav.world.topdown import render_topdown
+
+        scene = self.scene
+        pos = scene.positions
+        optimal = scene.shortest_path(self.agent_trajectory[0], self.source.trajectory[0])
+        paths = [
+            (pos[optimal], (40, 170, 60)),
+            (pos[self.source.trajectory], (220, 40, 40)),
+            (pos[self.agent_trajectory], (40, 80, 230)),
+        ]
+        ax, ay = pos[self.agent_node]
+        sx, sy = pos[self.source.node]
+        markers = [(float(sx), float(sy), (220, 40, 40), 6), (float(ax), float(ay), (40, 80, 230), 6)]
+        return render_topdown(scene.plan, paths=paths, markers=markers)
+
+    def close(self) -> None:
+        self._scene = None
