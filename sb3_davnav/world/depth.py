@@ -27,6 +27,9 @@ A box is then a slab test in (column, row): the ray is inside the box's footprin
 is not empty, on the side face or on the top face. The pixel's depth is the minimum over
 the nearest wall of its column, the floor or ceiling of its row, and the boxes its column
 ray crosses in front of that wall; only those boxes (a handful) enter the per-pixel work.
+Before any of this, walls and boxes wholly behind the camera, beside the view wedge or
+beyond ``max_depth`` are culled (exactly: they could not change a pixel), so the cost of a
+frame follows what is in view, not the size of the home.
 """
 
 from __future__ import annotations
@@ -112,16 +115,26 @@ class DepthRenderer:
             s = self._s
             floor = np.where(s < 0, -sensor_height / s, np.inf)
             ceil = np.where(s > 0, (ceiling - sensor_height) / s, np.inf)
-        self._floor_ceiling = np.minimum(floor, ceil).astype(np.float32)  # (R,)
+        # Per-pixel arrays are kept in output units (depth / max_depth, float32), so the
+        # image needs no final rescaling; the clip is applied to the walls, floor and
+        # ceiling, which bound every pixel from above.
+        self._floor_ceiling = (np.minimum(np.minimum(floor, ceil), max_depth) / max_depth).astype(np.float32)
 
-        # Walls: start points and direction vectors.
+        # Walls: end points (for culling) and direction vectors (for intersection).
         self._wall_a = walls[:, :2].copy()
+        self._wall_b = walls[:, 2:].copy()
         self._wall_e = walls[:, 2:] - walls[:, :2]
 
-        # Furniture: footprint bounds, and per (box, row) the forward-depth interval in which
-        # the row's ray is at or below the box top (the floor bounds it from below anyway).
+        # Furniture: footprint bounds and corners (for culling), and per (box, row) the
+        # forward-depth interval in which the row's ray is at or below the box top (the
+        # floor bounds it from below anyway).
         self._box_lo_xy = furniture[:, 0:2].copy()
         self._box_hi_xy = furniture[:, 2:4].copy()
+        x0, y0, x1, y1 = furniture[:, 0], furniture[:, 1], furniture[:, 2], furniture[:, 3]
+        self._box_corners = np.stack(  # (F, 4, 2)
+            [np.stack([x0, y0], -1), np.stack([x1, y0], -1), np.stack([x1, y1], -1), np.stack([x0, y1], -1)],
+            axis=1,
+        )
         heights = furniture[:, 4]
         rise = (heights - sensor_height)[:, None]  # (F, 1): top relative to the sensor
         s_row = s[None, :]
@@ -131,8 +144,14 @@ class DepthRenderer:
         hi = np.where(s_row > 0, np.where(rise >= 0, top_depth, -np.inf), np.inf)
         hi = np.where((s_row == 0) & (rise < 0), -np.inf, hi)  # a level ray over a low box
         # Rows stored (F, R) in float32: they are gathered per visible box in every frame.
-        self._box_row_lo = lo.astype(np.float32)
-        self._box_row_hi = hi.astype(np.float32)
+        self._box_row_lo = (lo / max_depth).astype(np.float32)
+        self._box_row_hi = (hi / max_depth).astype(np.float32)
+        # The view wedge for culling: a hair wider than the outermost column rays.
+        self._cull_slope = half_width * (1.0 + 1e-6)
+        # Culling points, four per shape: walls (end points, repeated) then box corners.
+        wall_points = np.stack([self._wall_a, self._wall_b, self._wall_b, self._wall_b], axis=1)
+        self._cull_points = np.concatenate([wall_points, self._box_corners]).reshape(-1, 2)
+        self._num_walls = len(walls)
 
     # ------------------------------------------------------------------------------------
 
@@ -142,10 +161,18 @@ class DepthRenderer:
         Returns:
             float32 array (resolution, resolution, 1): perpendicular depth / max_depth.
         """
-        return self.render_many([x], [y], [heading_deg])[0]
+        for name, value in (("x", x), ("y", y), ("heading_deg", heading_deg)):
+            if not math.isfinite(value):
+                raise ValueError(f"DepthRenderer.render: {name} must be finite, got {value!r}")
+        out = np.empty((self.resolution, self.resolution, 1), dtype=np.float32)
+        self._render_into(float(x), float(y), float(heading_deg), out[..., 0])
+        return out
 
     def render_many(self, xs: np.ndarray, ys: np.ndarray, headings: np.ndarray) -> np.ndarray:
         """Depth images for a batch of poses (metres, metres, degrees CCW from east).
+
+        Each image is rendered on its own (after culling, one pose's work is small, and
+        stacking poses measured slower); this saves only the per-call overhead.
 
         Returns:
             float32 array (B, resolution, resolution, 1), each as :meth:`render` gives it.
@@ -158,93 +185,127 @@ class DepthRenderer:
                 f"DepthRenderer.render_many: xs, ys and headings must have the same length, "
                 f"got {len(xs)}, {len(ys)}, {len(hd)}"
             )
-        for name, arr in (("x", xs), ("y", ys), ("heading_deg", hd)):
+        for name, arr in (("xs", xs), ("ys", ys), ("headings", hd)):
             if not np.all(np.isfinite(arr)):
-                raise ValueError(f"DepthRenderer: {name} must be finite, got {arr[~np.isfinite(arr)][:3]}")
+                raise ValueError(
+                    f"DepthRenderer.render_many: {name} must be finite, got {arr[~np.isfinite(arr)][:3]}"
+                )
         n = self.resolution
-        batch = len(xs)
-        if batch == 0:
-            return np.zeros((0, n, n, 1), dtype=np.float32)
-
-        theta = np.radians(hd)
-        fx, fy = np.cos(theta), np.sin(theta)  # forward
-        rx, ry = fy, -fx  # right = forward turned 90 degrees clockwise
-        u = self._u
-        # Horizontal ray direction per (pose, column), forward component 1.
-        dx = fx[:, None] + u[None, :] * rx[:, None]  # (B, C)
-        dy = fy[:, None] + u[None, :] * ry[:, None]
-
-        wall_depth = self._wall_depths(xs, ys, dx, dy)  # (B, C), inf where no wall
-        img = np.minimum(self._floor_ceiling[None, :, None], wall_depth[:, None, :].astype(np.float32))
-        if len(self._box_lo_xy):
-            furniture = self._furniture_depths(xs, ys, dx, dy, wall_depth)  # (B, R, C) or None
-            if furniture is not None:
-                np.minimum(img, furniture, out=img)
-        np.minimum(img, np.float32(self.max_depth), out=img)
-        img /= np.float32(self.max_depth)
-        return img[..., None]
+        out = np.empty((len(xs), n, n, 1), dtype=np.float32)
+        for i, (x, y, h) in enumerate(zip(xs.tolist(), ys.tolist(), hd.tolist())):
+            self._render_into(x, y, h, out[i, ..., 0])
+        return out
 
     # ------------------------------------------------------------------------------------
 
-    def _wall_depths(self, px: np.ndarray, py: np.ndarray, dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
-        """Forward depth (metres) of the nearest wall along each column ray, (B, C)."""
-        if len(self._wall_a) == 0:
-            return np.full(dx.shape, np.inf)
-        ex, ey = self._wall_e[:, 0], self._wall_e[:, 1]  # (W,)
-        apx = self._wall_a[None, :, 0] - px[:, None]  # (B, W)
-        apy = self._wall_a[None, :, 1] - py[:, None]
-        dxe = dx[:, :, None]  # (B, C, 1)
-        dye = dy[:, :, None]
-        # Solve camera + z * d = a + t * e by Cramer's rule (2-D cross products).
-        denom = dxe * ey - dye * ex  # (B, C, W)
-        z_num = (apx * ey - apy * ex)[:, None, :]  # (B, 1, W)
-        t_num = apx[:, None, :] * dye - apy[:, None, :] * dxe
-        with np.errstate(divide="ignore", invalid="ignore"):
-            inv = 1.0 / denom
-            z = z_num * inv
-            t = t_num * inv
-        ok = (z > _MIN_DEPTH) & (t >= -_SEGMENT_EPS) & (t <= 1.0 + _SEGMENT_EPS)
-        return np.where(ok, z, np.inf).min(axis=2)
+    def _render_into(self, x: float, y: float, heading_deg: float, out: np.ndarray) -> None:
+        """Write one image (R, C), in units of ``max_depth``, into ``out``."""
+        n = self.resolution
+        theta = math.radians(heading_deg)
+        fx, fy = math.cos(theta), math.sin(theta)  # forward
+        rx, ry = fy, -fx  # right = forward turned 90 degrees clockwise
+        # Horizontal ray direction per column, forward component 1.
+        dx = fx + self._u * rx  # (C,)
+        dy = fy + self._u * ry
 
-    def _furniture_depths(
+        walls, boxes = self._in_view(x, y, fx, fy, rx, ry)
+        # Parallel rays and segments divide by zero; the results are masked out.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            wall_depth = self._wall_depths(x, y, dx, dy, walls)  # (C,), inf where none in view
+        wall_n = (np.minimum(wall_depth, self.max_depth) / self.max_depth).astype(np.float32)
+        # Work in (column, row) order: one column's pixels are contiguous, which is how
+        # furniture hits are gathered; the result is transposed once at the end.
+        depth = np.empty((n, n), dtype=np.float32)
+        np.minimum(wall_n[:, None], self._floor_ceiling[None, :], out=depth)
+        if len(boxes):
+            self._apply_furniture(x, y, dx, dy, wall_depth, boxes, depth)
+        out[...] = depth.T
+
+    def _in_view(
+        self, x: float, y: float, fx: float, fy: float, rx: float, ry: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Indices of the walls and of the boxes that may meet a column ray in range.
+
+        A shape is culled when all its points are behind the camera, all beyond
+        ``max_depth`` ahead (anything there renders as ``max_depth`` anyway), or all beyond
+        the same side of the view wedge. Exact: a convex shape wholly outside one of these
+        half-planes meets no column ray before ``max_depth``.
+        """
+        if len(self._cull_points) == 0:
+            return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+        frame = np.array([[fx, rx], [fy, ry]])
+        cam = self._cull_points @ frame - (x * fx + y * fy, x * rx + y * ry)  # (4S, 2)
+        fwd = cam[:, 0].reshape(-1, 4)
+        lat = cam[:, 1].reshape(-1, 4)
+        k_fwd = self._cull_slope * fwd
+        outside = (
+            (fwd < 0.0).all(axis=1)
+            | (fwd > self.max_depth).all(axis=1)
+            | (lat > k_fwd).all(axis=1)
+            | (lat < -k_fwd).all(axis=1)
+        )
+        keep = np.flatnonzero(~outside)
+        split = np.searchsorted(keep, self._num_walls)
+        return keep[:split], keep[split:] - self._num_walls
+
+    def _wall_depths(
+        self, px: float, py: float, dx: np.ndarray, dy: np.ndarray, walls: np.ndarray
+    ) -> np.ndarray:
+        """Forward depth (metres) of the nearest of ``walls`` along each column ray, (C,)."""
+        if len(walls) == 0:
+            return np.full(dx.shape, np.inf)
+        ex, ey = self._wall_e[walls, 0], self._wall_e[walls, 1]  # (W,)
+        apx = self._wall_a[walls, 0] - px
+        apy = self._wall_a[walls, 1] - py
+        dxe = dx[:, None]  # (C, 1)
+        dye = dy[:, None]
+        # Solve camera + z * d = a + t * e by Cramer's rule (2-D cross products).
+        denom = dxe * ey - dye * ex  # (C, W)
+        z_num = apx * ey - apy * ex  # (W,)
+        t_num = apx * dye - apy * dxe  # (C, W)
+        inv = 1.0 / denom
+        z = z_num * inv
+        t = t_num * inv
+        ok = (z > _MIN_DEPTH) & (t >= -_SEGMENT_EPS) & (t <= 1.0 + _SEGMENT_EPS)
+        return np.where(ok, z, np.inf).min(axis=1)
+
+    def _apply_furniture(
         self,
-        px: np.ndarray,
-        py: np.ndarray,
+        px: float,
+        py: float,
         dx: np.ndarray,
         dy: np.ndarray,
         wall_depth: np.ndarray,
-    ) -> np.ndarray | None:
-        """Forward depth (metres) of the nearest furniture hit per pixel, (B, R, C) float32,
-        or None when no column ray meets a box in front of its wall."""
+        boxes: np.ndarray,
+        depth: np.ndarray,
+    ) -> None:
+        """Lower ``depth`` (C, R), in units of ``max_depth``, to the nearest hit on ``boxes``."""
         # Slab test of each column ray against each footprint, in forward depth.
-        with np.errstate(divide="ignore"):
-            inv_dx = 1.0 / np.where(np.abs(dx) < _TINY, _TINY, dx)  # (B, C)
-            inv_dy = 1.0 / np.where(np.abs(dy) < _TINY, _TINY, dy)
-        lo, hi = self._box_lo_xy, self._box_hi_xy  # (F, 2)
-        tx0 = (lo[None, None, :, 0] - px[:, None, None]) * inv_dx[:, :, None]  # (B, C, F)
-        tx1 = (hi[None, None, :, 0] - px[:, None, None]) * inv_dx[:, :, None]
-        ty0 = (lo[None, None, :, 1] - py[:, None, None]) * inv_dy[:, :, None]
-        ty1 = (hi[None, None, :, 1] - py[:, None, None]) * inv_dy[:, :, None]
+        inv_dx = (1.0 / np.where(np.abs(dx) < _TINY, _TINY, dx))[:, None]  # (C, 1)
+        inv_dy = (1.0 / np.where(np.abs(dy) < _TINY, _TINY, dy))[:, None]
+        lo, hi = self._box_lo_xy[boxes], self._box_hi_xy[boxes]  # (F, 2)
+        tx0 = (lo[:, 0] - px) * inv_dx  # (C, F)
+        tx1 = (hi[:, 0] - px) * inv_dx
+        ty0 = (lo[:, 1] - py) * inv_dy
+        ty1 = (hi[:, 1] - py) * inv_dy
         z_in = np.maximum(np.minimum(tx0, tx1), np.minimum(ty0, ty1))
         z_out = np.minimum(np.maximum(tx0, tx1), np.maximum(ty0, ty1))
         z_in = np.maximum(z_in, 0.0)  # a camera inside a footprint enters it at once
-        visible = (z_in <= z_out) & (z_in < wall_depth[:, :, None])
-        per_column = visible.sum(axis=2)
-        m = int(per_column.max())
-        if m == 0:
-            return None
-        # Keep, per column, only the m boxes its ray crosses (padding with misses):
-        # the per-pixel work then scales with what is in view, not with the plan.
-        order = np.argsort(~visible, axis=2, kind="stable")[:, :, :m]  # (B, C, M)
-        keep = np.take_along_axis(visible, order, axis=2)
-        zi = np.where(keep, np.take_along_axis(z_in, order, axis=2), np.inf).astype(np.float32)
-        zo = np.take_along_axis(z_out, order, axis=2).astype(np.float32)
-        # Per (pose, box slot, row, column): enter at max(z_in, lo_r), leave at min(z_out, hi_r).
-        row_lo = self._box_row_lo[order.transpose(0, 2, 1)]  # (B, M, C, R)
-        row_hi = self._box_row_hi[order.transpose(0, 2, 1)]
-        zi_t = zi.transpose(0, 2, 1)[..., None]  # (B, M, C, 1)
-        zo_t = zo.transpose(0, 2, 1)[..., None]
-        enter = np.maximum(zi_t, row_lo)
-        leave = np.minimum(zo_t, row_hi)
+        visible = (z_in <= z_out) & (z_in < wall_depth[:, None])
+        # Only the (column, box) pairs whose ray meets the box in front of the wall enter
+        # the per-pixel work (a handful per column), listed in column order.
+        c_idx, k_idx = np.nonzero(visible)
+        if len(k_idx) == 0:
+            return
+        f_idx = boxes[k_idx]
+        scale = 1.0 / self.max_depth  # to the output units of ``depth``
+        zi = (z_in[c_idx, k_idx] * scale).astype(np.float32)[:, None]  # (K, 1)
+        zo = (z_out[c_idx, k_idx] * scale).astype(np.float32)[:, None]
+        # Per row: enter at max(z_in, lo_r), leave at min(z_out, hi_r); empty = miss.
+        enter = np.maximum(zi, self._box_row_lo[f_idx])  # (K, R)
+        leave = np.minimum(zo, self._box_row_hi[f_idx])
         enter[enter > leave] = np.inf
-        return enter.min(axis=1).transpose(0, 2, 1)  # (B, R, C)
+        starts = np.flatnonzero(np.concatenate(([True], c_idx[1:] != c_idx[:-1])))
+        nearest = np.minimum.reduceat(enter, starts, axis=0)  # (G, R): per hit column
+        cols = c_idx[starts]
+        depth[cols] = np.minimum(depth[cols], nearest)
