@@ -45,6 +45,7 @@ def make_audiogoal(
     waypoint_grid: int = 3,
     maps: Sequence[str] | str = (),
     map_size: int = 200,
+    acoustic_map_size: int = 20,
     reward_scale: float | None = None,
     **kwargs: Any,
 ) -> gym.Env:
@@ -56,6 +57,7 @@ def make_audiogoal(
         waypoint_grid: S, odd, at least 3 (3 for DAV-Nav, 9 for AV-WaN).
         maps: a subset of ``("geometric", "acoustic")`` added as observations.
         map_size: side of the egocentric geometric-map crop in 0.1 m cells (200).
+        acoustic_map_size: side of the egocentric acoustic-map crop in grid cells (20).
         reward_scale: the geodesic progress weight; default 1.0 raw, 0.25 waypoints.
         kwargs: passed to :class:`AudioGoalEnv`.
     """
@@ -80,7 +82,7 @@ def make_audiogoal(
         if "geometric" in maps:
             env = wrappers.GeometricMapObservation(env, map_size=map_size)
         if "acoustic" in maps:
-            env = wrappers.AcousticMapObservation(env, map_size=waypoint_grid)
+            env = wrappers.AcousticMapObservation(env, map_size=acoustic_map_size)
         if action_space == "waypoints":
             env = wrappers.WaypointActions(env, grid=waypoint_grid)
         elif action_space == "continuous":

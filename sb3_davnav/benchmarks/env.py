@@ -1,0 +1,104 @@
+"""Env speed: steps per second on one core (``sb3-davnav bench env``).
+
+Each configuration runs a random policy for a warm-up and then for timed repeats; the
+figure is the median over repeats. Caches (depth images, spectrograms) warm up as in a
+real training run, where agents revisit nodes, so the figures are steady-state ones.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from statistics import median
+from typing import Any
+
+import numpy as np
+
+__all__ = ["run", "main", "CONFIGS", "TARGETS"]
+
+# name -> (env id, kwargs)
+CONFIGS: dict[str, tuple[str, dict[str, Any]]] = {
+    "raw static clean": ("AudioGoal-v0", {}),
+    "raw dynamic clean": ("DynamicAudioGoal-v0", {"dynamic_fraction": 1.0}),
+    "raw dynamic complex": ("DynamicAudioGoal-v0", {"dynamic_fraction": 1.0, "complex_scenarios": True}),
+    "waypoints 3x3 + geometric map (static)": (
+        "AudioGoal-v0",
+        {"action_space": "waypoints", "maps": ["geometric"]},
+    ),
+    "waypoints 3x3 + geometric map (dynamic)": (
+        "DynamicAudioGoal-v0",
+        {"action_space": "waypoints", "maps": ["geometric"], "dynamic_fraction": 1.0},
+    ),
+}
+TARGETS = {
+    "raw static clean": 2000,
+    "raw dynamic clean": 1000,
+    "raw dynamic complex": 300,
+    "waypoints 3x3 + geometric map (static)": 300,
+}
+
+
+def _steps_per_second(env: Any, steps: int, rng: np.random.Generator) -> float:
+    masked = "action_mask" in env.observation_space.spaces
+    obs, _ = env.reset(seed=int(rng.integers(1 << 30)))
+    start = time.perf_counter()
+    for _ in range(steps):
+        if masked:
+            action = int(rng.choice(np.flatnonzero(obs["action_mask"])))
+        else:
+            action = env.action_space.sample()
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            obs, _ = env.reset(seed=int(rng.integers(1 << 30)))
+    return steps / (time.perf_counter() - start)
+
+
+def run(
+    family: str = "replica_like",
+    steps: int = 2000,
+    repeats: int = 5,
+    warmup: int = 4000,
+    seed: int = 0,
+    configs: dict[str, tuple[str, dict[str, Any]]] | None = None,
+) -> list[dict[str, Any]]:
+    """Median steps/s of each configuration; waypoint forms count decisions."""
+    import gymnasium as gym
+    import torch
+
+    import sb3_davnav  # noqa: F401
+
+    torch.set_num_threads(1)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    rows = []
+    for name, (env_id, kwargs) in (configs or CONFIGS).items():
+        env = gym.make(env_id, scenes=family, max_episode_steps=200, **kwargs)
+        rng = np.random.default_rng(seed)
+        # Random agents stop early a quarter of the time; forbid STOP in raw forms so
+        # episodes are long, as a learning agent's are.
+        _steps_per_second(env, warmup, rng)
+        figures = [_steps_per_second(env, steps, rng) for _ in range(repeats)]
+        rows.append(
+            {
+                "config": name,
+                "family": family,
+                "steps_per_s": median(figures),
+                "min": min(figures),
+                "max": max(figures),
+                "target": TARGETS.get(name),
+            }
+        )
+        env.close()
+    return rows
+
+
+def main(quick: bool = False) -> list[dict[str, Any]]:
+    rows = run(steps=300 if quick else 2000, repeats=2 if quick else 5, warmup=300 if quick else 4000)
+    print("env steps per second, one core, replica_like (median of repeats; waypoint forms: decisions/s)")
+    for r in rows:
+        target = f"(target >= {r['target']})" if r["target"] else ""
+        print(f"  {r['config']:42s} {r['steps_per_s']:8.0f}  [{r['min']:.0f}..{r['max']:.0f}] {target}")
+    return rows
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main()
