@@ -58,6 +58,7 @@ class _EpisodeMaps:
     def __init__(self, base: AudioGoalEnv) -> None:
         self.base = base
         self.mapper: GeometricMapper | None = None
+        self.version = 0  # bumped on every map update: planners cache per version
         self._scene_name: str | None = None
         base.step_hooks.insert(0, self._on_step)
 
@@ -77,6 +78,7 @@ class _EpisodeMaps:
             self.mapper.reset()
         x, y = scene.positions[env.agent_node]
         self.mapper.update(scene.depth(env.agent_node, env.agent_heading), (x, y), env.agent_heading)
+        self.version += 1
 
 
 def geometric_mapper(env: gym.Env) -> _EpisodeMaps:
@@ -182,9 +184,33 @@ class _LatticePlanner:
         self.maps = maps
         self.radius = radius
         self.collisions: set[tuple[int, int, int]] = set()  # (i, j, heading index)
+        self._bfs_key: tuple | None = None
+        self._bfs: tuple | None = None
+        self._path: list[tuple[int, int]] = []
 
     def reset(self) -> None:
         self.collisions.clear()
+        self._bfs_key, self._bfs, self._path = None, None, []
+
+    def edge_open(self, i: int, j: int, h: int) -> bool:
+        """Whether the agent's map and its collisions leave the move from cell (i, j) along
+        heading index ``h`` open (the same test as the BFS, for one edge)."""
+        if (i, j, h) in self.collisions:
+            return False
+        di, dj = _DIRS[h]
+        a, b = (i, j), (i + di, j + dj)
+        lo, hi = (a, b) if h in (0, 1) else (b, a)
+        mapper = self.maps.mapper
+        assert mapper is not None
+        g = self.base.scene.grid_size
+        (iy0, ix0), (iy1, ix1) = (
+            tuple(int(v) for v in mapper.cell_of(np.array([(c[0] + 0.5) * g, (c[1] + 0.5) * g])))
+            for c in (lo, hi)
+        )
+        occ = mapper.grid[:, :, 0]
+        if iy0 < 0 or ix0 < 0 or iy1 >= occ.shape[0] or ix1 >= occ.shape[1]:
+            return False
+        return not occ[iy0 : iy1 + 1, ix0 : ix1 + 1].any()
 
     def _window(self, ci: int, cj: int) -> tuple[int, int, int, int]:
         scene = self.base.scene
@@ -217,7 +243,11 @@ class _LatticePlanner:
         return east.T, north.T  # (ni, nj)
 
     def distances(self, ci: int, cj: int) -> tuple[dict[tuple[int, int], int], dict[tuple[int, int], tuple[int, int]], tuple[int, int, int, int]]:
-        """BFS over the window around cell (ci, cj): hop counts and parents."""
+        """BFS over the window around cell (ci, cj): hop counts and parents (cached until
+        the map changes or the agent collides)."""
+        key = (ci, cj, self.maps.version, len(self.collisions), self.base.scene.name)
+        if key == self._bfs_key and self._bfs is not None:
+            return self._bfs
         i0, i1, j0, j1 = self._window(ci, cj)
         east, north = self._blocked(i0, i1, j0, j1)
         dist = {(ci, cj): 0}
@@ -242,18 +272,38 @@ class _LatticePlanner:
                 dist[(ni, nj)] = dist[(i, j)] + 1
                 parent[(ni, nj)] = (i, j)
                 queue.append((ni, nj))
-        return dist, parent, (i0, i1, j0, j1)
+        self._bfs_key, self._bfs = key, (dist, parent, (i0, i1, j0, j1))
+        return self._bfs
 
     def next_action(self, ci: int, cj: int, heading_index: int, target: tuple[int, int]) -> int | None:
-        """The primitive action toward ``target`` from cell (ci, cj), None if unreachable."""
-        dist, parent, _ = self.distances(ci, cj)
-        if target not in dist:
+        """The primitive action toward ``target`` from cell (ci, cj), None if unreachable.
+
+        The path found is followed while its remaining edges stay open on the map; a new
+        search runs only when one closes (an obstacle came into view, or a collision)."""
+        path = self._path
+        valid = bool(path) and path[0] == (ci, cj) and path[-1] == target
+        if valid:
+            for (a, b) in zip(path, path[1:]):
+                if not self.edge_open(a[0], a[1], _DIRS.index((b[0] - a[0], b[1] - a[1]))):
+                    valid = False
+                    break
+        if not valid:
+            dist, parent, _ = self.distances(ci, cj)
+            if target not in dist:
+                self._path = []
+                return None
+            path = [target]
+            while path[-1] != (ci, cj):
+                path.append(parent[path[-1]])
+            path.reverse()
+            self._path = path
+        if len(path) < 2:
             return None
-        node = target
-        while parent.get(node) != (ci, cj):
-            node = parent[node]
+        node = path[1]
         want = _DIRS.index((node[0] - ci, node[1] - cj))
         diff = (want - heading_index) % 4
+        if diff == 0:
+            self._path = path[1:]  # the forward move will put the agent on path[1]
         return {0: MOVE_FORWARD, 1: TURN_LEFT, 2: TURN_LEFT, 3: TURN_RIGHT}[diff]
 
 
