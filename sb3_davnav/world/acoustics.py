@@ -1,0 +1,993 @@
+"""Binaural room impulse responses (BRIRs) of the embedded simulator, and what an agent hears.
+
+The model
+---------
+:class:`BinauralRIRModel` is an image-source model of the real floor plan, written here for
+speed, plus a statistical late tail:
+
+* **Direct sound** when the line of sight holds: the segment source -> receiver crosses no
+  wall segment of ``floorplan.walls``. Sources and ears are at 1.5 m.
+* **Early reflections in the same room**: rooms are axis-aligned boxes from the floor (z = 0)
+  to the ceiling, so each room's images are the shoebox lattice up to ``max_order``
+  reflections, floor and ceiling included. A wall's pressure reflection coefficient is
+  ``sqrt((1 - absorption) * solid)``, ``solid`` the fraction of that side that is wall rather
+  than doorway (an energy average: the opening is not located on the wall).
+* **Sound from other rooms through doorways**: a doorway's centre (at 1.5 m) acts as a
+  secondary source. A path runs source (or one of its images in its room, up to
+  ``door_order`` reflections) -> door centre -> [door centre of an intermediate room] ->
+  receiver (or via one of the door centre's images in the receiver's room, up to
+  ``door_order`` reflections), through at most ``max_doors`` doors. Each door bends the path
+  by an angle theta and attenuates it by ``door_bend_db * theta / 90 deg`` dB (a crude,
+  frequency-independent stand-in for diffraction around the jambs); spreading is 1 / (total
+  path length). When the line of sight runs through the same doors, the unreflected door path
+  is dropped: the direct sound replaces it.
+* **Late tail**: exponentially decaying white noise, independent per ear, at the Eyring RT60
+  of the room (volume, surface and mean absorption, open doorways counted as fully
+  absorbing). Its energy is the diffuse-field energy ``16 pi / R`` of the source's room
+  (``R = S a / (1 - a)`` the room constant), relative to a direct sound of amplitude 1 at 1 m,
+  times the steady-state coupling ``S_door / (S_door + A_next)`` of every doorway on the
+  best route to the receiver's room; it decays with the longer RT60 of the two rooms, fades in
+  over ``max_order`` mean free paths (where the images carry the energy) and starts with the
+  first arrival. The noise comes from two independent pools (one per ear) drawn once from
+  ``seed``; where each ear's segment starts is a hash of ``seed`` and the pair's coordinates
+  (mm), so the same inputs give the same RIR, bit for bit, and other pairs other noise.
+* **Ears**: every arrival goes through the HRIR pair of the nearest measured direction
+  (MIT KEMAR by default) at a whole-sample delay; the tail gets the diffuse-field level of the
+  HRIR set. The rendered RIR ends at the tail's -60 dB point or after ``rir_seconds``,
+  whichever comes first (a 2 ms fade-out when cut).
+
+Not modelled: transmission through walls (rooms with no doorway route are silent to each
+other), furniture, air absorption, frequency-dependent absorption and diffraction.
+
+Why not pyroomacoustics
+-----------------------
+Measured with ``python -m sb3_davnav.benchmarks.audio`` on this project's 2-core machine
+(shared, so two runs are quoted), one core, medians over 30 random node pairs, image sources
+to order 3 with floor and ceiling. pyroomacoustics ran its cheapest configuration: two
+omnidirectional microphones, no HRTFs, no late tail; this model renders both ears through
+KEMAR HRIRs with the tail:
+
+===============================================  ==================  =================
+plan (first generated home with >= 4 rooms)      pyroomacoustics     this model
+                                                 ``compute_rir``     (``rir``)
+===============================================  ==================  =================
+replica_like seed 0: 5 rooms, 13 walls, 44.1 kHz  1.8 - 4.9 ms        0.16 - 0.17 ms
+mp3d_like seed 0: 17 rooms, 45 walls, 16 kHz      11.5 - 11.6 ms      0.14 - 0.16 ms
+===============================================  ==================  =================
+
+pyroomacoustics also raised on 2 of the 30 pairs in both plans (receivers that see no image
+source, LCAV/pyroomacoustics #441), needed its inside-the-room test bypassed to accept a
+plan with interior walls, lets sound into another room only along a line of sight, and
+cannot combine HRTF directivities with its ray-traced tail. One uncached observation (RIR +
+convolution + spectrogram) may take about 4 ms at 44.1 kHz and 1.25 ms at 16 kHz in all:
+pyroomacoustics' RIR alone takes half to all of the first and nine times the second, so the
+model here was chosen. With it the whole
+uncached pipeline ran at 400 - 450 per second at 44.1 kHz and 1020 - 1080 per second at
+16 kHz; cached look-ups at over 400,000 per second.
+
+Hearing
+-------
+:class:`BinauralHearing` convolves a clip with the RIR (FFT convolution, the first
+``len(clip)`` samples kept, as SoundSpaces does) with bounded LRU caches: image lists per
+pair (in the model), RIR spectra per (pair, heading), clip spectra per sound key, and
+spectrograms per (sound key, pair, heading).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections import OrderedDict
+from collections.abc import Hashable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.fft
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from sb3_davnav.world.floorplan import FloorPlan
+from sb3_davnav.world.hrir import SPEED_OF_SOUND, HRIRSet, default_hrir_set
+
+__all__ = [
+    "EAR_HEIGHT",
+    "MIN_DISTANCE",
+    "Arrivals",
+    "BinauralRIRModel",
+    "BinauralHearing",
+    "convolve_binaural",
+]
+
+EAR_HEIGHT = 1.5  # metres above the floor, sources and ears alike
+MIN_DISTANCE = 0.25  # metres: spreading is clamped here (a source on the listener's node)
+
+_EPS = 1e-9
+_DECAY_60DB = 3.0 * math.log(10.0)  # amplitude exp(-k t / RT60) falls 60 dB at t = RT60
+_SABINE = 24.0 * math.log(10.0) / SPEED_OF_SOUND  # 0.161 s/m: RT60 = _SABINE * V / A
+_FADE_OUT_SECONDS = 0.002
+_KEMAR_TAPS_44K = 128  # HRIR taps kept at 44.1 kHz: >= 99 % of the energy for most directions
+_LUT_STEP_DEG = 1.0  # direction look-up table resolution
+
+
+# ---------------------------------------------------------------------------- validation
+def _check_int(value: Any, field: str, low: int, high: int | None = None) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{field} must be an int, got {value!r}")
+    if value < low or (high is not None and value > high):
+        allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
+        raise ValueError(f"{field} must be {allowed}, got {value}")
+    return int(value)
+
+
+def _check_float(value: Any, field: str, low: float, high: float, open_low: bool, open_high: bool) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{field} must be a number, got {value!r}") from None
+    bad = (
+        not math.isfinite(v)
+        or (v <= low if open_low else v < low)
+        or (v >= high if open_high else v > high)
+    )
+    if bad:
+        lo, hi = ("(" if open_low else "["), (")" if open_high else "]")
+        raise ValueError(f"{field} must be in {lo}{low}, {high}{hi}, got {value!r}")
+    return v
+
+
+def _point(xy: Any, field: str) -> tuple[float, float]:
+    try:
+        x, y = xy
+        x, y = float(x), float(y)
+    except (TypeError, ValueError):
+        raise ValueError(f"{field} must be a pair (x, y) of metres, got {xy!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"{field} must be finite, got {xy!r}")
+    return x, y
+
+
+# ---------------------------------------------------------------------------- caches
+class _LRU:
+    """A bounded mapping (entries and bytes) that forgets the least recently used first."""
+
+    def __init__(self, max_entries: int, max_bytes: int | None = None) -> None:
+        self.max_entries = max_entries
+        self.max_bytes = max_bytes
+        self.nbytes = 0
+        self._data: OrderedDict[Hashable, tuple[Any, int]] = OrderedDict()
+
+    def get(self, key: Hashable) -> Any:
+        item = self._data.get(key)
+        if item is None:
+            return None
+        self._data.move_to_end(key)
+        return item[0]
+
+    def put(self, key: Hashable, value: Any, nbytes: int = 0) -> None:
+        old = self._data.pop(key, None)
+        if old is not None:
+            self.nbytes -= old[1]
+        self._data[key] = (value, nbytes)
+        self.nbytes += nbytes
+        while len(self._data) > self.max_entries or (
+            self.max_bytes is not None and self.nbytes > self.max_bytes and len(self._data) > 1
+        ):
+            _, (_, size) = self._data.popitem(last=False)
+            self.nbytes -= size
+
+    def clear(self) -> None:
+        self._data.clear()
+        self.nbytes = 0
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+
+# ---------------------------------------------------------------------------- geometry
+@dataclass(frozen=True)
+class _RoomImages:
+    """Shoebox image templates of one room: image = signs * point + offsets (metres)."""
+
+    signs: np.ndarray  # (M, 3) +-1
+    offsets: np.ndarray  # (M, 3)
+    gains: np.ndarray  # (M,) product of the reflection coefficients met
+    orders: np.ndarray  # (M,) number of reflections; row 0 is the identity
+
+
+def _axis_images(lo: float, size: float, max_order: int) -> list[tuple[float, float, int, int]]:
+    """Images along one axis of ``[lo, lo + size]``: (sign, offset, hits on lo, hits on hi).
+
+    The image of ``x`` is ``sign * x + offset``: ``x + 2 n size`` (``|n|`` reflections on
+    each wall) or ``2 lo - x + 2 n size`` (odd: one more on the ``lo`` wall for ``n <= 0``,
+    on the ``hi`` wall for ``n >= 1``).
+    """
+    out = []
+    for n in range(-max_order, max_order + 1):
+        if 2 * abs(n) <= max_order:
+            out.append((1.0, 2 * n * size, abs(n), abs(n)))
+        hits = (n - 1, n) if n >= 1 else (1 - n, -n)
+        if sum(hits) <= max_order:
+            out.append((-1.0, 2 * lo + 2 * n * size, hits[0], hits[1]))
+    return out
+
+
+def _room_images(box: tuple[float, float, float, float, float], betas: np.ndarray, max_order: int) -> _RoomImages:
+    """Templates for the box ``x0, y0, x1, y1, height`` with pressure reflection coefficients
+    ``betas`` = (x0 side, x1 side, y0 side, y1 side, floor, ceiling)."""
+    x0, y0, x1, y1, h = box
+    axes = [_axis_images(x0, x1 - x0, max_order), _axis_images(y0, y1 - y0, max_order), _axis_images(0.0, h, max_order)]
+    rows = []
+    for ax in axes[0]:
+        for ay in axes[1]:
+            if ax[2] + ax[3] + ay[2] + ay[3] > max_order:
+                continue
+            for az in axes[2]:
+                hits = np.array([ax[2], ax[3], ay[2], ay[3], az[2], az[3]])
+                order = int(hits.sum())
+                if order > max_order:
+                    continue
+                gain = float(np.prod(betas**hits))
+                rows.append((order, (ax[0], ay[0], az[0]), (ax[1], ay[1], az[1]), gain))
+    rows.sort(key=lambda r: r[0])  # stable: the identity (order 0) comes first
+    return _RoomImages(
+        signs=np.array([r[1] for r in rows], dtype=np.float64),
+        offsets=np.array([r[2] for r in rows], dtype=np.float64),
+        gains=np.array([r[3] for r in rows], dtype=np.float64),
+        orders=np.array([r[0] for r in rows], dtype=np.int64),
+    )
+
+
+@dataclass(frozen=True)
+class _DoorPaths:
+    """Every path through doorways from one room to another, as flat combination arrays
+    (one row per pair of images: source image in the first room x door image in the last)."""
+
+    first_sign: np.ndarray  # (C, 3) the source image transform in the source's room:
+    first_offset: np.ndarray  # (C, 3)   image = first_sign * source + first_offset
+    door1: np.ndarray  # (C, 3) first door centre
+    normal1: np.ndarray  # (C, 3) unit normal pointing out of the source's room at door 1
+    door_image: np.ndarray  # (C, 3) image of the last door centre in the receiver's room
+    door_sign: np.ndarray  # (C, 3) linear part of that image transform
+    normal2: np.ndarray  # (C, 3) unit normal pointing into the receiver's room at the last door
+    middle_length: np.ndarray  # (C,) metres between the doors (0 for one door)
+    middle_dir: np.ndarray  # (C, 3) unit direction door 1 -> door 2 (0 for one door)
+    one_door: np.ndarray  # (C,) 1.0 for one-door paths, 0.0 for two
+    gain: np.ndarray  # (C,) reflection coefficients of both legs
+    unreflected: np.ndarray  # (C,) bool: both legs are the identity
+    doors: np.ndarray  # (C, 2) door indices; a one-door path repeats its door
+
+
+@dataclass(frozen=True)
+class Arrivals:
+    """The compact, heading-independent image list of one (source, receiver) pair.
+
+    Attributes:
+        delays: int64 (K,) arrival times, samples from emission.
+        gains: float32 (K,) pressure amplitudes (1 = a direct sound at 1 m).
+        azimuths: float64 (K,) degrees counter-clockwise from +x (plan frame) of the
+            direction each arrival comes from, seen from the receiver.
+        elevations: float64 (K,) degrees above the ears' horizontal plane.
+        tail_start: first sample of the late tail.
+        tail_amplitude: the tail's initial per-sample RMS (before the HRIR diffuse level).
+        tail_room: the room whose decay the tail follows.
+        noise_offsets: where each ear's tail noise starts in its pool (samples).
+        length: samples of the rendered RIR.
+        line_of_sight: whether the direct sound is present.
+        source_room, receiver_room: room indices.
+        lut_rows: int64 (K,) elevation rows of the model's direction look-up table.
+    """
+
+    delays: np.ndarray
+    gains: np.ndarray
+    azimuths: np.ndarray
+    elevations: np.ndarray
+    tail_start: int
+    tail_amplitude: float
+    tail_room: int
+    noise_offsets: tuple[int, int]
+    length: int
+    line_of_sight: bool
+    source_room: int
+    receiver_room: int
+    lut_rows: np.ndarray
+
+
+class BinauralRIRModel:
+    """Binaural room impulse responses of a floor plan (see the module docstring).
+
+    Args:
+        floorplan: the home; rooms are axis-aligned boxes from the floor to
+            ``floorplan.ceiling_height``.
+        sample_rate: Hz.
+        hrir_set: head-related impulse responses; default: MIT KEMAR at ``sample_rate``
+            (the spherical head if the data file is missing). Resampled if needed.
+        absorption: energy absorption coefficient of walls, floor and ceiling, in (0, 1).
+        max_order: reflections per image in the source's room (floor and ceiling included).
+        rir_seconds: longest RIR rendered, seconds.
+        door_order: reflections allowed on each side of a doorway path (0 or 1).
+        max_doors: doorways an early path may cross (0 to 2); farther rooms get the tail only.
+        door_bend_db: attenuation in dB per 90 degrees of bend at a doorway.
+        hrir_taps: HRIR taps kept (default 128 at 44.1 kHz, scaled with the rate).
+        seed: seeds the tail noise.
+        cache_size: image lists kept (LRU, per (source, receiver) pair).
+    """
+
+    def __init__(
+        self,
+        floorplan: FloorPlan,
+        sample_rate: int,
+        hrir_set: HRIRSet | None = None,
+        absorption: float = 0.25,
+        max_order: int = 3,
+        rir_seconds: float = 0.5,
+        *,
+        door_order: int = 1,
+        max_doors: int = 2,
+        door_bend_db: float = 15.0,
+        hrir_taps: int | None = None,
+        seed: int = 0,
+        cache_size: int = 8192,
+    ) -> None:
+        if not isinstance(floorplan, FloorPlan):
+            raise ValueError(f"floorplan must be a FloorPlan, got {type(floorplan).__name__}")
+        if not floorplan.rooms:
+            raise ValueError("floorplan must have at least one room, got none")
+        self.plan = floorplan
+        self.sample_rate = _check_int(sample_rate, "sample_rate", 1000)
+        self.absorption = _check_float(absorption, "absorption", 0.0, 1.0, True, True)
+        self.max_order = _check_int(max_order, "max_order", 0, 6)
+        self.rir_seconds = _check_float(rir_seconds, "rir_seconds", 0.0, 10.0, True, False)
+        self.door_order = _check_int(door_order, "door_order", 0, 1)
+        self.max_doors = _check_int(max_doors, "max_doors", 0, 2)
+        self.door_bend_db = _check_float(door_bend_db, "door_bend_db", 0.0, 200.0, False, False)
+        # dB per 90 degrees -> natural-log amplitude per radian.
+        self._bend_per_radian = self.door_bend_db * math.log(10.0) / 20.0 / (math.pi / 2)
+        self.seed = _check_int(seed, "seed", 0)
+        self._pairs = _LRU(_check_int(cache_size, "cache_size", 1))
+        ceiling = float(floorplan.ceiling_height)
+        if not (math.isfinite(ceiling) and ceiling > EAR_HEIGHT):
+            raise ValueError(
+                f"floorplan.ceiling_height must exceed the ear height {EAR_HEIGHT} m, got {ceiling}"
+            )
+        self.ceiling_height = ceiling
+        self.max_length = max(1, int(round(self.rir_seconds * self.sample_rate)))
+
+        self._setup_hrirs(hrir_set, hrir_taps)
+        self._setup_rooms()
+        self._setup_doors()
+        self._setup_tail()
+        self._door_paths: dict[tuple[int, int], _DoorPaths | None] = {}
+        self._door_chains: dict[tuple[int, int], tuple[np.ndarray, float]] = {}
+
+    # ------------------------------------------------------------------ set-up
+    def _setup_hrirs(self, hrir_set: HRIRSet | None, hrir_taps: int | None) -> None:
+        if hrir_set is None:
+            hrir_set = default_hrir_set(self.sample_rate)
+        if not isinstance(hrir_set, HRIRSet):
+            raise ValueError(f"hrir_set must be an HRIRSet or None, got {type(hrir_set).__name__}")
+        hrir_set = hrir_set.resampled(self.sample_rate)
+        if hrir_taps is None:
+            hrir_taps = max(16, math.ceil(_KEMAR_TAPS_44K * self.sample_rate / 44100))
+        taps = min(_check_int(hrir_taps, "hrir_taps", 1), hrir_set.taps)
+        h = np.array(hrir_set.hrirs[:, :, :taps], dtype=np.float32)
+        if taps < hrir_set.taps:
+            # A short half-cosine fade instead of a hard cut, which would click.
+            fade = min(16, taps // 4)
+            if fade:
+                h[:, :, taps - fade :] *= (0.5 + 0.5 * np.cos(np.pi * (np.arange(1, fade + 1) / fade))).astype(np.float32)
+        self.hrir_set = hrir_set
+        self.taps = taps
+        self._hrirs = h
+        # Diffuse-field level per ear: the RMS over directions of each HRIR's energy.
+        self._diffuse = np.sqrt((h.astype(np.float64) ** 2).sum(axis=2).mean(axis=0)).astype(np.float32)
+        # Nearest measured direction on a 1-degree grid, so a render is one table look-up.
+        el = np.arange(-90.0, 90.0 + _LUT_STEP_DEG / 2, _LUT_STEP_DEG)
+        az = np.arange(0.0, 360.0, _LUT_STEP_DEG)
+        self._lut = np.asarray(hrir_set.nearest(az[None, :], el[:, None]), dtype=np.int64)
+        self._lut_azimuths = len(az)
+        self._scatter = np.arange(taps, dtype=np.int64)
+
+    def _setup_rooms(self) -> None:
+        plan, h = self.plan, self.ceiling_height
+        self._boxes = np.array([[r.x0, r.y0, r.x1, r.y1] for r in plan.rooms], dtype=np.float64)
+        self._room_list = [tuple(float(v) for v in box) for box in self._boxes]
+        walls = np.asarray(plan.walls, dtype=np.float64).reshape(-1, 4)
+        self._walls = self._segments(walls)
+        vertical = np.abs(walls[:, 2] - walls[:, 0]) < _EPS
+        horizontal = np.abs(walls[:, 3] - walls[:, 1]) < _EPS
+        beta_solid = math.sqrt(1.0 - self.absorption)
+        self._images: list[_RoomImages] = []
+        self.rt60 = np.zeros(len(plan.rooms))
+        self._reverb_energy = np.zeros(len(plan.rooms))
+        self._absorption_area = np.zeros(len(plan.rooms))
+        self._fade_seconds = np.zeros(len(plan.rooms))
+        for i, (x0, y0, x1, y1) in enumerate(self._boxes):
+            lx, ly = x1 - x0, y1 - y0
+            if lx <= 0 or ly <= 0:
+                raise ValueError(f"floorplan.rooms[{i}] must have positive size, got {plan.rooms[i]}")
+            # Fraction of each side that is solid wall: (x0, x1, y0, y1).
+            solid = np.array(
+                [
+                    _covered(walls[vertical], 0, x0, y0, y1),
+                    _covered(walls[vertical], 0, x1, y0, y1),
+                    _covered(walls[horizontal], 1, y0, x0, x1),
+                    _covered(walls[horizontal], 1, y1, x0, x1),
+                ]
+            )
+            sides = np.array([ly, ly, lx, lx]) * h
+            betas = np.concatenate([np.sqrt((1.0 - self.absorption) * solid), [beta_solid, beta_solid]])
+            self._images.append(_room_images((x0, y0, x1, y1, h), betas, self.max_order))
+            # Eyring's RT60 with open doorways as perfect absorbers.
+            volume = lx * ly * h
+            surface = 2 * lx * ly + sides.sum()
+            open_area = ((1.0 - solid) * sides).sum()
+            mean_abs = min((self.absorption * (surface - open_area) + open_area) / surface, 0.99)
+            self.rt60[i] = _SABINE * volume / (-surface * math.log(1.0 - mean_abs))
+            room_constant = surface * mean_abs / (1.0 - mean_abs)
+            self._reverb_energy[i] = 16.0 * math.pi / room_constant
+            self._absorption_area[i] = surface * mean_abs
+            mean_free_path = 4.0 * volume / surface
+            self._fade_seconds[i] = max(1, self.max_order) * mean_free_path / SPEED_OF_SOUND
+
+    def _setup_doors(self) -> None:
+        plan = self.plan
+        n_rooms = len(plan.rooms)
+        doors = plan.doorway_array().reshape(-1, 4)
+        self._doors = self._segments(doors)
+        self._door_centre = np.column_stack(
+            [0.5 * (doors[:, 0] + doors[:, 2]), 0.5 * (doors[:, 1] + doors[:, 3]), np.full(len(doors), EAR_HEIGHT)]
+        )
+        # Unit normal of each door pointing out of each of its two rooms.
+        self._door_normal: dict[tuple[int, int], np.ndarray] = {}
+        self._neighbours: list[list[tuple[int, int]]] = [[] for _ in range(n_rooms)]
+        for k, door in enumerate(plan.doorways):
+            a, b = (int(r) for r in door.rooms)
+            if not (0 <= a < n_rooms and 0 <= b < n_rooms) or a == b:
+                raise ValueError(
+                    f"floorplan.doorways[{k}].rooms must be two different room indices in "
+                    f"[0, {n_rooms - 1}], got {door.rooms}"
+                )
+            vertical = abs(door.x1 - door.x0) < _EPS
+            axis = 0 if vertical else 1
+            centre = self._door_centre[k, axis]
+            for room, other in ((a, b), (b, a)):
+                mid = 0.5 * (self._boxes[room, axis] + self._boxes[room, axis + 2])
+                normal = np.zeros(3)
+                normal[axis] = 1.0 if centre > mid else -1.0
+                self._door_normal[(k, room)] = normal
+                self._neighbours[room].append((k, other))
+        # Door area joining each pair of rooms: the steady-state coupling of their fields.
+        area = np.zeros((n_rooms, n_rooms))
+        for k, door in enumerate(plan.doorways):
+            a, b = door.rooms
+            area[a, b] += door.width * self.ceiling_height
+            area[b, a] += door.width * self.ceiling_height
+        self._door_area = area
+
+    def _setup_tail(self) -> None:
+        n_rooms = len(self.plan.rooms)
+        # Best route for the reverberant energy: maximise the product of the couplings
+        # S / (S + A_next), i.e. a shortest path on -log(coupling).
+        rows, cols = np.nonzero(self._door_area)
+        coupling = self._door_area[rows, cols] / (self._door_area[rows, cols] + self._absorption_area[cols])
+        graph = csr_matrix((-np.log(coupling), (rows, cols)), shape=(n_rooms, n_rooms))
+        cost, predecessors = dijkstra(graph, directed=True, return_predecessors=True)
+        self._tail_transfer = np.exp(-cost)  # 0 where unreachable, 1 on the diagonal
+        self._room_predecessors = predecessors
+        # Per-room decay envelopes: exp(-6.9 t / RT60), faded in where the images dominate.
+        t = np.arange(self.max_length, dtype=np.float64) / self.sample_rate
+        self._envelopes = np.empty((n_rooms, self.max_length), dtype=np.float32)
+        for i in range(n_rooms):
+            ramp = np.minimum(1.0, t / self._fade_seconds[i])
+            self._envelopes[i] = ramp * np.exp(-_DECAY_60DB * t / self.rt60[i])
+        pool = np.random.default_rng(np.random.SeedSequence([self.seed, 0xAC0057])).standard_normal(
+            (2, 3 * self.max_length), dtype=np.float32
+        )
+        self._noise = pool
+        fade = max(1, int(round(_FADE_OUT_SECONDS * self.sample_rate)))
+        self._fade_out = (0.5 + 0.5 * np.cos(np.pi * np.arange(1, fade + 1) / fade)).astype(np.float32)
+
+    # ------------------------------------------------------------------ geometry
+    def room_index(self, x: float, y: float) -> int:
+        """Index of the room containing ``(x, y)`` (m); ValueError outside every room."""
+        # A loop over Python floats beats numpy's per-call cost for a few dozen rooms.
+        for i, (x0, y0, x1, y1) in enumerate(self._room_list):
+            if x0 <= x < x1 and y0 <= y < y1:
+                return i
+        raise ValueError(f"point ({x}, {y}) m lies in no room of the floor plan")
+
+    @staticmethod
+    def _segments(segments: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Start x, start y, direction x, direction y of (S, 4) segments, as contiguous rows."""
+        segments = np.asarray(segments, dtype=np.float64).reshape(-1, 4)
+        return tuple(
+            np.ascontiguousarray(c)
+            for c in (segments[:, 0], segments[:, 1], segments[:, 2] - segments[:, 0], segments[:, 3] - segments[:, 1])
+        )
+
+    @staticmethod
+    def _crossings(segments: tuple[np.ndarray, ...], sx: float, sy: float, dx: float, dy: float) -> np.ndarray:
+        """Which segments ``start + u dir`` (u in [0, 1]) the open segment from ``(sx, sy)``
+        along ``(dx, dy)`` (t in (0, 1)) crosses; parallel ones never do."""
+        x0, y0, ex, ey = segments
+        wx, wy = x0 - sx, y0 - sy
+        denom = dx * ey - dy * ex
+        # t = t_num / denom and u = u_num / denom, compared without dividing.
+        sign = np.sign(denom)
+        size = denom * sign
+        t_num = (wx * ey - wy * ex) * sign
+        u_num = (wx * dy - wy * dx) * sign
+        tol = _EPS * size
+        return (size > _EPS) & (t_num > tol) & (t_num < size - tol) & (u_num >= -tol) & (u_num <= size + tol)
+
+    def line_of_sight(self, source_xy: Sequence[float], receiver_xy: Sequence[float]) -> bool:
+        """Whether the segment source -> receiver crosses no wall segment."""
+        sx, sy = _point(source_xy, "source_xy")
+        rx, ry = _point(receiver_xy, "receiver_xy")
+        return not self._crossings(self._walls, sx, sy, rx - sx, ry - sy).any()
+
+    def _paths_between(self, a: int, b: int) -> _DoorPaths | None:
+        """Door paths from room ``a`` to room ``b`` (cached per ordered pair)."""
+        key = (a, b)
+        if key in self._door_paths:
+            return self._door_paths[key]
+        routes: list[list[tuple[int, int]]] = []  # [(door, room entered), ...]
+        frontier: list[list[tuple[int, int]]] = [[]]
+        for _ in range(self.max_doors):
+            grown = []
+            for route in frontier:
+                here = route[-1][1] if route else a
+                visited = {a} | {room for _, room in route}
+                for door, other in self._neighbours[here]:
+                    if other in visited:
+                        continue
+                    new = route + [(door, other)]
+                    (routes if other == b else grown).append(new)
+            frontier = grown
+        rows: dict[str, list] = {k: [] for k in _DoorPaths.__dataclass_fields__}
+        imgs_a, imgs_b = self._images[a], self._images[b]
+        first_rows = np.nonzero(imgs_a.orders <= self.door_order)[0]
+        last_rows = np.nonzero(imgs_b.orders <= self.door_order)[0]
+        for route in routes:
+            d1, d_last = route[0][0], route[-1][0]
+            q1, q_last = self._door_centre[d1], self._door_centre[d_last]
+            if len(route) == 2:
+                mid_room = route[0][1]
+                vec = q_last - q1
+                length = float(np.linalg.norm(vec))
+                direction = vec / max(length, _EPS)
+                # The middle leg must leave door 1 into the middle room and reach door 2
+                # heading out of it; doors on one wall would only graze it.
+                if not (
+                    -direction @ self._door_normal[(d1, mid_room)] > 1e-6
+                    and direction @ self._door_normal[(d_last, mid_room)] > 1e-6
+                ):
+                    continue
+            else:
+                length, direction = 0.0, np.zeros(3)
+            normal1 = self._door_normal[(d1, a)]
+            normal2 = -self._door_normal[(d_last, b)]
+            for i in first_rows:
+                for j in last_rows:
+                    rows["first_sign"].append(imgs_a.signs[i])
+                    rows["first_offset"].append(imgs_a.offsets[i])
+                    rows["door1"].append(q1)
+                    rows["normal1"].append(normal1)
+                    rows["door_image"].append(imgs_b.signs[j] * q_last + imgs_b.offsets[j])
+                    rows["door_sign"].append(imgs_b.signs[j])
+                    rows["normal2"].append(normal2)
+                    rows["middle_length"].append(length)
+                    rows["middle_dir"].append(direction)
+                    rows["one_door"].append(1.0 if len(route) == 1 else 0.0)
+                    rows["gain"].append(imgs_a.gains[i] * imgs_b.gains[j])
+                    rows["unreflected"].append(imgs_a.orders[i] == 0 and imgs_b.orders[j] == 0)
+                    rows["doors"].append((d1, d_last))
+        if not rows["gain"]:
+            paths = None
+        else:
+            arrays = {k: np.array(v) for k, v in rows.items()}
+            arrays["unreflected"] = arrays["unreflected"].astype(bool)
+            arrays["doors"] = arrays["doors"].astype(np.int64).reshape(-1, 2)
+            paths = _DoorPaths(**arrays)
+        self._door_paths[key] = paths
+        return paths
+
+    def arrivals(self, source_xy: Sequence[float], receiver_xy: Sequence[float]) -> Arrivals:
+        """The image list of a pair (cached, bounded LRU): delays, gains, directions, tail."""
+        sx, sy = _point(source_xy, "source_xy")
+        rx, ry = _point(receiver_xy, "receiver_xy")
+        key = (sx, sy, rx, ry)
+        found = self._pairs.get(key)
+        if found is None:
+            found = self._compute_arrivals(sx, sy, rx, ry)
+            self._pairs.put(key, found)
+        return found
+
+    def _compute_arrivals(self, sx: float, sy: float, rx: float, ry: float) -> Arrivals:
+        a, b = self.room_index(sx, sy), self.room_index(rx, ry)
+        source = np.array([sx, sy, EAR_HEIGHT])
+        receiver = np.array([rx, ry, EAR_HEIGHT])
+        dx, dy = sx - rx, sy - ry
+        los = not self._crossings(self._walls, rx, ry, dx, dy).any()
+        if a == b:
+            # Shoebox images; row 0 (the identity) is the direct sound.
+            imgs = self._images[a]
+            first = 0 if los else 1
+            vec = (imgs.signs[first:] * source + imgs.offsets[first:]) - receiver
+            length = np.sqrt(np.einsum("ij,ij->i", vec, vec))
+            gain = imgs.gains[first:] / np.maximum(length, MIN_DISTANCE)
+        else:
+            paths = self._paths_between(a, b)
+            crossed = self._crossings(self._doors, rx, ry, dx, dy) if los else None
+            if paths is not None:
+                length, gain, vec = self._door_arrivals(paths, source, receiver, crossed)
+            else:
+                length, gain, vec = np.zeros(0), np.zeros(0), np.zeros((0, 3))
+            if los:
+                distance = math.hypot(dx, dy)
+                length = np.concatenate([[distance], length])
+                gain = np.concatenate([[1.0 / max(distance, MIN_DISTANCE)], gain])
+                vec = np.concatenate([[[dx, dy, 0.0]], vec])
+        delays = np.rint(length * (self.sample_rate / SPEED_OF_SOUND)).astype(np.int64)
+        if len(delays) and delays.max() >= self.max_length:
+            keep = delays < self.max_length
+            delays, gain, vec = delays[keep], gain[keep], vec[keep]
+        azimuths = np.degrees(np.arctan2(vec[:, 1], vec[:, 0]))
+        elevations = np.degrees(np.arctan2(vec[:, 2], np.hypot(vec[:, 0], vec[:, 1])))
+        lut_rows = np.rint((elevations + 90.0) * (1.0 / _LUT_STEP_DEG)).astype(np.int64)
+
+        # The tail: the source room's diffuse energy, coupled through the doors on the way.
+        energy = float(self._reverb_energy[a] * self._tail_transfer[a, b])
+        tail_room = a if self.rt60[a] >= self.rt60[b] else b
+        rt60 = float(self.rt60[tail_room])
+        if len(delays):
+            tail_start = int(delays.min())
+            early_end = int(delays.max()) + self.taps
+        else:
+            tail_start = int(round(self._route_length(a, b, source, receiver) * self.sample_rate / SPEED_OF_SOUND))
+            early_end = 0
+        amplitude = math.sqrt(2.0 * _DECAY_60DB * energy / (self.sample_rate * rt60)) if energy > 0 else 0.0
+        end = tail_start + int(math.ceil(rt60 * self.sample_rate)) if amplitude > 0 else 0
+        length_samples = max(1, min(self.max_length, max(end, early_end)))
+        if tail_start >= length_samples:
+            amplitude = 0.0
+        # Where each ear's noise starts in its pool: a generator keyed on the pair (mm).
+        key = _mix64(self.seed, *(int(round(v * 1000.0)) for v in (sx, sy, rx, ry)))
+        span = self._noise.shape[1] - self.max_length + 1
+        return Arrivals(
+            delays=delays,
+            gains=gain.astype(np.float32),
+            azimuths=azimuths,
+            elevations=elevations,
+            tail_start=tail_start,
+            tail_amplitude=amplitude,
+            tail_room=tail_room,
+            noise_offsets=((key & 0xFFFFFFFF) % span, (key >> 32) % span),
+            length=length_samples,
+            line_of_sight=los,
+            source_room=a,
+            receiver_room=b,
+            lut_rows=lut_rows,
+        )
+
+    def _door_arrivals(
+        self, paths: _DoorPaths, source: np.ndarray, receiver: np.ndarray, crossed_doors: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Lengths, gains and arrival vectors of the door paths for one pair."""
+        # Few, whole-array operations: these arrays are short and numpy's per-call cost
+        # dominates, so the one- and two-door rows share one formula.
+        v1 = paths.door1 - (paths.first_sign * source + paths.first_offset)  # travel into door 1
+        l1 = np.sqrt(np.einsum("ij,ij->i", v1, v1))
+        v2 = receiver - paths.door_image  # the last leg, unfolded
+        l2 = np.sqrt(np.einsum("ij,ij->i", v2, v2))
+        depart = paths.door_sign * v2  # travel direction leaving the last door, real space
+        valid = (np.einsum("ij,ij->i", v1, paths.normal1) > 1e-6 * l1) & (
+            np.einsum("ij,ij->i", depart, paths.normal2) > 1e-6 * l2
+        )
+        if crossed_doors is not None:
+            # The straight line through these very doors is the direct sound, already there.
+            through = crossed_doors[paths.doors[:, 0]] & crossed_doors[paths.doors[:, 1]]
+            valid &= ~(paths.unreflected & through)
+        l2 = np.maximum(l2, _EPS)
+        # Out of door 1: towards door 2, or (one door) along the last leg.
+        out1 = paths.middle_dir + (paths.one_door / l2)[:, None] * depart
+        cos1 = np.einsum("ij,ij->i", v1, out1) / np.maximum(l1, _EPS)
+        cos2 = np.einsum("ij,ij->i", paths.middle_dir, depart) / l2 + paths.one_door
+        bend = np.arccos(np.clip(cos1, -1.0, 1.0)) + np.arccos(np.clip(cos2, -1.0, 1.0))
+        length = l1 + paths.middle_length + l2
+        gain = paths.gain * np.exp(bend * -self._bend_per_radian) / np.maximum(length, MIN_DISTANCE)
+        return length[valid], gain[valid], -v2[valid]
+
+    def _route_length(self, a: int, b: int, source: np.ndarray, receiver: np.ndarray) -> float:
+        """Metres along the tail's best room route via door centres (straight line if none)."""
+        chain = self._door_chains.get((a, b))
+        if chain is None:
+            rooms = [b]
+            while rooms[-1] != a and self._room_predecessors[a, rooms[-1]] >= 0:
+                rooms.append(int(self._room_predecessors[a, rooms[-1]]))
+            if rooms[-1] != a:
+                chain = (np.zeros((0, 3)), 0.0)
+            else:
+                rooms.reverse()
+                centres = np.array(
+                    [
+                        self._door_centre[next(k for k, other in self._neighbours[here] if other == there)]
+                        for here, there in zip(rooms[:-1], rooms[1:])
+                    ]
+                ).reshape(-1, 3)
+                inner = float(np.linalg.norm(np.diff(centres, axis=0), axis=1).sum()) if len(centres) > 1 else 0.0
+                chain = (centres, inner)
+            self._door_chains[(a, b)] = chain
+        centres, inner = chain
+        if len(centres) == 0:
+            return float(np.linalg.norm(receiver - source))
+        return float(np.linalg.norm(centres[0] - source) + inner + np.linalg.norm(receiver - centres[-1]))
+
+    # ------------------------------------------------------------------ rendering
+    def render(self, arrivals: Arrivals, heading_deg: float) -> np.ndarray:
+        """The RIR of ``arrivals`` for a listener facing ``heading_deg`` (degrees CCW from +x):
+        float32 (2, length), channel 0 = left ear."""
+        heading = _check_float(heading_deg, "heading_deg", -1e6, 1e6, False, False)
+        n = arrivals.length
+        taps = self.taps
+        stride = n + taps  # ear 1's samples start here in the scatter buffer
+        out_len = 2 * stride
+        if len(arrivals.delays):
+            relative = arrivals.azimuths - heading  # + = to the listener's left
+            columns = np.rint(relative / _LUT_STEP_DEG).astype(np.int64) % self._lut_azimuths
+            which = self._lut[arrivals.lut_rows, columns]
+            weights = self._hrirs[which] * arrivals.gains[:, None, None]  # (K, 2, taps)
+            where = arrivals.delays[:, None, None] + np.array([0, stride])[None, :, None] + self._scatter
+            flat = np.bincount(where.ravel(), weights.ravel(), minlength=out_len)
+            rir = flat.reshape(2, stride)[:, :n].astype(np.float32)
+        else:
+            rir = np.zeros((2, n), dtype=np.float32)
+        t0 = arrivals.tail_start
+        if arrivals.tail_amplitude > 0 and t0 < n:
+            span = n - t0
+            env = self._envelopes[arrivals.tail_room, :span] * np.float32(arrivals.tail_amplitude)
+            for ear in range(2):
+                o = arrivals.noise_offsets[ear]
+                noise = self._noise[ear, o : o + span]
+                rir[ear, t0:] += env * noise * self._diffuse[ear]
+        if n == self.max_length:
+            fade = self._fade_out[-min(len(self._fade_out), n):]
+            rir[:, n - len(fade):] *= fade
+        return rir
+
+    def rir(self, source_xy: Sequence[float], receiver_xy: Sequence[float], heading_deg: float) -> np.ndarray:
+        """The binaural RIR from a source to a listener facing ``heading_deg``.
+
+        Args:
+            source_xy, receiver_xy: plan positions (m); both at ``EAR_HEIGHT``.
+            heading_deg: the listener's heading, degrees counter-clockwise from +x.
+
+        Returns:
+            float32 ``(2, n)``, channel 0 = left ear, ``n <= rir_seconds * sample_rate``
+            samples from the emission (the propagation delay included).
+        """
+        return self.render(self.arrivals(source_xy, receiver_xy), heading_deg)
+
+    def clear_cache(self) -> None:
+        """Forget the cached image lists."""
+        self._pairs.clear()
+
+    def __repr__(self) -> str:
+        return (
+            f"BinauralRIRModel({len(self.plan.rooms)} rooms, {len(self.plan.walls)} walls, "
+            f"{self.sample_rate} Hz, order {self.max_order}, {self.hrir_set.name}, "
+            f"<= {self.rir_seconds} s)"
+        )
+
+
+_MASK64 = (1 << 64) - 1
+
+
+def _mix64(*values: int) -> int:
+    """A 64-bit hash of integers (splitmix64 rounds): the same values, the same number."""
+    h = 0x9E3779B97F4A7C15
+    for v in values:
+        h = (h ^ (v & _MASK64)) * 0xBF58476D1CE4E5B9 & _MASK64
+        h = (h ^ (h >> 27)) * 0x94D049BB133111EB & _MASK64
+        h ^= h >> 31
+    return h
+
+
+def _covered(walls: np.ndarray, axis: int, line: float, lo: float, hi: float) -> float:
+    """Fraction of ``[lo, hi]`` on the line ``coordinate[axis] == line`` covered by ``walls``
+    (all parallel to that line)."""
+    if len(walls) == 0:
+        return 0.0
+    on_line = np.abs(walls[:, axis] - line) < 1e-6
+    w = walls[on_line]
+    a = np.minimum(w[:, 1 - axis], w[:, 3 - axis])
+    b = np.maximum(w[:, 1 - axis], w[:, 3 - axis])
+    # Wall pieces never overlap each other in a valid plan; clip to the side and sum.
+    covered = np.clip(np.minimum(b, hi) - np.maximum(a, lo), 0.0, None).sum()
+    return float(min(1.0, covered / (hi - lo)))
+
+
+# ---------------------------------------------------------------------------- hearing
+def convolve_binaural(sound: np.ndarray, rir: np.ndarray) -> np.ndarray:
+    """``sound`` (n,) convolved with a binaural ``rir`` (2, m), the first n samples kept (as
+    SoundSpaces does): float32 (2, n). One uncached FFT convolution, for RIRs from elsewhere
+    (a SoundSpaces wav, for example); :class:`BinauralHearing` caches the spectra."""
+    sound = BinauralHearing._check_sound(sound)
+    if not isinstance(rir, np.ndarray) or rir.ndim != 2 or rir.shape[0] != 2 or rir.shape[1] == 0:
+        raise ValueError(f"rir must be a numpy array of shape (2, m), got {getattr(rir, 'shape', rir)!r}")
+    n = len(sound)
+    n_fft = scipy.fft.next_fast_len(n + rir.shape[1] - 1, real=True)
+    spectrum = scipy.fft.rfft(sound.astype(np.float32, copy=False), n_fft, workers=1) * scipy.fft.rfft(
+        rir.astype(np.float32, copy=False), n_fft, axis=-1, workers=1
+    )
+    return np.ascontiguousarray(scipy.fft.irfft(spectrum, n_fft, axis=-1, workers=1)[:, :n], dtype=np.float32)
+
+
+class BinauralHearing:
+    """What a listener hears: clips convolved with the model's RIRs, and their spectrograms.
+
+    Caches (all bounded LRU): RIR spectra per (pair, heading, FFT length), clip spectra per
+    ``(sound_key, length, FFT length)``, spectrograms per ``(sound_key, pair, heading)``. A
+    ``sound_key`` must identify the clip's samples (e.g. its name); ``None`` disables the clip
+    and spectrogram caches for that call. Returned spectrograms are read-only (shared with
+    the cache): copy before changing them. An RIR spectrum takes about 0.45 MiB at 44.1 kHz
+    (0.17 MiB at 16 kHz), a spectrogram 36 KiB (13 KiB).
+
+    Args:
+        model: the RIR model.
+        rir_cache_mb: memory for RIR spectra, MiB.
+        spectrogram_cache_mb: memory for spectrograms, MiB.
+        clip_cache_size: clip spectra kept.
+    """
+
+    def __init__(
+        self,
+        model: BinauralRIRModel,
+        *,
+        rir_cache_mb: float = 128.0,
+        spectrogram_cache_mb: float = 64.0,
+        clip_cache_size: int = 32,
+    ) -> None:
+        if not isinstance(model, BinauralRIRModel):
+            raise ValueError(f"model must be a BinauralRIRModel, got {type(model).__name__}")
+        rir_mb = _check_float(rir_cache_mb, "rir_cache_mb", 0.0, 1e6, True, False)
+        spec_mb = _check_float(spectrogram_cache_mb, "spectrogram_cache_mb", 0.0, 1e6, True, False)
+        self.model = model
+        self.sample_rate = model.sample_rate
+        self._rir_spectra = _LRU(1 << 30, int(rir_mb * 2**20))
+        self._clips = _LRU(_check_int(clip_cache_size, "clip_cache_size", 1))
+        self._spectrograms = _LRU(1 << 30, int(spec_mb * 2**20))
+        self._fft_ladders: dict[int, list[int]] = {}
+
+    def fft_length(self, num_samples: int, rir_length: int) -> int:
+        """FFT size for a clip of ``num_samples`` and an RIR of ``rir_length`` samples: the
+        smallest of eight fast sizes per clip length that avoids wrap-around (a short RIR
+        gets a short FFT, while a clip keeps at most eight cached spectra)."""
+        ladder = self._fft_ladders.get(num_samples)
+        if ladder is None:
+            longest = self.model.max_length
+            ladder = sorted(
+                {
+                    scipy.fft.next_fast_len(num_samples + math.ceil(longest * k / 8) - 1, real=True)
+                    for k in range(1, 9)
+                }
+            )
+            self._fft_ladders[num_samples] = ladder
+        return ladder[bisect.bisect_left(ladder, num_samples + rir_length - 1)]
+
+    def _clip_spectrum(self, sound: np.ndarray, sound_key: Hashable, n_fft: int) -> np.ndarray:
+        key = None if sound_key is None else (sound_key, len(sound), n_fft)
+        if key is not None:
+            found = self._clips.get(key)
+            if found is not None:
+                return found
+        spectrum = scipy.fft.rfft(sound.astype(np.float32, copy=False), n_fft, workers=1)
+        if key is not None:
+            self._clips.put(key, spectrum)
+        return spectrum
+
+    def rir_spectrum(
+        self, source_xy: Sequence[float], receiver_xy: Sequence[float], heading_deg: float, n_fft: int
+    ) -> np.ndarray:
+        """``rfft`` of the RIR at ``n_fft`` points, complex64 (2, n_fft // 2 + 1), cached."""
+        sx, sy = _point(source_xy, "source_xy")
+        rx, ry = _point(receiver_xy, "receiver_xy")
+        key = (sx, sy, rx, ry, float(heading_deg), n_fft)
+        found = self._rir_spectra.get(key)
+        if found is None:
+            rir = self.model.rir((sx, sy), (rx, ry), heading_deg)
+            found = scipy.fft.rfft(rir, n_fft, axis=-1, workers=1)
+            self._rir_spectra.put(key, found, found.nbytes)
+        return found
+
+    @staticmethod
+    def _check_sound(sound: Any, field: str = "sound") -> np.ndarray:
+        if not isinstance(sound, np.ndarray) or sound.ndim != 1 or len(sound) == 0:
+            shape = getattr(sound, "shape", None)
+            raise ValueError(f"{field} must be a 1-D numpy array of samples, got shape {shape}")
+        if not np.issubdtype(sound.dtype, np.floating):
+            raise ValueError(f"{field} must be a float array, got dtype {sound.dtype}")
+        return sound
+
+    def hear(
+        self,
+        sound: np.ndarray,
+        source_xy: Sequence[float],
+        receiver_xy: Sequence[float],
+        heading_deg: float,
+        sound_key: Hashable = None,
+    ) -> np.ndarray:
+        """``sound`` (n,) at the model's rate, played at ``source_xy``, heard at
+        ``receiver_xy`` facing ``heading_deg``: float32 (2, n), channel 0 = left ear."""
+        return self.hear_many([(sound, sound_key, source_xy)], receiver_xy, heading_deg)
+
+    def hear_many(
+        self,
+        sources: Iterable[tuple[np.ndarray, Hashable, Sequence[float]]],
+        receiver_xy: Sequence[float],
+        heading_deg: float,
+    ) -> np.ndarray:
+        """The sum of several sources ``(sound, sound_key, source_xy)`` heard together:
+        float32 (2, n), ``n`` the longest clip (shorter clips are silent after their end).
+
+        The spectra add before one inverse FFT, so a second sound costs one product."""
+        sources = list(sources)
+        if not sources:
+            raise ValueError("sources must hold at least one (sound, sound_key, source_xy)")
+        sounds = [self._check_sound(s[0], f"sources[{i}] sound") for i, s in enumerate(sources)]
+        n = max(len(s) for s in sounds)
+        rir_length = max(self.model.arrivals(s[2], receiver_xy).length for s in sources)
+        n_fft = self.fft_length(n, rir_length)
+        total = None
+        for sound, (_, key, source_xy) in zip(sounds, sources):
+            product = self._clip_spectrum(sound, key, n_fft) * self.rir_spectrum(
+                source_xy, receiver_xy, heading_deg, n_fft
+            )
+            total = product if total is None else total + product
+        out = scipy.fft.irfft(total, n_fft, axis=-1, workers=1)[:, :n]
+        return np.ascontiguousarray(out, dtype=np.float32)
+
+    def spectrogram(
+        self,
+        sound: np.ndarray,
+        source_xy: Sequence[float],
+        receiver_xy: Sequence[float],
+        heading_deg: float,
+        sound_key: Hashable = None,
+    ) -> np.ndarray:
+        """The binaural spectrogram of :meth:`hear`, float32 (65, T, 2), read-only, cached
+        per ``(sound_key, source, receiver, heading)`` when ``sound_key`` is not None."""
+        key = None
+        if sound_key is not None:
+            sx, sy = source_xy
+            rx, ry = receiver_xy
+            key = (sound_key, sx, sy, rx, ry, heading_deg)
+            found = self._spectrograms.get(key)
+            if found is not None:
+                return found
+        from sb3_davnav.world.spectrogram import binaural_spectrogram
+
+        spec = binaural_spectrogram(self.hear(sound, source_xy, receiver_xy, heading_deg, sound_key))
+        spec.setflags(write=False)
+        if key is not None:
+            self._spectrograms.put(key, spec, spec.nbytes)
+        return spec
+
+    def spectrogram_many(
+        self,
+        sources: Iterable[tuple[np.ndarray, Hashable, Sequence[float]]],
+        receiver_xy: Sequence[float],
+        heading_deg: float,
+    ) -> np.ndarray:
+        """The binaural spectrogram of :meth:`hear_many` (not cached: mixtures vary)."""
+        from sb3_davnav.world.spectrogram import binaural_spectrogram
+
+        return binaural_spectrogram(self.hear_many(sources, receiver_xy, heading_deg))
+
+    def clear(self) -> None:
+        """Forget every cached spectrum and spectrogram (the model's image lists too)."""
+        self._rir_spectra.clear()
+        self._clips.clear()
+        self._spectrograms.clear()
+        self.model.clear_cache()
