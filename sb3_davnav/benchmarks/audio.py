@@ -246,22 +246,18 @@ def run(
     }
 
 
-def main(argv: Sequence[str] | None = None) -> dict:
-    """Print the audio pipeline figures for both scene families."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="a smoke run (few calls, 2 repeats)")
-    parser.add_argument("--no-pyroomacoustics", action="store_true", help="skip the comparison")
-    args = parser.parse_args(argv)
+def main(quick: bool = False, compare_pyroomacoustics: bool = True) -> dict:
+    """Print the audio pipeline figures for both scene families (``sb3-davnav bench audio``)."""
     try:
         import torch
 
         torch.set_num_threads(1)  # nothing here uses torch; keep imports elsewhere polite
     except ImportError:
         pass
-    num_calls, repeats = (60, 2) if args.quick else (300, 5)
+    num_calls, repeats = (60, 2) if quick else (300, 5)
     results = {}
     for family in FAMILIES:
-        r = run(family, num_calls=num_calls, repeats=repeats, compare_pyroomacoustics=not args.no_pyroomacoustics)
+        r = run(family, num_calls=num_calls, repeats=repeats, compare_pyroomacoustics=compare_pyroomacoustics)
         results[family] = r
         print(
             f"audio [{family}: {r['sample_rate']} Hz, {r['plan_area_m2']:.0f} m^2, {r['plan_rooms']} rooms, "
@@ -285,4 +281,8 @@ def main(argv: Sequence[str] | None = None) -> dict:
 
 
 if __name__ == "__main__":
-    main()
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="a smoke run (few calls, 2 repeats)")
+    parser.add_argument("--no-pyroomacoustics", action="store_true", help="skip the comparison")
+    args = parser.parse_args()
+    main(quick=args.quick, compare_pyroomacoustics=not args.no_pyroomacoustics)

@@ -39,14 +39,19 @@ TARGETS = {
 
 
 def _steps_per_second(env: Any, steps: int, rng: np.random.Generator) -> float:
+    """Random agent that never calls STOP, so that episodes are long, as a learning
+    agent's are (a uniform random agent would stop after four steps on average)."""
     masked = "action_mask" in env.observation_space.spaces
+    stop = env.action_space.n // 2 if masked else 0
     obs, _ = env.reset(seed=int(rng.integers(1 << 30)))
     start = time.perf_counter()
     for _ in range(steps):
         if masked:
-            action = int(rng.choice(np.flatnonzero(obs["action_mask"])))
+            allowed = np.flatnonzero(obs["action_mask"])
+            allowed = allowed[allowed != stop]
+            action = int(rng.choice(allowed)) if len(allowed) else stop
         else:
-            action = env.action_space.sample()
+            action = int(rng.integers(1, 4))
         obs, _, terminated, truncated, _ = env.step(action)
         if terminated or truncated:
             obs, _ = env.reset(seed=int(rng.integers(1 << 30)))
@@ -73,8 +78,6 @@ def run(
     for name, (env_id, kwargs) in (configs or CONFIGS).items():
         env = gym.make(env_id, scenes=family, max_episode_steps=200, **kwargs)
         rng = np.random.default_rng(seed)
-        # Random agents stop early a quarter of the time; forbid STOP in raw forms so
-        # episodes are long, as a learning agent's are.
         _steps_per_second(env, warmup, rng)
         figures = [_steps_per_second(env, steps, rng) for _ in range(repeats)]
         rows.append(
