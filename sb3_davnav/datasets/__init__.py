@@ -1,5 +1,27 @@
-"""Scene sources: the embedded procedural families (and, later, the real SoundSpaces layout)."""
+"""Scene sources: the embedded procedural families, the real SoundSpaces 1.0 layout, and an
+exporter of embedded scenes to that layout."""
 
-from sb3_davnav.datasets.embedded import FAMILIES, SPLITS, cache_dir, load_scene, scene_count
+from sb3_davnav.datasets.embedded import (
+    FAMILIES,
+    SPLITS,
+    EmbeddedSceneSource,
+    SceneSource,
+    cache_dir,
+    load_scene,
+    scene_count,
+)
+from sb3_davnav.datasets.export import export_soundspaces
+from sb3_davnav.datasets.soundspaces import SoundSpacesScene, SoundSpacesSource
 
-__all__ = ["FAMILIES", "SPLITS", "cache_dir", "load_scene", "scene_count"]
+__all__ = [
+    "FAMILIES",
+    "SPLITS",
+    "EmbeddedSceneSource",
+    "SceneSource",
+    "SoundSpacesScene",
+    "SoundSpacesSource",
+    "cache_dir",
+    "export_soundspaces",
+    "load_scene",
+    "scene_count",
+]

@@ -248,9 +248,12 @@ def load_episodes(path: str | os.PathLike, source: "SceneSource | None" = None) 
                 raise ValueError("a scene source is needed to read plain SoundSpaces episodes")
             split, index = source.locate(item["scene_id"])
             scene = source.scene(split, index)
-            sx, _, sz = item["start_position"]
-            gx, _, gz = item["goals"][0]["position"]
-            start, goal = scene.nearest_node(sx, -sz), scene.nearest_node(gx, -gz)
+            start_h, goal_h = item["start_position"], item["goals"][0]["position"]
+            if hasattr(scene, "node_from_habitat"):  # real scenes have their own origin
+                start, goal = scene.node_from_habitat(start_h), scene.node_from_habitat(goal_h)
+            else:
+                start = scene.nearest_node(start_h[0], -start_h[2])
+                goal = scene.nearest_node(goal_h[0], -goal_h[2])
             episodes.append(
                 Episode(
                     episode_id=int(item["episode_id"]),
