@@ -238,7 +238,7 @@ class Scene:
         self.positions = np.asarray(positions, dtype=np.float64)
         self.cells = np.asarray(cells, dtype=np.int64)
         self.neighbors = np.asarray(neighbors, dtype=np.int64)
-        self._cell_index = {(int(i), int(j)): k for k, (i, j) in enumerate(self.cells.tolist())}
+        self._cell_index: dict[tuple[int, int], int] | None = None
         self._hops: np.ndarray | None = None
         self._depth_renderer: DepthRenderer | None = None
         self._hearing: BinauralHearing | None = None
@@ -261,6 +261,8 @@ class Scene:
 
     def node_at(self, x: float, y: float) -> int | None:
         """The node whose cell contains the point ``(x, y)`` (m), or None."""
+        if self._cell_index is None:
+            self._cell_index = {(i, j): k for k, (i, j) in enumerate(self.cells.tolist())}
         key = (int(np.floor(x / self.grid_size)), int(np.floor(y / self.grid_size)))
         return self._cell_index.get(key)
 
