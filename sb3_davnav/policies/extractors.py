@@ -1,0 +1,452 @@
+"""Features extractors of the AV-Nav, AV-WaN and DAV-Nav agents.
+
+Every extractor reads a ``spaces.Dict`` of float32, channels-last boxes and returns the
+concatenation of one embedding per encoder. The boxes are not images to SB3 (no /255, no
+transposing): each encoder permutes its input to channels-first itself.
+
+Layer shapes follow the thesis and the published code (see FACTS section 2):
+
+- a *layout* is the (kernels, strides) of an encoder's three convolutions. The thesis
+  layout is used when the input is large enough for it; smaller inputs (the 16 kHz
+  spectrogram 65x26, small map crops) fall back to the MP3D audio layout, then to stride 1.
+  So a 65x69 spectrogram gets kernels 8/4/3 strides 4/2/1, a 65x26 one kernels 5/3/3
+  strides 2/2/1, a 200x200 map kernels 8/4/3 strides 4/2/1, all chosen from the space.
+- every convolution is followed by a ReLU (the thesis text; the published code leaves
+  out the third one), then one linear layer + ReLU embeds the flattened maps.
+
+Two profiles: ``"full"`` is the thesis model (512-d embeddings, 32/64/32 channels);
+``"small"`` keeps the layouts with 8/16/16 channels and 128-d embeddings, and swaps the
+spatial audio encoder for a cheap one, so that it trains on a CPU
+(``python -m sb3_davnav.benchmarks.train`` measures both).
+
+Inputs stay channels-last in memory (a permuted view of the (B, H, W, C) observation):
+PyTorch's CPU convolutions are several times faster in that layout, backward above all.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+from torch.nn import functional as F
+
+PROFILES: tuple[str, ...] = ("full", "small")
+
+# (kernels, strides) of three convolutions.
+Layout = tuple[tuple[int, int, int], tuple[int, int, int]]
+
+THESIS_LAYOUT: Layout = ((8, 4, 3), (4, 2, 1))  # audio (Replica), maps, fusion, DAV-Nav depth
+AVNAV_DEPTH_LAYOUT: Layout = ((8, 4, 3), (4, 2, 2))  # AV-Nav's depth CNN
+MP3D_LAYOUT: Layout = ((5, 3, 3), (2, 2, 1))  # audio at 16 kHz, small inputs
+ACOUSTIC_MAP_LAYOUT: Layout = ((5, 3, 3), (2, 1, 1))  # AV-WaN's acoustic map CNN
+STRIDE1_LAYOUT: Layout = ((3, 3, 3), (1, 1, 1))  # last resort for tiny inputs
+
+# The spectrograms (F, T) the thesis's spatial audio encoders are built for (-> 200x200).
+REPLICA_SPECTROGRAM_HW = (65, 69)
+MP3D_SPECTROGRAM_HW = (65, 26)
+
+
+@dataclass(frozen=True)
+class ProfileSpec:
+    """Sizes of one profile: conv channels of each encoder, embedding size per encoder,
+    channels of the spatial audio encoder, default recurrent hidden size."""
+
+    channels: tuple[int, int, int]
+    features_dim: int
+    spatial_channels: int
+    hidden_size: int
+
+
+PROFILE_SPECS: dict[str, ProfileSpec] = {
+    "full": ProfileSpec(channels=(32, 64, 32), features_dim=512, spatial_channels=32, hidden_size=512),
+    "small": ProfileSpec(channels=(8, 16, 16), features_dim=128, spatial_channels=8, hidden_size=128),
+}
+
+
+def profile_spec(profile: str) -> ProfileSpec:
+    """The sizes of ``profile``; raises ValueError for an unknown one."""
+    if profile not in PROFILE_SPECS:
+        raise ValueError(f"profile={profile!r} is unknown; allowed: {', '.join(PROFILES)}")
+    return PROFILE_SPECS[profile]
+
+
+def conv_output_size(size: int, kernel: int, stride: int) -> int:
+    """Output length of an unpadded convolution along one axis (may be <= 0)."""
+    return (size - kernel) // stride + 1
+
+
+def layout_output_hw(hw: tuple[int, int], layout: Layout) -> tuple[int, int]:
+    """Height and width after the three convolutions of ``layout``."""
+    h, w = hw
+    for kernel, stride in zip(*layout):
+        h, w = conv_output_size(h, kernel, stride), conv_output_size(w, kernel, stride)
+    return h, w
+
+
+def choose_layout(hw: tuple[int, int], candidates: tuple[Layout, ...], name: str) -> Layout:
+    """The first layout of ``candidates`` that leaves at least one output cell for ``hw``
+    (sizes only shrink, so checking the last layer is enough)."""
+    for layout in candidates:
+        if min(layout_output_hw(hw, layout)) >= 1:
+            return layout
+    raise ValueError(f"{name} of height x width {hw[0]}x{hw[1]} is too small for the encoder; need at least 7x7")
+
+
+class ConvEncoder(nn.Module):
+    """Three convolutions with ReLUs, flatten, a linear layer and a ReLU.
+
+    Input (B, C, H, W) channels-first; output (B, features_dim).
+    """
+
+    def __init__(
+        self,
+        in_channels: int,
+        in_hw: tuple[int, int],
+        channels: tuple[int, int, int],
+        layout: Layout,
+        features_dim: int,
+    ) -> None:
+        super().__init__()
+        self.in_channels = in_channels
+        self.in_hw = in_hw
+        self.channels = channels
+        self.layout = layout
+        layers: list[nn.Module] = []
+        previous = in_channels
+        for out_channels, kernel, stride in zip(channels, *layout):
+            layers += [nn.Conv2d(previous, out_channels, kernel_size=kernel, stride=stride), nn.ReLU()]
+            previous = out_channels
+        self.out_hw = layout_output_hw(in_hw, layout)
+        flat = channels[-1] * self.out_hw[0] * self.out_hw[1]
+        self.cnn = nn.Sequential(*layers, nn.Flatten())
+        self.linear = nn.Sequential(nn.Linear(flat, features_dim), nn.ReLU())
+        self.features_dim = features_dim
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return self.linear(self.cnn(x))
+
+    def forward_parts(self, parts: list[th.Tensor]) -> th.Tensor:
+        """``forward`` of the inputs concatenated along channels, without concatenating:
+        the first convolution is summed over the parts' slices of its weight. Same result;
+        but PyTorch then computes input gradients only for the parts that need them, and
+        for a strided convolution on CPU that is the slow part of backward."""
+        first = self.cnn[0]
+        assert isinstance(first, nn.Conv2d)
+        out: th.Tensor | None = None
+        start = 0
+        for i, part in enumerate(parts):
+            stop = start + part.shape[1]
+            term = F.conv2d(part, first.weight[:, start:stop], first.bias if i == 0 else None, stride=first.stride)
+            out = term if out is None else out + term
+            start = stop
+        if start != self.in_channels or out is None:
+            raise ValueError(f"the parts have {start} channels in all, the encoder takes {self.in_channels}")
+        return self.linear(self.cnn[1:](out))
+
+    def mirror_decoder(self) -> nn.Module:
+        """A decoder (B, features_dim) -> (B, C, H, W) that mirrors this encoder.
+
+        Transposed convolutions with the same kernels and strides in reverse order; the
+        output padding restores the rows an unpadded strided convolution dropped, so the
+        output has exactly the input's shape.
+        """
+        sizes = [self.in_hw]
+        for kernel, stride in zip(*self.layout):
+            h, w = sizes[-1]
+            sizes.append((conv_output_size(h, kernel, stride), conv_output_size(w, kernel, stride)))
+        layers: list[nn.Module] = [
+            nn.Linear(self.features_dim, self.channels[-1] * sizes[-1][0] * sizes[-1][1]),
+            nn.ReLU(),
+            nn.Unflatten(1, (self.channels[-1], sizes[-1][0], sizes[-1][1])),
+        ]
+        out_channels = (self.in_channels, *self.channels[:-1])
+        for i in reversed(range(3)):
+            kernel, stride = self.layout[0][i], self.layout[1][i]
+            h_in, w_in = sizes[i]
+            padding = ((h_in - kernel) % stride, (w_in - kernel) % stride)
+            layers.append(
+                nn.ConvTranspose2d(
+                    self.channels[i], out_channels[i], kernel_size=kernel, stride=stride, output_padding=padding
+                )
+            )
+            if i > 0:
+                layers.append(nn.ReLU())
+        return nn.Sequential(*layers)
+
+
+class Resize(nn.Module):
+    """Resizes (B, C, H, W) maps to ``size`` x ``size`` by bilinear interpolation
+    (antialiased when shrinking); the identity when the size already matches."""
+
+    def __init__(self, size: int) -> None:
+        super().__init__()
+        self.size = size
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        h, w = x.shape[-2:]
+        if (h, w) == (self.size, self.size):
+            return x
+        shrink = h > self.size or w > self.size
+        return F.interpolate(x, size=(self.size, self.size), mode="bilinear", align_corners=False, antialias=shrink)
+
+
+class PatchConvTranspose2d(nn.ConvTranspose2d):
+    """A transposed convolution whose kernel equals its stride (each input cell paints its
+    own patch), sized so that an (h, w) input gives exactly ``size`` x ``size``: stride
+    ceil(size / h) by ceil(size / w), and the excess rows and columns cropped evenly from
+    both sides (as ConvTranspose2d's padding and output_padding would).
+
+    Computed as one matrix product and a reshape, which on CPUs is several times faster
+    than PyTorch's general transposed convolution; the result is the same.
+    """
+
+    def __init__(self, in_channels: int, out_channels: int, in_hw: tuple[int, int], size: int) -> None:
+        stride = (math.ceil(size / in_hw[0]), math.ceil(size / in_hw[1]))
+        super().__init__(in_channels, out_channels, kernel_size=stride, stride=stride)
+        self.in_hw = in_hw
+        self.size = size
+        excess = (in_hw[0] * stride[0] - size, in_hw[1] * stride[1] - size)
+        self.crop = (excess[0] // 2, excess[1] // 2)  # the rest (an odd excess) comes off the end
+
+    def forward(self, x: th.Tensor, output_size: list[int] | None = None) -> th.Tensor:
+        """(B, C_in, h, w) -> (B, C_out, size, size), channels-last in memory.
+        ``output_size`` is ConvTranspose2d's argument; the size is fixed here."""
+        b, c, h, w = x.shape
+        sh, sw = self.stride
+        weight = self.weight.reshape(c, -1)  # (C_in, C_out * sh * sw)
+        patches = x.permute(0, 2, 3, 1).reshape(-1, c) @ weight
+        # Assemble channels-last (B, H, W, C): the layout the fast CPU convolutions use.
+        out = patches.reshape(b, h, w, self.out_channels, sh, sw).permute(0, 1, 4, 2, 5, 3)
+        out = out.reshape(b, h * sh, w * sw, self.out_channels)
+        top, left = self.crop
+        out = out[:, top : top + self.size, left : left + self.size] + self.bias
+        return out.permute(0, 3, 1, 2)
+
+
+class SpatialAudioEncoder(nn.Module):
+    """Maps the binaural spectrogram (B, C, F, T) to a 2-channel map (B, 2, M, M) aligned
+    with the geometric map, with transposed convolutions.
+
+    ``exact=True`` builds the thesis encoders when the spectrogram is 65x69 (Replica:
+    ConvT(k8, s3), Conv(k(1,13))) or 65x26 (MP3D: ConvT(k(5,2), s(3,4)),
+    ConvT(k(4,2), s(1,2)), Conv(k(1,5))); both give 200x200, resized to M when M != 200.
+    Otherwise (``exact=False``, or another spectrogram) a cheap encoder that never holds a
+    many-channel M x M tensor: a 4x4 stride-4 convolution to ``channels`` coarse cells,
+    then a non-overlapping transposed convolution (``PatchConvTranspose2d``) straight to
+    the 2 x M x M map. Every layer is followed by a ReLU.
+    """
+
+    COARSE = 4  # spectrogram bins per coarse cell in the cheap encoder
+
+    def __init__(self, in_channels: int, spectrogram_hw: tuple[int, int], map_size: int, channels: int, exact: bool):
+        super().__init__()
+        self.map_size = map_size
+        c = channels
+        if exact and spectrogram_hw == REPLICA_SPECTROGRAM_HW:
+            layers: list[nn.Module] = [
+                nn.ConvTranspose2d(in_channels, c, kernel_size=8, stride=3),
+                nn.ReLU(inplace=True),  # in place: the 32 x 200 x 212 map is the model's largest tensor
+                nn.Conv2d(c, 2, kernel_size=(1, 13)),
+                nn.ReLU(),
+                Resize(map_size),
+            ]
+        elif exact and spectrogram_hw == MP3D_SPECTROGRAM_HW:
+            layers = [
+                nn.ConvTranspose2d(in_channels, c, kernel_size=(5, 2), stride=(3, 4)),
+                nn.ReLU(inplace=True),
+                nn.ConvTranspose2d(c, c, kernel_size=(4, 2), stride=(1, 2)),
+                nn.ReLU(inplace=True),
+                nn.Conv2d(c, 2, kernel_size=(1, 5)),
+                nn.ReLU(),
+                Resize(map_size),
+            ]
+        else:
+            coarse = (min(self.COARSE, spectrogram_hw[0]), min(self.COARSE, spectrogram_hw[1]))
+            cells = (spectrogram_hw[0] // coarse[0], spectrogram_hw[1] // coarse[1])
+            layers = [
+                nn.Conv2d(in_channels, c, kernel_size=coarse, stride=coarse),
+                nn.ReLU(inplace=True),
+                PatchConvTranspose2d(c, 2, cells, map_size),
+                nn.ReLU(),
+            ]
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, spectrogram: th.Tensor) -> th.Tensor:
+        return self.net(spectrogram)
+
+
+def _box(observation_space: spaces.Dict, key: str, extractor: str) -> spaces.Box:
+    """The 3-D (H, W, C) box ``key`` of the observation space, or a ValueError saying what is missing."""
+    if not isinstance(observation_space, spaces.Dict):
+        raise ValueError(f"{extractor} needs a spaces.Dict observation space, got {type(observation_space).__name__}")
+    if key not in observation_space.spaces:
+        raise ValueError(
+            f"{extractor} needs the observation {key!r}; the space has {sorted(observation_space.spaces)}"
+        )
+    box = observation_space.spaces[key]
+    if not isinstance(box, spaces.Box) or len(box.shape) != 3:
+        raise ValueError(f"observation {key!r} must be a 3-D (H, W, C) Box, got {box}")
+    return box
+
+
+def _channels_first(x: th.Tensor) -> th.Tensor:
+    """(B, H, W, C) -> a (B, C, H, W) view, i.e. channels-last memory: no copy, and the
+    CPU convolution kernels for that layout are the fast ones."""
+    return x.permute(0, 3, 1, 2)
+
+
+class _MultiEncoderExtractor(BaseFeaturesExtractor):
+    """Runs one encoder per named input and concatenates their embeddings.
+
+    ``feature_slices`` names the columns of each embedding in the output, e.g. the audio
+    embedding an auxiliary decoder reads.
+    """
+
+    def __init__(self, observation_space: spaces.Dict, profile: str) -> None:
+        spec = profile_spec(profile)  # validate before building anything
+        super().__init__(observation_space, features_dim=1)  # the real size is set by _finish
+        self.profile = profile
+        self.spec = spec
+
+    def _finish(self, names: list[str], dims: list[int]) -> None:
+        self._features_dim = sum(dims)
+        start = 0
+        self.feature_slices: dict[str, slice] = {}
+        for name, dim in zip(names, dims):
+            self.feature_slices[name] = slice(start, start + dim)
+            start += dim
+
+    def build_spectrogram_decoder(self) -> nn.Module:
+        """A decoder from the audio embedding back to the spectrogram (B, F, T, C), for the
+        auxiliary reconstruction loss; it mirrors the audio encoder."""
+        decoder = self.audio_encoder.mirror_decoder()
+        return nn.Sequential(decoder, _ChannelsLast())
+
+
+class _ChannelsLast(nn.Module):
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return x.permute(0, 2, 3, 1)
+
+
+def _audio_encoder(observation_space: spaces.Dict, extractor: str, channels: tuple[int, int, int], dim: int) -> ConvEncoder:
+    box = _box(observation_space, "spectrogram", extractor)
+    hw = (box.shape[0], box.shape[1])
+    layout = choose_layout(hw, (THESIS_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT), "spectrogram")
+    return ConvEncoder(box.shape[2], hw, channels, layout, dim)
+
+
+def _map_encoder(
+    observation_space: spaces.Dict, key: str, extractor: str, channels: tuple[int, int, int], dim: int,
+    layouts: tuple[Layout, ...], extra_channels: int = 0,
+) -> ConvEncoder:
+    box = _box(observation_space, key, extractor)
+    hw = (box.shape[0], box.shape[1])
+    return ConvEncoder(box.shape[2] + extra_channels, hw, channels, choose_layout(hw, layouts, key), dim)
+
+
+class AVNavExtractor(_MultiEncoderExtractor):
+    """AV-Nav (Chen et al. 2020): a depth CNN and an audio CNN, each to 512 (full profile),
+    concatenated -> (B, 1024).
+
+    Full profile: depth channels 32/64/64, kernels 8/4/3, strides 4/2/2; audio channels
+    32/64/64 with the spectrogram's layout. Reads "depth" (H, W, 1) in [0, 1] and
+    "spectrogram" (F, T, 2).
+    """
+
+    def __init__(self, observation_space: spaces.Dict, profile: str = "full") -> None:
+        super().__init__(observation_space, profile)
+        c = self.spec.channels
+        channels = (c[0], c[1], c[1])  # AV-Nav's third conv keeps 64 channels
+        dim = self.spec.features_dim
+        self.depth_encoder = _map_encoder(
+            observation_space, "depth", "AVNavExtractor", channels, dim, (AVNAV_DEPTH_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT)
+        )
+        self.audio_encoder = _audio_encoder(observation_space, "AVNavExtractor", channels, dim)
+        self._finish(["depth", "audio"], [dim, dim])
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        depth = self.depth_encoder(_channels_first(observations["depth"]))
+        audio = self.audio_encoder(_channels_first(observations["spectrogram"]))
+        return th.cat([depth, audio], dim=1)
+
+
+class AVWaNExtractor(_MultiEncoderExtractor):
+    """AV-WaN (Chen et al. 2021): geometric-map CNN, acoustic-map CNN and audio CNN, each to
+    512 (full profile), concatenated -> (B, 1536).
+
+    Full profile: channels 32/64/32; geometric map kernels 8/4/3 strides 4/2/1 (200x200);
+    acoustic map kernels 5/3/3 strides 2/1/1. Reads "geometric_map" (M, M, 2),
+    "acoustic_map" (A, A, 1) and "spectrogram" (F, T, 2).
+    """
+
+    def __init__(self, observation_space: spaces.Dict, profile: str = "full") -> None:
+        super().__init__(observation_space, profile)
+        c, dim = self.spec.channels, self.spec.features_dim
+        self.geometric_map_encoder = _map_encoder(
+            observation_space, "geometric_map", "AVWaNExtractor", c, dim, (THESIS_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT)
+        )
+        self.acoustic_map_encoder = _map_encoder(
+            observation_space, "acoustic_map", "AVWaNExtractor", c, dim, (ACOUSTIC_MAP_LAYOUT, STRIDE1_LAYOUT)
+        )
+        self.audio_encoder = _audio_encoder(observation_space, "AVWaNExtractor", c, dim)
+        self._finish(["geometric_map", "acoustic_map", "audio"], [dim, dim, dim])
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        geometric = self.geometric_map_encoder(_channels_first(observations["geometric_map"]))
+        acoustic = self.acoustic_map_encoder(_channels_first(observations["acoustic_map"]))
+        audio = self.audio_encoder(_channels_first(observations["spectrogram"]))
+        return th.cat([geometric, acoustic, audio], dim=1)
+
+
+class DAVNavExtractor(_MultiEncoderExtractor):
+    """DAV-Nav (the thesis): depth encoder, audio encoder, and an audio-visual fusion
+    encoder over [geometric map, spatial audio map] (4 channels); each to 512 (full
+    profile), concatenated -> (B, 1536) in the order depth, audio, fusion.
+
+    The spatial audio encoder maps the raw spectrogram to a 2-channel map of the geometric
+    map's size M with transposed convolutions (see ``SpatialAudioEncoder``). Full profile:
+    channels 32/64/32, depth and fusion kernels 8/4/3 strides 4/2/1 (the published code;
+    the thesis text says stride 2 for the third depth layer). Reads "depth" (H, W, 1),
+    "spectrogram" (F, T, 2) and "geometric_map" (M, M, 2); the acoustic map is not used.
+    """
+
+    def __init__(self, observation_space: spaces.Dict, profile: str = "full") -> None:
+        super().__init__(observation_space, profile)
+        c, dim = self.spec.channels, self.spec.features_dim
+        self.depth_encoder = _map_encoder(
+            observation_space, "depth", "DAVNavExtractor", c, dim, (THESIS_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT)
+        )
+        self.audio_encoder = _audio_encoder(observation_space, "DAVNavExtractor", c, dim)
+        spectrogram = _box(observation_space, "spectrogram", "DAVNavExtractor")
+        geometric = _box(observation_space, "geometric_map", "DAVNavExtractor")
+        if geometric.shape[0] != geometric.shape[1]:
+            raise ValueError(f"geometric_map must be square, got shape {geometric.shape}")
+        self.map_size = geometric.shape[0]
+        self.spatial_audio_encoder = SpatialAudioEncoder(
+            spectrogram.shape[2],
+            (spectrogram.shape[0], spectrogram.shape[1]),
+            self.map_size,
+            self.spec.spatial_channels,
+            exact=profile == "full",
+        )
+        self.fusion_encoder = _map_encoder(
+            observation_space, "geometric_map", "DAVNavExtractor", c, dim,
+            (THESIS_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT), extra_channels=2,
+        )
+        self._finish(["depth", "audio", "fusion"], [dim, dim, dim])
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        spectrogram = _channels_first(observations["spectrogram"])
+        depth = self.depth_encoder(_channels_first(observations["depth"]))
+        audio = self.audio_encoder(spectrogram)
+        # The fusion encoder sees [geometric map, spatial audio] (4 channels). Both parts go
+        # in channels-last (several times faster on CPU than contiguous NCHW, above all in
+        # backward), and separately, so no input gradient is computed for the map.
+        spatial_audio = self.spatial_audio_encoder(spectrogram).permute(0, 2, 3, 1).contiguous()
+        geometric = _channels_first(observations["geometric_map"])
+        fused = self.fusion_encoder.forward_parts([geometric, _channels_first(spatial_audio)])
+        return th.cat([depth, audio, fused], dim=1)

@@ -1,0 +1,347 @@
+"""``DAVNavPPO``: sb3-contrib's RecurrentPPO with the thesis's settings, padding-aware
+training and the optional spectrogram-reconstruction auxiliary loss.
+
+Padding-aware training: RecurrentPPO cuts each minibatch into sequences at episode starts
+and pads them all to the longest one; with short episodes the CNNs then run on 2.6x to
+5.7x as many rows as there are transitions. Here the buffer hands over the observations
+unpadded, the encoders run only on the real rows, and their features are scattered back
+into the padded layout before the recurrent core. Padded rows are masked out of every
+loss, so the losses (and gradients) equal the padded computation's; a test checks it.
+
+Auxiliary task (an ablation in the thesis, off by default): a decoder maps the audio
+embedding back to the spectrogram; its MSE, weighted by ``aux_spectrogram_coef`` (0.01 in
+the thesis), is added to the PPO loss and logged as ``train/aux_loss``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any, ClassVar, NamedTuple, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from sb3_contrib import RecurrentPPO
+from sb3_contrib.common.recurrent.buffers import RecurrentDictRolloutBuffer, create_sequencers
+from sb3_contrib.common.recurrent.type_aliases import RecurrentDictRolloutBufferSamples, RNNStates
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule, TensorDict
+from stable_baselines3.common.utils import LinearSchedule, explained_variance
+from stable_baselines3.common.vec_env import VecNormalize
+from torch.nn import functional as F
+
+from sb3_davnav.policies.recurrent import AVNavPolicy, AVWaNPolicy, DAVNavPolicy, GRUPolicy
+
+SelfDAVNavPPO = TypeVar("SelfDAVNavPPO", bound="DAVNavPPO")
+
+THESIS_AUX_SPECTROGRAM_COEF = 0.01
+
+
+def linear_schedule(initial: float, final: float = 0.0) -> Schedule:
+    """A schedule going linearly from ``initial`` (start of training) to ``final`` (end),
+    as the thesis decays the learning rate and the clip range. SB3 evaluates it after each
+    rollout, so update k of N runs at ``initial + (final - initial) * k / N``."""
+    return LinearSchedule(start=float(initial), end=float(final), end_fraction=1.0)
+
+
+class PaddingAwareSamples(NamedTuple):
+    """A minibatch like sb3-contrib's ``RecurrentDictRolloutBufferSamples``, except that
+    ``observations`` holds only the real rows (in the padded layout's order); every other
+    field is padded, and ``mask`` marks the real rows."""
+
+    observations: TensorDict
+    actions: th.Tensor
+    old_values: th.Tensor
+    old_log_prob: th.Tensor
+    advantages: th.Tensor
+    returns: th.Tensor
+    lstm_states: RNNStates
+    episode_starts: th.Tensor
+    mask: th.Tensor
+
+
+class PaddingAwareDictRolloutBuffer(RecurrentDictRolloutBuffer):
+    """sb3-contrib's recurrent Dict buffer that does not pad observations.
+
+    The real rows of a padded (n_seq, length) batch, read row-major, are the sequences one
+    after another, i.e. exactly ``observations[batch_inds]``: no copy into padding is needed.
+    Set ``pad_observations = True`` to get sb3-contrib's padded samples instead.
+    """
+
+    pad_observations: bool = False
+
+    def _get_samples(  # type: ignore[override]
+        self,
+        batch_inds: np.ndarray,
+        env_change: np.ndarray,
+        env: VecNormalize | None = None,
+    ) -> PaddingAwareSamples | RecurrentDictRolloutBufferSamples:
+        if self.pad_observations:
+            return super()._get_samples(batch_inds, env_change, env)
+        self.seq_start_indices, self.pad, self.pad_and_flatten = create_sequencers(
+            self.episode_starts[batch_inds], env_change[batch_inds], self.device
+        )
+        actions = self.pad(self.actions[batch_inds])
+        n_seq, max_length = actions.shape[:2]
+        starts = batch_inds[self.seq_start_indices]
+
+        def first_states(hidden: np.ndarray, cell: np.ndarray) -> tuple[th.Tensor, th.Tensor]:
+            # (n_envs * n_steps, n_layers, dim) -> (n_layers, n_seq, dim) at the sequence starts
+            return (
+                self.to_torch(hidden[starts].swapaxes(0, 1)).contiguous(),
+                self.to_torch(cell[starts].swapaxes(0, 1)).contiguous(),
+            )
+
+        return PaddingAwareSamples(
+            # Fancy indexing already copies: share that array instead of copying it again.
+            observations={key: th.as_tensor(obs[batch_inds], device=self.device) for key, obs in self.observations.items()},
+            actions=actions.reshape((n_seq * max_length, *self.actions.shape[1:])),
+            old_values=self.pad_and_flatten(self.values[batch_inds]),
+            old_log_prob=self.pad_and_flatten(self.log_probs[batch_inds]),
+            advantages=self.pad_and_flatten(self.advantages[batch_inds]),
+            returns=self.pad_and_flatten(self.returns[batch_inds]),
+            lstm_states=RNNStates(
+                first_states(self.hidden_states_pi, self.cell_states_pi),
+                first_states(self.hidden_states_vf, self.cell_states_vf),
+            ),
+            episode_starts=self.pad_and_flatten(self.episode_starts[batch_inds]),
+            mask=self.pad_and_flatten(np.ones_like(self.returns[batch_inds])),
+        )
+
+
+class DAVNavPPO(RecurrentPPO):
+    """Recurrent PPO for the AV-Nav / AV-WaN / DAV-Nav policies, with the thesis's PPO
+    settings as defaults: clip 0.1 and learning rate 2.5e-4, both decaying linearly to 0;
+    4 epochs of one minibatch (``batch_size=None``); 150 steps per rollout; value
+    coefficient 0.5; entropy 0.02; max grad norm 0.5; gamma 0.99; GAE lambda 0.95.
+
+    :param policy: a policy class, an alias ("DAVNavPolicy", "AVWaNPolicy", "AVNavPolicy",
+        "GRUPolicy", or sb3-contrib's) or a dotted path ("sb3_davnav.policies.DAVNavPolicy").
+    :param aux_spectrogram_coef: weight of the spectrogram-reconstruction MSE; 0 disables
+        the auxiliary task (the thesis's ablation uses 0.01).
+    :param padding_aware: run the encoders only on the real (unpadded) rows in training;
+        needs a ``GRUPolicy``.
+    The other parameters are RecurrentPPO's.
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        **RecurrentPPO.policy_aliases,
+        "GRUPolicy": GRUPolicy,
+        "AVNavPolicy": AVNavPolicy,
+        "AVWaNPolicy": AVWaNPolicy,
+        "DAVNavPolicy": DAVNavPolicy,
+    }
+
+    def __init__(
+        self,
+        policy: str | type[GRUPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = linear_schedule(2.5e-4),
+        n_steps: int = 150,
+        batch_size: int | None = None,
+        n_epochs: int = 4,
+        gamma: float = 0.99,
+        gae_lambda: float = 0.95,
+        clip_range: float | Schedule = linear_schedule(0.1),
+        clip_range_vf: float | Schedule | None = None,
+        normalize_advantage: bool = True,
+        ent_coef: float = 0.02,
+        vf_coef: float = 0.5,
+        max_grad_norm: float = 0.5,
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        target_kl: float | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        aux_spectrogram_coef: float = 0.0,
+        padding_aware: bool = True,
+        _init_setup_model: bool = True,
+    ) -> None:
+        if not aux_spectrogram_coef >= 0.0:
+            raise ValueError(f"aux_spectrogram_coef={aux_spectrogram_coef} must be >= 0")
+        if batch_size is not None and batch_size < 2:
+            raise ValueError(f"batch_size={batch_size} must be None (one minibatch) or >= 2")
+        self.aux_spectrogram_coef = float(aux_spectrogram_coef)
+        self.padding_aware = bool(padding_aware)
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            n_steps=n_steps,
+            batch_size=batch_size,  # type: ignore[arg-type]
+            n_epochs=n_epochs,
+            gamma=gamma,
+            gae_lambda=gae_lambda,
+            clip_range=clip_range,
+            clip_range_vf=clip_range_vf,
+            normalize_advantage=normalize_advantage,
+            ent_coef=ent_coef,
+            vf_coef=vf_coef,
+            max_grad_norm=max_grad_norm,
+            use_sde=use_sde,
+            sde_sample_freq=sde_sample_freq,
+            target_kl=target_kl,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=_init_setup_model,
+        )
+
+    def _get_policy_from_name(self, policy_name: str) -> type[BasePolicy]:
+        if policy_name in self.policy_aliases:
+            return self.policy_aliases[policy_name]
+        if "." in policy_name:
+            module_name, _, class_name = policy_name.rpartition(".")
+            try:
+                return getattr(importlib.import_module(module_name), class_name)
+            except (ImportError, AttributeError) as error:
+                raise ValueError(f"policy={policy_name!r} cannot be imported: {error}") from error
+        raise ValueError(
+            f"policy={policy_name!r} is unknown; allowed: {', '.join(self.policy_aliases)} "
+            "or a dotted path such as 'sb3_davnav.policies.DAVNavPolicy'"
+        )
+
+    def _setup_model(self) -> None:
+        if self.aux_spectrogram_coef > 0.0:
+            # The decoder is part of the policy, so it is optimised and saved with it.
+            self.policy_kwargs = {**self.policy_kwargs, "spectrogram_decoder": True}
+        super()._setup_model()
+        if (self.padding_aware or self.aux_spectrogram_coef > 0.0) and not isinstance(self.policy, GRUPolicy):
+            raise ValueError(
+                f"padding_aware=True and the auxiliary spectrogram loss need a GRUPolicy, got "
+                f"{type(self.policy).__name__}; pass padding_aware=False and aux_spectrogram_coef=0"
+            )
+        if self.padding_aware and not isinstance(self.observation_space, spaces.Dict):
+            raise ValueError(
+                f"padding_aware=True needs a spaces.Dict observation space, got {self.observation_space}; "
+                "pass padding_aware=False"
+            )
+        if self.padding_aware:
+            # Zero-filled arrays are not touched until written, so the parent's buffer costs nothing.
+            hidden_state_shape = self.rollout_buffer.hidden_state_shape
+            self.rollout_buffer = PaddingAwareDictRolloutBuffer(
+                self.n_steps,
+                self.observation_space,
+                self.action_space,
+                hidden_state_shape,
+                self.device,
+                gamma=self.gamma,
+                gae_lambda=self.gae_lambda,
+                n_envs=self.n_envs,
+            )
+
+    def minibatch_losses(
+        self,
+        samples: PaddingAwareSamples | RecurrentDictRolloutBufferSamples,
+        clip_range: float,
+        clip_range_vf: float | None = None,
+    ) -> dict[str, th.Tensor]:
+        """The PPO losses of one minibatch, padded or padding-aware: ``loss`` (what is
+        optimised), ``policy_loss``, ``value_loss``, ``entropy_loss``, ``aux_loss`` (when
+        enabled), and the no-grad diagnostics ``approx_kl`` and ``clip_fraction``."""
+        actions = samples.actions
+        if isinstance(self.action_space, spaces.Discrete):
+            actions = actions.long().flatten()
+        mask = samples.mask > 1e-8
+        valid_rows = mask if isinstance(samples, PaddingAwareSamples) else None
+        values, log_prob, entropy, features = self.policy.evaluate_actions_and_features(
+            samples.observations, actions, samples.lstm_states, samples.episode_starts, valid_rows
+        )
+        values = values.flatten()
+
+        advantages = samples.advantages
+        if self.normalize_advantage:
+            advantages = (advantages - advantages[mask].mean()) / (advantages[mask].std() + 1e-8)
+        ratio = th.exp(log_prob - samples.old_log_prob)
+        surrogate = th.min(advantages * ratio, advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range))
+        policy_loss = -th.mean(surrogate[mask])
+
+        values_pred = values
+        if clip_range_vf is not None:
+            values_pred = samples.old_values + th.clamp(values - samples.old_values, -clip_range_vf, clip_range_vf)
+        value_loss = th.mean(((samples.returns - values_pred) ** 2)[mask])
+        entropy_loss = -th.mean((-log_prob if entropy is None else entropy)[mask])
+
+        losses = {"policy_loss": policy_loss, "value_loss": value_loss, "entropy_loss": entropy_loss}
+        loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+        if self.aux_spectrogram_coef > 0.0:
+            spectrogram = samples.observations["spectrogram"]
+            if valid_rows is None:  # padded rows are not transitions: leave them out
+                features, spectrogram = features[mask], spectrogram[mask]
+            losses["aux_loss"] = F.mse_loss(self.policy.reconstruct_spectrogram(features), spectrogram)
+            loss = loss + self.aux_spectrogram_coef * losses["aux_loss"]
+        losses["loss"] = loss
+
+        with th.no_grad():
+            log_ratio = log_prob - samples.old_log_prob
+            losses["approx_kl"] = th.mean(((th.exp(log_ratio) - 1) - log_ratio)[mask])
+            losses["clip_fraction"] = th.mean((th.abs(ratio - 1) > clip_range).float()[mask])
+        return losses
+
+    def train(self) -> None:
+        """One PPO update over the rollout buffer (RecurrentPPO's, via ``minibatch_losses``)."""
+        self.policy.set_training_mode(True)
+        self._update_learning_rate(self.policy.optimizer)
+        clip_range = self.clip_range(self._current_progress_remaining)
+        clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)
+
+        logs: dict[str, list[float]] = {}
+        approx_kl_divs: list[float] = []
+        continue_training = True
+        for epoch in range(self.n_epochs):
+            approx_kl_divs = []
+            for samples in self.rollout_buffer.get(self.batch_size):
+                losses = self.minibatch_losses(samples, clip_range, clip_range_vf)
+                for name, value in losses.items():
+                    logs.setdefault(name, []).append(value.item())
+                approx_kl_divs.append(losses["approx_kl"].item())
+                if self.target_kl is not None and approx_kl_divs[-1] > 1.5 * self.target_kl:
+                    continue_training = False
+                    if self.verbose >= 1:
+                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_divs[-1]:.2f}")
+                    break
+                self.policy.optimizer.zero_grad()
+                losses["loss"].backward()
+                th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                self.policy.optimizer.step()
+            self._n_updates += 1
+            if not continue_training:
+                break
+
+        explained_var = explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten())
+        for name in ("entropy_loss", "value_loss", "aux_loss", "clip_fraction"):
+            if name in logs:
+                self.logger.record(f"train/{name}", float(np.mean(logs[name])))
+        self.logger.record("train/policy_gradient_loss", float(np.mean(logs["policy_loss"])))
+        self.logger.record("train/approx_kl", float(np.mean(approx_kl_divs)))
+        self.logger.record("train/loss", logs["loss"][-1])
+        self.logger.record("train/explained_variance", explained_var)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/clip_range", clip_range)
+        if clip_range_vf is not None:
+            self.logger.record("train/clip_range_vf", clip_range_vf)
+
+    def learn(
+        self: SelfDAVNavPPO,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "DAVNavPPO",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfDAVNavPPO:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
