@@ -1,9 +1,11 @@
 """Training-speed benchmark of the AV-Nav, AV-WaN and DAV-Nav policies with DAVNavPPO.
 
 Speed is environment steps per second *including* the PPO updates (``learn`` wall time),
-after one warm-up update, as the median of a few repeats. By default the env is
-``SyntheticNavEnv``: random observations with the real envs' spaces, so the figure is the
-learner's cost alone; pass ``env_factory`` to measure with a real env.
+after one warm-up update, as the median of a few repeats. By default the env is the real
+``DynamicAudioGoal-v0`` on ``replica_like`` in each model's thesis form (AV-Nav raw actions;
+AV-WaN 9x9 waypoints with both maps; DAV-Nav 3x3 waypoints with the geometric map);
+``--env synthetic`` uses ``SyntheticNavEnv`` instead (random observations with the same
+spaces), so that the figure is the learner's cost alone.
 
     python -m sb3_davnav.benchmarks.train --policies davnav --profiles small full
     python -m sb3_davnav.benchmarks.train --padding --profiles full --n-envs 2 --batch-size 150
@@ -25,7 +27,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_davnav.policies.extractors import PROFILES
 from sb3_davnav.policies.ppo import DAVNavPPO
@@ -132,6 +134,19 @@ class SyntheticNavEnv(gym.Env):
         return self._observation(), reward, done and not truncated, truncated, {}
 
 
+def real_env_factory(policy: str, profile: str) -> gym.Env:
+    """The real dynamic task in the model's thesis form; the small profile sees a 64x64 crop."""
+    import sb3_davnav  # noqa: F401  (registers the ids)
+
+    map_size = FULL_MAP_SIZE if profile == "full" else SMALL_MAP_SIZE
+    forms: dict[str, dict[str, Any]] = {
+        "avnav": {"action_space": "raw"},
+        "avwan": {"action_space": "waypoints", "waypoint_grid": 9, "maps": ["geometric", "acoustic"]},
+        "davnav": {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"]},
+    }
+    return gym.make("DynamicAudioGoal-v0", scenes="replica_like", map_size=map_size, **forms[policy])
+
+
 def synthetic_env_factory(policy: str, profile: str) -> gym.Env:
     """The default env of the benchmark: ``SyntheticNavEnv`` with the 44.1 kHz spectrogram
     and a 200x200 map (full profile) or a 64x64 crop (small profile)."""
@@ -182,9 +197,12 @@ def measure(
     batch_size: int | None = None,
     seed: int = 0,
     warmup_updates: int = 1,
+    subprocess_envs: bool = False,
 ) -> dict[str, Any]:
     """Training speed of one policy/profile: env steps per second including updates
-    (median of ``repeats`` runs of ``total_updates`` updates each, after ``warmup_updates``)."""
+    (median of ``repeats`` runs of ``total_updates`` updates each, after ``warmup_updates``).
+    ``subprocess_envs`` steps the envs in worker processes (SubprocVecEnv), as training
+    with real envs does."""
     if policy not in POLICIES:
         raise ValueError(f"policy={policy!r} is unknown; allowed: {', '.join(POLICIES)}")
     if profile not in PROFILES:
@@ -192,7 +210,8 @@ def measure(
     if total_updates < 1 or repeats < 1:
         raise ValueError(f"total_updates={total_updates} and repeats={repeats} must both be >= 1")
     factory = env_factory or synthetic_env_factory
-    env = DummyVecEnv([partial(factory, policy, profile) for _ in range(n_envs)])
+    vec_env_cls = SubprocVecEnv if subprocess_envs else DummyVecEnv
+    env = vec_env_cls([partial(factory, policy, profile) for _ in range(n_envs)])
     model = DAVNavPPO(
         POLICIES[policy],
         env,
@@ -254,6 +273,7 @@ def run(
     batch_size: int | None = None,
     torch_threads: int = 1,
     warmup_updates: int = 1,
+    subprocess_envs: bool = False,
 ) -> list[dict[str, Any]]:
     """``measure`` for every policy and profile; ``env_factory(policy, profile)`` makes one
     env (default ``synthetic_env_factory``). Torch runs ``torch_threads`` threads meanwhile."""
@@ -263,7 +283,7 @@ def run(
         return [
             measure(
                 policy, profile, env_factory, n_envs, n_steps, n_epochs, total_updates, repeats, padding_aware,
-                batch_size, warmup_updates=warmup_updates,
+                batch_size, warmup_updates=warmup_updates, subprocess_envs=subprocess_envs,
             )
             for policy in policies
             for profile in profiles
@@ -284,13 +304,14 @@ def compare_padding(
     batch_size: int | None = None,
     torch_threads: int = 1,
     warmup_updates: int = 1,
+    subprocess_envs: bool = False,
 ) -> dict[str, Any]:
     """Padding-aware vs padded training of one policy: both records and the speed-ups of
     the whole loop (steps/s) and of the update phase alone."""
     common = dict(
         env_factory=env_factory, n_envs=n_envs, n_steps=n_steps, n_epochs=n_epochs,
         total_updates=total_updates, repeats=repeats, batch_size=batch_size, torch_threads=torch_threads,
-        warmup_updates=warmup_updates,
+        warmup_updates=warmup_updates, subprocess_envs=subprocess_envs,
     )
     aware = run([policy], [profile], padding_aware=True, **common)[0]  # type: ignore[arg-type]
     padded = run([policy], [profile], padding_aware=False, **common)[0]  # type: ignore[arg-type]
@@ -336,8 +357,13 @@ def main(quick: bool = False, argv: Sequence[str] | None = None) -> list[dict[st
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--padded", action="store_true", help="measure sb3-contrib's padded training")
     parser.add_argument("--padding", action="store_true", help="compare padding-aware and padded DAV-Nav per profile")
+    parser.add_argument("--env", choices=["real", "synthetic"], default="real",
+                        help="the real DynamicAudioGoal-v0 (default) or random observations")
     args = parser.parse_args([] if argv is None else list(argv))
+    factory = real_env_factory if args.env == "real" else synthetic_env_factory
     common = dict(
+        env_factory=factory,
+        subprocess_envs=args.env == "real",
         n_envs=args.n_envs, n_steps=args.n_steps, n_epochs=args.n_epochs, total_updates=args.updates,
         batch_size=args.batch_size, torch_threads=args.threads, warmup_updates=args.warmup,
     )
@@ -353,7 +379,7 @@ def main(quick: bool = False, argv: Sequence[str] | None = None) -> list[dict[st
     for profile in args.profiles:
         repeats = args.full_repeats if profile == "full" else args.repeats
         records += run(args.policies, [profile], repeats=repeats, padding_aware=not args.padded, **common)  # type: ignore[arg-type]
-    print(f"training env steps per second incl. updates (synthetic env, {args.threads} torch thread(s), "
+    print(f"training env steps per second incl. updates ({args.env} env, {args.threads} torch thread(s), "
           f"median of repeats; cpu = CPU s per wall s)")
     print(format_table(records))
     return records
