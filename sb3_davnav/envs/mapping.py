@@ -407,16 +407,32 @@ class GeometricMapper:
         """World coordinates (..., 2) metres of cell centres."""
         return self._grid_geom.cell_centre(iy, ix)
 
-    def update(self, depth: np.ndarray, agent_xy: Sequence[float], heading_deg: float) -> None:
+    def update(
+        self,
+        depth: np.ndarray | None,
+        agent_xy: Sequence[float],
+        heading_deg: float,
+        ego: np.ndarray | None = None,
+    ) -> None:
         """Register one depth image (H, W, 1), normalised to [0, 1], taken at ``agent_xy``
-        (m) facing ``heading_deg`` (degrees CCW from east)."""
+        (m) facing ``heading_deg`` (degrees CCW from east).
+
+        ``ego`` may pass the depth's ego map (``self.projector.ego_map(depth)``) when the
+        caller keeps it, e.g. cached per pose; it is used for headings that are multiples of
+        90 degrees, and ``depth`` may then be None."""
         iy, ix = self._grid_geom._agent_cell(agent_xy)
         q = _heading_quarter(heading_deg)
         n = self.map_size
         flat_map = self._map.reshape(-1, 2)
+        if ego is None and depth is None:
+            raise ValueError("GeometricMapper.update needs depth or ego, got neither")
+        if q is None and depth is None:
+            raise ValueError(f"GeometricMapper.update needs depth for heading {heading_deg} (not a multiple of 90)")
         if q is not None:
             # Collapse the points onto the (small) ego map first, then paste its cells.
-            ego = self.projector.ego_map(depth).reshape(-1, 2)
+            if ego is None:
+                ego = self.projector.ego_map(depth)
+            ego = ego.reshape(-1, 2)
             cells = np.flatnonzero(ego[:, 1])
             obstacle = ego[cells, 0] > 0
             d_iy, d_ix = self._ego_offsets[q]

@@ -28,6 +28,7 @@ from gymnasium import spaces
 
 from sb3_davnav.envs.audiogoal import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, AudioGoalEnv
 from sb3_davnav.envs.mapping import AcousticMapper, GeometricMapper, audio_intensity
+from sb3_davnav.world.scene import LRUCache
 
 __all__ = [
     "GeometricMapObservation",
@@ -43,6 +44,8 @@ _MAP_MARGIN = 1.0  # metres of map beyond the plan on each side
 ACOUSTIC_MAP_HIGH = 100.0
 # Unit lattice steps per heading index (east, north, west, south).
 _DIRS = ((1, 0), (0, 1), (-1, 0), (0, -1))
+# Ego maps (31 x 31 x 2 uint8, about 2 KiB) per (scene, node, heading), process-wide.
+_EGO_MAPS = LRUCache(16384)
 
 
 def _base(env: gym.Env) -> AudioGoalEnv:
@@ -77,7 +80,14 @@ class _EpisodeMaps:
         elif env.num_steps == 0:  # a new episode in the same scene
             self.mapper.reset()
         x, y = scene.positions[env.agent_node]
-        self.mapper.update(scene.depth(env.agent_node, env.agent_heading), (x, y), env.agent_heading)
+        # The ego map depends on the pose only: project each (node, heading) once.
+        key = (scene.name, env.agent_node, env.agent_heading)
+        ego = _EGO_MAPS.get(key)
+        if ego is None:
+            ego = self.mapper.projector.ego_map(scene.depth(env.agent_node, env.agent_heading))
+            ego = ego.astype(np.uint8)
+            _EGO_MAPS.put(key, ego)
+        self.mapper.update(None, (x, y), env.agent_heading, ego=ego)
         self.version += 1
 
 
