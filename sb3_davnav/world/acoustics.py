@@ -847,7 +847,7 @@ class BinauralHearing:
         *,
         rir_cache_mb: float = 128.0,
         spectrogram_cache_mb: float = 64.0,
-        clip_cache_size: int = 32,
+        clip_cache_size: int = 64,
     ) -> None:
         if not isinstance(model, BinauralRIRModel):
             raise ValueError(f"model must be a BinauralRIRModel, got {type(model).__name__}")
@@ -858,31 +858,56 @@ class BinauralHearing:
         self._rir_spectra = _LRU(1 << 30, int(rir_mb * 2**20))
         self._clips = _LRU(_check_int(clip_cache_size, "clip_cache_size", 1))
         self._spectrograms = _LRU(1 << 30, int(spec_mb * 2**20))
-        self._fft_ladders: dict[int, list[int]] = {}
+        self._plans: dict[tuple[int, int], tuple[int, int, int]] = {}
 
-    def fft_length(self, num_samples: int, rir_length: int) -> int:
-        """FFT size for a clip of ``num_samples`` and an RIR of ``rir_length`` samples: the
-        smallest of eight fast sizes per clip length that avoids wrap-around (a short RIR
-        gets a short FFT, while a clip keeps at most eight cached spectra)."""
-        ladder = self._fft_ladders.get(num_samples)
-        if ladder is None:
-            longest = self.model.max_length
-            ladder = sorted(
-                {
-                    scipy.fft.next_fast_len(num_samples + math.ceil(longest * k / 8) - 1, real=True)
-                    for k in range(1, 9)
-                }
-            )
-            self._fft_ladders[num_samples] = ladder
-        return ladder[bisect.bisect_left(ladder, num_samples + rir_length - 1)]
+    def block_plan(self, num_samples: int, rir_length: int) -> tuple[int, int, int]:
+        """``(fft_size, block, blocks)`` of the overlap-add convolution of a clip of
+        ``num_samples`` with an RIR of up to ``rir_length`` samples.
 
-    def _clip_spectrum(self, sound: np.ndarray, sound_key: Hashable, n_fft: int) -> np.ndarray:
-        key = None if sound_key is None else (sound_key, len(sound), n_fft)
+        The clip is cut into ``blocks`` blocks of ``block`` samples, each convolved at
+        ``fft_size = block + L - 1`` points (``L`` the RIR length rounded up to an eighth of
+        the model's longest RIR, so a clip keeps at most a few cached block spectra). The
+        plan minimises the FFT work, counting non-power-of-two sizes at 1.8 times their
+        nominal cost (measured with scipy's pocketfft): for 1 s at 44.1 kHz and a 0.35 s
+        RIR, three blocks at 32768 points take half the time of one 60750-point FFT.
+        """
+        key = (num_samples, rir_length)
+        plan = self._plans.get(key)
+        if plan is None:
+            step = max(1, math.ceil(self.model.max_length / 8))
+            length = min(math.ceil(rir_length / step) * step, self.model.max_length)
+            single = scipy.fft.next_fast_len(num_samples + length - 1, real=True)
+            candidates = {single}
+            m = 1 << max(1, math.ceil(math.log2(length + 1)))
+            while m < single:
+                candidates.add(m)
+                m *= 2
+            best = None
+            for size in sorted(candidates):
+                block = min(size - length + 1, num_samples)
+                blocks = math.ceil(num_samples / block)
+                weight = 1.0 if size & (size - 1) == 0 else 1.8
+                cost = (2 + 2 * blocks) * size * math.log2(size) * weight
+                if best is None or cost < best[0]:
+                    best = (cost, size, block, blocks)
+            assert best is not None
+            plan = best[1:]
+            self._plans[key] = plan
+        return plan
+
+    def _clip_spectrum(
+        self, sound: np.ndarray, sound_key: Hashable, plan: tuple[int, int, int]
+    ) -> np.ndarray:
+        """rfft of each block of the clip, complex64 (blocks, fft_size // 2 + 1), cached."""
+        size, block, blocks = plan
+        key = None if sound_key is None else (sound_key, len(sound), plan)
         if key is not None:
             found = self._clips.get(key)
             if found is not None:
                 return found
-        spectrum = scipy.fft.rfft(sound.astype(np.float32, copy=False), n_fft, workers=1)
+        padded = np.zeros(blocks * block, dtype=np.float32)
+        padded[: len(sound)] = sound
+        spectrum = scipy.fft.rfft(padded.reshape(blocks, block), size, axis=-1, workers=1)
         if key is not None:
             self._clips.put(key, spectrum)
         return spectrum
@@ -938,15 +963,27 @@ class BinauralHearing:
         sounds = [self._check_sound(s[0], f"sources[{i}] sound") for i, s in enumerate(sources)]
         n = max(len(s) for s in sounds)
         rir_length = max(self.model.arrivals(s[2], receiver_xy).length for s in sources)
-        n_fft = self.fft_length(n, rir_length)
+        plan = self.block_plan(n, rir_length)
+        size, block, blocks = plan
         total = None
         for sound, (_, key, source_xy) in zip(sounds, sources):
-            product = self._clip_spectrum(sound, key, n_fft) * self.rir_spectrum(
-                source_xy, receiver_xy, heading_deg, n_fft
-            )
+            if len(sound) < n:
+                sound = np.concatenate([sound, np.zeros(n - len(sound), dtype=sound.dtype)])
+            # (2, 1, F) x (1, blocks, F): every block of the clip through both ears.
+            product = self._clip_spectrum(sound, key, plan)[None] * self.rir_spectrum(
+                source_xy, receiver_xy, heading_deg, size
+            )[:, None]
             total = product if total is None else total + product
-        out = scipy.fft.irfft(total, n_fft, axis=-1, workers=1)[:, :n]
-        return np.ascontiguousarray(out, dtype=np.float32)
+        pieces = scipy.fft.irfft(total, size, axis=-1, workers=1)  # (2, blocks, size)
+        if blocks == 1:
+            return np.ascontiguousarray(pieces[:, 0, :n], dtype=np.float32)
+        # Overlap-add: block k starts at k * block; only the first n samples are kept.
+        out = np.zeros((2, n), dtype=np.float32)
+        for k in range(blocks):
+            start = k * block
+            stop = min(start + size, n)
+            out[:, start:stop] += pieces[:, k, : stop - start]
+        return out
 
     def spectrogram(
         self,
