@@ -1,0 +1,349 @@
+"""Callbacks: navigation metrics and evaluations in TensorBoard, checkpoints, progress.
+
+* :class:`NavigationMetricsCallback` logs rolling means of the training episodes' success,
+  SPL, SNA, DSPL, DSNA, length and collisions under ``nav/``.
+* :class:`NavigationEvalCallback` evaluates the model every ``eval_freq`` steps on separate
+  heard and unheard evaluation envs (deterministic actions, recurrent state carried through
+  each episode), logs ``eval/heard/spl``, ``eval/unheard/dspl``... and a top-down image of
+  an episode, and keeps the best model.
+* :class:`UpdateCheckpointCallback` saves the model right after a PPO update, so a resumed
+  run continues from a consistent point.
+* :class:`NavigationProgressCallback` is a plain tqdm bar (no rich needed) with the latest
+  success rate and SPL or DSPL.
+
+The first two need no arguments, so rl-zoo's ``callback:`` key can name them::
+
+    callback:
+      - sb3_davnav.callbacks.NavigationMetricsCallback
+      - sb3_davnav.callbacks.NavigationEvalCallback:
+          eval_freq: 50000
+          n_eval_episodes: 20
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+from collections import deque
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Image
+
+from sb3_davnav.evaluation import (
+    SOUNDS,
+    Condition,
+    EnvConfig,
+    ModelAgent,
+    evaluate_in_process,
+    fixed_episodes,
+    save_model,
+    summarize,
+)
+
+__all__ = [
+    "NAV_METRICS",
+    "NavigationMetricsCallback",
+    "NavigationEvalCallback",
+    "UpdateCheckpointCallback",
+    "NavigationProgressCallback",
+    "latest_checkpoint",
+]
+
+NAV_METRICS: tuple[str, ...] = ("success", "spl", "sna", "dspl", "dsna")
+_ONLY_TENSORBOARD = ("stdout", "log", "json", "csv")
+
+
+class NavigationMetricsCallback(BaseCallback):
+    """Logs rolling means over the last ``window`` training episodes, read from the step
+    infos at each episode's end: ``nav/success``, ``nav/spl``, ``nav/sna``, ``nav/dspl``,
+    ``nav/dsna``, ``nav/episode_length`` (decisions), ``nav/num_actions`` (primitive
+    actions), ``nav/collisions`` (steps that ended in a collision, per episode) and
+    ``nav/dynamic`` (the share of episodes with a moving source).
+
+    It reads only ``infos`` and ``dones``, so it works with any VecEnv (DummyVecEnv,
+    SubprocVecEnv) and under rl-zoo. The means are recorded at each rollout's end and
+    written with the algorithm's other logs.
+    """
+
+    def __init__(self, window: int = 100, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if int(window) < 1:
+            raise ValueError(f"window must be >= 1 episode, got {window!r}")
+        self.window = int(window)
+        self.buffers: dict[str, deque] = {}
+        self.episodes = 0
+
+    def _init_callback(self) -> None:
+        n = self.training_env.num_envs
+        self._lengths = np.zeros(n, dtype=np.int64)
+        self._collisions = np.zeros(n, dtype=np.int64)
+        keys = (*NAV_METRICS, "episode_length", "num_actions", "collisions", "dynamic")
+        self.buffers = {key: deque(maxlen=self.window) for key in keys}
+
+    def _on_step(self) -> bool:
+        infos: Sequence[dict] = self.locals["infos"]
+        dones = self.locals["dones"]
+        for i, (info, done) in enumerate(zip(infos, dones)):
+            self._lengths[i] += 1
+            self._collisions[i] += int(bool(info.get("collision", False)))
+            if not done:
+                continue
+            if "spl" in info:  # an AudioGoal episode: its metrics are on the last step's info
+                for key in NAV_METRICS:
+                    self.buffers[key].append(float(info[key]))
+                self.buffers["num_actions"].append(float(info["num_actions"]))
+                self.buffers["dynamic"].append(float(bool(info.get("dynamic", False))))
+                self.buffers["episode_length"].append(float(self._lengths[i]))
+                self.buffers["collisions"].append(float(self._collisions[i]))
+                self.episodes += 1
+            self._lengths[i] = 0
+            self._collisions[i] = 0
+        return True
+
+    def means(self) -> dict[str, float]:
+        """The current rolling means (empty before the first episode ends)."""
+        return {key: float(np.mean(values)) for key, values in self.buffers.items() if values}
+
+    def _on_rollout_end(self) -> None:
+        for key, value in self.means().items():
+            self.logger.record(f"nav/{key}", value)
+
+
+class NavigationEvalCallback(BaseCallback):
+    """Every ``eval_freq`` environment steps, plays ``n_eval_episodes`` deterministic
+    episodes per sound split (``heard``: the training sounds; ``unheard``: sounds never
+    trained on) in unseen scenes, and logs ``eval/<split>/<metric>`` for success, spl, sna,
+    dspl, dsna, episode_length and reward, plus ``eval/<primary>`` (the mean over splits of
+    ``dspl`` on the dynamic task, ``spl`` on the static one).
+
+    The episodes are the first ``n_eval_episodes`` of the fixed ``scene_split`` sets, so
+    every evaluation meets the same ones; the model's recurrent state is reset at each
+    episode start and carried through it. Every ``image_freq``-th evaluation also writes
+    the top-down view of the first heard episode (agent path blue, source red, shortest
+    path green) to TensorBoard's image tab. With ``best_model_save_path`` the model with the
+    best primary metric is saved there as ``best_model.zip`` (its score in
+    ``best_model.json``, read back on a resumed run).
+
+    :param env_config: the evaluation env before the condition is applied; by default that
+        of the training env (its ``spec``), so rl-zoo configs need not repeat it.
+    :param complex_scenarios: evaluate with complex audio; by default as the training env.
+    :param metadata: stored in the best model file (see :func:`~sb3_davnav.evaluation.save_model`).
+    """
+
+    def __init__(
+        self,
+        eval_freq: int = 50_000,
+        n_eval_episodes: int = 20,
+        sounds: Sequence[str] = SOUNDS,
+        scene_split: str = "val",
+        complex_scenarios: bool | None = None,
+        deterministic: bool = True,
+        best_model_save_path: str | None = None,
+        image_freq: int = 1,
+        env_config: EnvConfig | dict | None = None,
+        metadata: dict | None = None,
+        verbose: int = 1,
+    ) -> None:
+        super().__init__(verbose)
+        if int(eval_freq) < 1:
+            raise ValueError(f"eval_freq must be >= 1 step, got {eval_freq!r}")
+        if int(n_eval_episodes) < 1:
+            raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes!r}")
+        if int(image_freq) < 0:
+            raise ValueError(f"image_freq must be >= 0 (0: no images), got {image_freq!r}")
+        for s in sounds:
+            if s not in SOUNDS:
+                raise ValueError(f"sounds must be a subset of {list(SOUNDS)}, got {list(sounds)!r}")
+        Condition(scene_split=scene_split)  # validates the split name
+        self.eval_freq = int(eval_freq)
+        self.n_eval_episodes = int(n_eval_episodes)
+        self.sounds = tuple(sounds)
+        self.scene_split = scene_split
+        self.complex_scenarios = complex_scenarios
+        self.deterministic = bool(deterministic)
+        self.best_model_save_path = best_model_save_path
+        self.image_freq = int(image_freq)
+        self.env_config = EnvConfig.from_json(env_config) if isinstance(env_config, dict) else env_config
+        self.metadata = metadata
+        self.evaluations = 0
+        self.best_score = -np.inf
+        self.last_results: dict[str, dict[str, float]] = {}
+        self._last_eval_step = 0
+
+    def _init_callback(self) -> None:
+        if self.env_config is None:
+            spec = self.training_env.get_attr("spec", indices=[0])[0]
+            self.env_config = EnvConfig.from_spec(spec)
+        scenario = self.complex_scenarios
+        if scenario is None:
+            scenario = bool(self.env_config.kwargs.get("complex_scenarios", False))
+        self.conditions = {
+            s: Condition(s, "complex" if scenario else "clean", self.scene_split) for s in self.sounds
+        }
+        self.configs = {s: self.env_config.for_condition(c) for s, c in self.conditions.items()}
+        self.episodes = {s: fixed_episodes(cfg, self.n_eval_episodes) for s, cfg in self.configs.items()}
+        self.primary = "dspl" if self.env_config.task == "dynamic" else "spl"
+        self._last_eval_step = self.num_timesteps
+        if self.best_model_save_path is not None:
+            Path(self.best_model_save_path).mkdir(parents=True, exist_ok=True)
+            score_file = Path(self.best_model_save_path) / "best_model.json"
+            if score_file.is_file():  # a resumed run keeps the best score it had
+                self.best_score = float(json.loads(score_file.read_text())["score"])
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last_eval_step >= self.eval_freq:
+            self._last_eval_step = self.num_timesteps
+            self.run_evaluation()
+        return True
+
+    def run_evaluation(self) -> dict[str, dict[str, float]]:
+        """Evaluate now; log and return the means per sound split."""
+        agent = ModelAgent(self.model, deterministic=self.deterministic)
+        with_image = self.image_freq > 0 and self.evaluations % self.image_freq == 0
+        results = {}
+        for i, (sounds, config) in enumerate(self.configs.items()):
+            records, frame = evaluate_in_process(agent, config, self.episodes[sounds], render_first=with_image and i == 0)
+            summary = summarize(records)
+            results[sounds] = summary
+            for key in (*NAV_METRICS, "decisions", "reward"):
+                name = "episode_length" if key == "decisions" else key
+                self.logger.record(f"eval/{sounds}/{name}", summary[key])
+            if frame is not None:
+                self.logger.record(f"eval/{sounds}/topdown", Image(frame, "HWC"), exclude=_ONLY_TENSORBOARD)
+        self.evaluations += 1
+        score = float(np.mean([r[self.primary] for r in results.values()]))
+        self.logger.record(f"eval/{self.primary}", score)
+        self.last_results = results
+        if self.verbose >= 1:
+            from tqdm.auto import tqdm
+
+            parts = ", ".join(
+                f"{s}: {self.primary.upper()} {100 * r[self.primary]:.1f} SR {100 * r['success']:.1f}" for s, r in results.items()
+            )
+            tqdm.write(f"eval at {self.num_timesteps} steps - {parts}")
+        if self.best_model_save_path is not None and score > self.best_score:
+            self.best_score = score
+            folder = Path(self.best_model_save_path)
+            save_model(self.model, folder / "best_model.zip", self._metadata())
+            (folder / "best_model.json").write_text(
+                json.dumps({"score": score, "metric": self.primary, "timesteps": int(self.num_timesteps)})
+            )
+        self.logger.dump(self.num_timesteps)
+        return results
+
+    def _metadata(self) -> dict:
+        if self.metadata is not None:
+            return {**self.metadata, "num_timesteps": int(self.num_timesteps)}
+        assert self.env_config is not None
+        return {**self.env_config.to_json(), "num_timesteps": int(self.num_timesteps)}
+
+
+_CHECKPOINT = re.compile(r"^step_(\d+)\.zip$")
+
+
+def latest_checkpoint(folder: str | os.PathLike) -> Path | None:
+    """The checkpoint of ``folder`` with the most steps, or None when there is none."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return None
+    found = [(int(m.group(1)), p) for p in folder.iterdir() if (m := _CHECKPOINT.match(p.name))]
+    return max(found)[1] if found else None
+
+
+class UpdateCheckpointCallback(BaseCallback):
+    """Saves ``step_<timesteps>.zip`` in ``save_dir`` every ``save_freq`` environment steps,
+    right after a PPO update (at the next rollout's start), so the file holds the weights,
+    optimizer state and step count of a finished update: resuming from it loses nothing
+    but the episodes in progress. Keeps the newest ``keep`` files.
+
+    :meth:`save_now` saves at any moment (an interrupted run): mid-rollout with the step
+    count of the last update (the unfinished rollout was never trained on); during an
+    update with the rollout counted (its data has been partly trained on).
+    """
+
+    def __init__(self, save_freq: int, save_dir: str | os.PathLike, metadata: dict | None = None, keep: int = 3, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        if int(save_freq) < 1:
+            raise ValueError(f"save_freq must be >= 1 step, got {save_freq!r}")
+        if int(keep) < 1:
+            raise ValueError(f"keep must be >= 1 file, got {keep!r}")
+        self.save_freq = int(save_freq)
+        self.save_dir = Path(save_dir)
+        self.metadata = metadata or {}
+        self.keep = int(keep)
+        self.update_timesteps = 0
+        self.in_update = False
+        self._last_save = 0
+
+    def _on_training_start(self) -> None:
+        self.save_dir.mkdir(parents=True, exist_ok=True)
+        self.update_timesteps = self._last_save = self.num_timesteps
+
+    def _on_rollout_end(self) -> None:
+        self.in_update = True  # the algorithm trains on the rollout next
+
+    def _on_rollout_start(self) -> None:
+        self.in_update = False
+        self.update_timesteps = self.num_timesteps
+        if self.num_timesteps - self._last_save >= self.save_freq:
+            self.save_now()
+
+    def _on_step(self) -> bool:
+        return True
+
+    def save_now(self) -> Path:
+        """Save a checkpoint of the model as it is, counted as described above."""
+        steps_now = self.model.num_timesteps
+        steps = steps_now if self.in_update else self.update_timesteps
+        self.model.num_timesteps = steps
+        try:
+            path = save_model(
+                self.model,
+                self.save_dir / f"step_{steps:010d}.zip",
+                {**self.metadata, "num_timesteps": int(steps)},
+            )
+        finally:
+            self.model.num_timesteps = steps_now
+        self._last_save = steps
+        found = sorted((int(m.group(1)), p) for p in self.save_dir.iterdir() if (m := _CHECKPOINT.match(p.name)))
+        for _steps, old in found[: -self.keep]:
+            old.unlink()
+        return path
+
+
+class NavigationProgressCallback(BaseCallback):
+    """A tqdm progress bar over the run's steps (plain tqdm: no rich needed), with the
+    latest rolling success rate and SPL/DSPL of ``metrics`` when given."""
+
+    def __init__(self, metrics: NavigationMetricsCallback | None = None, primary: str = "spl") -> None:
+        super().__init__()
+        self.metrics = metrics
+        self.primary = primary
+        self.bar: Any = None
+
+    def _on_training_start(self) -> None:
+        from tqdm.auto import tqdm
+
+        total = int(self.locals["total_timesteps"])
+        self.bar = tqdm(total=total, initial=self.model.num_timesteps, unit="step", desc="train", dynamic_ncols=True, mininterval=0.5)
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.model.num_timesteps - self.bar.n)
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self.metrics is not None:
+            means = self.metrics.means()
+            if means:
+                self.bar.set_postfix(
+                    SR=f"{100 * means['success']:.1f}", **{self.primary.upper(): f"{100 * means[self.primary]:.1f}"}
+                )
+
+    def _on_training_end(self) -> None:
+        if self.bar is not None:
+            self.bar.update(self.model.num_timesteps - self.bar.n)
+            self.bar.close()

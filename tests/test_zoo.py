@@ -1,0 +1,131 @@
+"""rl-zoo: every zoo_configs file holds the thesis's settings and trains with
+``rl_zoo3.train --algo ppo_lstm --gym-packages sb3_davnav``, logging the nav/ scalars;
+``rl_zoo3.enjoy`` plays the result and ``sb3-davnav record`` films it."""
+
+from __future__ import annotations
+
+import glob
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+REPO = Path(__file__).resolve().parent.parent
+ZOO_FILES = sorted((REPO / "zoo_configs").glob("*.yml"))
+ENV_IDS = ("AudioGoal-v0", "DynamicAudioGoal-v0")
+MODELS = {
+    "avnav": ("sb3_davnav.policies.AVNavPolicy", {"action_space": "raw"}, 0.2),
+    "avwan": ("sb3_davnav.policies.AVWaNPolicy", {"action_space": "waypoints", "waypoint_grid": 9, "maps": ["geometric", "acoustic"]}, 0.02),
+    "davnav": ("sb3_davnav.policies.DAVNavPolicy", {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"]}, 0.02),
+}
+
+
+def test_there_is_a_file_for_every_model_audio_and_profile():
+    names = {p.stem for p in ZOO_FILES}
+    expected = {m + c + s for m in MODELS for c in ("", "_complex") for s in ("", "_small")}
+    assert names == expected
+
+
+@pytest.mark.parametrize("path", ZOO_FILES, ids=[p.stem for p in ZOO_FILES])
+def test_zoo_files_hold_the_thesis_settings(path):
+    content = yaml.safe_load(path.read_text())
+    assert set(content) == set(ENV_IDS)
+    model = path.stem.split("_")[0]
+    policy, env_kwargs, ent_coef = MODELS[model]
+    small, complex_ = "_small" in path.stem, "_complex" in path.stem
+    for env_id in ENV_IDS:
+        hp = content[env_id]
+        assert hp["policy"] == policy
+        assert hp["policy_kwargs"] == f"dict(profile='{'small' if small else 'full'}')"
+        for key, value in env_kwargs.items():
+            assert hp["env_kwargs"][key] == value
+        assert hp["env_kwargs"].get("complex_scenarios", False) is complex_
+        if "maps" in env_kwargs:
+            assert hp["env_kwargs"]["map_size"] == (64 if small else 200)
+        # FACTS section 2; floats must be floats (PyYAML reads a bare 3e-4 as a string).
+        assert hp["n_steps"] == 150 and hp["n_envs"] == 5 and hp["batch_size"] == 150 * 5
+        assert hp["n_epochs"] == 4 and hp["learning_rate"] == "lin_2.5e-4" and hp["clip_range"] == "lin_0.1"
+        assert hp["ent_coef"] == ent_coef and hp["vf_coef"] == 0.5 and hp["max_grad_norm"] == 0.5
+        assert hp["gamma"] == 0.99 and hp["gae_lambda"] == 0.95
+        assert isinstance(hp["n_timesteps"], float) and hp["n_timesteps"] == (1e6 if small else 7.5e6)
+        assert hp["callback"][0] == "sb3_davnav.callbacks.NavigationMetricsCallback"
+        assert "sb3_davnav.callbacks.NavigationEvalCallback" in hp["callback"][1]
+
+
+def _tiny_copy(path: Path, folder: Path) -> Path:
+    """The zoo file with a few-step run: one env, 16-step rollouts, the small profile (the
+    full one is the same string evaluated the same way), a 32-cell map, six-decision
+    episodes, an evaluation every 16 steps."""
+    content = yaml.safe_load(path.read_text())
+    for hp in content.values():
+        hp.update(n_timesteps=32, n_envs=1, n_steps=16, batch_size=16)
+        hp["policy_kwargs"] = hp["policy_kwargs"].replace("'full'", "'small'")
+        hp["env_kwargs"]["max_episode_steps"] = 6
+        if "map_size" in hp["env_kwargs"]:
+            hp["env_kwargs"]["map_size"] = 32
+        hp["callback"][1] = {"sb3_davnav.callbacks.NavigationEvalCallback": {"eval_freq": 16, "n_eval_episodes": 1, "verbose": 0}}
+    out = folder / path.name
+    out.write_text(yaml.safe_dump(content))
+    return out
+
+
+def _zoo_args(config: Path, env_id: str, folder: Path) -> list[str]:
+    return [
+        "--algo", "ppo_lstm", "--env", env_id, "--gym-packages", "sb3_davnav", "--conf-file", str(config),
+        "--eval-freq", "-1", "-tb", str(folder / "tb"), "-f", str(folder / "logs"), "--seed", "0",
+        "--num-threads", "1", "--verbose", "0",
+    ]
+
+
+def _tensorboard_tags(folder: Path, env_id: str) -> list[str]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    (run,) = glob.glob(str(folder / "tb" / env_id / "RecurrentPPO_*"))
+    acc = EventAccumulator(run)
+    acc.Reload()
+    return acc.Tags()["scalars"]
+
+
+# Every file once, alternating the static and dynamic entries.
+CASES = [(p, ENV_IDS[i % 2]) for i, p in enumerate(ZOO_FILES)]
+
+
+@pytest.mark.parametrize("path, env_id", CASES, ids=[f"{p.stem}-{e.split('-')[0]}" for p, e in CASES])
+def test_every_zoo_file_trains_and_logs_nav_scalars(tmp_path, monkeypatch, path, env_id):
+    from rl_zoo3.train import train
+
+    config = _tiny_copy(path, tmp_path)
+    # rl_zoo3.train's own entry point, run in this process to save an interpreter start.
+    monkeypatch.setattr(sys, "argv", ["rl_zoo3.train", *_zoo_args(config, env_id, tmp_path)])
+    train()
+    tags = _tensorboard_tags(tmp_path, env_id)
+    for key in ("success", "spl", "sna", "dspl", "dsna", "episode_length", "collisions"):
+        assert f"nav/{key}" in tags
+    assert "eval/heard/spl" in tags and "eval/unheard/dspl" in tags
+    assert (tmp_path / "logs" / "ppo_lstm" / f"{env_id}_1" / f"{env_id}.zip").is_file()
+
+
+def test_the_documented_commands_train_enjoy_and_record(tmp_path):
+    """The README's commands as a user types them: train, enjoy, then a video."""
+    config = _tiny_copy(REPO / "zoo_configs" / "davnav_small.yml", tmp_path)
+    env_id = "DynamicAudioGoal-v0"
+    # The README's way of naming a class of the package in policy_kwargs.
+    content = yaml.safe_load(config.read_text())
+    content[env_id]["policy_kwargs"] = (
+        "dict(profile='small', features_extractor_class=importlib.import_module('sb3_davnav.policies').DAVNavExtractor)"
+    )
+    config.write_text(yaml.safe_dump(content))
+    run = lambda *argv: subprocess.run([sys.executable, *argv], cwd=tmp_path, capture_output=True, text=True, timeout=300)  # noqa: E731
+    done = run("-m", "rl_zoo3.train", *_zoo_args(config, env_id, tmp_path))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "nav/spl" in _tensorboard_tags(tmp_path, env_id)
+    done = run("-m", "rl_zoo3.enjoy", "--algo", "ppo_lstm", "--env", env_id, "--gym-packages", "sb3_davnav",
+               "-f", str(tmp_path / "logs"), "--exp-id", "1", "--no-render", "-n", "20", "--deterministic")
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "Episode Length" in done.stdout
+    model = tmp_path / "logs" / "ppo_lstm" / f"{env_id}_1" / f"{env_id}.zip"
+    done = run("-m", "sb3_davnav", "record", str(model), "--episodes", "1", "-o", str(tmp_path / "zoo.gif"))
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (tmp_path / "zoo.gif").stat().st_size > 0
