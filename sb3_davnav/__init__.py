@@ -13,6 +13,47 @@ __version__ = "0.1.0"
 
 register_envs()
 
+# Policies, callbacks and evaluation import torch and SB3 (about 2 s): they load on first
+# use, so that env worker processes and rl-zoo's --gym-packages import stays light.
+_LAZY = {
+    "AVNavPolicy": "sb3_davnav.policies",
+    "AVWaNPolicy": "sb3_davnav.policies",
+    "DAVNavPolicy": "sb3_davnav.policies",
+    "GRUPolicy": "sb3_davnav.policies",
+    "AVNavExtractor": "sb3_davnav.policies",
+    "AVWaNExtractor": "sb3_davnav.policies",
+    "DAVNavExtractor": "sb3_davnav.policies",
+    "DAVNavPPO": "sb3_davnav.policies",
+    "NavigationMetricsCallback": "sb3_davnav.callbacks",
+    "NavigationEvalCallback": "sb3_davnav.callbacks",
+    "UpdateCheckpointCallback": "sb3_davnav.callbacks",
+    "EnvConfig": "sb3_davnav.evaluation",
+    "Condition": "sb3_davnav.evaluation",
+    "AgentSpec": "sb3_davnav.evaluation",
+    "evaluate": "sb3_davnav.evaluation",
+    "markdown_tables": "sb3_davnav.evaluation",
+    "save_model": "sb3_davnav.evaluation",
+    "load_model": "sb3_davnav.evaluation",
+    "read_env_config": "sb3_davnav.evaluation",
+    "env_config_for": "sb3_davnav.evaluation",
+    "SoundBank": "sb3_davnav.world.sounds",
+}
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'sb3_davnav' has no attribute {name!r}")
+    import importlib
+
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 __all__ = [
     "FAMILIES",
     "AudioGoalEnv",
@@ -23,4 +64,5 @@ __all__ = [
     "make_audiogoal",
     "register_envs",
     "__version__",
+    *_LAZY,
 ]
