@@ -95,11 +95,16 @@ def run(
 
 
 def main(quick: bool = False) -> list[dict[str, Any]]:
-    rows = run(steps=300 if quick else 2000, repeats=2 if quick else 5, warmup=300 if quick else 4000)
-    print("env steps per second, one core, replica_like (median of repeats; waypoint forms: decisions/s)")
-    for r in rows:
-        target = f"(target >= {r['target']})" if r["target"] else ""
-        print(f"  {r['config']:42s} {r['steps_per_s']:8.0f}  [{r['min']:.0f}..{r['max']:.0f}] {target}")
+    """Print the figures for both families (the targets are replica_like's)."""
+    steps, repeats, warmup = (300, 2, 300) if quick else (2000, 5, 4000)
+    rows = []
+    for family in ("replica_like", "mp3d_like"):
+        family_rows = run(family=family, steps=steps, repeats=repeats, warmup=warmup)
+        rows += family_rows
+        print(f"env steps per second, one core, {family} (median of {repeats} x {steps}; waypoint forms: decisions/s)")
+        for r in family_rows:
+            target = f"(target >= {r['target']})" if r["target"] and family == "replica_like" else ""
+            print(f"  {r['config']:42s} {r['steps_per_s']:8.0f}  [{r['min']:.0f}..{r['max']:.0f}] {target}")
     return rows
 
 
