@@ -29,7 +29,6 @@ import json
 import math
 import os
 import pickletools
-import tempfile
 import zipfile
 from collections import OrderedDict
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -40,6 +39,8 @@ from typing import Any, Callable, Protocol, Sequence
 
 import gymnasium as gym
 import numpy as np
+
+from sb3_davnav.files import atomic_open, atomic_path
 
 __all__ = [
     "MODEL_KINDS",
@@ -314,19 +315,11 @@ def save_model(model: Any, path: str | os.PathLike, metadata: dict | None = None
     path = Path(path)
     if path.suffix != ".zip":
         path = path.with_name(path.name + ".zip")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".zip")
-    os.close(fd)
-    try:
+    with atomic_path(path, suffix=".zip") as tmp:  # SB3 appends .zip to other names
         model.save(tmp)
         if metadata is not None:
             with zipfile.ZipFile(tmp, "a") as archive:
                 archive.writestr(METADATA_ENTRY, json.dumps({"format": METADATA_FORMAT, **metadata}, indent=1))
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 
@@ -889,12 +882,5 @@ def write_results(results: Sequence[EvaluationResult], output_dir: str | os.Path
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path) as f:
+        f.write(text.encode())

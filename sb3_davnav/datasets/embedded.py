@@ -21,13 +21,13 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from sb3_davnav.files import atomic_open
 from sb3_davnav.world.floorplan import (
     Doorway,
     FloorPlan,
@@ -200,17 +200,8 @@ def write_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     payload["checksum"] = np.array(_checksum(arrays))
     buf = io.BytesIO()
     np.savez_compressed(buf, **payload)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.getvalue())
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, sync=True) as f:
+        f.write(buf.getvalue())
 
 
 def read_npz_checked(path: Path) -> dict[str, np.ndarray] | None:

@@ -34,13 +34,13 @@ from __future__ import annotations
 import logging
 import os
 import pickle
-import tempfile
 import zlib
 from pathlib import Path
 from typing import BinaryIO, Callable, Mapping, Sequence
 
 import numpy as np
 
+from sb3_davnav.files import atomic_open
 from sb3_davnav.datasets.embedded import EmbeddedSceneSource, SceneSource
 from sb3_davnav.datasets.soundspaces import (
     DATASETS,
@@ -70,16 +70,8 @@ def export_folder_name(scene: Scene) -> str:
 
 
 def _write_atomic(path: Path, write: Callable[[BinaryIO], None]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path) as f:
+        write(f)
 
 
 def _habitat_points(scene: Scene) -> np.ndarray:

@@ -37,7 +37,7 @@ from sb3_davnav.envs.episodes import Episode, make_episode_set, sample_episode
 from sb3_davnav.envs.metrics import EpisodeRecorder, least_action_count
 from sb3_davnav.envs.motion import MovingSource
 from sb3_davnav.envs.scenarios import EpisodeScenario, ScenarioConfig, spec_augment
-from sb3_davnav.world.scene import HEADINGS, Scene
+from sb3_davnav.world.scene import Scene
 
 __all__ = ["AudioGoalEnv", "STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "ACTION_NAMES"]
 

@@ -19,13 +19,13 @@ import gzip
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
+from sb3_davnav.files import atomic_open
 from sb3_davnav.envs.scenarios import EpisodeScenario, ScenarioConfig, draw_scenario
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -199,17 +199,8 @@ def save_episodes(
                 },
             }
         )
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as raw, gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as f:
-            f.write(json.dumps({"episodes": items}).encode())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path) as raw, gzip.GzipFile(fileobj=raw, mode="wb", mtime=0) as f:
+        f.write(json.dumps({"episodes": items}).encode())
 
 
 def load_episodes(path: str | os.PathLike, source: "SceneSource | None" = None) -> list[Episode]:

@@ -75,7 +75,6 @@ spectrograms per (sound key, pair, heading).
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections import OrderedDict
 from collections.abc import Hashable, Iterable, Sequence

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
 from PIL import Image, ImageDraw
 
+from sb3_davnav.files import atomic_open
 from sb3_davnav.world.floorplan import FloorPlan
 
 __all__ = [
@@ -184,15 +184,8 @@ def save_png(image: np.ndarray, path: str | os.PathLike) -> Path:
             f"save_png: image must be uint8 with shape (H, W, 3), got {image.dtype} {image.shape}"
         )
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            Image.fromarray(image).save(f, format="PNG")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path) as f:
+        Image.fromarray(image).save(f, format="PNG")
     return path
 
 
