@@ -345,14 +345,7 @@ class AudioGoalEnv(gym.Env):
             reward += _SUCCESS_REWARD
         terminated = action == STOP
         truncated = not terminated and self.num_steps >= self.max_episode_steps
-        self._done = terminated or truncated
-        if not self._done:
-            self._draw_step_audio()
-        for hook in self.step_hooks:
-            hook(self)
-        info = self._info()
-        info.update(self.episode_metrics())
-        return reward, terminated, truncated, info
+        return reward, terminated, truncated, self._end_step(terminated, truncated)
 
     def idle_step(self) -> tuple[float, bool, bool, dict]:
         """Let one step of time pass with the agent standing still (the continuous-action
@@ -368,14 +361,18 @@ class AudioGoalEnv(gym.Env):
         # still, so only the slack reward remains.
         reward = _SLACK_REWARD
         truncated = self.num_steps >= self.max_episode_steps
-        self._done = truncated
+        return reward, False, truncated, self._end_step(False, truncated)
+
+    def _end_step(self, terminated: bool, truncated: bool) -> dict:
+        """What closes every step: the next step's audio draws, the hooks, the info."""
+        self._done = terminated or truncated
         if not self._done:
             self._draw_step_audio()
         for hook in self.step_hooks:
             hook(self)
         info = self._info()
         info.update(self.episode_metrics())
-        return reward, False, truncated, info
+        return info
 
     def full_observation(self) -> dict[str, np.ndarray]:
         """The observation with every wrapper's additions; the bare env's is its own."""

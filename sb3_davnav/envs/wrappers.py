@@ -317,6 +317,32 @@ class _LatticePlanner:
         return {0: MOVE_FORWARD, 1: TURN_LEFT, 2: TURN_LEFT, 3: TURN_RIGHT}[diff]
 
 
+    def walk_to(self, target: tuple[int, int], max_steps: int) -> tuple[int, float, bool, bool, dict]:
+        """Drive the env toward lattice cell ``target`` for at most ``max_steps`` primitive
+        steps; stops on arrival, when the target turns out unreachable, or when the episode
+        ends. Returns ``(steps taken, summed reward, terminated, truncated, last info)``;
+        a forward move that collides closes that edge for the rest of the episode."""
+        base = self.base
+        reward, terminated, truncated, info = 0.0, False, False, {}
+        taken = 0
+        for _ in range(max_steps):
+            ci, cj = (int(v) for v in base.scene.cells[base.agent_node])
+            if (ci, cj) == target:
+                break
+            heading_index = base.agent_heading // 90
+            primitive = self.next_action(ci, cj, heading_index, target)
+            if primitive is None:
+                break
+            r, terminated, truncated, info = base.primitive_step(primitive)
+            reward += r
+            taken += 1
+            if primitive == MOVE_FORWARD and info["collision"]:
+                self.collisions.add((ci, cj, heading_index))
+            if terminated or truncated:
+                break
+        return taken, reward, terminated, truncated, info
+
+
 class WaypointActions(gym.Wrapper):
     """Waypoint actions on an S x S lattice around the agent, with an action mask.
 
@@ -404,24 +430,9 @@ class WaypointActions(gym.Wrapper):
         if action == self.stop_index:
             reward, terminated, truncated, info = base.primitive_step(STOP)
         else:
-            target = self.waypoint_cell(action)
-            reward, terminated, truncated, info = 0.0, False, False, {}
-            taken = 0
-            for _ in range(self.max_primitive_steps):
-                ci, cj = self._cell()
-                if (ci, cj) == target:
-                    break
-                heading_index = base.agent_heading // 90
-                primitive = self._planner.next_action(ci, cj, heading_index, target)
-                if primitive is None:
-                    break
-                r, terminated, truncated, info = base.primitive_step(primitive)
-                reward += r
-                taken += 1
-                if primitive == MOVE_FORWARD and info["collision"]:
-                    self._planner.collisions.add((ci, cj, heading_index))
-                if terminated or truncated:
-                    break
+            taken, reward, terminated, truncated, info = self._planner.walk_to(
+                self.waypoint_cell(action), self.max_primitive_steps
+            )
             if taken == 0:
                 # An unreachable or degenerate choice still costs a step of time.
                 reward, terminated, truncated, info = base.idle_step()
@@ -539,26 +550,8 @@ class ContinuousActions(gym.Wrapper):
         )
         self._discretised = target_xy
         target = (int(math.floor(target_xy[0] / g)), int(math.floor(target_xy[1] / g)))
-        ci, cj = (int(v) for v in scene.cells[base.agent_node])
-        reward, terminated, truncated, info = 0.0, False, False, {}
-        moved = False
-        if target != (ci, cj):
-            for _ in range(self.max_primitive_steps):
-                ci, cj = (int(v) for v in scene.cells[base.agent_node])
-                if (ci, cj) == target:
-                    break
-                h = base.agent_heading // 90
-                primitive = self._planner.next_action(ci, cj, h, target)
-                if primitive is None:
-                    break
-                r, terminated, truncated, info = base.primitive_step(primitive)
-                reward += r
-                moved = True
-                if primitive == MOVE_FORWARD and info["collision"]:
-                    self._planner.collisions.add((ci, cj, h))
-                if terminated or truncated:
-                    break
-        if not moved:
+        taken, reward, terminated, truncated, info = self._planner.walk_to(target, self.max_primitive_steps)
+        if taken == 0:
             reward, terminated, truncated, info = base.idle_step()
         if self.auto_stop and not (terminated or truncated) and base.agent_node == base.source.node:
             r, terminated, truncated, info = base.primitive_step(STOP)
