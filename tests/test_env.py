@@ -266,3 +266,19 @@ def test_render_draws_the_agent_source_and_optimal_paths():
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     colours = {tuple(c) for c in frame.reshape(-1, 3)[::7]}
     assert (40, 80, 230) in colours and (220, 40, 40) in colours and (40, 170, 60) in colours
+
+
+def test_episodes_record_to_video_with_gymnasium_record_video(tmp_path):
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    env = gym.make("AudioGoal-v0", render_mode="rgb_array", max_episode_steps=6)
+    env = RecordVideo(env, str(tmp_path / "videos"), episode_trigger=lambda i: True, disable_logger=True)
+    env.reset(seed=0)
+    for _ in range(6):
+        _, _, terminated, truncated, _ = env.step(TURN_LEFT)
+        if terminated or truncated:
+            break
+    env.close()
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 0
