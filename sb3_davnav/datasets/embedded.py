@@ -19,6 +19,7 @@ and rebuilt, never used.
 from __future__ import annotations
 
 import hashlib
+from abc import ABC, abstractmethod
 import io
 import os
 import zipfile
@@ -283,7 +284,7 @@ def load_scene(family: str, split: str, index: int, *, use_cache: bool = True) -
     return scene
 
 
-class SceneSource:
+class SceneSource(ABC):
     """Where an env takes its scenes from: a family's splits of :class:`Scene` objects.
 
     The embedded families are sources (``EmbeddedSceneSource("replica_like")``); the
@@ -294,8 +295,9 @@ class SceneSource:
     grid_size: float
     sample_rate: int
 
+    @abstractmethod
     def splits(self) -> dict[str, int]:
-        raise NotImplementedError
+        """The number of scenes of each split, e.g. ``{"train": 9, "val": 4, "test": 5}``."""
 
     def count(self, split: str) -> int:
         counts = self.splits()
@@ -303,8 +305,9 @@ class SceneSource:
             raise ValueError(f"split must be one of {list(counts)}, got {split!r}")
         return counts[split]
 
+    @abstractmethod
     def scene(self, split: str, index: int) -> Scene:
-        raise NotImplementedError
+        """The ``index``-th scene of ``split``."""
 
     def locate(self, scene_id: str) -> tuple[str, int]:
         """``(split, index)`` of a scene name as written in episode files."""
