@@ -86,7 +86,6 @@ from scipy.sparse.csgraph import connected_components
 from sb3_davnav.datasets.embedded import SceneSource
 from sb3_davnav.world.floorplan import FloorPlan, Room
 from sb3_davnav.world.scene import (
-    _SPECTROGRAM_CACHE,  # shared with every Scene: one process-wide memory bound
     HEADINGS,
     RIR_CACHE_MB_PER_SCENE,
     LRUCache,
@@ -658,23 +657,6 @@ class SoundSpacesScene(Scene):
         rir = self.binaural_rir(source_node, receiver_node, heading)
         out = fftconvolve(clip[None, :], rir.astype(np.float64), axes=1)[:, : len(clip)]
         return np.ascontiguousarray(out, dtype=np.float32)
-
-    def hear(
-        self, sound_key: Hashable, clip: np.ndarray, source_node: int, receiver_node: int, heading: float
-    ) -> np.ndarray:
-        """The binaural spectrogram of :meth:`hear_audio`, float32 (65, T, 2), read-only,
-        cached per (scene files, sound, source, receiver, heading)."""
-        key = (self._cache_id, sound_key, self._check_node(source_node, "source_node"),
-               self._check_node(receiver_node, "receiver_node"), heading_index(heading))
-        spec = _SPECTROGRAM_CACHE.get(key)
-        if spec is None:
-            from sb3_davnav.world.spectrogram import binaural_spectrogram
-
-            audio = self.hear_audio(sound_key, clip, source_node, receiver_node, heading)
-            spec = binaural_spectrogram(audio)
-            spec.setflags(write=False)
-            _SPECTROGRAM_CACHE.put(key, spec)
-        return spec
 
     def __repr__(self) -> str:
         return (

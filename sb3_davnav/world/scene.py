@@ -231,6 +231,9 @@ class Scene:
         self.split = split
         self.index = int(index)
         self.name = f"{family}/{split}/{index:03d}"
+        # What identifies this scene's content in the process-wide caches (subclasses that
+        # read files use their folder too, so two copies of a scene never collide).
+        self._cache_id: Hashable = self.name
         self.grid_size = float(grid_size)
         self.sample_rate = int(sample_rate)
         if positions is None or cells is None or neighbors is None:
@@ -316,7 +319,7 @@ class Scene:
     def depth(self, node: int, heading: float) -> np.ndarray:
         """The depth image at ``node`` facing ``heading``: float32 (128, 128, 1) in [0, 1]
         (perpendicular depth / 10 m), cached per (node, heading)."""
-        key = (self.name, self._check_node(node), heading_index(heading))
+        key = (self._cache_id, self._check_node(node), heading_index(heading))
         cached = _DEPTH_CACHE.get(key)
         if cached is None:
             if self._depth_renderer is None:
@@ -370,7 +373,8 @@ class Scene:
     ) -> np.ndarray:
         """The binaural spectrogram of :meth:`hear_audio`, float32 (65, T, 2), read-only,
         cached per (sound, source, receiver, heading)."""
-        key = (self.name, sound_key, int(source_node), int(receiver_node), heading_index(heading))
+        key = (self._cache_id, sound_key, self._check_node(source_node, "source_node"),
+               self._check_node(receiver_node, "receiver_node"), heading_index(heading))
         spec = _SPECTROGRAM_CACHE.get(key)
         if spec is None:
             from sb3_davnav.world.spectrogram import binaural_spectrogram
