@@ -242,14 +242,38 @@ def ego_map_from_depth(
 
 
 # ====================================================================== allocentric grids
-class _AllocentricGrid:
-    """Shared geometry of an allocentric square map: world coordinates <-> cell indices."""
+class _AllocentricMap:
+    """An allocentric square map of ``channels`` values per cell: world coordinates <->
+    cell indices, the array itself, clearing and egocentric crops."""
 
-    def __init__(self, map_size_cells: int, cell_size: float, origin_xy: Sequence[float], name: str) -> None:
-        self._name = name
-        self.map_size = _positive_int(f"{name}.map_size_cells", map_size_cells)
-        self.cell_size = _positive(f"{name}.cell_size", cell_size)
-        self.origin_xy = _xy(origin_xy, f"{name}.origin_xy")
+    def __init__(
+        self, map_size_cells: int, cell_size: float, origin_xy: Sequence[float], channels: int, dtype: type
+    ) -> None:
+        self._name = type(self).__name__
+        self.map_size = _positive_int(f"{self._name}.map_size_cells", map_size_cells)
+        self.cell_size = _positive(f"{self._name}.cell_size", cell_size)
+        self.origin_xy = _xy(origin_xy, f"{self._name}.origin_xy")
+        self._map = np.zeros((self.map_size, self.map_size, channels), dtype=dtype)
+
+    @property
+    def grid(self) -> np.ndarray:
+        """The map itself, (map_size, map_size, channels) indexed ``[iy, ix, channel]``
+        (a read-only view)."""
+        view = self._map.view()
+        view.setflags(write=False)
+        return view
+
+    def reset(self, origin_xy: Sequence[float] | None = None) -> None:
+        """Clear the map; optionally move its lower-left corner to ``origin_xy`` (m)."""
+        if origin_xy is not None:
+            self.origin_xy = _xy(origin_xy, f"{self._name}.origin_xy")
+        self._map.fill(0)
+
+    def egocentric_crop(self, agent_xy: Sequence[float], heading_deg: float, size: int) -> np.ndarray:
+        """The map around the agent, turned so it faces up: float32 (size, size, channels),
+        the agent in cell (size // 2, size // 2), zeros outside the map."""
+        iy, ix = self._agent_cell(agent_xy)
+        return _rotated_crop(self._map, iy, ix, heading_deg, size)
 
     def cell_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cell indices ``(iy, ix)`` (int64, possibly outside the map) of points (..., 2) (m)."""
@@ -342,7 +366,7 @@ def _rotated_crop(grid: np.ndarray, iy: int, ix: int, heading_deg: float, size: 
 
 
 # ====================================================================== geometric map
-class GeometricMapper:
+class GeometricMapper(_AllocentricMap):
     """AV-WaN's allocentric occupancy map built from depth images.
 
     Args:
@@ -366,11 +390,8 @@ class GeometricMapper:
         origin_xy: Sequence[float] = (0.0, 0.0),
         **ego_kwargs,
     ) -> None:
-        self._grid_geom = _AllocentricGrid(map_size_cells, cell_size, origin_xy, "GeometricMapper")
-        self.projector = DepthProjector(cell_size=self._grid_geom.cell_size, **ego_kwargs)
-        self.map_size = self._grid_geom.map_size
-        self.cell_size = self._grid_geom.cell_size
-        self._map = np.zeros((self.map_size, self.map_size, 2), dtype=np.uint8)
+        super().__init__(map_size_cells, cell_size, origin_xy, channels=2, dtype=np.uint8)
+        self.projector = DepthProjector(cell_size=self.cell_size, **ego_kwargs)
         # Per heading quarter: map-cell offsets (d_iy, d_ix) of every ego cell, flattened in
         # the ego map's row-major order, so pasting is one gather/scatter.
         s = self.projector.map_size
@@ -381,31 +402,6 @@ class GeometricMapper:
             d_iy = np.broadcast_to(k * fy - m * fx, (s, s)).reshape(-1)
             d_ix = np.broadcast_to(k * fx + m * fy, (s, s)).reshape(-1)
             self._ego_offsets.append((d_iy.astype(np.int64), d_ix.astype(np.int64)))
-
-    @property
-    def origin_xy(self) -> tuple[float, float]:
-        return self._grid_geom.origin_xy
-
-    @property
-    def grid(self) -> np.ndarray:
-        """The map itself, uint8 (map_size, map_size, 2) indexed ``[iy, ix, channel]`` (read-only view)."""
-        view = self._map.view()
-        view.setflags(write=False)
-        return view
-
-    def reset(self, origin_xy: Sequence[float] | None = None) -> None:
-        """Clear the map; optionally move its lower-left corner to ``origin_xy`` (m)."""
-        if origin_xy is not None:
-            self._grid_geom.origin_xy = _xy(origin_xy, "GeometricMapper.origin_xy")
-        self._map.fill(0)
-
-    def cell_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Cell indices ``(iy, ix)`` of points (..., 2) metres (may lie outside the map)."""
-        return self._grid_geom.cell_of(xy)
-
-    def cell_centre(self, iy: np.ndarray, ix: np.ndarray) -> np.ndarray:
-        """World coordinates (..., 2) metres of cell centres."""
-        return self._grid_geom.cell_centre(iy, ix)
 
     def update(
         self,
@@ -420,7 +416,7 @@ class GeometricMapper:
         ``ego`` may pass the depth's ego map (``self.projector.ego_map(depth)``) when the
         caller keeps it, e.g. cached per pose; it is used for headings that are multiples of
         90 degrees, and ``depth`` may then be None."""
-        iy, ix = self._grid_geom._agent_cell(agent_xy)
+        iy, ix = self._agent_cell(agent_xy)
         q = _heading_quarter(heading_deg)
         n = self.map_size
         flat_map = self._map.reshape(-1, 2)
@@ -445,7 +441,7 @@ class GeometricMapper:
             x, y = _xy(agent_xy, "agent_xy")
             wx = x + ahead_m * fx + right_m * fy  # right = (fy, -fx)
             wy = y + ahead_m * fy - right_m * fx
-            ty, tx = self._grid_geom.cell_of(np.stack([wx, wy], axis=-1))
+            ty, tx = self.cell_of(np.stack([wx, wy], axis=-1))
         inside = (ty >= 0) & (ty < n) & (tx >= 0) & (tx < n)
         target = ty * n + tx
         target = target[inside]
@@ -455,8 +451,7 @@ class GeometricMapper:
     def egocentric_crop(self, agent_xy: Sequence[float], heading_deg: float, size: int = 200) -> np.ndarray:
         """The map around the agent, turned so it faces up: float32 (size, size, 2), agent
         in cell (size // 2, size // 2), 0/1 values, zeros outside the map."""
-        iy, ix = self._grid_geom._agent_cell(agent_xy)
-        return _rotated_crop(self._map, iy, ix, heading_deg, size)
+        return super().egocentric_crop(agent_xy, heading_deg, size)
 
     def occupancy(self) -> np.ndarray:
         """Obstacle cells, bool (map_size, map_size) indexed ``[iy, ix]`` (a copy)."""
@@ -469,7 +464,7 @@ class GeometricMapper:
     def is_free(self, xy: np.ndarray) -> np.ndarray | bool:
         """Whether the cell containing each point (..., 2) metres is free for planning: not an
         obstacle (unexplored counts as free); points outside the map are not free."""
-        iy, ix = self._grid_geom.cell_of(xy)
+        iy, ix = self.cell_of(xy)
         n = self.map_size
         inside = (iy >= 0) & (iy < n) & (ix >= 0) & (ix < n)
         free = np.zeros(np.shape(iy), dtype=bool)
@@ -508,7 +503,7 @@ def audio_intensity(audio: np.ndarray, window: int = 150, threshold: float = 0.1
     return float(np.mean(values))
 
 
-class AcousticMapper:
+class AcousticMapper(_AllocentricMap):
     """AV-WaN's acoustic map: the audio intensity heard on each cell of the waypoint grid.
 
     Args:
@@ -522,47 +517,21 @@ class AcousticMapper:
     """
 
     def __init__(self, map_size_cells: int, cell_size: float, origin_xy: Sequence[float] = (0.0, 0.0)) -> None:
-        self._grid_geom = _AllocentricGrid(map_size_cells, cell_size, origin_xy, "AcousticMapper")
-        self.map_size = self._grid_geom.map_size
-        self.cell_size = self._grid_geom.cell_size
-        self._map = np.zeros((self.map_size, self.map_size, 1), dtype=np.float32)
+        super().__init__(map_size_cells, cell_size, origin_xy, channels=1, dtype=np.float32)
         self._visited = np.zeros((self.map_size, self.map_size), dtype=bool)
-
-    @property
-    def origin_xy(self) -> tuple[float, float]:
-        return self._grid_geom.origin_xy
-
-    @property
-    def grid(self) -> np.ndarray:
-        """Intensities, float32 (map_size, map_size, 1) indexed ``[iy, ix, 0]`` (read-only view)."""
-        view = self._map.view()
-        view.setflags(write=False)
-        return view
 
     def reset(self, origin_xy: Sequence[float] | None = None) -> None:
         """Clear the map; optionally move its lower-left corner to ``origin_xy`` (m)."""
-        if origin_xy is not None:
-            self._grid_geom.origin_xy = _xy(origin_xy, "AcousticMapper.origin_xy")
-        self._map.fill(0.0)
+        super().reset(origin_xy)
         self._visited.fill(False)
-
-    def cell_of(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Cell indices ``(iy, ix)`` of points (..., 2) metres (may lie outside the map)."""
-        return self._grid_geom.cell_of(xy)
 
     def update(self, agent_xy: Sequence[float], intensity: float) -> None:
         """Record the intensity heard at ``agent_xy`` (m) on the agent's cell."""
         value = float(intensity)
         if not math.isfinite(value) or value < 0:
             raise ValueError(f"intensity must be a finite number >= 0, got {intensity!r}")
-        iy, ix = self._grid_geom._agent_cell(agent_xy)
+        iy, ix = self._agent_cell(agent_xy)
         if self._visited[iy, ix]:
             value = 0.5 * value + 0.5 * float(self._map[iy, ix, 0])
         self._map[iy, ix, 0] = value
         self._visited[iy, ix] = True
-
-    def egocentric_crop(self, agent_xy: Sequence[float], heading_deg: float, size: int) -> np.ndarray:
-        """The map around the agent, turned so it faces up: float32 (size, size, 1), agent in
-        cell (size // 2, size // 2), zeros outside the map."""
-        iy, ix = self._grid_geom._agent_cell(agent_xy)
-        return _rotated_crop(self._map, iy, ix, heading_deg, size)
