@@ -633,7 +633,7 @@ def make_agent(spec: AgentSpec) -> Agent:
 def fixed_episodes(config: EnvConfig, num_episodes: int | None = None) -> list:
     """The first ``num_episodes`` of the fixed episode set of ``config``'s split (all of
     it when None: val 500, test 1000): the episodes ``episodes="fixed"`` replays."""
-    from sb3_davnav.envs.episodes import EVAL_EPISODES, make_episode_set
+    from sb3_davnav.envs.episodes import EVAL_EPISODES
 
     split = config.kwargs.get("split", "train")
     if split not in EVAL_EPISODES:
@@ -642,16 +642,7 @@ def fixed_episodes(config: EnvConfig, num_episodes: int | None = None) -> list:
         raise ValueError(f"num_episodes must be in [1, {EVAL_EPISODES[split]}] (the {split} set), got {num_episodes}")
     env = config.make()
     try:
-        base = env.unwrapped
-        return make_episode_set(
-            base.scene_source,
-            base.split,
-            base.sound_names,
-            num_episodes=num_episodes,
-            seed=int(config.kwargs.get("episode_seed", 0)),
-            dynamic=base.dynamic_fraction > 0,
-            complex_scenarios=base.scenario_config,
-        )
+        return env.unwrapped.fixed_episode_set(num_episodes)
     finally:
         env.close()
 

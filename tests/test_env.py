@@ -282,3 +282,14 @@ def test_episodes_record_to_video_with_gymnasium_record_video(tmp_path):
     env.close()
     videos = list((tmp_path / "videos").glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 0
+
+
+def test_fixed_episode_set_prefixes_match_the_replayed_set():
+    env = AudioGoalEnv("replica_like", split="val", sounds="val", dynamic=True)
+    full = env.fixed_episode_set()
+    assert len(full) == 500 and env.fixed_episode_set(12) == full[:12]
+    replay = AudioGoalEnv("replica_like", split="val", sounds="val", dynamic=True, episodes="fixed")
+    replay.reset(seed=0)
+    assert replay.episode == full[0]
+    replay.reset()
+    assert replay.episode == full[1]

@@ -166,18 +166,12 @@ class AudioGoalEnv(gym.Env):
         self.reward_scale = float(reward_scale)
         self.render_mode = render_mode
 
+        self.episode_seed = int(episode_seed)
         if episodes is None:
             self._episodes: list[Episode] | None = None
         elif isinstance(episodes, str):
             _check_choice("episodes", episodes, ["fixed"])
-            self._episodes = make_episode_set(
-                self.scene_source,
-                split,
-                self.sound_names,
-                seed=episode_seed,
-                dynamic=self.dynamic_fraction > 0,
-                complex_scenarios=self.scenario_config,
-            )
+            self._episodes = self.fixed_episode_set()
         else:
             self._episodes = list(episodes)
             if not self._episodes:
@@ -201,6 +195,20 @@ class AudioGoalEnv(gym.Env):
         # Called with the env after reset and after every primitive step (the maps of the
         # wrappers follow the agent through them, also between waypoint decisions).
         self.step_hooks: list[Callable[["AudioGoalEnv"], None]] = []
+
+    def fixed_episode_set(self, num_episodes: int | None = None) -> list[Episode]:
+        """The first ``num_episodes`` of this env's fixed evaluation set (all of it by
+        default: val 500, test 1000 episodes): what ``episodes="fixed"`` replays, decided by
+        the split, the sounds, the task, the scenarios and ``episode_seed`` alone."""
+        return make_episode_set(
+            self.scene_source,
+            self.split,
+            self.sound_names,
+            num_episodes=num_episodes,
+            seed=self.episode_seed,
+            dynamic=self.dynamic_fraction > 0,
+            complex_scenarios=self.scenario_config,
+        )
 
     # ------------------------------------------------------------------ episode state
     @property
