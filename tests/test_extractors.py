@@ -17,6 +17,8 @@ from sb3_davnav.policies.extractors import (
     ConvEncoder,
     DAVNavExtractor,
     PatchConvTranspose2d,
+    REPLICA_SPECTROGRAM_HW,
+    PhaseUpsampler,
     SpatialAudioEncoder,
     choose_layout,
 )
@@ -198,3 +200,38 @@ def test_spectrogram_decoder_mirrors_the_audio_encoder(spectrogram):
     assert decoder(audio).shape == (3, *spectrogram)
     kernels = [m.kernel_size for m in decoder.modules() if isinstance(m, nn.ConvTranspose2d)]
     assert kernels == [m.kernel_size for m in extractor.audio_encoder.modules() if isinstance(m, nn.Conv2d)][::-1]
+
+
+@pytest.mark.parametrize("kernel,stride,width_kernel,in_hw", [
+    (8, 3, 13, (65, 69)),  # the Replica spatial audio encoder
+    (8, 3, 13, (7, 9)),
+    (5, 2, 3, (6, 4)),
+    (3, 3, 1, (4, 5)),
+    (2, 4, 6, (3, 3)),  # kernel below the stride: gaps between patches
+])
+def test_phase_upsampler_equals_the_pytorch_layers_forward_and_backward(kernel, stride, width_kernel, in_hw):
+    th.manual_seed(0)
+    layer = PhaseUpsampler(2, 5, 3, kernel=kernel, stride=stride, width_kernel=width_kernel).double()
+    x = th.randn(3, *in_hw, 2, dtype=th.float64).permute(0, 3, 1, 2).requires_grad_()  # channels-last
+    expected = F.relu(layer.conv(F.relu(layer.transposed(x))))
+    out = layer(x)
+    assert out.shape == expected.shape == (3, 3, *layer.output_hw(in_hw))
+    th.testing.assert_close(out, expected, rtol=1e-10, atol=1e-12)
+    grad = th.randn_like(out)
+    got = th.autograd.grad(out, [x, *layer.parameters()], grad)
+    want = th.autograd.grad(expected, [x, *layer.parameters()], grad)
+    for g, w in zip(got, want):
+        th.testing.assert_close(g, w, rtol=1e-9, atol=1e-11)
+
+
+def test_replica_spatial_encoder_loads_state_dicts_saved_with_the_plain_layers():
+    """A model saved when the Replica encoder was Sequential(ConvT, ReLU, Conv, ReLU) still loads."""
+    th.manual_seed(0)
+    enc = SpatialAudioEncoder(2, REPLICA_SPECTROGRAM_HW, 200, channels=4, exact=True)
+    up = enc.net[0]
+    legacy = {"net.0.weight": up.transposed.weight.detach().clone() + 1.0, "net.0.bias": up.transposed.bias.detach().clone(),
+              "net.2.weight": up.conv.weight.detach().clone() - 1.0, "net.2.bias": up.conv.bias.detach().clone()}
+    fresh = SpatialAudioEncoder(2, REPLICA_SPECTROGRAM_HW, 200, channels=4, exact=True)
+    fresh.load_state_dict(legacy)
+    th.testing.assert_close(fresh.net[0].transposed.weight, legacy["net.0.weight"])
+    th.testing.assert_close(fresh.net[0].conv.weight, legacy["net.2.weight"])

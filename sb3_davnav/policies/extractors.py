@@ -227,6 +227,79 @@ class PatchConvTranspose2d(nn.ConvTranspose2d):
         return out.permute(0, 3, 1, 2)
 
 
+class PhaseUpsampler(nn.Module):
+    """``ReLU(Conv2d(ReLU(ConvTranspose2d(x))))`` for a square transposed convolution
+    (kernel ``k``, stride ``s``) followed by a 1 x ``t`` convolution, computed in the
+    stride's phase domain: the same function and the same parameters (``transposed`` and
+    ``conv``, laid out as PyTorch's layers), about 2x faster on CPUs, backward included.
+
+    Why: the transposed convolution of a 2-channel spectrogram to a 32 x 200 x 212 map is a
+    matrix product with two rows followed by a scatter-add, which PyTorch's CPU kernels run
+    far below their speed, and the 1 x 13 convolution back to 2 channels is as wasteful. In
+    the phase domain both are ordinary convolutions with many channels:
+
+    - output pixel ``(s u + p, s v + q)`` of the transposed convolution only meets kernel
+      taps ``(s a + p, s b + q)``, so all ``s * s`` phases together are one convolution
+      ``C_in -> s * C * s`` with a ceil(k / s)-square kernel of flipped taps;
+    - the 1 x ``t`` convolution keeps the row phase ``p`` and mixes column phases: per row
+      phase a convolution ``C * s -> 2 * s`` with a 1 x ceil((s - 1 + t) / s) kernel whose
+      taps are ``conv.weight`` gathered by ``s m + q' - q`` (zero outside ``[0, t)``), i.e. a
+      grouped convolution with ``s`` groups;
+    - the result is interleaved back (a pixel shuffle) and cropped to the true size.
+    Its inputs and outputs are channels-last in memory, the layout the fast kernels take.
+    """
+
+    def __init__(self, in_channels: int, channels: int, out_channels: int, kernel: int, stride: int, width_kernel: int):
+        super().__init__()
+        self.transposed = nn.ConvTranspose2d(in_channels, channels, kernel_size=kernel, stride=stride)
+        self.conv = nn.Conv2d(channels, out_channels, kernel_size=(1, width_kernel))
+        self.kernel, self.stride, self.width_kernel = kernel, stride, width_kernel
+        self.taps = -(-kernel // stride)  # transposed-convolution taps per phase and axis
+        self.width_taps = -(-(stride - 1 + width_kernel) // stride)
+        s = stride
+        # conv.weight column of (output phase q, input phase q', phase tap m): s m + q' - q
+        column = th.arange(self.width_taps)[None, None, :] * s + th.arange(s)[None, :, None] - th.arange(s)[:, None, None]
+        self.register_buffer("_column", column.clamp(0, width_kernel - 1), persistent=False)
+        self.register_buffer("_column_valid", (column >= 0) & (column < width_kernel), persistent=False)
+
+    def output_hw(self, hw: tuple[int, int]) -> tuple[int, int]:
+        """(H, W) of the result for an (h, w) input."""
+        full = ((hw[0] - 1) * self.stride + self.kernel, (hw[1] - 1) * self.stride + self.kernel)
+        return full[0], full[1] - self.width_kernel + 1
+
+    def _phase_weights(self) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+        s, a, k = self.stride, self.taps, self.kernel
+        w = self.transposed.weight  # (C_in, C, k, k)
+        c_in, c = w.shape[:2]
+        w = F.pad(w, (0, a * s - k, 0, a * s - k)).reshape(c_in, c, a, s, a, s).flip(2).flip(4)
+        first = w.permute(3, 1, 5, 0, 2, 4).reshape(s * c * s, c_in, a, a)  # out channels (p, c, q)
+        first_bias = self.transposed.bias[None, :, None].expand(s, c, s).reshape(-1)
+        w2 = self.conv.weight[:, :, 0, :]  # (O, C, t)
+        o = w2.shape[0]
+        second = w2[:, :, self._column] * self._column_valid  # (O, C, q, q', m)
+        second = second.permute(0, 2, 1, 3, 4).reshape(o * s, c * s, 1, self.width_taps)  # (o, q) <- (c, q')
+        second_bias = self.conv.bias[:, None].expand(o, s).reshape(-1)
+        return first, first_bias, second.repeat(s, 1, 1, 1), second_bias.repeat(s)
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        b, _, h, w = x.shape
+        s = self.stride
+        first, first_bias, second, second_bias = self._phase_weights()
+        out_h, out_w = self.output_hw((h, w))
+        # Phase columns the second convolution reads: one more per output phase column, and
+        # (when the kernel is narrower than the stride) past the transposed output's end,
+        # where only zero taps meet them.
+        extra = max(0, -(-out_w // s) - 1 + self.width_taps - (w + self.taps - 1))
+        if extra:
+            x = F.pad(x, (0, extra))
+        y = F.relu(F.conv2d(x, first, first_bias, padding=self.taps - 1), inplace=True)
+        z = F.relu(F.conv2d(y, second, second_bias, groups=s))  # (B, (p, o, q), h', w')
+        hp, wp = z.shape[-2:]
+        o = self.conv.out_channels
+        z = z.reshape(b, s, o, s, hp, wp).permute(0, 2, 4, 1, 5, 3).reshape(b, o, hp * s, wp * s)
+        return z[:, :, :out_h, :out_w]
+
+
 class SpatialAudioEncoder(nn.Module):
     """Maps the binaural spectrogram (B, C, F, T) to a 2-channel map (B, 2, M, M) aligned
     with the geometric map, with transposed convolutions.
@@ -234,7 +307,8 @@ class SpatialAudioEncoder(nn.Module):
     ``exact=True`` builds the thesis encoders when the spectrogram is 65x69 (Replica:
     ConvT(k8, s3), Conv(k(1,13))) or 65x26 (MP3D: ConvT(k(5,2), s(3,4)),
     ConvT(k(4,2), s(1,2)), Conv(k(1,5))); both give 200x200, resized to M when M != 200.
-    Otherwise (``exact=False``, or another spectrogram) a cheap encoder that never holds a
+    The Replica encoder runs as a :class:`PhaseUpsampler` (same layers, same parameters,
+    about 2x faster on CPUs). Otherwise (``exact=False``, or another spectrogram) a cheap encoder that never holds a
     many-channel M x M tensor: a 4x4 stride-4 convolution to ``channels`` coarse cells,
     then a non-overlapping transposed convolution (``PatchConvTranspose2d``) straight to
     the 2 x M x M map. Every layer is followed by a ReLU.
@@ -247,13 +321,8 @@ class SpatialAudioEncoder(nn.Module):
         self.map_size = map_size
         c = channels
         if exact and spectrogram_hw == REPLICA_SPECTROGRAM_HW:
-            layers: list[nn.Module] = [
-                nn.ConvTranspose2d(in_channels, c, kernel_size=8, stride=3),
-                nn.ReLU(inplace=True),  # in place: the 32 x 200 x 212 map is the model's largest tensor
-                nn.Conv2d(c, 2, kernel_size=(1, 13)),
-                nn.ReLU(),
-                Resize(map_size),
-            ]
+            # ConvT(k8, s3) + ReLU + Conv(k(1, 13)) + ReLU, computed in the phase domain.
+            layers: list[nn.Module] = [PhaseUpsampler(in_channels, c, 2, kernel=8, stride=3, width_kernel=13), Resize(map_size)]
         elif exact and spectrogram_hw == MP3D_SPECTROGRAM_HW:
             layers = [
                 nn.ConvTranspose2d(in_channels, c, kernel_size=(5, 2), stride=(3, 4)),
@@ -274,6 +343,19 @@ class SpatialAudioEncoder(nn.Module):
                 nn.ReLU(),
             ]
         self.net = nn.Sequential(*layers)
+        self._phase = isinstance(layers[0], PhaseUpsampler)
+
+    # Models saved before the Replica encoder became a PhaseUpsampler hold its layers as
+    # net.0 (ConvTranspose2d) and net.2 (Conv2d); the parameters are the same.
+    _LEGACY_REPLICA_KEYS = {"net.0.weight": "net.0.transposed.weight", "net.0.bias": "net.0.transposed.bias",
+                            "net.2.weight": "net.0.conv.weight", "net.2.bias": "net.0.conv.bias"}
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        if self._phase and prefix + "net.0.weight" in state_dict:
+            for old, new in self._LEGACY_REPLICA_KEYS.items():
+                if prefix + old in state_dict:
+                    state_dict[prefix + new] = state_dict.pop(prefix + old)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def forward(self, spectrogram: th.Tensor) -> th.Tensor:
         return self.net(spectrogram)
