@@ -136,3 +136,31 @@ def test_shape_rejects_bad_length():
         spectrogram_shape(10)
     with pytest.raises(ValueError, match="num_samples"):
         spectrogram_shape(1000.0)
+
+
+def test_fft_backends_agree_and_leave_torch_threads_alone(monkeypatch):
+    from sb3_davnav.world import fft
+
+    audio = np.random.default_rng(3).standard_normal((2, 44100)).astype(np.float32)
+    results = {}
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        for backend in fft.BACKENDS:
+            monkeypatch.setattr(fft, "BACKEND", backend)
+            results[backend] = binaural_spectrogram(audio)
+            assert torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(threads)
+    np.testing.assert_allclose(results["torch"], results["scipy"], rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(results["torch"], reference_spectrogram(audio), rtol=1e-4, atol=1e-4)
+
+
+def test_fft_backend_can_be_forced_and_a_bad_name_is_named(monkeypatch):
+    from sb3_davnav.world import fft
+
+    monkeypatch.setenv("SB3_DAVNAV_FFT", "scipy")
+    assert fft._choose_backend() == "scipy"
+    monkeypatch.setenv("SB3_DAVNAV_FFT", "fftw")
+    with pytest.raises(ValueError, match="SB3_DAVNAV_FFT='fftw'.*torch, scipy"):
+        fft._choose_backend()

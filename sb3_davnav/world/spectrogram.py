@@ -13,7 +13,8 @@ reproduce these features.
 
 This runs once per environment step, so the per-length set-up (window, frame view geometry,
 scratch buffers) is made once per thread and reused, and both channels go through one real
-FFT: about 0.9 ms for one second at 44.1 kHz and 0.36 ms at 16 kHz on one core.
+FFT, on PyTorch's MKL when it has it (:mod:`sb3_davnav.world.fft` says why): one second at
+44.1 kHz took 1.8 ms against 2.75 ms with scipy's FFT on this project's Intel machine.
 """
 
 from __future__ import annotations
@@ -21,8 +22,9 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-import scipy.fft
 import scipy.signal
+
+from sb3_davnav.world import fft
 
 __all__ = [
     "N_FFT",
@@ -158,7 +160,7 @@ def binaural_spectrogram(audio: np.ndarray) -> np.ndarray:
     padded[:, _PAD + n :] = audio[:, n - 1 - _PAD : n - 1][:, ::-1]
 
     np.multiply(plan.frames(), plan.window, out=plan.fft_in[:, :, :WIN_LENGTH])
-    spectrum = scipy.fft.rfft(plan.fft_in, axis=-1, workers=1)
+    spectrum = fft.rfft(plan.fft_in, N_FFT)
 
     buf = plan.pool_buf
     np.abs(spectrum, out=buf[:, : plan.num_frames, :_NUM_BINS])
