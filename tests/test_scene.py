@@ -202,3 +202,25 @@ def test_disk_cache_is_used_and_a_corrupt_file_is_rebuilt(tmp_path):
     embedded._SCENES.clear()
     assert np.array_equal(load_scene("replica_like", "test", 2).positions, first.positions)
     assert not list(path.parent.glob("*.tmp"))
+
+
+def test_spectrogram_cache_counts_one_miss_then_hits():
+    from sb3_davnav.world import scene as scene_module
+
+    scene = load_scene("replica_like", "train", 0)
+    clip = np.sin(np.arange(4410, dtype=np.float32) * 0.3)
+    key = ("test-cache-counter", 4410)  # a sound key no other test uses
+    hits0, misses0 = scene_module.spectrogram_cache_stats()
+    first = scene.hear(key, clip, 0, 1, 90)
+    second = scene.hear(key, clip, 0, 1, 90)
+    hits1, misses1 = scene_module.spectrogram_cache_stats()
+    assert second is first
+    assert (hits1 - hits0, misses1 - misses0) == (1, 1)
+
+
+def test_env_benchmark_reports_the_share_of_uncached_spectrograms():
+    from sb3_davnav.benchmarks.env import CONFIGS, run
+
+    rows = run(steps=30, repeats=1, warmup=0, configs={"raw static clean": CONFIGS["raw static clean"]})
+    assert rows[0]["steps_per_s"] > 0
+    assert 0.0 < rows[0]["spectrogram_misses"] <= 1.0

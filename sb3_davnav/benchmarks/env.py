@@ -71,6 +71,7 @@ def run(
     import torch
 
     import sb3_davnav  # noqa: F401
+    from sb3_davnav.world.scene import spectrogram_cache_stats
 
     torch.set_num_threads(1)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -79,7 +80,9 @@ def run(
         env = gym.make(env_id, scenes=family, max_episode_steps=200, **kwargs)
         rng = np.random.default_rng(seed)
         _steps_per_second(env, warmup, rng)
+        hits, misses = spectrogram_cache_stats()
         figures = [_steps_per_second(env, steps, rng) for _ in range(repeats)]
+        hits, misses = (a - b for a, b in zip(spectrogram_cache_stats(), (hits, misses)))
         rows.append(
             {
                 "config": name,
@@ -88,6 +91,9 @@ def run(
                 "min": min(figures),
                 "max": max(figures),
                 "target": TARGETS.get(name),
+                # share of the timed spectrogram lookups that had to compute one (mixtures
+                # with an audible distractor are computed without a lookup)
+                "spectrogram_misses": misses / max(1, hits + misses),
             }
         )
         env.close()
@@ -104,7 +110,10 @@ def main(quick: bool = False) -> list[dict[str, Any]]:
         print(f"env steps per second, one core, {family} (median of {repeats} x {steps}; waypoint forms: decisions/s)")
         for r in family_rows:
             target = f"(target >= {r['target']})" if r["target"] and family == "replica_like" else ""
-            print(f"  {r['config']:42s} {r['steps_per_s']:8.0f}  [{r['min']:.0f}..{r['max']:.0f}] {target}")
+            print(
+                f"  {r['config']:42s} {r['steps_per_s']:8.0f}  [{r['min']:.0f}..{r['max']:.0f}]"
+                f"  uncached spectrograms {100 * r['spectrogram_misses']:3.0f} %  {target}"
+            )
     return rows
 
 

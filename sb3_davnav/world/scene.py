@@ -40,18 +40,25 @@ _STEPS = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.int64)
 
 
 class LRUCache:
-    """A small bounded mapping that forgets the least recently used entry first."""
+    """A small bounded mapping that forgets the least recently used entry first.
+
+    ``hits`` and ``misses`` count the lookups of :meth:`get` (the benchmarks report them)."""
 
     def __init__(self, max_entries: int) -> None:
         if max_entries < 1:
             raise ValueError(f"LRUCache max_entries must be >= 1, got {max_entries}")
         self.max_entries = int(max_entries)
         self._data: OrderedDict[Hashable, Any] = OrderedDict()
+        self.hits = 0
+        self.misses = 0
 
     def get(self, key: Hashable) -> Any:
         value = self._data.get(key)
         if value is not None:
             self._data.move_to_end(key)
+            self.hits += 1
+        else:
+            self.misses += 1
         return value
 
     def put(self, key: Hashable, value: Any) -> None:
@@ -198,6 +205,13 @@ def build_graph(
 
 _DEPTH_CACHE = LRUCache(DEPTH_CACHE_ENTRIES)
 _SPECTROGRAM_CACHE = LRUCache(SPECTROGRAM_CACHE_ENTRIES)
+
+
+def spectrogram_cache_stats() -> tuple[int, int]:
+    """``(hits, misses)`` of the process's spectrogram cache since it started: every
+    :meth:`Scene.hear` is one lookup, and a miss costs an RIR, a convolution and a
+    spectrogram."""
+    return _SPECTROGRAM_CACHE.hits, _SPECTROGRAM_CACHE.misses
 
 
 class Scene:
