@@ -19,8 +19,9 @@ install: $(STAMP)
 train: $(STAMP)
 	$(VENV)/bin/sb3-davnav quickstart
 
+# -q comes from pyproject.toml; a second -q would hide pytest's "N passed" line.
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2
+	$(PY) -m pytest -n 2
 
 bench: $(STAMP)
 	$(VENV)/bin/sb3-davnav bench all
