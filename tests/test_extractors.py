@@ -11,13 +11,13 @@ from torch.nn import functional as F
 
 from sb3_davnav.policies.extractors import (
     MP3D_LAYOUT,
+    REPLICA_SPECTROGRAM_HW,
     THESIS_LAYOUT,
     AVNavExtractor,
     AVWaNExtractor,
     ConvEncoder,
     DAVNavExtractor,
     PatchConvTranspose2d,
-    REPLICA_SPECTROGRAM_HW,
     PhaseUpsampler,
     SpatialAudioEncoder,
     choose_layout,

@@ -80,9 +80,9 @@ def run(
         env = gym.make(env_id, scenes=family, max_episode_steps=200, **kwargs)
         rng = np.random.default_rng(seed)
         _steps_per_second(env, warmup, rng)
-        hits, misses = spectrogram_cache_stats()
+        before = spectrogram_cache_stats()
         figures = [_steps_per_second(env, steps, rng) for _ in range(repeats)]
-        hits, misses = (a - b for a, b in zip(spectrogram_cache_stats(), (hits, misses)))
+        hits, misses = (now - then for now, then in zip(spectrogram_cache_stats(), before))
         rows.append(
             {
                 "config": name,

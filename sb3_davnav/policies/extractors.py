@@ -246,7 +246,8 @@ class PhaseUpsampler(nn.Module):
       taps are ``conv.weight`` gathered by ``s m + q' - q`` (zero outside ``[0, t)``), i.e. a
       grouped convolution with ``s`` groups;
     - the result is interleaved back (a pixel shuffle) and cropped to the true size.
-    Its inputs and outputs are channels-last in memory, the layout the fast kernels take.
+    It is fastest on channels-last inputs, the layout that a permuted (B, H, W, C)
+    observation already has; the output is a (B, O, H, W) view of the uncropped result.
     """
 
     def __init__(self, in_channels: int, channels: int, out_channels: int, kernel: int, stride: int, width_kernel: int):
@@ -308,8 +309,8 @@ class SpatialAudioEncoder(nn.Module):
     ConvT(k8, s3), Conv(k(1,13))) or 65x26 (MP3D: ConvT(k(5,2), s(3,4)),
     ConvT(k(4,2), s(1,2)), Conv(k(1,5))); both give 200x200, resized to M when M != 200.
     The Replica encoder runs as a :class:`PhaseUpsampler` (same layers, same parameters,
-    about 2x faster on CPUs). Otherwise (``exact=False``, or another spectrogram) a cheap encoder that never holds a
-    many-channel M x M tensor: a 4x4 stride-4 convolution to ``channels`` coarse cells,
+    about 2x faster on CPUs). Otherwise (``exact=False``, or another spectrogram) a cheap
+    encoder that never holds a many-channel M x M tensor: a 4x4 stride-4 convolution to ``channels`` coarse cells,
     then a non-overlapping transposed convolution (``PatchConvTranspose2d``) straight to
     the 2 x M x M map. Every layer is followed by a ReLU.
     """
@@ -343,7 +344,6 @@ class SpatialAudioEncoder(nn.Module):
                 nn.ReLU(),
             ]
         self.net = nn.Sequential(*layers)
-        self._phase = isinstance(layers[0], PhaseUpsampler)
 
     # Models saved before the Replica encoder became a PhaseUpsampler hold its layers as
     # net.0 (ConvTranspose2d) and net.2 (Conv2d); the parameters are the same.
@@ -351,7 +351,7 @@ class SpatialAudioEncoder(nn.Module):
                             "net.2.weight": "net.0.conv.weight", "net.2.bias": "net.0.conv.bias"}
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
-        if self._phase and prefix + "net.0.weight" in state_dict:
+        if isinstance(self.net[0], PhaseUpsampler) and prefix + "net.0.weight" in state_dict:
             for old, new in self._LEGACY_REPLICA_KEYS.items():
                 if prefix + old in state_dict:
                     state_dict[prefix + new] = state_dict.pop(prefix + old)
