@@ -8,6 +8,8 @@
   an episode, and keeps the best model.
 * :class:`UpdateCheckpointCallback` saves the model right after a PPO update, so a resumed
   run continues from a consistent point.
+* :class:`StartDistanceCurriculum` widens the start-to-source distance of the training
+  episodes as training goes on (a training recipe; evaluation episodes never change).
 * :class:`NavigationProgressCallback` is a plain tqdm bar (no rich needed) with the latest
   success rate and SPL or DSPL.
 
@@ -50,6 +52,7 @@ __all__ = [
     "NavigationEvalCallback",
     "UpdateCheckpointCallback",
     "NavigationProgressCallback",
+    "StartDistanceCurriculum",
     "latest_checkpoint",
 ]
 
@@ -313,6 +316,65 @@ class UpdateCheckpointCallback(BaseCallback):
         for _steps, old in found[: -self.keep]:
             old.unlink()
         return path
+
+
+class StartDistanceCurriculum(BaseCallback):
+    """Training episodes that start close to the source and move away as training goes on.
+
+    At ``t`` environment steps the sampled episodes have a start-to-source geodesic of
+    ``min_hops`` to ``max_hops(t)`` grid steps, ``max_hops`` growing linearly from
+    ``start_max_hops`` at step 0 to ``end_max_hops`` at ``full_at_step``; from then on (or
+    with ``end_max_hops=None`` at that point) there is no upper bound: the task's own
+    distribution. Set on every env of the training VecEnv at each rollout's start
+    (``env_method("set_start_hops")``), logged as ``curriculum/max_hops`` (0: no bound).
+    Decided by the step count alone, so a resumed run continues where it was.
+
+    Why: a new agent that must walk 10 hops by ear and then STOP on the right node almost
+    never succeeds, so the success reward (and with it the STOP decision) is almost never
+    seen; from a few hops away random walks reach and stop on the source often enough.
+    """
+
+    def __init__(
+        self,
+        full_at_step: int,
+        start_max_hops: int = 6,
+        end_max_hops: int | None = None,
+        min_hops: int = 4,
+        verbose: int = 0,
+    ) -> None:
+        super().__init__(verbose)
+        if int(full_at_step) < 0:
+            raise ValueError(f"full_at_step must be >= 0, got {full_at_step!r}")
+        if int(min_hops) < 1 or int(start_max_hops) < int(min_hops):
+            raise ValueError(f"need 1 <= min_hops <= start_max_hops, got {min_hops!r} and {start_max_hops!r}")
+        if end_max_hops is not None and int(end_max_hops) < int(start_max_hops):
+            raise ValueError(f"end_max_hops must be None or >= start_max_hops, got {end_max_hops!r}")
+        self.full_at_step = int(full_at_step)
+        self.start_max_hops = int(start_max_hops)
+        self.end_max_hops = None if end_max_hops is None else int(end_max_hops)
+        self.min_hops = int(min_hops)
+
+    def max_hops(self, step: int) -> int | None:
+        """The upper bound of the start distance at ``step`` (None: no bound)."""
+        if step >= self.full_at_step:
+            return self.end_max_hops
+        end = self.end_max_hops if self.end_max_hops is not None else 2 * self.start_max_hops + 10
+        fraction = step / max(self.full_at_step, 1)
+        return int(round(self.start_max_hops + (end - self.start_max_hops) * fraction))
+
+    def _apply(self) -> None:
+        high = self.max_hops(self.num_timesteps)
+        self.training_env.env_method("set_start_hops", (self.min_hops, high))
+        self.logger.record("curriculum/max_hops", 0 if high is None else high)
+
+    def _on_training_start(self) -> None:
+        self._apply()
+
+    def _on_rollout_start(self) -> None:
+        self._apply()
+
+    def _on_step(self) -> bool:
+        return True
 
 
 class NavigationProgressCallback(BaseCallback):

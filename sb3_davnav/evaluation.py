@@ -89,6 +89,9 @@ TABLE_METRICS: dict[str, tuple[tuple[str, str], ...]] = {
 }
 # The env kwargs an evaluation condition decides; a model's own values for them are dropped.
 _CONDITION_KEYS = ("split", "sounds", "sound_split", "episodes", "episode_seed", "dynamic_fraction", "complex_scenarios")
+# Env kwargs of a training recipe (reward shaping, curriculum) that evaluation leaves out:
+# the evaluated task is always the thesis's.
+TRAINING_ONLY_KEYS = ("slack_reward", "success_reward", "wrong_stop_reward", "start_hops", "expert_actions")
 _EPISODE_FIELDS = ("success", "spl", "sna", "dspl", "dsna", "num_actions", "path_length", "geodesic_start")
 
 
@@ -205,7 +208,7 @@ class EnvConfig:
     def for_condition(self, condition: "Condition") -> "EnvConfig":
         """This env's agent-side kwargs (action space, maps, scenes...) with the episodes,
         sounds and audio of ``condition``."""
-        kwargs = {k: v for k, v in self.kwargs.items() if k not in _CONDITION_KEYS}
+        kwargs = {k: v for k, v in self.kwargs.items() if k not in _CONDITION_KEYS and k not in TRAINING_ONLY_KEYS}
         kwargs["split"] = condition.scene_split
         sound_split = condition.sound_split
         bank = self.kwargs.get("sounds")

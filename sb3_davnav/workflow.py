@@ -373,7 +373,7 @@ def build_model(cfg: TrainConfig, env: Any, tb_dir: Path) -> Any:
         policy = _import_dotted(policy, "policy", cfg.source)
     policy_kwargs = _eval_policy_kwargs(cfg.policy_kwargs, cfg.source) if isinstance(cfg.policy_kwargs, str) else dict(cfg.policy_kwargs)
     _check_hyperparams(cfg.hyperparams, cfg.source)
-    hyperparams = {k: (_schedule(v, k) if k in ("learning_rate", "clip_range", "clip_range_vf") else v) for k, v in cfg.hyperparams.items()}
+    hyperparams = {k: (_schedule(v, k) if k in ("learning_rate", "clip_range", "clip_range_vf", "imitation_coef") else v) for k, v in cfg.hyperparams.items()}
     return DAVNavPPO(
         policy, env, policy_kwargs=policy_kwargs, tensorboard_log=str(tb_dir), seed=cfg.seed, device=cfg.device, verbose=0, **hyperparams
     )

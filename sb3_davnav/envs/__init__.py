@@ -47,6 +47,7 @@ def make_audiogoal(
     map_size: int = 200,
     acoustic_map_size: int = 20,
     reward_scale: float | None = None,
+    expert_actions: bool = False,
     **kwargs: Any,
 ) -> gym.Env:
     """Build an :class:`AudioGoalEnv` and compose its wrappers.
@@ -59,6 +60,8 @@ def make_audiogoal(
         map_size: side of the egocentric geometric-map crop in 0.1 m cells (200).
         acoustic_map_size: side of the egocentric acoustic-map crop in grid cells (20).
         reward_scale: the geodesic progress weight; default 1.0 raw, 0.25 waypoints.
+        expert_actions: add the oracle's action for each observation to ``info`` (a
+            training signal, see :class:`~sb3_davnav.envs.wrappers.ExpertActionInfo`).
         kwargs: passed to :class:`AudioGoalEnv`.
     """
     if action_space not in ACTION_SPACES:
@@ -87,6 +90,10 @@ def make_audiogoal(
             env = wrappers.WaypointActions(env, grid=waypoint_grid)
         elif action_space == "continuous":
             env = wrappers.ContinuousActions(env)
+    if expert_actions:
+        from sb3_davnav.envs.wrappers import ExpertActionInfo
+
+        env = ExpertActionInfo(env)
     return env
 
 

@@ -8,10 +8,15 @@ Gymnasium env with Dict observations:
   agent hears this step (T = 69 at 44.1 kHz, 26 at 16 kHz).
 
 Raw actions ``Discrete(4)``: STOP, MOVE_FORWARD, TURN_LEFT (+90 degrees), TURN_RIGHT. Success
-is STOP on the source's *current* node. Reward per step: ``-0.01 + scale * (d_prev - d_now)
-+ 10 * success`` where both distances are geodesics to the source's current node (so the
-agent is neither rewarded nor punished for the source's own moves); ``scale`` is 1.0 for
-raw actions and 0.25 for waypoints.
+is STOP on the source's *current* node. Reward per primitive step: ``slack + scale * (d_prev -
+d_now) + 10 * success``, ``slack = -0.01``, where ``d_prev`` and ``d_now`` are the geodesics
+from the agent's node before and after its own move to the node the source stood on when the
+agent moved (so the agent is neither rewarded nor punished for the source's own moves, which
+come after the agent's in each step); ``scale`` is 1.0 for raw actions and 0.25 for
+waypoints. These are the thesis's rewards; ``slack_reward``, ``success_reward`` and
+``wrong_stop_reward`` (added when STOP is called off the source, 0 in the thesis) change them
+for training recipes. The reward never enters the metrics, so evaluation does not depend
+on it.
 
 Episodes end on STOP (terminated) or after ``max_episode_steps`` primitive steps
 (truncated). Every step's ``info`` holds the episode's metrics so far (see :mod:`.metrics`):
@@ -33,7 +38,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource, SceneSource
-from sb3_davnav.envs.episodes import Episode, make_episode_set, sample_episode
+from sb3_davnav.envs.episodes import MIN_START_HOPS, Episode, make_episode_set, sample_episode
 from sb3_davnav.envs.metrics import EpisodeRecorder, least_action_count
 from sb3_davnav.envs.motion import MovingSource
 from sb3_davnav.envs.scenarios import EpisodeScenario, ScenarioConfig, spec_augment
@@ -46,14 +51,36 @@ ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
 SOUND_SPLITS = ("heard", "val", "unheard")
 SPECTROGRAM_HIGH = 30.0  # log1p magnitudes stay far below this
 
-_SLACK_REWARD = -0.01
-_SUCCESS_REWARD = 10.0
+SLACK_REWARD = -0.01  # the thesis's reward per primitive step
+SUCCESS_REWARD = 10.0
 
 
 def _check_choice(field: str, value: Any, allowed: Sequence[Any]) -> Any:
     if value not in allowed:
         raise ValueError(f"{field} must be one of {list(allowed)}, got {value!r}")
     return value
+
+
+def _check_number(field: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{field} must be a number, got {value!r}")
+    if not np.isfinite(value):
+        raise ValueError(f"{field} must be finite, got {value!r}")
+    return float(value)
+
+
+def _check_start_hops(value: Any) -> tuple[int, int | None]:
+    """``(low, high)`` with ``MIN_START_HOPS <= low``, high None or ``>= low``."""
+    if value is None:
+        return (MIN_START_HOPS, None)
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise ValueError(f"start_hops must be a pair (low, high), got {value!r}")
+    low, high = value
+    if isinstance(low, bool) or not isinstance(low, (int, np.integer)) or low < 1:
+        raise ValueError(f"start_hops low must be an integer >= 1, got {low!r}")
+    if high is not None and (isinstance(high, bool) or not isinstance(high, (int, np.integer)) or high < low):
+        raise ValueError(f"start_hops high must be None or an integer >= low ({low}), got {high!r}")
+    return int(low), None if high is None else int(high)
 
 
 class AudioGoalEnv(gym.Env):
@@ -74,6 +101,13 @@ class AudioGoalEnv(gym.Env):
             defaults (``"raw"``, 3, ``()``) are valid - ``gymnasium.make`` applies the rest.
         max_episode_steps: primitive steps before the episode is truncated (500).
         reward_scale: weight of the geodesic progress term (default 1.0).
+        slack_reward: reward of every primitive step (the thesis's -0.01).
+        success_reward: reward of a successful STOP (the thesis's 10).
+        wrong_stop_reward: reward of a STOP off the source's node (0 in the thesis; a
+            training recipe may make it negative).
+        start_hops: ``(low, high)`` geodesic hops between start and source for *sampled*
+            episodes (a training curriculum; ``high`` None for no bound); default
+            ``(4, None)``, SoundSpaces' filter. Fixed evaluation sets never use it.
         episodes: None to sample episodes, ``"fixed"`` for the split's fixed evaluation set
             (val 500, test 1000, replayed in order), or a list of :class:`Episode`.
         episode_seed: the seed of the fixed evaluation set.
@@ -97,6 +131,10 @@ class AudioGoalEnv(gym.Env):
         maps: Sequence[str] = (),
         max_episode_steps: int = 500,
         reward_scale: float = 1.0,
+        slack_reward: float = SLACK_REWARD,
+        success_reward: float = SUCCESS_REWARD,
+        wrong_stop_reward: float = 0.0,
+        start_hops: Sequence[int | None] | None = None,
         episodes: str | Sequence[Episode] | None = None,
         episode_seed: int = 0,
         sound_split: str = "heard",
@@ -163,7 +201,11 @@ class AudioGoalEnv(gym.Env):
         self.move_probability = float(move_probability)
         self.scenario_config: ScenarioConfig | None = complex_scenarios
         self.max_episode_steps = int(max_episode_steps)
-        self.reward_scale = float(reward_scale)
+        self.reward_scale = _check_number("reward_scale", reward_scale)
+        self.slack_reward = _check_number("slack_reward", slack_reward)
+        self.success_reward = _check_number("success_reward", success_reward)
+        self.wrong_stop_reward = _check_number("wrong_stop_reward", wrong_stop_reward)
+        self.start_hops = _check_start_hops(start_hops)
         self.render_mode = render_mode
 
         self.episode_seed = int(episode_seed)
@@ -234,7 +276,14 @@ class AudioGoalEnv(gym.Env):
             dynamic=dynamic,
             complex_scenarios=self.scenario_config,
             split=self.split,
+            min_hops=self.start_hops[0],
+            max_hops=self.start_hops[1],
         )
+
+    def set_start_hops(self, start_hops: Sequence[int | None] | None) -> None:
+        """Change the geodesic range of the episodes sampled from the next reset on (a
+        curriculum callback calls it through ``VecEnv.env_method``)."""
+        self.start_hops = _check_start_hops(start_hops)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -326,8 +375,7 @@ class AudioGoalEnv(gym.Env):
         if not 0 <= action < 4:
             raise ValueError(f"action must be in [0, 3] ({', '.join(ACTION_NAMES)}), got {action}")
         scene = self.scene
-        hops = scene.hops
-        d_prev = hops[self.agent_node, self.source.node] * scene.grid_size
+        agent_before, source_then = self.agent_node, self.source.node
         self.collision = False
         if action == MOVE_FORWARD:
             nb = scene.forward_neighbor(self.agent_node, self.agent_heading)
@@ -347,10 +395,9 @@ class AudioGoalEnv(gym.Env):
         else:
             self.source.step(self.agent_node)
         self.recorder.step(action, self.agent_node, self.agent_heading, self.source.node)
-        d_now = hops[self.agent_node, self.source.node] * scene.grid_size
-        reward = _SLACK_REWARD + self.reward_scale * float(d_prev - d_now)
-        if success:
-            reward += _SUCCESS_REWARD
+        reward = self._step_reward(agent_before, self.agent_node, source_then)
+        if action == STOP:
+            reward += self.success_reward if success else self.wrong_stop_reward
         terminated = action == STOP
         truncated = not terminated and self.num_steps >= self.max_episode_steps
         return reward, terminated, truncated, self._end_step(terminated, truncated)
@@ -364,12 +411,19 @@ class AudioGoalEnv(gym.Env):
             raise RuntimeError("the episode has ended: call reset()")
         self.collision = False
         self.num_steps += 1
+        source_then = self.source.node
         self.source.step(self.agent_node)
-        # Both progress distances are to the source's current node and the agent stood
-        # still, so only the slack reward remains.
-        reward = _SLACK_REWARD
+        # The agent stands still: its progress term is zero by the same rule as a move's.
+        reward = self._step_reward(self.agent_node, self.agent_node, source_then)
         truncated = self.num_steps >= self.max_episode_steps
         return reward, False, truncated, self._end_step(False, truncated)
+
+    def _step_reward(self, agent_before: int, agent_after: int, source_node: int) -> float:
+        """Slack plus the progress of the agent's own move: geodesics from its node before
+        and after the move to ``source_node``, where the source stood when the agent moved."""
+        hops = self.scene.hops
+        progress = float(hops[agent_before, source_node] - hops[agent_after, source_node]) * self.scene.grid_size
+        return self.slack_reward + self.reward_scale * progress
 
     def _end_step(self, terminated: bool, truncated: bool) -> dict:
         """What closes every step: the next step's audio draws, the hooks, the info."""

@@ -76,18 +76,27 @@ def sample_episode(
     complex_scenarios: ScenarioConfig | None,
     episode_id: int = 0,
     split: str = "train",
+    min_hops: int = MIN_START_HOPS,
+    max_hops: int | None = None,
 ) -> Episode:
-    """Draw an episode in ``scene``: a start and a source node at least four grid steps apart
-    by geodesic, with geodesic/euclidean above 1.1 when such a pair is found within a few
-    tries (small open rooms may have none), a random start heading and target sound."""
+    """Draw an episode in ``scene``: a start and a source node at least ``min_hops`` (four,
+    SoundSpaces' filter) grid steps apart by geodesic, and at most ``max_hops`` when given (a
+    training curriculum), with geodesic/euclidean above 1.1 when such a pair is found within
+    a few tries (small open rooms may have none), a random start heading and target sound.
+    When a start has no node in range, the farthest nodes within range of it are taken."""
     hops = scene.hops
     n = scene.num_nodes
     best: tuple[int, int] | None = None
     for attempt in range(_RATIO_TRIES):
         start = int(rng.integers(n))
-        far = np.flatnonzero(hops[start] >= MIN_START_HOPS)
+        row = hops[start]
+        in_range = row >= min_hops
+        if max_hops is not None:
+            in_range &= row <= max_hops
+        far = np.flatnonzero(in_range)
         if len(far) == 0:
-            far = np.flatnonzero(hops[start] == hops[start].max())
+            reachable = row if max_hops is None else np.where(row <= max_hops, row, -1)
+            far = np.flatnonzero(reachable == reachable.max())
         source = int(far[rng.integers(len(far))])
         if best is None:
             best = (start, source)

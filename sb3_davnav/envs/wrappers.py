@@ -9,6 +9,8 @@
   the agent (``Discrete(S * S)``, see :meth:`WaypointActions.waypoint_offset`; the centre
   is STOP) with an ``action_mask``; a planner on the agent's own map drives up to 10
   primitive steps per decision.
+* :class:`ExpertActionInfo` puts the oracle's action for each new observation in
+  ``info["expert_action"]``, for training recipes that imitate it (training only).
 * :class:`ContinuousActions` takes (velocity, angular velocity) and discretises it to grid
   moves (thesis Algorithm 3), with an idle step when the move is below half a cell.
 
@@ -35,6 +37,7 @@ __all__ = [
     "AcousticMapObservation",
     "WaypointActions",
     "ContinuousActions",
+    "ExpertActionInfo",
     "geometric_mapper",
     "ACOUSTIC_MAP_HIGH",
 ]
@@ -558,3 +561,30 @@ class ContinuousActions(gym.Wrapper):
             reward += r
         obs = self.env.get_wrapper_attr("full_observation")()
         return obs, reward, terminated, truncated, dict(info)
+
+
+class ExpertActionInfo(gym.Wrapper):
+    """Adds ``info["expert_action"]``: the shortest-path oracle's action (``oracle_action``
+    of the env's action space, raw or waypoints) for the observation just returned, at reset
+    and after every step that does not end the episode.
+
+    It reads the true source position, so it is privileged information: a training signal
+    (``DAVNavPPO(imitation_coef=...)``), never an input of the policy, and evaluation envs
+    are made without it.
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        super().__init__(env)
+        if isinstance(env.action_space, spaces.Box):
+            raise ValueError("expert actions need a discrete action space (raw or waypoints), not continuous")
+        self._oracle = env.get_wrapper_attr("oracle_action")
+
+    def reset(self, **kwargs: Any):
+        obs, info = self.env.reset(**kwargs)
+        return obs, {**info, "expert_action": int(self._oracle())}
+
+    def step(self, action: Any):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if not (terminated or truncated):
+            info = {**info, "expert_action": int(self._oracle())}
+        return obs, reward, terminated, truncated, info

@@ -19,6 +19,12 @@ Two profiles: ``"full"`` is the thesis model (512-d embeddings, 32/64/32 channel
 spatial audio encoder for a cheap one, so that it trains on a CPU
 (``python -m sb3_davnav.benchmarks.train`` measures both).
 
+``audio_normalization="log"`` puts the spectrogram on a log scale before every audio
+encoder (:class:`SpectrogramNormalization`): the SoundSpaces feature is ``log1p`` of
+magnitudes that are mostly tiny (median 0.001, p99 1.3 on the embedded scenes), so in its
+raw form the level and the left-right differences the agent must read are squeezed near 0.
+``"none"`` (the default, the thesis) feeds the feature as it is.
+
 Inputs stay channels-last in memory (a permuted view of the (B, H, W, C) observation):
 PyTorch's CPU convolutions are several times faster in that layout, backward above all.
 """
@@ -361,6 +367,32 @@ class SpatialAudioEncoder(nn.Module):
         return self.net(spectrogram)
 
 
+AUDIO_NORMALIZATIONS: tuple[str, ...] = ("none", "log")
+
+
+class SpectrogramNormalization(nn.Module):
+    """``"log"``: ``(log(x + 1e-3) - mean) / std`` with fixed constants measured on random
+    walks in the embedded scenes (mean -4.65, std 2.47), so the encoders see a roughly
+    standard input in which a level change is an offset and the interaural level
+    difference is a difference of channels; ``"none"``: the identity. Fixed, so it needs no
+    statistics, behaves the same in training and evaluation, and saves nothing."""
+
+    EPS = 1e-3
+    MEAN = -4.65
+    STD = 2.47
+
+    def __init__(self, mode: str = "none") -> None:
+        super().__init__()
+        if mode not in AUDIO_NORMALIZATIONS:
+            raise ValueError(f"audio_normalization={mode!r} is unknown; allowed: {', '.join(AUDIO_NORMALIZATIONS)}")
+        self.mode = mode
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        if self.mode == "none":
+            return x
+        return (th.log(x + self.EPS) - self.MEAN) * (1.0 / self.STD)
+
+
 def _box(observation_space: spaces.Dict, key: str, extractor: str) -> spaces.Box:
     """The 3-D (H, W, C) box ``key`` of the observation space, or a ValueError saying what is missing."""
     if not isinstance(observation_space, spaces.Dict):
@@ -388,11 +420,13 @@ class _MultiEncoderExtractor(BaseFeaturesExtractor):
     embedding an auxiliary decoder reads.
     """
 
-    def __init__(self, observation_space: spaces.Dict, profile: str) -> None:
+    def __init__(self, observation_space: spaces.Dict, profile: str, audio_normalization: str = "none") -> None:
         spec = profile_spec(profile)  # validate before building anything
+        normalization = SpectrogramNormalization(audio_normalization)
         super().__init__(observation_space, features_dim=1)  # the real size is set by _finish
         self.profile = profile
         self.spec = spec
+        self.audio_normalization = normalization
 
     def _finish(self, names: list[str], dims: list[int]) -> None:
         self._features_dim = sum(dims)
@@ -439,8 +473,8 @@ class AVNavExtractor(_MultiEncoderExtractor):
     "spectrogram" (F, T, 2).
     """
 
-    def __init__(self, observation_space: spaces.Dict, profile: str = "full") -> None:
-        super().__init__(observation_space, profile)
+    def __init__(self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none") -> None:
+        super().__init__(observation_space, profile, audio_normalization)
         c = self.spec.channels
         channels = (c[0], c[1], c[1])  # AV-Nav's third conv keeps 64 channels
         dim = self.spec.features_dim
@@ -452,7 +486,7 @@ class AVNavExtractor(_MultiEncoderExtractor):
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         depth = self.depth_encoder(_channels_first(observations["depth"]))
-        audio = self.audio_encoder(_channels_first(observations["spectrogram"]))
+        audio = self.audio_encoder(_channels_first(self.audio_normalization(observations["spectrogram"])))
         return th.cat([depth, audio], dim=1)
 
 
@@ -465,8 +499,8 @@ class AVWaNExtractor(_MultiEncoderExtractor):
     "acoustic_map" (A, A, 1) and "spectrogram" (F, T, 2).
     """
 
-    def __init__(self, observation_space: spaces.Dict, profile: str = "full") -> None:
-        super().__init__(observation_space, profile)
+    def __init__(self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none") -> None:
+        super().__init__(observation_space, profile, audio_normalization)
         c, dim = self.spec.channels, self.spec.features_dim
         self.geometric_map_encoder = _map_encoder(
             observation_space, "geometric_map", "AVWaNExtractor", c, dim, (THESIS_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT)
@@ -480,7 +514,7 @@ class AVWaNExtractor(_MultiEncoderExtractor):
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         geometric = self.geometric_map_encoder(_channels_first(observations["geometric_map"]))
         acoustic = self.acoustic_map_encoder(_channels_first(observations["acoustic_map"]))
-        audio = self.audio_encoder(_channels_first(observations["spectrogram"]))
+        audio = self.audio_encoder(_channels_first(self.audio_normalization(observations["spectrogram"])))
         return th.cat([geometric, acoustic, audio], dim=1)
 
 
@@ -496,8 +530,8 @@ class DAVNavExtractor(_MultiEncoderExtractor):
     "spectrogram" (F, T, 2) and "geometric_map" (M, M, 2); the acoustic map is not used.
     """
 
-    def __init__(self, observation_space: spaces.Dict, profile: str = "full") -> None:
-        super().__init__(observation_space, profile)
+    def __init__(self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none") -> None:
+        super().__init__(observation_space, profile, audio_normalization)
         c, dim = self.spec.channels, self.spec.features_dim
         self.depth_encoder = _map_encoder(
             observation_space, "depth", "DAVNavExtractor", c, dim, (THESIS_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT)
@@ -522,7 +556,7 @@ class DAVNavExtractor(_MultiEncoderExtractor):
         self._finish(["depth", "audio", "fusion"], [dim, dim, dim])
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
-        spectrogram = _channels_first(observations["spectrogram"])
+        spectrogram = _channels_first(self.audio_normalization(observations["spectrogram"]))
         depth = self.depth_encoder(_channels_first(observations["depth"]))
         audio = self.audio_encoder(spectrogram)
         # The fusion encoder sees [geometric map, spatial audio] (4 channels). Both parts go

@@ -286,20 +286,19 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
             padded batch; then ``obs`` holds only those rows (in order) and the encoders run
             on them alone, their features scattered back before the core.
         """
-        values, log_prob, entropy, _ = self.evaluate_actions_and_features(
-            obs, actions, lstm_states, episode_starts, valid_rows
-        )
-        return values, log_prob, entropy
+        values, distribution, _ = self.evaluate_distribution_and_features(obs, lstm_states, episode_starts, valid_rows)
+        return values, distribution.log_prob(actions), distribution.entropy()
 
-    def evaluate_actions_and_features(
+    def evaluate_distribution_and_features(
         self,
         obs: dict[str, th.Tensor],
-        actions: th.Tensor,
         lstm_states: RNNStates,
         episode_starts: th.Tensor,
         valid_rows: th.Tensor | None = None,
-    ) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
-        """``evaluate_actions`` plus the extractor's features, one row per row of ``obs``."""
+    ) -> tuple[th.Tensor, Distribution, th.Tensor]:
+        """Values and the (masked) action distribution for a (padded) batch of sequences,
+        and the extractor's features, one row per row of ``obs``; ``valid_rows`` as in
+        :meth:`evaluate_actions`."""
         features = self.extract_features(obs)
         action_mask = self._action_mask(obs)
         core_input = features
@@ -311,7 +310,7 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
                 padded_mask[valid_rows] = action_mask
                 action_mask = padded_mask
         distribution, values, _ = self._heads(core_input, lstm_states.pi, episode_starts, action_mask)
-        return values, distribution.log_prob(actions), distribution.entropy(), features
+        return values, distribution, features
 
     def reconstruct_spectrogram(self, features: th.Tensor) -> th.Tensor:
         """The auxiliary decoder's spectrogram (B, F, T, C) from extractor features (B, D)."""
