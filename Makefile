@@ -19,8 +19,10 @@ install: $(STAMP)
 train: $(STAMP)
 	$(VENV)/bin/sb3-davnav quickstart
 
-# -q comes from pyproject.toml; a second -q would hide pytest's "N passed" line.
+# Lint first, so CI fails on a lint error; -q comes from pyproject.toml (a second -q
+# would hide pytest's "N passed" line). All tests run, the slow ones (marked `slow`) too.
 test: $(STAMP)
+	$(PY) -m ruff check sb3_davnav tests examples tools
 	$(PY) -m pytest -n 2
 
 bench: $(STAMP)
