@@ -9,7 +9,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 import sb3_davnav  # noqa: F401
-from sb3_davnav.evaluation import EnvConfig, ModelAgent, evaluate_in_process, fixed_episodes, summarize, Condition
+from sb3_davnav.evaluation import Condition, EnvConfig, ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.policies import DAVNavExtractor, DAVNavPPO, GRUPolicy
 
 TINY = os.environ.get("SB3_DAVNAV_EXAMPLE_TINY") == "1"  # the test suite's smoke run

@@ -31,11 +31,12 @@ import os
 import pickletools
 import zipfile
 from collections import OrderedDict
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Callable, Protocol, Sequence
+from typing import Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -201,11 +202,11 @@ class EnvConfig:
             wrapper_kwargs=wrapper_kwargs,
         )
 
-    def with_task(self, task: str) -> "EnvConfig":
+    def with_task(self, task: str) -> EnvConfig:
         """The same env on another task (``static``/``dynamic``)."""
         return replace(self, env_id=task_env_id(task))
 
-    def for_condition(self, condition: "Condition") -> "EnvConfig":
+    def for_condition(self, condition: Condition) -> EnvConfig:
         """This env's agent-side kwargs (action space, maps, scenes...) with the episodes,
         sounds and audio of ``condition``."""
         kwargs = {k: v for k, v in self.kwargs.items() if k not in _CONDITION_KEYS and k not in TRAINING_ONLY_KEYS}
@@ -231,13 +232,13 @@ class EnvConfig:
         return {"env_id": self.env_id, "env_kwargs": kwargs, "max_episode_steps": self.max_episode_steps}
 
     @classmethod
-    def from_json(cls, data: dict) -> "EnvConfig":
+    def from_json(cls, data: dict) -> EnvConfig:
         if not isinstance(data, dict) or "env_id" not in data:
             raise ValueError(f"an env config needs 'env_id' (and 'env_kwargs'), got {data!r}")
         return cls(str(data["env_id"]), dict(data.get("env_kwargs") or {}), data.get("max_episode_steps"))
 
     @classmethod
-    def from_spec(cls, spec: Any) -> "EnvConfig":
+    def from_spec(cls, spec: Any) -> EnvConfig:
         """The config of an env made by ``gymnasium.make`` (its ``env.spec``)."""
         if spec is None:
             raise ValueError("the env has no spec (it was not made by gymnasium.make): pass env_id and env_kwargs")

@@ -26,9 +26,10 @@ import math
 import os
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -137,7 +138,7 @@ class TrainConfig:
         return data
 
     @classmethod
-    def from_json(cls, data: dict) -> "TrainConfig":
+    def from_json(cls, data: dict) -> TrainConfig:
         data = dict(data)
         data["env"] = EnvConfig.from_json(data["env"])
         names = {f for f in cls.__dataclass_fields__}

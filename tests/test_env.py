@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 import sb3_davnav  # noqa: F401  (registers the ids)
+from sb3_davnav.datasets.embedded import EmbeddedSceneSource
 from sb3_davnav.envs import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, AudioGoalEnv
 from sb3_davnav.envs.episodes import load_episodes, make_episode_set, save_episodes
 from sb3_davnav.envs.scenarios import ScenarioConfig, spec_augment
-from sb3_davnav.datasets.embedded import EmbeddedSceneSource
 
 
 def _run_oracle(env, seed=None, options=None):

@@ -19,10 +19,10 @@ and rebuilt, never used.
 from __future__ import annotations
 
 import hashlib
-from abc import ABC, abstractmethod
 import io
 import os
 import zipfile
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
 

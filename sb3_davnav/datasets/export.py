@@ -35,12 +35,12 @@ import logging
 import os
 import pickle
 import zlib
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import BinaryIO, Callable, Mapping, Sequence
+from typing import BinaryIO
 
 import numpy as np
 
-from sb3_davnav.files import atomic_open
 from sb3_davnav.datasets.embedded import EmbeddedSceneSource, SceneSource
 from sb3_davnav.datasets.soundspaces import (
     DATASETS,
@@ -49,6 +49,7 @@ from sb3_davnav.datasets.soundspaces import (
     habitat_to_mesh,
     heading_for_rotation,
 )
+from sb3_davnav.files import atomic_open
 from sb3_davnav.world.scene import Scene
 
 __all__ = ["export_soundspaces", "export_folder_name"]

@@ -75,9 +75,10 @@ import os
 import pickle
 import struct
 import zlib
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Hashable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -833,7 +834,7 @@ class SoundSpacesSource(SceneSource):
             files += sorted((split_dir / "content").glob("*.json.gz"))
         return files
 
-    def episodes(self, split: str, max_episodes: int | None = None) -> list["Episode"]:
+    def episodes(self, split: str, max_episodes: int | None = None) -> list[Episode]:
         """The episodes of ``split`` from its episode files, as :class:`Episode` objects for
         ``AudioGoalEnv(scenes=self, split=split, episodes=...)``.
 
@@ -858,7 +859,7 @@ class SoundSpacesSource(SceneSource):
 
     def _episode_from_item(
         self, item: dict, split: str, path: Path, i: int, episode_cls: type
-    ) -> "Episode":
+    ) -> Episode:
         try:
             scene_id = str(item["scene_id"])
             start_position = np.asarray(item["start_position"], dtype=np.float64).reshape(3)

@@ -8,7 +8,8 @@ when :mod:`sb3_davnav` is imported. Their kwargs ``action_space``, ``waypoint_gr
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import gymnasium as gym
 

@@ -31,7 +31,8 @@ Map observations and waypoint actions are wrappers (:mod:`.wrappers`); the env's
 
 from __future__ import annotations
 
-from typing import Any, Callable, Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -236,7 +237,7 @@ class AudioGoalEnv(gym.Env):
         self.episode: Episode | None = None
         # Called with the env after reset and after every primitive step (the maps of the
         # wrappers follow the agent through them, also between waypoint decisions).
-        self.step_hooks: list[Callable[["AudioGoalEnv"], None]] = []
+        self.step_hooks: list[Callable[[AudioGoalEnv], None]] = []
 
     def fixed_episode_set(self, num_episodes: int | None = None) -> list[Episode]:
         """The first ``num_episodes`` of this env's fixed evaluation set (all of it by

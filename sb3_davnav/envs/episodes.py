@@ -19,14 +19,15 @@ import gzip
 import json
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sb3_davnav.files import atomic_open
 from sb3_davnav.envs.scenarios import EpisodeScenario, ScenarioConfig, draw_scenario
+from sb3_davnav.files import atomic_open
 
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_davnav.datasets.embedded import SceneSource
@@ -68,7 +69,7 @@ class Episode:
 
 def sample_episode(
     rng: np.random.Generator,
-    scene: "Scene",
+    scene: Scene,
     scene_index: int,
     sounds: Sequence[str],
     *,
@@ -126,7 +127,7 @@ def sample_episode(
 
 
 def make_episode_set(
-    source: "SceneSource",
+    source: SceneSource,
     split: str,
     sounds: Sequence[str],
     *,
@@ -175,7 +176,7 @@ def _heading(quaternion: Sequence[float]) -> int:
 
 
 def save_episodes(
-    episodes: Sequence[Episode], path: str | os.PathLike, source: "SceneSource"
+    episodes: Sequence[Episode], path: str | os.PathLike, source: SceneSource
 ) -> None:
     """Write episodes to ``path`` (``.json.gz``) in SoundSpaces' format, atomically."""
     items = []
@@ -212,7 +213,7 @@ def save_episodes(
         f.write(json.dumps({"episodes": items}).encode())
 
 
-def load_episodes(path: str | os.PathLike, source: "SceneSource | None" = None) -> list[Episode]:
+def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) -> list[Episode]:
     """Read episodes written by :func:`save_episodes`, or plain SoundSpaces episodes (then
     ``source`` maps positions to nodes and ``scene_id`` must name one of its scenes)."""
     path = Path(path)

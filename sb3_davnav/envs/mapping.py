@@ -23,8 +23,8 @@ Geometric channels are ``0 = obstacle`` and ``1 = explored``, values 0/1.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from functools import lru_cache
-from typing import Sequence
 
 import numpy as np
 

@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Callable, NamedTuple, Sequence
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
 
 import numpy as np
 
@@ -367,7 +368,7 @@ class EpisodeRecorder:
         self._started = False
 
     @classmethod
-    def for_scene(cls, scene) -> "EpisodeRecorder":
+    def for_scene(cls, scene) -> EpisodeRecorder:
         """A recorder for a :class:`~sb3_davnav.world.scene.Scene`: hops from its all-pairs
         table, n* by :func:`least_action_count` on its neighbour table."""
         table = scene.hops

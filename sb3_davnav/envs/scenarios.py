@@ -59,7 +59,7 @@ class EpisodeScenario:
         }
 
     @classmethod
-    def from_dict(cls, d: dict | None) -> "EpisodeScenario":
+    def from_dict(cls, d: dict | None) -> EpisodeScenario:
         d = d or {}
         node = d.get("distractor_node")
         return cls(d.get("second_sound"), d.get("distractor_sound"), None if node is None else int(node))

@@ -24,7 +24,8 @@ the thesis), is added to the PPO loss and logged as ``train/aux_loss``.
 from __future__ import annotations
 
 import importlib
-from typing import Any, ClassVar, NamedTuple, Sequence, TypeVar
+from collections.abc import Sequence
+from typing import Any, ClassVar, NamedTuple, TypeVar
 
 import numpy as np
 import torch as th

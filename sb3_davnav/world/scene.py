@@ -14,7 +14,8 @@ size (metres), as SoundSpaces measures them.
 from __future__ import annotations
 
 from collections import OrderedDict
-from typing import TYPE_CHECKING, Any, Hashable
+from collections.abc import Hashable
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -348,7 +349,7 @@ class Scene:
 
     # ---------------------------------------------------------------- hearing
     @property
-    def hearing(self) -> "BinauralHearing":
+    def hearing(self) -> BinauralHearing:
         """The scene's :class:`~sb3_davnav.world.acoustics.BinauralHearing` (built on first use)."""
         if self._hearing is None:
             from sb3_davnav.world.acoustics import BinauralHearing, BinauralRIRModel
