@@ -41,7 +41,7 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
-from sb3_davnav.files import atomic_open, atomic_path
+from sb3_davnav.files import atomic_path, write_text_atomic
 
 __all__ = [
     "MODEL_KINDS",
@@ -853,7 +853,7 @@ def write_results(results: Sequence[EvaluationResult], output_dir: str | os.Path
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"markdown": out / "results.md", "csv": out / "results.csv", "episodes": out / "episodes.json"}
-    _write_atomic(paths["markdown"], markdown_tables(results))
+    write_text_atomic(paths["markdown"], markdown_tables(results))
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=CSV_COLUMNS)
     writer.writeheader()
@@ -871,11 +871,7 @@ def write_results(results: Sequence[EvaluationResult], output_dir: str | os.Path
         }
         writer.writerow({**labels, **{k: v for k, v in r.summary.items() if k in CSV_COLUMNS}})
         episodes += [{**labels, **record} for record in r.records]
-    _write_atomic(paths["csv"], buffer.getvalue())
-    _write_atomic(paths["episodes"], json.dumps(episodes, indent=1))
+    write_text_atomic(paths["csv"], buffer.getvalue())
+    write_text_atomic(paths["episodes"], json.dumps(episodes, indent=1))
     return paths
 
-
-def _write_atomic(path: Path, text: str) -> None:
-    with atomic_open(path) as f:
-        f.write(text.encode())

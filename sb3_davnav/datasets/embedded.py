@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_davnav.caching import LRUCache
 from sb3_davnav.files import atomic_open
 from sb3_davnav.world.floorplan import (
     Doorway,
@@ -37,7 +38,7 @@ from sb3_davnav.world.floorplan import (
     Room,
     generate_floorplan,
 )
-from sb3_davnav.world.scene import LRUCache, Scene
+from sb3_davnav.world.scene import Scene
 
 __all__ = [
     "SceneFamily",

@@ -35,9 +35,8 @@ import logging
 import os
 import pickle
 import zlib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import BinaryIO
 
 import numpy as np
 
@@ -49,7 +48,8 @@ from sb3_davnav.datasets.soundspaces import (
     habitat_to_mesh,
     heading_for_rotation,
 )
-from sb3_davnav.files import atomic_open
+from sb3_davnav.files import atomic_open, write_bytes_atomic, write_text_atomic
+from sb3_davnav.validation import is_int
 from sb3_davnav.world.scene import Scene
 
 __all__ = ["export_soundspaces", "export_folder_name"]
@@ -61,18 +61,9 @@ ROTATIONS: tuple[int, ...] = (0, 90, 180, 270)
 _SOUND_SPLIT = {"train": "heard", "val": "val", "test": "unheard"}
 
 
-def _is_int(value: object) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
-
-
 def export_folder_name(scene: Scene) -> str:
     """The SoundSpaces scene folder name of an exported scene (its name, ``/`` -> ``_``)."""
     return scene.name.replace("/", "_")
-
-
-def _write_atomic(path: Path, write: Callable[[BinaryIO], None]) -> None:
-    with atomic_open(path) as f:
-        write(f)
 
 
 def _habitat_points(scene: Scene) -> np.ndarray:
@@ -90,7 +81,7 @@ def _write_metadata(scene: Scene, folder: Path, dataset: str) -> None:
     mesh = habitat_to_mesh(habitat, dataset)
     # repr() keeps every bit, so the reader gets the very positions back.
     lines = "".join(f"{k}\t{x!r}\t{y!r}\t{z!r}\n" for k, (x, y, z) in enumerate(mesh.tolist()))
-    _write_atomic(folder / "points.txt", lambda f: f.write(lines.encode()))
+    write_text_atomic(folder / "points.txt", lines)
 
     graph = nx.Graph()
     for k, point in enumerate(habitat.tolist()):
@@ -99,7 +90,7 @@ def _write_metadata(scene: Scene, folder: Path, dataset: str) -> None:
         for nb in row:
             if nb >= 0:
                 graph.add_edge(k, int(nb))
-    _write_atomic(folder / "graph.pkl", lambda f: pickle.dump(graph, f, protocol=4))
+    write_bytes_atomic(folder / "graph.pkl", pickle.dumps(graph, protocol=4))
 
 
 def _write_observations(scene: Scene, path: Path) -> None:
@@ -108,7 +99,7 @@ def _write_observations(scene: Scene, path: Path) -> None:
         for rotation in ROTATIONS:
             depth = scene.depth(node, heading_for_rotation(rotation))
             frames[(node, rotation)] = {"depth": (depth[:, :, 0] * MAX_DEPTH).astype(np.float32)}
-    _write_atomic(path, lambda f: pickle.dump(frames, f, protocol=4))
+    write_bytes_atomic(path, pickle.dumps(frames, protocol=4))
 
 
 def _write_rirs(scene: Scene, folder: Path, pairs: list[tuple[int, int]]) -> None:
@@ -121,10 +112,8 @@ def _write_rirs(scene: Scene, folder: Path, pairs: list[tuple[int, int]]) -> Non
         for receiver, source in pairs:
             rir = scene.binaural_rir(source, receiver, heading)
             data = np.ascontiguousarray(np.asarray(rir, dtype=np.float32).T)
-            _write_atomic(
-                angle_dir / f"{receiver}_{source}.wav",
-                lambda f, d=data: wavfile.write(f, scene.sample_rate, d),
-            )
+            with atomic_open(angle_dir / f"{receiver}_{source}.wav") as f:
+                wavfile.write(f, scene.sample_rate, data)
 
 
 def _scene_indices(
@@ -136,7 +125,7 @@ def _scene_indices(
     chosen = scenes.get(split, []) if isinstance(scenes, Mapping) else scenes
     out = []
     for index in chosen:
-        if not _is_int(index) or not 0 <= int(index) < count:
+        if not is_int(index) or not 0 <= int(index) < count:
             raise ValueError(
                 f"scenes: index {index!r} of split {split!r} must be an integer in [0, {count - 1}]"
             )
@@ -197,9 +186,9 @@ def export_soundspaces(
         raise ValueError(f"splits must be a sequence of split names, got the string {splits!r}")
     for split in splits:
         source.count(split)  # raises naming the allowed splits
-    if max_pairs is not None and (not _is_int(max_pairs) or max_pairs < 0):
+    if max_pairs is not None and (not is_int(max_pairs) or max_pairs < 0):
         raise ValueError(f"max_pairs must be None or an integer >= 0, got {max_pairs!r}")
-    if not _is_int(episodes_per_scene) or episodes_per_scene < 0:
+    if not is_int(episodes_per_scene) or episodes_per_scene < 0:
         raise ValueError(f"episodes_per_scene must be an integer >= 0, got {episodes_per_scene!r}")
 
     out = Path(out_dir)

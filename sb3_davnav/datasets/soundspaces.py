@@ -84,15 +84,12 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from sb3_davnav.caching import LRUCache
 from sb3_davnav.datasets.embedded import SceneSource
+from sb3_davnav.validation import is_int
 from sb3_davnav.world.floorplan import FloorPlan, Room
-from sb3_davnav.world.scene import (
-    HEADINGS,
-    RIR_CACHE_MB_PER_SCENE,
-    LRUCache,
-    Scene,
-    heading_index,
-)
+from sb3_davnav.world.headings import GRID_STEPS, HEADINGS, heading_index
+from sb3_davnav.world.scene import RIR_CACHE_MB_PER_SCENE, Scene
 
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_davnav.envs.episodes import Episode
@@ -115,7 +112,6 @@ logger = logging.getLogger(__name__)
 
 DEPTH_RESOLUTION = 128
 MAX_DEPTH = 10.0  # metres: depth is clipped here, then divided by it
-_STEPS = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.int64)  # per heading index
 # How far data may stray from an ideal grid before it is called broken.
 _LATTICE_TOLERANCE = 0.1  # of the grid size, per axis
 _EDGE_LENGTH_TOLERANCE = 0.1  # of the grid size
@@ -137,10 +133,6 @@ DATASETS: dict[str, DatasetSpec] = {
     "replica": DatasetSpec("replica", 0.5, 44100, 1.5528907),
     "mp3d": DatasetSpec("mp3d", 1.0, 16000, 1.5),
 }
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, (int, np.integer)) and not isinstance(value, bool)
 
 
 def _dataset(dataset: str) -> DatasetSpec:
@@ -322,7 +314,7 @@ def _read_graph(path: Path, num_points: int) -> tuple[np.ndarray, list[tuple[int
         raise ValueError(f"{path}: cannot read the graph's nodes and edges: {err}") from err
     nodes, points = [], {}
     for node, data in node_data:
-        if not _is_int(node) or not 0 <= node < num_points:
+        if not is_int(node) or not 0 <= node < num_points:
             raise ValueError(
                 f"{path}: node {node!r} is not a row of points.txt (an integer in [0, {num_points - 1}])"
             )
@@ -429,7 +421,7 @@ def _build_scene_graph(folder: Path, dataset: DatasetSpec) -> _SceneGraph:
                 f"must join {g} m grid neighbours along the axes"
             )
         for u, v, hu in ((ia, ib, h), (ib, ia, (h + 2) % 4)):
-            if not np.array_equal(cells[v] - cells[u], _STEPS[hu]):
+            if tuple(cells[v] - cells[u]) != GRID_STEPS[hu]:
                 raise ValueError(f"{graph_file}: edge ({a}, {b}) does not join neighbouring grid cells")
             if neighbors[u, hu] not in (-1, v):
                 raise ValueError(
@@ -802,7 +794,7 @@ class SoundSpacesSource(SceneSource):
 
     def scene(self, split: str, index: int) -> SoundSpacesScene:
         count = self.count(split)
-        if not _is_int(index) or not 0 <= int(index) < count:
+        if not is_int(index) or not 0 <= int(index) < count:
             raise ValueError(
                 f"index for {self.name}/{split} must be an integer in [0, {count - 1}], got {index!r}"
             )

@@ -21,6 +21,7 @@ from sb3_davnav.envs.audiogoal import (
     TURN_RIGHT,
     AudioGoalEnv,
 )
+from sb3_davnav.validation import check_choice, check_subset
 
 __all__ = [
     "AudioGoalEnv",
@@ -65,16 +66,8 @@ def make_audiogoal(
             training signal, see :class:`~sb3_davnav.envs.wrappers.ExpertActionInfo`).
         kwargs: passed to :class:`AudioGoalEnv`.
     """
-    if action_space not in ACTION_SPACES:
-        raise ValueError(f"action_space must be one of {list(ACTION_SPACES)}, got {action_space!r}")
-    if isinstance(maps, str):
-        maps = (maps,)
-    maps = tuple(maps)
-    for m in maps:
-        if m not in MAP_KINDS:
-            raise ValueError(f"maps must be a subset of {list(MAP_KINDS)}, got {list(maps)!r}")
-    if len(set(maps)) != len(maps):
-        raise ValueError(f"maps must not repeat an entry, got {list(maps)!r}")
+    check_choice("action_space", action_space, ACTION_SPACES)
+    maps = check_subset("maps", (maps,) if isinstance(maps, str) else maps, MAP_KINDS)
     if not isinstance(waypoint_grid, int) or waypoint_grid < 3 or waypoint_grid % 2 == 0:
         raise ValueError(f"waypoint_grid must be an odd integer >= 3, got {waypoint_grid!r}")
     if reward_scale is None:

@@ -40,34 +40,30 @@ from gymnasium import spaces
 
 from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource, SceneSource
 from sb3_davnav.envs.episodes import MIN_START_HOPS, Episode, make_episode_set, sample_episode
-from sb3_davnav.envs.metrics import EpisodeRecorder, least_action_count
+from sb3_davnav.envs.metrics import (
+    MOVE_FORWARD,
+    STOP,
+    TURN_LEFT,
+    TURN_RIGHT,
+    EpisodeRecorder,
+    first_action_toward,
+    least_action_count,
+)
 from sb3_davnav.envs.motion import MovingSource
 from sb3_davnav.envs.scenarios import EpisodeScenario, ScenarioConfig, spec_augment
+from sb3_davnav.errors import InputTypeError
+from sb3_davnav.validation import check_choice, check_number
+from sb3_davnav.world.headings import heading_index, turns_between
 from sb3_davnav.world.scene import Scene
 
-__all__ = ["AudioGoalEnv", "STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "ACTION_NAMES"]
+__all__ = ["AudioGoalEnv", "bare_env", "STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "ACTION_NAMES"]
 
-STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
 ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
 SOUND_SPLITS = ("heard", "val", "unheard")
 SPECTROGRAM_HIGH = 30.0  # log1p magnitudes stay far below this
 
 SLACK_REWARD = -0.01  # the thesis's reward per primitive step
 SUCCESS_REWARD = 10.0
-
-
-def _check_choice(field: str, value: Any, allowed: Sequence[Any]) -> Any:
-    if value not in allowed:
-        raise ValueError(f"{field} must be one of {list(allowed)}, got {value!r}")
-    return value
-
-
-def _check_number(field: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{field} must be a number, got {value!r}")
-    if not np.isfinite(value):
-        raise ValueError(f"{field} must be finite, got {value!r}")
-    return float(value)
 
 
 def _check_start_hops(value: Any) -> tuple[int, int | None]:
@@ -143,14 +139,14 @@ class AudioGoalEnv(gym.Env):
     ) -> None:
         super().__init__()
         if isinstance(scenes, str):
-            _check_choice("scenes", scenes, sorted(FAMILIES))
+            check_choice("scenes", scenes, sorted(FAMILIES))
             scenes = EmbeddedSceneSource(scenes)
         elif not isinstance(scenes, SceneSource):
-            raise ValueError(
+            raise InputTypeError(
                 f"scenes must be one of {sorted(FAMILIES)} or a SceneSource, got {scenes!r}"
             )
         self.scene_source: SceneSource = scenes
-        self.split = _check_choice("split", split, list(scenes.splits()))
+        self.split = check_choice("split", split, list(scenes.splits()))
         self._num_scenes = scenes.count(split)
         if self._num_scenes < 1:
             raise ValueError(f"split {split!r} of {scenes.name} has no scene")
@@ -159,9 +155,9 @@ class AudioGoalEnv(gym.Env):
 
         if isinstance(sounds, SoundBank):
             self.bank = sounds
-            self.sound_split = _check_choice("sound_split", sound_split, SOUND_SPLITS)
+            self.sound_split = check_choice("sound_split", sound_split, SOUND_SPLITS)
         else:
-            _check_choice("sounds", sounds, SOUND_SPLITS)
+            check_choice("sounds", sounds, SOUND_SPLITS)
             self.bank = SoundBank.default()
             self.sound_split = sounds
         self.sound_names: list[str] = list(self.bank.names(self.sound_split))
@@ -188,7 +184,7 @@ class AudioGoalEnv(gym.Env):
         if int(max_episode_steps) < 1:
             raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
         if render_mode is not None:
-            _check_choice("render_mode", render_mode, self.metadata["render_modes"])
+            check_choice("render_mode", render_mode, self.metadata["render_modes"])
         if complex_scenarios is True:
             complex_scenarios = ScenarioConfig()
         elif complex_scenarios is False or complex_scenarios is None:
@@ -202,10 +198,10 @@ class AudioGoalEnv(gym.Env):
         self.move_probability = float(move_probability)
         self.scenario_config: ScenarioConfig | None = complex_scenarios
         self.max_episode_steps = int(max_episode_steps)
-        self.reward_scale = _check_number("reward_scale", reward_scale)
-        self.slack_reward = _check_number("slack_reward", slack_reward)
-        self.success_reward = _check_number("success_reward", success_reward)
-        self.wrong_stop_reward = _check_number("wrong_stop_reward", wrong_stop_reward)
+        self.reward_scale = check_number("reward_scale", reward_scale)
+        self.slack_reward = check_number("slack_reward", slack_reward)
+        self.success_reward = check_number("success_reward", success_reward)
+        self.wrong_stop_reward = check_number("wrong_stop_reward", wrong_stop_reward)
         self.start_hops = _check_start_hops(start_hops)
         self.render_mode = render_mode
 
@@ -213,7 +209,7 @@ class AudioGoalEnv(gym.Env):
         if episodes is None:
             self._episodes: list[Episode] | None = None
         elif isinstance(episodes, str):
-            _check_choice("episodes", episodes, ["fixed"])
+            check_choice("episodes", episodes, ["fixed"])
             self._episodes = self.fixed_episode_set()
         else:
             self._episodes = list(episodes)
@@ -524,15 +520,14 @@ class AudioGoalEnv(gym.Env):
         to_goal = scene.hops[self.source.node]
         here = to_goal[self.agent_node]
         best_action, best_turns = STOP, 9
-        h_now = self.agent_heading // 90
+        h_now = heading_index(self.agent_heading)
         for h, nb in enumerate(scene.neighbors[self.agent_node]):
             if nb < 0 or to_goal[nb] != here - 1:
                 continue
-            diff = (h - h_now) % 4
-            turns = {0: 0, 1: 1, 2: 2, 3: 1}[diff]
+            turns = turns_between(h_now, h)
             if turns < best_turns:
                 best_turns = turns
-                best_action = {0: MOVE_FORWARD, 1: TURN_LEFT, 2: TURN_LEFT, 3: TURN_RIGHT}[diff]
+                best_action = first_action_toward(h_now, h)
         return best_action
 
     def render(self):
@@ -555,3 +550,12 @@ class AudioGoalEnv(gym.Env):
 
     def close(self) -> None:
         self._scene = None
+
+
+def bare_env(env: gym.Env) -> AudioGoalEnv:
+    """The :class:`AudioGoalEnv` inside ``env`` (its ``unwrapped``); a ValueError for any
+    other env, as the wrappers and planners need this one."""
+    base = env.unwrapped
+    if not isinstance(base, AudioGoalEnv):
+        raise ValueError(f"these wrappers need an AudioGoalEnv inside, got {type(base).__name__}")
+    return base

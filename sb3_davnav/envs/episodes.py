@@ -88,7 +88,7 @@ def sample_episode(
     hops = scene.hops
     n = scene.num_nodes
     best: tuple[int, int] | None = None
-    for attempt in range(_RATIO_TRIES):
+    for _attempt in range(_RATIO_TRIES):
         start = int(rng.integers(n))
         row = hops[start]
         in_range = row >= min_hops

@@ -28,6 +28,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from sb3_davnav.validation import check_int, check_point, check_positive
+from sb3_davnav.world.headings import GRID_STEPS, heading_quarter
+
 __all__ = [
     "DepthProjector",
     "ego_map_from_depth",
@@ -40,39 +43,6 @@ __all__ = [
 # a hair below a cell boundary (e.g. 4.9999999 cells) lands deterministically in the cell
 # above, as the exact value would.
 _CELL_EPS = 1e-6
-# Tolerance (degrees) for a heading to count as a multiple of 90 (the fast path).
-_HEADING_TOL = 1e-6
-# Unit forward steps (d_ix, d_iy) per heading quarter: east, north, west, south.
-_FORWARD = ((1, 0), (0, 1), (-1, 0), (0, -1))
-
-
-def _positive(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return value
-
-
-def _positive_int(name: str, value: int) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    return int(value)
-
-
-def _heading_quarter(heading_deg: float) -> int | None:
-    """0..3 when ``heading_deg`` is a multiple of 90 degrees, else None."""
-    h = float(heading_deg)
-    if not math.isfinite(h):
-        raise ValueError(f"heading_deg must be a finite number of degrees, got {heading_deg!r}")
-    q = round(h / 90.0)
-    return int(q) % 4 if abs(h - 90.0 * q) <= _HEADING_TOL else None
-
-
-def _xy(value: Sequence[float], field: str) -> tuple[float, float]:
-    arr = np.asarray(value, dtype=np.float64).reshape(-1)
-    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{field} must be a finite (x, y) pair in metres, got {value!r}")
-    return float(arr[0]), float(arr[1])
 
 
 # ====================================================================== depth -> ego map
@@ -111,18 +81,18 @@ class DepthProjector:
     ) -> None:
         if len(resolution) != 2:
             raise ValueError(f"resolution must be (height, width) pixels, got {resolution!r}")
-        h_px = _positive_int("resolution[0]", resolution[0])
-        w_px = _positive_int("resolution[1]", resolution[1])
+        h_px = check_int("resolution[0]", resolution[0], 1)
+        w_px = check_int("resolution[1]", resolution[1], 1)
         hfov_deg = float(hfov_deg)
         if not 0.0 < hfov_deg < 180.0:
             raise ValueError(f"hfov_deg must be in (0, 180) degrees, got {hfov_deg!r}")
         self.resolution = (h_px, w_px)
         self.hfov_deg = hfov_deg
-        self.max_depth = _positive("max_depth", max_depth)
-        self.sensor_height = _positive("sensor_height", sensor_height)
-        self.cell_size = _positive("cell_size", cell_size)
-        self.map_size = _positive_int("map_size", map_size)
-        self.max_range = _positive("max_range", max_range)
+        self.max_depth = check_positive("max_depth", max_depth)
+        self.sensor_height = check_positive("sensor_height", sensor_height)
+        self.cell_size = check_positive("cell_size", cell_size)
+        self.map_size = check_int("map_size", map_size, 1)
+        self.max_range = check_positive("max_range", max_range)
         low, high = (float(v) for v in obstacle_band)
         if not (math.isfinite(low) and math.isfinite(high) and low < high):
             raise ValueError(f"obstacle_band must be (low, high) metres with low < high, got {obstacle_band!r}")
@@ -250,9 +220,9 @@ class _AllocentricMap:
         self, map_size_cells: int, cell_size: float, origin_xy: Sequence[float], channels: int, dtype: type
     ) -> None:
         self._name = type(self).__name__
-        self.map_size = _positive_int(f"{self._name}.map_size_cells", map_size_cells)
-        self.cell_size = _positive(f"{self._name}.cell_size", cell_size)
-        self.origin_xy = _xy(origin_xy, f"{self._name}.origin_xy")
+        self.map_size = check_int(f"{self._name}.map_size_cells", map_size_cells, 1)
+        self.cell_size = check_positive(f"{self._name}.cell_size", cell_size)
+        self.origin_xy = check_point(f"{self._name}.origin_xy", origin_xy)
         self._map = np.zeros((self.map_size, self.map_size, channels), dtype=dtype)
 
     @property
@@ -266,7 +236,7 @@ class _AllocentricMap:
     def reset(self, origin_xy: Sequence[float] | None = None) -> None:
         """Clear the map; optionally move its lower-left corner to ``origin_xy`` (m)."""
         if origin_xy is not None:
-            self.origin_xy = _xy(origin_xy, f"{self._name}.origin_xy")
+            self.origin_xy = check_point(f"{self._name}.origin_xy", origin_xy)
         self._map.fill(0)
 
     def egocentric_crop(self, agent_xy: Sequence[float], heading_deg: float, size: int) -> np.ndarray:
@@ -291,7 +261,7 @@ class _AllocentricMap:
         return np.stack([x, y], axis=-1)
 
     def _agent_cell(self, agent_xy: Sequence[float]) -> tuple[int, int]:
-        x, y = _xy(agent_xy, "agent_xy")
+        x, y = check_point("agent_xy", agent_xy)
         iy, ix = self.cell_of(np.array([x, y]))
         iy, ix = int(iy), int(ix)
         if not (0 <= iy < self.map_size and 0 <= ix < self.map_size):
@@ -336,9 +306,9 @@ def _rotated_crop(grid: np.ndarray, iy: int, ix: int, heading_deg: float, size: 
     vector ``(fx, fy)``. For multiples of 90 degrees that is a slice turned by a transpose
     and flips (no per-cell index arithmetic); other headings sample the nearest cell.
     """
-    size = _positive_int("size", size)
+    size = check_int("size", size, 1)
     ctr = size // 2
-    q = _heading_quarter(heading_deg)
+    q = heading_quarter(heading_deg, "heading_deg")
     cells = _cells_view(grid)
     if q == 0:  # crop[r, c] = grid[iy + ctr - c, ix + ctr - r]
         w = _crop_window(cells, iy + ctr - size + 1, ix + ctr - size + 1, size)[::-1, ::-1].T
@@ -398,7 +368,7 @@ class GeometricMapper(_AllocentricMap):
         k = (s - 1 - np.arange(s))[:, None]
         m = (np.arange(s) - s // 2)[None, :]
         self._ego_offsets = []
-        for fx, fy in _FORWARD:
+        for fx, fy in GRID_STEPS:
             d_iy = np.broadcast_to(k * fy - m * fx, (s, s)).reshape(-1)
             d_ix = np.broadcast_to(k * fx + m * fy, (s, s)).reshape(-1)
             self._ego_offsets.append((d_iy.astype(np.int64), d_ix.astype(np.int64)))
@@ -417,7 +387,7 @@ class GeometricMapper(_AllocentricMap):
         caller keeps it, e.g. cached per pose; it is used for headings that are multiples of
         90 degrees, and ``depth`` may then be None."""
         iy, ix = self._agent_cell(agent_xy)
-        q = _heading_quarter(heading_deg)
+        q = heading_quarter(heading_deg, "heading_deg")
         n = self.map_size
         flat_map = self._map.reshape(-1, 2)
         if ego is None and depth is None:
@@ -438,7 +408,7 @@ class GeometricMapper(_AllocentricMap):
             ahead_m, right_m, obstacle = self.projector.points(depth)
             theta = math.radians(float(heading_deg))
             fx, fy = math.cos(theta), math.sin(theta)
-            x, y = _xy(agent_xy, "agent_xy")
+            x, y = check_point("agent_xy", agent_xy)
             wx = x + ahead_m * fx + right_m * fy  # right = (fy, -fx)
             wy = y + ahead_m * fy - right_m * fx
             ty, tx = self.cell_of(np.stack([wx, wy], axis=-1))
@@ -486,7 +456,7 @@ def audio_intensity(audio: np.ndarray, window: int = 150, threshold: float = 0.1
         raise ValueError(f"audio must have shape (channels, samples) with both >= 1, got {x.shape}")
     if not np.all(np.isfinite(x)):
         raise ValueError("audio must be finite, got NaN or inf samples")
-    window = _positive_int("window", window)
+    window = check_int("window", window, 1)
     threshold = float(threshold)
     if not 0.0 <= threshold < 1.0:
         raise ValueError(f"threshold must be in [0, 1) of the peak, got {threshold!r}")

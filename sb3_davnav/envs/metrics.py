@@ -25,6 +25,10 @@ from typing import NamedTuple
 
 import numpy as np
 
+from sb3_davnav.errors import InputTypeError
+from sb3_davnav.validation import check_int
+from sb3_davnav.world.headings import heading_index, turns_between
+
 __all__ = [
     "STOP",
     "MOVE_FORWARD",
@@ -39,19 +43,17 @@ __all__ = [
     "DynamicTarget",
     "dynamic_target",
     "EpisodeRecorder",
+    "first_action_toward",
 ]
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
 _ACTIONS = (STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT)
 
-# Tolerance (degrees) for deciding that a heading is a multiple of 90.
-_HEADING_TOL = 1e-6
-
 
 # ------------------------------------------------------------------ input checks
 def _check_success(success: bool, field: str = "success") -> bool:
     if not isinstance(success, (bool, np.bool_)):
-        raise ValueError(f"{field} must be a bool, got {success!r} ({type(success).__name__})")
+        raise InputTypeError(f"{field} must be a bool, got {success!r} ({type(success).__name__})")
     return bool(success)
 
 
@@ -62,29 +64,11 @@ def _check_distance(value: float, field: str) -> float:
     return value
 
 
-def _check_count(value: int, field: str) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{field} must be an integer >= 0, got {value!r}")
-    if value < 0:
-        raise ValueError(f"{field} must be an integer >= 0, got {value!r}")
-    return int(value)
-
-
-def _heading_quarter(heading_deg: float, field: str = "heading_deg") -> int:
-    """0, 1, 2, 3 for a heading of 0, 90, 180, 270 degrees (mod 360)."""
-    h = float(heading_deg)
-    if not math.isfinite(h):
-        raise ValueError(f"{field} must be a finite number of degrees, got {heading_deg!r}")
-    q = round(h / 90.0)
-    if abs(h - 90.0 * q) > _HEADING_TOL:
-        raise ValueError(f"{field} must be a multiple of 90 degrees, got {heading_deg!r}")
-    return int(q) % 4
-
-
-def _turns_between(q_from: int, q_to: int) -> int:
-    """Fewest 90-degree turns from heading quarter ``q_from`` to ``q_to`` (0, 1 or 2)."""
-    d = (q_to - q_from) % 4
-    return 2 if d == 2 else (0 if d == 0 else 1)
+def first_action_toward(heading_now: int, heading_goal: int) -> int:
+    """The first primitive action from heading index ``heading_now`` toward ``heading_goal``:
+    MOVE_FORWARD when they agree, TURN_RIGHT for a clockwise quarter, else TURN_LEFT (a half
+    turn starts to the left)."""
+    return {0: MOVE_FORWARD, 1: TURN_LEFT, 2: TURN_LEFT, 3: TURN_RIGHT}[(heading_goal - heading_now) % 4]
 
 
 # ------------------------------------------------------------------ static metrics
@@ -126,8 +110,8 @@ def sna(success: bool, num_actions: int, optimal_actions: int) -> float:
     ``n = n* = 0`` scores 1.0 (nothing to do, nothing done), mirroring :func:`spl`.
     """
     success = _check_success(success)
-    n = _check_count(num_actions, "num_actions")
-    n_star = _check_count(optimal_actions, "optimal_actions")
+    n = check_int("num_actions", num_actions, 0)
+    n_star = check_int("optimal_actions", optimal_actions, 0)
     if not success:
         return 0.0
     denom = max(n, n_star)
@@ -185,7 +169,7 @@ def optimal_action_count(
     for n in nodes:
         if not 0 <= n < len(pos):
             raise ValueError(f"path_nodes entries must be in [0, {len(pos) - 1}], got {n}")
-    q = _heading_quarter(start_heading_deg, "start_heading_deg")
+    q = heading_index(start_heading_deg, "start_heading_deg")
     actions = 1  # the final STOP
     for a, b in zip(nodes[:-1], nodes[1:]):
         dx, dy = pos[b] - pos[a]
@@ -202,7 +186,7 @@ def optimal_action_count(
             q_move = 0 if dx > 0 else 2
         else:
             q_move = 1 if dy > 0 else 3
-        actions += _turns_between(q, q_move) + 1
+        actions += turns_between(q, q_move) + 1
         q = q_move
     return actions
 
@@ -233,7 +217,7 @@ def least_action_count(
         if not 0 <= int(node) < n:
             raise ValueError(f"{field} must be in [0, {n - 1}], got {node}")
     start, goal = int(start_node), int(goal_node)
-    q0 = _heading_quarter(start_heading_deg, "start_heading_deg")
+    q0 = heading_index(start_heading_deg, "start_heading_deg")
     if start == goal:
         return 1
     table = nb.tolist()  # python ints: the search is a tight Python loop
@@ -381,16 +365,12 @@ class EpisodeRecorder:
         )
 
     def _check_node(self, node: int, field: str) -> int:
-        if isinstance(node, (bool, np.bool_)) or not isinstance(node, (int, np.integer)):
-            raise ValueError(f"{field} must be an integer node index, got {node!r}")
-        if not 0 <= node < len(self._positions):
-            raise ValueError(f"{field} must be in [0, {len(self._positions) - 1}], got {node}")
-        return int(node)
+        return check_int(field, node, 0, len(self._positions) - 1)
 
     def reset(self, agent_node: int, heading_deg: float, source_node: int) -> None:
         """Start an episode: the agent's start node and heading, the source's start node."""
         self._start = self._check_node(agent_node, "agent_node")
-        _heading_quarter(heading_deg)
+        heading_index(heading_deg, "heading_deg")
         self._start_heading = float(heading_deg)
         self._source_start = self._check_node(source_node, "source_node")
         self._agent = self._start
@@ -414,7 +394,7 @@ class EpisodeRecorder:
         if int(action) not in _ACTIONS:
             raise ValueError(f"action must be one of {_ACTIONS} (STOP, FORWARD, LEFT, RIGHT), got {action!r}")
         agent = self._check_node(agent_node, "agent_node")
-        _heading_quarter(heading_deg)
+        heading_index(heading_deg, "heading_deg")
         source = self._check_node(source_node, "source_node")
         self._num_actions += 1
         self._step += 1

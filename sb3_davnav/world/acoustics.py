@@ -76,7 +76,6 @@ spectrograms per (sound key, pair, heading).
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from collections.abc import Hashable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -86,6 +85,8 @@ import scipy.fft
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from sb3_davnav.caching import LRUCache
+from sb3_davnav.validation import check_int, check_number, check_point
 from sb3_davnav.world.floorplan import FloorPlan
 from sb3_davnav.world.hrir import SPEED_OF_SOUND, HRIRSet, default_hrir_set
 
@@ -107,80 +108,6 @@ _SABINE = 24.0 * math.log(10.0) / SPEED_OF_SOUND  # 0.161 s/m: RT60 = _SABINE * 
 _FADE_OUT_SECONDS = 0.002
 _KEMAR_TAPS_44K = 128  # HRIR taps kept at 44.1 kHz: >= 99 % of the energy for most directions
 _LUT_STEP_DEG = 1.0  # direction look-up table resolution
-
-
-# ---------------------------------------------------------------------------- validation
-def _check_int(value: Any, field: str, low: int, high: int | None = None) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{field} must be an int, got {value!r}")
-    if value < low or (high is not None and value > high):
-        allowed = f">= {low}" if high is None else f"in [{low}, {high}]"
-        raise ValueError(f"{field} must be {allowed}, got {value}")
-    return int(value)
-
-
-def _check_float(value: Any, field: str, low: float, high: float, open_low: bool, open_high: bool) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{field} must be a number, got {value!r}") from None
-    bad = (
-        not math.isfinite(v)
-        or (v <= low if open_low else v < low)
-        or (v >= high if open_high else v > high)
-    )
-    if bad:
-        lo, hi = ("(" if open_low else "["), (")" if open_high else "]")
-        raise ValueError(f"{field} must be in {lo}{low}, {high}{hi}, got {value!r}")
-    return v
-
-
-def _point(xy: Any, field: str) -> tuple[float, float]:
-    try:
-        x, y = xy
-        x, y = float(x), float(y)
-    except (TypeError, ValueError):
-        raise ValueError(f"{field} must be a pair (x, y) of metres, got {xy!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise ValueError(f"{field} must be finite, got {xy!r}")
-    return x, y
-
-
-# ---------------------------------------------------------------------------- caches
-class _LRU:
-    """A bounded mapping (entries and bytes) that forgets the least recently used first."""
-
-    def __init__(self, max_entries: int, max_bytes: int | None = None) -> None:
-        self.max_entries = max_entries
-        self.max_bytes = max_bytes
-        self.nbytes = 0
-        self._data: OrderedDict[Hashable, tuple[Any, int]] = OrderedDict()
-
-    def get(self, key: Hashable) -> Any:
-        item = self._data.get(key)
-        if item is None:
-            return None
-        self._data.move_to_end(key)
-        return item[0]
-
-    def put(self, key: Hashable, value: Any, nbytes: int = 0) -> None:
-        old = self._data.pop(key, None)
-        if old is not None:
-            self.nbytes -= old[1]
-        self._data[key] = (value, nbytes)
-        self.nbytes += nbytes
-        while len(self._data) > self.max_entries or (
-            self.max_bytes is not None and self.nbytes > self.max_bytes and len(self._data) > 1
-        ):
-            _, (_, size) = self._data.popitem(last=False)
-            self.nbytes -= size
-
-    def clear(self) -> None:
-        self._data.clear()
-        self.nbytes = 0
-
-    def __len__(self) -> int:
-        return len(self._data)
 
 
 # ---------------------------------------------------------------------------- geometry
@@ -333,17 +260,17 @@ class BinauralRIRModel:
         if not floorplan.rooms:
             raise ValueError("floorplan must have at least one room, got none")
         self.plan = floorplan
-        self.sample_rate = _check_int(sample_rate, "sample_rate", 1000)
-        self.absorption = _check_float(absorption, "absorption", 0.0, 1.0, True, True)
-        self.max_order = _check_int(max_order, "max_order", 0, 6)
-        self.rir_seconds = _check_float(rir_seconds, "rir_seconds", 0.0, 10.0, True, False)
-        self.door_order = _check_int(door_order, "door_order", 0, 1)
-        self.max_doors = _check_int(max_doors, "max_doors", 0, 2)
-        self.door_bend_db = _check_float(door_bend_db, "door_bend_db", 0.0, 200.0, False, False)
+        self.sample_rate = check_int("sample_rate", sample_rate, 1000)
+        self.absorption = check_number("absorption", absorption, 0.0, 1.0, low_open=True, high_open=True)
+        self.max_order = check_int("max_order", max_order, 0, 6)
+        self.rir_seconds = check_number("rir_seconds", rir_seconds, 0.0, 10.0, low_open=True)
+        self.door_order = check_int("door_order", door_order, 0, 1)
+        self.max_doors = check_int("max_doors", max_doors, 0, 2)
+        self.door_bend_db = check_number("door_bend_db", door_bend_db, 0.0, 200.0)
         # dB per 90 degrees -> natural-log amplitude per radian.
         self._bend_per_radian = self.door_bend_db * math.log(10.0) / 20.0 / (math.pi / 2)
-        self.seed = _check_int(seed, "seed", 0)
-        self._pairs = _LRU(_check_int(cache_size, "cache_size", 1))
+        self.seed = check_int("seed", seed, 0)
+        self._pairs = LRUCache(check_int("cache_size", cache_size, 1))
         ceiling = float(floorplan.ceiling_height)
         if not (math.isfinite(ceiling) and ceiling > EAR_HEIGHT):
             raise ValueError(
@@ -368,7 +295,7 @@ class BinauralRIRModel:
         hrir_set = hrir_set.resampled(self.sample_rate)
         if hrir_taps is None:
             hrir_taps = max(16, math.ceil(_KEMAR_TAPS_44K * self.sample_rate / 44100))
-        taps = min(_check_int(hrir_taps, "hrir_taps", 1), hrir_set.taps)
+        taps = min(check_int("hrir_taps", hrir_taps, 1), hrir_set.taps)
         h = np.array(hrir_set.hrirs[:, :, :taps], dtype=np.float32)
         if taps < hrir_set.taps:
             # A short half-cosine fade instead of a hard cut, which would click.
@@ -458,7 +385,7 @@ class BinauralRIRModel:
                 self._neighbours[room].append((k, other))
         # Door area joining each pair of rooms: the steady-state coupling of their fields.
         area = np.zeros((n_rooms, n_rooms))
-        for k, door in enumerate(plan.doorways):
+        for door in plan.doorways:
             a, b = door.rooms
             area[a, b] += door.width * self.ceiling_height
             area[b, a] += door.width * self.ceiling_height
@@ -522,8 +449,8 @@ class BinauralRIRModel:
 
     def line_of_sight(self, source_xy: Sequence[float], receiver_xy: Sequence[float]) -> bool:
         """Whether the segment source -> receiver crosses no wall segment."""
-        sx, sy = _point(source_xy, "source_xy")
-        rx, ry = _point(receiver_xy, "receiver_xy")
+        sx, sy = check_point("source_xy", source_xy)
+        rx, ry = check_point("receiver_xy", receiver_xy)
         return not self._crossings(self._walls, sx, sy, rx - sx, ry - sy).any()
 
     def _paths_between(self, a: int, b: int) -> _DoorPaths | None:
@@ -594,8 +521,8 @@ class BinauralRIRModel:
 
     def arrivals(self, source_xy: Sequence[float], receiver_xy: Sequence[float]) -> Arrivals:
         """The image list of a pair (cached, bounded LRU): delays, gains, directions, tail."""
-        sx, sy = _point(source_xy, "source_xy")
-        rx, ry = _point(receiver_xy, "receiver_xy")
+        sx, sy = check_point("source_xy", source_xy)
+        rx, ry = check_point("receiver_xy", receiver_xy)
         key = (sx, sy, rx, ry)
         found = self._pairs.get(key)
         if found is None:
@@ -727,7 +654,7 @@ class BinauralRIRModel:
     def render(self, arrivals: Arrivals, heading_deg: float) -> np.ndarray:
         """The RIR of ``arrivals`` for a listener facing ``heading_deg`` (degrees CCW from +x):
         float32 (2, length), channel 0 = left ear."""
-        heading = _check_float(heading_deg, "heading_deg", -1e6, 1e6, False, False)
+        heading = check_number("heading_deg", heading_deg, -1e6, 1e6)
         n = arrivals.length
         taps = self.taps
         stride = n + taps  # ear 1's samples start here in the scatter buffer
@@ -850,13 +777,13 @@ class BinauralHearing:
     ) -> None:
         if not isinstance(model, BinauralRIRModel):
             raise ValueError(f"model must be a BinauralRIRModel, got {type(model).__name__}")
-        rir_mb = _check_float(rir_cache_mb, "rir_cache_mb", 0.0, 1e6, True, False)
-        spec_mb = _check_float(spectrogram_cache_mb, "spectrogram_cache_mb", 0.0, 1e6, True, False)
+        rir_mb = check_number("rir_cache_mb", rir_cache_mb, 0.0, 1e6, low_open=True)
+        spec_mb = check_number("spectrogram_cache_mb", spectrogram_cache_mb, 0.0, 1e6, low_open=True)
         self.model = model
         self.sample_rate = model.sample_rate
-        self._rir_spectra = _LRU(1 << 30, int(rir_mb * 2**20))
-        self._clips = _LRU(_check_int(clip_cache_size, "clip_cache_size", 1))
-        self._spectrograms = _LRU(1 << 30, int(spec_mb * 2**20))
+        self._rir_spectra = LRUCache(1 << 30, int(rir_mb * 2**20))
+        self._clips = LRUCache(check_int("clip_cache_size", clip_cache_size, 1))
+        self._spectrograms = LRUCache(1 << 30, int(spec_mb * 2**20))
         self._plans: dict[tuple[int, int], tuple[int, int, int]] = {}
 
     def block_plan(self, num_samples: int, rir_length: int) -> tuple[int, int, int]:
@@ -915,8 +842,8 @@ class BinauralHearing:
         self, source_xy: Sequence[float], receiver_xy: Sequence[float], heading_deg: float, n_fft: int
     ) -> np.ndarray:
         """``rfft`` of the RIR at ``n_fft`` points, complex64 (2, n_fft // 2 + 1), cached."""
-        sx, sy = _point(source_xy, "source_xy")
-        rx, ry = _point(receiver_xy, "receiver_xy")
+        sx, sy = check_point("source_xy", source_xy)
+        rx, ry = check_point("receiver_xy", receiver_xy)
         key = (sx, sy, rx, ry, float(heading_deg), n_fft)
         found = self._rir_spectra.get(key)
         if found is None:

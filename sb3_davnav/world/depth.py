@@ -38,6 +38,7 @@ import math
 
 import numpy as np
 
+from sb3_davnav.validation import check_positive
 from sb3_davnav.world.floorplan import FloorPlan
 
 __all__ = ["DepthRenderer"]
@@ -49,13 +50,6 @@ _SEGMENT_EPS = 1e-7
 _MIN_DEPTH = 1e-9
 # Stands in for a zero ray direction component in the slab test (no division by zero).
 _TINY = 1e-12
-
-
-def _positive_finite(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"DepthRenderer.{name} must be a finite number > 0, got {value!r}")
-    return value
 
 
 class DepthRenderer:
@@ -86,8 +80,8 @@ class DepthRenderer:
         hfov_deg = float(hfov_deg)
         if not (0.0 < hfov_deg < 180.0):
             raise ValueError(f"DepthRenderer.hfov_deg must be in (0, 180) degrees, got {hfov_deg!r}")
-        sensor_height = _positive_finite("sensor_height", sensor_height)
-        max_depth = _positive_finite("max_depth", max_depth)
+        sensor_height = check_positive("DepthRenderer.sensor_height", sensor_height)
+        max_depth = check_positive("DepthRenderer.max_depth", max_depth)
         ceiling = float(floorplan.ceiling_height)
         if not sensor_height < ceiling:
             raise ValueError(

@@ -28,6 +28,8 @@ import numpy as np
 import scipy.signal
 from scipy.spatial import cKDTree
 
+from sb3_davnav.validation import check_int
+
 __all__ = [
     "HRIRSet",
     "KEMAR_PATH",
@@ -42,14 +44,6 @@ __all__ = [
 KEMAR_PATH = Path(__file__).resolve().parents[1] / "data" / "kemar_hrir.npz"
 HEAD_RADIUS = 0.0875  # metres (Brown & Duda's average adult head)
 SPEED_OF_SOUND = 343.0  # metres per second
-
-
-def _check_rate(sample_rate: int, field: str = "sample_rate") -> int:
-    if isinstance(sample_rate, bool) or not isinstance(sample_rate, (int, np.integer)):
-        raise ValueError(f"{field} must be a positive int (Hz), got {sample_rate!r}")
-    if sample_rate <= 0:
-        raise ValueError(f"{field} must be a positive int (Hz), got {sample_rate}")
-    return int(sample_rate)
 
 
 def _unit_vectors(azimuth_deg: np.ndarray, elevation_deg: np.ndarray) -> np.ndarray:
@@ -95,7 +89,7 @@ class HRIRSet:
         directions.setflags(write=False)
         hrirs.setflags(write=False)
         self.directions = directions
-        self.sample_rate = _check_rate(sample_rate)
+        self.sample_rate = check_int("sample_rate", sample_rate, 1)
         self.hrirs = hrirs
         self.name = name
         # Nearest great-circle direction = nearest chord on the unit sphere: a k-d tree.
@@ -141,7 +135,7 @@ class HRIRSet:
         response (its gain at every frequency below both Nyquists) is unchanged: a filter's
         gain is the sum of its taps, and resampling a waveform changes how many taps span it.
         """
-        sample_rate = _check_rate(sample_rate)
+        sample_rate = check_int("sample_rate", sample_rate, 1)
         if sample_rate == self.sample_rate:
             return self
         cached = self._resampled.get(sample_rate)
@@ -216,7 +210,7 @@ def spherical_head_hrir(
         head_radius: metres.
         speed_of_sound: metres per second.
     """
-    sample_rate = _check_rate(sample_rate)
+    sample_rate = check_int("sample_rate", sample_rate, 1)
     for field, value in [("azimuth_deg", azimuth_deg), ("elevation_deg", elevation_deg)]:
         if not math.isfinite(value):
             raise ValueError(f"{field} must be finite, got {value}")
@@ -272,7 +266,7 @@ def spherical_head_set(
 @lru_cache(maxsize=4)
 def default_hrir_set(sample_rate: int) -> HRIRSet:
     """KEMAR at ``sample_rate`` Hz, or the spherical head (with a warning) if KEMAR is absent."""
-    sample_rate = _check_rate(sample_rate)
+    sample_rate = check_int("sample_rate", sample_rate, 1)
     try:
         return load_kemar().resampled(sample_rate)
     except FileNotFoundError as error:

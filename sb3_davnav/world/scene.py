@@ -13,75 +13,29 @@ size (metres), as SoundSpaces measures them.
 
 from __future__ import annotations
 
-from collections import OrderedDict
 from collections.abc import Hashable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, shortest_path
 
+from sb3_davnav.caching import LRUCache
 from sb3_davnav.world.floorplan import FloorPlan
+from sb3_davnav.world.headings import GRID_STEPS, HEADINGS, heading_index
 
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_davnav.world.acoustics import BinauralHearing
     from sb3_davnav.world.depth import DepthRenderer
 
-__all__ = ["Scene", "HEADINGS", "LRUCache", "build_graph"]
+__all__ = ["Scene", "build_graph", "spectrogram_cache_stats"]
 
-HEADINGS: tuple[int, ...] = (0, 90, 180, 270)
 # Process-wide bounds of the per-observation caches, shared by every scene (a training run
 # visits several scenes in each worker process): depth images are kept as float16 (5 mm
 # steps at 10 m), about 32 KiB each; spectrograms about 36 KiB at 44.1 kHz.
 DEPTH_CACHE_ENTRIES = 4096
 SPECTROGRAM_CACHE_ENTRIES = 4096
 RIR_CACHE_MB_PER_SCENE = 32.0
-# Unit grid steps per heading index (east, north, west, south).
-_STEPS = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.int64)
-
-
-class LRUCache:
-    """A small bounded mapping that forgets the least recently used entry first.
-
-    ``hits`` and ``misses`` count the lookups of :meth:`get` (the benchmarks report them)."""
-
-    def __init__(self, max_entries: int) -> None:
-        if max_entries < 1:
-            raise ValueError(f"LRUCache max_entries must be >= 1, got {max_entries}")
-        self.max_entries = int(max_entries)
-        self._data: OrderedDict[Hashable, Any] = OrderedDict()
-        self.hits = 0
-        self.misses = 0
-
-    def get(self, key: Hashable) -> Any:
-        value = self._data.get(key)
-        if value is not None:
-            self._data.move_to_end(key)
-            self.hits += 1
-        else:
-            self.misses += 1
-        return value
-
-    def put(self, key: Hashable, value: Any) -> None:
-        self._data[key] = value
-        self._data.move_to_end(key)
-        while len(self._data) > self.max_entries:
-            self._data.popitem(last=False)
-
-    def clear(self) -> None:
-        self._data.clear()
-
-    def __len__(self) -> int:
-        return len(self._data)
-
-
-def heading_index(heading: float) -> int:
-    """0..3 for a heading of 0/90/180/270 degrees (any multiple of 90 is accepted)."""
-    h = float(heading) % 360.0
-    k = int(round(h / 90.0)) % 4
-    if abs(h - 90.0 * round(h / 90.0)) > 1e-6:
-        raise ValueError(f"heading must be a multiple of 90 degrees, got {heading}")
-    return k
 
 
 def build_graph(
@@ -189,7 +143,7 @@ def build_graph(
     old_of_new = keep
     for k, old in enumerate(old_of_new.tolist()):
         ci, cj = cells[k]
-        for h, (di, dj) in enumerate(_STEPS.tolist()):
+        for h, (di, dj) in enumerate(GRID_STEPS):
             ni, nj = ci + di, cj + dj
             if not (0 <= ni < nx_cells and 0 <= nj < ny_cells):
                 continue

@@ -18,6 +18,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from sb3_davnav.files import atomic_open
+from sb3_davnav.validation import check_positive
 from sb3_davnav.world.floorplan import FloorPlan
 
 __all__ = [
@@ -74,7 +75,7 @@ def plan_to_pixel(floorplan: FloorPlan, xy: np.ndarray, pixels_per_metre: float 
 
     ``xy`` has shape (K, 2) or (2,); the result has the same shape. North is up.
     """
-    ppm = _check_ppm(pixels_per_metre)
+    ppm = check_positive("pixels_per_metre", pixels_per_metre)
     xy = np.asarray(xy, dtype=np.float64)
     if xy.shape[-1:] != (2,):
         raise ValueError(f"plan_to_pixel: xy must have shape (K, 2) or (2,), got {xy.shape}")
@@ -103,7 +104,7 @@ def render_topdown(
         pixels_per_metre: scale; the image is about ``(length, width) * pixels_per_metre``
             plus a margin of :func:`topdown_margin` pixels on every side.
     """
-    ppm = _check_ppm(pixels_per_metre)
+    ppm = check_positive("pixels_per_metre", pixels_per_metre)
     m = topdown_margin(ppm)
     width_px = int(math.ceil(floorplan.width * ppm)) + 2 * m + 1
     height_px = int(math.ceil(floorplan.length * ppm)) + 2 * m + 1
@@ -187,13 +188,6 @@ def save_png(image: np.ndarray, path: str | os.PathLike) -> Path:
     with atomic_open(path) as f:
         Image.fromarray(image).save(f, format="PNG")
     return path
-
-
-def _check_ppm(pixels_per_metre: float) -> float:
-    ppm = float(pixels_per_metre)
-    if not (math.isfinite(ppm) and ppm > 0):
-        raise ValueError(f"pixels_per_metre must be a finite number > 0, got {pixels_per_metre!r}")
-    return ppm
 
 
 def _check_rgb(colour: Sequence[int], what: str) -> RGB:

@@ -1,0 +1,71 @@
+"""The bounded in-memory cache behind every per-process cache of the package (scenes, depth
+images, ego maps, image-source lists, RIR spectra, clip spectra, spectrograms).
+
+:class:`LRUCache` forgets the least recently used entry first once it holds more than
+``max_entries`` entries or, with ``max_bytes``, more bytes than that (as the ``nbytes``
+given to :meth:`LRUCache.put` count them; the newest entry is always kept). ``hits`` and
+``misses`` count the lookups of :meth:`LRUCache.get`: ``bench env`` reports them.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Hashable
+from typing import Any
+
+from sb3_davnav.validation import check_int
+
+__all__ = ["LRUCache"]
+
+
+class LRUCache:
+    """A bounded mapping that forgets the least recently used entry first.
+
+    :param max_entries: entries kept, >= 1.
+    :param max_bytes: bytes kept (the sum of the ``nbytes`` of :meth:`put`); None for no
+        byte bound.
+    """
+
+    def __init__(self, max_entries: int, max_bytes: int | None = None) -> None:
+        self.max_entries = check_int("LRUCache max_entries", max_entries, 1)
+        self.max_bytes = None if max_bytes is None else check_int("LRUCache max_bytes", max_bytes, 0)
+        self.nbytes = 0
+        self.hits = 0
+        self.misses = 0
+        self._data: OrderedDict[Hashable, tuple[Any, int]] = OrderedDict()
+
+    def get(self, key: Hashable) -> Any:
+        """The value of ``key`` (now the most recently used), or None when it is not held."""
+        item = self._data.get(key)
+        if item is None:
+            self.misses += 1
+            return None
+        self._data.move_to_end(key)
+        self.hits += 1
+        return item[0]
+
+    def put(self, key: Hashable, value: Any, nbytes: int = 0) -> None:
+        """Hold ``value`` under ``key`` (``nbytes`` its size for the byte bound), then forget
+        the least recently used entries beyond the bounds."""
+        old = self._data.pop(key, None)
+        if old is not None:
+            self.nbytes -= old[1]
+        self._data[key] = (value, nbytes)
+        self.nbytes += nbytes
+        while len(self._data) > self.max_entries or (
+            self.max_bytes is not None and self.nbytes > self.max_bytes and len(self._data) > 1
+        ):
+            _, (_, size) = self._data.popitem(last=False)
+            self.nbytes -= size
+
+    def clear(self) -> None:
+        """Forget every entry (the hit and miss counts stay)."""
+        self._data.clear()
+        self.nbytes = 0
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __repr__(self) -> str:
+        bound = f", {self.nbytes}/{self.max_bytes} bytes" if self.max_bytes is not None else ""
+        return f"LRUCache({len(self)}/{self.max_entries} entries{bound}, {self.hits} hits, {self.misses} misses)"

@@ -1,0 +1,46 @@
+"""The errors this package raises on purpose, in one hierarchy (as Gymnasium's ``error.py``).
+
+::
+
+    DAVNavError                      every error raised here on purpose
+    ├── InputError (ValueError)      a bad value: an argument, a flag, a config field
+    │   ├── ModelFileError           a model file that is missing, unreadable or of the wrong kind
+    │   └── DataError                a data file or folder that is missing or malformed
+    └── InputTypeError (TypeError)   an argument of the wrong type
+
+They subclass the builtin exceptions, so library callers catch ``ValueError`` or ``TypeError``
+as usual; :class:`InputTypeError` is a ``ValueError`` too, because these checks raised
+``ValueError`` for a wrong type before they were gathered in :mod:`sb3_davnav.validation`.
+The command line prints any :class:`DAVNavError` as one line and exits with code 2.
+"""
+
+from __future__ import annotations
+
+__all__ = ["DAVNavError", "InputError", "InputTypeError", "ModelFileError", "DataError", "UsageError"]
+
+
+class DAVNavError(Exception):
+    """The base of every error sb3-davnav raises on purpose (not of its bugs)."""
+
+
+class InputError(DAVNavError, ValueError):
+    """A bad value given to sb3-davnav (an argument, a command-line flag, a config field):
+    a ValueError for library callers, one line and exit code 2 on the command line."""
+
+
+class InputTypeError(DAVNavError, TypeError, ValueError):
+    """An argument of the wrong type: a TypeError (and, for callers written against the
+    earlier checks, a ValueError)."""
+
+
+class ModelFileError(InputError):
+    """A model file that is missing, unreadable, or of a kind that cannot act in the env."""
+
+
+class DataError(InputError):
+    """A data file or folder (scenes, episodes, sounds) that is missing or malformed; the
+    message names the file."""
+
+
+# The name the command line used for InputError before the hierarchy existed.
+UsageError = InputError

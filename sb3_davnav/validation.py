@@ -1,0 +1,124 @@
+"""Argument checks shared by every module, with one message format.
+
+A wrong type raises :class:`~sb3_davnav.errors.InputTypeError` (a ``TypeError``), a wrong
+value :class:`~sb3_davnav.errors.InputError` (a ``ValueError``); each message names the
+field, the value given and what is allowed, e.g. ``max_order must be an integer in [0, 6],
+got 9``. Each check returns the value in its plain Python type (``int``, ``float``).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from collections.abc import Collection, Iterable
+from typing import Any, TypeVar
+
+import numpy as np
+
+from sb3_davnav.errors import InputError, InputTypeError
+
+__all__ = [
+    "is_int",
+    "is_number",
+    "check_int",
+    "check_number",
+    "check_positive",
+    "check_choice",
+    "check_subset",
+    "check_point",
+]
+
+T = TypeVar("T")
+
+
+def is_int(value: Any) -> bool:
+    """Whether ``value`` is an integer (Python or numpy), not a bool."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def is_number(value: Any) -> bool:
+    """Whether ``value`` is a real number (Python or numpy int or float), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def _bounds(low: float | None, high: float | None, low_open: bool = False, high_open: bool = False) -> str:
+    if low is not None and high is not None:
+        return f"in {'(' if low_open else '['}{low}, {high}{')' if high_open else ']'}"
+    if low is not None:
+        return f"{'>' if low_open else '>='} {low}"
+    if high is not None:
+        return f"{'<' if high_open else '<='} {high}"
+    return ""
+
+
+def check_int(name: str, value: Any, low: int | None = None, high: int | None = None) -> int:
+    """``value`` as an int; it must be an integer in ``[low, high]`` (either bound optional)."""
+    what = " ".join(filter(None, ("an integer", _bounds(low, high))))
+    if not is_int(value):
+        raise InputTypeError(f"{name} must be {what}, got {value!r}")
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise InputError(f"{name} must be {what}, got {value!r}")
+    return int(value)
+
+
+def check_number(
+    name: str,
+    value: Any,
+    low: float | None = None,
+    high: float | None = None,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
+    """``value`` as a float; it must be a finite number between ``low`` and ``high`` (either
+    optional), the bounds excluded where ``low_open`` / ``high_open``."""
+    what = " ".join(filter(None, ("a finite number", _bounds(low, high, low_open, high_open))))
+    if not is_number(value):
+        raise InputTypeError(f"{name} must be {what}, got {value!r}")
+    v = float(value)
+    bad = (
+        not math.isfinite(v)
+        or (low is not None and (v <= low if low_open else v < low))
+        or (high is not None and (v >= high if high_open else v > high))
+    )
+    if bad:
+        raise InputError(f"{name} must be {what}, got {value!r}")
+    return v
+
+
+def check_positive(name: str, value: Any) -> float:
+    """``value`` as a float; it must be a finite number > 0."""
+    return check_number(name, value, 0.0, low_open=True)
+
+
+def check_choice(name: str, value: T, allowed: Collection[Any]) -> T:
+    """``value`` itself; it must be one of ``allowed``."""
+    try:
+        known = value in allowed
+    except TypeError:  # an unhashable value tested against a dict or set
+        known = False
+    if not known:
+        raise InputError(f"{name} must be one of {list(allowed)}, got {value!r}")
+    return value
+
+
+def check_subset(name: str, values: Iterable[Any], allowed: Collection[Any]) -> tuple:
+    """``values`` as a tuple; each must be one of ``allowed``, none repeated."""
+    values = tuple(values)
+    if any(v not in allowed for v in values):
+        raise InputError(f"{name} must be a subset of {list(allowed)}, got {list(values)!r}")
+    if len(set(values)) != len(values):
+        raise InputError(f"{name} must not repeat an entry, got {list(values)!r}")
+    return values
+
+
+def check_point(name: str, value: Any) -> tuple[float, float]:
+    """``value`` as ``(x, y)`` floats; it must be a pair of finite numbers (metres)."""
+    try:
+        x, y = value
+        x, y = float(x), float(y)
+    except (TypeError, ValueError):
+        raise InputTypeError(f"{name} must be a pair (x, y) of metres, got {value!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise InputError(f"{name} must be a pair (x, y) of finite metres, got {value!r}")
+    return x, y
