@@ -5,7 +5,8 @@ Importing the package registers the Gymnasium ids ``AudioGoal-v0`` and
 ``DynamicAudioGoal-v0``.
 """
 
-from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource, SceneSource, load_scene
+from sb3_davnav.datasets.base import SceneSource
+from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource, load_scene
 from sb3_davnav.envs import AudioGoalEnv, make_audiogoal, register_envs
 from sb3_davnav.world.scene import Scene
 

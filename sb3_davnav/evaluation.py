@@ -637,7 +637,7 @@ def make_agent(spec: AgentSpec) -> Agent:
 def fixed_episodes(config: EnvConfig, num_episodes: int | None = None) -> list:
     """The first ``num_episodes`` of the fixed episode set of ``config``'s split (all of
     it when None: val 500, test 1000): the episodes ``episodes="fixed"`` replays."""
-    from sb3_davnav.envs.episodes import EVAL_EPISODES
+    from sb3_davnav.datasets.episodes import EVAL_EPISODES
 
     split = config.kwargs.get("split", "train")
     if split not in EVAL_EPISODES:
@@ -652,7 +652,7 @@ def fixed_episodes(config: EnvConfig, num_episodes: int | None = None) -> list:
 
 
 def run_episode(agent: Agent, env: gym.Env, episode: Any = None, render: bool = False) -> tuple[dict, np.ndarray | None]:
-    """Play one episode (``episode``: an :class:`~sb3_davnav.envs.episodes.Episode`, or None
+    """Play one episode (``episode``: an :class:`~sb3_davnav.datasets.episodes.Episode`, or None
     for the env's next one). Returns its record (the env's metrics at the last step, plus
     ``decisions``, ``reward`` and ``collisions``) and, with ``render``, the final top-down
     frame (agent path blue, source path red, shortest path green)."""

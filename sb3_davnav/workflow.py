@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from sb3_davnav.cli import UsageError
-from sb3_davnav.envs.episodes import EVAL_EPISODES
+from sb3_davnav.datasets.episodes import EVAL_EPISODES
 from sb3_davnav.evaluation import (
     BASELINES,
     MODEL_KINDS,

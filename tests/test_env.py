@@ -10,8 +10,8 @@ import pytest
 
 import sb3_davnav  # noqa: F401  (registers the ids)
 from sb3_davnav.datasets.embedded import EmbeddedSceneSource
+from sb3_davnav.datasets.episodes import load_episodes, make_episode_set, save_episodes
 from sb3_davnav.envs import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, AudioGoalEnv
-from sb3_davnav.envs.episodes import load_episodes, make_episode_set, save_episodes
 from sb3_davnav.envs.scenarios import ScenarioConfig, spec_augment
 
 

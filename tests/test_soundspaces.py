@@ -16,7 +16,8 @@ import pytest
 
 nx = pytest.importorskip("networkx")
 
-from sb3_davnav.datasets.embedded import SceneSource  # noqa: E402
+from sb3_davnav.datasets.base import SceneSource  # noqa: E402
+from sb3_davnav.datasets.episodes import Episode  # noqa: E402
 from sb3_davnav.datasets.export import export_folder_name, export_soundspaces  # noqa: E402
 from sb3_davnav.datasets.soundspaces import (  # noqa: E402
     DATASETS,
@@ -28,7 +29,6 @@ from sb3_davnav.datasets.soundspaces import (  # noqa: E402
     rotation_for_heading,
 )
 from sb3_davnav.envs.audiogoal import AudioGoalEnv  # noqa: E402
-from sb3_davnav.envs.episodes import Episode  # noqa: E402
 from sb3_davnav.world.floorplan import Doorway, FloorPlan, Furniture, Room  # noqa: E402
 from sb3_davnav.world.scene import Scene  # noqa: E402
 from sb3_davnav.world.spectrogram import binaural_spectrogram  # noqa: E402

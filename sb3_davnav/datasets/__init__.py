@@ -1,11 +1,12 @@
-"""Scene sources: the embedded procedural families, the real SoundSpaces 1.0 layout, and an
-exporter of embedded scenes to that layout."""
+"""Scene sources behind one interface (:class:`SceneSource`): the embedded procedural
+families, the real SoundSpaces 1.0 layout and an exporter of embedded scenes to that layout;
+and the episodes they hold (:mod:`sb3_davnav.datasets.episodes`)."""
 
+from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.embedded import (
     FAMILIES,
     SPLITS,
     EmbeddedSceneSource,
-    SceneSource,
     cache_dir,
     load_scene,
     scene_count,

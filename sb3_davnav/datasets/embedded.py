@@ -22,13 +22,13 @@ import hashlib
 import io
 import os
 import zipfile
-from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from sb3_davnav.caching import LRUCache
+from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.files import atomic_open
 from sb3_davnav.world.floorplan import (
     Doorway,
@@ -42,7 +42,6 @@ from sb3_davnav.world.scene import Scene
 
 __all__ = [
     "SceneFamily",
-    "SceneSource",
     "EmbeddedSceneSource",
     "FAMILIES",
     "SPLITS",
@@ -283,40 +282,6 @@ def load_scene(family: str, split: str, index: int, *, use_cache: bool = True) -
     if use_cache:
         _SCENES.put(key, scene)
     return scene
-
-
-class SceneSource(ABC):
-    """Where an env takes its scenes from: a family's splits of :class:`Scene` objects.
-
-    The embedded families are sources (``EmbeddedSceneSource("replica_like")``); the
-    SoundSpaces reader provides another behind the same small interface.
-    """
-
-    name: str
-    grid_size: float
-    sample_rate: int
-
-    @abstractmethod
-    def splits(self) -> dict[str, int]:
-        """The number of scenes of each split, e.g. ``{"train": 9, "val": 4, "test": 5}``."""
-
-    def count(self, split: str) -> int:
-        counts = self.splits()
-        if split not in counts:
-            raise ValueError(f"split must be one of {list(counts)}, got {split!r}")
-        return counts[split]
-
-    @abstractmethod
-    def scene(self, split: str, index: int) -> Scene:
-        """The ``index``-th scene of ``split``."""
-
-    def locate(self, scene_id: str) -> tuple[str, int]:
-        """``(split, index)`` of a scene name as written in episode files."""
-        for split, count in self.splits().items():
-            for index in range(count):
-                if self.scene(split, index).name == scene_id:
-                    return split, index
-        raise ValueError(f"scene_id {scene_id!r} is not a scene of {self.name}")
 
 
 class EmbeddedSceneSource(SceneSource):

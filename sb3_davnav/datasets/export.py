@@ -15,7 +15,7 @@ For each exported scene (folder name: the scene's name with ``/`` replaced by ``
   pairs in (receiver, source) order. All pairs of a 100-node scene at 44.1 kHz are about
   40 000 files and 14 GB: the full layout is big by design;
 * ``datasets/<dataset>/v1/<split>/<split>.json.gz``: ``episodes_per_scene`` sampled episodes
-  per scene (written by :func:`sb3_davnav.envs.episodes.save_episodes`); they also record
+  per scene (written by :func:`sb3_davnav.datasets.episodes.save_episodes`); they also record
   which scenes belong to which split. An exported split's file is rewritten to hold the
   scenes of this export.
 
@@ -40,7 +40,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_davnav.datasets.embedded import EmbeddedSceneSource, SceneSource
+from sb3_davnav.datasets.base import SceneSource
+from sb3_davnav.datasets.embedded import EmbeddedSceneSource
+from sb3_davnav.datasets.episodes import sample_episode, save_episodes
 from sb3_davnav.datasets.soundspaces import (
     DATASETS,
     MAX_DEPTH,
@@ -211,8 +213,6 @@ def export_soundspaces(
 
     reader = SoundSpacesSource(out, dataset_name, splits=exported)
     if episodes_per_scene > 0:
-        from sb3_davnav.envs.episodes import sample_episode, save_episodes
-
         if sounds is None:
             from sb3_davnav.world.sounds import SoundBank
 

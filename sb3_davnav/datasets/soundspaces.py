@@ -1,6 +1,6 @@
 """Reader for the real SoundSpaces 1.0 data: the same envs on the recorded scenes.
 
-:class:`SoundSpacesSource` is a :class:`~sb3_davnav.datasets.embedded.SceneSource` over a
+:class:`SoundSpacesSource` is a :class:`~sb3_davnav.datasets.base.SceneSource` over a
 folder in SoundSpaces' layout (``root`` below), for ``dataset`` ``"replica"`` (0.5 m grid,
 44.1 kHz) or ``"mp3d"`` (1.0 m grid, 16 kHz)::
 
@@ -78,21 +78,19 @@ import zlib
 from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from sb3_davnav.caching import LRUCache
-from sb3_davnav.datasets.embedded import SceneSource
+from sb3_davnav.datasets.base import SceneSource
+from sb3_davnav.datasets.episodes import Episode, load_episodes
 from sb3_davnav.validation import is_int
 from sb3_davnav.world.floorplan import FloorPlan, Room
 from sb3_davnav.world.headings import GRID_STEPS, HEADINGS, heading_index
 from sb3_davnav.world.scene import RIR_CACHE_MB_PER_SCENE, Scene
-
-if TYPE_CHECKING:  # pragma: no cover
-    from sb3_davnav.envs.episodes import Episode
 
 __all__ = [
     "DATASETS",
@@ -834,8 +832,6 @@ class SoundSpacesSource(SceneSource):
         :func:`heading_for_rotation` (the quaternion's signed angle about +Y). Files written by
         this package (with an ``sb3_davnav`` record) are read exactly as written.
         """
-        from sb3_davnav.envs.episodes import Episode, load_episodes
-
         out: list[Episode] = []
         for path in self.episode_files(split):
             data = _read_json_gz(path)

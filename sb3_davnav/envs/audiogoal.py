@@ -38,8 +38,16 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource, SceneSource
-from sb3_davnav.envs.episodes import MIN_START_HOPS, Episode, make_episode_set, sample_episode
+from sb3_davnav.datasets.base import SceneSource
+from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource
+from sb3_davnav.datasets.episodes import (
+    MIN_START_HOPS,
+    Episode,
+    EpisodeScenario,
+    ScenarioConfig,
+    make_episode_set,
+    sample_episode,
+)
 from sb3_davnav.envs.metrics import (
     MOVE_FORWARD,
     STOP,
@@ -50,7 +58,7 @@ from sb3_davnav.envs.metrics import (
     least_action_count,
 )
 from sb3_davnav.envs.motion import MovingSource
-from sb3_davnav.envs.scenarios import EpisodeScenario, ScenarioConfig, spec_augment
+from sb3_davnav.envs.scenarios import spec_augment
 from sb3_davnav.errors import InputTypeError
 from sb3_davnav.validation import check_choice, check_number
 from sb3_davnav.world.headings import heading_index, turns_between

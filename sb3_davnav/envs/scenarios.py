@@ -6,87 +6,21 @@ at a random node other than the agent's and the source's, with a random sound of
 split other than the target and the second sound. Per step: an enabled distractor is
 audible with probability 0.5, and SpecAugment draws one of {none, frequency, time, both}
 uniformly; the masks take the spectrogram's mean value.
+
+The per-episode draws are part of an episode's record (:class:`EpisodeScenario`, drawn by
+:func:`draw_scenario` with the :class:`ScenarioConfig` probabilities), so they live with the
+episodes in :mod:`sb3_davnav.datasets.episodes`; this module adds the per-step SpecAugment.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
+
+from sb3_davnav.datasets.episodes import EpisodeScenario, ScenarioConfig, draw_scenario
 
 __all__ = ["ScenarioConfig", "EpisodeScenario", "draw_scenario", "spec_augment", "SPEC_AUGMENT_MODES"]
 
 SPEC_AUGMENT_MODES: tuple[str, ...] = ("none", "frequency", "time", "both")
-
-
-@dataclass(frozen=True)
-class ScenarioConfig:
-    """The probabilities and mask sizes of the complex scenarios."""
-
-    second_sound_probability: float = 0.5
-    distractor_probability: float = 0.5
-    distractor_audible_probability: float = 0.5
-    frequency_mask: int = 12  # F, in spectrogram bins
-    time_mask: int | None = None  # T, in frames; None = 32 at 44.1 kHz, 12 at 16 kHz
-
-    def __post_init__(self) -> None:
-        for name in ("second_sound_probability", "distractor_probability", "distractor_audible_probability"):
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"ScenarioConfig.{name} must be in [0, 1], got {value}")
-        if self.frequency_mask < 0 or (self.time_mask is not None and self.time_mask < 0):
-            raise ValueError("ScenarioConfig mask sizes must be >= 0")
-
-    def time_mask_for(self, sample_rate: int) -> int:
-        if self.time_mask is not None:
-            return self.time_mask
-        return 32 if sample_rate > 30000 else 12
-
-
-@dataclass(frozen=True)
-class EpisodeScenario:
-    """What one episode's complex scenario drew: None where a part is off."""
-
-    second_sound: str | None = None
-    distractor_sound: str | None = None
-    distractor_node: int | None = None
-
-    def to_dict(self) -> dict:
-        return {
-            "second_sound": self.second_sound,
-            "distractor_sound": self.distractor_sound,
-            "distractor_node": self.distractor_node,
-        }
-
-    @classmethod
-    def from_dict(cls, d: dict | None) -> EpisodeScenario:
-        d = d or {}
-        node = d.get("distractor_node")
-        return cls(d.get("second_sound"), d.get("distractor_sound"), None if node is None else int(node))
-
-
-def draw_scenario(
-    rng: np.random.Generator,
-    config: ScenarioConfig,
-    sounds: list[str],
-    target: str,
-    num_nodes: int,
-    agent_node: int,
-    source_node: int,
-) -> EpisodeScenario:
-    """Draw an episode's second sound and distractor from ``sounds`` (the split's sounds)."""
-    others = [s for s in sounds if s != target]
-    second = None
-    if others and rng.random() < config.second_sound_probability:
-        second = others[int(rng.integers(len(others)))]
-    distractor_sound = distractor_node = None
-    if rng.random() < config.distractor_probability:
-        pool = [s for s in others if s != second]
-        nodes = [n for n in range(num_nodes) if n not in (agent_node, source_node)]
-        if pool and nodes:
-            distractor_sound = pool[int(rng.integers(len(pool)))]
-            distractor_node = int(nodes[int(rng.integers(len(nodes)))])
-    return EpisodeScenario(second, distractor_sound, distractor_node)
 
 
 def spec_augment(

@@ -1,9 +1,15 @@
 """AudioGoal episodes: sampling with SoundSpaces' filters, fixed evaluation sets, json.gz files.
 
+They live with the scene sources (not with the env) because an episode set is dataset
+content: SoundSpaces ships its episodes beside its scenes, the SoundSpaces reader reads them
+and the exporter writes sampled sets; the env only replays or samples them.
+
 An :class:`Episode` holds everything that decides an episode: scene, start node and heading,
 source node, target sound, whether the source moves, the complex-scenario draw, and a seed
 for the draws made during the episode (source motion, distractor audibility, SpecAugment).
-Replaying an episode therefore gives the same observations and metrics.
+Replaying an episode therefore gives the same observations and metrics. The complex
+scenario's per-episode draws (second sound, distractor: thesis Algorithm 1) are made here
+(:func:`draw_scenario`); its per-step draws are the env's (:mod:`sb3_davnav.envs.scenarios`).
 
 Files follow SoundSpaces' episode format (``{"episodes": [...]}``, gzipped JSON, with
 ``episode_id, scene_id, start_position, start_rotation, goals, info``) in Habitat
@@ -26,15 +32,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sb3_davnav.envs.scenarios import EpisodeScenario, ScenarioConfig, draw_scenario
+from sb3_davnav.errors import DataError
 from sb3_davnav.files import atomic_open
 
 if TYPE_CHECKING:  # pragma: no cover
-    from sb3_davnav.datasets.embedded import SceneSource
+    from sb3_davnav.datasets.base import SceneSource
     from sb3_davnav.world.scene import Scene
 
 __all__ = [
     "Episode",
+    "EpisodeScenario",
+    "ScenarioConfig",
+    "draw_scenario",
     "sample_episode",
     "make_episode_set",
     "save_episodes",
@@ -50,6 +59,78 @@ MIN_GEODESIC_RATIO = 1.1  # ... and geodesic / euclidean above 1.1 where the sce
 _RATIO_TRIES = 50
 
 
+# ---------------------------------------------------------------------------- complex scenarios
+@dataclass(frozen=True)
+class ScenarioConfig:
+    """The probabilities and mask sizes of the complex scenarios."""
+
+    second_sound_probability: float = 0.5
+    distractor_probability: float = 0.5
+    distractor_audible_probability: float = 0.5
+    frequency_mask: int = 12  # F, in spectrogram bins
+    time_mask: int | None = None  # T, in frames; None = 32 at 44.1 kHz, 12 at 16 kHz
+
+    def __post_init__(self) -> None:
+        for name in ("second_sound_probability", "distractor_probability", "distractor_audible_probability"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"ScenarioConfig.{name} must be in [0, 1], got {value}")
+        if self.frequency_mask < 0 or (self.time_mask is not None and self.time_mask < 0):
+            raise ValueError("ScenarioConfig mask sizes must be >= 0")
+
+    def time_mask_for(self, sample_rate: int) -> int:
+        if self.time_mask is not None:
+            return self.time_mask
+        return 32 if sample_rate > 30000 else 12
+
+
+@dataclass(frozen=True)
+class EpisodeScenario:
+    """What one episode's complex scenario drew: None where a part is off."""
+
+    second_sound: str | None = None
+    distractor_sound: str | None = None
+    distractor_node: int | None = None
+
+    def to_dict(self) -> dict:
+        return {
+            "second_sound": self.second_sound,
+            "distractor_sound": self.distractor_sound,
+            "distractor_node": self.distractor_node,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> EpisodeScenario:
+        d = d or {}
+        node = d.get("distractor_node")
+        return cls(d.get("second_sound"), d.get("distractor_sound"), None if node is None else int(node))
+
+
+def draw_scenario(
+    rng: np.random.Generator,
+    config: ScenarioConfig,
+    sounds: list[str],
+    target: str,
+    num_nodes: int,
+    agent_node: int,
+    source_node: int,
+) -> EpisodeScenario:
+    """Draw an episode's second sound and distractor from ``sounds`` (the split's sounds)."""
+    others = [s for s in sounds if s != target]
+    second = None
+    if others and rng.random() < config.second_sound_probability:
+        second = others[int(rng.integers(len(others)))]
+    distractor_sound = distractor_node = None
+    if rng.random() < config.distractor_probability:
+        pool = [s for s in others if s != second]
+        nodes = [n for n in range(num_nodes) if n not in (agent_node, source_node)]
+        if pool and nodes:
+            distractor_sound = pool[int(rng.integers(len(pool)))]
+            distractor_node = int(nodes[int(rng.integers(len(nodes)))])
+    return EpisodeScenario(second, distractor_sound, distractor_node)
+
+
+# ---------------------------------------------------------------------------- episodes
 @dataclass(frozen=True)
 class Episode:
     """One AudioGoal episode. Nodes index ``scene.positions``; headings are degrees."""
@@ -221,9 +302,9 @@ def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) ->
         with gzip.open(path, "rt") as f:
             data = json.load(f)
     except (OSError, json.JSONDecodeError, EOFError) as err:
-        raise ValueError(f"episode file {path} is not gzipped JSON: {err}") from err
+        raise DataError(f"episode file {path} is not gzipped JSON: {err}") from err
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
-        raise ValueError(f"episode file {path} has no 'episodes' list")
+        raise DataError(f"episode file {path} has no 'episodes' list")
     episodes = []
     for i, item in enumerate(data["episodes"]):
         try:
@@ -269,5 +350,5 @@ def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) ->
                 )
             )
         except (KeyError, TypeError, IndexError) as err:
-            raise ValueError(f"episode {i} of {path} is malformed: missing or bad field {err}") from err
+            raise DataError(f"episode {i} of {path} is malformed: missing or bad field {err}") from err
     return episodes

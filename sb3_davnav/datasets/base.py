@@ -1,0 +1,51 @@
+"""The interface every scene source implements: where an env takes its scenes from.
+
+A :class:`SceneSource` names its scenes by split and index and builds (or reads) each as a
+:class:`~sb3_davnav.world.scene.Scene`. The embedded families
+(:class:`~sb3_davnav.datasets.embedded.EmbeddedSceneSource`) and the reader of the real
+SoundSpaces data (:class:`~sb3_davnav.datasets.soundspaces.SoundSpacesSource`) are two
+implementations; an env and the episode files (:mod:`sb3_davnav.datasets.episodes`) see
+only this interface.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+from sb3_davnav.validation import check_choice
+from sb3_davnav.world.scene import Scene
+
+__all__ = ["SceneSource"]
+
+
+class SceneSource(ABC):
+    """Where an env takes its scenes from: a family's splits of :class:`Scene` objects.
+
+    The embedded families are sources (``EmbeddedSceneSource("replica_like")``); the
+    SoundSpaces reader provides another behind the same small interface.
+    """
+
+    name: str
+    grid_size: float
+    sample_rate: int
+
+    @abstractmethod
+    def splits(self) -> dict[str, int]:
+        """The number of scenes of each split, e.g. ``{"train": 9, "val": 4, "test": 5}``."""
+
+    def count(self, split: str) -> int:
+        """The number of scenes of ``split`` (one of :meth:`splits`)."""
+        counts = self.splits()
+        return counts[check_choice("split", split, counts)]
+
+    @abstractmethod
+    def scene(self, split: str, index: int) -> Scene:
+        """The ``index``-th scene of ``split``."""
+
+    def locate(self, scene_id: str) -> tuple[str, int]:
+        """``(split, index)`` of a scene name as written in episode files."""
+        for split, count in self.splits().items():
+            for index in range(count):
+                if self.scene(split, index).name == scene_id:
+                    return split, index
+        raise ValueError(f"scene_id {scene_id!r} is not a scene of {self.name}")
