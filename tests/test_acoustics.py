@@ -7,14 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from sb3_davnav.world.acoustics import (
-    EAR_HEIGHT,
-    MIN_DISTANCE,
-    BinauralHearing,
-    BinauralRIRModel,
-    convolve_binaural,
-)
+from sb3_davnav.world.acoustics import EAR_HEIGHT, MIN_DISTANCE, BinauralRIRModel
 from sb3_davnav.world.floorplan import Doorway, FloorPlan, Room
+from sb3_davnav.world.hearing import BinauralHearing, convolve_binaural
 from sb3_davnav.world.hrir import SPEED_OF_SOUND, spherical_head_set
 
 CEILING = 2.5

@@ -1,4 +1,4 @@
-"""Binaural room impulse responses (BRIRs) of the embedded simulator, and what an agent hears.
+"""Binaural room impulse responses (BRIRs) of the embedded simulator.
 
 The model
 ---------
@@ -65,23 +65,22 @@ model here was chosen. With it the whole
 uncached pipeline ran at 400 - 450 per second at 44.1 kHz and 1020 - 1080 per second at
 16 kHz; cached look-ups at over 400,000 per second.
 
-Hearing
--------
-:class:`BinauralHearing` convolves a clip with the RIR (FFT convolution, the first
-``len(clip)`` samples kept, as SoundSpaces does) with bounded LRU caches: image lists per
-pair (in the model), RIR spectra per (pair, heading), clip spectra per sound key, and
-spectrograms per (sound key, pair, heading).
+Layout
+------
+This module is the model itself, one concept in one class (about 500 lines of set-up,
+path finding, arrivals and rendering that share the model's precomputed tables), so it is
+longer than the package's other modules. The image-source and doorway-path geometry it
+builds on is in :mod:`sb3_davnav.world.image_sources`; what a listener hears (convolution,
+caches, spectrograms) in :mod:`sb3_davnav.world.hearing`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Hashable, Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
-import scipy.fft
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -89,14 +88,13 @@ from sb3_davnav.caching import LRUCache
 from sb3_davnav.validation import check_int, check_number, check_point
 from sb3_davnav.world.floorplan import FloorPlan
 from sb3_davnav.world.hrir import SPEED_OF_SOUND, HRIRSet, default_hrir_set
+from sb3_davnav.world.image_sources import DoorPaths, RoomImages, room_images, side_coverage
 
 __all__ = [
     "EAR_HEIGHT",
     "MIN_DISTANCE",
     "Arrivals",
     "BinauralRIRModel",
-    "BinauralHearing",
-    "convolve_binaural",
 ]
 
 EAR_HEIGHT = 1.5  # metres above the floor, sources and ears alike
@@ -108,80 +106,6 @@ _SABINE = 24.0 * math.log(10.0) / SPEED_OF_SOUND  # 0.161 s/m: RT60 = _SABINE * 
 _FADE_OUT_SECONDS = 0.002
 _KEMAR_TAPS_44K = 128  # HRIR taps kept at 44.1 kHz: >= 99 % of the energy for most directions
 _LUT_STEP_DEG = 1.0  # direction look-up table resolution
-
-
-# ---------------------------------------------------------------------------- geometry
-@dataclass(frozen=True)
-class _RoomImages:
-    """Shoebox image templates of one room: image = signs * point + offsets (metres)."""
-
-    signs: np.ndarray  # (M, 3) +-1
-    offsets: np.ndarray  # (M, 3)
-    gains: np.ndarray  # (M,) product of the reflection coefficients met
-    orders: np.ndarray  # (M,) number of reflections; row 0 is the identity
-
-
-def _axis_images(lo: float, size: float, max_order: int) -> list[tuple[float, float, int, int]]:
-    """Images along one axis of ``[lo, lo + size]``: (sign, offset, hits on lo, hits on hi).
-
-    The image of ``x`` is ``sign * x + offset``: ``x + 2 n size`` (``|n|`` reflections on
-    each wall) or ``2 lo - x + 2 n size`` (odd: one more on the ``lo`` wall for ``n <= 0``,
-    on the ``hi`` wall for ``n >= 1``).
-    """
-    out = []
-    for n in range(-max_order, max_order + 1):
-        if 2 * abs(n) <= max_order:
-            out.append((1.0, 2 * n * size, abs(n), abs(n)))
-        hits = (n - 1, n) if n >= 1 else (1 - n, -n)
-        if sum(hits) <= max_order:
-            out.append((-1.0, 2 * lo + 2 * n * size, hits[0], hits[1]))
-    return out
-
-
-def _room_images(box: tuple[float, float, float, float, float], betas: np.ndarray, max_order: int) -> _RoomImages:
-    """Templates for the box ``x0, y0, x1, y1, height`` with pressure reflection coefficients
-    ``betas`` = (x0 side, x1 side, y0 side, y1 side, floor, ceiling)."""
-    x0, y0, x1, y1, h = box
-    axes = [_axis_images(x0, x1 - x0, max_order), _axis_images(y0, y1 - y0, max_order), _axis_images(0.0, h, max_order)]
-    rows = []
-    for ax in axes[0]:
-        for ay in axes[1]:
-            if ax[2] + ax[3] + ay[2] + ay[3] > max_order:
-                continue
-            for az in axes[2]:
-                hits = np.array([ax[2], ax[3], ay[2], ay[3], az[2], az[3]])
-                order = int(hits.sum())
-                if order > max_order:
-                    continue
-                gain = float(np.prod(betas**hits))
-                rows.append((order, (ax[0], ay[0], az[0]), (ax[1], ay[1], az[1]), gain))
-    rows.sort(key=lambda r: r[0])  # stable: the identity (order 0) comes first
-    return _RoomImages(
-        signs=np.array([r[1] for r in rows], dtype=np.float64),
-        offsets=np.array([r[2] for r in rows], dtype=np.float64),
-        gains=np.array([r[3] for r in rows], dtype=np.float64),
-        orders=np.array([r[0] for r in rows], dtype=np.int64),
-    )
-
-
-@dataclass(frozen=True)
-class _DoorPaths:
-    """Every path through doorways from one room to another, as flat combination arrays
-    (one row per pair of images: source image in the first room x door image in the last)."""
-
-    first_sign: np.ndarray  # (C, 3) the source image transform in the source's room:
-    first_offset: np.ndarray  # (C, 3)   image = first_sign * source + first_offset
-    door1: np.ndarray  # (C, 3) first door centre
-    normal1: np.ndarray  # (C, 3) unit normal pointing out of the source's room at door 1
-    door_image: np.ndarray  # (C, 3) image of the last door centre in the receiver's room
-    door_sign: np.ndarray  # (C, 3) linear part of that image transform
-    normal2: np.ndarray  # (C, 3) unit normal pointing into the receiver's room at the last door
-    middle_length: np.ndarray  # (C,) metres between the doors (0 for one door)
-    middle_dir: np.ndarray  # (C, 3) unit direction door 1 -> door 2 (0 for one door)
-    one_door: np.ndarray  # (C,) 1.0 for one-door paths, 0.0 for two
-    gain: np.ndarray  # (C,) reflection coefficients of both legs
-    unreflected: np.ndarray  # (C,) bool: both legs are the identity
-    doors: np.ndarray  # (C, 2) door indices; a one-door path repeats its door
 
 
 @dataclass(frozen=True)
@@ -283,7 +207,7 @@ class BinauralRIRModel:
         self._setup_rooms()
         self._setup_doors()
         self._setup_tail()
-        self._door_paths: dict[tuple[int, int], _DoorPaths | None] = {}
+        self._door_paths: dict[tuple[int, int], DoorPaths | None] = {}
         self._door_chains: dict[tuple[int, int], tuple[np.ndarray, float]] = {}
 
     # ------------------------------------------------------------------ set-up
@@ -301,7 +225,8 @@ class BinauralRIRModel:
             # A short half-cosine fade instead of a hard cut, which would click.
             fade = min(16, taps // 4)
             if fade:
-                h[:, :, taps - fade :] *= (0.5 + 0.5 * np.cos(np.pi * (np.arange(1, fade + 1) / fade))).astype(np.float32)
+                ramp = 0.5 + 0.5 * np.cos(np.pi * (np.arange(1, fade + 1) / fade))
+                h[:, :, taps - fade :] *= ramp.astype(np.float32)
         self.hrir_set = hrir_set
         self.taps = taps
         self._hrirs = h
@@ -323,7 +248,7 @@ class BinauralRIRModel:
         vertical = np.abs(walls[:, 2] - walls[:, 0]) < _EPS
         horizontal = np.abs(walls[:, 3] - walls[:, 1]) < _EPS
         beta_solid = math.sqrt(1.0 - self.absorption)
-        self._images: list[_RoomImages] = []
+        self._images: list[RoomImages] = []
         self.rt60 = np.zeros(len(plan.rooms))
         self._reverb_energy = np.zeros(len(plan.rooms))
         self._absorption_area = np.zeros(len(plan.rooms))
@@ -335,15 +260,15 @@ class BinauralRIRModel:
             # Fraction of each side that is solid wall: (x0, x1, y0, y1).
             solid = np.array(
                 [
-                    _covered(walls[vertical], 0, x0, y0, y1),
-                    _covered(walls[vertical], 0, x1, y0, y1),
-                    _covered(walls[horizontal], 1, y0, x0, x1),
-                    _covered(walls[horizontal], 1, y1, x0, x1),
+                    side_coverage(walls[vertical], 0, x0, y0, y1),
+                    side_coverage(walls[vertical], 0, x1, y0, y1),
+                    side_coverage(walls[horizontal], 1, y0, x0, x1),
+                    side_coverage(walls[horizontal], 1, y1, x0, x1),
                 ]
             )
             sides = np.array([ly, ly, lx, lx]) * h
             betas = np.concatenate([np.sqrt((1.0 - self.absorption) * solid), [beta_solid, beta_solid]])
-            self._images.append(_room_images((x0, y0, x1, y1, h), betas, self.max_order))
+            self._images.append(room_images((x0, y0, x1, y1, h), betas, self.max_order))
             # Eyring's RT60 with open doorways as perfect absorbers.
             volume = lx * ly * h
             surface = 2 * lx * ly + sides.sum()
@@ -453,7 +378,7 @@ class BinauralRIRModel:
         rx, ry = check_point("receiver_xy", receiver_xy)
         return not self._crossings(self._walls, sx, sy, rx - sx, ry - sy).any()
 
-    def _paths_between(self, a: int, b: int) -> _DoorPaths | None:
+    def _paths_between(self, a: int, b: int) -> DoorPaths | None:
         """Door paths from room ``a`` to room ``b`` (cached per ordered pair)."""
         key = (a, b)
         if key in self._door_paths:
@@ -471,7 +396,7 @@ class BinauralRIRModel:
                     new = route + [(door, other)]
                     (routes if other == b else grown).append(new)
             frontier = grown
-        rows: dict[str, list] = {k: [] for k in _DoorPaths.__dataclass_fields__}
+        rows: dict[str, list] = {k: [] for k in DoorPaths.__dataclass_fields__}
         imgs_a, imgs_b = self._images[a], self._images[b]
         first_rows = np.nonzero(imgs_a.orders <= self.door_order)[0]
         last_rows = np.nonzero(imgs_b.orders <= self.door_order)[0]
@@ -515,7 +440,7 @@ class BinauralRIRModel:
             arrays = {k: np.array(v) for k, v in rows.items()}
             arrays["unreflected"] = arrays["unreflected"].astype(bool)
             arrays["doors"] = arrays["doors"].astype(np.int64).reshape(-1, 2)
-            paths = _DoorPaths(**arrays)
+            paths = DoorPaths(**arrays)
         self._door_paths[key] = paths
         return paths
 
@@ -598,7 +523,7 @@ class BinauralRIRModel:
         )
 
     def _door_arrivals(
-        self, paths: _DoorPaths, source: np.ndarray, receiver: np.ndarray, crossed_doors: np.ndarray | None
+        self, paths: DoorPaths, source: np.ndarray, receiver: np.ndarray, crossed_doors: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Lengths, gains and arrival vectors of the door paths for one pair."""
         # Few, whole-array operations: these arrays are short and numpy's per-call cost
@@ -718,239 +643,3 @@ def _mix64(*values: int) -> int:
         h = (h ^ (h >> 27)) * 0x94D049BB133111EB & _MASK64
         h ^= h >> 31
     return h
-
-
-def _covered(walls: np.ndarray, axis: int, line: float, lo: float, hi: float) -> float:
-    """Fraction of ``[lo, hi]`` on the line ``coordinate[axis] == line`` covered by ``walls``
-    (all parallel to that line)."""
-    if len(walls) == 0:
-        return 0.0
-    on_line = np.abs(walls[:, axis] - line) < 1e-6
-    w = walls[on_line]
-    a = np.minimum(w[:, 1 - axis], w[:, 3 - axis])
-    b = np.maximum(w[:, 1 - axis], w[:, 3 - axis])
-    # Wall pieces never overlap each other in a valid plan; clip to the side and sum.
-    covered = np.clip(np.minimum(b, hi) - np.maximum(a, lo), 0.0, None).sum()
-    return float(min(1.0, covered / (hi - lo)))
-
-
-# ---------------------------------------------------------------------------- hearing
-def convolve_binaural(sound: np.ndarray, rir: np.ndarray) -> np.ndarray:
-    """``sound`` (n,) convolved with a binaural ``rir`` (2, m), the first n samples kept (as
-    SoundSpaces does): float32 (2, n). One uncached FFT convolution, for RIRs from elsewhere
-    (a SoundSpaces wav, for example); :class:`BinauralHearing` caches the spectra."""
-    sound = BinauralHearing._check_sound(sound)
-    if not isinstance(rir, np.ndarray) or rir.ndim != 2 or rir.shape[0] != 2 or rir.shape[1] == 0:
-        raise ValueError(f"rir must be a numpy array of shape (2, m), got {getattr(rir, 'shape', rir)!r}")
-    n = len(sound)
-    n_fft = scipy.fft.next_fast_len(n + rir.shape[1] - 1, real=True)
-    spectrum = scipy.fft.rfft(sound.astype(np.float32, copy=False), n_fft, workers=1) * scipy.fft.rfft(
-        rir.astype(np.float32, copy=False), n_fft, axis=-1, workers=1
-    )
-    return np.ascontiguousarray(scipy.fft.irfft(spectrum, n_fft, axis=-1, workers=1)[:, :n], dtype=np.float32)
-
-
-class BinauralHearing:
-    """What a listener hears: clips convolved with the model's RIRs, and their spectrograms.
-
-    Caches (all bounded LRU): RIR spectra per (pair, heading, FFT length), clip spectra per
-    ``(sound_key, length, FFT length)``, spectrograms per ``(sound_key, pair, heading)``. A
-    ``sound_key`` must identify the clip's samples (e.g. its name); ``None`` disables the clip
-    and spectrogram caches for that call. Returned spectrograms are read-only (shared with
-    the cache): copy before changing them. An RIR spectrum takes about 0.45 MiB at 44.1 kHz
-    (0.17 MiB at 16 kHz), a spectrogram 36 KiB (13 KiB).
-
-    Args:
-        model: the RIR model.
-        rir_cache_mb: memory for RIR spectra, MiB.
-        spectrogram_cache_mb: memory for spectrograms, MiB.
-        clip_cache_size: clip spectra kept.
-    """
-
-    def __init__(
-        self,
-        model: BinauralRIRModel,
-        *,
-        rir_cache_mb: float = 128.0,
-        spectrogram_cache_mb: float = 64.0,
-        clip_cache_size: int = 64,
-    ) -> None:
-        if not isinstance(model, BinauralRIRModel):
-            raise ValueError(f"model must be a BinauralRIRModel, got {type(model).__name__}")
-        rir_mb = check_number("rir_cache_mb", rir_cache_mb, 0.0, 1e6, low_open=True)
-        spec_mb = check_number("spectrogram_cache_mb", spectrogram_cache_mb, 0.0, 1e6, low_open=True)
-        self.model = model
-        self.sample_rate = model.sample_rate
-        self._rir_spectra = LRUCache(1 << 30, int(rir_mb * 2**20))
-        self._clips = LRUCache(check_int("clip_cache_size", clip_cache_size, 1))
-        self._spectrograms = LRUCache(1 << 30, int(spec_mb * 2**20))
-        self._plans: dict[tuple[int, int], tuple[int, int, int]] = {}
-
-    def block_plan(self, num_samples: int, rir_length: int) -> tuple[int, int, int]:
-        """``(fft_size, block, blocks)`` of the overlap-add convolution of a clip of
-        ``num_samples`` with an RIR of up to ``rir_length`` samples.
-
-        The clip is cut into ``blocks`` blocks of ``block`` samples, each convolved at
-        ``fft_size = block + L - 1`` points (``L`` the RIR length rounded up to an eighth of
-        the model's longest RIR, so a clip keeps at most a few cached block spectra). The
-        plan minimises the FFT work, counting non-power-of-two sizes at 1.8 times their
-        nominal cost (measured with scipy's pocketfft): for 1 s at 44.1 kHz and a 0.35 s
-        RIR, three blocks at 32768 points take half the time of one 60750-point FFT.
-        """
-        key = (num_samples, rir_length)
-        plan = self._plans.get(key)
-        if plan is None:
-            step = max(1, math.ceil(self.model.max_length / 8))
-            length = min(math.ceil(rir_length / step) * step, self.model.max_length)
-            single = scipy.fft.next_fast_len(num_samples + length - 1, real=True)
-            candidates = {single}
-            m = 1 << max(1, math.ceil(math.log2(length + 1)))
-            while m < single:
-                candidates.add(m)
-                m *= 2
-            best = None
-            for size in sorted(candidates):
-                block = min(size - length + 1, num_samples)
-                blocks = math.ceil(num_samples / block)
-                weight = 1.0 if size & (size - 1) == 0 else 1.8
-                cost = (2 + 2 * blocks) * size * math.log2(size) * weight
-                if best is None or cost < best[0]:
-                    best = (cost, size, block, blocks)
-            assert best is not None
-            plan = best[1:]
-            self._plans[key] = plan
-        return plan
-
-    def _clip_spectrum(
-        self, sound: np.ndarray, sound_key: Hashable, plan: tuple[int, int, int]
-    ) -> np.ndarray:
-        """rfft of each block of the clip, complex64 (blocks, fft_size // 2 + 1), cached."""
-        size, block, blocks = plan
-        key = None if sound_key is None else (sound_key, len(sound), plan)
-        if key is not None:
-            found = self._clips.get(key)
-            if found is not None:
-                return found
-        padded = np.zeros(blocks * block, dtype=np.float32)
-        padded[: len(sound)] = sound
-        spectrum = scipy.fft.rfft(padded.reshape(blocks, block), size, axis=-1, workers=1)
-        if key is not None:
-            self._clips.put(key, spectrum)
-        return spectrum
-
-    def rir_spectrum(
-        self, source_xy: Sequence[float], receiver_xy: Sequence[float], heading_deg: float, n_fft: int
-    ) -> np.ndarray:
-        """``rfft`` of the RIR at ``n_fft`` points, complex64 (2, n_fft // 2 + 1), cached."""
-        sx, sy = check_point("source_xy", source_xy)
-        rx, ry = check_point("receiver_xy", receiver_xy)
-        key = (sx, sy, rx, ry, float(heading_deg), n_fft)
-        found = self._rir_spectra.get(key)
-        if found is None:
-            rir = self.model.rir((sx, sy), (rx, ry), heading_deg)
-            found = scipy.fft.rfft(rir, n_fft, axis=-1, workers=1)
-            self._rir_spectra.put(key, found, found.nbytes)
-        return found
-
-    @staticmethod
-    def _check_sound(sound: Any, field: str = "sound") -> np.ndarray:
-        if not isinstance(sound, np.ndarray) or sound.ndim != 1 or len(sound) == 0:
-            shape = getattr(sound, "shape", None)
-            raise ValueError(f"{field} must be a 1-D numpy array of samples, got shape {shape}")
-        if not np.issubdtype(sound.dtype, np.floating):
-            raise ValueError(f"{field} must be a float array, got dtype {sound.dtype}")
-        return sound
-
-    def hear(
-        self,
-        sound: np.ndarray,
-        source_xy: Sequence[float],
-        receiver_xy: Sequence[float],
-        heading_deg: float,
-        sound_key: Hashable = None,
-    ) -> np.ndarray:
-        """``sound`` (n,) at the model's rate, played at ``source_xy``, heard at
-        ``receiver_xy`` facing ``heading_deg``: float32 (2, n), channel 0 = left ear."""
-        return self.hear_many([(sound, sound_key, source_xy)], receiver_xy, heading_deg)
-
-    def hear_many(
-        self,
-        sources: Iterable[tuple[np.ndarray, Hashable, Sequence[float]]],
-        receiver_xy: Sequence[float],
-        heading_deg: float,
-    ) -> np.ndarray:
-        """The sum of several sources ``(sound, sound_key, source_xy)`` heard together:
-        float32 (2, n), ``n`` the longest clip (shorter clips are silent after their end).
-
-        The spectra add before one inverse FFT, so a second sound costs one product."""
-        sources = list(sources)
-        if not sources:
-            raise ValueError("sources must hold at least one (sound, sound_key, source_xy)")
-        sounds = [self._check_sound(s[0], f"sources[{i}] sound") for i, s in enumerate(sources)]
-        n = max(len(s) for s in sounds)
-        rir_length = max(self.model.arrivals(s[2], receiver_xy).length for s in sources)
-        plan = self.block_plan(n, rir_length)
-        size, block, blocks = plan
-        total = None
-        for sound, (_, key, source_xy) in zip(sounds, sources):
-            if len(sound) < n:
-                sound = np.concatenate([sound, np.zeros(n - len(sound), dtype=sound.dtype)])
-            # (2, 1, F) x (1, blocks, F): every block of the clip through both ears.
-            product = self._clip_spectrum(sound, key, plan)[None] * self.rir_spectrum(
-                source_xy, receiver_xy, heading_deg, size
-            )[:, None]
-            total = product if total is None else total + product
-        pieces = scipy.fft.irfft(total, size, axis=-1, workers=1)  # (2, blocks, size)
-        if blocks == 1:
-            return np.ascontiguousarray(pieces[:, 0, :n], dtype=np.float32)
-        # Overlap-add: block k starts at k * block; only the first n samples are kept.
-        out = np.zeros((2, n), dtype=np.float32)
-        for k in range(blocks):
-            start = k * block
-            stop = min(start + size, n)
-            out[:, start:stop] += pieces[:, k, : stop - start]
-        return out
-
-    def spectrogram(
-        self,
-        sound: np.ndarray,
-        source_xy: Sequence[float],
-        receiver_xy: Sequence[float],
-        heading_deg: float,
-        sound_key: Hashable = None,
-    ) -> np.ndarray:
-        """The binaural spectrogram of :meth:`hear`, float32 (65, T, 2), read-only, cached
-        per ``(sound_key, source, receiver, heading)`` when ``sound_key`` is not None."""
-        key = None
-        if sound_key is not None:
-            sx, sy = source_xy
-            rx, ry = receiver_xy
-            key = (sound_key, sx, sy, rx, ry, heading_deg)
-            found = self._spectrograms.get(key)
-            if found is not None:
-                return found
-        from sb3_davnav.world.spectrogram import binaural_spectrogram
-
-        spec = binaural_spectrogram(self.hear(sound, source_xy, receiver_xy, heading_deg, sound_key))
-        spec.setflags(write=False)
-        if key is not None:
-            self._spectrograms.put(key, spec, spec.nbytes)
-        return spec
-
-    def spectrogram_many(
-        self,
-        sources: Iterable[tuple[np.ndarray, Hashable, Sequence[float]]],
-        receiver_xy: Sequence[float],
-        heading_deg: float,
-    ) -> np.ndarray:
-        """The binaural spectrogram of :meth:`hear_many` (not cached: mixtures vary)."""
-        from sb3_davnav.world.spectrogram import binaural_spectrogram
-
-        return binaural_spectrogram(self.hear_many(sources, receiver_xy, heading_deg))
-
-    def clear(self) -> None:
-        """Forget every cached spectrum and spectrogram (the model's image lists too)."""
-        self._rir_spectra.clear()
-        self._clips.clear()
-        self._spectrograms.clear()
-        self.model.clear_cache()

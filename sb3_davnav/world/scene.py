@@ -25,8 +25,8 @@ from sb3_davnav.world.floorplan import FloorPlan
 from sb3_davnav.world.headings import GRID_STEPS, HEADINGS, heading_index
 
 if TYPE_CHECKING:  # pragma: no cover
-    from sb3_davnav.world.acoustics import BinauralHearing
     from sb3_davnav.world.depth import DepthRenderer
+    from sb3_davnav.world.hearing import BinauralHearing
 
 __all__ = ["Scene", "build_graph", "spectrogram_cache_stats"]
 
@@ -304,9 +304,10 @@ class Scene:
     # ---------------------------------------------------------------- hearing
     @property
     def hearing(self) -> BinauralHearing:
-        """The scene's :class:`~sb3_davnav.world.acoustics.BinauralHearing` (built on first use)."""
+        """The scene's :class:`~sb3_davnav.world.hearing.BinauralHearing` (built on first use)."""
         if self._hearing is None:
-            from sb3_davnav.world.acoustics import BinauralHearing, BinauralRIRModel
+            from sb3_davnav.world.acoustics import BinauralRIRModel
+            from sb3_davnav.world.hearing import BinauralHearing
 
             self._hearing = BinauralHearing(
                 BinauralRIRModel(self.plan, self.sample_rate), rir_cache_mb=RIR_CACHE_MB_PER_SCENE
