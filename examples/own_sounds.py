@@ -13,8 +13,8 @@ import scipy.io.wavfile
 import torch
 
 import sb3_davnav  # noqa: F401
+from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.evaluation import AgentSpec, Condition, EnvConfig, evaluate, markdown_tables
-from sb3_davnav.policies import DAVNavPPO
 from sb3_davnav.world.sounds import SoundBank
 
 TINY = os.environ.get("SB3_DAVNAV_EXAMPLE_TINY") == "1"  # the test suite's smoke run

@@ -5,9 +5,9 @@ import os
 import torch
 
 import sb3_davnav  # noqa: F401  (registers AudioGoal-v0 and DynamicAudioGoal-v0)
+from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.callbacks import NavigationEvalCallback, NavigationMetricsCallback
 from sb3_davnav.evaluation import EnvConfig, save_model
-from sb3_davnav.policies import DAVNavPPO
 
 TINY = os.environ.get("SB3_DAVNAV_EXAMPLE_TINY") == "1"  # the test suite's smoke run
 env = EnvConfig("DynamicAudioGoal-v0", {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"],

@@ -24,7 +24,7 @@ _LAZY = {
     "AVNavExtractor": "sb3_davnav.policies",
     "AVWaNExtractor": "sb3_davnav.policies",
     "DAVNavExtractor": "sb3_davnav.policies",
-    "DAVNavPPO": "sb3_davnav.policies",
+    "DAVNavPPO": "sb3_davnav.algorithms",
     "NavigationMetricsCallback": "sb3_davnav.callbacks",
     "NavigationEvalCallback": "sb3_davnav.callbacks",
     "UpdateCheckpointCallback": "sb3_davnav.callbacks",

@@ -407,7 +407,7 @@ def load_model(path: str | os.PathLike, device: str = "cpu", for_training: bool 
     _module, _name, data = _policy_class_of(path)
     from sb3_contrib import RecurrentPPO
 
-    from sb3_davnav.policies import DAVNavPPO
+    from sb3_davnav.algorithms import DAVNavPPO
 
     # DAVNavPPO saves its own parameters; rl-zoo's ppo_lstm models are plain RecurrentPPO.
     algo = DAVNavPPO if "padding_aware" in data else RecurrentPPO

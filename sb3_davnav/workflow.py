@@ -326,7 +326,7 @@ def train_config_from_zoo(path: str | os.PathLike, task: str | None = None, **se
 
 
 def _algo_parameters() -> set[str]:
-    from sb3_davnav.policies import DAVNavPPO
+    from sb3_davnav.algorithms import DAVNavPPO
 
     skip = {"self", "policy", "env", "policy_kwargs", "tensorboard_log", "verbose", "seed", "device", "_init_setup_model"}
     return {p for p in inspect.signature(DAVNavPPO.__init__).parameters if p not in skip}
@@ -340,7 +340,7 @@ def _check_hyperparams(hyperparams: dict, where: str) -> None:
 
 def _schedule(value: Any, key: str) -> Any:
     """rl-zoo's ``lin_<x>`` (linear decay from x to 0) or a constant."""
-    from sb3_davnav.policies import linear_schedule
+    from sb3_davnav.algorithms import linear_schedule
 
     if isinstance(value, str):
         kind, _, initial = value.partition("_")
@@ -367,7 +367,7 @@ def make_training_env(cfg: TrainConfig, seed: int) -> Any:
 
 def build_model(cfg: TrainConfig, env: Any, tb_dir: Path) -> Any:
     """A new DAVNavPPO for ``cfg`` (thesis PPO defaults, then ``cfg.hyperparams``)."""
-    from sb3_davnav.policies import DAVNavPPO
+    from sb3_davnav.algorithms import DAVNavPPO
 
     policy: Any = cfg.policy
     if "." in policy:
@@ -426,13 +426,13 @@ def run_training(cfg: TrainConfig, log_dir: str | os.PathLike, resume: bool = Fa
     """Train (or, with ``resume``, continue from the newest checkpoint in ``log_dir``), save
     ``final.zip`` and evaluate it with the baselines on the test scenes (``final_episodes``
     per split; 0 skips the evaluation)."""
+    from sb3_davnav.algorithms import DAVNavPPO
     from sb3_davnav.callbacks import (
         NavigationEvalCallback,
         NavigationMetricsCallback,
         NavigationProgressCallback,
         UpdateCheckpointCallback,
     )
-    from sb3_davnav.policies import DAVNavPPO
 
     started = time.perf_counter()
     log_dir = Path(log_dir)

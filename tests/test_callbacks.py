@@ -12,6 +12,7 @@ import pytest
 import torch
 
 import sb3_davnav  # noqa: F401
+from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.callbacks import (
     NAV_METRICS,
     NavigationEvalCallback,
@@ -28,7 +29,6 @@ from sb3_davnav.evaluation import (
     read_metadata,
     summarize,
 )
-from sb3_davnav.policies import DAVNavPPO
 
 torch.set_num_threads(1)
 

@@ -11,9 +11,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.vec_env import VecMonitor
 
+from sb3_davnav.algorithms import DAVNavPPO, PaddingAwareDictRolloutBuffer, PaddingAwareSamples, linear_schedule
 from sb3_davnav.benchmarks.train import compare_padding, format_table, main, padding_factor, run
-from sb3_davnav.policies import DAVNavPolicy, DAVNavPPO, PaddingAwareDictRolloutBuffer, linear_schedule
-from sb3_davnav.policies.ppo import PaddingAwareSamples
+from sb3_davnav.policies import DAVNavPolicy
 
 SMALL = {"profile": "small", "hidden_size": 32}
 

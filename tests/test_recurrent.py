@@ -9,13 +9,13 @@ from sb3_contrib import RecurrentPPO
 from sb3_contrib.common.recurrent.type_aliases import RNNStates
 from torch import nn
 
+from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.policies import (
     AVNavExtractor,
     AVNavPolicy,
     AVWaNPolicy,
     DAVNavExtractor,
     DAVNavPolicy,
-    DAVNavPPO,
     GRUPolicy,
     masked_logits,
 )

@@ -18,6 +18,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_davnav  # noqa: F401
 from sb3_davnav import cli
+from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.evaluation import (
     AgentSpec,
     Condition,
@@ -39,7 +40,6 @@ from sb3_davnav.evaluation import (
     summarize,
     write_results,
 )
-from sb3_davnav.policies import DAVNavPPO
 from sb3_davnav.workflow import run_training, train_config
 
 torch.set_num_threads(1)

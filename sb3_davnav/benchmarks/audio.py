@@ -31,8 +31,8 @@ import scipy.signal
 
 from sb3_davnav.datasets.embedded import FAMILIES
 from sb3_davnav.world.acoustics import BinauralRIRModel
-from sb3_davnav.world.hearing import BinauralHearing, convolve_binaural
 from sb3_davnav.world.floorplan import FloorPlan, generate_floorplan
+from sb3_davnav.world.hearing import BinauralHearing, convolve_binaural
 from sb3_davnav.world.scene import build_graph
 from sb3_davnav.world.spectrogram import HOP_LENGTH, N_FFT, WIN_LENGTH, binaural_spectrogram
 

@@ -29,8 +29,8 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+from sb3_davnav.algorithms.ppo import DAVNavPPO
 from sb3_davnav.policies.extractors import PROFILES
-from sb3_davnav.policies.ppo import DAVNavPPO
 from sb3_davnav.policies.recurrent import AVNavPolicy, AVWaNPolicy, DAVNavPolicy, GRUPolicy
 
 POLICIES: dict[str, type[GRUPolicy]] = {"avnav": AVNavPolicy, "avwan": AVWaNPolicy, "davnav": DAVNavPolicy}

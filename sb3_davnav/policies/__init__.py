@@ -1,6 +1,6 @@
-"""Policies for audio-visual navigation: features extractors, the GRU actor-critic with
-action masking, and DAVNavPPO (RecurrentPPO with padding-aware training and the
-auxiliary spectrogram loss)."""
+"""Policies for audio-visual navigation: features extractors and the GRU actor-critic with
+action masking. The algorithm that trains them, ``DAVNavPPO``, is in
+:mod:`sb3_davnav.algorithms` (also ``sb3_davnav.DAVNavPPO``)."""
 
 from sb3_davnav.policies.extractors import (
     PROFILES,
@@ -9,7 +9,6 @@ from sb3_davnav.policies.extractors import (
     DAVNavExtractor,
     SpatialAudioEncoder,
 )
-from sb3_davnav.policies.ppo import DAVNavPPO, PaddingAwareDictRolloutBuffer, linear_schedule
 from sb3_davnav.policies.recurrent import (
     RECURRENT_TYPES,
     AVNavPolicy,
@@ -27,11 +26,8 @@ __all__ = [
     "AVWaNExtractor",
     "AVWaNPolicy",
     "DAVNavExtractor",
-    "DAVNavPPO",
     "DAVNavPolicy",
     "GRUPolicy",
-    "PaddingAwareDictRolloutBuffer",
     "SpatialAudioEncoder",
-    "linear_schedule",
     "masked_logits",
 ]

@@ -53,6 +53,11 @@ def linear_schedule(initial: float, final: float = 0.0) -> Schedule:
     return LinearSchedule(start=float(initial), end=float(final), end_fraction=1.0)
 
 
+# The thesis's schedules: learning rate 2.5e-4 and clip range 0.1, both decaying to 0.
+THESIS_LEARNING_RATE = linear_schedule(2.5e-4)
+THESIS_CLIP_RANGE = linear_schedule(0.1)
+
+
 class PaddingAwareSamples(NamedTuple):
     """A minibatch like sb3-contrib's ``RecurrentDictRolloutBufferSamples``, except that
     ``observations`` holds only the real rows (in the padded layout's order); every other
@@ -166,13 +171,13 @@ class DAVNavPPO(RecurrentPPO):
         self,
         policy: str | type[GRUPolicy],
         env: GymEnv | str,
-        learning_rate: float | Schedule = linear_schedule(2.5e-4),
+        learning_rate: float | Schedule = THESIS_LEARNING_RATE,
         n_steps: int = 150,
         batch_size: int | None = None,
         n_epochs: int = 4,
         gamma: float = 0.99,
         gae_lambda: float = 0.95,
-        clip_range: float | Schedule = linear_schedule(0.1),
+        clip_range: float | Schedule = THESIS_CLIP_RANGE,
         clip_range_vf: float | Schedule | None = None,
         normalize_advantage: bool = True,
         ent_coef: float = 0.02,
