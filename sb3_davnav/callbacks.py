@@ -36,16 +36,10 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
 
-from sb3_davnav.evaluation import (
-    SOUNDS,
-    Condition,
-    EnvConfig,
-    ModelAgent,
-    evaluate_in_process,
-    fixed_episodes,
-    save_model,
-    summarize,
-)
+from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
+from sb3_davnav.files import write_text_atomic
+from sb3_davnav.model_files import save_model
+from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig
 
 __all__ = [
     "NAV_METRICS",
@@ -135,7 +129,7 @@ class NavigationEvalCallback(BaseCallback):
     :param env_config: the evaluation env before the condition is applied; by default that
         of the training env (its ``spec``), so rl-zoo configs need not repeat it.
     :param complex_scenarios: evaluate with complex audio; by default as the training env.
-    :param metadata: stored in the best model file (see :func:`~sb3_davnav.evaluation.save_model`).
+    :param metadata: stored in the best model file (see :func:`~sb3_davnav.model_files.save_model`).
     """
 
     def __init__(
@@ -233,8 +227,9 @@ class NavigationEvalCallback(BaseCallback):
             self.best_score = score
             folder = Path(self.best_model_save_path)
             save_model(self.model, folder / "best_model.zip", self._metadata())
-            (folder / "best_model.json").write_text(
-                json.dumps({"score": score, "metric": self.primary, "timesteps": int(self.num_timesteps)})
+            write_text_atomic(
+                folder / "best_model.json",
+                json.dumps({"score": score, "metric": self.primary, "timesteps": int(self.num_timesteps)}),
             )
         self.logger.dump(self.num_timesteps)
         return results

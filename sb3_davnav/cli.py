@@ -1,24 +1,99 @@
-"""The ``sb3-davnav`` command line (also ``python -m sb3_davnav``).
+"""The ``sb3-davnav`` command line (also ``python -m sb3_davnav``): parsing only.
 
 Subcommands: ``scenes`` (list families and splits, draw a scene), ``bench`` (speed
 figures), ``train``, ``evaluate``, ``record`` and ``quickstart`` (the README's main job).
-A user error (bad argument, missing file, wrong model kind) prints one line and exits 2.
+Each one turns its flags into the library's own calls (:mod:`sb3_davnav.train`,
+:mod:`sb3_davnav.evaluation`, :mod:`sb3_davnav.record`). The flags take their help and
+defaults from the config dataclasses' fields (:func:`add_field_option`): every default is
+written once, in the library; an option left out passes None on, and the dataclass fills
+its own default in.
+
+A user error (bad argument, missing file, wrong model kind: any
+:class:`~sb3_davnav.errors.DAVNavError`) prints one line and exits 2.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
+import typing
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-__all__ = ["main", "UsageError"]
+from sb3_davnav.errors import DAVNavError, InputError, UsageError
+from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
+from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config
+from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
+from sb3_davnav.record import DEFAULT_EPISODES, DEFAULT_FPS, default_output, record_episodes
+from sb3_davnav.threads import set_threads, worker_count
+from sb3_davnav.train import (
+    RESUME_OVERRIDES,
+    QuickstartConfig,
+    TrainChoice,
+    TrainConfig,
+    default_log_dir,
+    env_processes,
+    fresh_log_dir,
+    resumed_config,
+    run_training,
+    train_config,
+    train_config_from_zoo,
+)
+from sb3_davnav.validation import check_choice
+
+__all__ = ["main", "build_parser", "add_field_option", "UsageError"]
 
 
-class UsageError(Exception):
-    """A problem with what the user asked for: reported in one line, exit code 2."""
+# ---------------------------------------------------------------------------- options from fields
+def add_field_option(
+    parser: argparse.ArgumentParser, owner: type, name: str, *flags: str, default_text: str | None = None, **kwargs: Any
+) -> None:
+    """Add the option of the dataclass ``owner``'s field ``name``: ``--name-with-dashes``
+    (or ``flags``), its help the field's ``metadata["help"]`` followed by the field's default
+    (or ``default_text``), its value type that of the default (a False default makes a
+    flag). The option's own default is None, so a command passes on only what was given."""
+    found = {f.name: f for f in dataclasses.fields(owner)}[name]
+    default = found.default if found.default is not dataclasses.MISSING else found.default_factory()
+    value_type = _value_type(owner, name)
+    if value_type is bool:
+        kwargs.setdefault("action", "store_true")
+    elif value_type in (int, float):
+        kwargs.setdefault("type", value_type)
+    if default_text is None and default is not None and not isinstance(default, bool):
+        default_text = f"{default:,}" if isinstance(default, int) and default >= 10_000 else str(default)
+    suffix = f" (default {default_text})" if default_text else ""
+    parser.add_argument(
+        *(flags or (f"--{name.replace('_', '-')}",)),
+        dest=name,
+        default=None,
+        help=found.metadata["help"] + suffix,
+        **kwargs,
+    )
 
 
+def _value_type(owner: type, name: str) -> type | None:
+    """The type of a field (``int`` for ``int | None``), or None when it is no plain type."""
+    hint = typing.get_type_hints(owner)[name]
+    args = [a for a in typing.get_args(hint) if a is not type(None)] or [hint]
+    return args[0] if len(args) == 1 and isinstance(args[0], type) else None
+
+
+def _given(args: argparse.Namespace, names: Sequence[str]) -> dict[str, Any]:
+    """The options among ``names`` that were given on the command line."""
+    return {name: getattr(args, name) for name in names if getattr(args, name, None) not in (None, False)}
+
+
+# Options whose flag is not the field name with dashes.
+_FLAG_NAMES = {"complex_scenarios": "--complex"}
+
+
+def _flags(names: Sequence[str]) -> str:
+    return ", ".join(_FLAG_NAMES.get(name, f"--{name.replace('_', '-')}") for name in names)
+
+
+# ---------------------------------------------------------------------------- scenes, bench
 def _cmd_scenes(args: argparse.Namespace) -> int:
     from sb3_davnav.datasets.embedded import FAMILIES, load_scene
 
@@ -32,13 +107,10 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
             )
         return 0
     parts = args.show.split("/")
-    if len(parts) != 3:
-        raise UsageError(f"--show takes FAMILY/SPLIT/INDEX (e.g. replica_like/train/0), got {args.show!r}")
+    if len(parts) != 3 or not parts[2].isdigit():
+        raise InputError(f"--show takes FAMILY/SPLIT/INDEX (e.g. replica_like/train/0), got {args.show!r}")
     family, split, index = parts
-    try:
-        scene = load_scene(family, split, int(index))
-    except ValueError as err:
-        raise UsageError(str(err)) from None
+    scene = load_scene(family, split, int(index))
     from sb3_davnav.world.topdown import render_topdown, save_png
 
     image = render_topdown(scene.plan, nodes_xy=scene.positions)
@@ -59,7 +131,268 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+# ---------------------------------------------------------------------------- train
+_CHOICE_FLAGS = tuple(f.name for f in dataclasses.fields(TrainChoice))
+_RUN_FLAGS = ("timesteps", "n_envs", "vec_env", "device", "seed", "eval_freq", "eval_episodes", "save_freq",
+              "final_episodes", "workers")
+# What --resume cannot change (the run's own settings).
+_RESUME_FIXED = tuple(name for name in (*_CHOICE_FLAGS, "config", *_RUN_FLAGS) if name not in RESUME_OVERRIDES)
+
+
+def _train_config_from_args(args: argparse.Namespace) -> TrainConfig:
+    settings = _given(args, _RUN_FLAGS)
+    if args.config is not None:
+        given = _given(args, _CHOICE_FLAGS)
+        given.pop("task", None)  # --task picks the file's entry
+        if given:
+            raise InputError(f"{_flags(given)} cannot be combined with --config (the config file sets them)")
+        return train_config_from_zoo(args.config, args.task, **settings)
+    return train_config(**_given(args, _CHOICE_FLAGS), **settings)
+
+
+def _resume_train(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
+    if args.log_dir is None:
+        raise InputError("--resume needs the --log-dir of the run to continue")
+    given = _given(args, _RESUME_FIXED)
+    if given:
+        raise InputError(
+            f"--resume continues {args.log_dir} with its own settings (run.json); {_flags(given)} cannot change them"
+        )
+    return resumed_config(args.log_dir, **_given(args, RESUME_OVERRIDES)), Path(args.log_dir)
+
+
+def _new_log_dir(log_dir: Path) -> Path:
+    if (log_dir / "run.json").exists():
+        raise InputError(f"{log_dir} already holds a run: continue it with --resume, or pass another --log-dir")
+    return log_dir
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    if args.resume:
+        cfg, log_dir = _resume_train(args)
+    else:
+        cfg = _train_config_from_args(args)
+        log_dir = _new_log_dir(Path(args.log_dir) if args.log_dir else default_log_dir(cfg))
+    set_threads(args.threads, env_processes(cfg))
+    result = run_training(cfg, log_dir, resume=args.resume)
+    print(f"TensorBoard: tensorboard --logdir {log_dir / 'tb'}")
+    print(f"trained in {result.seconds / 60:.1f} min")
+    return 0
+
+
+def _cmd_quickstart(args: argparse.Namespace) -> int:
+    if args.resume:  # the run's own settings, whatever else is given
+        if args.log_dir is None:
+            raise InputError("--resume needs the --log-dir of the quickstart run to continue")
+        cfg, log_dir = resumed_config(args.log_dir), Path(args.log_dir)
+    else:
+        names = [f.name for f in dataclasses.fields(QuickstartConfig)]
+        cfg = QuickstartConfig(**_given(args, names)).train_config()
+        log_dir = _new_log_dir(Path(args.log_dir) if args.log_dir else fresh_log_dir(Path("runs") / "quickstart"))
+    print(f"quickstart: {cfg.label} on the dynamic task ({cfg.env.scenes}), {cfg.timesteps} steps, "
+          f"{cfg.n_envs} envs, logs in {log_dir}")
+    print(f"follow it with: tensorboard --logdir {log_dir / 'tb'}")
+    set_threads(args.threads, env_processes(cfg))
+    result = run_training(cfg, log_dir, resume=args.resume)
+    print(f"quickstart done in {result.seconds / 60:.1f} min")
+    print(f"TensorBoard logs: {result.tensorboard_dir}  (tensorboard --logdir {log_dir / 'tb'})")
+    print(f"model: {result.model_path}; evaluate it on the full test set with: "
+          f"sb3-davnav evaluate {result.model_path} random oracle")
+    return 0
+
+
+# ---------------------------------------------------------------------------- evaluate, record
+def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSpec]:
+    """The agents named on the command line, each with the env it acts in."""
+    device = args.device or AgentSpec.device
+    specs: list[AgentSpec] = []
+    model_envs: list[EnvConfig] = []
+    for name in names:
+        if name in BASELINES:
+            continue
+        model = load_model(name, device=device)
+        env_cfg, meta = read_env_config(name, model)
+        if args.task:
+            env_cfg = env_cfg.with_task(args.task)
+        if args.scenes:
+            env_cfg.kwargs["scenes"] = check_choice("scenes", args.scenes, SCENE_FAMILIES)
+        try:
+            env = env_cfg.make()
+        except ValueError as error:
+            raise InputError(f"{name}: its env cannot be built ({error})") from None
+        try:
+            check_model_fits_env(model, env, name)
+        finally:
+            env.close()
+        model_envs.append(env_cfg)
+        specs.append(AgentSpec(name, env_cfg, meta.get("label") or Path(name).stem, device=device))
+    if args.like is not None or not model_envs:
+        like = check_choice("model", args.like or "avnav", MODEL_KINDS)
+        baseline_env = env_config_for(like, task=args.task or "dynamic", scenes=args.scenes or "replica_like")
+    else:
+        baseline_env = model_envs[0]
+    labels = [s.label for s in specs]
+    for spec in specs:  # two models of one kind: tell them apart by file
+        if labels.count(spec.label) > 1:
+            spec.label = f"{spec.label} [{Path(spec.name).stem}]"
+    seed = AgentSpec.seed if args.seed is None else args.seed
+    out = []
+    for name in names:
+        if name in BASELINES:
+            out.append(AgentSpec(name, baseline_env, seed=seed))
+        else:
+            out.append(specs.pop(0))
+    return out
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    set_threads(args.threads, 1)
+    scene_split = args.scene_split or Condition.scene_split
+    conditions = [Condition(s, sc, scene_split) for sc in args.scenarios for s in args.splits]
+    agents = _agent_specs(args.agents, args)
+    results = evaluate(agents, conditions, args.episodes, workers=worker_count(args.workers or 0))
+    first_model = next((a.name for a in agents if a.name not in BASELINES), None)
+    if args.output:
+        output = Path(args.output)
+    else:
+        output = Path(first_model).parent / "evaluation" if first_model else Path("evaluation")
+    paths = write_results(results, output)
+    print("\n" + markdown_tables(results))
+    print(f"results: {paths['markdown']}, {paths['csv']}, {paths['episodes']}")
+    return 0
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    set_threads(args.threads, 1)
+    condition = Condition(**_given(args, ("sounds", "scenario", "scene_split")))
+    (spec,) = _agent_specs([args.agent], args)
+    output = Path(args.output) if args.output else default_output(args.agent)
+    path, records = record_episodes(spec, condition, args.episodes, output, args.fps, not args.stochastic)
+    wins = sum(r["success"] for r in records)
+    print(f"wrote {path}: {len(records)} episodes, {int(wins)} successful")
+    return 0
+
+
+# ---------------------------------------------------------------------------- parsers
+def _add_agent_env_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--task", help="static, dynamic (or an env id); default: the model's")
+    p.add_argument("--scenes", help="replica_like or mp3d_like; default: the model's")
+    p.add_argument(
+        "--like",
+        metavar="MODEL",
+        help="env of the baselines: avnav (raw actions), avwan or davnav; default: the first model's, else avnav",
+    )
+    add_field_option(p, Condition, "scene_split")
+    add_field_option(p, AgentSpec, "device")
+    add_field_option(p, AgentSpec, "seed")
+    p.add_argument("--threads", type=int, help="torch threads of this process")
+
+
+def _add_train(sub: Any) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train AV-Nav, AV-WaN or DAV-Nav (TensorBoard logs, checkpoints, --resume, final table)",
+        description="Train an agent with DAVNavPPO and the thesis's PPO settings; or an rl-zoo YAML with --config.",
+    )
+    for name in _CHOICE_FLAGS:
+        add_field_option(p, TrainChoice, name, *(("--complex",) if name == "complex_scenarios" else ()))
+    p.add_argument("--config", help="an rl-zoo hyperparameter YAML (zoo_configs/*.yml) instead of --model/--profile/...")
+    for name in _RUN_FLAGS[:5]:
+        add_field_option(p, TrainConfig, name)
+    p.add_argument("--log-dir", help="the run's folder (default runs/MODEL-TASK-SCENES-PROFILE)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --log-dir from its newest checkpoint")
+    for name in _RUN_FLAGS[5:]:
+        add_field_option(p, TrainConfig, name)
+    p.add_argument("--threads", type=int, help="torch threads of the training process")
+    p.set_defaults(func=_cmd_train)
+
+
+def _add_evaluate(sub: Any) -> None:
+    p = sub.add_parser(
+        "evaluate",
+        help="evaluate models and the random/oracle baselines on the fixed episode sets (Markdown, CSV, JSON)",
+        description="Deterministic evaluation; a table in the thesis layout "
+        "(SPL/SR/SNA static, DSPL/SR/DSNA dynamic).",
+    )
+    p.add_argument("agents", nargs="+", metavar="AGENT", help="MODEL.zip, random or oracle")
+    _add_agent_env_options(p)
+    p.add_argument("--splits", nargs="+", default=list(SOUNDS), help="sound splits: heard unheard (default both)")
+    p.add_argument("--scenarios", nargs="+", default=[Condition.scenario],
+                   help=f"clean and/or complex audio (default {Condition.scenario})")
+    p.add_argument("--episodes", type=int,
+                   help="the first N episodes of each fixed set (default all: val 500, test 1000)")
+    p.add_argument("--workers", type=int, help="parallel processes (default: one per core)")
+    p.add_argument("--output", "-o", help="folder of results.md/csv and episodes.json (default: MODEL_DIR/evaluation)")
+    p.set_defaults(func=_cmd_evaluate)
+
+
+def _add_record(sub: Any) -> None:
+    p = sub.add_parser("record", help="write an mp4 (or GIF) of episodes from the top-down view")
+    p.add_argument("agent", metavar="AGENT", help="MODEL.zip, random or oracle")
+    _add_agent_env_options(p)
+    add_field_option(p, Condition, "sounds")
+    add_field_option(p, Condition, "scenario")
+    p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
+                   help=f"episodes to record (default {DEFAULT_EPISODES})")
+    p.add_argument("--fps", type=float, default=DEFAULT_FPS,
+                   help=f"frames (decisions) per second (default {DEFAULT_FPS:g})")
+    p.add_argument("--stochastic", action="store_true", help="sample actions instead of the most likely ones")
+    p.add_argument("--output", "-o", help=".mp4 or .gif (default MODEL.mp4, or .gif without imageio-ffmpeg)")
+    p.set_defaults(func=_cmd_record)
+
+
+def _add_quickstart(sub: Any) -> None:
+    p = sub.add_parser(
+        "quickstart",
+        help="the README's main job: a short train of the small DAV-Nav on the dynamic task, then its table",
+    )
+    add_field_option(p, QuickstartConfig, "timesteps")
+    add_field_option(p, QuickstartConfig, "n_envs")
+    add_field_option(p, QuickstartConfig, "final_episodes", "--episodes", metavar="EPISODES")
+    add_field_option(p, QuickstartConfig, "eval_episodes")
+    add_field_option(p, QuickstartConfig, "workers")
+    p.add_argument("--log-dir", help="the run's folder (default runs/quickstart, or the next free runs/quickstart-N)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted quickstart in --log-dir")
+    add_field_option(p, QuickstartConfig, "device")
+    add_field_option(p, QuickstartConfig, "seed")
+    p.add_argument("--threads", type=int, help="torch threads of the training process")
+    p.set_defaults(func=_cmd_quickstart)
+
+
+def _add_evaluation_subcommands(sub: Any) -> None:
+    p = sub.add_parser(
+        "evaluate",
+        help="evaluate models and the random/oracle baselines on the fixed episode sets (Markdown, CSV, JSON)",
+        description="Deterministic evaluation; a table in the thesis layout "
+        "(SPL/SR/SNA static, DSPL/SR/DSNA dynamic).",
+    )
+    p.add_argument("agents", nargs="+", metavar="AGENT", help="MODEL.zip, random or oracle")
+    _add_agent_env_options(p)
+    p.add_argument("--splits", nargs="+", default=list(SOUNDS), help="sound splits: heard unheard (default both)")
+    p.add_argument("--scenarios", nargs="+", default=[Condition.scenario],
+                   help=f"clean and/or complex audio (default {Condition.scenario})")
+    p.add_argument("--episodes", type=int,
+                   help="the first N episodes of each fixed set (default all: val 500, test 1000)")
+    p.add_argument("--workers", type=int, help="parallel processes (default: one per core)")
+    p.add_argument("--output", "-o", help="folder of results.md/csv and episodes.json (default: MODEL_DIR/evaluation)")
+    p.set_defaults(func=_cmd_evaluate)
+
+    p = sub.add_parser("record", help="write an mp4 (or GIF) of episodes from the top-down view")
+    p.add_argument("agent", metavar="AGENT", help="MODEL.zip, random or oracle")
+    _add_agent_env_options(p)
+    add_field_option(p, Condition, "sounds")
+    add_field_option(p, Condition, "scenario")
+    p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
+                   help=f"episodes to record (default {DEFAULT_EPISODES})")
+    p.add_argument("--fps", type=float, default=DEFAULT_FPS,
+                   help=f"frames (decisions) per second (default {DEFAULT_FPS:g})")
+    p.add_argument("--stochastic", action="store_true", help="sample actions instead of the most likely ones")
+    p.add_argument("--output", "-o", help=".mp4 or .gif (default MODEL.mp4, or .gif without imageio-ffmpeg)")
+    p.set_defaults(func=_cmd_record)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``sb3-davnav`` and its subcommands."""
     parser = argparse.ArgumentParser(
         prog="sb3-davnav",
         description="Audio-visual navigation toward static and moving sound sources (SB3).",
@@ -76,21 +409,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
     p.set_defaults(func=_cmd_bench)
 
-    try:
-        from sb3_davnav import workflow
-    except ImportError:  # the training workflow is optional until its module exists
-        workflow = None  # type: ignore[assignment]
-    if workflow is not None:
-        workflow.add_subcommands(sub)
+    for add in (_add_train, _add_evaluate, _add_record, _add_quickstart):
+        add(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``sb3-davnav`` with ``argv`` (default: the process's arguments); returns the exit
+    code: 0, 2 for a user error (one line on stderr), 130 when interrupted."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except UsageError as err:
+    except DAVNavError as err:
         print(f"sb3-davnav {args.command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

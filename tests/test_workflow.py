@@ -350,7 +350,7 @@ BAD_INPUTS = [
     (["train", "--config", "{bad_hp}"], "unknown hyperparameter(s) n_epoch"),
     (["train", "--config", "{bad_scenes}"], "scenes must be one of"),
     (["train", "--config", "{zoo}", "--model", "avnav"], "--model cannot be combined with --config"),
-    (["train", "--model", "ppo"], "unknown model 'ppo'"),
+    (["train", "--model", "ppo"], "model must be one of ['avnav', 'avwan', 'davnav'], got 'ppo'"),
     (["train", "--task", "Moving-v0"], "unknown task or env id 'Moving-v0'"),
     (["train", "--resume", "--log-dir", "{empty}"], "holds no run"),
     (["evaluate", "{text_zip}"], "not a Stable-Baselines3 model file"),
@@ -358,8 +358,8 @@ BAD_INPUTS = [
     (["evaluate", "{empty}/none.zip"], "does not exist"),
     (["evaluate", "{model}", "--scenes", "mp3d_like"], "expects observations"),
     (["evaluate", "oracle", "--task", "Moving-v0"], "unknown task or env id"),
-    (["evaluate", "oracle", "--like", "ppo"], "unknown model 'ppo'"),
-    (["evaluate", "oracle", "--scene-split", "val", "--episodes", "501"], "--episodes must be in [1, 500]"),
+    (["evaluate", "oracle", "--like", "ppo"], "model must be one of ['avnav', 'avwan', 'davnav'], got 'ppo'"),
+    (["evaluate", "oracle", "--scene-split", "val", "--episodes", "501"], "must be an integer in [1, 500], got 501"),
     (["record", "oracle", "-o", "{empty}/video.avi"], "must end in .mp4 or .gif"),
 ]
 

@@ -29,7 +29,9 @@ import numpy as np
 
 from sb3_davnav.caching import LRUCache
 from sb3_davnav.datasets.base import SceneSource
+from sb3_davnav.errors import InputError
 from sb3_davnav.files import atomic_open
+from sb3_davnav.validation import check_choice, is_int
 from sb3_davnav.world.floorplan import (
     Doorway,
     FloorPlan,
@@ -111,17 +113,13 @@ FAMILIES: dict[str, SceneFamily] = {
 
 
 def _family(family: str) -> SceneFamily:
-    if family not in FAMILIES:
-        raise ValueError(f"family must be one of {sorted(FAMILIES)}, got {family!r}")
-    return FAMILIES[family]
+    return FAMILIES[check_choice("family", family, sorted(FAMILIES))]
 
 
 def scene_count(family: str, split: str) -> int:
     """How many scenes ``family`` has in ``split``."""
     fam = _family(family)
-    if split not in fam.splits:
-        raise ValueError(f"split must be one of {list(fam.splits)}, got {split!r}")
-    return fam.splits[split]
+    return fam.splits[check_choice("split", split, list(fam.splits))]
 
 
 def scene_seed(family: str, split: str, index: int) -> int:
@@ -247,8 +245,8 @@ def load_scene(family: str, split: str, index: int, *, use_cache: bool = True) -
     """
     fam = _family(family)
     count = scene_count(family, split)
-    if not isinstance(index, (int, np.integer)) or not 0 <= int(index) < count:
-        raise ValueError(
+    if not is_int(index) or not 0 <= int(index) < count:
+        raise InputError(
             f"index for {family}/{split} must be an integer in [0, {count - 1}], got {index!r}"
         )
     index = int(index)

@@ -1,0 +1,131 @@
+"""Videos and GIFs of episodes: the top-down view (agent path blue, source path red,
+shortest path green), one frame per decision, with a caption bar.
+
+:func:`record_episodes` plays the first episodes of a condition's fixed set with an agent
+(a model file or a baseline) and writes an ``.mp4`` (needs imageio-ffmpeg, the ``video``
+extra) or a ``.gif``. rl-zoo's ``record_video`` cannot load this package's envs (it has no
+``--gym-packages``): ``sb3-davnav record`` is the way to film a zoo-trained model.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from sb3_davnav.errors import InputError
+from sb3_davnav.evaluation import BASELINES, AgentSpec, ModelAgent, fixed_episodes, make_agent
+from sb3_davnav.model_kinds import Condition
+from sb3_davnav.validation import check_number
+
+__all__ = ["record_episodes", "default_output", "ffmpeg_available", "DEFAULT_FPS", "DEFAULT_EPISODES"]
+
+DEFAULT_FPS = 4.0  # frames (decisions) per second
+DEFAULT_EPISODES = 3  # episodes per recording on the command line
+
+
+def _caption(frame: np.ndarray, text: str) -> np.ndarray:
+    from PIL import Image, ImageDraw
+
+    image = Image.fromarray(frame)
+    bar = Image.new("RGB", (image.width, 18), (255, 255, 255))
+    ImageDraw.Draw(bar).text((4, 3), text, fill=(0, 0, 0))
+    out = Image.new("RGB", (image.width, image.height + 18), (255, 255, 255))
+    out.paste(bar, (0, 0))
+    out.paste(image, (0, 18))
+    return np.asarray(out)
+
+
+def _pad_frames(frames: list[np.ndarray], multiple: int) -> list[np.ndarray]:
+    """Frames of one size (scenes differ in size), padded with white to a multiple of
+    ``multiple`` pixels (video codecs want multiples of 16)."""
+    h = max(f.shape[0] for f in frames)
+    w = max(f.shape[1] for f in frames)
+    h, w = math.ceil(h / multiple) * multiple, math.ceil(w / multiple) * multiple
+    out = []
+    for f in frames:
+        canvas = np.full((h, w, 3), 255, dtype=np.uint8)
+        canvas[: f.shape[0], : f.shape[1]] = f
+        out.append(canvas)
+    return out
+
+
+def ffmpeg_available() -> bool:
+    """Whether imageio and imageio-ffmpeg are installed (an .mp4 needs them)."""
+    try:
+        import imageio  # noqa: F401
+        import imageio_ffmpeg  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def default_output(agent: str) -> Path:
+    """Where a recording of ``agent`` goes by default: beside the model file (``MODEL.mp4``),
+    or ``random.mp4`` / ``oracle.mp4``; ``.gif`` without imageio-ffmpeg."""
+    suffix = ".mp4" if ffmpeg_available() else ".gif"
+    return Path(agent).with_suffix(suffix) if agent not in BASELINES else Path(agent + suffix)
+
+
+def record_episodes(
+    spec: AgentSpec,
+    condition: Condition,
+    num_episodes: int,
+    output: str | os.PathLike,
+    fps: float = DEFAULT_FPS,
+    deterministic: bool = True,
+    progress: bool = True,
+) -> tuple[Path, list[dict]]:
+    """Play the first ``num_episodes`` of ``condition``'s fixed set and write a video of
+    the top-down view, one frame per decision: ``.mp4`` (needs imageio-ffmpeg) or
+    ``.gif``. Returns the file and the episodes' records."""
+    from tqdm.auto import tqdm
+
+    output = Path(output)
+    if output.suffix not in (".mp4", ".gif"):
+        raise InputError(f"output must end in .mp4 or .gif, got {str(output)!r}")
+    if output.suffix == ".mp4" and not ffmpeg_available():
+        raise InputError("an .mp4 needs imageio and imageio-ffmpeg (pip install 'sb3-davnav[video]'); or write a .gif")
+    check_number("fps", fps, 0.0, low_open=True)
+    config = spec.env.for_condition(condition)
+    agent = make_agent(spec)
+    if isinstance(agent, ModelAgent):
+        agent.deterministic = deterministic
+    env = config.make(render_mode="rgb_array")
+    frames: list[np.ndarray] = []
+    records = []
+    try:
+        for episode in tqdm(fixed_episodes(config, num_episodes), desc="record", unit="episode", disable=not progress):
+            obs, _ = env.reset(options={"episode": episode})
+            agent.reset(int(episode.seed))
+            title = f"{spec.label} | {condition.sounds} {condition.scenario} | episode {episode.episode_id}"
+            frames.append(_caption(env.render(), f"{title} | start"))
+            step, info, reward_sum = 0, {}, 0.0
+            while True:
+                obs, reward, terminated, truncated, info = env.step(agent.act(obs, env))
+                step += 1
+                reward_sum += float(reward)
+                done = terminated or truncated
+                status = ("success" if info["success"] else "failed") if done else f"step {step}"
+                frames.append(_caption(env.render(), f"{title} | {status}"))
+                if done:
+                    break
+            frames += [frames[-1]] * max(1, int(fps))  # hold the last frame for a second
+            records.append({"episode_id": int(episode.episode_id), "success": float(info["success"]), "decisions": step})
+    finally:
+        env.close()
+    output.parent.mkdir(parents=True, exist_ok=True)
+    if output.suffix == ".mp4":
+        import imageio
+
+        with imageio.get_writer(output, fps=fps, codec="libx264", macro_block_size=1) as writer:
+            for frame in _pad_frames(frames, 16):
+                writer.append_data(frame)
+    else:
+        from PIL import Image
+
+        images = [Image.fromarray(f) for f in _pad_frames(frames, 1)]
+        images[0].save(output, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    return output, records

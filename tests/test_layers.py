@@ -1,0 +1,124 @@
+"""The package's layers: imports run one way (each module imports only modules of its own or
+a lower layer, also inside functions), there are no import cycles, and ``import sb3_davnav``
+stays light (no torch, no Stable-Baselines3)."""
+
+from __future__ import annotations
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parent.parent / "sb3_davnav"
+
+# Lowest first. A module belongs to the last (longest) prefix that names it.
+LAYERS: list[tuple[str, ...]] = [
+    ("sb3_davnav.errors",),
+    ("sb3_davnav.validation",),
+    ("sb3_davnav.files", "sb3_davnav.caching", "sb3_davnav.threads"),
+    ("sb3_davnav.world",),
+    ("sb3_davnav.datasets",),
+    ("sb3_davnav.envs",),
+    # The package itself: it registers the envs and exports the names above it lazily
+    # (importlib, on first use), so its eager imports stop at envs.
+    ("sb3_davnav",),
+    ("sb3_davnav.policies",),
+    ("sb3_davnav.algorithms",),
+    ("sb3_davnav.model_kinds",),
+    ("sb3_davnav.zoo",),
+    ("sb3_davnav.model_files",),
+    ("sb3_davnav.evaluation", "sb3_davnav.callbacks"),
+    ("sb3_davnav.train", "sb3_davnav.record"),
+    ("sb3_davnav.benchmarks",),
+    ("sb3_davnav.cli", "sb3_davnav.workflow", "sb3_davnav.__main__"),
+]
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+MODULES = {_module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def _layer(module: str) -> int:
+    best, found = -1, None
+    for index, prefixes in enumerate(LAYERS):
+        for prefix in prefixes:
+            if (module == prefix or module.startswith(prefix + ".")) and len(prefix) > best:
+                best, found = len(prefix), index
+    assert found is not None, f"{module} belongs to no layer: add it to LAYERS"
+    return found
+
+
+def _imports(module: str) -> set[str]:
+    """The package modules ``module`` imports, anywhere in its code (functions included)."""
+    tree = ast.parse(MODULES[module].read_text(), filename=str(MODULES[module]))
+    found: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            assert node.level == 0, f"{module}: relative imports are not used here"
+            base = node.module or ""
+            # `from package import submodule` imports the submodule.
+            names = [f"{base}.{a.name}" if f"{base}.{a.name}" in MODULES else base for a in node.names]
+        else:
+            continue
+        found.update(name for name in names if name == "sb3_davnav" or name.startswith("sb3_davnav."))
+    found.discard(module)
+    return found
+
+
+GRAPH = {module: _imports(module) for module in MODULES}
+
+
+def test_every_module_has_a_layer():
+    for module in MODULES:
+        _layer(module)
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_a_module_imports_nothing_from_a_layer_above_it(module):
+    upward = sorted(target for target in GRAPH[module] if _layer(target) > _layer(module))
+    assert not upward, f"{module} (layer {_layer(module)}) imports {upward} from above it"
+
+
+def test_there_are_no_import_cycles():
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+
+    def visit(module: str, path: list[str]) -> None:
+        state[module] = 1
+        for target in sorted(GRAPH.get(module, ())):
+            if state.get(target) == 1:
+                cycle = path[path.index(target):] + [target] if target in path else [module, target]
+                raise AssertionError("import cycle: " + " -> ".join(cycle))
+            if target not in state:
+                visit(target, path + [target])
+        state[module] = 2
+
+    for module in sorted(GRAPH):
+        if module not in state:
+            visit(module, [module])
+
+
+def test_the_layer_test_sees_function_level_imports():
+    # evaluation imports model files at module level, the planner only inside functions.
+    assert "sb3_davnav.model_files" in GRAPH["sb3_davnav.evaluation"]
+    assert "sb3_davnav.envs.wrappers" in GRAPH["sb3_davnav.envs"]
+
+
+def test_importing_the_package_loads_no_torch_or_stable_baselines3():
+    code = (
+        "import sys, sb3_davnav\n"
+        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'stable_baselines3', 'sb3_contrib'))\n"
+        "print(heavy)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
