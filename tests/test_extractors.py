@@ -156,7 +156,7 @@ def test_extractor_uses_observations_as_given_channels_last():
 
 def test_unknown_profile_and_missing_observation_are_rejected():
     space = dict_space((65, 26, 2), TINY_MAP)
-    with pytest.raises(ValueError, match="profile='tiny' is unknown; allowed: full, small"):
+    with pytest.raises(ValueError, match=r"profile must be one of \['full', 'small'\], got 'tiny'"):
         DAVNavExtractor(space, profile="tiny")
     without_map = spaces.Dict({k: v for k, v in space.spaces.items() if k != "geometric_map"})
     with pytest.raises(ValueError, match="'geometric_map'"):

@@ -188,9 +188,9 @@ def test_named_policies_defaults_and_dotted_names():
 def test_bad_policy_arguments_are_rejected():
     env = make_env("davnav")
     space, actions, lr = env.observation_space, env.action_space, lambda _: 1e-3
-    with pytest.raises(ValueError, match="recurrent_type='rnn' is unknown; allowed: gru, lstm"):
+    with pytest.raises(ValueError, match=r"recurrent_type must be one of \['gru', 'lstm'\], got 'rnn'"):
         GRUPolicy(space, actions, lr, recurrent_type="rnn", **{k: v for k, v in small_policy_kwargs().items() if k != "recurrent_type"})
-    with pytest.raises(ValueError, match="profile='big' is unknown"):
+    with pytest.raises(ValueError, match="profile must be one of .*, got 'big'"):
         DAVNavPolicy(space, actions, lr, profile="big")
     with pytest.raises(ValueError, match="disagrees"):
         DAVNavPolicy(space, actions, lr, profile="full", features_extractor_kwargs={"profile": "small"})

@@ -32,6 +32,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 from sb3_davnav.algorithms.ppo import DAVNavPPO
 from sb3_davnav.policies.extractors import PROFILES
 from sb3_davnav.policies.recurrent import AVNavPolicy, AVWaNPolicy, DAVNavPolicy, GRUPolicy
+from sb3_davnav.validation import check_choice
 
 POLICIES: dict[str, type[GRUPolicy]] = {"avnav": AVNavPolicy, "avwan": AVWaNPolicy, "davnav": DAVNavPolicy}
 ACTION_MAP_SIZES: dict[str, int | None] = {"avnav": None, "avwan": 9, "davnav": 3}
@@ -72,8 +73,7 @@ class SyntheticNavEnv(gym.Env):
         truncate_probability: float = 0.5,
         action_mask: bool = True,
     ) -> None:
-        if policy not in POLICIES:
-            raise ValueError(f"policy={policy!r} is unknown; allowed: {', '.join(POLICIES)}")
+        check_choice("policy", policy, POLICIES)
         if not 1 <= episode_length[0] <= episode_length[1]:
             raise ValueError(f"episode_length={episode_length} must be (min, max) with 1 <= min <= max")
         if not 0.0 <= invalid_fraction < 1.0:
@@ -203,10 +203,8 @@ def measure(
     (median of ``repeats`` runs of ``total_updates`` updates each, after ``warmup_updates``).
     ``subprocess_envs`` steps the envs in worker processes (SubprocVecEnv), as training
     with real envs does."""
-    if policy not in POLICIES:
-        raise ValueError(f"policy={policy!r} is unknown; allowed: {', '.join(POLICIES)}")
-    if profile not in PROFILES:
-        raise ValueError(f"profile={profile!r} is unknown; allowed: {', '.join(PROFILES)}")
+    check_choice("policy", policy, POLICIES)
+    check_choice("profile", profile, PROFILES)
     if total_updates < 1 or repeats < 1:
         raise ValueError(f"total_updates={total_updates} and repeats={repeats} must both be >= 1")
     factory = env_factory or synthetic_env_factory

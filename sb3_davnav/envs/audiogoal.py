@@ -27,6 +27,10 @@ there all the same). They cost a few microseconds: n* is computed once per episo
 Map observations and waypoint actions are wrappers (:mod:`.wrappers`); the env's kwargs
 ``action_space``, ``waypoint_grid`` and ``maps`` compose them when made through
 ``gymnasium.make``.
+
+The module is one class, the env (its checks, episodes, primitive step with reward and
+metrics, observations and oracle share its state), so it runs a little past the package's
+500 lines; episodes, motion, scenarios and metrics are modules of their own.
 """
 
 from __future__ import annotations

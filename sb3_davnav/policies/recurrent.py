@@ -28,6 +28,7 @@ from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
 from sb3_davnav.policies.extractors import AVNavExtractor, AVWaNExtractor, DAVNavExtractor, profile_spec
+from sb3_davnav.validation import check_choice
 
 RECURRENT_TYPES: tuple[str, ...] = ("gru", "lstm")
 ACTION_MASK_KEY = "action_mask"
@@ -90,8 +91,7 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
         recurrent_kwargs: dict[str, Any] | None = None,
         spectrogram_decoder: bool = False,
     ) -> None:
-        if recurrent_type not in RECURRENT_TYPES:
-            raise ValueError(f"recurrent_type={recurrent_type!r} is unknown; allowed: {', '.join(RECURRENT_TYPES)}")
+        check_choice("recurrent_type", recurrent_type, RECURRENT_TYPES)
         if hidden_size < 1 or n_layers < 1:
             raise ValueError(f"hidden_size={hidden_size} and n_layers={n_layers} must both be >= 1")
         recurrent_kwargs = dict(recurrent_kwargs or {})
