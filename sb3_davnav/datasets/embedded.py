@@ -239,9 +239,8 @@ def _build(family: SceneFamily, split: str, index: int) -> Scene:
 def load_scene(family: str, split: str, index: int, *, use_cache: bool = True) -> Scene:
     """The embedded scene ``(family, split, index)``.
 
-    Raises:
-        ValueError: for an unknown family or split, or an index out of range; the message
-            names the allowed values.
+    :raises ValueError: for an unknown family or split, or an index out of range; the message
+        names the allowed values.
     """
     fam = _family(family)
     count = scene_count(family, split)

@@ -144,24 +144,22 @@ def export_soundspaces(
 ) -> SoundSpacesSource:
     """Write scenes of ``source_or_family`` to ``out_dir`` in the SoundSpaces 1.0 layout.
 
-    Args:
-        source_or_family: a :class:`SceneSource` or an embedded family name.
-        out_dir: the data folder to write (created if needed).
-        splits: the source's splits to export.
-        scenes: scene indices to export, per split (``{"train": [0, 2]}``) or the same list
-            for every split; None exports every scene.
-        max_pairs: RIRs for only the first ``max_pairs`` (receiver, source) pairs (in
-            receiver-major order) per scene; None writes all N^2 pairs.
-        dataset_name: ``"replica"`` or ``"mp3d"``; the source's grid size and sample rate
-            must be that dataset's (0.5 m / 44.1 kHz or 1.0 m / 16 kHz).
-        episodes_per_scene: episodes sampled per scene for the split files (0: none, then
-            read the folder back with explicit ``splits``).
-        sounds: sound names of the episodes; default the procedural bank's heard / val /
-            unheard sounds for train / val / test.
-        seed: seed of the episode draws.
+    :param source_or_family: a :class:`SceneSource` or an embedded family name.
+    :param out_dir: the data folder to write (created if needed).
+    :param splits: the source's splits to export.
+    :param scenes: scene indices to export, per split (``{"train": [0, 2]}``) or the same list
+        for every split; None exports every scene.
+    :param max_pairs: RIRs for only the first ``max_pairs`` (receiver, source) pairs (in
+        receiver-major order) per scene; None writes all N^2 pairs.
+    :param dataset_name: ``"replica"`` or ``"mp3d"``; the source's grid size and sample rate
+        must be that dataset's (0.5 m / 44.1 kHz or 1.0 m / 16 kHz).
+    :param episodes_per_scene: episodes sampled per scene for the split files (0: none, then
+        read the folder back with explicit ``splits``).
+    :param sounds: sound names of the episodes; default the procedural bank's heard / val /
+        unheard sounds for train / val / test.
+    :param seed: seed of the episode draws.
 
-    Returns:
-        A :class:`SoundSpacesSource` over ``out_dir`` with the exported scenes as its splits.
+    :return: a :class:`SoundSpacesSource` over ``out_dir`` with the exported scenes as its splits.
     """
     if isinstance(source_or_family, str):
         source: SceneSource = EmbeddedSceneSource(source_or_family)

@@ -83,12 +83,14 @@ class SoundSpacesScene(Scene):
     depth, binaural audio and spectrograms); ``plan`` is only a footprint of the nodes
     (there is no floor plan of a scanned mesh, so nothing is simulated).
 
-    Attributes (beyond Scene's):
-        dataset: ``"replica"`` or ``"mp3d"``; scene_name: the scene's folder name.
-        soundspaces_index: (N,) int64, the points.txt row (SoundSpaces node) of each node.
-        habitat_points: (N, 3) float64 Habitat points of the nodes (m).
-        origin: (2,) float64, the plan frame's origin in Habitat's ``(x, -z)`` (m).
-        missing_rirs: how many RIR reads found no usable file (heard as silence).
+    Its attributes beyond Scene's:
+
+    :ivar dataset: ``"replica"`` or ``"mp3d"``.
+    :ivar scene_name: the scene's folder name.
+    :ivar soundspaces_index: (N,) int64, the points.txt row (SoundSpaces node) of each node.
+    :ivar habitat_points: (N, 3) float64 Habitat points of the nodes (m).
+    :ivar origin: (2,) float64, the plan frame's origin in Habitat's ``(x, -z)`` (m).
+    :ivar missing_rirs: how many RIR reads found no usable file (heard as silence).
     """
 
     def __init__(self, root: str | os.PathLike, dataset: str, scene_name: str, split: str = "none",
@@ -283,14 +285,13 @@ class SoundSpacesScene(Scene):
 class SoundSpacesSource(SceneSource):
     """The scenes of a SoundSpaces 1.0 folder (see the module docstring for the layout).
 
-    Args:
-        root: the folder holding ``metadata/``, ``binaural_rirs/``, ``scene_observations/``
-            and ``datasets/``.
-        dataset: ``"replica"`` (0.5 m, 44.1 kHz) or ``"mp3d"`` (1.0 m, 16 kHz).
-        splits: ``{split: [scene names]}``; by default every ``datasets/<dataset>/v1/<split>/``
-            folder with a ``<split>.json.gz`` is a split, holding the scenes its episodes (and
-            ``content/<scene>.json.gz`` files) name. Scenes are indexed in sorted order.
-        max_cached_scenes: scenes kept loaded (each holds its depth images).
+    :param root: the folder holding ``metadata/``, ``binaural_rirs/``, ``scene_observations/``
+        and ``datasets/``.
+    :param dataset: ``"replica"`` (0.5 m, 44.1 kHz) or ``"mp3d"`` (1.0 m, 16 kHz).
+    :param splits: ``{split: [scene names]}``; by default every ``datasets/<dataset>/v1/<split>/``
+        folder with a ``<split>.json.gz`` is a split, holding the scenes its episodes (and
+        ``content/<scene>.json.gz`` files) name. Scenes are indexed in sorted order.
+    :param max_cached_scenes: scenes kept loaded (each holds its depth images).
     """
 
     def __init__(

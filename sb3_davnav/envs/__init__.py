@@ -54,17 +54,16 @@ def make_audiogoal(
 ) -> gym.Env:
     """Build an :class:`AudioGoalEnv` and compose its wrappers.
 
-    Args:
-        action_space: ``"raw"`` (Discrete(4)), ``"waypoints"`` (an S x S lattice with an
-            action mask, S = ``waypoint_grid``) or ``"continuous"`` (velocity, angular velocity).
-        waypoint_grid: S, odd, at least 3 (3 for DAV-Nav, 9 for AV-WaN).
-        maps: a subset of ``("geometric", "acoustic")`` added as observations.
-        map_size: side of the egocentric geometric-map crop in 0.1 m cells (200).
-        acoustic_map_size: side of the egocentric acoustic-map crop in grid cells (20).
-        reward_scale: the geodesic progress weight; default 1.0 raw, 0.25 waypoints.
-        expert_actions: add the oracle's action for each observation to ``info`` (a
-            training signal, see :class:`~sb3_davnav.envs.wrappers.ExpertActionInfo`).
-        kwargs: passed to :class:`AudioGoalEnv`.
+    :param action_space: ``"raw"`` (Discrete(4)), ``"waypoints"`` (an S x S lattice with an
+        action mask, S = ``waypoint_grid``) or ``"continuous"`` (velocity, angular velocity).
+    :param waypoint_grid: S, odd, at least 3 (3 for DAV-Nav, 9 for AV-WaN).
+    :param maps: a subset of ``("geometric", "acoustic")`` added as observations.
+    :param map_size: side of the egocentric geometric-map crop in 0.1 m cells (200).
+    :param acoustic_map_size: side of the egocentric acoustic-map crop in grid cells (20).
+    :param reward_scale: the geodesic progress weight; default 1.0 raw, 0.25 waypoints.
+    :param expert_actions: add the oracle's action for each observation to ``info`` (a
+        training signal, see :class:`~sb3_davnav.envs.wrappers.ExpertActionInfo`).
+    :param kwargs: passed to :class:`AudioGoalEnv`.
     """
     check_choice("action_space", action_space, ACTION_SPACES)
     maps = check_subset("maps", (maps,) if isinstance(maps, str) else maps, MAP_KINDS)

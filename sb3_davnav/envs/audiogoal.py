@@ -95,32 +95,33 @@ def _check_start_hops(value: Any) -> tuple[int, int | None]:
 class AudioGoalEnv(gym.Env):
     """The AudioGoal task on the embedded simulator or any :class:`SceneSource`.
 
-    Args:
-        scenes: ``"replica_like"``, ``"mp3d_like"`` or a :class:`SceneSource`.
-        split: scene split, ``"train"``, ``"val"`` or ``"test"``.
-        sounds: ``"heard"``, ``"val"``, ``"unheard"`` (the bank's splits) or a
-            :class:`~sb3_davnav.world.sounds.SoundBank` (then ``sound_split`` picks its split).
-        dynamic: whether sources move (the ``DynamicAudioGoal-v0`` id sets it).
-        dynamic_fraction: share of episodes with a moving source when ``dynamic``; default
-            0.5 on the train split (the thesis trains on a 50/50 mix) and 1.0 otherwise.
-        move_probability: chance that a moving source advances after an agent step (0.3).
-        complex_scenarios: second sound, distractor and SpecAugment (thesis 5.3); True or a
-            :class:`ScenarioConfig`.
-        action_space, waypoint_grid, maps: the wrapper kwargs; on the bare env only the
-            defaults (``"raw"``, 3, ``()``) are valid - ``gymnasium.make`` applies the rest.
-        max_episode_steps: primitive steps before the episode is truncated (500).
-        reward_scale: weight of the geodesic progress term (default 1.0).
-        slack_reward: reward of every primitive step (the thesis's -0.01).
-        success_reward: reward of a successful STOP (the thesis's 10).
-        wrong_stop_reward: reward of a STOP off the source's node (0 in the thesis; a
-            training recipe may make it negative).
-        start_hops: ``(low, high)`` geodesic hops between start and source for *sampled*
-            episodes (a training curriculum; ``high`` None for no bound); default
-            ``(4, None)``, SoundSpaces' filter. Fixed evaluation sets never use it.
-        episodes: None to sample episodes, ``"fixed"`` for the split's fixed evaluation set
-            (val 500, test 1000, replayed in order), or a list of :class:`Episode`.
-        episode_seed: the seed of the fixed evaluation set.
-        render_mode: None or ``"rgb_array"`` (top-down view with paths).
+    :param scenes: ``"replica_like"``, ``"mp3d_like"`` or a :class:`SceneSource`.
+    :param split: scene split, ``"train"``, ``"val"`` or ``"test"``.
+    :param sounds: ``"heard"``, ``"val"``, ``"unheard"`` (the bank's splits) or a
+        :class:`~sb3_davnav.world.sounds.SoundBank` (then ``sound_split`` picks its split).
+    :param dynamic: whether sources move (the ``DynamicAudioGoal-v0`` id sets it).
+    :param dynamic_fraction: share of episodes with a moving source when ``dynamic``; default
+        0.5 on the train split (the thesis trains on a 50/50 mix) and 1.0 otherwise.
+    :param move_probability: chance that a moving source advances after an agent step (0.3).
+    :param complex_scenarios: second sound, distractor and SpecAugment (thesis 5.3); True or a
+        :class:`ScenarioConfig`.
+    :param action_space: a wrapper kwarg; on the bare env only the default ``"raw"`` is valid
+        (``gymnasium.make`` applies the wrappers).
+    :param waypoint_grid: a wrapper kwarg; only the default 3 on the bare env.
+    :param maps: a wrapper kwarg; only the default ``()`` on the bare env.
+    :param max_episode_steps: primitive steps before the episode is truncated (500).
+    :param reward_scale: weight of the geodesic progress term (default 1.0).
+    :param slack_reward: reward of every primitive step (the thesis's -0.01).
+    :param success_reward: reward of a successful STOP (the thesis's 10).
+    :param wrong_stop_reward: reward of a STOP off the source's node (0 in the thesis; a
+        training recipe may make it negative).
+    :param start_hops: ``(low, high)`` geodesic hops between start and source for *sampled*
+        episodes (a training curriculum; ``high`` None for no bound); default
+        ``(4, None)``, SoundSpaces' filter. Fixed evaluation sets never use it.
+    :param episodes: None to sample episodes, ``"fixed"`` for the split's fixed evaluation set
+        (val 500, test 1000, replayed in order), or a list of :class:`Episode`.
+    :param episode_seed: the seed of the fixed evaluation set.
+    :param render_mode: None or ``"rgb_array"`` (top-down view with paths).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}

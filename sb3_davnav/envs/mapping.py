@@ -49,17 +49,16 @@ _CELL_EPS = 1e-6
 class DepthProjector:
     """Unprojects SoundSpaces depth images into the ego map (precomputed per camera).
 
-    Args:
-        resolution: image (height, width) in pixels.
-        hfov_deg: horizontal field of view (degrees); pixels are square.
-        max_depth: the depth clip (metres); inputs are depth / max_depth in [0, 1].
-        sensor_height: camera height above the floor (metres).
-        cell_size: ego-map cell size (metres).
-        map_size: ego-map side (cells).
-        max_range: points farther than this on the ground plane are dropped (metres).
-        obstacle_band: (low, high) metres: a point is an obstacle when its height above the
-            floor is in ``[low, high]``, and marks its cell explored when its height is at
-            most ``high`` (so obstacle cells are explored too; higher points are ignored).
+    :param resolution: image (height, width) in pixels.
+    :param hfov_deg: horizontal field of view (degrees); pixels are square.
+    :param max_depth: the depth clip (metres); inputs are depth / max_depth in [0, 1].
+    :param sensor_height: camera height above the floor (metres).
+    :param cell_size: ego-map cell size (metres).
+    :param map_size: ego-map side (cells).
+    :param max_range: points farther than this on the ground plane are dropped (metres).
+    :param obstacle_band: (low, high) metres: a point is an obstacle when its height above the
+        floor is in ``[low, high]``, and marks its cell explored when its height is at
+        most ``high`` (so obstacle cells are explored too; higher points are ignored).
 
     The depth is the perpendicular (optical-axis) depth. Pixel ``(row, col)`` is unprojected
     through its centre: ``right = z * (2 (col + 1/2) / W - 1) * tan(hfov / 2)``,
@@ -135,8 +134,7 @@ class DepthProjector:
     def cells(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Ego cells of the points that mark their cell explored (every kept point does).
 
-        Returns:
-            ``(ahead, col, obstacle)``: int64 cells ahead ``k`` (row ``map_size - 1 - k``),
+        :return: ``(ahead, col, obstacle)``: int64 cells ahead ``k`` (row ``map_size - 1 - k``),
             int64 ego-map columns, and a bool obstacle flag per point.
         """
         keep, z, col, rise = self._select(depth)
@@ -149,8 +147,7 @@ class DepthProjector:
     def points(self, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The same points as :meth:`cells`, in metres.
 
-        Returns:
-            ``(ahead, right, obstacle)``: float64 metres ahead of and to the right of the
+        :return: ``(ahead, right, obstacle)``: float64 metres ahead of and to the right of the
             sensor on the ground plane, and a bool obstacle flag per point.
         """
         keep, z, col, rise = self._select(depth)
@@ -339,13 +336,12 @@ def _rotated_crop(grid: np.ndarray, iy: int, ix: int, heading_deg: float, size: 
 class GeometricMapper(_AllocentricMap):
     """AV-WaN's allocentric occupancy map built from depth images.
 
-    Args:
-        map_size_cells: side of the square map in cells (500 for Replica, 1200 for MP3D at
-            0.1 m).
-        cell_size: metres per cell; the ego map uses the same cells.
-        origin_xy: world coordinates (m) of the map's lower-left corner (cell (0, 0)).
-        ego_kwargs: passed to :class:`DepthProjector` (hfov_deg, max_depth, sensor_height,
-            map_size, max_range, obstacle_band, resolution).
+    :param map_size_cells: side of the square map in cells (500 for Replica, 1200 for MP3D at
+        0.1 m).
+    :param cell_size: metres per cell; the ego map uses the same cells.
+    :param origin_xy: world coordinates (m) of the map's lower-left corner (cell (0, 0)).
+    :param ego_kwargs: passed to :class:`DepthProjector` (hfov_deg, max_depth, sensor_height,
+        map_size, max_range, obstacle_band, resolution).
 
     Channels: ``0 = obstacle``, ``1 = explored``; cells only ever turn on (a cell once seen
     as obstacle stays one), as in AV-WaN. For a heading that is a multiple of 90 degrees the
@@ -476,11 +472,10 @@ def audio_intensity(audio: np.ndarray, window: int = 150, threshold: float = 0.1
 class AcousticMapper(_AllocentricMap):
     """AV-WaN's acoustic map: the audio intensity heard on each cell of the waypoint grid.
 
-    Args:
-        map_size_cells: side of the square map in cells.
-        cell_size: metres per cell, the scene's grid size (0.5 Replica, 1.0 MP3D).
-        origin_xy: world coordinates (m) of the lower-left corner; choose it so grid nodes
-            fall on cell centres (nodes half a cell from the origin's multiples).
+    :param map_size_cells: side of the square map in cells.
+    :param cell_size: metres per cell, the scene's grid size (0.5 Replica, 1.0 MP3D).
+    :param origin_xy: world coordinates (m) of the lower-left corner; choose it so grid nodes
+        fall on cell centres (nodes half a cell from the origin's multiples).
 
     The first visit to a cell stores the intensity heard there; each later visit stores
     ``0.5 * new + 0.5 * old``.

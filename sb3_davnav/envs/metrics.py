@@ -75,10 +75,9 @@ def first_action_toward(heading_now: int, heading_goal: int) -> int:
 def spl(success: bool, geodesic_start: float, path_length: float) -> float:
     """Success weighted by path length: ``S * d0 / max(path_length, d0)``.
 
-    Args:
-        success: whether the agent stopped on the source's node.
-        geodesic_start: ``d0``, the shortest-path distance start -> source (metres, >= 0).
-        path_length: the agent's path length (metres, >= 0).
+    :param success: whether the agent stopped on the source's node.
+    :param geodesic_start: ``d0``, the shortest-path distance start -> source (metres, >= 0).
+    :param path_length: the agent's path length (metres, >= 0).
 
     ``d0 = 0`` (the agent starts on the source) makes the ratio 0/0 when the agent also did
     not move; that case is the optimal behaviour and scores 1.0. With ``d0 = 0`` and a
@@ -101,11 +100,10 @@ def spl(success: bool, geodesic_start: float, path_length: float) -> float:
 def sna(success: bool, num_actions: int, optimal_actions: int) -> float:
     """Success weighted by number of actions: ``S * n* / max(n*, n)``.
 
-    Args:
-        success: whether the agent stopped on the source's node.
-        num_actions: ``n``, the actions the agent took, STOP included (>= 0).
-        optimal_actions: ``n*``, the fewest actions to reach the source and stop, turns +
-            forwards + STOP (>= 0; at least 1 in practice, the STOP).
+    :param success: whether the agent stopped on the source's node.
+    :param num_actions: ``n``, the actions the agent took, STOP included (>= 0).
+    :param optimal_actions: ``n*``, the fewest actions to reach the source and stop, turns +
+        forwards + STOP (>= 0; at least 1 in practice, the STOP).
 
     ``n = n* = 0`` scores 1.0 (nothing to do, nothing done), mirroring :func:`spl`.
     """
@@ -152,13 +150,11 @@ def optimal_action_count(
     Each move first turns to face the next node (one TURN per 90 degrees, so 180 degrees
     costs 2), then takes one MOVE_FORWARD; the final STOP adds 1. A one-node path costs 1.
 
-    Args:
-        path_nodes: node indices from the start node to the goal node, both included.
-        start_heading_deg: the agent's heading at the start, a multiple of 90 degrees.
-        positions: (N, 2) node positions in metres (x east, y north).
+    :param path_nodes: node indices from the start node to the goal node, both included.
+    :param start_heading_deg: the agent's heading at the start, a multiple of 90 degrees.
+    :param positions: (N, 2) node positions in metres (x east, y north).
 
-    Raises:
-        ValueError: an empty path, a repeated node, or a step that is not along x or y.
+    :raises ValueError: an empty path, a repeated node, or a step that is not along x or y.
     """
     pos = np.asarray(positions, dtype=np.float64)
     if pos.ndim != 2 or pos.shape[1] != 2:
@@ -200,14 +196,13 @@ def least_action_count(
     Unlike :func:`optimal_action_count` on one given shortest path, this minimises over all
     paths, so ties between shortest paths are broken by fewer turns.
 
-    Args:
-        neighbors: (N, 4) int array, the neighbour of each node facing 0/90/180/270 degrees
-            (east, north, west, south), -1 where blocked (the ``Scene.neighbors`` layout).
-        start_node, goal_node: node indices.
-        start_heading_deg: a multiple of 90 degrees.
+    :param neighbors: (N, 4) int array, the neighbour of each node facing 0/90/180/270 degrees
+        (east, north, west, south), -1 where blocked (the ``Scene.neighbors`` layout).
+    :param start_node: the start node's index.
+    :param goal_node: the goal node's index.
+    :param start_heading_deg: a multiple of 90 degrees.
 
-    Returns:
-        The action count, or -1 when the goal is unreachable.
+    :return: the action count, or -1 when the goal is unreachable.
     """
     nb = np.asarray(neighbors)
     if nb.ndim != 2 or nb.shape[1] != 4:
@@ -266,10 +261,9 @@ def dynamic_target(
     reached the source's node in at most ``t`` forward moves, so the test held by then),
     where the metric is 0 whatever ``d*`` is; the last step keeps ``d*`` finite and defined.
 
-    Args:
-        source_nodes: the source's node per step, at least one entry.
-        hops_from_start: hop counts from the agent's start node, either an array indexed by
-            node (negative or inf = unreachable) or a callable ``node -> hops``.
+    :param source_nodes: the source's node per step, at least one entry.
+    :param hops_from_start: hop counts from the agent's start node, either an array indexed by
+        node (negative or inf = unreachable) or a callable ``node -> hops``.
     """
     nodes = [int(n) for n in source_nodes]
     if not nodes:
@@ -305,15 +299,14 @@ class EpisodeRecorder:
     Feed :meth:`reset` with the start state, then :meth:`step` after every primitive action
     with the state that action produced; :meth:`summary` gives the metrics at any time.
 
-    Args:
-        hops: ``hops(a, b)`` graph hops between nodes (negative = unreachable).
-        positions: (N, 2) node positions in metres.
-        grid_size: metres per hop.
-        optimal_actions: ``optimal_actions(start_node, start_heading_deg, goal_node)``, the
-            fewest primitive actions (turns + forwards + STOP) for n*; defaults to following
-            ``shortest_path`` with :func:`optimal_action_count`.
-        shortest_path: ``shortest_path(a, b) -> node list``; needed when ``optimal_actions``
-            is not given.
+    :param hops: ``hops(a, b)`` graph hops between nodes (negative = unreachable).
+    :param positions: (N, 2) node positions in metres.
+    :param grid_size: metres per hop.
+    :param optimal_actions: ``optimal_actions(start_node, start_heading_deg, goal_node)``, the
+        fewest primitive actions (turns + forwards + STOP) for n*; defaults to following
+        ``shortest_path`` with :func:`optimal_action_count`.
+    :param shortest_path: ``shortest_path(a, b) -> node list``; needed when ``optimal_actions``
+        is not given.
 
     For a static source DSPL == SPL and DSNA == SNA: the dynamic target of a fixed source
     is the source itself.

@@ -19,13 +19,12 @@ __all__ = ["MovingSource"]
 class MovingSource:
     """A sound source that moves along shortest paths between random goals.
 
-    Args:
-        scene: where it moves.
-        start_node: the source's first node.
-        agent_node: the agent's start node (never drawn as the first goal).
-        move_probability: chance of advancing one node after each non-STOP agent step.
-        rng: the episode's generator (all draws come from it, so episodes replay exactly).
-        static: a source that never moves (the static AudioGoal task).
+    :param scene: where it moves.
+    :param start_node: the source's first node.
+    :param agent_node: the agent's start node (never drawn as the first goal).
+    :param move_probability: chance of advancing one node after each non-STOP agent step.
+    :param rng: the episode's generator (all draws come from it, so episodes replay exactly).
+    :param static: a source that never moves (the static AudioGoal task).
     """
 
     def __init__(

@@ -112,20 +112,20 @@ _LUT_STEP_DEG = 1.0  # direction look-up table resolution
 class Arrivals:
     """The compact, heading-independent image list of one (source, receiver) pair.
 
-    Attributes:
-        delays: int64 (K,) arrival times, samples from emission.
-        gains: float32 (K,) pressure amplitudes (1 = a direct sound at 1 m).
-        azimuths: float64 (K,) degrees counter-clockwise from +x (plan frame) of the
-            direction each arrival comes from, seen from the receiver.
-        elevations: float64 (K,) degrees above the ears' horizontal plane.
-        tail_start: first sample of the late tail.
-        tail_amplitude: the tail's initial per-sample RMS (before the HRIR diffuse level).
-        tail_room: the room whose decay the tail follows.
-        noise_offsets: where each ear's tail noise starts in its pool (samples).
-        length: samples of the rendered RIR.
-        line_of_sight: whether the direct sound is present.
-        source_room, receiver_room: room indices.
-        lut_rows: int64 (K,) elevation rows of the model's direction look-up table.
+    :ivar delays: int64 (K,) arrival times, samples from emission.
+    :ivar gains: float32 (K,) pressure amplitudes (1 = a direct sound at 1 m).
+    :ivar azimuths: float64 (K,) degrees counter-clockwise from +x (plan frame) of the
+        direction each arrival comes from, seen from the receiver.
+    :ivar elevations: float64 (K,) degrees above the ears' horizontal plane.
+    :ivar tail_start: first sample of the late tail.
+    :ivar tail_amplitude: the tail's initial per-sample RMS (before the HRIR diffuse level).
+    :ivar tail_room: the room whose decay the tail follows.
+    :ivar noise_offsets: where each ear's tail noise starts in its pool (samples).
+    :ivar length: samples of the rendered RIR.
+    :ivar line_of_sight: whether the direct sound is present.
+    :ivar source_room: the source's room index.
+    :ivar receiver_room: the receiver's room index.
+    :ivar lut_rows: int64 (K,) elevation rows of the model's direction look-up table.
     """
 
     delays: np.ndarray
@@ -146,21 +146,20 @@ class Arrivals:
 class BinauralRIRModel:
     """Binaural room impulse responses of a floor plan (see the module docstring).
 
-    Args:
-        floorplan: the home; rooms are axis-aligned boxes from the floor to
-            ``floorplan.ceiling_height``.
-        sample_rate: Hz.
-        hrir_set: head-related impulse responses; default: MIT KEMAR at ``sample_rate``
-            (the spherical head if the data file is missing). Resampled if needed.
-        absorption: energy absorption coefficient of walls, floor and ceiling, in (0, 1).
-        max_order: reflections per image in the source's room (floor and ceiling included).
-        rir_seconds: longest RIR rendered, seconds.
-        door_order: reflections allowed on each side of a doorway path (0 or 1).
-        max_doors: doorways an early path may cross (0 to 2); farther rooms get the tail only.
-        door_bend_db: attenuation in dB per 90 degrees of bend at a doorway.
-        hrir_taps: HRIR taps kept (default 128 at 44.1 kHz, scaled with the rate).
-        seed: seeds the tail noise.
-        cache_size: image lists kept (LRU, per (source, receiver) pair).
+    :param floorplan: the home; rooms are axis-aligned boxes from the floor to
+        ``floorplan.ceiling_height``.
+    :param sample_rate: Hz.
+    :param hrir_set: head-related impulse responses; default: MIT KEMAR at ``sample_rate``
+        (the spherical head if the data file is missing). Resampled if needed.
+    :param absorption: energy absorption coefficient of walls, floor and ceiling, in (0, 1).
+    :param max_order: reflections per image in the source's room (floor and ceiling included).
+    :param rir_seconds: longest RIR rendered, seconds.
+    :param door_order: reflections allowed on each side of a doorway path (0 or 1).
+    :param max_doors: doorways an early path may cross (0 to 2); farther rooms get the tail only.
+    :param door_bend_db: attenuation in dB per 90 degrees of bend at a doorway.
+    :param hrir_taps: HRIR taps kept (default 128 at 44.1 kHz, scaled with the rate).
+    :param seed: seeds the tail noise.
+    :param cache_size: image lists kept (LRU, per (source, receiver) pair).
     """
 
     def __init__(
@@ -610,12 +609,11 @@ class BinauralRIRModel:
     def rir(self, source_xy: Sequence[float], receiver_xy: Sequence[float], heading_deg: float) -> np.ndarray:
         """The binaural RIR from a source to a listener facing ``heading_deg``.
 
-        Args:
-            source_xy, receiver_xy: plan positions (m); both at ``EAR_HEIGHT``.
-            heading_deg: the listener's heading, degrees counter-clockwise from +x.
+        :param source_xy: the source's plan position (m), at ``EAR_HEIGHT``.
+        :param receiver_xy: the listener's plan position (m), at ``EAR_HEIGHT``.
+        :param heading_deg: the listener's heading, degrees counter-clockwise from +x.
 
-        Returns:
-            float32 ``(2, n)``, channel 0 = left ear, ``n <= rir_seconds * sample_rate``
+        :return: float32 ``(2, n)``, channel 0 = left ear, ``n <= rir_seconds * sample_rate``
             samples from the emission (the propagation delay included).
         """
         return self.render(self.arrivals(source_xy, receiver_xy), heading_deg)

@@ -55,12 +55,11 @@ _TINY = 1e-12
 class DepthRenderer:
     """Renders SoundSpaces-style depth images of one floor plan.
 
-    Args:
-        floorplan: the geometry to render (walls, ceiling, furniture boxes).
-        resolution: image width and height in pixels.
-        hfov_deg: horizontal (and vertical) field of view in degrees, in (0, 180).
-        sensor_height: camera height above the floor in metres, below the ceiling.
-        max_depth: depth clip in metres; the output is depth / max_depth in [0, 1].
+    :param floorplan: the geometry to render (walls, ceiling, furniture boxes).
+    :param resolution: image width and height in pixels.
+    :param hfov_deg: horizontal (and vertical) field of view in degrees, in (0, 180).
+    :param sensor_height: camera height above the floor in metres, below the ceiling.
+    :param max_depth: depth clip in metres; the output is depth / max_depth in [0, 1].
     """
 
     def __init__(
@@ -152,8 +151,7 @@ class DepthRenderer:
     def render(self, x: float, y: float, heading_deg: float) -> np.ndarray:
         """Depth image from ``(x, y)`` metres facing ``heading_deg`` (CCW from east).
 
-        Returns:
-            float32 array (resolution, resolution, 1): perpendicular depth / max_depth.
+        :return: float32 array (resolution, resolution, 1): perpendicular depth / max_depth.
         """
         for name, value in (("x", x), ("y", y), ("heading_deg", heading_deg)):
             if not math.isfinite(value):
@@ -168,8 +166,7 @@ class DepthRenderer:
         Each image is rendered on its own (after culling, one pose's work is small, and
         stacking poses measured slower); this saves only the per-call overhead.
 
-        Returns:
-            float32 array (B, resolution, resolution, 1), each as :meth:`render` gives it.
+        :return: float32 array (B, resolution, resolution, 1), each as :meth:`render` gives it.
         """
         xs = np.asarray(xs, dtype=np.float64).reshape(-1)
         ys = np.asarray(ys, dtype=np.float64).reshape(-1)

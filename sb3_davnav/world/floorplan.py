@@ -106,15 +106,15 @@ class Furniture:
 class FloorPlan:
     """The geometry of one home. See the module docstring for the conventions.
 
-    Attributes:
-        rooms: the rooms and corridors, tiling ``[0, width] x [0, length]``.
-        walls: solid wall segments, float64 array (W, 4) of ``x0, y0, x1, y1`` (metres).
-        wall_rooms: int array (W, 2): the rooms on either side of each wall segment, -1 for
-            the outside.
-        doorways: the openings between rooms.
-        furniture: boxes standing on the floor.
-        ceiling_height: metres above the floor.
-        width, length: the plan's extent along x and y (metres).
+    :ivar rooms: the rooms and corridors, tiling ``[0, width] x [0, length]``.
+    :ivar walls: solid wall segments, float64 array (W, 4) of ``x0, y0, x1, y1`` (metres).
+    :ivar wall_rooms: int array (W, 2): the rooms on either side of each wall segment, -1 for
+        the outside.
+    :ivar doorways: the openings between rooms.
+    :ivar furniture: boxes standing on the floor.
+    :ivar ceiling_height: metres above the floor.
+    :ivar width: the plan's extent along x (metres).
+    :ivar length: the plan's extent along y (metres).
     """
 
     rooms: tuple[Room, ...]

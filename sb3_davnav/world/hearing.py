@@ -51,11 +51,10 @@ class BinauralHearing:
     the cache): copy before changing them. An RIR spectrum takes about 0.45 MiB at 44.1 kHz
     (0.17 MiB at 16 kHz), a spectrogram 36 KiB (13 KiB).
 
-    Args:
-        model: the RIR model.
-        rir_cache_mb: memory for RIR spectra, MiB.
-        spectrogram_cache_mb: memory for spectrograms, MiB.
-        clip_cache_size: clip spectra kept.
+    :param model: the RIR model.
+    :param rir_cache_mb: memory for RIR spectra, MiB.
+    :param spectrogram_cache_mb: memory for spectrograms, MiB.
+    :param clip_cache_size: clip spectra kept.
     """
 
     def __init__(

@@ -60,11 +60,10 @@ def _wrap_azimuth(azimuth_deg: np.ndarray) -> np.ndarray:
 class HRIRSet:
     """A set of measured or modelled HRIRs, one pair per direction.
 
-    Args:
-        directions: ``(D, 2)`` degrees, columns ``(azimuth, elevation)`` (module convention).
-        sample_rate: Hz.
-        hrirs: ``(D, 2, taps)``, channel 0 = left ear.
-        name: where the responses come from, for logs and errors.
+    :param directions: ``(D, 2)`` degrees, columns ``(azimuth, elevation)`` (module convention).
+    :param sample_rate: Hz.
+    :param hrirs: ``(D, 2, taps)``, channel 0 = left ear.
+    :param name: where the responses come from, for logs and errors.
 
     The arrays are stored read-only, so a set can be shared and cached safely.
     """
@@ -110,12 +109,10 @@ class HRIRSet:
     def nearest(self, azimuth_deg, elevation_deg=0.0):
         """Index of the measured direction closest (great circle) to each query direction.
 
-        Args:
-            azimuth_deg: degrees, any finite value (wrapped), scalar or array.
-            elevation_deg: degrees in [-90, 90], broadcast against ``azimuth_deg``.
+        :param azimuth_deg: degrees, any finite value (wrapped), scalar or array.
+        :param elevation_deg: degrees in [-90, 90], broadcast against ``azimuth_deg``.
 
-        Returns:
-            An ``int`` for scalar queries, else an integer array of the broadcast shape.
+        :return: an ``int`` for scalar queries, else an integer array of the broadcast shape.
         """
         az = np.asarray(azimuth_deg, dtype=np.float64)
         el = np.asarray(elevation_deg, dtype=np.float64)
@@ -202,13 +199,12 @@ def spherical_head_hrir(
     response starts after a lead-in of 16 samples plus ``r/c`` (the delay offset that makes
     every delay positive).
 
-    Args:
-        azimuth_deg: source azimuth, degrees (+ = left).
-        sample_rate: Hz.
-        taps: response length, samples; at least the delay span plus the sinc (62 at 44.1 kHz).
-        elevation_deg: source elevation, degrees in [-90, 90].
-        head_radius: metres.
-        speed_of_sound: metres per second.
+    :param azimuth_deg: source azimuth, degrees (+ = left).
+    :param sample_rate: Hz.
+    :param taps: response length, samples; at least the delay span plus the sinc (62 at 44.1 kHz).
+    :param elevation_deg: source elevation, degrees in [-90, 90].
+    :param head_radius: metres.
+    :param speed_of_sound: metres per second.
     """
     sample_rate = check_int("sample_rate", sample_rate, 1)
     for field, value in [("azimuth_deg", azimuth_deg), ("elevation_deg", elevation_deg)]:

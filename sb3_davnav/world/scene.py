@@ -172,14 +172,16 @@ def spectrogram_cache_stats() -> tuple[int, int]:
 class Scene:
     """One home: its floor plan, navigation graph, depth images and binaural audio.
 
-    Attributes:
-        plan: the :class:`~sb3_davnav.world.floorplan.FloorPlan`.
-        family, split, index, name: where the scene comes from (``name`` is unique).
-        grid_size: node spacing (m).
-        sample_rate: audio sample rate (Hz).
-        positions: (N, 2) float64 node positions (m), x east, y north.
-        cells: (N, 2) int64 grid cell of each node.
-        neighbors: (N, 4) int64 neighbour per heading index (0 E, 1 N, 2 W, 3 S), -1 blocked.
+    :ivar plan: the :class:`~sb3_davnav.world.floorplan.FloorPlan`.
+    :ivar family: the scene's family (where it comes from).
+    :ivar split: its split.
+    :ivar index: its index in the split.
+    :ivar name: ``family/split/index``, unique.
+    :ivar grid_size: node spacing (m).
+    :ivar sample_rate: audio sample rate (Hz).
+    :ivar positions: (N, 2) float64 node positions (m), x east, y north.
+    :ivar cells: (N, 2) int64 grid cell of each node.
+    :ivar neighbors: (N, 4) int64 neighbour per heading index (0 E, 1 N, 2 W, 3 S), -1 blocked.
     """
 
     def __init__(

@@ -143,11 +143,9 @@ def _validate(audio: np.ndarray) -> np.ndarray:
 def binaural_spectrogram(audio: np.ndarray) -> np.ndarray:
     """SoundSpaces' pooled log-magnitude spectrogram of a binaural clip.
 
-    Args:
-        audio: ``(2, n)`` samples (channel 0 = left ear), any sample rate, ``n >= 257``.
+    :param audio: ``(2, n)`` samples (channel 0 = left ear), any sample rate, ``n >= 257``.
 
-    Returns:
-        ``float32`` array ``(65, T, 2)``, see :func:`spectrogram_shape`.
+    :return: ``float32`` array ``(65, T, 2)``, see :func:`spectrogram_shape`.
     """
     audio = _validate(audio)
     n = audio.shape[1]

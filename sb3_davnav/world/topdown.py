@@ -94,15 +94,14 @@ def render_topdown(
 ) -> np.ndarray:
     """A north-up image of ``floorplan`` as uint8 RGB, shape (H, W, 3).
 
-    Args:
-        floorplan: the plan to draw.
-        nodes_xy: optional (K, 2) grid node positions in metres, drawn as small dots.
-        paths: ``(xy, rgb)`` items: ``xy`` a (K, 2) array of metres drawn as a polyline
-            (one point: a dot) in colour ``rgb``; later items are drawn over earlier ones.
-        markers: ``(x, y, rgb, radius_px)`` items (the agent, the source) drawn last, as
-            filled discs of ``radius_px`` pixels.
-        pixels_per_metre: scale; the image is about ``(length, width) * pixels_per_metre``
-            plus a margin of :func:`topdown_margin` pixels on every side.
+    :param floorplan: the plan to draw.
+    :param nodes_xy: optional (K, 2) grid node positions in metres, drawn as small dots.
+    :param paths: ``(xy, rgb)`` items: ``xy`` a (K, 2) array of metres drawn as a polyline
+        (one point: a dot) in colour ``rgb``; later items are drawn over earlier ones.
+    :param markers: ``(x, y, rgb, radius_px)`` items (the agent, the source) drawn last, as
+        filled discs of ``radius_px`` pixels.
+    :param pixels_per_metre: scale; the image is about ``(length, width) * pixels_per_metre``
+        plus a margin of :func:`topdown_margin` pixels on every side.
     """
     ppm = check_positive("pixels_per_metre", pixels_per_metre)
     m = topdown_margin(ppm)
