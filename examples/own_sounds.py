@@ -34,7 +34,8 @@ def write_demo_sounds(folder: Path, count: int = 12, rate: int = 22050) -> Path:
             x = np.sin(2 * np.pi * (f0 * t + 2 * f0 * t**2))
         else:
             x = rng.standard_normal(rate) * (np.sin(2 * np.pi * (2 + i) * t) > 0)
-        scipy.io.wavfile.write(folder / f"{kind}_{i:02d}.wav", rate, (0.5 * x / np.abs(x).max() * 32767).astype(np.int16))
+        samples = (0.5 * x / np.abs(x).max() * 32767).astype(np.int16)
+        scipy.io.wavfile.write(folder / f"{kind}_{i:02d}.wav", rate, samples)
     return folder
 
 

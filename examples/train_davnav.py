@@ -18,7 +18,9 @@ if __name__ == "__main__":
     venv = env.make_vec(n_envs=2, seed=0)
     model = DAVNavPPO("DAVNavPolicy", venv, policy_kwargs={"profile": "small"}, n_steps=16 if TINY else 150,
                       tensorboard_log="runs/example", seed=0)
-    evaluator = NavigationEvalCallback(eval_freq=32 if TINY else 10_000, n_eval_episodes=1 if TINY else 10, env_config=env)
+    evaluator = NavigationEvalCallback(
+        eval_freq=32 if TINY else 10_000, n_eval_episodes=1 if TINY else 10, env_config=env
+    )
     model.learn(64 if TINY else 100_000, callback=[NavigationMetricsCallback(), evaluator])
     path = save_model(model, "runs/example/davnav.zip", {**env.to_json(), "label": "DAV-Nav (small)"})
     print(f"saved {path}; last evaluation: {evaluator.last_results}")

@@ -204,7 +204,8 @@ class NavigationEvalCallback(BaseCallback):
         with_image = self.image_freq > 0 and self.evaluations % self.image_freq == 0
         results = {}
         for i, (sounds, config) in enumerate(self.configs.items()):
-            records, frame = evaluate_in_process(agent, config, self.episodes[sounds], render_first=with_image and i == 0)
+            render_first = with_image and i == 0
+            records, frame = evaluate_in_process(agent, config, self.episodes[sounds], render_first=render_first)
             summary = summarize(records)
             results[sounds] = summary
             for key in (*NAV_METRICS, "decisions", "reward"):
@@ -220,7 +221,8 @@ class NavigationEvalCallback(BaseCallback):
             from tqdm.auto import tqdm
 
             parts = ", ".join(
-                f"{s}: {self.primary.upper()} {100 * r[self.primary]:.1f} SR {100 * r['success']:.1f}" for s, r in results.items()
+                f"{s}: {self.primary.upper()} {100 * r[self.primary]:.1f} SR {100 * r['success']:.1f}"
+                for s, r in results.items()
             )
             tqdm.write(f"eval at {self.num_timesteps} steps - {parts}")
         if self.best_model_save_path is not None and score > self.best_score:
@@ -264,7 +266,14 @@ class UpdateCheckpointCallback(BaseCallback):
     update with the rollout counted (its data has been partly trained on).
     """
 
-    def __init__(self, save_freq: int, save_dir: str | os.PathLike, metadata: dict | None = None, keep: int = 3, verbose: int = 0) -> None:
+    def __init__(
+        self,
+        save_freq: int,
+        save_dir: str | os.PathLike,
+        metadata: dict | None = None,
+        keep: int = 3,
+        verbose: int = 0,
+    ) -> None:
         super().__init__(verbose)
         if int(save_freq) < 1:
             raise ValueError(f"save_freq must be >= 1 step, got {save_freq!r}")
@@ -387,7 +396,14 @@ class NavigationProgressCallback(BaseCallback):
         from tqdm.auto import tqdm
 
         total = int(self.locals["total_timesteps"])
-        self.bar = tqdm(total=total, initial=self.model.num_timesteps, unit="step", desc="train", dynamic_ncols=True, mininterval=0.5)
+        self.bar = tqdm(
+            total=total,
+            initial=self.model.num_timesteps,
+            unit="step",
+            desc="train",
+            dynamic_ncols=True,
+            mininterval=0.5,
+        )
 
     def _on_step(self) -> bool:
         self.bar.update(self.model.num_timesteps - self.bar.n)

@@ -296,7 +296,9 @@ def _add_train(sub: Any) -> None:
     )
     for name in _CHOICE_FLAGS:
         add_field_option(p, TrainChoice, name, *(("--complex",) if name == "complex_scenarios" else ()))
-    p.add_argument("--config", help="an rl-zoo hyperparameter YAML (zoo_configs/*.yml) instead of --model/--profile/...")
+    p.add_argument(
+        "--config", help="an rl-zoo hyperparameter YAML (zoo_configs/*.yml) instead of --model/--profile/..."
+    )
     for name in _RUN_FLAGS[:5]:
         add_field_option(p, TrainConfig, name)
     p.add_argument("--log-dir", help="the run's folder (default runs/MODEL-TASK-SCENES-PROFILE)")

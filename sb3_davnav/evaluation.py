@@ -338,7 +338,8 @@ def evaluate(
             # Small chunks keep every worker busy to the end; spawn, not fork: forking a
             # process that holds torch's thread pools can deadlock.
             chunk = max(1, math.ceil(total / (workers * 4)))
-            with ProcessPoolExecutor(workers, mp_context=get_context("spawn"), initializer=one_thread_in_workers) as pool:
+            spawn = get_context("spawn")
+            with ProcessPoolExecutor(workers, mp_context=spawn, initializer=one_thread_in_workers) as pool:
                 futures = {}
                 for i, (spec, config, _condition, episodes) in enumerate(jobs):
                     for start in range(0, len(episodes), chunk):

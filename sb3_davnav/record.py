@@ -113,7 +113,8 @@ def record_episodes(
                 if done:
                     break
             frames += [frames[-1]] * max(1, int(fps))  # hold the last frame for a second
-            records.append({"episode_id": int(episode.episode_id), "success": float(info["success"]), "decisions": step})
+            success = float(info["success"])
+            records.append({"episode_id": int(episode.episode_id), "success": success, "decisions": step})
     finally:
         env.close()
     output.parent.mkdir(parents=True, exist_ok=True)

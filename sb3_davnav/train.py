@@ -279,7 +279,8 @@ class QuickstartConfig:
     its table; it evaluates four times and checkpoints six times along the way."""
 
     timesteps: int = field(
-        default=QUICKSTART_TIMESTEPS, metadata=_help("training steps; the default takes about 10 minutes in all on 2 CPU cores")
+        default=QUICKSTART_TIMESTEPS,
+        metadata=_help("training steps; the default takes about 10 minutes in all on 2 CPU cores"),
     )
     n_envs: int = field(default=2, metadata=_help("parallel envs"))
     final_episodes: int = field(default=30, metadata=_help("test episodes per split in the final table"))

@@ -56,7 +56,9 @@ def _vec_env(n_envs=2, subprocess=False, wrapper=None):
 
 
 def _model(env, tb=None, n_steps=16):
-    return DAVNavPPO("DAVNavPolicy", env, n_steps=n_steps, policy_kwargs={"profile": "small"}, seed=0, tensorboard_log=tb)
+    return DAVNavPPO(
+        "DAVNavPolicy", env, n_steps=n_steps, policy_kwargs={"profile": "small"}, seed=0, tensorboard_log=tb
+    )
 
 
 def _scalars(tb_dir):

@@ -157,7 +157,7 @@ def test_moving_source_follows_graph_edges_one_node_at_a_time():
 def test_episode_ends_on_stop_or_after_max_steps_with_metrics():
     env = gym.make("AudioGoal-v0", max_episode_steps=7)
     env.reset(seed=0)
-    for i in range(7):
+    for _ in range(7):
         _, _, term, trunc, info = env.step(TURN_LEFT)
     assert trunc and not term
     for key in ("success", "spl", "sna", "dspl", "dsna", "num_actions", "path_length", "geodesic_start", "is_success"):

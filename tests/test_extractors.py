@@ -61,8 +61,8 @@ def test_full_davnav_replica_layers_are_the_thesis_ones():
         (extractor.fusion_encoder, 4),
     ]:
         layers = convs(encoder)
-        assert [(l[1], l[2]) for l in layers] == [(in_channels, 32), (32, 64), (64, 32)]
-        assert [(l[3], l[4]) for l in layers] == three
+        assert [(layer[1], layer[2]) for layer in layers] == [(in_channels, 32), (32, 64), (64, 32)]
+        assert [(layer[3], layer[4]) for layer in layers] == three
         assert encoder.linear[0].out_features == 512
     assert extractor.audio_encoder.out_hw == (4, 5)  # 65x69 -> 15x16 -> 6x7 -> 4x5
     assert extractor.fusion_encoder.out_hw == (21, 21)  # 200 -> 49 -> 23 -> 21
@@ -76,7 +76,7 @@ def test_full_davnav_replica_layers_are_the_thesis_ones():
 
 def test_full_davnav_mp3d_layers_are_the_thesis_ones():
     extractor = DAVNavExtractor(dict_space((65, 26, 2), 200))
-    assert [(l[3], l[4]) for l in convs(extractor.audio_encoder)] == [
+    assert [(layer[3], layer[4]) for layer in convs(extractor.audio_encoder)] == [
         ((5, 5), (2, 2)),
         ((3, 3), (2, 2)),
         ((3, 3), (1, 1)),
@@ -229,7 +229,8 @@ def test_replica_spatial_encoder_loads_state_dicts_saved_with_the_plain_layers()
     th.manual_seed(0)
     enc = SpatialAudioEncoder(2, REPLICA_SPECTROGRAM_HW, 200, channels=4, exact=True)
     up = enc.net[0]
-    legacy = {"net.0.weight": up.transposed.weight.detach().clone() + 1.0, "net.0.bias": up.transposed.bias.detach().clone(),
+    legacy = {"net.0.weight": up.transposed.weight.detach().clone() + 1.0,
+              "net.0.bias": up.transposed.bias.detach().clone(),
               "net.2.weight": up.conv.weight.detach().clone() - 1.0, "net.2.bias": up.conv.bias.detach().clone()}
     fresh = SpatialAudioEncoder(2, REPLICA_SPECTROGRAM_HW, 200, channels=4, exact=True)
     fresh.load_state_dict(legacy)

@@ -299,7 +299,9 @@ def test_explored_room_matches_the_floor_plan():
     from sb3_davnav.world.floorplan import FloorPlan, Furniture, Room
 
     width, length = 4.0, 3.0
-    walls = np.array([[0, 0, width, 0], [width, 0, width, length], [width, length, 0, length], [0, length, 0, 0]], float)
+    walls = np.array(
+        [[0, 0, width, 0], [width, 0, width, length], [width, length, 0, length], [0, length, 0, 0]], float
+    )
     furniture = (
         Furniture(1.0, 1.0, 1.6, 1.8, 0.75, "table"),
         Furniture(2.6, 2.0, 3.0, 2.4, 2.2, "tall_cabinet"),

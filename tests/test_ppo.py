@@ -56,7 +56,8 @@ def test_padding_aware_losses_and_gradients_equal_the_padded_ones(batch_size):
     assert any((mask == 0).any() for _, _, mask in results[True])  # padding was exercised
     assert len(results[True]) == len(results[False])
     for (aware, grads_aware, _), (padded, grads_padded, _) in zip(results[False], results[True]):
-        assert set(aware) == {"loss", "policy_loss", "value_loss", "entropy_loss", "aux_loss", "approx_kl", "clip_fraction"}
+        losses = {"loss", "policy_loss", "value_loss", "entropy_loss", "aux_loss", "approx_kl", "clip_fraction"}
+        assert set(aware) == losses
         for key in aware:
             assert aware[key] == pytest.approx(padded[key], abs=1e-5), key
         for a, p in zip(grads_aware, grads_padded):

@@ -129,7 +129,8 @@ def test_masked_logits_give_zero_probability_and_stay_finite():
 
 def test_masking_in_rollouts_predict_distribution_and_training_loss():
     vec = make_vec_env(n_envs=2, seed=5, policy="davnav", episode_length=(3, 8))
-    model = DAVNavPPO(DAVNavPolicy, vec, n_steps=16, n_epochs=1, seed=0, policy_kwargs={"profile": "small", "hidden_size": 32})
+    kwargs = {"profile": "small", "hidden_size": 32}
+    model = DAVNavPPO(DAVNavPolicy, vec, n_steps=16, n_epochs=1, seed=0, policy_kwargs=kwargs)
     model.learn(64)  # rollouts: the env counts actions its mask forbade
     assert sum(vec.get_attr("invalid_actions")) == 0 and sum(vec.get_attr("actions_taken")) >= 64
 
@@ -189,7 +190,8 @@ def test_bad_policy_arguments_are_rejected():
     env = make_env("davnav")
     space, actions, lr = env.observation_space, env.action_space, lambda _: 1e-3
     with pytest.raises(ValueError, match=r"recurrent_type must be one of \['gru', 'lstm'\], got 'rnn'"):
-        GRUPolicy(space, actions, lr, recurrent_type="rnn", **{k: v for k, v in small_policy_kwargs().items() if k != "recurrent_type"})
+        others = {k: v for k, v in small_policy_kwargs().items() if k != "recurrent_type"}
+        GRUPolicy(space, actions, lr, recurrent_type="rnn", **others)
     with pytest.raises(ValueError, match="profile must be one of .*, got 'big'"):
         DAVNavPolicy(space, actions, lr, profile="big")
     with pytest.raises(ValueError, match="disagrees"):

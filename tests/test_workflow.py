@@ -93,7 +93,8 @@ def test_oracle_walks_shortest_paths_and_random_is_reproducible():
     oracle, _ = evaluate_in_process(OracleAgent(), config, episodes)
     assert all(r["success"] == 1.0 for r in oracle)
     # Shortest paths on the grid: SPL is exactly 1, the path is the start geodesic.
-    assert all(r["spl"] == pytest.approx(1.0) and r["path_length"] == pytest.approx(r["geodesic_start"]) for r in oracle)
+    assert all(r["spl"] == pytest.approx(1.0) for r in oracle)
+    assert all(r["path_length"] == pytest.approx(r["geodesic_start"]) for r in oracle)
     first, _ = evaluate_in_process(RandomAgent(seed=3), config, episodes)
     again, _ = evaluate_in_process(RandomAgent(seed=3), config, episodes)
     assert first == again
@@ -184,7 +185,8 @@ def test_rl_zoo_run_folders_give_the_env_kwargs(tmp_path):
     (run / "AudioGoal-v0").mkdir(parents=True)
     agent.save(run / "AudioGoal-v0.zip")
     # As rl-zoo writes them: yaml.dump of OrderedDicts.
-    saved = OrderedDict([("env_kwargs", {"action_space": "waypoints", "maps": ["geometric"], "map_size": 24, "scenes": "replica_like"}), ("n_envs", 5)])
+    env_kwargs = {"action_space": "waypoints", "maps": ["geometric"], "map_size": 24, "scenes": "replica_like"}
+    saved = OrderedDict([("env_kwargs", env_kwargs), ("n_envs", 5)])
     (run / "AudioGoal-v0" / "config.yml").write_text(yaml.dump(saved))
     (run / "AudioGoal-v0" / "args.yml").write_text(yaml.dump(OrderedDict([("env_kwargs", None), ("seed", 0)])))
     env_cfg, meta = read_env_config(run / "AudioGoal-v0.zip")
@@ -270,7 +272,9 @@ def test_evaluate_and_record_from_the_command_line(tmp_path, capsys, tiny_model)
     table = (out / "results.md").read_text()
     assert table.count("| DAV-Nav (small) |") == 2 and "complex audio" in table and "| Oracle |" in table
     assert len(list(csv.DictReader((out / "results.csv").open()))) == 3 * 2 * 2
-    code, stdout, _ = _cli(capsys, "record", "oracle", "--like", "davnav", "--episodes", "1", "-o", str(tmp_path / "o.gif"))
+    code, stdout, _ = _cli(
+        capsys, "record", "oracle", "--like", "davnav", "--episodes", "1", "-o", str(tmp_path / "o.gif")
+    )
     assert code == 0 and "1 successful" in stdout
     from PIL import Image
 

@@ -17,8 +17,16 @@ ZOO_FILES = sorted((REPO / "zoo_configs").glob("*.yml"))
 ENV_IDS = ("AudioGoal-v0", "DynamicAudioGoal-v0")
 MODELS = {
     "avnav": ("sb3_davnav.policies.AVNavPolicy", {"action_space": "raw"}, 0.2),
-    "avwan": ("sb3_davnav.policies.AVWaNPolicy", {"action_space": "waypoints", "waypoint_grid": 9, "maps": ["geometric", "acoustic"]}, 0.02),
-    "davnav": ("sb3_davnav.policies.DAVNavPolicy", {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"]}, 0.02),
+    "avwan": (
+        "sb3_davnav.policies.AVWaNPolicy",
+        {"action_space": "waypoints", "waypoint_grid": 9, "maps": ["geometric", "acoustic"]},
+        0.02,
+    ),
+    "davnav": (
+        "sb3_davnav.policies.DAVNavPolicy",
+        {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"]},
+        0.02,
+    ),
 }
 
 
@@ -65,7 +73,8 @@ def _tiny_copy(path: Path, folder: Path) -> Path:
         hp["env_kwargs"]["max_episode_steps"] = 6
         if "map_size" in hp["env_kwargs"]:
             hp["env_kwargs"]["map_size"] = 32
-        hp["callback"][1] = {"sb3_davnav.callbacks.NavigationEvalCallback": {"eval_freq": 16, "n_eval_episodes": 1, "verbose": 0}}
+        evaluation = {"eval_freq": 16, "n_eval_episodes": 1, "verbose": 0}
+        hp["callback"][1] = {"sb3_davnav.callbacks.NavigationEvalCallback": evaluation}
     out = folder / path.name
     out.write_text(yaml.safe_dump(content))
     return out
@@ -117,7 +126,10 @@ def test_the_documented_commands_train_enjoy_and_record(tmp_path):
         "dict(profile='small', features_extractor_class=importlib.import_module('sb3_davnav.policies').DAVNavExtractor)"
     )
     config.write_text(yaml.safe_dump(content))
-    run = lambda *argv: subprocess.run([sys.executable, *argv], cwd=tmp_path, capture_output=True, text=True, timeout=300)  # noqa: E731
+
+    def run(*argv):
+        return subprocess.run([sys.executable, *argv], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+
     done = run("-m", "rl_zoo3.train", *_zoo_args(config, env_id, tmp_path))
     assert done.returncode == 0, done.stderr[-2000:]
     assert "nav/spl" in _tensorboard_tags(tmp_path, env_id)

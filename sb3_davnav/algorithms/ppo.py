@@ -123,7 +123,9 @@ class PaddingAwareDictRolloutBuffer(RecurrentDictRolloutBuffer):
 
         return PaddingAwareSamples(
             # Fancy indexing already copies: share that array instead of copying it again.
-            observations={key: th.as_tensor(obs[batch_inds], device=self.device) for key, obs in self.observations.items()},
+            observations={
+                key: th.as_tensor(obs[batch_inds], device=self.device) for key, obs in self.observations.items()
+            },
             actions=actions.reshape((n_seq * max_length, *self.actions.shape[1:])),
             old_values=self.pad_and_flatten(self.values[batch_inds]),
             old_log_prob=self.pad_and_flatten(self.log_probs[batch_inds]),

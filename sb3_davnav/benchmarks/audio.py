@@ -274,7 +274,8 @@ def main(quick: bool = False, compare_pyroomacoustics: bool = True) -> dict:
         pra = r["pyroomacoustics"]
         if pra is not None:
             print(
-                f"  pyroomacoustics compute_rir (order {pra['max_order']}, 2 omni mics): {pra['ms_per_rir']:.2f} ms/RIR, "
+                f"  pyroomacoustics compute_rir (order {pra['max_order']}, 2 omni mics): "
+                f"{pra['ms_per_rir']:.2f} ms/RIR, "
                 f"{pra['failures']}/{pra['pairs']} pairs raised; this model on the same pairs "
                 f"{pra['ours_ms_per_rir_same_pairs']:.3f} ms/RIR"
             )

@@ -114,7 +114,9 @@ class SyntheticNavEnv(gym.Env):
                 obs[key] = self.np_random.random(box.shape, dtype=np.float32) * box.high.flat[0]
         return obs
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict]:
         super().reset(seed=seed)
         self._t = 0
         self._length = int(self.np_random.integers(self.episode_length[0], self.episode_length[1] + 1))
@@ -343,7 +345,8 @@ def main(quick: bool = False, argv: Sequence[str] | None = None) -> list[dict[st
     full profiles take minutes per policy on a 2-core CPU, so they get ``--full-repeats``."""
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), choices=list(POLICIES))
-    parser.add_argument("--profiles", nargs="+", default=["small"] if quick else ["small", "full"], choices=list(PROFILES))
+    profiles = ["small"] if quick else ["small", "full"]
+    parser.add_argument("--profiles", nargs="+", default=profiles, choices=list(PROFILES))
     parser.add_argument("--n-envs", type=int, default=4)
     parser.add_argument("--n-steps", type=int, default=150)
     parser.add_argument("--n-epochs", type=int, default=4)
@@ -371,7 +374,10 @@ def main(quick: bool = False, argv: Sequence[str] | None = None) -> list[dict[st
             repeats = args.full_repeats if profile == "full" else args.repeats
             result = compare_padding("davnav", profile, repeats=repeats, **common)  # type: ignore[arg-type]
             print(format_table([result["aware"], result["padded"]]))
-            print(f"padding-aware speed-up: {result['speedup']:.2f}x overall, {result['train_speedup']:.2f}x in updates")
+            print(
+                f"padding-aware speed-up: {result['speedup']:.2f}x overall, "
+                f"{result['train_speedup']:.2f}x in updates"
+            )
             records += [result["aware"], result["padded"]]
         return records
     for profile in args.profiles:

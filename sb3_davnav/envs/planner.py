@@ -148,7 +148,9 @@ class LatticePlanner:
         north = (csum[np.minimum(starts + step + 1, csum.shape[0] - 1), :] - csum[starts, :]) > 0
         return east.T, north.T  # (ni, nj)
 
-    def distances(self, ci: int, cj: int) -> tuple[dict[tuple[int, int], int], dict[tuple[int, int], tuple[int, int]], tuple[int, int, int, int]]:
+    def distances(
+        self, ci: int, cj: int
+    ) -> tuple[dict[tuple[int, int], int], dict[tuple[int, int], tuple[int, int]], tuple[int, int, int, int]]:
         """BFS over the window around cell (ci, cj): hop counts and parents (cached until
         the map changes or the agent collides)."""
         key = (ci, cj, self.maps.version, len(self.collisions), self.base.scene.name)

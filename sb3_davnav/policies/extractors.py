@@ -2,8 +2,9 @@
 
 Every extractor reads a ``spaces.Dict`` of float32, channels-last boxes and returns the
 concatenation of one embedding per encoder. The boxes are not images to SB3 (no /255, no
-transposing): each encoder permutes its input to channels-first itself. Their building blocks (layouts, encoders, the spatial audio encoder) are
-in :mod:`sb3_davnav.policies.layers`, and importable from here too.
+transposing): each encoder permutes its input to channels-first itself. Their building
+blocks (layouts, encoders, the spatial audio encoder) are in :mod:`sb3_davnav.policies.layers`,
+and importable from here too.
 
 Two profiles: ``"full"`` is the thesis model (512-d embeddings, 32/64/32 channels);
 ``"small"`` keeps the layouts with 8/16/16 channels and 128-d embeddings, and swaps the
@@ -157,7 +158,9 @@ class _ChannelsLast(nn.Module):
         return x.permute(0, 2, 3, 1)
 
 
-def _audio_encoder(observation_space: spaces.Dict, extractor: str, channels: tuple[int, int, int], dim: int) -> ConvEncoder:
+def _audio_encoder(
+    observation_space: spaces.Dict, extractor: str, channels: tuple[int, int, int], dim: int
+) -> ConvEncoder:
     box = _box(observation_space, "spectrogram", extractor)
     hw = (box.shape[0], box.shape[1])
     layout = choose_layout(hw, (THESIS_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT), "spectrogram")
@@ -182,13 +185,20 @@ class AVNavExtractor(_MultiEncoderExtractor):
     "spectrogram" (F, T, 2).
     """
 
-    def __init__(self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none") -> None:
+    def __init__(
+        self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none"
+    ) -> None:
         super().__init__(observation_space, profile, audio_normalization)
         c = self.spec.channels
         channels = (c[0], c[1], c[1])  # AV-Nav's third conv keeps 64 channels
         dim = self.spec.features_dim
         self.depth_encoder = _map_encoder(
-            observation_space, "depth", "AVNavExtractor", channels, dim, (AVNAV_DEPTH_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT)
+            observation_space,
+            "depth",
+            "AVNavExtractor",
+            channels,
+            dim,
+            (AVNAV_DEPTH_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT),
         )
         self.audio_encoder = _audio_encoder(observation_space, "AVNavExtractor", channels, dim)
         self._finish(["depth", "audio"], [dim, dim])
@@ -208,7 +218,9 @@ class AVWaNExtractor(_MultiEncoderExtractor):
     "acoustic_map" (A, A, 1) and "spectrogram" (F, T, 2).
     """
 
-    def __init__(self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none") -> None:
+    def __init__(
+        self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none"
+    ) -> None:
         super().__init__(observation_space, profile, audio_normalization)
         c, dim = self.spec.channels, self.spec.features_dim
         self.geometric_map_encoder = _map_encoder(
@@ -239,7 +251,9 @@ class DAVNavExtractor(_MultiEncoderExtractor):
     "spectrogram" (F, T, 2) and "geometric_map" (M, M, 2); the acoustic map is not used.
     """
 
-    def __init__(self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none") -> None:
+    def __init__(
+        self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none"
+    ) -> None:
         super().__init__(observation_space, profile, audio_normalization)
         c, dim = self.spec.channels, self.spec.features_dim
         self.depth_encoder = _map_encoder(

@@ -252,7 +252,8 @@ class PhaseUpsampler(nn.Module):
         self.width_taps = -(-(stride - 1 + width_kernel) // stride)
         s = stride
         # conv.weight column of (output phase q, input phase q', phase tap m): s m + q' - q
-        column = th.arange(self.width_taps)[None, None, :] * s + th.arange(s)[None, :, None] - th.arange(s)[:, None, None]
+        taps = th.arange(self.width_taps)[None, None, :]
+        column = taps * s + th.arange(s)[None, :, None] - th.arange(s)[:, None, None]
         self.register_buffer("_column", column.clamp(0, width_kernel - 1), persistent=False)
         self.register_buffer("_column_valid", (column >= 0) & (column < width_kernel), persistent=False)
 
@@ -316,7 +317,10 @@ class SpatialAudioEncoder(nn.Module):
         c = channels
         if exact and spectrogram_hw == REPLICA_SPECTROGRAM_HW:
             # ConvT(k8, s3) + ReLU + Conv(k(1, 13)) + ReLU, computed in the phase domain.
-            layers: list[nn.Module] = [PhaseUpsampler(in_channels, c, 2, kernel=8, stride=3, width_kernel=13), Resize(map_size)]
+            layers: list[nn.Module] = [
+                PhaseUpsampler(in_channels, c, 2, kernel=8, stride=3, width_kernel=13),
+                Resize(map_size),
+            ]
         elif exact and spectrogram_hw == MP3D_SPECTROGRAM_HW:
             layers = [
                 nn.ConvTranspose2d(in_channels, c, kernel_size=(5, 2), stride=(3, 4)),

@@ -127,7 +127,8 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
         self.hidden_size = hidden_size
         self.n_layers = n_layers
         self.recurrent_type = recurrent_type
-        self.has_action_mask = isinstance(observation_space, spaces.Dict) and ACTION_MASK_KEY in observation_space.spaces
+        spaces_ = observation_space.spaces if isinstance(observation_space, spaces.Dict) else {}
+        self.has_action_mask = ACTION_MASK_KEY in spaces_
         if recurrent_type == "gru":
             # The name stays `lstm_actor`: RecurrentPPO reads the state shape from it.
             self.lstm_actor = nn.GRU(self.features_dim, hidden_size, num_layers=n_layers, **recurrent_kwargs)

@@ -349,8 +349,9 @@ def _place_furniture(
                 continue
             if kind in ("low_table", "table") and rng.random() < 0.5:
                 # Tables also stand free in the middle of the room.
-                cx = rng.uniform(room.x0 + sx / 2 + 0.6, room.x1 - sx / 2 - 0.6) if room.x1 - room.x0 > sx + 1.2 else None
-                cy = rng.uniform(room.y0 + sy / 2 + 0.6, room.y1 - sy / 2 - 0.6) if room.y1 - room.y0 > sy + 1.2 else None
+                fits_x, fits_y = room.x1 - room.x0 > sx + 1.2, room.y1 - room.y0 > sy + 1.2
+                cx = rng.uniform(room.x0 + sx / 2 + 0.6, room.x1 - sx / 2 - 0.6) if fits_x else None
+                cy = rng.uniform(room.y0 + sy / 2 + 0.6, room.y1 - sy / 2 - 0.6) if fits_y else None
                 if cx is None or cy is None:
                     continue
             elif side == 0:
