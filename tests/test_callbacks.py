@@ -70,6 +70,7 @@ def _scalars(tb_dir):
     return acc
 
 
+@pytest.mark.slow
 def test_metrics_callback_means_equal_the_episodes_final_infos(tmp_path):
     EpisodeLog.finished = []
     env = _vec_env(wrapper=EpisodeLog)
@@ -91,6 +92,7 @@ def test_metrics_callback_means_equal_the_episodes_final_infos(tmp_path):
         assert f"nav/{key}" in tags
 
 
+@pytest.mark.slow
 def test_metrics_callback_works_with_subprocess_envs(tmp_path):
     env = _vec_env(subprocess=True)
     try:
@@ -137,6 +139,7 @@ def test_model_agent_resets_and_carries_the_recurrent_state():
     assert model.calls == expected
 
 
+@pytest.mark.slow
 def test_eval_callback_logs_splits_keeps_best_and_matches_a_direct_evaluation(tmp_path):
     env = _vec_env()
     model = _model(env, tb=str(tmp_path / "tb"))
@@ -167,6 +170,7 @@ def test_eval_callback_logs_splits_keeps_best_and_matches_a_direct_evaluation(tm
     assert again.best_score == pytest.approx(score["score"])
 
 
+@pytest.mark.slow
 def test_eval_callback_validates_its_arguments():
     with pytest.raises(ValueError, match="eval_freq"):
         NavigationEvalCallback(eval_freq=0)
@@ -176,6 +180,7 @@ def test_eval_callback_validates_its_arguments():
         NavigationEvalCallback(scene_split="train")
 
 
+@pytest.mark.slow
 def test_checkpoints_are_saved_after_updates_and_pruned(tmp_path):
     env = _vec_env()
     model = _model(env)
@@ -190,6 +195,7 @@ def test_checkpoints_are_saved_after_updates_and_pruned(tmp_path):
     assert loaded.num_timesteps == 128
 
 
+@pytest.mark.slow
 def test_an_interrupted_save_counts_only_trained_steps(tmp_path):
     env = _vec_env()
     model = _model(env)

@@ -1,14 +1,24 @@
-"""The command line's own subcommands (scenes, bench) and its error convention."""
+"""The command line: its own subcommands (scenes, bench), the workflow ones (train,
+evaluate, record, quickstart), and its error convention (one line, exit code 2)."""
 
 from __future__ import annotations
 
+import csv
+import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
+import pytest
 from PIL import Image
 
+from sb3_davnav import cli
+from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.cli import main
+from sb3_davnav.model_files import read_metadata
+
+REPO = Path(__file__).resolve().parent.parent
 
 
 def test_scenes_lists_families_and_splits(capsys):
@@ -38,3 +48,137 @@ def test_python_dash_m_runs_the_cli():
         [sys.executable, "-m", "sb3_davnav", "scenes"], capture_output=True, text=True, timeout=120
     )
     assert result.returncode == 0 and "replica_like" in result.stdout
+
+
+# ---------------------------------------------------------------------------- command line
+def _cli(capsys, *argv):
+    code = cli.main(list(argv))
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+@pytest.mark.slow
+def test_evaluate_and_record_from_the_command_line(tmp_path, capsys, tiny_model):
+    out = tmp_path / "ev"
+    code, stdout, _ = _cli(capsys, "evaluate", str(tiny_model), "random", "oracle", "--episodes", "2",
+                           "--scenarios", "clean", "complex", "--workers", "1", "-o", str(out))
+    assert code == 0
+    table = (out / "results.md").read_text()
+    assert table.count("| DAV-Nav (small) |") == 2 and "complex audio" in table and "| Oracle |" in table
+    assert len(list(csv.DictReader((out / "results.csv").open()))) == 3 * 2 * 2
+    code, stdout, _ = _cli(
+        capsys, "record", "oracle", "--like", "davnav", "--episodes", "1", "-o", str(tmp_path / "o.gif")
+    )
+    assert code == 0 and "1 successful" in stdout
+    from PIL import Image
+
+    gif = Image.open(tmp_path / "o.gif")
+    assert gif.n_frames > 2 and gif.size[0] > 100
+    code, stdout, _ = _cli(capsys, "record", str(tiny_model), "--episodes", "1", "-o", str(tmp_path / "m.mp4"))
+    assert code == 0 and (tmp_path / "m.mp4").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_train_from_flags_and_from_a_zoo_file_then_resume(tmp_path, capsys):
+    run = tmp_path / "avnav"
+    tiny = ["--timesteps", "150", "--n-envs", "1", "--vec-env", "dummy", "--eval-freq", "0", "--final-episodes", "0"]
+    code, stdout, _ = _cli(capsys, "train", "--model", "avnav", "--task", "static", "--max-episode-steps", "6",
+                           *tiny, "--log-dir", str(run))
+    assert code == 0 and f"tensorboard --logdir {run / 'tb'}" in stdout
+    saved = json.loads((run / "run.json").read_text())
+    assert saved["model"] == "avnav" and saved["env"]["env_id"] == "AudioGoal-v0"
+    assert saved["hyperparams"] == {"ent_coef": 0.2}  # AV-Nav's entropy coefficient
+    meta = read_metadata(run / "final.zip")
+    assert meta["env_kwargs"]["action_space"] == "raw" and meta["max_episode_steps"] == 6
+    code, _, _ = _cli(capsys, "train", "--resume", "--log-dir", str(run), "--timesteps", "300", "--final-episodes", "0")
+    assert code == 0 and DAVNavPPO.load(run / "final.zip").num_timesteps == 300
+    code, _, err = _cli(capsys, "train", "--resume", "--log-dir", str(run), "--model", "davnav")
+    assert code == 2 and "--model cannot change them" in err
+    zoo = tmp_path / "zoo"
+    code, _, _ = _cli(capsys, "train", "--config", str(REPO / "zoo_configs" / "avnav_small.yml"), "--task", "static",
+                      *tiny, "--log-dir", str(zoo))
+    assert code == 0
+    saved = json.loads((zoo / "run.json").read_text())
+    assert saved["policy"] == "sb3_davnav.policies.AVNavPolicy" and saved["hyperparams"]["clip_range"] == "lin_0.1"
+    assert DAVNavPPO.load(zoo / "final.zip").policy.profile == "small"
+
+
+@pytest.mark.slow
+def test_quickstart_runs_end_to_end(tmp_path, capsys):
+    code, stdout, _ = _cli(capsys, "quickstart", "--timesteps", "150", "--n-envs", "1", "--episodes", "1",
+                           "--eval-episodes", "1", "--workers", "1", "--log-dir", str(tmp_path / "qs"))
+    assert code == 0
+    assert f"tensorboard --logdir {tmp_path / 'qs' / 'tb'}" in stdout
+    assert (tmp_path / "qs" / "final.zip").is_file() and (tmp_path / "qs" / "evaluation" / "results.md").is_file()
+    code, _, err = _cli(capsys, "quickstart", "--log-dir", str(tmp_path / "qs"))
+    assert code == 2 and "already holds a run" in err
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture
+def bad_inputs(tmp_path, tiny_model):
+    zoo = (REPO / "zoo_configs" / "davnav_small.yml").read_text()
+    from stable_baselines3 import PPO
+
+    PPO("MlpPolicy", "CartPole-v1", n_steps=8, batch_size=8).save(tmp_path / "cartpole.zip")
+    return {
+        "missing": str(tmp_path / "missing.yml"),
+        "bad_yaml": str(_write(tmp_path / "bad.yml", "DynamicAudioGoal-v0:\n  policy: [unclosed\n")),
+        "a_list": str(_write(tmp_path / "list.yml", "- policy\n")),
+        "unknown_env": str(_write(tmp_path / "env.yml", "Moving-v0:\n  policy: DAVNavPolicy\n")),
+        "bad_kwargs": str(_write(tmp_path / "kw.yml", zoo.replace("dict(profile='small')", "dict(profile=small"))),
+        "bad_hp": str(_write(tmp_path / "hp.yml", zoo.replace("n_epochs: 4", "n_epoch: 4"))),
+        "bad_scenes": str(_write(tmp_path / "sc.yml", zoo.replace("scenes: replica_like", "scenes: moon"))),
+        "text_zip": str(_write(tmp_path / "text.zip", "hello")),
+        "cartpole": str(tmp_path / "cartpole.zip"),
+        "model": str(tiny_model),
+        "zoo": str(REPO / "zoo_configs" / "davnav_small.yml"),
+        "empty": str(tmp_path / "empty_run"),
+    }
+
+
+BAD_INPUTS = [
+    (["train", "--config", "{missing}"], "does not exist"),
+    (["train", "--config", "{bad_yaml}"], "is not valid YAML"),
+    (["train", "--config", "{a_list}"], "must map env ids to hyperparameters"),
+    (["train", "--config", "{unknown_env}"], "unknown env id 'Moving-v0'"),
+    (["train", "--config", "{bad_kwargs}"], "policy_kwargs cannot be evaluated"),
+    (["train", "--config", "{bad_hp}"], "unknown hyperparameter(s) n_epoch"),
+    (["train", "--config", "{bad_scenes}"], "scenes must be one of"),
+    (["train", "--config", "{zoo}", "--model", "avnav"], "--model cannot be combined with --config"),
+    (["train", "--model", "ppo"], "model must be one of ['avnav', 'avwan', 'davnav'], got 'ppo'"),
+    (["train", "--task", "Moving-v0"], "unknown task or env id 'Moving-v0'"),
+    (["train", "--resume", "--log-dir", "{empty}"], "holds no run"),
+    (["evaluate", "{text_zip}"], "not a Stable-Baselines3 model file"),
+    (["evaluate", "{cartpole}"], "not a recurrent navigation policy"),
+    (["evaluate", "{empty}/none.zip"], "does not exist"),
+    (["evaluate", "{model}", "--scenes", "mp3d_like"], "expects observations"),
+    (["evaluate", "oracle", "--task", "Moving-v0"], "unknown task or env id"),
+    (["evaluate", "oracle", "--like", "ppo"], "model must be one of ['avnav', 'avwan', 'davnav'], got 'ppo'"),
+    (["evaluate", "oracle", "--scene-split", "val", "--episodes", "501"], "must be an integer in [1, 500], got 501"),
+    (["record", "oracle", "-o", "{empty}/video.avi"], "must end in .mp4 or .gif"),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("argv, message", BAD_INPUTS, ids=[f"{a[0]}-{m[:24]}" for a, m in BAD_INPUTS])
+def test_bad_input_gives_one_line_and_exit_code_2(capsys, bad_inputs, argv, message):
+    code, _, err = _cli(capsys, *[a.format(**bad_inputs) for a in argv])
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"sb3-davnav {argv[0]}: error: "), err
+    assert message in lines[0]
+
+
+def test_the_installed_command_exits_2_without_a_traceback(tmp_path):
+    done = subprocess.run(
+        [sys.executable, "-m", "sb3_davnav", "evaluate", str(tmp_path / "missing.zip")],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert done.returncode == 2
+    assert "Traceback" not in done.stderr and done.stderr.strip().count("\n") == 0
+    assert "does not exist" in done.stderr

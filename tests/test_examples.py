@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # every example trains a few steps
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
 

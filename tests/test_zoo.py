@@ -101,6 +101,7 @@ def _tensorboard_tags(folder: Path, env_id: str) -> list[str]:
 CASES = [(p, ENV_IDS[i % 2]) for i, p in enumerate(ZOO_FILES)]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path, env_id", CASES, ids=[f"{p.stem}-{e.split('-')[0]}" for p, e in CASES])
 def test_every_zoo_file_trains_and_logs_nav_scalars(tmp_path, monkeypatch, path, env_id):
     from rl_zoo3.train import train
@@ -116,6 +117,7 @@ def test_every_zoo_file_trains_and_logs_nav_scalars(tmp_path, monkeypatch, path,
     assert (tmp_path / "logs" / "ppo_lstm" / f"{env_id}_1" / f"{env_id}.zip").is_file()
 
 
+@pytest.mark.slow
 def test_the_documented_commands_train_enjoy_and_record(tmp_path):
     """The README's commands as a user types them: train, enjoy, then a video."""
     config = _tiny_copy(REPO / "zoo_configs" / "davnav_small.yml", tmp_path)

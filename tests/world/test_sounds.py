@@ -113,7 +113,7 @@ def test_synthesis_is_deterministic_bit_for_bit(clips):
         text=True,
         check=True,
         env={**os.environ, "PYTHONHASHSEED": "123"},
-        cwd=Path(__file__).resolve().parents[1],
+        cwd=Path(__file__).resolve().parents[2],
     ).stdout.split()
     here = [hashlib.sha256(x[names.index(n)].astype(np.float32).tobytes()).hexdigest() for n in chosen]
     assert out == here

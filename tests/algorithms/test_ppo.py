@@ -4,7 +4,6 @@ spectrogram loss, the linear schedules, save/load, evaluate_policy, the benchmar
 import numpy as np
 import pytest
 import torch as th
-from dummy_envs import make_vec_env, observations, tiny_env_factory
 from sb3_contrib import RecurrentPPO
 from sb3_contrib.common.recurrent.buffers import RecurrentDictRolloutBuffer
 from stable_baselines3.common.callbacks import BaseCallback
@@ -18,16 +17,8 @@ from sb3_davnav.policies import DAVNavPolicy
 SMALL = {"profile": "small", "hidden_size": 32}
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
-
-
-def small_model(n_envs=2, n_steps=16, seed=0, **kwargs):
-    env = make_vec_env(n_envs=n_envs, seed=seed, policy="davnav", episode_length=(2, 9))
+def small_model(tiny, n_envs=2, n_steps=16, seed=0, **kwargs):
+    env = tiny.vec_env(n_envs=n_envs, seed=seed, policy="davnav", episode_length=(2, 9))
     return DAVNavPPO(DAVNavPolicy, env, n_steps=n_steps, n_epochs=1, seed=seed, policy_kwargs=SMALL, **kwargs)
 
 
@@ -35,9 +26,10 @@ def gradients(model):
     return [p.grad.clone() if p.grad is not None else th.zeros_like(p) for p in model.policy.parameters()]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("batch_size", [None, 11])
-def test_padding_aware_losses_and_gradients_equal_the_padded_ones(batch_size):
-    model = small_model(n_steps=20, aux_spectrogram_coef=0.01, batch_size=batch_size)
+def test_padding_aware_losses_and_gradients_equal_the_padded_ones(batch_size, tiny):
+    model = small_model(tiny, n_steps=20, aux_spectrogram_coef=0.01, batch_size=batch_size)
     model.learn(40)
     buffer = model.rollout_buffer
     assert isinstance(buffer, PaddingAwareDictRolloutBuffer)
@@ -64,8 +56,9 @@ def test_padding_aware_losses_and_gradients_equal_the_padded_ones(batch_size):
             th.testing.assert_close(a, p, atol=1e-5, rtol=1e-4)
 
 
-def test_padding_aware_observations_are_not_padded():
-    model = small_model(n_steps=20)
+@pytest.mark.slow
+def test_padding_aware_observations_are_not_padded(tiny):
+    model = small_model(tiny, n_steps=20)
     model.learn(40)
     np.random.seed(0)
     samples = next(model.rollout_buffer.get(None))
@@ -75,13 +68,14 @@ def test_padding_aware_observations_are_not_padded():
     assert samples.actions.shape[0] == samples.mask.numel()
 
 
-def test_auxiliary_spectrogram_loss_is_optional_and_trained():
-    plain = small_model()
+@pytest.mark.slow
+def test_auxiliary_spectrogram_loss_is_optional_and_trained(tiny):
+    plain = small_model(tiny)
     assert plain.policy.spectrogram_decoder is None
     plain.learn(32)
     assert "train/aux_loss" not in plain.logger.name_to_value
 
-    model = small_model(aux_spectrogram_coef=0.01)
+    model = small_model(tiny, aux_spectrogram_coef=0.01)
     decoder = model.policy.spectrogram_decoder
     assert decoder is not None
     optimised = {id(p) for group in model.policy.optimizer.param_groups for p in group["params"]}
@@ -91,10 +85,11 @@ def test_auxiliary_spectrogram_loss_is_optional_and_trained():
     assert model.logger.name_to_value["train/aux_loss"] > 0
     assert any(not th.equal(b, p) for b, p in zip(before, decoder.parameters()))
     with pytest.raises(ValueError, match="aux_spectrogram_coef=-1"):
-        small_model(aux_spectrogram_coef=-1)
+        small_model(tiny, aux_spectrogram_coef=-1)
 
 
-def test_linear_schedules_decay_learning_rate_and_clip_range():
+@pytest.mark.slow
+def test_linear_schedules_decay_learning_rate_and_clip_range(tiny):
     schedule = linear_schedule(2.5e-4)
     assert schedule(1.0) == pytest.approx(2.5e-4) and schedule(0.5) == pytest.approx(1.25e-4)
     assert schedule(0.0) == 0.0
@@ -112,24 +107,23 @@ def test_linear_schedules_decay_learning_rate_and_clip_range():
                 lr = self.model.policy.optimizer.param_groups[0]["lr"]
                 self.seen.append((lr, self.model.logger.name_to_value["train/clip_range"]))
 
-    model = small_model(n_steps=8)  # the defaults are the thesis's linear decays
+    model = small_model(tiny, n_steps=8)  # the defaults are the thesis's linear decays
     record = Record()
     model.learn(48, callback=record)  # 3 updates, after 1/3, 2/3 and all of the steps
     expected = [(2.5e-4 * 2 / 3, 0.1 * 2 / 3), (2.5e-4 / 3, 0.1 / 3)]
     assert record.seen == [pytest.approx(e) for e in expected]
 
 
-def test_save_load_round_trip_predicts_the_same(tmp_path):
-    model = small_model(aux_spectrogram_coef=0.01)
+@pytest.mark.slow
+def test_save_load_round_trip_predicts_the_same(tmp_path, tiny):
+    model = small_model(tiny, aux_spectrogram_coef=0.01)
     model.learn(32)
     path = tmp_path / "davnav.zip"
     model.save(path)
-    loaded = DAVNavPPO.load(path, env=make_vec_env(n_envs=2, policy="davnav"))
+    loaded = DAVNavPPO.load(path, env=tiny.vec_env(n_envs=2, policy="davnav"))
     assert loaded.aux_spectrogram_coef == 0.01 and loaded.padding_aware
     assert isinstance(loaded.rollout_buffer, PaddingAwareDictRolloutBuffer)
-    from dummy_envs import make_env
-
-    obs = observations(make_env("davnav"), 6, seed=4)
+    obs = tiny.observations(tiny.env("davnav"), 6, seed=4)
     rng = np.random.default_rng(0)
     state = rng.standard_normal((1, 6, 32)).astype(np.float32)
     states = (state, np.zeros_like(state))
@@ -140,13 +134,14 @@ def test_save_load_round_trip_predicts_the_same(tmp_path):
     np.testing.assert_allclose(new_states[0], loaded_states[0], atol=1e-6)
     loaded.learn(32)  # training continues after loading
 
-    eval_env = VecMonitor(make_vec_env(n_envs=1, policy="davnav", seed=9))
+    eval_env = VecMonitor(tiny.vec_env(n_envs=1, policy="davnav", seed=9))
     mean, std = evaluate_policy(loaded, eval_env, n_eval_episodes=3)
     assert np.isfinite(mean) and np.isfinite(std)
 
 
-def test_works_inside_plain_recurrent_ppo_and_rejects_unsupported_policies():
-    env = make_vec_env(n_envs=2, policy="davnav")
+@pytest.mark.slow
+def test_works_inside_plain_recurrent_ppo_and_rejects_unsupported_policies(tiny):
+    env = tiny.vec_env(n_envs=2, policy="davnav")
     model = RecurrentPPO(DAVNavPolicy, env, n_steps=8, batch_size=16, n_epochs=1, policy_kwargs=SMALL)
     model.learn(16)
     assert isinstance(model.rollout_buffer, RecurrentDictRolloutBuffer)
@@ -164,43 +159,44 @@ def test_padding_factor_counts_sequences_like_sb3_contrib():
     assert padding_factor(starts) == pytest.approx(3 * 6 / 12)
 
 
-def test_benchmark_run_returns_one_record_per_policy_and_profile():
+@pytest.mark.slow
+def test_benchmark_run_returns_one_record_per_policy_and_profile(tiny):
     records = run(
         policies=("avnav", "davnav"), profiles=("small",), n_envs=2, n_steps=8, n_epochs=1,
-        total_updates=1, repeats=1, env_factory=tiny_env_factory,
+        total_updates=1, repeats=1, env_factory=tiny.factory,
     )
     assert [(r["policy"], r["profile"]) for r in records] == [("avnav", "small"), ("davnav", "small")]
     for r in records:
         assert r["steps_per_s"] > 0 and r["padding_factor"] >= 1 and r["parameters"] > 0
     assert "davnav" in format_table(records)
     with pytest.raises(ValueError, match="profile must be one of .*, got 'medium'"):
-        run(policies=("avnav",), profiles=("medium",), env_factory=tiny_env_factory)
+        run(policies=("avnav",), profiles=("medium",), env_factory=tiny.factory)
 
 
-def test_synthetic_env_follows_the_gymnasium_api_and_is_seeded():
+def test_synthetic_env_follows_the_gymnasium_api_and_is_seeded(tiny):
     import warnings
 
-    from dummy_envs import make_env
     from gymnasium.utils.env_checker import check_env
 
-    env = make_env("avwan")
+    env = tiny.env("avwan")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # float boxes that are not images: expected
         check_env(env, skip_render_check=True)
-    a, b = observations(make_env("avwan"), 12, seed=3), observations(make_env("avwan"), 12, seed=3)
+    a, b = tiny.observations(tiny.env("avwan"), 12, seed=3), tiny.observations(tiny.env("avwan"), 12, seed=3)
     assert all(np.array_equal(a[k], b[k]) for k in a)
     assert set(a) == {"depth", "spectrogram", "geometric_map", "acoustic_map", "action_mask"}
     assert a["action_mask"].shape == (12, 81) and (a["action_mask"][:, 40] == 1).all()
-    assert "action_mask" not in make_env("davnav", action_mask=False).observation_space.spaces
+    assert "action_mask" not in tiny.env("davnav", action_mask=False).observation_space.spaces
 
 
-def test_benchmark_command_line_and_padding_comparison(capsys):
+@pytest.mark.slow
+def test_benchmark_command_line_and_padding_comparison(capsys, tiny):
     threads = th.get_num_threads()
     records = main(argv=["--policies", "avnav", "--profiles", "small", "--n-envs", "1", "--n-steps", "8",
                          "--n-epochs", "1", "--repeats", "1", "--warmup", "0"])
     assert len(records) == 1 and "avnav" in capsys.readouterr().out
     assert th.get_num_threads() == threads  # restored
     result = compare_padding(profile="small", n_envs=2, n_steps=8, n_epochs=1, repeats=1, warmup_updates=0,
-                             env_factory=tiny_env_factory)
+                             env_factory=tiny.factory)
     assert result["aware"]["padding_aware"] and not result["padded"]["padding_aware"]
     assert result["speedup"] > 0

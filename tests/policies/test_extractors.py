@@ -4,7 +4,6 @@ the spatial audio map's size, the CPU-fast layers against plain PyTorch, validat
 import numpy as np
 import pytest
 import torch as th
-from dummy_envs import TINY_MAP, make_env, obs_tensor
 from gymnasium import spaces
 from torch import nn
 from torch.nn import functional as F
@@ -22,15 +21,6 @@ from sb3_davnav.policies.extractors import (
     SpatialAudioEncoder,
     choose_layout,
 )
-
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    th.manual_seed(0)
-    yield
-    th.set_num_threads(threads)
 
 
 def dict_space(spectrogram=(65, 69, 2), map_size=200, acoustic=20):
@@ -127,23 +117,23 @@ def test_layout_is_chosen_from_the_input_size():
     (AVWaNExtractor, ("geometric_map", "acoustic_map", "audio"), 1536),
     (DAVNavExtractor, ("depth", "audio", "fusion"), 1536),
 ])
-def test_small_profile_output_and_size(cls, keys, full_dim):
+def test_small_profile_output_and_size(cls, keys, full_dim, tiny):
     policy = {AVNavExtractor: "avnav", AVWaNExtractor: "avwan", DAVNavExtractor: "davnav"}[cls]
-    env = make_env(policy)
+    env = tiny.env(policy)
     small, full = cls(env.observation_space, profile="small"), cls(env.observation_space, profile="full")
     assert full.features_dim == full_dim and small.features_dim == len(keys) * 128
     assert tuple(small.feature_slices) == keys
     n_small, n_full = (sum(p.numel() for p in e.parameters()) for e in (small, full))
     assert n_small * 4 < n_full
-    out = small(obs_tensor(env, 3))
+    out = small(tiny.obs_tensor(env, 3))
     assert out.shape == (3, small.features_dim) and out.dtype == th.float32
     assert th.isfinite(out).all() and (out >= 0).all()  # the embeddings end with ReLUs
 
 
-def test_extractor_uses_observations_as_given_channels_last():
-    env = make_env("davnav")
+def test_extractor_uses_observations_as_given_channels_last(tiny):
+    env = tiny.env("davnav")
     extractor = DAVNavExtractor(env.observation_space, profile="small")
-    obs = obs_tensor(env, 2)
+    obs = tiny.obs_tensor(env, 2)
     out = extractor(obs)
     # Scaling depth (a float box, not an image) changes the depth embedding only: no /255,
     # no hidden normalisation, one column block per encoder.
@@ -154,8 +144,8 @@ def test_extractor_uses_observations_as_given_channels_last():
     assert th.equal(out[:, rest], out2[:, rest])
 
 
-def test_unknown_profile_and_missing_observation_are_rejected():
-    space = dict_space((65, 26, 2), TINY_MAP)
+def test_unknown_profile_and_missing_observation_are_rejected(tiny):
+    space = dict_space((65, 26, 2), tiny.MAP)
     with pytest.raises(ValueError, match=r"profile must be one of \['full', 'small'\], got 'tiny'"):
         DAVNavExtractor(space, profile="tiny")
     without_map = spaces.Dict({k: v for k, v in space.spaces.items() if k != "geometric_map"})
@@ -193,8 +183,8 @@ def test_forward_parts_equals_forward_of_the_concatenation():
 
 
 @pytest.mark.parametrize("spectrogram", [(65, 69, 2), (65, 26, 2)])
-def test_spectrogram_decoder_mirrors_the_audio_encoder(spectrogram):
-    extractor = DAVNavExtractor(dict_space(spectrogram, TINY_MAP), profile="small")
+def test_spectrogram_decoder_mirrors_the_audio_encoder(spectrogram, tiny):
+    extractor = DAVNavExtractor(dict_space(spectrogram, tiny.MAP), profile="small")
     decoder = extractor.build_spectrogram_decoder()
     audio = th.rand(3, extractor.feature_slices["audio"].stop - extractor.feature_slices["audio"].start)
     assert decoder(audio).shape == (3, *spectrogram)

@@ -4,7 +4,6 @@ actor and critic with gradients from both, action masking everywhere, named poli
 import numpy as np
 import pytest
 import torch as th
-from dummy_envs import make_env, make_vec_env, obs_tensor, observations
 from sb3_contrib import RecurrentPPO
 from sb3_contrib.common.recurrent.type_aliases import RNNStates
 from torch import nn
@@ -24,14 +23,6 @@ from sb3_davnav.policies.recurrent import MASKED_LOGIT
 SMALL = {"profile": "small"}
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
-
-
 def small_policy_kwargs(recurrent_type="gru", extractor=DAVNavExtractor):
     return {
         "features_extractor_class": extractor,
@@ -41,11 +32,12 @@ def small_policy_kwargs(recurrent_type="gru", extractor=DAVNavExtractor):
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("recurrent_type", ["gru", "lstm"])
 @pytest.mark.parametrize("masked", [True, False])
-def test_evaluate_actions_on_buffer_reproduces_the_rollout(recurrent_type, masked):
+def test_evaluate_actions_on_buffer_reproduces_the_rollout(recurrent_type, masked, tiny):
     policy, extractor = ("davnav", DAVNavExtractor) if masked else ("avnav", AVNavExtractor)
-    env = make_vec_env(n_envs=2, seed=3, policy=policy, episode_length=(2, 7))
+    env = tiny.vec_env(n_envs=2, seed=3, policy=policy, episode_length=(2, 7))
     # learning_rate 0: the update leaves the weights as they were during the rollout.
     model = RecurrentPPO(
         GRUPolicy, env, n_steps=12, n_epochs=1, batch_size=24, learning_rate=0.0, seed=0,
@@ -68,13 +60,13 @@ def test_evaluate_actions_on_buffer_reproduces_the_rollout(recurrent_type, maske
         assert th.isfinite(entropy).all()
 
 
-def test_one_core_and_the_critic_gradient_reaches_it():
-    env = make_env("davnav")
-    model = RecurrentPPO(GRUPolicy, make_vec_env(1), n_steps=4, policy_kwargs=small_policy_kwargs())
+def test_one_core_and_the_critic_gradient_reaches_it(tiny):
+    env = tiny.env("davnav")
+    model = RecurrentPPO(GRUPolicy, tiny.vec_env(1), n_steps=4, policy_kwargs=small_policy_kwargs())
     policy = model.policy
     assert policy.lstm_critic is None and policy.critic is None
     assert policy.recurrent_core is policy.lstm_actor
-    obs = obs_tensor(env, 4)
+    obs = tiny.obs_tensor(env, 4)
     states = (th.zeros(1, 4, 32), th.zeros(1, 4, 32))
     values, log_prob, _ = policy.evaluate_actions(
         obs, th.zeros(4, dtype=th.long), RNNStates(states, states), th.ones(4)
@@ -127,15 +119,16 @@ def test_masked_logits_give_zero_probability_and_stay_finite():
     assert th.isfinite(masked_logits(logits, mask)).all()
 
 
-def test_masking_in_rollouts_predict_distribution_and_training_loss():
-    vec = make_vec_env(n_envs=2, seed=5, policy="davnav", episode_length=(3, 8))
+@pytest.mark.slow
+def test_masking_in_rollouts_predict_distribution_and_training_loss(tiny):
+    vec = tiny.vec_env(n_envs=2, seed=5, policy="davnav", episode_length=(3, 8))
     kwargs = {"profile": "small", "hidden_size": 32}
     model = DAVNavPPO(DAVNavPolicy, vec, n_steps=16, n_epochs=1, seed=0, policy_kwargs=kwargs)
     model.learn(64)  # rollouts: the env counts actions its mask forbade
     assert sum(vec.get_attr("invalid_actions")) == 0 and sum(vec.get_attr("actions_taken")) >= 64
 
-    env = make_env("davnav")
-    obs = observations(env, 32, seed=2)
+    env = tiny.env("davnav")
+    obs = tiny.observations(env, 32, seed=2)
     invalid = obs["action_mask"] < 0.5
     assert invalid.any()
     for deterministic in (True, False):
@@ -164,8 +157,8 @@ def test_masking_in_rollouts_predict_distribution_and_training_loss():
             th.testing.assert_close(log_prob[i], th.log_softmax(logits[i], dim=0)[4])
 
 
-def test_named_policies_defaults_and_dotted_names():
-    env = make_vec_env(1, policy="davnav")
+def test_named_policies_defaults_and_dotted_names(tiny):
+    env = tiny.vec_env(1, policy="davnav")
     model = RecurrentPPO(DAVNavPolicy, env, n_steps=4, policy_kwargs=SMALL)
     assert isinstance(model.policy.features_extractor, DAVNavExtractor)
     assert model.policy.lstm_actor.hidden_size == 128  # the small profile's core
@@ -179,15 +172,15 @@ def test_named_policies_defaults_and_dotted_names():
     for name in ("DAVNavPolicy", "sb3_davnav.policies.recurrent.DAVNavPolicy"):
         assert isinstance(DAVNavPPO(name, env, n_steps=4, policy_kwargs=SMALL).policy, DAVNavPolicy)
     assert isinstance(
-        DAVNavPPO("AVWaNPolicy", make_vec_env(1, policy="avwan"), n_steps=4, policy_kwargs=SMALL).policy, AVWaNPolicy
+        DAVNavPPO("AVWaNPolicy", tiny.vec_env(1, policy="avwan"), n_steps=4, policy_kwargs=SMALL).policy, AVWaNPolicy
     )
     assert isinstance(
-        DAVNavPPO("AVNavPolicy", make_vec_env(1, policy="avnav"), n_steps=4, policy_kwargs=SMALL).policy, AVNavPolicy
+        DAVNavPPO("AVNavPolicy", tiny.vec_env(1, policy="avnav"), n_steps=4, policy_kwargs=SMALL).policy, AVNavPolicy
     )
 
 
-def test_bad_policy_arguments_are_rejected():
-    env = make_env("davnav")
+def test_bad_policy_arguments_are_rejected(tiny):
+    env = tiny.env("davnav")
     space, actions, lr = env.observation_space, env.action_space, lambda _: 1e-3
     with pytest.raises(ValueError, match=r"recurrent_type must be one of \['gru', 'lstm'\], got 'rnn'"):
         others = {k: v for k, v in small_policy_kwargs().items() if k != "recurrent_type"}
@@ -203,4 +196,4 @@ def test_bad_policy_arguments_are_rejected():
     with pytest.raises(ValueError, match="spectrogram_decoder=True needs an extractor with an audio encoder"):
         GRUPolicy(space, actions, lr, spectrogram_decoder=True, hidden_size=8)
     with pytest.raises(ValueError, match="policy='NoSuchPolicy' is unknown"):
-        DAVNavPPO("NoSuchPolicy", make_vec_env(1), n_steps=4)
+        DAVNavPPO("NoSuchPolicy", tiny.vec_env(1), n_steps=4)

@@ -17,7 +17,7 @@ from sb3_davnav.world.hrir import (
     spherical_head_set,
 )
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 
 
 def onset(h: np.ndarray) -> int:

@@ -1,0 +1,124 @@
+"""Evaluation: the fixed episode sets, the baselines, parallel evaluation, the thesis's tables
+and the results files."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+import sb3_davnav  # noqa: F401
+from sb3_davnav.evaluation import (
+    AgentSpec,
+    Condition,
+    EnvConfig,
+    EvaluationResult,
+    OracleAgent,
+    RandomAgent,
+    env_config_for,
+    evaluate,
+    evaluate_in_process,
+    fixed_episodes,
+    markdown_tables,
+    summarize,
+    write_results,
+)
+
+
+# ---------------------------------------------------------------------------- episodes
+@pytest.mark.parametrize("task, scenario", [("static", "clean"), ("dynamic", "complex")])
+def test_fixed_episodes_are_the_envs_own_fixed_set(task, scenario):
+    config = env_config_for("avnav", task=task).for_condition(Condition("unheard", scenario, "val"))
+    ours = fixed_episodes(config, 4)
+    env = config.make(episodes="fixed")
+    for episode in ours:
+        env.reset()
+        assert env.unwrapped.episode == episode
+    assert all(e.dynamic == (task == "dynamic") for e in ours)
+    assert all(e.sound in env.unwrapped.bank.names("val") for e in ours)  # unheard on val: val sounds
+
+
+def test_condition_picks_sounds_that_training_never_used():
+    assert Condition("heard", "clean", "test").sound_split == "heard"
+    assert Condition("unheard", "clean", "test").sound_split == "unheard"
+    assert Condition("unheard", "clean", "val").sound_split == "val"
+    with pytest.raises(ValueError, match="sounds"):
+        Condition("loud")
+    config = env_config_for("davnav", complex_scenarios=True).for_condition(Condition("heard", "clean", "test"))
+    assert config.kwargs["complex_scenarios"] is False and config.kwargs["split"] == "test"
+    assert config.kwargs["maps"] == ["geometric"] and config.kwargs["waypoint_grid"] == 3
+
+
+def test_oracle_walks_shortest_paths_and_random_is_reproducible():
+    config = env_config_for("avnav", task="static").for_condition(Condition("heard", "clean", "test"))
+    episodes = fixed_episodes(config, 8)
+    oracle, _ = evaluate_in_process(OracleAgent(), config, episodes)
+    assert all(r["success"] == 1.0 for r in oracle)
+    # Shortest paths on the grid: SPL is exactly 1, the path is the start geodesic.
+    assert all(r["spl"] == pytest.approx(1.0) for r in oracle)
+    assert all(r["path_length"] == pytest.approx(r["geodesic_start"]) for r in oracle)
+    first, _ = evaluate_in_process(RandomAgent(seed=3), config, episodes)
+    again, _ = evaluate_in_process(RandomAgent(seed=3), config, episodes)
+    assert first == again
+    assert summarize(first)["spl"] < summarize(oracle)["spl"]
+
+
+def test_parallel_evaluation_gives_the_same_records_as_one_process():
+    config = env_config_for("davnav", map_size=32, max_episode_steps=12)
+    agents = [AgentSpec("random", config, seed=1), AgentSpec("oracle", config)]
+    conditions = [Condition("heard", "clean", "val"), Condition("unheard", "complex", "val")]
+    serial = evaluate(agents, conditions, num_episodes=3, workers=1, progress=False)
+    parallel = evaluate(agents, conditions, num_episodes=3, workers=2, progress=False)
+    assert [r.records for r in serial] == [r.records for r in parallel]
+    assert [(r.label, r.condition) for r in serial] == [
+        ("Random", conditions[0]), ("Random", conditions[1]), ("Oracle", conditions[0]), ("Oracle", conditions[1])
+    ]
+
+
+# ---------------------------------------------------------------------------- tables
+def _result(label, task, sounds, scenario, records):
+    env = EnvConfig(f"{'Dynamic' if task == 'dynamic' else ''}AudioGoal-v0", {"scenes": "mp3d_like"})
+    return EvaluationResult(label, label.lower(), env, Condition(sounds, scenario, "test"), records)
+
+
+def _records(*rows):
+    keys = ("success", "spl", "sna", "dspl", "dsna")
+    base = {"num_actions": 10, "decisions": 5, "path_length": 3.0, "reward": 1.0, "collisions": 0}
+    return [{"episode_id": i, **base, **dict(zip(keys, row))} for i, row in enumerate(rows)]
+
+
+def test_tables_follow_the_thesis_layout():
+    results = [
+        _result("Ours", "static", "heard", "clean", _records((1, 0.8, 0.5, 0.7, 0.4), (0, 0, 0, 0, 0))),
+        _result("Ours", "static", "unheard", "clean", _records((1, 0.6, 0.3, 0.6, 0.2))),
+        _result("Ours", "static", "heard", "complex", _records((0, 0, 0, 0, 0))),
+        _result("Ours", "dynamic", "heard", "clean", _records((1, 0.9, 0.6, 0.5, 0.25))),
+    ]
+    text = markdown_tables(results)
+    blocks = text.strip().split("\n\n")
+    assert len(blocks) == 3 * 2  # (title, table) per (task, scenario)
+    static_clean = blocks[1].splitlines()
+    assert static_clean[0] == "| Model | Heard SPL | Heard SR | Heard SNA | Unheard SPL | Unheard SR | Unheard SNA |"
+    # Means in percent: SPL (0.8 + 0) / 2, SR 1/2, SNA 0.5/2; unheard 60, 100, 30.
+    assert static_clean[2] == "| Ours | 40.0 | 50.0 | 25.0 | 60.0 | 100.0 | 30.0 |"
+    assert "static AudioGoal, complex audio".lower() in blocks[2].lower()
+    dynamic = blocks[5].splitlines()
+    assert dynamic[0] == "| Model | Heard DSPL | Heard SR | Heard DSNA |"
+    assert dynamic[2] == "| Ours | 50.0 | 100.0 | 25.0 |"
+    assert "mp3d_like, test scenes" in blocks[4]
+
+
+def test_results_files_hold_means_and_every_episode(tmp_path):
+    results = [
+        _result("Ours", "dynamic", "heard", "clean", _records((1, 0.9, 0.6, 0.5, 0.25), (0, 0, 0, 0, 0))),
+        _result("Oracle", "dynamic", "heard", "clean", _records((1, 1, 1, 0.9, 0.9))),
+    ]
+    paths = write_results(results, tmp_path / "out")
+    rows = list(csv.DictReader(paths["csv"].open()))
+    assert [r["model"] for r in rows] == ["Ours", "Oracle"]
+    assert float(rows[0]["dspl"]) == pytest.approx(0.25) and float(rows[0]["success"]) == pytest.approx(0.5)
+    assert rows[0]["task"] == "dynamic" and rows[0]["scenes"] == "mp3d_like" and rows[0]["episodes"] == "2"
+    episodes = json.loads(paths["episodes"].read_text())
+    assert len(episodes) == 3 and episodes[2]["model"] == "Oracle" and episodes[2]["dspl"] == 0.9
+    assert paths["markdown"].read_text() == markdown_tables(results)
