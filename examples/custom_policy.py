@@ -10,7 +10,8 @@ from torch import nn
 
 import sb3_davnav  # noqa: F401
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.evaluation import Condition, EnvConfig, ModelAgent, evaluate_in_process, fixed_episodes, summarize
+from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
+from sb3_davnav.model_kinds import Condition, EnvConfig
 from sb3_davnav.policies import DAVNavExtractor, GRUPolicy
 
 TINY = os.environ.get("SB3_DAVNAV_EXAMPLE_TINY") == "1"  # the test suite's smoke run

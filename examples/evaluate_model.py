@@ -3,7 +3,9 @@ and print the table in the thesis's layout (``python examples/evaluate_model.py 
 import os
 import sys
 
-from sb3_davnav.evaluation import AgentSpec, Condition, evaluate, markdown_tables, read_env_config, write_results
+from sb3_davnav.evaluation import AgentSpec, evaluate, markdown_tables, write_results
+from sb3_davnav.model_files import read_env_config
+from sb3_davnav.model_kinds import Condition
 
 TINY = os.environ.get("SB3_DAVNAV_EXAMPLE_TINY") == "1"  # the test suite's smoke run
 

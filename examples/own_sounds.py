@@ -14,7 +14,8 @@ import torch
 
 import sb3_davnav  # noqa: F401
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.evaluation import AgentSpec, Condition, EnvConfig, evaluate, markdown_tables
+from sb3_davnav.evaluation import AgentSpec, evaluate, markdown_tables
+from sb3_davnav.model_kinds import Condition, EnvConfig
 from sb3_davnav.world.sounds import SoundBank
 
 TINY = os.environ.get("SB3_DAVNAV_EXAMPLE_TINY") == "1"  # the test suite's smoke run

@@ -7,7 +7,8 @@ import torch
 import sb3_davnav  # noqa: F401  (registers AudioGoal-v0 and DynamicAudioGoal-v0)
 from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.callbacks import NavigationEvalCallback, NavigationMetricsCallback
-from sb3_davnav.evaluation import EnvConfig, save_model
+from sb3_davnav.model_files import save_model
+from sb3_davnav.model_kinds import EnvConfig
 
 TINY = os.environ.get("SB3_DAVNAV_EXAMPLE_TINY") == "1"  # the test suite's smoke run
 env = EnvConfig("DynamicAudioGoal-v0", {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"],
