@@ -64,7 +64,7 @@ from sb3_davnav.envs.metrics import (
 from sb3_davnav.envs.motion import MovingSource
 from sb3_davnav.envs.scenarios import spec_augment
 from sb3_davnav.errors import InputTypeError
-from sb3_davnav.validation import check_choice, check_number
+from sb3_davnav.validation import check_choice, check_int, check_number
 from sb3_davnav.world.headings import heading_index, turns_between
 from sb3_davnav.world.scene import Scene
 
@@ -83,13 +83,10 @@ def _check_start_hops(value: Any) -> tuple[int, int | None]:
     if value is None:
         return (MIN_START_HOPS, None)
     if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
-        raise ValueError(f"start_hops must be a pair (low, high), got {value!r}")
-    low, high = value
-    if isinstance(low, bool) or not isinstance(low, (int, np.integer)) or low < 1:
-        raise ValueError(f"start_hops low must be an integer >= 1, got {low!r}")
-    if high is not None and (isinstance(high, bool) or not isinstance(high, (int, np.integer)) or high < low):
-        raise ValueError(f"start_hops high must be None or an integer >= low ({low}), got {high!r}")
-    return int(low), None if high is None else int(high)
+        raise InputTypeError(f"start_hops must be a pair (low, high), got {value!r}")
+    low = check_int("start_hops low", value[0], 1)
+    high = None if value[1] is None else check_int("start_hops high (None for no bound)", value[1], low)
+    return low, high
 
 
 class AudioGoalEnv(gym.Env):
