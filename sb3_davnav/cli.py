@@ -81,8 +81,10 @@ def _value_type(owner: type, name: str) -> type | None:
 
 
 def _given(args: argparse.Namespace, names: Sequence[str]) -> dict[str, Any]:
-    """The options among ``names`` that were given on the command line."""
-    return {name: getattr(args, name) for name in names if getattr(args, name, None) not in (None, False)}
+    """The options among ``names`` that were given on the command line (an option left out
+    is None, a flag left out False; a given 0 counts)."""
+    found = {name: getattr(args, name, None) for name in names}
+    return {name: value for name, value in found.items() if value is not None and value is not False}
 
 
 # Options whose flag is not the field name with dashes.
@@ -228,7 +230,7 @@ def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSp
         specs.append(AgentSpec(name, env_cfg, meta.get("label") or Path(name).stem, device=device))
     if args.like is not None or not model_envs:
         like = check_choice("model", args.like or "avnav", MODEL_KINDS)
-        baseline_env = env_config_for(like, task=args.task or "dynamic", scenes=args.scenes or "replica_like")
+        baseline_env = env_config_for(like, **_given(args, ("task", "scenes")))
     else:
         baseline_env = model_envs[0]
     labels = [s.label for s in specs]

@@ -182,3 +182,16 @@ def test_the_installed_command_exits_2_without_a_traceback(tmp_path):
     assert done.returncode == 2
     assert "Traceback" not in done.stderr and done.stderr.strip().count("\n") == 0
     assert "does not exist" in done.stderr
+
+
+def test_options_take_their_defaults_from_the_config_dataclasses_and_a_given_zero_counts(capsys):
+    from sb3_davnav.cli import _RUN_FLAGS, _given, build_parser
+    from sb3_davnav.train import TrainConfig
+
+    args = build_parser().parse_args(["train", "--final-episodes", "0", "--eval-freq", "0", "--timesteps", "5"])
+    assert _given(args, _RUN_FLAGS) == {"timesteps": 5, "eval_freq": 0, "final_episodes": 0}
+    assert _given(build_parser().parse_args(["train"]), _RUN_FLAGS) == {}  # the dataclass fills the rest
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"parallel envs (default {TrainConfig.n_envs})" in text and "(default 7,500,000)" in text

@@ -122,3 +122,12 @@ def test_importing_the_package_loads_no_torch_or_stable_baselines3():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"
+
+
+def test_every_lazily_exported_name_resolves():
+    import sb3_davnav
+
+    for name in sb3_davnav._LAZY:
+        assert getattr(sb3_davnav, name) is not None, name
+    assert sb3_davnav.DAVNavPPO.__module__ == "sb3_davnav.algorithms.ppo"
+    assert set(sb3_davnav.__all__) >= set(sb3_davnav._LAZY)
