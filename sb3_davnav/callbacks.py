@@ -36,6 +36,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
 
+from sb3_davnav.datasets.episodes import MIN_START_HOPS
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.files import write_text_atomic
 from sb3_davnav.model_files import save_model
@@ -326,17 +327,19 @@ class UpdateCheckpointCallback(BaseCallback):
 class StartDistanceCurriculum(BaseCallback):
     """Training episodes that start close to the source and move away as training goes on.
 
-    At ``t`` environment steps the sampled episodes have a start-to-source geodesic of
-    ``min_hops`` to ``max_hops(t)`` grid steps, ``max_hops`` growing linearly from
-    ``start_max_hops`` at step 0 to ``end_max_hops`` at ``full_at_step``; from then on (or
-    with ``end_max_hops=None`` at that point) there is no upper bound: the task's own
-    distribution. Set on every env of the training VecEnv at each rollout's start
-    (``env_method("set_start_hops")``), logged as ``curriculum/max_hops`` (0: no bound).
-    Decided by the step count alone, so a resumed run continues where it was.
+    At ``t`` environment steps the sampled episodes have a start-to-source geodesic within
+    :meth:`hops_range` ``(low(t), high(t))`` grid steps: ``low`` grows linearly from
+    ``min_hops`` at step 0 to the task's own minimum (4, SoundSpaces' filter) at
+    ``full_at_step``, ``high`` from ``start_max_hops`` to ``end_max_hops``; from
+    ``full_at_step`` on the range is ``(4, end_max_hops)``, with ``end_max_hops=None`` (the
+    default) the task's own distribution. Set on every env of the training VecEnv at each
+    rollout's start (``env_method("set_start_hops")``), logged as ``curriculum/min_hops`` and
+    ``curriculum/max_hops`` (0: no bound). Decided by the step count alone, so a resumed run
+    continues where it was.
 
     Why: a new agent that must walk 10 hops by ear and then STOP on the right node almost
-    never succeeds, so the success reward (and with it the STOP decision) is almost never
-    seen; from a few hops away random walks reach and stop on the source often enough.
+    never gets there, so it never sees the success reward (or, when it imitates the oracle,
+    the oracle's STOP); from a hop or two away it does, often.
     """
 
     def __init__(
@@ -344,32 +347,39 @@ class StartDistanceCurriculum(BaseCallback):
         full_at_step: int,
         start_max_hops: int = 6,
         end_max_hops: int | None = None,
-        min_hops: int = 4,
+        min_hops: int = MIN_START_HOPS,
         verbose: int = 0,
     ) -> None:
         super().__init__(verbose)
         if int(full_at_step) < 0:
             raise ValueError(f"full_at_step must be >= 0, got {full_at_step!r}")
-        if int(min_hops) < 1 or int(start_max_hops) < int(min_hops):
+        if not 1 <= int(min_hops) <= int(start_max_hops):
             raise ValueError(f"need 1 <= min_hops <= start_max_hops, got {min_hops!r} and {start_max_hops!r}")
-        if end_max_hops is not None and int(end_max_hops) < int(start_max_hops):
-            raise ValueError(f"end_max_hops must be None or >= start_max_hops, got {end_max_hops!r}")
+        if end_max_hops is not None and int(end_max_hops) < max(int(start_max_hops), MIN_START_HOPS):
+            raise ValueError(f"end_max_hops must be None or >= start_max_hops and 4, got {end_max_hops!r}")
         self.full_at_step = int(full_at_step)
         self.start_max_hops = int(start_max_hops)
         self.end_max_hops = None if end_max_hops is None else int(end_max_hops)
         self.min_hops = int(min_hops)
 
+    def hops_range(self, step: int) -> tuple[int, int | None]:
+        """``(low, high)`` of the start distance at ``step`` (high None: no bound)."""
+        if step >= self.full_at_step:
+            return max(MIN_START_HOPS, self.min_hops), self.end_max_hops
+        fraction = step / max(self.full_at_step, 1)
+        low = int(round(self.min_hops + (max(MIN_START_HOPS, self.min_hops) - self.min_hops) * fraction))
+        end = self.end_max_hops if self.end_max_hops is not None else 2 * self.start_max_hops + 10
+        high = int(round(self.start_max_hops + (end - self.start_max_hops) * fraction))
+        return low, max(high, low)
+
     def max_hops(self, step: int) -> int | None:
         """The upper bound of the start distance at ``step`` (None: no bound)."""
-        if step >= self.full_at_step:
-            return self.end_max_hops
-        end = self.end_max_hops if self.end_max_hops is not None else 2 * self.start_max_hops + 10
-        fraction = step / max(self.full_at_step, 1)
-        return int(round(self.start_max_hops + (end - self.start_max_hops) * fraction))
+        return self.hops_range(step)[1]
 
     def _apply(self) -> None:
-        high = self.max_hops(self.num_timesteps)
-        self.training_env.env_method("set_start_hops", (self.min_hops, high))
+        low, high = self.hops_range(self.num_timesteps)
+        self.training_env.env_method("set_start_hops", (low, high))
+        self.logger.record("curriculum/min_hops", low)
         self.logger.record("curriculum/max_hops", 0 if high is None else high)
 
     def _on_training_start(self) -> None:

@@ -362,15 +362,20 @@ AUDIO_NORMALIZATIONS: tuple[str, ...] = ("none", "log")
 
 
 class SpectrogramNormalization(nn.Module):
-    """``"log"``: ``(log(x + 1e-3) - mean) / std`` with fixed constants measured on random
-    walks in the embedded scenes (mean -4.65, std 2.47), so the encoders see a roughly
-    standard input in which a level change is an offset and the interaural level
-    difference is a difference of channels; ``"none"``: the identity. Fixed, so it needs no
-    statistics, behaves the same in training and evaluation, and saves nothing."""
+    """``"log"``: each ear's spectrogram on a log scale, ``l = (log(x + 1e-3) - mean) / std``
+    with fixed constants measured on random walks in the embedded scenes (mean -4.65, std
+    2.47), then as *mid* and *side* channels, ``[(l_left + l_right) / 2, 3 (l_left -
+    l_right)]``: the level (the distance cue) and the interaural level difference (the
+    direction cue, a few tenths after scaling, hence the gain of 3) each get a channel of
+    their own instead of being a small difference of two large inputs. ``"none"``: the
+    identity (the thesis). Fixed, so it needs no statistics, behaves the same in training
+    and evaluation, and saves nothing. (B, F, T, C) in and out; with one channel, only the
+    log scale."""
 
     EPS = 1e-3
     MEAN = -4.65
     STD = 2.47
+    SIDE_GAIN = 3.0
 
     def __init__(self, mode: str = "none") -> None:
         super().__init__()
@@ -379,4 +384,8 @@ class SpectrogramNormalization(nn.Module):
     def forward(self, x: th.Tensor) -> th.Tensor:
         if self.mode == "none":
             return x
-        return (th.log(x + self.EPS) - self.MEAN) * (1.0 / self.STD)
+        level = (th.log(x + self.EPS) - self.MEAN) * (1.0 / self.STD)
+        if level.shape[-1] != 2:
+            return level
+        left, right = level[..., 0], level[..., 1]
+        return th.stack([(left + right) * 0.5, (left - right) * self.SIDE_GAIN], dim=-1)
