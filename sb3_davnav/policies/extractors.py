@@ -29,6 +29,7 @@ from torch import nn
 
 from sb3_davnav.policies.layers import (
     ACOUSTIC_MAP_LAYOUT,
+    AUDIO_ENCODERS,
     AUDIO_NORMALIZATIONS,
     AVNAV_DEPTH_LAYOUT,
     MP3D_LAYOUT,
@@ -43,11 +44,14 @@ from sb3_davnav.policies.layers import (
     Resize,
     SpatialAudioEncoder,
     SpectrogramNormalization,
+    SpectrumEncoder,
     choose_layout,
     conv_output_size,
     layout_output_hw,
 )
 from sb3_davnav.validation import check_choice
+
+ACTION_MASK = "action_mask"
 
 __all__ = [
     "PROFILES",
@@ -59,6 +63,7 @@ __all__ = [
     "DAVNavExtractor",
     # The building blocks, defined in sb3_davnav.policies.layers.
     "ACOUSTIC_MAP_LAYOUT",
+    "AUDIO_ENCODERS",
     "AUDIO_NORMALIZATIONS",
     "AVNAV_DEPTH_LAYOUT",
     "MP3D_LAYOUT",
@@ -73,6 +78,7 @@ __all__ = [
     "Resize",
     "SpatialAudioEncoder",
     "SpectrogramNormalization",
+    "SpectrumEncoder",
     "choose_layout",
     "conv_output_size",
     "layout_output_hw",
@@ -127,18 +133,45 @@ class _MultiEncoderExtractor(BaseFeaturesExtractor):
     """Runs one encoder per named input and concatenates their embeddings.
 
     ``feature_slices`` names the columns of each embedding in the output, e.g. the audio
-    embedding an auxiliary decoder reads.
+    embedding an auxiliary decoder reads. With ``mask_features`` the action mask (when the
+    space has one) is appended as it is, so the recurrent core knows which waypoints are
+    open.
     """
 
-    def __init__(self, observation_space: spaces.Dict, profile: str, audio_normalization: str = "none") -> None:
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        profile: str,
+        audio_normalization: str = "none",
+        audio_encoder: str = "cnn",
+        mask_features: bool = False,
+    ) -> None:
         spec = profile_spec(profile)  # validate before building anything
         normalization = SpectrogramNormalization(audio_normalization)
+        check_choice("audio_encoder", audio_encoder, AUDIO_ENCODERS)
         super().__init__(observation_space, features_dim=1)  # the real size is set by _finish
         self.profile = profile
         self.spec = spec
         self.audio_normalization = normalization
+        self.audio_encoder_kind = audio_encoder
+        self.mask_features = bool(mask_features) and ACTION_MASK in observation_space.spaces
+
+    def _audio_encoder(
+        self, observation_space: spaces.Dict, extractor: str, channels: tuple[int, int, int], dim: int
+    ) -> nn.Module:
+        if self.audio_encoder_kind == "spectrum":
+            box = _box(observation_space, "spectrogram", extractor)
+            return SpectrumEncoder(box.shape[2], (box.shape[0], box.shape[1]), dim)
+        return _audio_encoder(observation_space, extractor, channels, dim)
+
+    def _with_mask(self, features: th.Tensor, observations: dict[str, th.Tensor]) -> th.Tensor:
+        if not self.mask_features:
+            return features
+        return th.cat([features, observations[ACTION_MASK].float()], dim=1)
 
     def _finish(self, names: list[str], dims: list[int]) -> None:
+        if self.mask_features:
+            names, dims = [*names, ACTION_MASK], [*dims, int(self._observation_space[ACTION_MASK].shape[0])]
         self._features_dim = sum(dims)
         start = 0
         self.feature_slices: dict[str, slice] = {}
@@ -186,9 +219,14 @@ class AVNavExtractor(_MultiEncoderExtractor):
     """
 
     def __init__(
-        self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none"
+        self,
+        observation_space: spaces.Dict,
+        profile: str = "full",
+        audio_normalization: str = "none",
+        audio_encoder: str = "cnn",
+        mask_features: bool = False,
     ) -> None:
-        super().__init__(observation_space, profile, audio_normalization)
+        super().__init__(observation_space, profile, audio_normalization, audio_encoder, mask_features)
         c = self.spec.channels
         channels = (c[0], c[1], c[1])  # AV-Nav's third conv keeps 64 channels
         dim = self.spec.features_dim
@@ -200,13 +238,13 @@ class AVNavExtractor(_MultiEncoderExtractor):
             dim,
             (AVNAV_DEPTH_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT),
         )
-        self.audio_encoder = _audio_encoder(observation_space, "AVNavExtractor", channels, dim)
+        self.audio_encoder = self._audio_encoder(observation_space, "AVNavExtractor", channels, dim)
         self._finish(["depth", "audio"], [dim, dim])
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         depth = self.depth_encoder(_channels_first(observations["depth"]))
         audio = self.audio_encoder(_channels_first(self.audio_normalization(observations["spectrogram"])))
-        return th.cat([depth, audio], dim=1)
+        return self._with_mask(th.cat([depth, audio], dim=1), observations)
 
 
 class AVWaNExtractor(_MultiEncoderExtractor):
@@ -219,9 +257,14 @@ class AVWaNExtractor(_MultiEncoderExtractor):
     """
 
     def __init__(
-        self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none"
+        self,
+        observation_space: spaces.Dict,
+        profile: str = "full",
+        audio_normalization: str = "none",
+        audio_encoder: str = "cnn",
+        mask_features: bool = False,
     ) -> None:
-        super().__init__(observation_space, profile, audio_normalization)
+        super().__init__(observation_space, profile, audio_normalization, audio_encoder, mask_features)
         c, dim = self.spec.channels, self.spec.features_dim
         self.geometric_map_encoder = _map_encoder(
             observation_space, "geometric_map", "AVWaNExtractor", c, dim, (THESIS_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT)
@@ -229,14 +272,14 @@ class AVWaNExtractor(_MultiEncoderExtractor):
         self.acoustic_map_encoder = _map_encoder(
             observation_space, "acoustic_map", "AVWaNExtractor", c, dim, (ACOUSTIC_MAP_LAYOUT, STRIDE1_LAYOUT)
         )
-        self.audio_encoder = _audio_encoder(observation_space, "AVWaNExtractor", c, dim)
+        self.audio_encoder = self._audio_encoder(observation_space, "AVWaNExtractor", c, dim)
         self._finish(["geometric_map", "acoustic_map", "audio"], [dim, dim, dim])
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         geometric = self.geometric_map_encoder(_channels_first(observations["geometric_map"]))
         acoustic = self.acoustic_map_encoder(_channels_first(observations["acoustic_map"]))
         audio = self.audio_encoder(_channels_first(self.audio_normalization(observations["spectrogram"])))
-        return th.cat([geometric, acoustic, audio], dim=1)
+        return self._with_mask(th.cat([geometric, acoustic, audio], dim=1), observations)
 
 
 class DAVNavExtractor(_MultiEncoderExtractor):
@@ -252,14 +295,19 @@ class DAVNavExtractor(_MultiEncoderExtractor):
     """
 
     def __init__(
-        self, observation_space: spaces.Dict, profile: str = "full", audio_normalization: str = "none"
+        self,
+        observation_space: spaces.Dict,
+        profile: str = "full",
+        audio_normalization: str = "none",
+        audio_encoder: str = "cnn",
+        mask_features: bool = False,
     ) -> None:
-        super().__init__(observation_space, profile, audio_normalization)
+        super().__init__(observation_space, profile, audio_normalization, audio_encoder, mask_features)
         c, dim = self.spec.channels, self.spec.features_dim
         self.depth_encoder = _map_encoder(
             observation_space, "depth", "DAVNavExtractor", c, dim, (THESIS_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT)
         )
-        self.audio_encoder = _audio_encoder(observation_space, "DAVNavExtractor", c, dim)
+        self.audio_encoder = self._audio_encoder(observation_space, "DAVNavExtractor", c, dim)
         spectrogram = _box(observation_space, "spectrogram", "DAVNavExtractor")
         geometric = _box(observation_space, "geometric_map", "DAVNavExtractor")
         if geometric.shape[0] != geometric.shape[1]:
@@ -288,4 +336,4 @@ class DAVNavExtractor(_MultiEncoderExtractor):
         spatial_audio = self.spatial_audio_encoder(spectrogram).permute(0, 2, 3, 1).contiguous()
         geometric = _channels_first(observations["geometric_map"])
         fused = self.fusion_encoder.forward_parts([geometric, _channels_first(spatial_audio)])
-        return th.cat([depth, audio, fused], dim=1)
+        return self._with_mask(th.cat([depth, audio, fused], dim=1), observations)
