@@ -21,6 +21,11 @@ speed, plus a statistical late tail:
   frequency-independent stand-in for diffraction around the jambs); spreading is 1 / (total
   path length). When the line of sight runs through the same doors, the unreflected door path
   is dropped: the direct sound replaces it.
+* **Near field**: spreading is clamped at ``MIN_DISTANCE``, the head radius (8.75 cm): a
+  source on the listener's node is as close to the ears as a source can be, about 13 dB
+  louder than one 0.5 m grid step away (median over sounds and headings; 11 dB at the tenth
+  percentile), the cue that tells
+  an agent it stands on the source.
 * **Late tail**: exponentially decaying white noise, independent per ear, at the Eyring RT60
   of the room (volume, surface and mean absorption, open doorways counted as fully
   absorbing). Its energy is the diffuse-field energy ``16 pi / R`` of the source's room
@@ -87,7 +92,7 @@ from scipy.sparse.csgraph import dijkstra
 from sb3_davnav.caching import LRUCache
 from sb3_davnav.validation import check_int, check_number, check_point
 from sb3_davnav.world.floorplan import FloorPlan
-from sb3_davnav.world.hrir import SPEED_OF_SOUND, HRIRSet, default_hrir_set
+from sb3_davnav.world.hrir import HEAD_RADIUS, SPEED_OF_SOUND, HRIRSet, default_hrir_set
 from sb3_davnav.world.image_sources import DoorPaths, RoomImages, room_images, side_coverage
 
 __all__ = [
@@ -98,7 +103,11 @@ __all__ = [
 ]
 
 EAR_HEIGHT = 1.5  # metres above the floor, sources and ears alike
-MIN_DISTANCE = 0.25  # metres: spreading is clamped here (a source on the listener's node)
+# Spreading (1 / r) is clamped at the head radius: a source on the listener's node stands
+# where the head is, as near the ears as a source can be. (Until 0.1.x this was 0.25 m, which
+# made the source's node only about 4.5 dB louder than one 0.5 m hop away - less than the
+# level differences between sounds - so no agent could tell that it stood on the source.)
+MIN_DISTANCE = HEAD_RADIUS
 
 _EPS = 1e-9
 _DECAY_60DB = 3.0 * math.log(10.0)  # amplitude exp(-k t / RT60) falls 60 dB at t = RT60

@@ -187,6 +187,17 @@ def test_level_falls_with_distance(room16):
     assert all(a > b for a, b in zip(energies, energies[1:]))
 
 
+def test_a_source_on_the_listeners_node_stands_out_by_its_level(room16):
+    # Spreading is clamped at the head radius: standing on the source is far louder than one
+    # grid step (0.5 m) away, more than the level differences between sounds (the STOP cue).
+    assert MIN_DISTANCE == pytest.approx(0.0875)
+    receiver = (2.0, 2.0)
+    for heading in (0.0, 90.0, 180.0, 270.0):
+        on = _energy(room16.rir(receiver, receiver, heading)).sum()
+        one_step = _energy(room16.rir((2.5, 2.0), receiver, heading)).sum()
+        assert 10 * math.log10(on / one_step) > 8.0
+
+
 def test_a_source_behind_a_wall_is_quieter_and_more_reverberant(doors16):
     receiver = (4.0, 3.0)
     in_view, behind_wall = (2.0, 3.0), (6.0, 3.0)  # both 2 m away; a wall between the second
