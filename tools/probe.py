@@ -32,6 +32,19 @@ LOG = dict(features_extractor_kwargs=dict(audio_normalization="log"))
 probe("p5_imitation", hp={**BASE_HP, "imitation_coef": "lin_1.0"}, env={**SHAPED, "expert_actions": True}, pk=LOG,
       curriculum=dict(start_max_hops=6, full_fraction=0.5))
 
+probe("p6_imit_md01", hp={**BASE_HP, "imitation_coef": "lin_1.0"}, env={**SHAPED, "expert_actions": True}, pk=LOG,
+      curriculum=dict(start_max_hops=6, full_fraction=0.5))
+probe("p7_rl_md01", hp=BASE_HP, env=SHAPED, pk=LOG, curriculum=dict(start_max_hops=6, full_fraction=0.5))
+
+probe("p8_imit_near", hp={**BASE_HP, "imitation_coef": "lin_1.0"}, env={**SHAPED, "expert_actions": True}, pk=LOG,
+      curriculum=dict(start_max_hops=3, min_hops=1, full_fraction=0.6))
+
+CPU_PK = dict(ortho_init=False, features_extractor_kwargs=dict(audio_normalization="log", audio_encoder="spectrum",
+                                                                 mask_features=True))
+probe("p9_imit_cpu", hp={**BASE_HP, "imitation_coef": "lin_1.0"}, env={**SHAPED, "expert_actions": True}, pk=CPU_PK,
+      curriculum=dict(start_max_hops=3, min_hops=1, full_fraction=0.6))
+probe("p10_rl_cpu", hp=BASE_HP, env=SHAPED, pk=CPU_PK, curriculum=dict(start_max_hops=3, min_hops=1, full_fraction=0.6))
+
 
 def _curve(tb_dir: Path) -> list:
     """(step, nav/success, nav/episode_length) at about ten points of the run."""
@@ -64,7 +77,8 @@ def main() -> None:
     if "curriculum" in spec:
         c = spec["curriculum"]
         callbacks.append({"sb3_davnav.callbacks.StartDistanceCurriculum": {
-            "full_at_step": int(c["full_fraction"] * args.timesteps), "start_max_hops": c["start_max_hops"]}})
+            "full_at_step": int(c["full_fraction"] * args.timesteps), "start_max_hops": c["start_max_hops"],
+            "min_hops": c.get("min_hops", 4)}})
     cfg = train_config("davnav", args.task, "replica_like", profile="small", timesteps=args.timesteps,
                        n_envs=args.n_envs, eval_freq=0, save_freq=10**9, final_episodes=args.episodes,
                        seed=args.seed, workers=2, callbacks=callbacks)
