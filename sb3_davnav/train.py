@@ -42,8 +42,9 @@ from sb3_davnav.model_kinds import (
     EnvConfig,
     env_config_for,
 )
+from sb3_davnav.recipes import recipe as get_recipe
 from sb3_davnav.threads import worker_count
-from sb3_davnav.validation import check_choice, check_int
+from sb3_davnav.validation import check_choice, check_int, check_number
 from sb3_davnav.zoo import (
     SCHEDULED_KEYS,
     check_hyperparams,
@@ -76,8 +77,19 @@ __all__ = [
 ]
 
 THESIS_TIMESTEPS = 7_500_000  # 10k updates x 150 steps x 5 processes
-# Training steps of the quickstart: about 10 minutes in all on a 2-core CPU, evaluation included.
-QUICKSTART_TIMESTEPS = 50_000
+# Behaviour cloning before PPO (TrainConfig.pretrain): decisions recorded, the share of them
+# taken by the oracle, and the cloning's epochs, sequences and learning rate.
+PRETRAIN_DEFAULTS: dict[str, Any] = {
+    "decisions": 20_000,
+    "expert_share": 0.5,
+    "epochs": 12,
+    "learning_rate": 1e-3,
+    "sequence_length": 64,
+    "sequences_per_batch": 16,
+}
+# PPO steps of the quickstart, after its behaviour cloning: the whole quickstart, evaluation
+# included, takes under 15 minutes on a 2-core CPU.
+QUICKSTART_TIMESTEPS = 15_000
 VEC_ENVS = ("subproc", "dummy")
 
 
@@ -116,6 +128,10 @@ class TrainConfig:
     callbacks: list = field(default_factory=list)
     env_wrapper: Any = None
     source: str = "command line"
+    # Behaviour cloning of the oracle before PPO (a warm start; empty: none): keys of
+    # PRETRAIN_DEFAULTS. Needs envs made with expert_actions=True.
+    pretrain: dict = field(default_factory=dict)
+    recipe: str = "custom"
 
     def __post_init__(self) -> None:
         self.check()
@@ -130,6 +146,25 @@ class TrainConfig:
         check_int("eval_episodes", self.eval_episodes, 0, EVAL_EPISODES["val"])
         check_int("final_episodes", self.final_episodes, 0, EVAL_EPISODES["test"])
         check_choice("vec_env", self.vec_env, VEC_ENVS)
+        self.pretrain_settings()
+
+    def pretrain_settings(self) -> dict:
+        """``pretrain`` over :data:`PRETRAIN_DEFAULTS`, checked (empty when there is none)."""
+        if not self.pretrain:
+            return {}
+        if not isinstance(self.pretrain, dict):
+            raise InputError(f"pretrain must be a mapping of {', '.join(PRETRAIN_DEFAULTS)}, got {self.pretrain!r}")
+        unknown = sorted(set(self.pretrain) - set(PRETRAIN_DEFAULTS))
+        if unknown:
+            raise InputError(f"pretrain: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(PRETRAIN_DEFAULTS)}")
+        settings = {**PRETRAIN_DEFAULTS, **self.pretrain}
+        for name in ("decisions", "epochs", "sequence_length", "sequences_per_batch"):
+            check_int(f"pretrain {name}", settings[name], 1)
+        check_number("pretrain expert_share", settings["expert_share"], 0.0, 1.0)
+        check_number("pretrain learning_rate", settings["learning_rate"], 0.0, low_open=True)
+        if not self.env.kwargs.get("expert_actions"):
+            raise InputError("pretrain needs the env kwarg expert_actions=True (the oracle's action in info)")
+        return settings
 
     def check_env(self) -> None:
         """Build one env of the run now, so that a bad env kwarg is reported (naming the
@@ -193,6 +228,10 @@ class TrainChoice:
         default=None,
         metadata=_help("decisions per episode before truncation (default: none; the env stops at 500 primitive steps)"),
     )
+    recipe: str = field(
+        default="cpu",
+        metadata=_help("how to train: cpu (learns in minutes on a CPU) or thesis (the thesis's settings exactly)"),
+    )
 
 
 def _label(model: str, profile: str, complex_scenarios: bool) -> str:
@@ -208,16 +247,19 @@ def train_config(
     profile: str = TrainChoice.profile,
     map_size: int | None = TrainChoice.map_size,
     max_episode_steps: int | None = TrainChoice.max_episode_steps,
+    recipe: str = TrainChoice.recipe,
     **settings: Any,
 ) -> TrainConfig:
-    """The run of a thesis agent (``davnav``, ``avwan``, ``avnav``) with the thesis's PPO
-    settings; ``map_size`` defaults to the profile's (200 full, 64 small); ``settings`` are
-    further :class:`TrainConfig` fields (timesteps, n_envs, seed...)."""
+    """The run of a thesis agent (``davnav``, ``avwan``, ``avnav``) trained by ``recipe``
+    (:mod:`sb3_davnav.recipes`: ``cpu`` by default, ``thesis`` for the thesis's settings);
+    ``map_size`` defaults to the profile's (200 full, 64 small); ``settings`` are further
+    :class:`TrainConfig` fields (timesteps, n_envs, seed...), over the recipe's."""
     from sb3_davnav.policies.extractors import PROFILES
 
     check_choice("model", model, MODEL_KINDS)
     check_choice("scenes", scenes, SCENE_FAMILIES)
     check_choice("profile", profile, PROFILES)
+    how = get_recipe(recipe)
     env = env_config_for(
         model,
         task=task,
@@ -225,16 +267,26 @@ def train_config(
         complex_scenarios=complex_scenarios,
         map_size=PROFILE_MAP_SIZE[profile] if map_size is None else map_size,
         max_episode_steps=max_episode_steps,
+        **how.env_kwargs,
     )
     kind = MODEL_KINDS[model]
+    hyperparams = dict(how.hyperparams)
+    if how.thesis_entropy:
+        hyperparams["ent_coef"] = kind.ent_coef
+    policy_kwargs: dict[str, Any] = {"profile": profile, **how.policy_kwargs}
+    if how.extractor_kwargs:
+        policy_kwargs["features_extractor_kwargs"] = dict(how.extractor_kwargs)
+    settings.setdefault("n_envs", how.n_envs)
     return TrainConfig(
         model=model,
         label=_label(model, profile, complex_scenarios),
         env=env,
         policy=kind.policy,
-        policy_kwargs={"profile": profile},
-        hyperparams={"ent_coef": kind.ent_coef},
+        policy_kwargs=policy_kwargs,
+        hyperparams=hyperparams,
         profile=profile,
+        pretrain=dict(how.pretrain),
+        recipe=how.name,
         **settings,
     )
 
@@ -282,8 +334,8 @@ class QuickstartConfig:
         default=QUICKSTART_TIMESTEPS,
         metadata=_help("training steps; the default takes about 10 minutes in all on 2 CPU cores"),
     )
-    n_envs: int = field(default=2, metadata=_help("parallel envs"))
-    final_episodes: int = field(default=30, metadata=_help("test episodes per split in the final table"))
+    n_envs: int = field(default=4, metadata=_help("parallel envs"))
+    final_episodes: int = field(default=50, metadata=_help("test episodes per split in the final table"))
     eval_episodes: int = field(default=10, metadata=_help("episodes per split in the evaluations during training"))
     workers: int = field(default=0, metadata=_help("processes of the final evaluation; 0: one per core"))
     device: str = field(default="auto", metadata=_help("torch device: auto, cpu, cuda"))
@@ -414,6 +466,8 @@ def run_training(
             model = build_model(cfg, env, tb_dir)
     except ValueError as error:  # an env or policy argument the user gave
         raise InputError(f"{cfg.source}: {error}") from None
+    if checkpoint is None and cfg.pretrain:
+        _pretrain(cfg, model, env, log_dir, metadata, progress)
 
     callbacks: list = make_callbacks(cfg.callbacks, cfg.source)
     metrics = next((c for c in callbacks if isinstance(c, NavigationMetricsCallback)), None)
@@ -436,7 +490,10 @@ def run_training(
     remaining = cfg.timesteps - model.num_timesteps
     try:
         if remaining > 0:
-            model.learn(remaining, callback=callbacks, reset_num_timesteps=checkpoint is None, tb_log_name="DAVNavPPO")
+            # A run resumed from its step-0 checkpoint (behaviour cloning done, no PPO update
+            # yet) starts its PPO logs afresh.
+            fresh = checkpoint is None or model.num_timesteps == 0
+            model.learn(remaining, callback=callbacks, reset_num_timesteps=fresh, tb_log_name="DAVNavPPO")
     except KeyboardInterrupt:
         saved = checkpoints.save_now()
         hint = f"continue with: sb3-davnav train --resume --log-dir {log_dir}"
@@ -465,6 +522,53 @@ def run_training(
     tb_runs = sorted(tb_dir.glob("DAVNavPPO_*"))
     seconds = time.perf_counter() - started
     return TrainResult(log_dir, model_path, tb_runs[-1] if tb_runs else tb_dir, results, tables, seconds)
+
+
+def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: dict, progress: bool) -> Path:
+    """Behaviour cloning of the oracle before PPO: record demonstrations in the run's own
+    envs, clone them, save the result as the run's step-0 checkpoint (so a resumed run does
+    not clone again) and its figures in ``pretrain.json``; TensorBoard gets
+    ``pretrain/loss`` and ``pretrain/agreement`` per epoch."""
+    from stable_baselines3.common.logger import configure
+
+    from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
+
+    settings = cfg.pretrain_settings()
+    started = time.perf_counter()
+    if progress:
+        print(f"behaviour cloning: recording {settings['decisions']:,} decisions "
+              f"({settings['expert_share']:.0%} of them the oracle's) in {cfg.n_envs} envs", flush=True)
+    demos = collect_demonstrations(env, settings["decisions"], settings["expert_share"], seed=cfg.seed)
+    logger = configure(str(log_dir / "tb" / "pretrain"), ["tensorboard"])
+    stats = behaviour_clone(
+        model,
+        demos,
+        epochs=settings["epochs"],
+        sequences_per_batch=settings["sequences_per_batch"],
+        sequence_length=settings["sequence_length"],
+        learning_rate=settings["learning_rate"],
+        seed=cfg.seed,
+        logger=logger,
+        progress=progress,
+    )
+    logger.close()
+    summary = {
+        **settings,
+        "episodes": len(demos.episodes),
+        "stop_share": demos.stop_share,
+        "record_seconds": round(demos.seconds, 1),
+        "clone_seconds": round(stats["seconds"], 1),
+        "loss": stats["loss"],
+        "agreement": stats["agreement"],
+        "seconds": round(time.perf_counter() - started, 1),
+    }
+    del demos
+    write_text_atomic(log_dir / "pretrain.json", json.dumps(summary, indent=1))
+    path = save_model(model, log_dir / "checkpoints" / f"step_{0:010d}.zip", {**metadata, "num_timesteps": 0})
+    if progress:
+        print(f"behaviour cloning done in {summary['seconds'] / 60:.1f} min: agreement with the oracle "
+              f"{summary['agreement']:.2f}", flush=True)
+    return path
 
 
 # ---------------------------------------------------------------------------- resuming and folders

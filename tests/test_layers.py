@@ -26,7 +26,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("sb3_davnav",),
     ("sb3_davnav.policies",),
     ("sb3_davnav.algorithms",),
-    ("sb3_davnav.model_kinds",),
+    ("sb3_davnav.model_kinds", "sb3_davnav.recipes"),
     ("sb3_davnav.zoo",),
     ("sb3_davnav.model_files",),
     ("sb3_davnav.evaluation", "sb3_davnav.callbacks"),

@@ -1,0 +1,244 @@
+"""Behaviour cloning from the shortest-path oracle: a warm start for a recurrent policy.
+
+An agent that starts from random weights has to walk a long way by ear before it first
+stands on the source and says STOP, so PPO alone sees almost no successes in the few tens of
+thousands of decisions a CPU affords (``docs/probes.md``). The oracle of the training envs
+knows the way; cloning it gives the policy a first idea of both skills - walking toward the
+louder side and stopping where the sound is loudest - in a few minutes, and PPO refines it.
+
+* :func:`collect_demonstrations` steps a VecEnv whose envs put the oracle's action in
+  ``info["expert_action"]`` (made with ``expert_actions=True``). Each decision takes the
+  oracle's action with probability ``expert_share``, else a random open waypoint other than
+  STOP, so the data also holds states off the oracle's path and the way back from them
+  (DAgger's lesson: a clone must know how to recover from its own mistakes). Every
+  observation is recorded with the oracle's action for it, episode by episode.
+* :func:`behaviour_clone` trains the policy's cross-entropy toward the oracle on those
+  episodes, cut into sequences that start from a zero recurrent state, as PPO's recurrent
+  minibatches do; padded rows never reach the encoders.
+
+Nothing here changes what is evaluated: the oracle is a training signal only, and the
+cloned policy acts on its own observations.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch as th
+from sb3_contrib.common.recurrent.type_aliases import RNNStates
+from stable_baselines3.common.vec_env import VecEnv
+
+from sb3_davnav.validation import check_int, check_number
+
+__all__ = ["Demonstrations", "collect_demonstrations", "behaviour_clone", "EXPERT_KEY"]
+
+EXPERT_KEY = "expert_action"
+_MASK_KEY = "action_mask"
+
+
+@dataclass
+class Demonstrations:
+    """Observations (float16 to halve the memory, one array per key) and the oracle's action
+    for each, with the episodes as index ranges into them."""
+
+    observations: dict[str, np.ndarray]
+    expert_actions: np.ndarray
+    episodes: list[np.ndarray] = field(default_factory=list)
+    stop_action: int = 0
+    seconds: float = 0.0
+
+    def __len__(self) -> int:
+        return len(self.expert_actions)
+
+    @property
+    def stop_share(self) -> float:
+        """The share of decisions where the oracle says STOP."""
+        return float(np.mean(self.expert_actions == self.stop_action)) if len(self) else 0.0
+
+
+def _expert_actions(venv: VecEnv, infos: list[dict], dones: np.ndarray | None) -> np.ndarray:
+    out = np.empty(venv.num_envs, dtype=np.int64)
+    for i in range(venv.num_envs):
+        info = venv.reset_infos[i] if dones is not None and dones[i] else infos[i]
+        if EXPERT_KEY not in info:
+            raise ValueError(
+                f"the training envs give no info[{EXPERT_KEY!r}]: make them with expert_actions=True "
+                "(sb3_davnav.envs.wrappers.ExpertActionInfo)"
+            )
+        out[i] = int(info[EXPERT_KEY])
+    return out
+
+
+def collect_demonstrations(
+    venv: VecEnv,
+    decisions: int,
+    expert_share: float = 0.5,
+    seed: int = 0,
+    stop_action: int | None = None,
+) -> Demonstrations:
+    """Step ``venv`` for ``decisions`` decisions in all (over its envs), acting with the
+    oracle's action with probability ``expert_share`` and otherwise with a random open
+    action other than STOP; record every observation and the oracle's action for it.
+
+    :param venv: envs made with ``expert_actions=True`` (Discrete actions; an
+        ``action_mask`` observation, when there is one, decides which actions are open).
+    :param decisions: observations to record, in all.
+    :param expert_share: probability of acting as the oracle (1: pure behaviour cloning data).
+    :param seed: seed of the behaviour's own draws.
+    :param stop_action: the STOP action (default: the centre waypoint with a mask, else 0).
+    """
+    decisions = check_int("decisions", decisions, 1)
+    expert_share = check_number("expert_share", expert_share, 0.0, 1.0)
+    n_actions = int(venv.action_space.n)  # type: ignore[attr-defined]
+    if stop_action is None:
+        stop_action = n_actions // 2 if _MASK_KEY in getattr(venv.observation_space, "spaces", {}) else 0
+    rng = np.random.default_rng(seed)
+    started = time.perf_counter()
+    obs = venv.reset()
+    experts = _expert_actions(venv, list(venv.reset_infos), np.ones(venv.num_envs, dtype=bool))
+    rows: dict[str, list[np.ndarray]] = {key: [] for key in obs}
+    labels: list[int] = []
+    current: list[list[int]] = [[] for _ in range(venv.num_envs)]
+    episodes: list[np.ndarray] = []
+    while len(labels) < decisions:
+        actions = np.empty(venv.num_envs, dtype=np.int64)
+        for i in range(venv.num_envs):
+            current[i].append(len(labels))
+            for key, value in obs.items():
+                rows[key].append(np.asarray(value[i], dtype=np.float16))
+            labels.append(int(experts[i]))
+            if rng.random() < expert_share:
+                actions[i] = experts[i]
+                continue
+            mask = obs[_MASK_KEY][i] > 0.5 if _MASK_KEY in obs else np.ones(n_actions, dtype=bool)
+            mask[stop_action] = False
+            choices = np.flatnonzero(mask)
+            actions[i] = int(rng.choice(choices)) if len(choices) else stop_action
+        obs, _rewards, dones, infos = venv.step(actions)
+        experts = _expert_actions(venv, infos, dones)
+        for i in np.flatnonzero(dones):
+            episodes.append(np.asarray(current[i], dtype=np.int64))
+            current[i] = []
+    episodes += [np.asarray(c, dtype=np.int64) for c in current if c]
+    demos = Demonstrations(
+        observations={key: np.stack(values) for key, values in rows.items()},
+        expert_actions=np.asarray(labels, dtype=np.int64),
+        episodes=episodes,
+        stop_action=stop_action,
+        seconds=time.perf_counter() - started,
+    )
+    return demos
+
+
+def _chunks(episodes: list[np.ndarray], length: int) -> list[np.ndarray]:
+    return [ep[i : i + length] for ep in episodes for i in range(0, len(ep), length)]
+
+
+def behaviour_clone(
+    model: Any,
+    demos: Demonstrations,
+    epochs: int = 10,
+    sequences_per_batch: int = 16,
+    sequence_length: int = 64,
+    learning_rate: float = 1e-3,
+    max_grad_norm: float = 1.0,
+    seed: int = 0,
+    logger: Any = None,
+    progress: bool = False,
+) -> dict[str, float]:
+    """Train ``model.policy`` (a :class:`~sb3_davnav.policies.GRUPolicy`) toward the oracle's
+    actions of ``demos``: cross-entropy on sequences of at most ``sequence_length``
+    decisions (each from a zero recurrent state), ``sequences_per_batch`` per gradient step,
+    Adam at ``learning_rate`` (the policy's own optimizer, its rate restored afterwards).
+
+    Logs ``pretrain/loss`` and ``pretrain/agreement`` (the share of decisions where the
+    policy's most likely action is the oracle's) per epoch to ``logger`` when given, and
+    returns the last epoch's values with ``seconds``.
+    """
+    epochs = check_int("epochs", epochs, 1)
+    sequences_per_batch = check_int("sequences_per_batch", sequences_per_batch, 1)
+    sequence_length = check_int("sequence_length", sequence_length, 1)
+    learning_rate = check_number("learning_rate", learning_rate, 0.0, low_open=True)
+    policy = model.policy
+    policy.set_training_mode(True)
+    optimizer = policy.optimizer
+    saved_rates = [group["lr"] for group in optimizer.param_groups]
+    for group in optimizer.param_groups:
+        group["lr"] = learning_rate
+    rng = np.random.default_rng(seed)
+    hidden_shape = (policy.lstm_actor.num_layers, policy.lstm_actor.hidden_size)
+    device = policy.device
+    chunks = _chunks(demos.episodes, sequence_length)
+    started = time.perf_counter()
+    stats: dict[str, float] = {}
+    try:
+        for epoch in range(epochs):
+            order = rng.permutation(len(chunks))
+            losses, agreements, weights = [], [], []
+            for start in range(0, len(order), sequences_per_batch):
+                batch = [chunks[k] for k in order[start : start + sequences_per_batch]]
+                loss, agreement, rows = _clone_step(policy, demos, batch, hidden_shape, device)
+                optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(policy.parameters(), max_grad_norm)
+                optimizer.step()
+                losses.append(loss.item())
+                agreements.append(agreement)
+                weights.append(rows)
+            stats = {
+                "loss": float(np.average(losses, weights=weights)),
+                "agreement": float(np.average(agreements, weights=weights)),
+            }
+            if logger is not None:
+                logger.record("pretrain/loss", stats["loss"])
+                logger.record("pretrain/agreement", stats["agreement"])
+                logger.dump(epoch)
+            if progress:
+                print(f"behaviour cloning epoch {epoch + 1}/{epochs}: loss {stats['loss']:.3f}, "
+                      f"agreement with the oracle {stats['agreement']:.3f}", flush=True)
+    finally:
+        for group, rate in zip(optimizer.param_groups, saved_rates):
+            group["lr"] = rate
+        policy.set_training_mode(False)
+    stats["seconds"] = time.perf_counter() - started
+    return stats
+
+
+def _clone_step(
+    policy: Any, demos: Demonstrations, batch: list[np.ndarray], hidden_shape: tuple[int, int], device: th.device
+) -> tuple[th.Tensor, float, int]:
+    n_seq = len(batch)
+    length = max(len(c) for c in batch)
+    valid = np.zeros((n_seq, length), dtype=bool)
+    starts = np.zeros((n_seq, length), dtype=np.float32)
+    actions = np.zeros((n_seq, length), dtype=np.int64)
+    for j, chunk in enumerate(batch):
+        valid[j, : len(chunk)] = True
+        starts[j, 0] = 1.0
+        actions[j, : len(chunk)] = demos.expert_actions[chunk]
+    rows = np.concatenate(batch)
+    obs = {key: th.as_tensor(arr[rows], dtype=th.float32, device=device) for key, arr in demos.observations.items()}
+    zeros = th.zeros((hidden_shape[0], n_seq, hidden_shape[1]), device=device)
+    states = RNNStates((zeros, zeros), (zeros, zeros))
+    valid_rows = th.as_tensor(valid.reshape(-1), device=device)
+    _values, distribution, _features = policy.evaluate_distribution_and_features(
+        obs, states, th.as_tensor(starts.reshape(-1), device=device), valid_rows
+    )
+    target = th.as_tensor(actions.reshape(-1), device=device)
+    # An expert action the mask closed (never the oracle's) would give -1e8: clamp it.
+    log_prob = distribution.log_prob(target).clamp(min=-20.0)
+    loss = -log_prob[valid_rows].mean()
+    with th.no_grad():
+        chosen = distribution.distribution.probs.argmax(dim=-1)
+        agreement = float((chosen == target)[valid_rows].float().mean())
+    return loss, agreement, int(valid_rows.sum())
+
+
+def demonstrations_memory(decisions: int, observation_space: Any) -> int:
+    """Bytes that ``decisions`` recorded observations take (float16)."""
+    per = sum(2 * math.prod(space.shape) for space in observation_space.spaces.values())
+    return int(decisions) * per

@@ -1,0 +1,96 @@
+"""Training recipes: *how* an agent is trained, never *what* it is evaluated on.
+
+The evaluated task is always the thesis's (STOP required, 500 primitive steps, its metrics,
+its fixed episode sets); a recipe only decides the training: PPO's settings, training-only
+env kwargs (reward shaping, the oracle's action in ``info``), options of the policy, a
+behaviour-cloning warm start and a curriculum. Two are named:
+
+``thesis``
+    The thesis's settings exactly: RecurrentPPO with clip 0.1 and learning rate 2.5e-4
+    decaying to 0, 4 epochs of one minibatch over 150-step rollouts of 5 envs, entropy 0.02
+    (0.2 AV-Nav), the thesis's reward, the models as published (SB3's orthogonal
+    initialisation, the raw spectrogram). For a GPU and 7.5M steps.
+
+``cpu`` (the default of ``sb3-davnav train``, the quickstart and ``zoo_configs/*_small.yml``)
+    Learns the task in minutes on two CPU cores. Each piece, and what it bought, is in
+    ``docs/learning.md`` (the probe log is ``docs/probes.jsonl``):
+
+    - *behaviour cloning first*: the run records 20,000 decisions in its own envs, half of
+      them taken by the shortest-path oracle and half random open waypoints (so the data
+      also holds the way back from mistakes), and clones the oracle's action at every one
+      (12 epochs on sequences of 64 decisions); PPO then starts from that policy;
+    - *an imitation term* in PPO, toward the oracle's action on the agent's own states,
+      decaying from 0.5 to 0 over the run, so the first PPO updates do not undo the
+      cloning while the value function is still untrained;
+    - *audio the small networks can read*: the spectrogram on a log scale as mid (level)
+      and side (interaural level difference) channels, averaged over time per band and
+      through an MLP (``audio_encoder="spectrum"``), and the action mask as an input of the
+      recurrent core;
+    - *SB3's orthogonal initialisation off*: its 0.01 gain on the action head scales every
+      gradient into the recurrent core and the encoders down a hundredfold at the start
+      (cloning reached 43 % agreement with it after 4 epochs, 58 % without);
+    - *PPO for short runs*: a constant learning rate of 2.5e-4 and clip 0.1, 128-step
+      rollouts of 4 envs in two minibatches, entropy 0.01.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from sb3_davnav.validation import check_choice
+
+__all__ = ["Recipe", "RECIPES", "recipe"]
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """One way to train: PPO's arguments over the thesis's defaults (``hyperparams``, with
+    rl-zoo's ``lin_<x>`` schedules), training-only env kwargs, features-extractor and other
+    policy options, a behaviour-cloning warm start (``pretrain``, keys of
+    ``sb3_davnav.train.PRETRAIN_DEFAULTS``; empty: none), the number of envs, and the entropy
+    coefficient of each model kind when it differs from ``hyperparams``."""
+
+    name: str
+    summary: str
+    hyperparams: Mapping[str, Any] = field(default_factory=dict)
+    env_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    extractor_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    policy_kwargs: Mapping[str, Any] = field(default_factory=dict)
+    pretrain: Mapping[str, Any] = field(default_factory=dict)
+    n_envs: int = 5
+    thesis_entropy: bool = True  # take each model kind's own entropy coefficient (0.2 AV-Nav)
+
+
+RECIPES: dict[str, Recipe] = {
+    "thesis": Recipe(
+        name="thesis",
+        summary="the thesis's PPO settings, reward and models exactly (for a GPU and 7.5M steps)",
+    ),
+    "cpu": Recipe(
+        name="cpu",
+        summary="behaviour cloning of the oracle, then PPO with a decaying imitation term; "
+        "log mid/side audio, spectrum audio encoder, mask features (learns in minutes on 2 cores)",
+        hyperparams={
+            "learning_rate": 2.5e-4,
+            "clip_range": 0.1,
+            "n_steps": 128,
+            "batch_size": 256,
+            "n_epochs": 4,
+            "ent_coef": 0.01,
+            "imitation_coef": "lin_0.5",
+        },
+        env_kwargs={"expert_actions": True},
+        extractor_kwargs={"audio_normalization": "log", "audio_encoder": "spectrum", "mask_features": True},
+        policy_kwargs={"ortho_init": False},
+        pretrain={"decisions": 20_000, "expert_share": 0.5, "epochs": 12},
+        n_envs=4,
+        thesis_entropy=False,
+    ),
+}
+
+
+def recipe(name: str) -> Recipe:
+    """The recipe called ``name`` (``thesis`` or ``cpu``)."""
+    return RECIPES[check_choice("recipe", name, RECIPES)]
