@@ -1,0 +1,135 @@
+"""Behaviour cloning from the oracle: demonstrations record every observation with the
+oracle's action for it, the behaviour mixes the oracle with random open moves (never a
+random STOP), cloning lowers the cross-entropy toward the oracle, and a run with a cloning
+warm start saves it as its step-0 checkpoint and does not clone again when resumed."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_davnav.algorithms import DAVNavPPO
+from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
+from sb3_davnav.benchmarks.train import SyntheticNavEnv
+
+SMALL = {"profile": "small", "hidden_size": 16, "ortho_init": False}
+
+
+class TaggedExpert(gym.Wrapper):
+    """Tags each observation with a counter, gives ``counter % 9`` (or ``constant``) as the
+    oracle's action for it, and records the actions it receives."""
+
+    def __init__(self, env: gym.Env, constant: int | None = None, with_expert: bool = True) -> None:
+        super().__init__(env)
+        self.counter = 0
+        self.constant = constant
+        self.with_expert = with_expert
+        self.taken: list[tuple[int, int]] = []  # (tag of the observation acted on, action)
+
+    def _tagged(self, obs: dict, info: dict) -> tuple[dict, dict]:
+        self.counter += 1
+        obs = dict(obs)
+        obs["spectrogram"] = obs["spectrogram"].copy()
+        obs["spectrogram"][0, 0, 0] = self.counter
+        if self.with_expert:
+            info = {**info, "expert_action": self.counter % 9 if self.constant is None else self.constant}
+        return obs, info
+
+    def reset(self, **kwargs):
+        return self._tagged(*self.env.reset(**kwargs))
+
+    def step(self, action):
+        self.taken.append((self.counter, int(action)))
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        obs, info = self._tagged(obs, info)
+        return obs, reward, terminated, truncated, info
+
+
+def vec(n_envs: int = 2, **kwargs) -> DummyVecEnv:
+    def make():
+        env = SyntheticNavEnv(
+            policy="davnav",
+            spectrogram_shape=(65, 26, 2),
+            map_size=32,
+            episode_length=(3, 8),
+            action_mask=kwargs.pop("action_mask", True),
+        )
+        return Monitor(TaggedExpert(env, **kwargs))
+
+    venv = DummyVecEnv([make for _ in range(n_envs)])
+    venv.seed(0)
+    return venv
+
+
+def test_every_observation_is_recorded_with_the_oracles_action_for_it():
+    venv = vec()
+    demos = collect_demonstrations(venv, 60, expert_share=0.5, seed=1)
+    assert len(demos) == 60 and demos.stop_action == 4
+    tags = np.rint(demos.observations["spectrogram"][:, 0, 0, 0].astype(np.float32)).astype(int)
+    np.testing.assert_array_equal(demos.expert_actions, tags % 9)
+    assert demos.observations["depth"].dtype == np.float16
+    covered = np.sort(np.concatenate(demos.episodes))
+    np.testing.assert_array_equal(covered, np.arange(60))  # the episodes partition the records
+    assert all(np.all(np.diff(ep) > 0) for ep in demos.episodes)
+
+
+def test_the_behaviour_mixes_the_oracle_with_random_open_moves_but_never_a_random_stop():
+    venv = vec(n_envs=1)
+    collect_demonstrations(venv, 300, expert_share=0.3, seed=2)
+    taken = venv.envs[0].env.taken
+    followed = [action == tag % 9 for tag, action in taken]
+    assert 0.2 < np.mean(followed) < 0.55
+    random_moves = [(tag, action) for tag, action in taken if action != tag % 9]
+    assert all(action != 4 for _tag, action in random_moves)
+    venv = vec(n_envs=1)
+    collect_demonstrations(venv, 50, expert_share=1.0)
+    assert all(action == tag % 9 for tag, action in venv.envs[0].env.taken)
+
+
+def test_demonstrations_need_the_oracles_action_in_info():
+    with pytest.raises(ValueError, match="expert_actions=True"):
+        collect_demonstrations(vec(with_expert=False), 10)
+    with pytest.raises(ValueError, match="expert_share"):
+        collect_demonstrations(vec(), 10, expert_share=1.5)
+
+
+@pytest.mark.slow
+def test_cloning_lowers_the_cross_entropy_toward_the_oracle_and_restores_the_learning_rate():
+    venv = vec(constant=3, action_mask=False)
+    demos = collect_demonstrations(venv, 200, expert_share=0.5)
+    model = DAVNavPPO("DAVNavPolicy", venv, learning_rate=1e-4, policy_kwargs=SMALL, seed=0)
+    first = behaviour_clone(model, demos, epochs=1, learning_rate=3e-3)
+    last = behaviour_clone(model, demos, epochs=4, learning_rate=3e-3)
+    assert last["loss"] < 0.5 * first["loss"] and last["agreement"] == pytest.approx(1.0)
+    assert [g["lr"] for g in model.policy.optimizer.param_groups] == [pytest.approx(1e-4)]
+
+
+@pytest.mark.slow
+def test_a_run_clones_once_and_resumes_from_its_step_zero_checkpoint(tmp_path, scene_cache):
+    from sb3_davnav.train import run_training, train_config
+
+    cfg = train_config(
+        "davnav",
+        "static",
+        map_size=32,
+        timesteps=32,
+        n_envs=1,
+        vec_env="dummy",
+        eval_freq=0,
+        final_episodes=0,
+        save_freq=10**6,
+    )
+    cfg.hyperparams.update(n_steps=32, batch_size=32, n_epochs=1)
+    cfg.pretrain.update(decisions=40, epochs=1)
+    log_dir = tmp_path / "run"
+    result = run_training(cfg, log_dir, progress=False)
+    summary = json.loads((log_dir / "pretrain.json").read_text())
+    assert summary["decisions"] == 40 and 0.0 <= summary["agreement"] <= 1.0
+    assert (log_dir / "checkpoints" / f"step_{0:010d}.zip").is_file() and result.model_path.is_file()
+    (log_dir / "pretrain.json").unlink()
+    (log_dir / "final.zip").unlink()
+    run_training(cfg, log_dir, resume=True, progress=False)
+    assert not (log_dir / "pretrain.json").exists()  # resumed from the checkpoint: no second cloning

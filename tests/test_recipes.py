@@ -1,0 +1,55 @@
+"""Training recipes: the cpu recipe is the default of train_config and the quickstart, the
+thesis recipe is the thesis's settings exactly, and neither changes what is evaluated."""
+
+import pytest
+
+from sb3_davnav.model_kinds import Condition
+from sb3_davnav.recipes import RECIPES, recipe
+from sb3_davnav.train import PRETRAIN_DEFAULTS, QuickstartConfig, TrainChoice, TrainConfig, train_config
+
+
+def test_the_cpu_recipe_is_the_default():
+    assert TrainChoice().recipe == "cpu"
+    cfg = train_config()
+    assert cfg.recipe == "cpu" and cfg.pretrain and cfg.env.kwargs["expert_actions"] is True
+    assert cfg.policy_kwargs["features_extractor_kwargs"]["audio_encoder"] == "spectrum"
+    assert cfg.policy_kwargs["ortho_init"] is False and cfg.n_envs == 4
+    assert QuickstartConfig().train_config().recipe == "cpu"
+
+
+@pytest.mark.parametrize("model, entropy", [("davnav", 0.02), ("avwan", 0.02), ("avnav", 0.2)])
+def test_the_thesis_recipe_is_the_thesis_settings(model, entropy):
+    cfg = train_config(model, recipe="thesis")
+    assert cfg.hyperparams == {"ent_coef": entropy}  # DAVNavPPO's defaults are the thesis's
+    assert cfg.pretrain == {} and "expert_actions" not in cfg.env.kwargs
+    assert cfg.policy_kwargs == {"profile": "small"} and cfg.n_envs == 5
+
+
+def test_settings_given_override_the_recipes():
+    assert train_config(n_envs=2).n_envs == 2
+
+
+def test_an_unknown_recipe_is_refused_naming_the_choices():
+    with pytest.raises(ValueError, match="recipe"):
+        train_config(recipe="gpu")
+    assert set(RECIPES) == {"cpu", "thesis"} and recipe("cpu").name == "cpu"
+
+
+def test_the_evaluated_env_is_the_same_under_both_recipes():
+    condition = Condition("heard", "clean", "test")
+    cpu = train_config(recipe="cpu").env.for_condition(condition)
+    thesis = train_config(recipe="thesis").env.for_condition(condition)
+    assert cpu.kwargs == thesis.kwargs and cpu.env_id == thesis.env_id
+
+
+def test_pretraining_settings_are_checked():
+    cfg = train_config()
+    assert cfg.pretrain_settings()["epochs"] == 12
+    assert set(cfg.pretrain_settings()) == set(PRETRAIN_DEFAULTS)
+    with pytest.raises(ValueError, match="unknown"):
+        TrainConfig(**{**vars(cfg), "pretrain": {"demos": 10}})
+    with pytest.raises(ValueError, match="expert_share"):
+        TrainConfig(**{**vars(cfg), "pretrain": {"expert_share": 2.0}})
+    without_oracle = train_config(recipe="thesis")
+    with pytest.raises(ValueError, match="expert_actions"):
+        TrainConfig(**{**vars(without_oracle), "pretrain": {"decisions": 10}})
