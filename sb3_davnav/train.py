@@ -524,14 +524,31 @@ def run_training(
     return TrainResult(log_dir, model_path, tb_runs[-1] if tb_runs else tb_dir, results, tables, seconds)
 
 
+def _clone(model: Any, demos: Any, settings: dict, seed: int, logger: Any, progress: bool) -> dict:
+    from sb3_davnav.algorithms.cloning import behaviour_clone
+
+    return behaviour_clone(
+        model,
+        demos,
+        epochs=settings["epochs"],
+        sequences_per_batch=settings["sequences_per_batch"],
+        sequence_length=settings["sequence_length"],
+        learning_rate=settings["learning_rate"],
+        seed=seed,
+        logger=logger,
+        progress=progress,
+    )
+
+
 def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: dict, progress: bool) -> Path:
     """Behaviour cloning of the oracle before PPO: record demonstrations in the run's own
     envs, clone them, save the result as the run's step-0 checkpoint (so a resumed run does
     not clone again) and its figures in ``pretrain.json``; TensorBoard gets
     ``pretrain/loss`` and ``pretrain/agreement`` per epoch."""
+    import torch as th
     from stable_baselines3.common.logger import configure
 
-    from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
+    from sb3_davnav.algorithms.cloning import collect_demonstrations
 
     settings = cfg.pretrain_settings()
     started = time.perf_counter()
@@ -540,17 +557,13 @@ def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: d
               f"({settings['expert_share']:.0%} of them the oracle's) in {cfg.n_envs} envs", flush=True)
     demos = collect_demonstrations(env, settings["decisions"], settings["expert_share"], seed=cfg.seed)
     logger = configure(str(log_dir / "tb" / "pretrain"), ["tensorboard"])
-    stats = behaviour_clone(
-        model,
-        demos,
-        epochs=settings["epochs"],
-        sequences_per_batch=settings["sequences_per_batch"],
-        sequence_length=settings["sequence_length"],
-        learning_rate=settings["learning_rate"],
-        seed=cfg.seed,
-        logger=logger,
-        progress=progress,
-    )
+    # The env workers wait while the policy clones: let torch have every core meanwhile.
+    threads = th.get_num_threads()
+    th.set_num_threads(max(threads, os.cpu_count() or 1))
+    try:
+        stats = _clone(model, demos, settings, cfg.seed, logger, progress)
+    finally:
+        th.set_num_threads(threads)
     logger.close()
     summary = {
         **settings,

@@ -135,7 +135,8 @@ class _MultiEncoderExtractor(BaseFeaturesExtractor):
     ``feature_slices`` names the columns of each embedding in the output, e.g. the audio
     embedding an auxiliary decoder reads. With ``mask_features`` the action mask (when the
     space has one) is appended as it is, so the recurrent core knows which waypoints are
-    open.
+    open. ``audio_ablation`` zeroes the spectrogram (and AV-WaN's acoustic map) before every
+    encoder, in training and evaluation alike: the control that tells how much a model owes to what it hears.
     """
 
     def __init__(
@@ -145,6 +146,7 @@ class _MultiEncoderExtractor(BaseFeaturesExtractor):
         audio_normalization: str = "none",
         audio_encoder: str = "cnn",
         mask_features: bool = False,
+        audio_ablation: bool = False,
     ) -> None:
         spec = profile_spec(profile)  # validate before building anything
         normalization = SpectrogramNormalization(audio_normalization)
@@ -155,6 +157,14 @@ class _MultiEncoderExtractor(BaseFeaturesExtractor):
         self.audio_normalization = normalization
         self.audio_encoder_kind = audio_encoder
         self.mask_features = bool(mask_features) and ACTION_MASK in observation_space.spaces
+        self.audio_ablation = bool(audio_ablation)
+
+    def _spectrogram(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        """The normalized spectrogram (zeros first under ``audio_ablation``), channels first."""
+        spectrogram = observations["spectrogram"]
+        if self.audio_ablation:
+            spectrogram = th.zeros_like(spectrogram)
+        return _channels_first(self.audio_normalization(spectrogram))
 
     def _audio_encoder(
         self, observation_space: spaces.Dict, extractor: str, channels: tuple[int, int, int], dim: int
@@ -225,8 +235,9 @@ class AVNavExtractor(_MultiEncoderExtractor):
         audio_normalization: str = "none",
         audio_encoder: str = "cnn",
         mask_features: bool = False,
+        audio_ablation: bool = False,
     ) -> None:
-        super().__init__(observation_space, profile, audio_normalization, audio_encoder, mask_features)
+        super().__init__(observation_space, profile, audio_normalization, audio_encoder, mask_features, audio_ablation)
         c = self.spec.channels
         channels = (c[0], c[1], c[1])  # AV-Nav's third conv keeps 64 channels
         dim = self.spec.features_dim
@@ -243,7 +254,7 @@ class AVNavExtractor(_MultiEncoderExtractor):
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         depth = self.depth_encoder(_channels_first(observations["depth"]))
-        audio = self.audio_encoder(_channels_first(self.audio_normalization(observations["spectrogram"])))
+        audio = self.audio_encoder(self._spectrogram(observations))
         return self._with_mask(th.cat([depth, audio], dim=1), observations)
 
 
@@ -263,8 +274,9 @@ class AVWaNExtractor(_MultiEncoderExtractor):
         audio_normalization: str = "none",
         audio_encoder: str = "cnn",
         mask_features: bool = False,
+        audio_ablation: bool = False,
     ) -> None:
-        super().__init__(observation_space, profile, audio_normalization, audio_encoder, mask_features)
+        super().__init__(observation_space, profile, audio_normalization, audio_encoder, mask_features, audio_ablation)
         c, dim = self.spec.channels, self.spec.features_dim
         self.geometric_map_encoder = _map_encoder(
             observation_space, "geometric_map", "AVWaNExtractor", c, dim, (THESIS_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT)
@@ -277,8 +289,11 @@ class AVWaNExtractor(_MultiEncoderExtractor):
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         geometric = self.geometric_map_encoder(_channels_first(observations["geometric_map"]))
-        acoustic = self.acoustic_map_encoder(_channels_first(observations["acoustic_map"]))
-        audio = self.audio_encoder(_channels_first(self.audio_normalization(observations["spectrogram"])))
+        acoustic_map = observations["acoustic_map"]
+        if self.audio_ablation:  # the acoustic map is made of what the agent heard
+            acoustic_map = th.zeros_like(acoustic_map)
+        acoustic = self.acoustic_map_encoder(_channels_first(acoustic_map))
+        audio = self.audio_encoder(self._spectrogram(observations))
         return self._with_mask(th.cat([geometric, acoustic, audio], dim=1), observations)
 
 
@@ -301,8 +316,9 @@ class DAVNavExtractor(_MultiEncoderExtractor):
         audio_normalization: str = "none",
         audio_encoder: str = "cnn",
         mask_features: bool = False,
+        audio_ablation: bool = False,
     ) -> None:
-        super().__init__(observation_space, profile, audio_normalization, audio_encoder, mask_features)
+        super().__init__(observation_space, profile, audio_normalization, audio_encoder, mask_features, audio_ablation)
         c, dim = self.spec.channels, self.spec.features_dim
         self.depth_encoder = _map_encoder(
             observation_space, "depth", "DAVNavExtractor", c, dim, (THESIS_LAYOUT, MP3D_LAYOUT, STRIDE1_LAYOUT)
@@ -327,7 +343,7 @@ class DAVNavExtractor(_MultiEncoderExtractor):
         self._finish(["depth", "audio", "fusion"], [dim, dim, dim])
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
-        spectrogram = _channels_first(self.audio_normalization(observations["spectrogram"]))
+        spectrogram = self._spectrogram(observations)
         depth = self.depth_encoder(_channels_first(observations["depth"]))
         audio = self.audio_encoder(spectrogram)
         # The fusion encoder sees [geometric map, spatial audio] (4 channels). Both parts go

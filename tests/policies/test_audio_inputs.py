@@ -86,3 +86,16 @@ def test_the_auxiliary_decoder_needs_the_cnn_encoder():
     kwargs = {"profile": "small", "features_extractor_kwargs": {"audio_encoder": "spectrum"}}
     with pytest.raises(ValueError, match="mirror decoder"):
         DAVNavPolicy(space(), spaces.Discrete(9), lambda _: 1e-3, spectrogram_decoder=True, **kwargs)
+
+
+@pytest.mark.parametrize("extractor", [AVNavExtractor, AVWaNExtractor, DAVNavExtractor])
+def test_the_audio_ablation_hears_nothing(extractor):
+    ablated = extractor(space(), "small", audio_ablation=True, audio_normalization="log")
+    quiet = batch(seed=1)
+    loud = {key: value.clone() for key, value in quiet.items()}
+    quiet["spectrogram"] = quiet["spectrogram"] * 0.0
+    loud["spectrogram"] = loud["spectrogram"] + 3.0
+    loud["acoustic_map"] = loud["acoustic_map"] + 50.0  # AV-WaN's acoustic map is heard too
+    assert th.equal(ablated(quiet), ablated(loud))
+    hearing = extractor(space(), "small", audio_normalization="log")
+    assert not th.equal(hearing(quiet), hearing(loud))
