@@ -126,6 +126,11 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     import importlib
 
+    if args.what == "learning":  # hours of training: never part of "all"
+        from sb3_davnav.benchmarks import learning
+
+        learning.main(args)
+        return 0
     names = ["depth", "audio", "env", "train"] if args.what == "all" else [args.what]
     for name in names:
         module = importlib.import_module(f"sb3_davnav.benchmarks.{name}")
@@ -408,9 +413,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--output", "-o", help="PNG path (default FAMILY-SPLIT-INDEX.png)")
     p.set_defaults(func=_cmd_scenes)
 
-    p = sub.add_parser("bench", help="print speed figures (depth, audio, env, train)")
-    p.add_argument("what", nargs="?", default="all", choices=["all", "depth", "audio", "env", "train"])
-    p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run)")
+    p = sub.add_parser(
+        "bench",
+        help="speed figures (depth, audio, env, train; all of them by default) or the learning benchmark",
+        description="Speed benchmarks, or 'learning': train the three models by the plan in "
+        "sb3_davnav/benchmarks/learning.yml (about 45 minutes a run), evaluate them and write docs/results.md.",
+    )
+    p.add_argument("what", nargs="?", default="all", choices=["all", "depth", "audio", "env", "train", "learning"])
+    p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run of the speed benchmarks)")
+    from sb3_davnav.benchmarks.learning import add_arguments
+
+    group = p.add_argument_group("learning", "options of 'bench learning'")
+    add_arguments(group)  # type: ignore[arg-type]
     p.set_defaults(func=_cmd_bench)
 
     for add in (_add_train, _add_evaluate, _add_record, _add_quickstart):

@@ -7,6 +7,7 @@ A training run lives in one folder (``log_dir``)::
     tb/DAVNavPPO_1/       TensorBoard logs: nav/, eval/, rollout/, train/ (+ eval images)
     checkpoints/          step_<timesteps>.zip after PPO updates (the newest three)
     best/best_model.zip   the best evaluated model
+    pretrained.zip        the policy behaviour cloning gave, before PPO (recipes that clone)
     final.zip             the trained model
     evaluation/           results.md (thesis layout), results.csv, episodes.json
 
@@ -89,8 +90,9 @@ PRETRAIN_DEFAULTS: dict[str, Any] = {
 }
 # PPO steps of the quickstart, after its behaviour cloning: the whole quickstart, evaluation
 # included, takes under 15 minutes on a 2-core CPU.
-QUICKSTART_TIMESTEPS = 15_000
+QUICKSTART_TIMESTEPS = 12_000
 VEC_ENVS = ("subproc", "dummy")
+PRETRAINED = "pretrained.zip"  # the policy behaviour cloning gave, in the run's folder
 
 
 def _help(text: str) -> dict:
@@ -419,10 +421,11 @@ def _saved_steps(path: Path) -> int:
 
 def _resume_point(log_dir: Path) -> Path | None:
     """The newest saved state of a run: its latest checkpoint, or ``final.zip`` when the
-    run finished after it (then a larger ``timesteps`` extends the run)."""
+    run finished after it (then a larger ``timesteps`` extends the run), or the behaviour
+    cloning's ``pretrained.zip`` when no PPO update was saved yet."""
     from sb3_davnav.callbacks import latest_checkpoint
 
-    candidates = (latest_checkpoint(log_dir / "checkpoints"), log_dir / "final.zip")
+    candidates = (latest_checkpoint(log_dir / "checkpoints"), log_dir / "final.zip", log_dir / PRETRAINED)
     found = [p for p in candidates if p is not None and p.is_file()]
     return max(found, key=_saved_steps) if found else None
 
@@ -542,8 +545,9 @@ def _clone(model: Any, demos: Any, settings: dict, seed: int, logger: Any, progr
 
 def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: dict, progress: bool) -> Path:
     """Behaviour cloning of the oracle before PPO: record demonstrations in the run's own
-    envs, clone them, save the result as the run's step-0 checkpoint (so a resumed run does
-    not clone again) and its figures in ``pretrain.json``; TensorBoard gets
+    envs, clone them, save the result as ``pretrained.zip`` (a resumed run starts from it
+    instead of cloning again; it stays, for comparing the cloned policy with the trained one)
+    and its figures in ``pretrain.json``; TensorBoard gets
     ``pretrain/loss`` and ``pretrain/agreement`` per epoch."""
     import torch as th
     from stable_baselines3.common.logger import configure
@@ -577,7 +581,7 @@ def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: d
     }
     del demos
     write_text_atomic(log_dir / "pretrain.json", json.dumps(summary, indent=1))
-    path = save_model(model, log_dir / "checkpoints" / f"step_{0:010d}.zip", {**metadata, "num_timesteps": 0})
+    path = save_model(model, log_dir / PRETRAINED, {**metadata, "num_timesteps": 0, "pretrain": summary})
     if progress:
         print(f"behaviour cloning done in {summary['seconds'] / 60:.1f} min: agreement with the oracle "
               f"{summary['agreement']:.2f}", flush=True)

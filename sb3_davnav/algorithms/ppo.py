@@ -158,6 +158,10 @@ class DAVNavPPO(RecurrentPPO):
     :param imitation_coef: weight of the cross-entropy toward ``info["expert_action"]`` (a
         float or a schedule of the remaining progress, 1 -> 0); 0 disables it. Needs
         ``padding_aware=True``.
+    :param value_warmup: the first PPO updates in which only the value head learns (on the
+        recurrent core's output, detached): for a policy that starts from behaviour
+        cloning, whose value function knows nothing yet, so that neither its large errors
+        nor noisy advantages reach the cloned core and actor. 0 (the thesis) disables it.
     The other parameters are RecurrentPPO's.
     """
 
@@ -197,6 +201,7 @@ class DAVNavPPO(RecurrentPPO):
         aux_spectrogram_coef: float = 0.0,
         padding_aware: bool = True,
         imitation_coef: float | Schedule = 0.0,
+        value_warmup: int = 0,
         _init_setup_model: bool = True,
     ) -> None:
         if not aux_spectrogram_coef >= 0.0:
@@ -204,6 +209,10 @@ class DAVNavPPO(RecurrentPPO):
         if not callable(imitation_coef) and not float(imitation_coef) >= 0.0:
             raise ValueError(f"imitation_coef={imitation_coef} must be >= 0 or a schedule")
         self.imitation_coef = imitation_coef
+        if isinstance(value_warmup, bool) or not isinstance(value_warmup, int) or value_warmup < 0:
+            raise ValueError(f"value_warmup={value_warmup!r} must be an integer >= 0 (PPO updates)")
+        self.value_warmup = value_warmup
+        self.updates_done = 0  # train() calls so far, saved with the model
         if batch_size is not None and batch_size < 2:
             raise ValueError(f"batch_size={batch_size} must be None (one minibatch) or >= 2")
         self.aux_spectrogram_coef = float(aux_spectrogram_coef)
@@ -386,7 +395,18 @@ class DAVNavPPO(RecurrentPPO):
         return losses
 
     def train(self) -> None:
-        """One PPO update over the rollout buffer (RecurrentPPO's, via ``minibatch_losses``)."""
+        """One PPO update over the rollout buffer (RecurrentPPO's, via ``minibatch_losses``);
+        during the ``value_warmup`` first updates only the value head's loss."""
+        warming_up = self.updates_done < self.value_warmup
+        self.policy.detach_critic = warming_up
+        try:
+            self._train(warming_up)
+        finally:
+            self.policy.detach_critic = False
+        self.updates_done += 1
+        self.logger.record("train/value_warmup", float(warming_up))
+
+    def _train(self, warming_up: bool) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         clip_range = self.clip_range(self._current_progress_remaining)
@@ -408,7 +428,8 @@ class DAVNavPPO(RecurrentPPO):
                         print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kl_divs[-1]:.2f}")
                     break
                 self.policy.optimizer.zero_grad()
-                losses["loss"].backward()
+                loss = self.vf_coef * losses["value_loss"] if warming_up else losses["loss"]
+                loss.backward()
                 th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
                 self.policy.optimizer.step()
             self._n_updates += 1

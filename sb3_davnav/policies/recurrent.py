@@ -67,6 +67,9 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
     The other parameters are those of sb3-contrib's ``RecurrentActorCriticPolicy``.
     """
 
+    #: Set by an algorithm while it trains the value head alone (DAVNavPPO's value warm-up).
+    detach_critic: bool = False
+
     def __init__(
         self,
         observation_space: spaces.Dict,
@@ -222,10 +225,12 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
     def _heads(
         self, features: th.Tensor, states: RecurrentState, episode_starts: th.Tensor, action_mask: th.Tensor | None
     ) -> tuple[Distribution, th.Tensor, RecurrentState]:
-        """Core, then actor and critic on the same core output (no detach)."""
+        """Core, then actor and critic on the same core output (no detach, unless an
+        algorithm sets ``detach_critic`` to train the value head alone)."""
         latent, states = self._process_sequence(features, states, episode_starts, self.lstm_actor)
         distribution = self._distribution(self.mlp_extractor.forward_actor(latent), action_mask)
-        values = self.value_net(self.mlp_extractor.forward_critic(latent))
+        critic_input = latent.detach() if self.detach_critic else latent
+        values = self.value_net(self.mlp_extractor.forward_critic(critic_input))
         return distribution, values, states
 
     def _action_mask(self, obs: dict[str, th.Tensor] | th.Tensor) -> th.Tensor | None:

@@ -1,7 +1,7 @@
 """Behaviour cloning from the oracle: demonstrations record every observation with the
 oracle's action for it, the behaviour mixes the oracle with random open moves (never a
 random STOP), cloning lowers the cross-entropy toward the oracle, and a run with a cloning
-warm start saves it as its step-0 checkpoint and does not clone again when resumed."""
+warm start saves the cloned policy and does not clone again when resumed."""
 
 import json
 
@@ -108,7 +108,7 @@ def test_cloning_lowers_the_cross_entropy_toward_the_oracle_and_restores_the_lea
 
 
 @pytest.mark.slow
-def test_a_run_clones_once_and_resumes_from_its_step_zero_checkpoint(tmp_path, scene_cache):
+def test_a_run_clones_once_and_resumes_from_the_cloned_policy(tmp_path, scene_cache):
     from sb3_davnav.train import run_training, train_config
 
     cfg = train_config(
@@ -128,7 +128,7 @@ def test_a_run_clones_once_and_resumes_from_its_step_zero_checkpoint(tmp_path, s
     result = run_training(cfg, log_dir, progress=False)
     summary = json.loads((log_dir / "pretrain.json").read_text())
     assert summary["decisions"] == 40 and 0.0 <= summary["agreement"] <= 1.0
-    assert (log_dir / "checkpoints" / f"step_{0:010d}.zip").is_file() and result.model_path.is_file()
+    assert (log_dir / "pretrained.zip").is_file() and result.model_path.is_file()
     (log_dir / "pretrain.json").unlink()
     (log_dir / "final.zip").unlink()
     run_training(cfg, log_dir, resume=True, progress=False)

@@ -1,0 +1,382 @@
+"""The learning benchmark: how well, and how fast, the three models learn the task on a CPU.
+
+    sb3-davnav bench learning                        # every run of the plan, then the report
+    sb3-davnav bench learning --runs davnav-dynamic  # one run (resumes it if it was cut off)
+    sb3-davnav bench learning --report-only          # the report from the runs done so far
+
+The plan (budgets, seeds, models, tasks; ``sb3_davnav/benchmarks/learning.yml`` by default,
+``--config`` for another) lists runs; each trains one model with its recipe in its own
+folder under ``--log-root`` (``runs/learning/<run>-seed<k>``) and evaluates it on the fixed
+test episodes with heard and unheard sounds. A run that was cut off resumes from its newest
+checkpoint when the command is given again; a finished one is not run twice. The random and
+oracle baselines are evaluated once per table, in the DAV-Nav env.
+
+The report (``--output``, ``docs/results.md`` by default) holds the tables in the layout of
+the thesis's (SPL, SR, SNA on the static task; DSPL, SR, DSNA on the dynamic one; heard and
+unheard), one row per model, the audio-ablated DAV-Nav and the baselines beside them; a
+table of the runs (seeds, behaviour-cloning decisions, PPO steps, wall time, steps per
+second, the command); and the learning curves as PNG beside it (``results/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sb3_davnav.errors import InputError
+from sb3_davnav.evaluation import AgentSpec, EvaluationResult, evaluate, markdown_tables
+from sb3_davnav.files import write_text_atomic
+from sb3_davnav.model_kinds import MODEL_KINDS, SOUNDS, TASKS, Condition, EnvConfig, env_config_for
+from sb3_davnav.threads import set_threads, worker_count
+from sb3_davnav.train import TrainConfig, env_processes, run_training, train_config
+from sb3_davnav.validation import check_choice, check_int
+
+__all__ = ["RunPlan", "LearningPlan", "load_plan", "run_plan", "write_report", "main", "DEFAULT_PLAN"]
+
+DEFAULT_PLAN = Path(__file__).with_name("learning.yml")
+_RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "pretrain", "seeds")
+_PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "baselines", "runs")
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """One run of the benchmark: a model on a task, its PPO steps and its cloning budget."""
+
+    name: str
+    model: str
+    task: str
+    complex: bool = False
+    audio_ablation: bool = False
+    timesteps: int = 50_000
+    pretrain: dict = field(default_factory=dict)
+    seeds: tuple[int, ...] = (0,)
+
+    @property
+    def scenario(self) -> str:
+        return "complex" if self.complex else "clean"
+
+
+@dataclass(frozen=True)
+class LearningPlan:
+    """The whole benchmark: shared settings and the runs, in the file's order."""
+
+    runs: dict[str, RunPlan]
+    scenes: str = "replica_like"
+    profile: str = "small"
+    recipe: str = "cpu"
+    final_episodes: int = 100
+    baselines: tuple[str, ...] = ("random", "oracle")
+    source: str = str(DEFAULT_PLAN)
+
+
+def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
+    """The plan of a YAML file (see ``learning.yml``); raises InputError naming the key."""
+    import yaml
+
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise InputError(f"learning plan {path} cannot be read ({error})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("runs"), dict) or not data["runs"]:
+        raise InputError(f"learning plan {path} needs a mapping 'runs' of run names to runs")
+    unknown = sorted(set(data) - set(_PLAN_KEYS))
+    if unknown:
+        raise InputError(f"learning plan {path}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(_PLAN_KEYS)}")
+    seeds = tuple(check_int("seeds", s, 0) for s in data.get("seeds", [0]))
+    runs = {}
+    for name, spec in data["runs"].items():
+        if not isinstance(spec, dict):
+            raise InputError(f"learning plan {path}: run {name!r} must be a mapping")
+        bad = sorted(set(spec) - set(_RUN_KEYS))
+        if bad:
+            raise InputError(f"learning plan {path}: run {name!r} has unknown key(s) {', '.join(bad)}; "
+                             f"allowed: {', '.join(_RUN_KEYS)}")
+        runs[str(name)] = RunPlan(
+            name=str(name),
+            model=check_choice(f"run {name} model", spec.get("model", "davnav"), MODEL_KINDS),
+            task=check_choice(f"run {name} task", spec.get("task", "dynamic"), TASKS),
+            complex=bool(spec.get("complex", False)),
+            audio_ablation=bool(spec.get("audio_ablation", False)),
+            timesteps=check_int(f"run {name} timesteps", spec.get("timesteps", 50_000), 1),
+            pretrain=dict(spec.get("pretrain") or {}),
+            seeds=tuple(check_int("seeds", s, 0) for s in spec.get("seeds", seeds)),
+        )
+    return LearningPlan(
+        runs=runs,
+        scenes=str(data.get("scenes", "replica_like")),
+        profile=str(data.get("profile", "small")),
+        recipe=str(data.get("recipe", "cpu")),
+        final_episodes=check_int("final_episodes", data.get("final_episodes", 100), 1, 1000),
+        baselines=tuple(data.get("baselines", ("random", "oracle"))),
+        source=str(path),
+    )
+
+
+def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
+    """The training run of ``run`` with ``seed``."""
+    cfg = train_config(
+        run.model,
+        run.task,
+        plan.scenes,
+        complex_scenarios=run.complex,
+        profile=plan.profile,
+        recipe=plan.recipe,
+        timesteps=run.timesteps,
+        seed=seed,
+        eval_freq=0,  # the final evaluation is the benchmark's
+        save_freq=max(1, run.timesteps // 10),
+        final_episodes=plan.final_episodes,
+    )
+    if run.pretrain:
+        cfg.pretrain.update(run.pretrain)
+    if run.audio_ablation:
+        extractor = dict(cfg.policy_kwargs.get("features_extractor_kwargs") or {})
+        cfg.policy_kwargs["features_extractor_kwargs"] = {**extractor, "audio_ablation": True}
+        cfg.label = cfg.label.replace(")", ", no audio)", 1)
+    cfg.source = f"learning plan {plan.source}, run {run.name}"
+    cfg.check()
+    return cfg
+
+
+def _log_dir(log_root: Path, run: RunPlan, seed: int) -> Path:
+    return log_root / f"{run.name}-seed{seed}"
+
+
+def _bench_file(log_dir: Path) -> Path:
+    return log_dir / "bench.json"
+
+
+def _read_json(path: Path) -> dict | None:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+
+
+def run_plan(
+    plan: LearningPlan,
+    names: Sequence[str] | None = None,
+    log_root: str | Path = "runs/learning",
+    progress: bool = True,
+) -> None:
+    """Train and evaluate the runs ``names`` (all by default) that are not finished yet,
+    resuming the ones that were cut off, then evaluate the baselines of their tables."""
+    log_root = Path(log_root)
+    names = list(names or plan.runs)
+    for name in names:
+        check_choice("run", name, plan.runs)
+    for name in names:
+        run = plan.runs[name]
+        for seed in run.seeds:
+            log_dir = _log_dir(log_root, run, seed)
+            bench = _read_json(_bench_file(log_dir)) or {"segments": []}
+            if bench.get("finished"):
+                print(f"{log_dir}: finished already ({bench['seconds'] / 60:.1f} min)")
+                continue
+            cfg = run_config(plan, run, seed)
+            resume = (log_dir / "run.json").is_file()
+            print(f"{'resuming' if resume else 'starting'} {run.name} (seed {seed}) in {log_dir}", flush=True)
+            set_threads(None, env_processes(cfg))
+            started = time.time()
+            result = run_training(cfg, log_dir, resume=resume, progress=progress, baselines=False)
+            bench["segments"].append({"started": started, "seconds": round(result.seconds, 1)})
+            bench.update(
+                run=run.name,
+                seed=seed,
+                finished=True,
+                seconds=round(sum(s["seconds"] for s in bench["segments"]), 1),
+                timesteps=cfg.timesteps,
+                command=_command(run.name),
+            )
+            write_text_atomic(_bench_file(log_dir), json.dumps(bench, indent=1))
+    for task, scenario in sorted({(plan.runs[n].task, plan.runs[n].scenario) for n in names}):
+        _baselines(plan, task, scenario, log_root, progress)
+
+
+def _command(name: str) -> str:
+    return f"sb3-davnav bench learning --runs {shlex.quote(name)}"
+
+
+def _baseline_env(plan: LearningPlan, task: str, scenario: str) -> EnvConfig:
+    return env_config_for("davnav", task=task, scenes=plan.scenes, complex_scenarios=scenario == "complex", map_size=64)
+
+
+def _baselines(plan: LearningPlan, task: str, scenario: str, log_root: Path, progress: bool) -> None:
+    folder = log_root / f"baselines-{task}-{scenario}"
+    if (folder / "episodes.json").is_file() or not plan.baselines:
+        return
+    env = _baseline_env(plan, task, scenario)
+    agents = [AgentSpec(name, env, f"{name.capitalize()} (3x3 waypoints)") for name in plan.baselines]
+    conditions = [Condition(sounds, scenario, "test") for sounds in SOUNDS]
+    results = evaluate(agents, conditions, plan.final_episodes, workers=worker_count(0), progress=progress)
+    folder.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(folder / "episodes.json", json.dumps(_records(results), indent=1))
+
+
+def _records(results: Sequence[EvaluationResult]) -> list[dict]:
+    return [
+        {"label": r.label, "agent": r.agent, "env_id": r.env.env_id, "scenes": r.env.scenes,
+         "sounds": r.condition.sounds, "scenario": r.condition.scenario, "scene_split": r.condition.scene_split,
+         "records": r.records}
+        for r in results
+    ]
+
+
+# ---------------------------------------------------------------------------- the report
+def _results_of(log_dir: Path) -> list[EvaluationResult]:
+    """The final evaluation of a run (its ``evaluation/episodes.json``)."""
+    data = _read_json(log_dir / "evaluation" / "episodes.json")
+    if not data:
+        return []
+    groups: dict[tuple, list[dict]] = {}
+    for row in data:
+        key = (row["model"], row["agent"], row["env_id"], row["scenes"], row["sounds"], row["scenario"],
+               row["scene_split"])
+        groups.setdefault(key, []).append(row)
+    return [
+        EvaluationResult(label, agent, EnvConfig(env_id, {"scenes": scenes}), Condition(sounds, scenario, split), rows)
+        for (label, agent, env_id, scenes, sounds, scenario, split), rows in groups.items()
+    ]
+
+
+def _baseline_results(folder: Path) -> list[EvaluationResult]:
+    data = _read_json(folder / "episodes.json") or []
+    return [
+        EvaluationResult(row["label"], row["agent"], EnvConfig(row["env_id"], {"scenes": row["scenes"]}),
+                         Condition(row["sounds"], row["scenario"], row["scene_split"]), row["records"])
+        for row in data
+    ]
+
+
+def _curve(log_dir: Path, tag: str) -> list[tuple[int, float]]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    runs = sorted((log_dir / "tb").glob("DAVNavPPO_*"))
+    points: list[tuple[int, float]] = []
+    for folder in runs:
+        accumulator = EventAccumulator(str(folder))
+        accumulator.Reload()
+        if tag in accumulator.Tags().get("scalars", []):
+            points += [(e.step, e.value) for e in accumulator.Scalars(tag)]
+    return sorted(dict(points).items())
+
+
+def _plot(curves: dict[str, list[tuple[int, float]]], path: Path, title: str) -> bool:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib is not installed (pip install 'sb3-davnav[bench]'): no learning-curve PNG")
+        return False
+    figure, axis = plt.subplots(figsize=(7, 4), dpi=100)
+    for label, points in curves.items():
+        if points:
+            steps, values = zip(*points)
+            axis.plot(steps, [100 * v for v in values], label=label)
+    axis.set_xlabel("PPO environment steps (after behaviour cloning)")
+    axis.set_ylabel("training success, last 100 episodes (%)")
+    axis.set_ylim(0, 100)
+    axis.set_title(title)
+    axis.grid(alpha=0.3)
+    axis.legend(fontsize=8)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    figure.savefig(tmp)
+    plt.close(figure)
+    tmp.replace(path)
+    return True
+
+
+def write_report(
+    plan: LearningPlan, log_root: str | Path = "runs/learning", output: str | Path = "docs/results.md"
+) -> Path:
+    """Write the report of the runs done so far (see the module docstring)."""
+    log_root, output = Path(log_root), Path(output)
+    figures = output.parent / "results"
+    results: list[EvaluationResult] = []
+    rows = []
+    curves: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
+    missing = []
+    for run in plan.runs.values():
+        for seed in run.seeds:
+            log_dir = _log_dir(log_root, run, seed)
+            bench = _read_json(_bench_file(log_dir))
+            found = _results_of(log_dir) if bench and bench.get("finished") else []
+            if not found:
+                missing.append(f"{run.name} (seed {seed})")
+                continue
+            results += found
+            pretrain = _read_json(log_dir / "pretrain.json") or {}
+            success = _curve(log_dir, "nav/success")
+            label = found[0].label + (f" seed {seed}" if len(run.seeds) > 1 else "")
+            curves[run.task][f"{label} [{run.scenario}]"] = success
+            ppo_seconds = bench["seconds"] - pretrain.get("seconds", 0.0)
+            rows.append(
+                f"| {run.name} | {seed} | {pretrain.get('decisions', 0):,} "
+                f"| {pretrain.get('agreement', float('nan')):.2f} "
+                f"| {bench['timesteps']:,} | {100 * success[-1][1] if success else float('nan'):.0f} "
+                f"| {bench['seconds'] / 60:.1f} | {pretrain.get('seconds', 0) / 60:.1f} "
+                f"| {bench['timesteps'] / max(ppo_seconds, 1e-9):.0f} | `{bench['command']}` |"
+            )
+    for task, scenario in sorted({(r.task, r.scenario) for r in plan.runs.values()}):
+        results += _baseline_results(log_root / f"baselines-{task}-{scenario}")
+    lines = [
+        "# Learning benchmark",
+        "",
+        f"Made by `sb3-davnav bench learning` from the plan `{Path(plan.source).name}` (recipe `{plan.recipe}`, "
+        f"{plan.profile} profile, {plan.scenes}); {plan.final_episodes} test episodes per sound split, "
+        "deterministic actions. Heard: the training sounds in the unseen test scenes; unheard: sounds never "
+        "trained on.",
+        "",
+    ]
+    lines += [markdown_tables(results) if results else "_No run has finished yet._", ""]
+    lines += [
+        "## Runs",
+        "",
+        "| run | seed | cloned decisions | agreement with the oracle | PPO steps | final training SR (%) "
+        "| wall time (min) | of it cloning (min) | PPO steps/s | command |",
+        "|:--|--:|--:|--:|--:|--:|--:|--:|--:|:--|",
+        *rows,
+        "",
+    ]
+    if missing:
+        lines += [f"Not run yet: {', '.join(missing)}.", ""]
+    for task, task_curves in curves.items():
+        title = f"{task.capitalize()} task: training success"
+        if task_curves and _plot(task_curves, figures / f"curves-{task}.png", title):
+            lines += [f"![{task} learning curves](results/curves-{task}.png)", ""]
+    output.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(output, "\n".join(lines))
+    return output
+
+
+# ---------------------------------------------------------------------------- command line
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``sb3-davnav bench learning``."""
+    parser.add_argument("--config", default=str(DEFAULT_PLAN), help="the plan (default: the packaged learning.yml)")
+    parser.add_argument("--runs", nargs="+", metavar="RUN", help="runs of the plan to do (default: all)")
+    parser.add_argument("--log-root", default="runs/learning", help="where the runs live (default runs/learning)")
+    parser.add_argument("--output", default="docs/results.md", help="the report (default docs/results.md)")
+    parser.add_argument("--report-only", action="store_true", help="write the report from the runs done so far")
+
+
+def main(args: argparse.Namespace | None = None, quick: bool = False) -> None:
+    """Run the plan (or the runs asked for), then write the report."""
+    if args is None:
+        parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+        add_arguments(parser)
+        args = parser.parse_args([])
+    plan = load_plan(args.config)
+    if not args.report_only:
+        run_plan(plan, args.runs, args.log_root)
+    path = write_report(plan, args.log_root, args.output)
+    print(f"report: {path}")

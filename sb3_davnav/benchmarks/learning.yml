@@ -1,0 +1,62 @@
+# The learning benchmark: `sb3-davnav bench learning` (see sb3_davnav/benchmarks/learning.py).
+#
+# Each run trains one small model with the named recipe on replica_like, then evaluates it
+# on the fixed test episodes with heard and unheard sounds (clean audio; complex audio too
+# where the run trains on it). The budgets are sized so that each run takes at most 45
+# minutes on a 2-core CPU (behaviour cloning, PPO and the final evaluation together); a run
+# checkpoints and resumes, so the benchmark can be spread over several sittings.
+#
+# Keys of a run: model (avnav, avwan, davnav), task (static, dynamic), complex (bool),
+# audio_ablation (bool: the spectrogram zeroed, the control), timesteps (PPO steps),
+# pretrain (overrides of the recipe's behaviour cloning: decisions, epochs, expert_share...).
+
+scenes: replica_like
+profile: small
+recipe: cpu
+seeds: [0]
+final_episodes: 100     # per sound split, the first episodes of the fixed test set
+baselines: [random, oracle]
+
+runs:
+  davnav-dynamic:
+    model: davnav
+    task: dynamic
+    timesteps: 60000
+    pretrain: {decisions: 30000, epochs: 12}
+  davnav-dynamic-noaudio:
+    model: davnav
+    task: dynamic
+    audio_ablation: true
+    timesteps: 60000
+    pretrain: {decisions: 30000, epochs: 12}
+  davnav-static:
+    model: davnav
+    task: static
+    timesteps: 60000
+    pretrain: {decisions: 30000, epochs: 12}
+  davnav-dynamic-complex:
+    model: davnav
+    task: dynamic
+    complex: true
+    timesteps: 50000
+    pretrain: {decisions: 30000, epochs: 12}
+  avwan-dynamic:
+    model: avwan
+    task: dynamic
+    timesteps: 40000
+    pretrain: {decisions: 25000, epochs: 12}
+  avwan-static:
+    model: avwan
+    task: static
+    timesteps: 40000
+    pretrain: {decisions: 25000, epochs: 12}
+  avnav-dynamic:
+    model: avnav
+    task: dynamic
+    timesteps: 80000
+    pretrain: {decisions: 50000, epochs: 10}
+  avnav-static:
+    model: avnav
+    task: static
+    timesteps: 80000
+    pretrain: {decisions: 50000, epochs: 10}
