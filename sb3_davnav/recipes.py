@@ -61,6 +61,7 @@ class Recipe:
     pretrain: Mapping[str, Any] = field(default_factory=dict)
     n_envs: int = 5
     thesis_entropy: bool = True  # take each model kind's own entropy coefficient (0.2 AV-Nav)
+    timesteps: int = 7_500_000  # PPO steps when the run does not say (the thesis: 10k updates x 150 x 5)
 
 
 RECIPES: dict[str, Recipe] = {
@@ -85,9 +86,10 @@ RECIPES: dict[str, Recipe] = {
         env_kwargs={"expert_actions": True},
         extractor_kwargs={"audio_normalization": "log", "audio_encoder": "spectrum", "mask_features": True},
         policy_kwargs={"ortho_init": False},
-        pretrain={"decisions": 15_000, "expert_share": 0.5, "epochs": 10},
+        pretrain={"decisions": 20_000, "rounds": 4, "expert_share": 0.5, "epochs": 4},
         n_envs=4,
         thesis_entropy=False,
+        timesteps=0,
     ),
 }
 

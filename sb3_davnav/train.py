@@ -78,19 +78,22 @@ __all__ = [
 ]
 
 THESIS_TIMESTEPS = 7_500_000  # 10k updates x 150 steps x 5 processes
-# Behaviour cloning before PPO (TrainConfig.pretrain): decisions recorded, the share of them
-# taken by the oracle, and the cloning's epochs, sequences and learning rate.
+# Learning from the oracle before PPO (TrainConfig.pretrain, see _pretrain): decisions
+# recorded in all, in how many DAgger rounds, the oracle's share of the first round's
+# decisions, and the cloning's epochs per round, sequences and learning rate.
 PRETRAIN_DEFAULTS: dict[str, Any] = {
     "decisions": 20_000,
+    "rounds": 1,
     "expert_share": 0.5,
     "epochs": 12,
     "learning_rate": 1e-3,
     "sequence_length": 64,
     "sequences_per_batch": 16,
 }
-# PPO steps of the quickstart, after its behaviour cloning: the whole quickstart, evaluation
-# included, takes under 15 minutes on a 2-core CPU.
-QUICKSTART_TIMESTEPS = 12_000
+# PPO steps of the quickstart after it learned from the oracle: none by default (in the
+# minutes a CPU affords PPO lowered the cloned policy's success, docs/learning.md); the
+# whole quickstart, evaluation included, takes about 10 minutes on a 2-core CPU.
+QUICKSTART_TIMESTEPS = 0
 VEC_ENVS = ("subproc", "dummy")
 PRETRAINED = "pretrained.zip"  # the policy behaviour cloning gave, in the run's folder
 
@@ -141,7 +144,9 @@ class TrainConfig:
     def check(self) -> None:
         """Check the run's numbers and choices (a config is mutable: :func:`run_training`
         checks it again); raise :class:`~sb3_davnav.errors.InputError` naming the field."""
-        for name in ("timesteps", "n_envs", "save_freq"):
+        # With learning from the oracle first, PPO may be left out (timesteps 0).
+        check_int("timesteps", self.timesteps, 0 if self.pretrain else 1)
+        for name in ("n_envs", "save_freq"):
             check_int(name, getattr(self, name), 1)
         for name in ("eval_freq", "workers"):
             check_int(name, getattr(self, name), 0)
@@ -160,7 +165,7 @@ class TrainConfig:
         if unknown:
             raise InputError(f"pretrain: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(PRETRAIN_DEFAULTS)}")
         settings = {**PRETRAIN_DEFAULTS, **self.pretrain}
-        for name in ("decisions", "epochs", "sequence_length", "sequences_per_batch"):
+        for name in ("decisions", "rounds", "epochs", "sequence_length", "sequences_per_batch"):
             check_int(f"pretrain {name}", settings[name], 1)
         check_number("pretrain expert_share", settings["expert_share"], 0.0, 1.0)
         check_number("pretrain learning_rate", settings["learning_rate"], 0.0, low_open=True)
@@ -279,6 +284,7 @@ def train_config(
     if how.extractor_kwargs:
         policy_kwargs["features_extractor_kwargs"] = dict(how.extractor_kwargs)
     settings.setdefault("n_envs", how.n_envs)
+    settings.setdefault("timesteps", how.timesteps)
     return TrainConfig(
         model=model,
         label=_label(model, profile, complex_scenarios),
@@ -329,23 +335,24 @@ def train_config_from_zoo(path: str | os.PathLike, task: str | None = None, **se
 
 @dataclass(frozen=True)
 class QuickstartConfig:
-    """The README's main job: a short run of the small DAV-Nav on the dynamic task, then
-    its table; it evaluates four times and checkpoints six times along the way."""
+    """The README's main job: the small DAV-Nav learns the dynamic task from the oracle (the
+    cpu recipe: four DAgger rounds, 20,000 decisions, each round evaluated on the validation
+    episodes), optionally PPO after it, then its table beside the random and oracle agents."""
 
     timesteps: int = field(
         default=QUICKSTART_TIMESTEPS,
-        metadata=_help("training steps; the default takes about 10 minutes in all on 2 CPU cores"),
+        metadata=_help("PPO steps after learning from the oracle (0, the default: none; then about 10 minutes in all)"),
     )
     n_envs: int = field(default=4, metadata=_help("parallel envs"))
     final_episodes: int = field(default=50, metadata=_help("test episodes per split in the final table"))
-    eval_episodes: int = field(default=10, metadata=_help("episodes per split in the evaluations during training"))
+    eval_episodes: int = field(default=10, metadata=_help("validation episodes per split in each round's evaluation"))
     workers: int = field(default=0, metadata=_help("processes of the final evaluation; 0: one per core"))
     device: str = field(default="auto", metadata=_help("torch device: auto, cpu, cuda"))
     seed: int = field(default=0, metadata=_help("seed of the run's envs and model"))
 
     def train_config(self) -> TrainConfig:
         """The :class:`TrainConfig` of this quickstart."""
-        timesteps = check_int("timesteps", self.timesteps, 1)
+        timesteps = check_int("timesteps", self.timesteps, 0)
         return train_config(
             "davnav",
             "dynamic",
@@ -353,7 +360,7 @@ class QuickstartConfig:
             profile="small",
             timesteps=timesteps,
             n_envs=self.n_envs,
-            eval_freq=max(1, timesteps // 4),
+            eval_freq=max(1, timesteps // 4) if timesteps else 0,
             eval_episodes=self.eval_episodes,
             save_freq=max(1, timesteps // 6),
             final_episodes=self.final_episodes,
@@ -527,64 +534,98 @@ def run_training(
     return TrainResult(log_dir, model_path, tb_runs[-1] if tb_runs else tb_dir, results, tables, seconds)
 
 
-def _clone(model: Any, demos: Any, settings: dict, seed: int, logger: Any, progress: bool) -> dict:
-    from sb3_davnav.algorithms.cloning import behaviour_clone
-
-    return behaviour_clone(
-        model,
-        demos,
-        epochs=settings["epochs"],
-        sequences_per_batch=settings["sequences_per_batch"],
-        sequence_length=settings["sequence_length"],
-        learning_rate=settings["learning_rate"],
-        seed=seed,
-        logger=logger,
-        progress=progress,
-    )
-
-
 def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: dict, progress: bool) -> Path:
-    """Behaviour cloning of the oracle before PPO: record demonstrations in the run's own
-    envs, clone them, save the result as ``pretrained.zip`` (a resumed run starts from it
-    instead of cloning again; it stays, for comparing the cloned policy with the trained one)
-    and its figures in ``pretrain.json``; TensorBoard gets
-    ``pretrain/loss`` and ``pretrain/agreement`` per epoch."""
+    """Learning from the oracle before PPO, in ``rounds`` (DAgger): each round records
+    ``decisions / rounds`` decisions in the run's own envs - the oracle acting with a share
+    that falls from ``expert_share`` in the first round to 0 in the last, the learner (the
+    first round: random moves) the rest - adds them to the data set and clones the oracle
+    on all of it for ``epochs`` epochs; then the policy is evaluated on the validation
+    episodes (``eval_episodes`` per sound split). One round is plain behaviour cloning.
+
+    TensorBoard (``tb/pretrain``) gets per round, at the decisions recorded so far:
+    ``pretrain/loss``, ``pretrain/agreement``, ``pretrain/expert_share``,
+    ``pretrain/behaviour_success`` and ``eval/<sounds>/success`` (and ``spl``, ``dspl``), the
+    learning curve of this phase. The result is saved as ``pretrained.zip`` (a resumed run
+    starts from it instead of learning again; it stays, for comparing the phases) and its
+    figures in ``pretrain.json``."""
     import torch as th
     from stable_baselines3.common.logger import configure
 
-    from sb3_davnav.algorithms.cloning import collect_demonstrations
+    from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
+    from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 
     settings = cfg.pretrain_settings()
+    rounds = settings["rounds"]
+    per_round = -(-settings["decisions"] // rounds)
     started = time.perf_counter()
-    if progress:
-        print(f"behaviour cloning: recording {settings['decisions']:,} decisions "
-              f"({settings['expert_share']:.0%} of them the oracle's) in {cfg.n_envs} envs", flush=True)
-    demos = collect_demonstrations(env, settings["decisions"], settings["expert_share"], seed=cfg.seed)
     logger = configure(str(log_dir / "tb" / "pretrain"), ["tensorboard"])
-    # The env workers wait while the policy clones: let torch have every core meanwhile.
+    demos, history = None, []
     threads = th.get_num_threads()
-    th.set_num_threads(max(threads, os.cpu_count() or 1))
     try:
-        stats = _clone(model, demos, settings, cfg.seed, logger, progress)
+        for index in range(rounds):
+            share = settings["expert_share"]
+            if rounds > 1:
+                share *= (rounds - 1 - index) / (rounds - 1)
+            if progress:
+                print(f"learning from the oracle, round {index + 1}/{rounds}: recording {per_round:,} decisions "
+                      f"({share:.0%} of them the oracle's, the rest the {'learner' if index else 'random moves'})",
+                      flush=True)
+            part = collect_demonstrations(
+                env, per_round, share, seed=cfg.seed + index, learner=model if index > 0 else None
+            )
+            demos = part if demos is None else demos.extend(part)
+            # The env workers wait while the policy learns: let torch have every core meanwhile.
+            th.set_num_threads(max(threads, os.cpu_count() or 1))
+            stats = behaviour_clone(
+                model,
+                demos,
+                epochs=settings["epochs"],
+                sequences_per_batch=settings["sequences_per_batch"],
+                sequence_length=settings["sequence_length"],
+                learning_rate=settings["learning_rate"],
+                seed=cfg.seed + index,
+            )
+            th.set_num_threads(threads)
+            step = len(demos)
+            record = {"round": index + 1, "decisions": step, "expert_share": share,
+                      "behaviour_success": part.success_rate, "loss": stats["loss"], "agreement": stats["agreement"]}
+            if cfg.eval_episodes > 0:
+                agent = ModelAgent(model)
+                for sounds in SOUNDS:
+                    config = cfg.env.for_condition(Condition(sounds, "clean", "val"))
+                    episodes = fixed_episodes(config, cfg.eval_episodes)
+                    means = summarize(evaluate_in_process(agent, config, episodes)[0])
+                    for key in ("success", cfg.primary):
+                        record[f"eval/{sounds}/{key}"] = means[key]
+            for key, value in record.items():
+                if key != "round":
+                    logger.record(key if key.startswith("eval/") else f"pretrain/{key}", value)
+            logger.dump(step)
+            history.append(record)
+            if progress:
+                evals = ", ".join(f"{k.split('/')[1]} SR {100 * v:.0f} %" for k, v in record.items()
+                                  if k.endswith("/success"))
+                validation = f"; validation: {evals}" if evals else ""
+                print(f"  agreement with the oracle {stats['agreement']:.2f}{validation}", flush=True)
     finally:
         th.set_num_threads(threads)
-    logger.close()
+        logger.close()
+    assert demos is not None
     summary = {
         **settings,
         "episodes": len(demos.episodes),
         "stop_share": demos.stop_share,
         "record_seconds": round(demos.seconds, 1),
-        "clone_seconds": round(stats["seconds"], 1),
-        "loss": stats["loss"],
-        "agreement": stats["agreement"],
+        "loss": history[-1]["loss"],
+        "agreement": history[-1]["agreement"],
+        "rounds_done": history,
         "seconds": round(time.perf_counter() - started, 1),
     }
     del demos
     write_text_atomic(log_dir / "pretrain.json", json.dumps(summary, indent=1))
     path = save_model(model, log_dir / PRETRAINED, {**metadata, "num_timesteps": 0, "pretrain": summary})
     if progress:
-        print(f"behaviour cloning done in {summary['seconds'] / 60:.1f} min: agreement with the oracle "
-              f"{summary['agreement']:.2f}", flush=True)
+        print(f"learning from the oracle done in {summary['seconds'] / 60:.1f} min", flush=True)
     return path
 
 

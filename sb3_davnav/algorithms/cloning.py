@@ -8,10 +8,11 @@ louder side and stopping where the sound is loudest - in a few minutes, and PPO 
 
 * :func:`collect_demonstrations` steps a VecEnv whose envs put the oracle's action in
   ``info["expert_action"]`` (made with ``expert_actions=True``). Each decision takes the
-  oracle's action with probability ``expert_share``, else a random open waypoint other than
-  STOP, so the data also holds states off the oracle's path and the way back from them
-  (DAgger's lesson: a clone must know how to recover from its own mistakes). Every
-  observation is recorded with the oracle's action for it, episode by episode.
+  oracle's action with probability ``expert_share``, else the learner's own (or, before
+  there is one, a random open waypoint other than STOP), so the data also holds states off
+  the oracle's path and the way back from them (DAgger, Ross et al. 2011: a clone must learn
+  to recover from its own mistakes). Every observation is recorded with the oracle's action
+  for it, episode by episode; rounds of it are aggregated with :meth:`Demonstrations.extend`.
 * :func:`behaviour_clone` trains the policy's cross-entropy toward the oracle on those
   episodes, cut into sequences that start from a zero recurrent state, as PPO's recurrent
   minibatches do; padded rows never reach the encoders.
@@ -50,6 +51,19 @@ class Demonstrations:
     episodes: list[np.ndarray] = field(default_factory=list)
     stop_action: int = 0
     seconds: float = 0.0
+    success_rate: float = float("nan")  # of the episodes the behaviour finished
+
+    def extend(self, other: Demonstrations) -> Demonstrations:
+        """These demonstrations and ``other``'s, in one (DAgger's aggregated data set)."""
+        offset = len(self)
+        return Demonstrations(
+            observations={k: np.concatenate([v, other.observations[k]]) for k, v in self.observations.items()},
+            expert_actions=np.concatenate([self.expert_actions, other.expert_actions]),
+            episodes=[*self.episodes, *(ep + offset for ep in other.episodes)],
+            stop_action=self.stop_action,
+            seconds=self.seconds + other.seconds,
+            success_rate=other.success_rate,
+        )
 
     def __len__(self) -> int:
         return len(self.expert_actions)
@@ -79,10 +93,12 @@ def collect_demonstrations(
     expert_share: float = 0.5,
     seed: int = 0,
     stop_action: int | None = None,
+    learner: Any = None,
 ) -> Demonstrations:
     """Step ``venv`` for ``decisions`` decisions in all (over its envs), acting with the
-    oracle's action with probability ``expert_share`` and otherwise with a random open
-    action other than STOP; record every observation and the oracle's action for it.
+    oracle's action with probability ``expert_share`` and otherwise with ``learner``'s
+    (sampled, its recurrent state carried) or, without a learner, a random open action other
+    than STOP; record every observation and the oracle's action for it.
 
     :param venv: envs made with ``expert_actions=True`` (Discrete actions; an
         ``action_mask`` observation, when there is one, decides which actions are open).
@@ -90,6 +106,8 @@ def collect_demonstrations(
     :param expert_share: probability of acting as the oracle (1: pure behaviour cloning data).
     :param seed: seed of the behaviour's own draws.
     :param stop_action: the STOP action (default: the centre waypoint with a mask, else 0).
+    :param learner: a recurrent SB3 model whose sampled actions fill in for the oracle's
+        (DAgger's rounds after the first); None for random moves.
     """
     decisions = check_int("decisions", decisions, 1)
     expert_share = check_number("expert_share", expert_share, 0.0, 1.0)
@@ -104,7 +122,12 @@ def collect_demonstrations(
     labels: list[int] = []
     current: list[list[int]] = [[] for _ in range(venv.num_envs)]
     episodes: list[np.ndarray] = []
+    successes: list[float] = []
+    state, starts = None, np.ones(venv.num_envs, dtype=bool)
     while len(labels) < decisions:
+        proposed = None
+        if learner is not None:  # every env steps the learner's state, whoever acts
+            proposed, state = learner.predict(obs, state=state, episode_start=starts, deterministic=False)
         actions = np.empty(venv.num_envs, dtype=np.int64)
         for i in range(venv.num_envs):
             current[i].append(len(labels))
@@ -113,25 +136,29 @@ def collect_demonstrations(
             labels.append(int(experts[i]))
             if rng.random() < expert_share:
                 actions[i] = experts[i]
-                continue
-            mask = obs[_MASK_KEY][i] > 0.5 if _MASK_KEY in obs else np.ones(n_actions, dtype=bool)
-            mask[stop_action] = False
-            choices = np.flatnonzero(mask)
-            actions[i] = int(rng.choice(choices)) if len(choices) else stop_action
+            elif proposed is not None:
+                actions[i] = int(proposed[i])
+            else:
+                mask = obs[_MASK_KEY][i] > 0.5 if _MASK_KEY in obs else np.ones(n_actions, dtype=bool)
+                mask[stop_action] = False
+                choices = np.flatnonzero(mask)
+                actions[i] = int(rng.choice(choices)) if len(choices) else stop_action
         obs, _rewards, dones, infos = venv.step(actions)
+        starts = np.asarray(dones, dtype=bool)
         experts = _expert_actions(venv, infos, dones)
         for i in np.flatnonzero(dones):
             episodes.append(np.asarray(current[i], dtype=np.int64))
+            successes.append(float(bool(infos[i].get("is_success", False))))
             current[i] = []
     episodes += [np.asarray(c, dtype=np.int64) for c in current if c]
-    demos = Demonstrations(
+    return Demonstrations(
         observations={key: np.stack(values) for key, values in rows.items()},
         expert_actions=np.asarray(labels, dtype=np.int64),
         episodes=episodes,
         stop_action=stop_action,
         seconds=time.perf_counter() - started,
+        success_rate=float(np.mean(successes)) if successes else float("nan"),
     )
-    return demos
 
 
 def _chunks(episodes: list[np.ndarray], length: int) -> list[np.ndarray]:

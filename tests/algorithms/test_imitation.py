@@ -150,3 +150,19 @@ def test_the_imitation_state_is_not_saved(tmp_path):
     assert loaded.imitates and getattr(loaded, "_last_expert", None) is None
     th.manual_seed(0)
     loaded.learn(8)  # and it trains on after loading
+
+
+def test_during_the_value_warm_up_only_the_value_head_learns():
+    venv = DummyVecEnv([tagged_env for _ in range(2)])
+    model = DAVNavPPO("DAVNavPolicy", venv, n_steps=16, batch_size=32, n_epochs=2, value_warmup=2,
+                      policy_kwargs=SMALL, seed=0)
+    before = {name: p.detach().clone() for name, p in model.policy.named_parameters()}
+    model.learn(32)  # two updates: both in the warm-up
+    assert model.updates_done == 2
+    changed = {name for name, p in model.policy.named_parameters() if not th.equal(p, before[name])}
+    assert changed and all(name.startswith("value_net") for name in changed)
+    model.learn(16, reset_num_timesteps=False)  # the third update trains everything
+    changed = {name for name, p in model.policy.named_parameters() if not th.equal(p, before[name])}
+    assert any(name.startswith("action_net") for name in changed) and any("lstm" in name for name in changed)
+    with pytest.raises(ValueError, match="value_warmup"):
+        DAVNavPPO("DAVNavPolicy", venv, value_warmup=-1, policy_kwargs=SMALL)
