@@ -26,6 +26,8 @@ from sb3_davnav.errors import DAVNavError, InputError, UsageError
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
 from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config
 from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
+from sb3_davnav.recipes import RECIPES
+from sb3_davnav.recipes import recipe as get_recipe
 from sb3_davnav.record import DEFAULT_EPISODES, DEFAULT_FPS, default_output, record_episodes
 from sb3_davnav.threads import set_threads, worker_count
 from sb3_davnav.train import (
@@ -143,18 +145,34 @@ _CHOICE_FLAGS = tuple(f.name for f in dataclasses.fields(TrainChoice))
 _RUN_FLAGS = ("timesteps", "n_envs", "vec_env", "device", "seed", "eval_freq", "eval_episodes", "save_freq",
               "final_episodes", "workers")
 # What --resume cannot change (the run's own settings).
-_RESUME_FIXED = tuple(name for name in (*_CHOICE_FLAGS, "config", *_RUN_FLAGS) if name not in RESUME_OVERRIDES)
+_PRETRAIN_FLAGS = ("pretrain_decisions", "pretrain_epochs")
+_RESUME_FIXED = tuple(
+    name for name in (*_CHOICE_FLAGS, "config", *_RUN_FLAGS, *_PRETRAIN_FLAGS) if name not in RESUME_OVERRIDES
+)
 
 
 def _train_config_from_args(args: argparse.Namespace) -> TrainConfig:
     settings = _given(args, _RUN_FLAGS)
     if args.config is not None:
-        given = _given(args, _CHOICE_FLAGS)
+        given = {**_given(args, _CHOICE_FLAGS), **_given(args, _PRETRAIN_FLAGS)}
         given.pop("task", None)  # --task picks the file's entry
         if given:
             raise InputError(f"{_flags(given)} cannot be combined with --config (the config file sets them)")
         return train_config_from_zoo(args.config, args.task, **settings)
-    return train_config(**_given(args, _CHOICE_FLAGS), **settings)
+    choice = _given(args, _CHOICE_FLAGS)
+    oracle = _given(args, _PRETRAIN_FLAGS)
+    if oracle:
+        how = get_recipe(choice.get("recipe", TrainChoice.recipe))
+        pretrain = {**how.pretrain}
+        if oracle.get("pretrain_decisions") == 0:
+            pretrain = {}
+        elif not pretrain:
+            raise InputError(f"the {how.name} recipe does not learn from the oracle: "
+                             f"{_flags(list(oracle))} need --recipe cpu")
+        else:
+            pretrain.update({key.removeprefix("pretrain_"): value for key, value in oracle.items()})
+        settings["pretrain"] = pretrain
+    return train_config(**choice, **settings)
 
 
 def _resume_train(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
@@ -196,8 +214,11 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
         names = [f.name for f in dataclasses.fields(QuickstartConfig)]
         cfg = QuickstartConfig(**_given(args, names)).train_config()
         log_dir = _new_log_dir(Path(args.log_dir) if args.log_dir else fresh_log_dir(Path("runs") / "quickstart"))
-    print(f"quickstart: {cfg.label} on the dynamic task ({cfg.env.scenes}), {cfg.timesteps} steps, "
-          f"{cfg.n_envs} envs, logs in {log_dir}")
+    oracle = cfg.pretrain_settings()
+    learning = f"clones the oracle on {oracle['decisions']:,} decisions, {oracle['epochs']} epochs" if oracle else ""
+    ppo = f"{cfg.timesteps:,} PPO steps" if cfg.timesteps else ""
+    print(f"quickstart: {cfg.label} on the dynamic task ({cfg.env.scenes}) "
+          f"{', then '.join(filter(None, (learning, ppo)))}; {cfg.n_envs} envs, logs in {log_dir}")
     print(f"follow it with: tensorboard --logdir {log_dir / 'tb'}")
     set_threads(args.threads, env_processes(cfg))
     result = run_training(cfg, log_dir, resume=args.resume)
@@ -299,15 +320,27 @@ def _add_train(sub: Any) -> None:
     p = sub.add_parser(
         "train",
         help="train AV-Nav, AV-WaN or DAV-Nav (TensorBoard logs, checkpoints, --resume, final table)",
-        description="Train an agent with DAVNavPPO and the thesis's PPO settings; or an rl-zoo YAML with --config.",
+        description="Train an agent with DAVNavPPO by a training recipe (--recipe: cpu, the default, clones the "
+        "shortest-path oracle and may go on with PPO; thesis is the thesis's PPO exactly); or an rl-zoo YAML "
+        "with --config.",
     )
     for name in _CHOICE_FLAGS:
         add_field_option(p, TrainChoice, name, *(("--complex",) if name == "complex_scenarios" else ()))
     p.add_argument(
         "--config", help="an rl-zoo hyperparameter YAML (zoo_configs/*.yml) instead of --model/--profile/..."
     )
+    cpu, thesis = RECIPES["cpu"], RECIPES["thesis"]
+    p.add_argument("--pretrain-decisions", type=int, dest="pretrain_decisions",
+                   help="decisions recorded for learning from the oracle before PPO; 0: none "
+                   f"(default the recipe's: cpu {cpu.pretrain['decisions']:,}, thesis none)")
+    p.add_argument("--pretrain-epochs", type=int, dest="pretrain_epochs",
+                   help=f"epochs of cloning the oracle (default the recipe's: cpu {cpu.pretrain['epochs']})")
+    recipe_defaults = {
+        "timesteps": f"the recipe's: cpu {cpu.timesteps:,}, thesis {thesis.timesteps:,}",
+        "n_envs": f"the recipe's: cpu {cpu.n_envs}, thesis {thesis.n_envs}",
+    }
     for name in _RUN_FLAGS[:5]:
-        add_field_option(p, TrainConfig, name)
+        add_field_option(p, TrainConfig, name, default_text=recipe_defaults.get(name))
     p.add_argument("--log-dir", help="the run's folder (default runs/MODEL-TASK-SCENES-PROFILE)")
     p.add_argument("--resume", action="store_true", help="continue the run in --log-dir from its newest checkpoint")
     for name in _RUN_FLAGS[5:]:
@@ -355,6 +388,8 @@ def _add_quickstart(sub: Any) -> None:
         "quickstart",
         help="the README's main job: a short train of the small DAV-Nav on the dynamic task, then its table",
     )
+    add_field_option(p, QuickstartConfig, "decisions")
+    add_field_option(p, QuickstartConfig, "epochs")
     add_field_option(p, QuickstartConfig, "timesteps")
     add_field_option(p, QuickstartConfig, "n_envs")
     add_field_option(p, QuickstartConfig, "final_episodes", "--episodes", metavar="EPISODES")

@@ -39,9 +39,42 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from sb3_davnav.validation import check_choice
+from sb3_davnav.errors import InputError
+from sb3_davnav.validation import check_choice, check_int, check_number
 
-__all__ = ["Recipe", "RECIPES", "recipe"]
+# Learning from the oracle (sb3_davnav.callbacks.learn_from_oracle): decisions recorded in
+# all, in how many DAgger rounds, the oracle's share of the first round's decisions, the
+# cloning's epochs per round, sequences and learning rate, and every how many epochs the
+# policy is evaluated on validation episodes (0: only at the end of each round).
+ORACLE_DEFAULTS: dict[str, Any] = {
+    "decisions": 20_000,
+    "rounds": 1,
+    "expert_share": 0.5,
+    "epochs": 12,
+    "learning_rate": 1e-3,
+    "sequence_length": 64,
+    "sequences_per_batch": 16,
+    "eval_every": 4,
+}
+
+
+def oracle_settings(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """``settings`` over :data:`ORACLE_DEFAULTS`, checked; InputError (a ValueError) naming a bad key."""
+    if not isinstance(settings, Mapping):
+        raise InputError(f"the oracle settings must be a mapping of {', '.join(ORACLE_DEFAULTS)}, got {settings!r}")
+    unknown = sorted(set(settings) - set(ORACLE_DEFAULTS))
+    if unknown:
+        raise InputError(f"unknown oracle setting(s) {', '.join(unknown)}; allowed: {', '.join(ORACLE_DEFAULTS)}")
+    out = {**ORACLE_DEFAULTS, **settings}
+    for name in ("decisions", "rounds", "epochs", "sequence_length", "sequences_per_batch"):
+        out[name] = check_int(name, out[name], 1)
+    out["eval_every"] = check_int("eval_every", out["eval_every"], 0)
+    out["expert_share"] = check_number("expert_share", out["expert_share"], 0.0, 1.0)
+    out["learning_rate"] = check_number("learning_rate", out["learning_rate"], 0.0, low_open=True)
+    return out
+
+
+__all__ = ["Recipe", "RECIPES", "recipe", "ORACLE_DEFAULTS", "oracle_settings"]
 
 
 @dataclass(frozen=True)
@@ -86,7 +119,7 @@ RECIPES: dict[str, Recipe] = {
         env_kwargs={"expert_actions": True},
         extractor_kwargs={"audio_normalization": "log", "audio_encoder": "spectrum", "mask_features": True},
         policy_kwargs={"ortho_init": False},
-        pretrain={"decisions": 20_000, "rounds": 4, "expert_share": 0.5, "epochs": 4},
+        pretrain={"decisions": 20_000, "rounds": 1, "expert_share": 0.5, "epochs": 12, "eval_every": 4},
         n_envs=4,
         thesis_entropy=False,
         timesteps=0,

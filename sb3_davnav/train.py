@@ -43,9 +43,10 @@ from sb3_davnav.model_kinds import (
     EnvConfig,
     env_config_for,
 )
+from sb3_davnav.recipes import ORACLE_DEFAULTS, oracle_settings
 from sb3_davnav.recipes import recipe as get_recipe
 from sb3_davnav.threads import worker_count
-from sb3_davnav.validation import check_choice, check_int, check_number
+from sb3_davnav.validation import check_choice, check_int
 from sb3_davnav.zoo import (
     SCHEDULED_KEYS,
     check_hyperparams,
@@ -78,18 +79,9 @@ __all__ = [
 ]
 
 THESIS_TIMESTEPS = 7_500_000  # 10k updates x 150 steps x 5 processes
-# Learning from the oracle before PPO (TrainConfig.pretrain, see _pretrain): decisions
-# recorded in all, in how many DAgger rounds, the oracle's share of the first round's
-# decisions, and the cloning's epochs per round, sequences and learning rate.
-PRETRAIN_DEFAULTS: dict[str, Any] = {
-    "decisions": 20_000,
-    "rounds": 1,
-    "expert_share": 0.5,
-    "epochs": 12,
-    "learning_rate": 1e-3,
-    "sequence_length": 64,
-    "sequences_per_batch": 16,
-}
+# Learning from the oracle before PPO (TrainConfig.pretrain): the keys and defaults of
+# sb3_davnav.callbacks.learn_from_oracle.
+PRETRAIN_DEFAULTS = ORACLE_DEFAULTS
 # PPO steps of the quickstart after it learned from the oracle: none by default (in the
 # minutes a CPU affords PPO lowered the cloned policy's success, docs/learning.md); the
 # whole quickstart, evaluation included, takes about 10 minutes on a 2-core CPU.
@@ -159,16 +151,10 @@ class TrainConfig:
         """``pretrain`` over :data:`PRETRAIN_DEFAULTS`, checked (empty when there is none)."""
         if not self.pretrain:
             return {}
-        if not isinstance(self.pretrain, dict):
-            raise InputError(f"pretrain must be a mapping of {', '.join(PRETRAIN_DEFAULTS)}, got {self.pretrain!r}")
-        unknown = sorted(set(self.pretrain) - set(PRETRAIN_DEFAULTS))
-        if unknown:
-            raise InputError(f"pretrain: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(PRETRAIN_DEFAULTS)}")
-        settings = {**PRETRAIN_DEFAULTS, **self.pretrain}
-        for name in ("decisions", "rounds", "epochs", "sequence_length", "sequences_per_batch"):
-            check_int(f"pretrain {name}", settings[name], 1)
-        check_number("pretrain expert_share", settings["expert_share"], 0.0, 1.0)
-        check_number("pretrain learning_rate", settings["learning_rate"], 0.0, low_open=True)
+        try:
+            settings = oracle_settings(self.pretrain)
+        except ValueError as error:
+            raise InputError(f"pretrain: {error}") from None
         if not self.env.kwargs.get("expert_actions"):
             raise InputError("pretrain needs the env kwarg expert_actions=True (the oracle's action in info)")
         return settings
@@ -260,7 +246,8 @@ def train_config(
     """The run of a thesis agent (``davnav``, ``avwan``, ``avnav``) trained by ``recipe``
     (:mod:`sb3_davnav.recipes`: ``cpu`` by default, ``thesis`` for the thesis's settings);
     ``map_size`` defaults to the profile's (200 full, 64 small); ``settings`` are further
-    :class:`TrainConfig` fields (timesteps, n_envs, seed...), over the recipe's."""
+    :class:`TrainConfig` fields (timesteps, n_envs, seed, ``pretrain``...), over the
+    recipe's (``pretrain={}``: no learning from the oracle)."""
     from sb3_davnav.policies.extractors import PROFILES
 
     check_choice("model", model, MODEL_KINDS)
@@ -285,6 +272,7 @@ def train_config(
         policy_kwargs["features_extractor_kwargs"] = dict(how.extractor_kwargs)
     settings.setdefault("n_envs", how.n_envs)
     settings.setdefault("timesteps", how.timesteps)
+    settings.setdefault("pretrain", dict(how.pretrain))
     return TrainConfig(
         model=model,
         label=_label(model, profile, complex_scenarios),
@@ -293,7 +281,6 @@ def train_config(
         policy_kwargs=policy_kwargs,
         hyperparams=hyperparams,
         profile=profile,
-        pretrain=dict(how.pretrain),
         recipe=how.name,
         **settings,
     )
@@ -328,6 +315,7 @@ def train_config_from_zoo(path: str | os.PathLike, task: str | None = None, **se
         profile=str(profile),
         callbacks=entry.callbacks,
         env_wrapper=entry.env_wrapper,
+        pretrain=entry.pretrain,
         source=f"rl-zoo config {Path(path).resolve()}",
         **settings,
     )
@@ -336,16 +324,23 @@ def train_config_from_zoo(path: str | os.PathLike, task: str | None = None, **se
 @dataclass(frozen=True)
 class QuickstartConfig:
     """The README's main job: the small DAV-Nav learns the dynamic task from the oracle (the
-    cpu recipe: four DAgger rounds, 20,000 decisions, each round evaluated on the validation
-    episodes), optionally PPO after it, then its table beside the random and oracle agents."""
+    cpu recipe's behaviour cloning: 20,000 decisions, 12 epochs, validation episodes every 4
+    epochs for the learning curve), optionally PPO after it, then its table on the test
+    episodes beside the random and oracle agents."""
 
+    decisions: int = field(
+        default=ORACLE_DEFAULTS["decisions"], metadata=_help("decisions recorded for learning from the oracle")
+    )
+    epochs: int = field(default=ORACLE_DEFAULTS["epochs"], metadata=_help("epochs of cloning the oracle"))
     timesteps: int = field(
         default=QUICKSTART_TIMESTEPS,
-        metadata=_help("PPO steps after learning from the oracle (0, the default: none; then about 10 minutes in all)"),
+        metadata=_help("PPO steps after learning from the oracle; 0: none"),
     )
     n_envs: int = field(default=4, metadata=_help("parallel envs"))
     final_episodes: int = field(default=50, metadata=_help("test episodes per split in the final table"))
-    eval_episodes: int = field(default=10, metadata=_help("validation episodes per split in each round's evaluation"))
+    eval_episodes: int = field(
+        default=10, metadata=_help("validation episodes per split in each evaluation of the learning curve")
+    )
     workers: int = field(default=0, metadata=_help("processes of the final evaluation; 0: one per core"))
     device: str = field(default="auto", metadata=_help("torch device: auto, cpu, cuda"))
     seed: int = field(default=0, metadata=_help("seed of the run's envs and model"))
@@ -353,16 +348,20 @@ class QuickstartConfig:
     def train_config(self) -> TrainConfig:
         """The :class:`TrainConfig` of this quickstart."""
         timesteps = check_int("timesteps", self.timesteps, 0)
+        how = get_recipe("cpu")
+        pretrain = {**how.pretrain, "decisions": self.decisions, "epochs": self.epochs}
         return train_config(
             "davnav",
             "dynamic",
             "replica_like",
             profile="small",
+            recipe=how.name,
+            pretrain=pretrain,
             timesteps=timesteps,
             n_envs=self.n_envs,
             eval_freq=max(1, timesteps // 4) if timesteps else 0,
             eval_episodes=self.eval_episodes,
-            save_freq=max(1, timesteps // 6),
+            save_freq=max(1, timesteps // 6) if timesteps else 25_000,
             final_episodes=self.final_episodes,
             device=self.device,
             seed=self.seed,
@@ -535,98 +534,25 @@ def run_training(
 
 
 def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: dict, progress: bool) -> Path:
-    """Learning from the oracle before PPO, in ``rounds`` (DAgger): each round records
-    ``decisions / rounds`` decisions in the run's own envs - the oracle acting with a share
-    that falls from ``expert_share`` in the first round to 0 in the last, the learner (the
-    first round: random moves) the rest - adds them to the data set and clones the oracle
-    on all of it for ``epochs`` epochs; then the policy is evaluated on the validation
-    episodes (``eval_episodes`` per sound split). One round is plain behaviour cloning.
-
-    TensorBoard (``tb/pretrain``) gets per round, at the decisions recorded so far:
-    ``pretrain/loss``, ``pretrain/agreement``, ``pretrain/expert_share``,
-    ``pretrain/behaviour_success`` and ``eval/<sounds>/success`` (and ``spl``, ``dspl``), the
-    learning curve of this phase. The result is saved as ``pretrained.zip`` (a resumed run
-    starts from it instead of learning again; it stays, for comparing the phases) and its
-    figures in ``pretrain.json``."""
-    import torch as th
+    """Learning from the oracle before PPO (:func:`sb3_davnav.callbacks.learn_from_oracle`,
+    in ``cfg.pretrain``'s rounds; each round evaluated on ``eval_episodes`` validation
+    episodes per sound split, TensorBoard in ``tb/pretrain``). The result is saved as
+    ``pretrained.zip`` (a resumed run starts from it instead of learning again; it stays, for
+    comparing the phases) and its figures in ``pretrain.json``."""
     from stable_baselines3.common.logger import configure
 
-    from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
-    from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
+    from sb3_davnav.callbacks import learn_from_oracle
 
-    settings = cfg.pretrain_settings()
-    rounds = settings["rounds"]
-    per_round = -(-settings["decisions"] // rounds)
-    started = time.perf_counter()
     logger = configure(str(log_dir / "tb" / "pretrain"), ["tensorboard"])
-    demos, history = None, []
-    threads = th.get_num_threads()
     try:
-        for index in range(rounds):
-            share = settings["expert_share"]
-            if rounds > 1:
-                share *= (rounds - 1 - index) / (rounds - 1)
-            if progress:
-                print(f"learning from the oracle, round {index + 1}/{rounds}: recording {per_round:,} decisions "
-                      f"({share:.0%} of them the oracle's, the rest the {'learner' if index else 'random moves'})",
-                      flush=True)
-            part = collect_demonstrations(
-                env, per_round, share, seed=cfg.seed + index, learner=model if index > 0 else None
-            )
-            demos = part if demos is None else demos.extend(part)
-            # The env workers wait while the policy learns: let torch have every core meanwhile.
-            th.set_num_threads(max(threads, os.cpu_count() or 1))
-            stats = behaviour_clone(
-                model,
-                demos,
-                epochs=settings["epochs"],
-                sequences_per_batch=settings["sequences_per_batch"],
-                sequence_length=settings["sequence_length"],
-                learning_rate=settings["learning_rate"],
-                seed=cfg.seed + index,
-            )
-            th.set_num_threads(threads)
-            step = len(demos)
-            record = {"round": index + 1, "decisions": step, "expert_share": share,
-                      "behaviour_success": part.success_rate, "loss": stats["loss"], "agreement": stats["agreement"]}
-            if cfg.eval_episodes > 0:
-                agent = ModelAgent(model)
-                for sounds in SOUNDS:
-                    config = cfg.env.for_condition(Condition(sounds, "clean", "val"))
-                    episodes = fixed_episodes(config, cfg.eval_episodes)
-                    means = summarize(evaluate_in_process(agent, config, episodes)[0])
-                    for key in ("success", cfg.primary):
-                        record[f"eval/{sounds}/{key}"] = means[key]
-            for key, value in record.items():
-                if key != "round":
-                    logger.record(key if key.startswith("eval/") else f"pretrain/{key}", value)
-            logger.dump(step)
-            history.append(record)
-            if progress:
-                evals = ", ".join(f"{k.split('/')[1]} SR {100 * v:.0f} %" for k, v in record.items()
-                                  if k.endswith("/success"))
-                validation = f"; validation: {evals}" if evals else ""
-                print(f"  agreement with the oracle {stats['agreement']:.2f}{validation}", flush=True)
+        summary = learn_from_oracle(
+            model, env, cfg.pretrain_settings(), eval_env=cfg.env, eval_episodes=cfg.eval_episodes,
+            seed=cfg.seed, logger=logger, progress=progress,
+        )
     finally:
-        th.set_num_threads(threads)
         logger.close()
-    assert demos is not None
-    summary = {
-        **settings,
-        "episodes": len(demos.episodes),
-        "stop_share": demos.stop_share,
-        "record_seconds": round(demos.seconds, 1),
-        "loss": history[-1]["loss"],
-        "agreement": history[-1]["agreement"],
-        "rounds_done": history,
-        "seconds": round(time.perf_counter() - started, 1),
-    }
-    del demos
     write_text_atomic(log_dir / "pretrain.json", json.dumps(summary, indent=1))
-    path = save_model(model, log_dir / PRETRAINED, {**metadata, "num_timesteps": 0, "pretrain": summary})
-    if progress:
-        print(f"learning from the oracle done in {summary['seconds'] / 60:.1f} min", flush=True)
-    return path
+    return save_model(model, log_dir / PRETRAINED, {**metadata, "num_timesteps": 0, "pretrain": summary})
 
 
 # ---------------------------------------------------------------------------- resuming and folders

@@ -100,7 +100,8 @@ class ZooEntry:
     ``evaluated_policy_kwargs`` its value; ``hyperparams`` are the algorithm arguments (with
     ``lin_<x>`` strings kept); ``timesteps``, ``n_envs``, ``eval_freq`` and
     ``eval_episodes`` are None where the file does not set them; ``callbacks`` are the
-    file's callbacks other than the navigation metrics and evaluation ones.
+    file's callbacks other than the navigation metrics and evaluation ones and the learning
+    from the oracle, whose settings are ``pretrain`` (empty: none).
     """
 
     path: Path
@@ -117,6 +118,7 @@ class ZooEntry:
     eval_episodes: int | None = None
     callbacks: list = field(default_factory=list)
     env_wrapper: Any = None
+    pretrain: dict = field(default_factory=dict)
 
     @property
     def where(self) -> str:
@@ -171,6 +173,13 @@ def read_zoo_entry(path: str | os.PathLike, task: str | None = None) -> ZooEntry
         if str(callback_name).endswith(".NavigationEvalCallback"):
             entry.eval_freq = int((kwargs or {}).get("eval_freq", 50_000))
             entry.eval_episodes = int((kwargs or {}).get("n_eval_episodes", 20))
+        elif str(callback_name).endswith(".LearnFromOracleCallback"):
+            # sb3-davnav train learns from the oracle itself (pretrained.zip, resumable).
+            settings = dict(kwargs or {})
+            settings.pop("verbose", None)
+            if "eval_episodes" in settings:
+                entry.eval_episodes = int(settings.pop("eval_episodes"))
+            entry.pretrain = settings
         elif not str(callback_name).endswith(".NavigationMetricsCallback"):
             entry.callbacks.append(spec)
     return entry

@@ -111,7 +111,7 @@ def _tiny_run(**settings: Any):
 
     base = dict(
         map_size=32, max_episode_steps=6, timesteps=150, n_envs=1, vec_env="dummy", eval_freq=0,
-        eval_episodes=1, save_freq=150, final_episodes=0, workers=1,
+        eval_episodes=1, save_freq=150, final_episodes=0, workers=1, pretrain={},
     )
     base.update(settings)
     return train_config("davnav", **base)
@@ -120,8 +120,8 @@ def _tiny_run(**settings: Any):
 @pytest.fixture(scope="session")
 def tiny_run() -> Callable[..., Any]:
     """``tiny_run(**settings)``: the TrainConfig of a few-step small DAV-Nav run in one
-    DummyVecEnv (a 32-cell map, six-decision episodes, no evaluation); ``settings`` are
-    TrainConfig fields."""
+    DummyVecEnv (a 32-cell map, six-decision episodes, no evaluation, PPO only: no learning
+    from the oracle); ``settings`` are TrainConfig fields."""
     return _tiny_run
 
 

@@ -83,7 +83,7 @@ def test_train_from_flags_and_from_a_zoo_file_then_resume(tmp_path, capsys):
     run = tmp_path / "avnav"
     tiny = ["--timesteps", "150", "--n-envs", "1", "--vec-env", "dummy", "--eval-freq", "0", "--final-episodes", "0"]
     code, stdout, _ = _cli(capsys, "train", "--model", "avnav", "--task", "static", "--max-episode-steps", "6",
-                           *tiny, "--log-dir", str(run))
+                           "--recipe", "thesis", *tiny, "--log-dir", str(run))
     assert code == 0 and f"tensorboard --logdir {run / 'tb'}" in stdout
     saved = json.loads((run / "run.json").read_text())
     assert saved["model"] == "avnav" and saved["env"]["env_id"] == "AudioGoal-v0"
@@ -105,9 +105,12 @@ def test_train_from_flags_and_from_a_zoo_file_then_resume(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_quickstart_runs_end_to_end(tmp_path, capsys):
-    code, stdout, _ = _cli(capsys, "quickstart", "--timesteps", "150", "--n-envs", "1", "--episodes", "1",
-                           "--eval-episodes", "1", "--workers", "1", "--log-dir", str(tmp_path / "qs"))
+    code, stdout, _ = _cli(capsys, "quickstart", "--decisions", "40", "--epochs", "2", "--timesteps", "150",
+                           "--n-envs", "1", "--episodes", "1", "--eval-episodes", "1", "--workers", "1",
+                           "--log-dir", str(tmp_path / "qs"))
     assert code == 0
+    cloned = json.loads((tmp_path / "qs" / "pretrain.json").read_text())
+    assert cloned["decisions"] == 40 and [p["epoch"] for p in cloned["validation_curve"]] == [2]
     assert f"tensorboard --logdir {tmp_path / 'qs' / 'tb'}" in stdout
     assert (tmp_path / "qs" / "final.zip").is_file() and (tmp_path / "qs" / "evaluation" / "results.md").is_file()
     code, _, err = _cli(capsys, "quickstart", "--log-dir", str(tmp_path / "qs"))
@@ -194,4 +197,6 @@ def test_options_take_their_defaults_from_the_config_dataclasses_and_a_given_zer
     with pytest.raises(SystemExit):
         main(["train", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert f"parallel envs (default {TrainConfig.n_envs})" in text and "(default 7,500,000)" in text
+    assert f"processes of the final evaluation; 0: one per core (default {TrainConfig.workers})" in text
+    assert "parallel envs (default the recipe's: cpu 4, thesis 5)" in text  # the recipe decides these
+    assert "(default the recipe's: cpu 0, thesis 7,500,000)" in text

@@ -14,7 +14,9 @@ def test_the_cpu_recipe_is_the_default():
     assert cfg.recipe == "cpu" and cfg.pretrain and cfg.env.kwargs["expert_actions"] is True
     assert cfg.policy_kwargs["features_extractor_kwargs"]["audio_encoder"] == "spectrum"
     assert cfg.policy_kwargs["ortho_init"] is False and cfg.n_envs == 4
-    assert QuickstartConfig().train_config().recipe == "cpu"
+    assert cfg.timesteps == 0 and cfg.pretrain["rounds"] == 1  # cloning the oracle, no PPO by default
+    quick = QuickstartConfig().train_config()
+    assert quick.recipe == "cpu" and quick.timesteps == 0 and quick.eval_freq == 0
 
 
 @pytest.mark.parametrize("model, entropy", [("davnav", 0.02), ("avwan", 0.02), ("avnav", 0.2)])
@@ -22,7 +24,7 @@ def test_the_thesis_recipe_is_the_thesis_settings(model, entropy):
     cfg = train_config(model, recipe="thesis")
     assert cfg.hyperparams == {"ent_coef": entropy}  # DAVNavPPO's defaults are the thesis's
     assert cfg.pretrain == {} and "expert_actions" not in cfg.env.kwargs
-    assert cfg.policy_kwargs == {"profile": "small"} and cfg.n_envs == 5
+    assert cfg.policy_kwargs == {"profile": "small"} and cfg.n_envs == 5 and cfg.timesteps == 7_500_000
 
 
 def test_settings_given_override_the_recipes():

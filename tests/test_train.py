@@ -85,4 +85,4 @@ def test_the_workflow_module_keeps_the_names_scripts_import_from_it():
     assert workflow.train_config_from_zoo is train.train_config_from_zoo and workflow.TrainConfig is train.TrainConfig
     assert workflow.load_zoo_config is zoo.load_zoo_config and workflow.record_episodes is record.record_episodes
     assert workflow._set_threads is threads.set_threads  # tools/probe.py
-    assert workflow.QUICKSTART_TIMESTEPS == 12_000 and issubclass(workflow.InputError, ValueError)
+    assert workflow.QUICKSTART_TIMESTEPS == 0 and issubclass(workflow.InputError, ValueError)

@@ -1,6 +1,7 @@
-"""rl-zoo: every zoo_configs file holds the thesis's settings and trains with
-``rl_zoo3.train --algo ppo_lstm --gym-packages sb3_davnav``, logging the nav/ scalars;
-``rl_zoo3.enjoy`` plays the result and ``sb3-davnav record`` films it."""
+"""rl-zoo: the full-profile zoo_configs files hold the thesis's settings, the small ones the
+cpu recipe's; every file trains with ``rl_zoo3.train --algo ppo_lstm --gym-packages
+sb3_davnav``, logging the nav/ scalars; ``rl_zoo3.enjoy`` plays the result and
+``sb3-davnav record`` films it."""
 
 from __future__ import annotations
 
@@ -37,7 +38,9 @@ def test_there_is_a_file_for_every_model_audio_and_profile():
 
 
 @pytest.mark.parametrize("path", ZOO_FILES, ids=[p.stem for p in ZOO_FILES])
-def test_zoo_files_hold_the_thesis_settings(path):
+def test_zoo_files_hold_the_thesis_settings_or_the_cpu_recipe(path):
+    from sb3_davnav.recipes import RECIPES
+
     content = yaml.safe_load(path.read_text())
     assert set(content) == set(ENV_IDS)
     model = path.stem.split("_")[0]
@@ -46,26 +49,44 @@ def test_zoo_files_hold_the_thesis_settings(path):
     for env_id in ENV_IDS:
         hp = content[env_id]
         assert hp["policy"] == policy
-        assert hp["policy_kwargs"] == f"dict(profile='{'small' if small else 'full'}')"
         for key, value in env_kwargs.items():
             assert hp["env_kwargs"][key] == value
         assert hp["env_kwargs"].get("complex_scenarios", False) is complex_
         if "maps" in env_kwargs:
             assert hp["env_kwargs"]["map_size"] == (64 if small else 200)
-        # FACTS section 2; floats must be floats (PyYAML reads a bare 3e-4 as a string).
-        assert hp["n_steps"] == 150 and hp["n_envs"] == 5 and hp["batch_size"] == 150 * 5
-        assert hp["n_epochs"] == 4 and hp["learning_rate"] == "lin_2.5e-4" and hp["clip_range"] == "lin_0.1"
-        assert hp["ent_coef"] == ent_coef and hp["vf_coef"] == 0.5 and hp["max_grad_norm"] == 0.5
+        assert hp["vf_coef"] == 0.5 and hp["max_grad_norm"] == 0.5
         assert hp["gamma"] == 0.99 and hp["gae_lambda"] == 0.95
-        assert isinstance(hp["n_timesteps"], float) and hp["n_timesteps"] == (1e6 if small else 7.5e6)
-        assert hp["callback"][0] == "sb3_davnav.callbacks.NavigationMetricsCallback"
-        assert "sb3_davnav.callbacks.NavigationEvalCallback" in hp["callback"][1]
+        names = [c if isinstance(c, str) else next(iter(c)) for c in hp["callback"]]
+        assert names[-2] == "sb3_davnav.callbacks.NavigationMetricsCallback"
+        assert names[-1] == "sb3_davnav.callbacks.NavigationEvalCallback"
+        if not small:  # FACTS section 2
+            assert hp["policy_kwargs"] == "dict(profile='full')"
+            assert hp["n_steps"] == 150 and hp["n_envs"] == 5 and hp["batch_size"] == 150 * 5
+            assert hp["n_epochs"] == 4 and hp["learning_rate"] == "lin_2.5e-4" and hp["clip_range"] == "lin_0.1"
+            assert hp["ent_coef"] == ent_coef
+            assert isinstance(hp["n_timesteps"], float) and hp["n_timesteps"] == 7.5e6
+            assert len(names) == 2
+            continue
+        cpu = RECIPES["cpu"]  # the small files follow the recipe (less DAVNavPPO's own terms)
+        ppo = {k: v for k, v in cpu.hyperparams.items() if k not in ("imitation_coef", "value_warmup")}
+        # Floats must be floats (PyYAML reads a bare 1e-4 as a string).
+        assert isinstance(hp["learning_rate"], float) and {k: hp[k] for k in ppo} == ppo and hp["n_envs"] == cpu.n_envs
+        assert hp["n_timesteps"] == cpu.timesteps and hp["env_kwargs"]["expert_actions"] is True
+        extractor = ", ".join(f"{k}={v!r}" for k, v in cpu.extractor_kwargs.items())
+        expected = f"dict(profile='small', ortho_init=False, features_extractor_kwargs=dict({extractor}))"
+        assert hp["policy_kwargs"] == expected
+        assert names[0] == "sb3_davnav.callbacks.LearnFromOracleCallback"
+        oracle = hp["callback"][0][names[0]]
+        assert {k: oracle[k] for k in ("decisions", "epochs", "eval_every")} == {
+            k: cpu.pretrain[k] for k in ("decisions", "epochs", "eval_every")
+        }
 
 
 def _tiny_copy(path: Path, folder: Path) -> Path:
     """The zoo file with a few-step run: one env, 16-step rollouts, the small profile (the
     full one is the same string evaluated the same way), a 32-cell map, six-decision
-    episodes, an evaluation every 16 steps."""
+    episodes, an evaluation every 16 steps; the small files' cloning of the oracle on 20
+    decisions for one epoch."""
     content = yaml.safe_load(path.read_text())
     for hp in content.values():
         hp.update(n_timesteps=32, n_envs=1, n_steps=16, batch_size=16)
@@ -74,7 +95,12 @@ def _tiny_copy(path: Path, folder: Path) -> Path:
         if "map_size" in hp["env_kwargs"]:
             hp["env_kwargs"]["map_size"] = 32
         evaluation = {"eval_freq": 16, "n_eval_episodes": 1, "verbose": 0}
-        hp["callback"][1] = {"sb3_davnav.callbacks.NavigationEvalCallback": evaluation}
+        hp["callback"][-1] = {"sb3_davnav.callbacks.NavigationEvalCallback": evaluation}
+        first = hp["callback"][0]
+        if isinstance(first, dict) and "sb3_davnav.callbacks.LearnFromOracleCallback" in first:
+            first["sb3_davnav.callbacks.LearnFromOracleCallback"] = {
+                "decisions": 20, "epochs": 1, "eval_episodes": 1, "verbose": 0,
+            }
     out = folder / path.name
     out.write_text(yaml.safe_dump(content))
     return out
@@ -114,6 +140,8 @@ def test_every_zoo_file_trains_and_logs_nav_scalars(tmp_path, monkeypatch, path,
     for key in ("success", "spl", "sna", "dspl", "dsna", "episode_length", "collisions"):
         assert f"nav/{key}" in tags
     assert "eval/heard/spl" in tags and "eval/unheard/dspl" in tags
+    if "_small" in path.stem:  # the cpu recipe cloned the oracle first
+        assert "pretrain/agreement" in tags and "pretrain/behaviour_success" in tags
     assert (tmp_path / "logs" / "ppo_lstm" / f"{env_id}_1" / f"{env_id}.zip").is_file()
 
 

@@ -1,7 +1,10 @@
 # DAV-Nav (the thesis): 3x3 waypoints with a planner, geometric map fused with spatial audio.
 # small profile (fewer channels, 128-d embeddings, 64-cell map): for CPUs; complex audio scenarios.
-# PPO settings of the thesis (FACTS section 2): clip 0.1 and lr 2.5e-4 decaying linearly,
-# 4 epochs of one minibatch (batch_size = n_steps * n_envs), 150 steps per rollout, 5 envs.
+# The cpu training recipe (sb3_davnav/recipes.py, docs/learning.md): the policy first clones
+# the shortest-path oracle (LearnFromOracleCallback: 20,000 recorded decisions, 12 epochs,
+# validation episodes every 4 epochs), then PPO runs for n_timesteps (0: none, the recipe's
+# default; `-n 50000` adds PPO: constant lr 1e-4, clip 0.1, 128-step rollouts of 4 envs).
+# The thesis's PPO settings are in the full-profile files.
 #
 #   python -m rl_zoo3.train --algo ppo_lstm --env DynamicAudioGoal-v0 --gym-packages sb3_davnav \
 #       --conf-file zoo_configs/davnav_complex_small.yml --vec-env subproc --eval-freq -1 -tb runs/zoo
@@ -9,31 +12,37 @@
 # (AudioGoal-v0 for the static task.) See zoo_configs/README.md for enjoy and video.
 DynamicAudioGoal-v0: &davnav
   policy: sb3_davnav.policies.DAVNavPolicy
-  policy_kwargs: "dict(profile='small')"
+  policy_kwargs: "dict(profile='small', ortho_init=False, features_extractor_kwargs=dict(audio_normalization='log', audio_encoder='spectrum', mask_features=True))"
   env_kwargs:
     scenes: replica_like
+    expert_actions: true  # the oracle's action in info, for the cloning (training only)
     action_space: waypoints
     waypoint_grid: 3
     maps: [geometric]
     map_size: 64  # geometric-map crop, 0.1 m cells
     complex_scenarios: true  # second sound, distractor, SpecAugment (thesis 5.3)
-  n_envs: 5
-  n_timesteps: !!float 1e6  # about 3 h at ~100 steps/s on a 2-core CPU
-  n_steps: 150
-  batch_size: 750
+  n_envs: 4
+  n_timesteps: 0  # PPO steps after the cloning
+  n_steps: 128
+  batch_size: 256
   n_epochs: 4
-  learning_rate: lin_2.5e-4
-  clip_range: lin_0.1
-  ent_coef: 0.02
+  learning_rate: !!float 1e-4
+  clip_range: 0.1
+  ent_coef: 0.01
   vf_coef: 0.5
   max_grad_norm: 0.5
   gamma: 0.99
   gae_lambda: 0.95
   normalize_advantage: true
   callback:
+    - sb3_davnav.callbacks.LearnFromOracleCallback:
+        decisions: 20000
+        epochs: 12
+        eval_every: 4
+        eval_episodes: 10
     - sb3_davnav.callbacks.NavigationMetricsCallback
     - sb3_davnav.callbacks.NavigationEvalCallback:
-        eval_freq: 50000
+        eval_freq: 25000
         n_eval_episodes: 20
 
 # The static task: the same agent; its training episodes all have a static source.

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -176,6 +177,7 @@ def behaviour_clone(
     seed: int = 0,
     logger: Any = None,
     progress: bool = False,
+    on_epoch: Callable[[int, dict[str, float]], None] | None = None,
 ) -> dict[str, float]:
     """Train ``model.policy`` (a :class:`~sb3_davnav.policies.GRUPolicy`) toward the oracle's
     actions of ``demos``: cross-entropy on sequences of at most ``sequence_length``
@@ -183,8 +185,10 @@ def behaviour_clone(
     Adam at ``learning_rate`` (the policy's own optimizer, its rate restored afterwards).
 
     Logs ``pretrain/loss`` and ``pretrain/agreement`` (the share of decisions where the
-    policy's most likely action is the oracle's) per epoch to ``logger`` when given, and
-    returns the last epoch's values with ``seconds``.
+    policy's most likely action is the oracle's) per epoch to ``logger`` when given, calls
+    ``on_epoch(epoch, stats)`` after each epoch (``epoch`` from 1; the policy in evaluation
+    mode meanwhile), and returns the last epoch's values with ``seconds`` (the time spent
+    learning, without ``on_epoch``'s).
     """
     epochs = check_int("epochs", epochs, 1)
     sequences_per_batch = check_int("sequences_per_batch", sequences_per_batch, 1)
@@ -200,6 +204,7 @@ def behaviour_clone(
     hidden_shape = (policy.lstm_actor.num_layers, policy.lstm_actor.hidden_size)
     device = policy.device
     chunks = _chunks(demos.episodes, sequence_length)
+    elsewhere = 0.0  # seconds spent in on_epoch
     started = time.perf_counter()
     stats: dict[str, float] = {}
     try:
@@ -227,11 +232,17 @@ def behaviour_clone(
             if progress:
                 print(f"behaviour cloning epoch {epoch + 1}/{epochs}: loss {stats['loss']:.3f}, "
                       f"agreement with the oracle {stats['agreement']:.3f}", flush=True)
+            if on_epoch is not None:
+                clock = time.perf_counter()
+                policy.set_training_mode(False)
+                on_epoch(epoch + 1, dict(stats))
+                policy.set_training_mode(True)
+                elsewhere += time.perf_counter() - clock
     finally:
         for group, rate in zip(optimizer.param_groups, saved_rates):
             group["lr"] = rate
         policy.set_training_mode(False)
-    stats["seconds"] = time.perf_counter() - started
+    stats["seconds"] = time.perf_counter() - started - elsewhere
     return stats
 
 

@@ -89,6 +89,21 @@ def test_the_behaviour_mixes_the_oracle_with_random_open_moves_but_never_a_rando
     assert all(action == tag % 9 for tag, action in venv.envs[0].env.taken)
 
 
+@pytest.mark.slow
+def test_from_the_second_round_on_the_learner_acts_and_rounds_add_up():
+    venv = vec(n_envs=2, constant=3)
+    model = DAVNavPPO("DAVNavPolicy", venv, policy_kwargs=SMALL, seed=0)
+    first = collect_demonstrations(venv, 30, expert_share=0.0, seed=0)
+    taken_before = len(venv.envs[0].env.taken)
+    second = collect_demonstrations(venv, 40, expert_share=0.0, seed=1, learner=model)
+    stops = [action for _tag, action in venv.envs[0].env.taken[taken_before:] if action == 4]
+    assert stops  # the untrained learner says STOP at times, the random moves never do
+    both = first.extend(second)
+    assert len(both) == 70 and len(both.episodes) == len(first.episodes) + len(second.episodes)
+    np.testing.assert_array_equal(np.sort(np.concatenate(both.episodes)), np.arange(70))
+    np.testing.assert_array_equal(both.observations["depth"][30:], second.observations["depth"])
+
+
 def test_demonstrations_need_the_oracles_action_in_info():
     with pytest.raises(ValueError, match="expert_actions=True"):
         collect_demonstrations(vec(with_expert=False), 10)
@@ -128,6 +143,9 @@ def test_a_run_clones_once_and_resumes_from_the_cloned_policy(tmp_path, scene_ca
     result = run_training(cfg, log_dir, progress=False)
     summary = json.loads((log_dir / "pretrain.json").read_text())
     assert summary["decisions"] == 40 and 0.0 <= summary["agreement"] <= 1.0
+    rounds = summary["rounds_done"]
+    assert [r["decisions"] for r in rounds] == [20, 40] and [r["expert_share"] for r in rounds] == [0.5, 0.0]
+    assert all("eval/heard/success" in r and "eval/unheard/spl" in r for r in rounds)
     assert (log_dir / "pretrained.zip").is_file() and result.model_path.is_file()
     (log_dir / "pretrain.json").unlink()
     (log_dir / "final.zip").unlink()
