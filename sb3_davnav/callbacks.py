@@ -454,7 +454,7 @@ def learn_from_oracle(
         if progress:
             shown = ", ".join(f"{k.split('/')[1]} SR {100 * v:.0f} %" for k, v in figures.items()
                               if k.endswith("/success"))
-            print(f"  epoch {epoch}: validation {shown}", flush=True)
+            print(f"    validation ({eval_episodes} episodes per split): {shown}", flush=True)
         return figures
 
     # The round being learned, for on_epoch.
@@ -462,6 +462,9 @@ def learn_from_oracle(
 
     def on_epoch(epoch: int, stats: dict[str, float]) -> None:
         step = now["first_epoch"] + epoch
+        if progress:
+            print(f"  cloning epoch {epoch}/{epochs}: agreement with the oracle {stats['agreement']:.2f}, "
+                  f"loss {stats['loss']:.3f}", flush=True)
         figures: dict[str, float] = {}
         if evaluating and ((every and epoch % every == 0) or epoch == epochs):
             th.set_num_threads(threads)

@@ -40,7 +40,7 @@ __all__ = ["RunPlan", "LearningPlan", "load_plan", "run_plan", "write_report", "
 
 DEFAULT_PLAN = Path(__file__).with_name("learning.yml")
 _RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "pretrain", "seeds")
-_PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "baselines", "runs")
+_PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "eval_episodes", "baselines", "runs")
 
 
 @dataclass(frozen=True)
@@ -52,7 +52,7 @@ class RunPlan:
     task: str
     complex: bool = False
     audio_ablation: bool = False
-    timesteps: int = 50_000
+    timesteps: int = 0
     pretrain: dict = field(default_factory=dict)
     seeds: tuple[int, ...] = (0,)
 
@@ -70,6 +70,7 @@ class LearningPlan:
     profile: str = "small"
     recipe: str = "cpu"
     final_episodes: int = 100
+    eval_episodes: int = 20
     baselines: tuple[str, ...] = ("random", "oracle")
     source: str = str(DEFAULT_PLAN)
 
@@ -103,7 +104,7 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
             task=check_choice(f"run {name} task", spec.get("task", "dynamic"), TASKS),
             complex=bool(spec.get("complex", False)),
             audio_ablation=bool(spec.get("audio_ablation", False)),
-            timesteps=check_int(f"run {name} timesteps", spec.get("timesteps", 50_000), 1),
+            timesteps=check_int(f"run {name} timesteps", spec.get("timesteps", 0), 0),
             pretrain=dict(spec.get("pretrain") or {}),
             seeds=tuple(check_int("seeds", s, 0) for s in spec.get("seeds", seeds)),
         )
@@ -113,6 +114,7 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
         profile=str(data.get("profile", "small")),
         recipe=str(data.get("recipe", "cpu")),
         final_episodes=check_int("final_episodes", data.get("final_episodes", 100), 1, 1000),
+        eval_episodes=check_int("eval_episodes", data.get("eval_episodes", 20), 0, 500),
         baselines=tuple(data.get("baselines", ("random", "oracle"))),
         source=str(path),
     )
@@ -129,8 +131,9 @@ def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
         recipe=plan.recipe,
         timesteps=run.timesteps,
         seed=seed,
-        eval_freq=0,  # the final evaluation is the benchmark's
-        save_freq=max(1, run.timesteps // 10),
+        eval_freq=0,  # no evaluations during PPO: the final evaluation is the benchmark's
+        eval_episodes=plan.eval_episodes,  # of the learning curve while cloning the oracle
+        save_freq=max(1, run.timesteps // 10) if run.timesteps else 25_000,
         final_episodes=plan.final_episodes,
     )
     if run.pretrain:
@@ -255,6 +258,7 @@ def _baseline_results(folder: Path) -> list[EvaluationResult]:
 
 
 def _curve(log_dir: Path, tag: str) -> list[tuple[int, float]]:
+    """The TensorBoard scalar ``tag`` of a run's PPO phase, as (step, value) points."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     runs = sorted((log_dir / "tb").glob("DAVNavPPO_*"))
@@ -267,7 +271,13 @@ def _curve(log_dir: Path, tag: str) -> list[tuple[int, float]]:
     return sorted(dict(points).items())
 
 
-def _plot(curves: dict[str, list[tuple[int, float]]], path: Path, title: str) -> bool:
+def _validation_curve(pretrain: dict, sounds: str) -> list[tuple[int, float]]:
+    """Validation success against the cloning epoch (``pretrain.json``'s curve)."""
+    key = f"eval/{sounds}/success"
+    return [(point["epoch"], point[key]) for point in pretrain.get("validation_curve", []) if key in point]
+
+
+def _plot(curves: dict[str, list[tuple[int, float]]], path: Path, title: str, xlabel: str, ylabel: str) -> bool:
     try:
         import matplotlib
 
@@ -280,9 +290,10 @@ def _plot(curves: dict[str, list[tuple[int, float]]], path: Path, title: str) ->
     for label, points in curves.items():
         if points:
             steps, values = zip(*points)
-            axis.plot(steps, [100 * v for v in values], label=label)
-    axis.set_xlabel("PPO environment steps (after behaviour cloning)")
-    axis.set_ylabel("training success, last 100 episodes (%)")
+            axis.plot(steps, [100 * v for v in values], marker="o", label=label,
+                      linestyle="--" if "unheard" in label else "-")
+    axis.set_xlabel(xlabel)
+    axis.set_ylabel(ylabel)
     axis.set_ylim(0, 100)
     axis.set_title(title)
     axis.grid(alpha=0.3)
@@ -304,7 +315,8 @@ def write_report(
     figures = output.parent / "results"
     results: list[EvaluationResult] = []
     rows = []
-    curves: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
+    cloning: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
+    ppo: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
     missing = []
     for run in plan.runs.values():
         for seed in run.seeds:
@@ -316,16 +328,22 @@ def write_report(
                 continue
             results += found
             pretrain = _read_json(log_dir / "pretrain.json") or {}
-            success = _curve(log_dir, "nav/success")
-            label = found[0].label + (f" seed {seed}" if len(run.seeds) > 1 else "")
-            curves[run.task][f"{label} [{run.scenario}]"] = success
+            label = found[0].label + (f" seed {seed}" if len(run.seeds) > 1 else "") + f" [{run.scenario}]"
+            validation = {sounds: _validation_curve(pretrain, sounds) for sounds in SOUNDS}
+            for sounds, points in validation.items():
+                cloning[run.task][f"{label}, {sounds}"] = points
+            success = _curve(log_dir, "nav/success") if bench["timesteps"] else []
+            if success:
+                ppo[run.task][label] = success
+            last = " / ".join(f"{100 * points[-1][1]:.0f}" if points else "-" for points in validation.values())
             ppo_seconds = bench["seconds"] - pretrain.get("seconds", 0.0)
+            speed = f"{bench['timesteps'] / max(ppo_seconds, 1e-9):.0f}" if bench["timesteps"] else "-"
+            record = pretrain.get("record_seconds", 0.0)
             rows.append(
-                f"| {run.name} | {seed} | {pretrain.get('decisions', 0):,} "
-                f"| {pretrain.get('agreement', float('nan')):.2f} "
-                f"| {bench['timesteps']:,} | {100 * success[-1][1] if success else float('nan'):.0f} "
-                f"| {bench['seconds'] / 60:.1f} | {pretrain.get('seconds', 0) / 60:.1f} "
-                f"| {bench['timesteps'] / max(ppo_seconds, 1e-9):.0f} | `{bench['command']}` |"
+                f"| {run.name} | {seed} | {pretrain.get('decisions', 0):,} | {pretrain.get('epochs', 0)} "
+                f"| {pretrain.get('agreement', float('nan')):.2f} | {last} "
+                f"| {bench['timesteps']:,} | {bench['seconds'] / 60:.1f} | {pretrain.get('seconds', 0) / 60:.1f} "
+                f"| {pretrain.get('decisions', 0) / max(record, 1e-9):.0f} | {speed} | `{bench['command']}` |"
             )
     for task, scenario in sorted({(r.task, r.scenario) for r in plan.runs.values()}):
         results += _baseline_results(log_root / f"baselines-{task}-{scenario}")
@@ -342,18 +360,26 @@ def write_report(
     lines += [
         "## Runs",
         "",
-        "| run | seed | cloned decisions | agreement with the oracle | PPO steps | final training SR (%) "
-        "| wall time (min) | of it cloning (min) | PPO steps/s | command |",
-        "|:--|--:|--:|--:|--:|--:|--:|--:|--:|:--|",
+        "| run | seed | cloned decisions | epochs | agreement with the oracle | validation SR heard / unheard (%) "
+        "| PPO steps | wall time (min) | of it learning from the oracle (min) | recorded decisions/s "
+        "| PPO steps/s | command |",
+        "|:--|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|:--|",
         *rows,
+        "",
+        "Wall time includes the final evaluation of the model (the baselines are evaluated once per table, "
+        "apart). Validation SR: the last evaluation during the cloning, on validation episodes.",
         "",
     ]
     if missing:
         lines += [f"Not run yet: {', '.join(missing)}.", ""]
-    for task, task_curves in curves.items():
-        title = f"{task.capitalize()} task: training success"
-        if task_curves and _plot(task_curves, figures / f"curves-{task}.png", title):
+    for task in ("dynamic", "static"):
+        if cloning[task] and _plot(cloning[task], figures / f"curves-{task}.png",
+                                   f"{task.capitalize()} task: learning from the oracle",
+                                   "cloning epoch", "validation success (%)"):
             lines += [f"![{task} learning curves](results/curves-{task}.png)", ""]
+        if ppo[task] and _plot(ppo[task], figures / f"ppo-{task}.png", f"{task.capitalize()} task: PPO after cloning",
+                               "PPO environment steps", "training success, last 100 episodes (%)"):
+            lines += [f"![{task} PPO curves](results/ppo-{task}.png)", ""]
     output.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(output, "\n".join(lines))
     return output

@@ -7,56 +7,61 @@
 # checkpoints and resumes, so the benchmark can be spread over several sittings.
 #
 # Keys of a run: model (avnav, avwan, davnav), task (static, dynamic), complex (bool),
-# audio_ablation (bool: the spectrogram zeroed, the control), timesteps (PPO steps),
-# pretrain (overrides of the recipe's behaviour cloning: decisions, epochs, expert_share...).
+# audio_ablation (bool: the spectrogram zeroed, the control), timesteps (PPO steps after
+# the cloning; 0, the cpu recipe's default: none), pretrain (overrides of the recipe's
+# cloning of the oracle: decisions, epochs, eval_every, expert_share...).
+#
+# DAV-Nav's and AV-WaN's decisions are waypoints (about 3 primitive steps each); AV-Nav's
+# are primitive steps, so its episodes hold about three times as many decisions.
 
 scenes: replica_like
 profile: small
 recipe: cpu
 seeds: [0]
 final_episodes: 100     # per sound split, the first episodes of the fixed test set
+eval_episodes: 20       # validation episodes per split in each evaluation of the learning curve
 baselines: [random, oracle]
 
 runs:
   davnav-dynamic:
     model: davnav
     task: dynamic
-    timesteps: 60000
-    pretrain: {decisions: 30000, epochs: 12}
+    timesteps: 0
+    pretrain: {decisions: 40000, epochs: 12}
   davnav-dynamic-noaudio:
     model: davnav
     task: dynamic
     audio_ablation: true
-    timesteps: 60000
-    pretrain: {decisions: 30000, epochs: 12}
+    timesteps: 0
+    pretrain: {decisions: 40000, epochs: 12}
   davnav-static:
     model: davnav
     task: static
-    timesteps: 60000
-    pretrain: {decisions: 30000, epochs: 12}
+    timesteps: 0
+    pretrain: {decisions: 40000, epochs: 12}
   davnav-dynamic-complex:
     model: davnav
     task: dynamic
     complex: true
-    timesteps: 50000
-    pretrain: {decisions: 30000, epochs: 12}
+    timesteps: 0
+    pretrain: {decisions: 40000, epochs: 12}
   avwan-dynamic:
     model: avwan
     task: dynamic
-    timesteps: 40000
-    pretrain: {decisions: 25000, epochs: 12}
+    timesteps: 0
+    pretrain: {decisions: 30000, epochs: 12}
   avwan-static:
     model: avwan
     task: static
-    timesteps: 40000
-    pretrain: {decisions: 25000, epochs: 12}
+    timesteps: 0
+    pretrain: {decisions: 30000, epochs: 12}
   avnav-dynamic:
     model: avnav
     task: dynamic
-    timesteps: 80000
-    pretrain: {decisions: 50000, epochs: 10}
+    timesteps: 0
+    pretrain: {decisions: 80000, epochs: 8}
   avnav-static:
     model: avnav
     task: static
-    timesteps: 80000
-    pretrain: {decisions: 50000, epochs: 10}
+    timesteps: 0
+    pretrain: {decisions: 80000, epochs: 8}
