@@ -8,9 +8,10 @@
   an episode, and keeps the best model.
 * :class:`UpdateCheckpointCallback` saves the model right after a PPO update, so a resumed
   run continues from a consistent point.
-* :class:`LearnFromOracleCallback` (and :func:`learn_from_oracle`, which it runs) lets the
-  policy learn from the shortest-path oracle before PPO: DAgger rounds of behaviour
-  cloning, each evaluated on validation episodes (the cpu recipe's warm start).
+* :class:`LearnFromOracleCallback` lets the policy learn from the shortest-path oracle
+  before PPO (:func:`sb3_davnav.oracle_learning.learn_from_oracle`: behaviour cloning, in
+  DAgger rounds if asked, with validation episodes for the learning curve), the cpu
+  recipe's warm start under rl-zoo.
 * :class:`StartDistanceCurriculum` widens the start-to-source distance of the training
   episodes as training goes on (a training recipe; evaluation episodes never change).
 * :class:`NavigationProgressCallback` is a plain tqdm bar (no rich needed) with the latest
@@ -30,7 +31,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import time
 from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
@@ -54,7 +54,6 @@ __all__ = [
     "NavigationProgressCallback",
     "StartDistanceCurriculum",
     "LearnFromOracleCallback",
-    "learn_from_oracle",
     "latest_checkpoint",
 ]
 
@@ -398,158 +397,10 @@ class StartDistanceCurriculum(BaseCallback):
         return True
 
 
-def learn_from_oracle(
-    model: Any,
-    venv: Any,
-    settings: dict | None = None,
-    eval_env: EnvConfig | None = None,
-    eval_episodes: int = 10,
-    seed: int = 0,
-    logger: Any = None,
-    progress: bool = True,
-) -> dict:
-    """Let ``model``'s policy learn from the shortest-path oracle of ``venv``'s envs (made
-    with ``expert_actions=True``), in DAgger rounds: each round records ``decisions / rounds``
-    decisions, the oracle acting with a share that falls from ``expert_share`` in the first
-    round to 0 in the last and the learner (in the first round: random open moves other than
-    STOP) the rest, adds them to the data set and clones the oracle on all of it for
-    ``epochs`` epochs (:mod:`sb3_davnav.algorithms.cloning`). One round (the default) is
-    plain behaviour cloning.
-
-    :param settings: keys of :data:`sb3_davnav.recipes.ORACLE_DEFAULTS` over those defaults.
-    :param eval_env: when given (with ``eval_episodes`` > 0), the policy plays that many
-        deterministic episodes per sound split of the validation set, in this env, every
-        ``eval_every`` epochs and at the end of each round: the learning curve.
-    :param logger: an SB3 logger. Its x axis is the cloning epoch (counted over the rounds):
-        per epoch ``pretrain/loss`` and ``pretrain/agreement`` (the share of decisions where
-        the policy's most likely action is the oracle's); per evaluation
-        ``eval/<sounds>/success`` and ``spl`` (``dspl`` on the dynamic task); per round
-        ``pretrain/decisions``, ``pretrain/expert_share`` and ``pretrain/behaviour_success``
-        (the success of the recorded behaviour).
-    :return: the settings and figures of the rounds (``rounds_done``), for ``pretrain.json``.
-    """
-    import torch as th
-
-    from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
-    from sb3_davnav.recipes import oracle_settings
-
-    settings = oracle_settings(dict(settings or {}))
-    rounds, epochs, every = settings["rounds"], settings["epochs"], settings["eval_every"]
-    per_round = -(-settings["decisions"] // rounds)
-    primary = "dspl" if eval_env is not None and eval_env.task == "dynamic" else "spl"
-    evaluating = eval_env is not None and eval_episodes > 0
-    started = time.perf_counter()
-    demos, history, curve = None, [], []
-    threads = th.get_num_threads()
-
-    def evaluate(epoch: int) -> dict[str, float]:
-        assert eval_env is not None
-        agent, figures = ModelAgent(model), {}
-        for sounds in SOUNDS:
-            config = eval_env.for_condition(Condition(sounds, "clean", "val"))
-            means = summarize(evaluate_in_process(agent, config, fixed_episodes(config, eval_episodes))[0])
-            for key in ("success", primary):
-                figures[f"eval/{sounds}/{key}"] = means[key]
-        curve.append({"epoch": epoch, **figures})
-        if progress:
-            shown = ", ".join(f"{k.split('/')[1]} SR {100 * v:.0f} %" for k, v in figures.items()
-                              if k.endswith("/success"))
-            print(f"    validation ({eval_episodes} episodes per split): {shown}", flush=True)
-        return figures
-
-    # The round being learned, for on_epoch.
-    now: dict[str, Any] = {}
-
-    def on_epoch(epoch: int, stats: dict[str, float]) -> None:
-        step = now["first_epoch"] + epoch
-        if progress:
-            print(f"  cloning epoch {epoch}/{epochs}: agreement with the oracle {stats['agreement']:.2f}, "
-                  f"loss {stats['loss']:.3f}", flush=True)
-        figures: dict[str, float] = {}
-        if evaluating and ((every and epoch % every == 0) or epoch == epochs):
-            th.set_num_threads(threads)
-            clock = time.perf_counter()
-            figures = evaluate(step)
-            now["times"]["eval_seconds"] += time.perf_counter() - clock
-            th.set_num_threads(max(threads, os.cpu_count() or 1))
-            now["last"].update(figures)
-        if logger is not None:
-            logger.record("pretrain/loss", stats["loss"])
-            logger.record("pretrain/agreement", stats["agreement"])
-            for key, value in figures.items():
-                logger.record(key, value)
-            if epoch == epochs:
-                logger.record("pretrain/decisions", now["decisions"])
-                logger.record("pretrain/expert_share", now["share"])
-                logger.record("pretrain/behaviour_success", now["behaviour_success"])
-            logger.dump(step)
-
-    try:
-        for index in range(rounds):
-            share = settings["expert_share"] * ((rounds - 1 - index) / (rounds - 1) if rounds > 1 else 1.0)
-            if progress:
-                rest = "the learner" if index else "random moves"
-                print(f"learning from the oracle, round {index + 1}/{rounds}: recording {per_round:,} decisions "
-                      f"({share:.0%} of them the oracle's, the rest {rest})", flush=True)
-            clock = time.perf_counter()
-            part = collect_demonstrations(venv, per_round, share, seed=seed + index,
-                                          learner=model if index > 0 else None)
-            times = {"record_seconds": time.perf_counter() - clock, "eval_seconds": 0.0}
-            demos = part if demos is None else demos.extend(part)
-            last: dict[str, float] = {}
-            now.update(first_epoch=index * epochs, times=times, last=last, decisions=len(demos), share=share,
-                       behaviour_success=part.success_rate)
-            # The env workers wait while the policy learns: let torch have every core meanwhile.
-            th.set_num_threads(max(threads, os.cpu_count() or 1))
-            stats = behaviour_clone(
-                model,
-                demos,
-                epochs=epochs,
-                sequences_per_batch=settings["sequences_per_batch"],
-                sequence_length=settings["sequence_length"],
-                learning_rate=settings["learning_rate"],
-                seed=seed + index,
-                on_epoch=on_epoch,
-            )
-            th.set_num_threads(threads)
-            times["clone_seconds"] = stats["seconds"]
-            record: dict[str, float] = {
-                "round": index + 1,
-                "decisions": len(demos),
-                "expert_share": share,
-                "behaviour_success": part.success_rate,
-                "loss": stats["loss"],
-                "agreement": stats["agreement"],
-                **last,
-                **{key: round(value, 1) for key, value in times.items()},
-            }
-            history.append(record)
-            if progress:
-                spent = ", ".join(f"{k.split('_')[0]} {v:.0f} s" for k, v in times.items())
-                print(f"  round {index + 1}: agreement with the oracle {stats['agreement']:.2f} ({spent})", flush=True)
-    finally:
-        th.set_num_threads(threads)
-    assert demos is not None
-    summary = {
-        **settings,
-        "episodes": len(demos.episodes),
-        "stop_share": demos.stop_share,
-        "record_seconds": round(demos.seconds, 1),
-        "loss": history[-1]["loss"],
-        "agreement": history[-1]["agreement"],
-        "rounds_done": history,
-        "validation_curve": curve,
-        "seconds": round(time.perf_counter() - started, 1),
-    }
-    if progress:
-        print(f"learning from the oracle done in {summary['seconds'] / 60:.1f} min", flush=True)
-    return summary
-
-
 class LearnFromOracleCallback(BaseCallback):
-    """Runs :func:`learn_from_oracle` once, when training starts from step 0, then lets the
-    algorithm (PPO) go on from the policy it gave: the cpu recipe's warm start where the
-    run is not ``sb3-davnav train``'s own, e.g. under rl-zoo::
+    """Runs :func:`~sb3_davnav.oracle_learning.learn_from_oracle` once, when training starts
+    from step 0, then lets the algorithm (PPO) go on from the policy it gave: the cpu
+    recipe's warm start where the run is not ``sb3-davnav train``'s own, e.g. under rl-zoo::
 
         callback:
           - sb3_davnav.callbacks.LearnFromOracleCallback:
@@ -577,6 +428,8 @@ class LearnFromOracleCallback(BaseCallback):
         if self.eval_episodes > 0:
             spec = self.training_env.get_attr("spec", [0])[0]
             eval_env = EnvConfig.from_spec(spec) if spec is not None else None
+        from sb3_davnav.oracle_learning import learn_from_oracle
+
         self.summary = learn_from_oracle(
             self.model, self.training_env, self.settings, eval_env, self.eval_episodes,
             seed=int(self.model.seed or 0), logger=self.logger, progress=self.verbose > 0,

@@ -42,7 +42,7 @@ from typing import Any
 from sb3_davnav.errors import InputError
 from sb3_davnav.validation import check_choice, check_int, check_number
 
-# Learning from the oracle (sb3_davnav.callbacks.learn_from_oracle): decisions recorded in
+# Learning from the oracle (sb3_davnav.oracle_learning.learn_from_oracle): decisions recorded in
 # all, in how many DAgger rounds, the oracle's share of the first round's decisions, the
 # cloning's epochs per round, sequences and learning rate, and every how many epochs the
 # policy is evaluated on validation episodes (0: only at the end of each round).

@@ -80,12 +80,17 @@ __all__ = [
 
 THESIS_TIMESTEPS = 7_500_000  # 10k updates x 150 steps x 5 processes
 # Learning from the oracle before PPO (TrainConfig.pretrain): the keys and defaults of
-# sb3_davnav.callbacks.learn_from_oracle.
+# sb3_davnav.oracle_learning.learn_from_oracle.
 PRETRAIN_DEFAULTS = ORACLE_DEFAULTS
 # PPO steps of the quickstart after it learned from the oracle: none by default (in the
 # minutes a CPU affords PPO lowered the cloned policy's success, docs/learning.md); the
 # whole quickstart, evaluation included, takes about 10 minutes on a 2-core CPU.
 QUICKSTART_TIMESTEPS = 0
+# The quickstart is the cpu recipe with 16,000 recorded decisions (not 20,000) and 5
+# validation episodes per split every 4 epochs, so that all of it, the final evaluation
+# included, stays within 15 minutes on 2 cores (docs/probes.jsonl, runs qs2 and qs3).
+QUICKSTART_DECISIONS = 16_000
+QUICKSTART_EVAL_EPISODES = 5
 VEC_ENVS = ("subproc", "dummy")
 PRETRAINED = "pretrained.zip"  # the policy behaviour cloning gave, in the run's folder
 
@@ -324,12 +329,12 @@ def train_config_from_zoo(path: str | os.PathLike, task: str | None = None, **se
 @dataclass(frozen=True)
 class QuickstartConfig:
     """The README's main job: the small DAV-Nav learns the dynamic task from the oracle (the
-    cpu recipe's behaviour cloning: 20,000 decisions, 12 epochs, validation episodes every 4
-    epochs for the learning curve), optionally PPO after it, then its table on the test
-    episodes beside the random and oracle agents."""
+    cpu recipe's behaviour cloning on 16,000 decisions, 12 epochs, 5 validation episodes per
+    sound split every 4 epochs for the learning curve), optionally PPO after it, then its
+    table on the first 50 test episodes per split beside the random and oracle agents."""
 
     decisions: int = field(
-        default=ORACLE_DEFAULTS["decisions"], metadata=_help("decisions recorded for learning from the oracle")
+        default=QUICKSTART_DECISIONS, metadata=_help("decisions recorded for learning from the oracle")
     )
     epochs: int = field(default=ORACLE_DEFAULTS["epochs"], metadata=_help("epochs of cloning the oracle"))
     timesteps: int = field(
@@ -339,7 +344,8 @@ class QuickstartConfig:
     n_envs: int = field(default=4, metadata=_help("parallel envs"))
     final_episodes: int = field(default=50, metadata=_help("test episodes per split in the final table"))
     eval_episodes: int = field(
-        default=10, metadata=_help("validation episodes per split in each evaluation of the learning curve")
+        default=QUICKSTART_EVAL_EPISODES,
+        metadata=_help("validation episodes per split in each evaluation of the learning curve"),
     )
     workers: int = field(default=0, metadata=_help("processes of the final evaluation; 0: one per core"))
     device: str = field(default="auto", metadata=_help("torch device: auto, cpu, cuda"))
@@ -534,14 +540,14 @@ def run_training(
 
 
 def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: dict, progress: bool) -> Path:
-    """Learning from the oracle before PPO (:func:`sb3_davnav.callbacks.learn_from_oracle`,
+    """Learning from the oracle before PPO (:func:`sb3_davnav.oracle_learning.learn_from_oracle`,
     in ``cfg.pretrain``'s rounds; each round evaluated on ``eval_episodes`` validation
     episodes per sound split, TensorBoard in ``tb/pretrain``). The result is saved as
     ``pretrained.zip`` (a resumed run starts from it instead of learning again; it stays, for
     comparing the phases) and its figures in ``pretrain.json``."""
     from stable_baselines3.common.logger import configure
 
-    from sb3_davnav.callbacks import learn_from_oracle
+    from sb3_davnav.oracle_learning import learn_from_oracle
 
     logger = configure(str(log_dir / "tb" / "pretrain"), ["tensorboard"])
     try:

@@ -1,6 +1,6 @@
 # Ablation of docs/learning.md: The cpu recipe with the spectrogram as SoundSpaces gives it (no log mid/side normalisation).
 # Everything else as zoo_configs/davnav_small.yml (behaviour cloning of the oracle, 20k decisions,
-# 12 epochs, no PPO). Run:
+# 12 epochs, no PPO; validated only after the last epoch). Run:
 #   sb3-davnav train --config docs/ablations/raw_audio.yml --task dynamic --final-episodes 50 \
 #       --eval-episodes 10 --log-dir runs/ablation-raw_audio
 DynamicAudioGoal-v0:
@@ -31,7 +31,7 @@ DynamicAudioGoal-v0:
   - sb3_davnav.callbacks.LearnFromOracleCallback:
       decisions: 20000
       epochs: 12
-      eval_every: 4
+      eval_every: 0
       eval_episodes: 10
   - sb3_davnav.callbacks.NavigationMetricsCallback
   - sb3_davnav.callbacks.NavigationEvalCallback:

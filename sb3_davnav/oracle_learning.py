@@ -1,0 +1,169 @@
+"""Learning from the shortest-path oracle: the cpu recipe's warm start.
+
+:func:`learn_from_oracle` records decisions in a run's own training envs (made with
+``expert_actions=True``, so ``info["expert_action"]`` holds the oracle's action), clones the
+oracle's actions into the policy (:mod:`sb3_davnav.algorithms.cloning`) and, every few
+epochs, lets the policy play validation episodes: the learning curve of this phase, in
+TensorBoard and in the summary it returns. It sits beside the callbacks (it evaluates, as
+they do) and is run by ``sb3-davnav train`` (``TrainConfig.pretrain``) and by
+:class:`sb3_davnav.callbacks.LearnFromOracleCallback` (rl-zoo, plain SB3 scripts).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Any
+
+from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
+from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig
+
+__all__ = ["learn_from_oracle"]
+
+
+def learn_from_oracle(
+    model: Any,
+    venv: Any,
+    settings: dict | None = None,
+    eval_env: EnvConfig | None = None,
+    eval_episodes: int = 10,
+    seed: int = 0,
+    logger: Any = None,
+    progress: bool = True,
+) -> dict:
+    """Let ``model``'s policy learn from the shortest-path oracle of ``venv``'s envs (made
+    with ``expert_actions=True``), in DAgger rounds: each round records ``decisions / rounds``
+    decisions, the oracle acting with a share that falls from ``expert_share`` in the first
+    round to 0 in the last and the learner (in the first round: random open moves other than
+    STOP) the rest, adds them to the data set and clones the oracle on all of it for
+    ``epochs`` epochs (:mod:`sb3_davnav.algorithms.cloning`). One round (the default) is
+    plain behaviour cloning.
+
+    :param settings: keys of :data:`sb3_davnav.recipes.ORACLE_DEFAULTS` over those defaults.
+    :param eval_env: when given (with ``eval_episodes`` > 0), the policy plays that many
+        deterministic episodes per sound split of the validation set, in this env, every
+        ``eval_every`` epochs and at the end of each round: the learning curve.
+    :param logger: an SB3 logger. Its x axis is the cloning epoch (counted over the rounds):
+        per epoch ``pretrain/loss`` and ``pretrain/agreement`` (the share of decisions where
+        the policy's most likely action is the oracle's); per evaluation
+        ``eval/<sounds>/success`` and ``spl`` (``dspl`` on the dynamic task); per round
+        ``pretrain/decisions``, ``pretrain/expert_share`` and ``pretrain/behaviour_success``
+        (the success of the recorded behaviour).
+    :return: the settings and figures of the rounds (``rounds_done``), for ``pretrain.json``.
+    """
+    import torch as th
+
+    from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
+    from sb3_davnav.recipes import oracle_settings
+
+    settings = oracle_settings(dict(settings or {}))
+    rounds, epochs, every = settings["rounds"], settings["epochs"], settings["eval_every"]
+    per_round = -(-settings["decisions"] // rounds)
+    primary = "dspl" if eval_env is not None and eval_env.task == "dynamic" else "spl"
+    evaluating = eval_env is not None and eval_episodes > 0
+    started = time.perf_counter()
+    demos, history, curve = None, [], []
+    threads = th.get_num_threads()
+
+    def evaluate(epoch: int) -> dict[str, float]:
+        assert eval_env is not None
+        agent, figures = ModelAgent(model), {}
+        for sounds in SOUNDS:
+            config = eval_env.for_condition(Condition(sounds, "clean", "val"))
+            means = summarize(evaluate_in_process(agent, config, fixed_episodes(config, eval_episodes))[0])
+            for key in ("success", primary):
+                figures[f"eval/{sounds}/{key}"] = means[key]
+        curve.append({"epoch": epoch, **figures})
+        if progress:
+            shown = ", ".join(f"{k.split('/')[1]} SR {100 * v:.0f} %" for k, v in figures.items()
+                              if k.endswith("/success"))
+            print(f"    validation ({eval_episodes} episodes per split): {shown}", flush=True)
+        return figures
+
+    # The round being learned, for on_epoch.
+    now: dict[str, Any] = {}
+
+    def on_epoch(epoch: int, stats: dict[str, float]) -> None:
+        step = now["first_epoch"] + epoch
+        if progress:
+            print(f"  cloning epoch {epoch}/{epochs}: agreement with the oracle {stats['agreement']:.2f}, "
+                  f"loss {stats['loss']:.3f}", flush=True)
+        figures: dict[str, float] = {}
+        if evaluating and ((every and epoch % every == 0) or epoch == epochs):
+            th.set_num_threads(threads)
+            clock = time.perf_counter()
+            figures = evaluate(step)
+            now["times"]["eval_seconds"] += time.perf_counter() - clock
+            th.set_num_threads(max(threads, os.cpu_count() or 1))
+            now["last"].update(figures)
+        if logger is not None:
+            logger.record("pretrain/loss", stats["loss"])
+            logger.record("pretrain/agreement", stats["agreement"])
+            for key, value in figures.items():
+                logger.record(key, value)
+            if epoch == epochs:
+                logger.record("pretrain/decisions", now["decisions"])
+                logger.record("pretrain/expert_share", now["share"])
+                logger.record("pretrain/behaviour_success", now["behaviour_success"])
+            logger.dump(step)
+
+    try:
+        for index in range(rounds):
+            share = settings["expert_share"] * ((rounds - 1 - index) / (rounds - 1) if rounds > 1 else 1.0)
+            if progress:
+                rest = "the learner" if index else "random moves"
+                print(f"learning from the oracle, round {index + 1}/{rounds}: recording {per_round:,} decisions "
+                      f"({share:.0%} of them the oracle's, the rest {rest})", flush=True)
+            clock = time.perf_counter()
+            part = collect_demonstrations(venv, per_round, share, seed=seed + index,
+                                          learner=model if index > 0 else None)
+            times = {"record_seconds": time.perf_counter() - clock, "eval_seconds": 0.0}
+            demos = part if demos is None else demos.extend(part)
+            last: dict[str, float] = {}
+            now.update(first_epoch=index * epochs, times=times, last=last, decisions=len(demos), share=share,
+                       behaviour_success=part.success_rate)
+            # The env workers wait while the policy learns: let torch have every core meanwhile.
+            th.set_num_threads(max(threads, os.cpu_count() or 1))
+            stats = behaviour_clone(
+                model,
+                demos,
+                epochs=epochs,
+                sequences_per_batch=settings["sequences_per_batch"],
+                sequence_length=settings["sequence_length"],
+                learning_rate=settings["learning_rate"],
+                seed=seed + index,
+                on_epoch=on_epoch,
+            )
+            th.set_num_threads(threads)
+            times["clone_seconds"] = stats["seconds"]
+            record: dict[str, float] = {
+                "round": index + 1,
+                "decisions": len(demos),
+                "expert_share": share,
+                "behaviour_success": part.success_rate,
+                "loss": stats["loss"],
+                "agreement": stats["agreement"],
+                **last,
+                **{key: round(value, 1) for key, value in times.items()},
+            }
+            history.append(record)
+            if progress:
+                spent = ", ".join(f"{k.split('_')[0]} {v:.0f} s" for k, v in times.items())
+                print(f"  round {index + 1}: agreement with the oracle {stats['agreement']:.2f} ({spent})", flush=True)
+    finally:
+        th.set_num_threads(threads)
+    assert demos is not None
+    summary = {
+        **settings,
+        "episodes": len(demos.episodes),
+        "stop_share": demos.stop_share,
+        "record_seconds": round(demos.seconds, 1),
+        "loss": history[-1]["loss"],
+        "agreement": history[-1]["agreement"],
+        "rounds_done": history,
+        "validation_curve": curve,
+        "seconds": round(time.perf_counter() - started, 1),
+    }
+    if progress:
+        print(f"learning from the oracle done in {summary['seconds'] / 60:.1f} min", flush=True)
+    return summary
