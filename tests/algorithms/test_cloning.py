@@ -134,11 +134,12 @@ def test_a_run_clones_once_and_resumes_from_the_cloned_policy(tmp_path, scene_ca
         n_envs=1,
         vec_env="dummy",
         eval_freq=0,
+        eval_episodes=1,
         final_episodes=0,
         save_freq=10**6,
     )
     cfg.hyperparams.update(n_steps=32, batch_size=32, n_epochs=1)
-    cfg.pretrain.update(decisions=40, epochs=1)
+    cfg.pretrain.update(decisions=40, epochs=1, rounds=2)  # two DAgger rounds of 20 decisions
     log_dir = tmp_path / "run"
     result = run_training(cfg, log_dir, progress=False)
     summary = json.loads((log_dir / "pretrain.json").read_text())
@@ -146,6 +147,7 @@ def test_a_run_clones_once_and_resumes_from_the_cloned_policy(tmp_path, scene_ca
     rounds = summary["rounds_done"]
     assert [r["decisions"] for r in rounds] == [20, 40] and [r["expert_share"] for r in rounds] == [0.5, 0.0]
     assert all("eval/heard/success" in r and "eval/unheard/spl" in r for r in rounds)
+    assert [point["epoch"] for point in summary["validation_curve"]] == [1, 2]  # epochs counted over rounds
     assert (log_dir / "pretrained.zip").is_file() and result.model_path.is_file()
     (log_dir / "pretrain.json").unlink()
     (log_dir / "final.zip").unlink()
