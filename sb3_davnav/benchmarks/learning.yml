@@ -28,12 +28,12 @@ runs:
     task: dynamic
     timesteps: 0
     pretrain: {decisions: 40000, epochs: 12}
-  davnav-dynamic-noaudio:
-    model: davnav
-    task: dynamic
+  davnav-dynamic-noaudio:      # the control: validated after the last epoch only (without
+    model: davnav                # audio the policy walks 500-step failures, and each
+    task: dynamic                # validation would take minutes)
     audio_ablation: true
     timesteps: 0
-    pretrain: {decisions: 40000, epochs: 12}
+    pretrain: {decisions: 40000, epochs: 12, eval_every: 0}
   davnav-static:
     model: davnav
     task: static
