@@ -232,6 +232,92 @@ def _records(results: Sequence[EvaluationResult]) -> list[dict]:
 
 
 # ---------------------------------------------------------------------------- the report
+# The thesis's figures on Replica (full models, 7.5M PPO steps, clean audio in training and
+# evaluation): its tables "static" and "dynamic" without complex scenarios, the rows of the
+# models trained on clean audio. Heard SPL/DSPL, SR, SNA/DSNA, then unheard.
+THESIS_REPLICA: dict[str, dict[str, tuple[float, ...]]] = {
+    "static": {
+        "AV-Nav": (54.1, 73.9, 30.3, 34.1, 51.1, 16.7),
+        "AV-WaN": (64.5, 91.2, 49.1, 27.3, 42.5, 20.4),
+        "DAV-Nav": (71.9, 85.9, 53.7, 48.6, 63.6, 35.4),
+    },
+    "dynamic": {
+        "AV-Nav": (44.0, 69.5, 14.6, 22.3, 35.0, 7.5),
+        "AV-WaN": (56.6, 88.8, 33.3, 23.9, 38.7, 13.9),
+        "DAV-Nav": (62.4, 93.1, 33.6, 23.1, 36.0, 12.4),
+    },
+}
+_GAP_TEXT = (
+    "The thesis trains the full models with PPO for 7.5M steps on the real Replica scenes and "
+    "SoundSpaces sounds; these runs clone the shortest-path oracle into the small models for "
+    "minutes on the embedded `replica_like` stand-ins. Where SR comes close to the thesis's or "
+    "above it on unheard sounds, the stand-ins are the reason: procedural homes are smaller and "
+    "simpler, and procedural unheard sounds differ less from the heard ones than real ones do. "
+    "Where SPL/DSPL stays below, the cloned policy is the reason: it imitates the oracle at about "
+    "80 % agreement and pays for each disagreement with detours. See docs/learning.md."
+)
+
+
+def _audio_control(results: Sequence[EvaluationResult]) -> list[str]:
+    """A line per (task, scenario, sounds) where a model and its audio-ablated control both
+    ran: how many times the control's SR the model's is."""
+    found: dict[tuple, dict[bool, float]] = {}
+    for result in results:
+        if result.agent in ("random", "oracle"):
+            continue
+        ablated = "no audio" in result.label
+        base = result.label.replace(", no audio", "")
+        key = (base, result.env.task, result.condition.scenario, result.condition.sounds)
+        found.setdefault(key, {})[ablated] = result.summary["success"]
+    lines = []
+    for (label, task, scenario, sounds), rates in sorted(found.items()):
+        if True in rates and False in rates:
+            ratio = rates[False] / rates[True] if rates[True] > 0 else float("inf")
+            lines.append(f"- {label}, {task} {scenario}, {sounds}: SR {100 * rates[False]:.1f} with audio, "
+                         f"{100 * rates[True]:.1f} with the spectrogram zeroed ({ratio:.1f}x)")
+    return lines
+
+
+def _thesis_tables(tasks: Sequence[str]) -> list[str]:
+    lines = []
+    for task in tasks:
+        path = "DSPL" if task == "dynamic" else "SPL"
+        nav = "DSNA" if task == "dynamic" else "SNA"
+        lines += [
+            f"**The thesis, {task} AudioGoal, clean audio** - Replica, full models, 7.5M PPO steps",
+            "",
+            f"| Model | Heard {path} | Heard SR | Heard {nav} | Unheard {path} | Unheard SR | Unheard {nav} |",
+            "|:--|--:|--:|--:|--:|--:|--:|",
+            *(f"| {model} | " + " | ".join(f"{v:.1f}" for v in values) + " |"
+              for model, values in THESIS_REPLICA[task].items()),
+            "",
+        ]
+    return lines
+
+
+def _gaps(results: Sequence[EvaluationResult]) -> list[str]:
+    """One line per model result on clean audio: its SR and SPL/DSPL against the thesis's."""
+    lines = []
+    for result in results:
+        if result.agent in ("random", "oracle") or result.condition.scenario != "clean":
+            continue
+        task = result.env.task
+        model = next((m for m in THESIS_REPLICA[task] if result.label.startswith(m + " ")), None)
+        if model is None or "no audio" in result.label:
+            continue
+        thesis = THESIS_REPLICA[task][model]
+        offset = 0 if result.condition.sounds == "heard" else 3
+        summary = result.summary
+        primary = "dspl" if task == "dynamic" else "spl"
+        lines.append(
+            f"- {result.label}, {task}, {result.condition.sounds}: SR {100 * summary['success']:.1f} "
+            f"(thesis {thesis[offset + 1]:.1f}, {100 * summary['success'] - thesis[offset + 1]:+.1f}), "
+            f"{primary.upper()} {100 * summary[primary]:.1f} (thesis {thesis[offset]:.1f}, "
+            f"{100 * summary[primary] - thesis[offset]:+.1f})"
+        )
+    return lines
+
+
 def _results_of(log_dir: Path) -> list[EvaluationResult]:
     """The final evaluation of a run (its ``evaluation/episodes.json``)."""
     data = _read_json(log_dir / "evaluation" / "episodes.json")
@@ -372,6 +458,13 @@ def write_report(
     ]
     if missing:
         lines += [f"Not run yet: {', '.join(missing)}.", ""]
+    tasks = sorted({r.task for r in plan.runs.values()}, reverse=True)
+    lines += ["## Against the thesis", "", *_thesis_tables(tasks)]
+    gaps = _gaps(results) + _audio_control(results)
+    if gaps:
+        lines += ["How far each run is from the thesis's figure for the same model (percentage points), "
+                  "and what the audio bought:", "", *gaps, ""]
+    lines += [_GAP_TEXT, ""]
     for task in ("dynamic", "static"):
         if cloning[task] and _plot(cloning[task], figures / f"curves-{task}.png",
                                    f"{task.capitalize()} task: learning from the oracle",
