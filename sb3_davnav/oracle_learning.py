@@ -30,6 +30,7 @@ def learn_from_oracle(
     seed: int = 0,
     logger: Any = None,
     progress: bool = True,
+    close_env: bool = False,
 ) -> dict:
     """Let ``model``'s policy learn from the shortest-path oracle of ``venv``'s envs (made
     with ``expert_actions=True``), in DAgger rounds: each round records ``decisions / rounds``
@@ -49,6 +50,8 @@ def learn_from_oracle(
         ``eval/<sounds>/success`` and ``spl`` (``dspl`` on the dynamic task); per round
         ``pretrain/decisions``, ``pretrain/expert_share`` and ``pretrain/behaviour_success``
         (the success of the recorded behaviour).
+    :param close_env: close ``venv`` once the last round is recorded (when no PPO follows:
+        its worker processes hold gigabytes of audio caches while the policy learns).
     :return: the settings and figures of the rounds (``rounds_done``), for ``pretrain.json``.
     """
     import torch as th
@@ -118,6 +121,8 @@ def learn_from_oracle(
             part = collect_demonstrations(venv, per_round, share, seed=seed + index,
                                           learner=model if index > 0 else None)
             times = {"record_seconds": time.perf_counter() - clock, "eval_seconds": 0.0}
+            if close_env and index == rounds - 1:
+                venv.close()
             demos = part if demos is None else demos.extend(part)
             last: dict[str, float] = {}
             now.update(first_epoch=index * epochs, times=times, last=last, decisions=len(demos), share=share,

@@ -553,7 +553,7 @@ def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: d
     try:
         summary = learn_from_oracle(
             model, env, cfg.pretrain_settings(), eval_env=cfg.env, eval_episodes=cfg.eval_episodes,
-            seed=cfg.seed, logger=logger, progress=progress,
+            seed=cfg.seed, logger=logger, progress=progress, close_env=cfg.timesteps == 0,
         )
     finally:
         logger.close()
