@@ -21,7 +21,6 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -208,7 +207,7 @@ def read_npz_checked(path: Path) -> dict[str, np.ndarray] | None:
     try:
         with np.load(path, allow_pickle=False) as data:
             arrays = {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError):
+    except Exception:  # noqa: BLE001 - any read error (zlib.error, a bad CRC, a torn header...) means rebuild
         return None
     stored = arrays.pop("checksum", None)
     if stored is None or str(stored) != _checksum(arrays):

@@ -115,3 +115,23 @@ def test_disk_cache_is_used_and_a_corrupt_file_is_rebuilt(tmp_path):
     embedded._SCENES.clear()
     assert np.array_equal(load_scene("replica_like", "test", 2).positions, first.positions)
     assert not list(path.parent.glob("*.tmp"))
+
+
+def test_a_flipped_bit_anywhere_in_a_cached_scene_means_a_rebuild():
+    first = load_scene("replica_like", "val", 1)
+    path = embedded._scene_path("replica_like", "val", 1)
+    good = path.read_bytes()
+    # One bit in the compressed arrays (a zlib error), in a header or a CRC: never an error,
+    # and what is read is the scene (its checksum holds) or nothing.
+    refused = 0
+    for position in range(0, len(good), max(1, len(good) // 97)):
+        data = bytearray(good)
+        data[position] ^= 0x10
+        path.write_bytes(bytes(data))
+        arrays = embedded.read_npz_checked(path)
+        assert arrays is None or np.array_equal(arrays["neighbors"], first.neighbors), position
+        refused += arrays is None
+    assert refused > 80
+    embedded._SCENES.clear()
+    assert np.array_equal(load_scene("replica_like", "val", 1).neighbors, first.neighbors)
+    assert embedded.read_npz_checked(path) is not None  # rebuilt and written again
