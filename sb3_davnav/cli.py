@@ -238,8 +238,9 @@ def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSp
     for name in names:
         if name in BASELINES:
             continue
-        model = load_model(name, device=device)
-        env_cfg, meta = read_env_config(name, model)
+        trust = bool(getattr(args, "trust_model_file", False))
+        model = load_model(name, device=device, trust=trust)
+        env_cfg, meta = read_env_config(name, model, trust=trust)
         if args.task:
             env_cfg = env_cfg.with_task(args.task)
         if args.scenes:
@@ -253,7 +254,8 @@ def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSp
         finally:
             env.close()
         model_envs.append(env_cfg)
-        specs.append(AgentSpec(name, env_cfg, meta.get("label") or Path(name).stem, device=device))
+        specs.append(AgentSpec(name, env_cfg, meta.get("label") or Path(name).stem, device=device,
+                               trust_model_file=trust))
     if args.like is not None or not model_envs:
         like = check_choice("model", args.like or "avnav", MODEL_KINDS)
         baseline_env = env_config_for(like, **_given(args, ("task", "scenes")))
@@ -313,6 +315,7 @@ def _add_agent_env_options(p: argparse.ArgumentParser) -> None:
     add_field_option(p, Condition, "scene_split")
     add_field_option(p, AgentSpec, "device")
     add_field_option(p, AgentSpec, "seed")
+    add_field_option(p, AgentSpec, "trust_model_file")
     p.add_argument("--threads", type=int, help="torch threads of this process")
 
 

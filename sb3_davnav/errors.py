@@ -5,6 +5,7 @@
     DAVNavError                      every error raised here on purpose
     ├── InputError (ValueError)      a bad value: an argument, a flag, a config field
     │   ├── ModelFileError           a model file that is missing, unreadable or of the wrong kind
+    │   │   └── UntrustedModelFileError  one that only unpickling could load (which can run code)
     │   └── DataError                a data file or folder that is missing or malformed
     └── InputTypeError (TypeError)   an argument of the wrong type
 
@@ -16,7 +17,15 @@ The command line prints any :class:`DAVNavError` as one line and exits with code
 
 from __future__ import annotations
 
-__all__ = ["DAVNavError", "InputError", "InputTypeError", "ModelFileError", "DataError", "UsageError"]
+__all__ = [
+    "DAVNavError",
+    "InputError",
+    "InputTypeError",
+    "ModelFileError",
+    "UntrustedModelFileError",
+    "DataError",
+    "UsageError",
+]
 
 
 class DAVNavError(Exception):
@@ -35,6 +44,11 @@ class InputTypeError(DAVNavError, TypeError, ValueError):
 
 class ModelFileError(InputError):
     """A model file that is missing, unreadable, or of a kind that cannot act in the env."""
+
+
+class UntrustedModelFileError(ModelFileError):
+    """A model file that could be loaded only by unpickling some of it, which can run any
+    code: refused unless the user trusts the file (``--trust-model-file``)."""
 
 
 class DataError(InputError):

@@ -176,6 +176,10 @@ class AgentSpec:
     label: str = ""
     device: str = field(default="cpu", metadata={"help": "torch device of the model"})
     seed: int = field(default=0, metadata={"help": "seed of the random baseline"})
+    trust_model_file: bool = field(
+        default=False,
+        metadata={"help": "load a model file that needs unpickling (which can run any code): only files you trust"},
+    )
 
     def __post_init__(self) -> None:
         if not self.label:
@@ -188,7 +192,7 @@ def make_agent(spec: AgentSpec) -> Agent:
         return RandomAgent(spec.seed)
     if spec.name == "oracle":
         return OracleAgent()
-    return ModelAgent(load_model(spec.name, device=spec.device))
+    return ModelAgent(load_model(spec.name, device=spec.device, trust=spec.trust_model_file))
 
 
 # ---------------------------------------------------------------------------- episodes

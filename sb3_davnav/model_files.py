@@ -5,11 +5,19 @@ A model file is Stable-Baselines3's ``.zip`` (``model.save``) with one more entr
 model kind, label and profile (:func:`save_model`; written to a temporary file and renamed).
 :func:`read_env_config` rebuilds the env of any model file: from that entry; for files
 without it (rl-zoo runs, a plain ``model.save``) from the rl-zoo run folder
-(:func:`sb3_davnav.zoo.read_run_config`) or from the model's own spaces.
+(:func:`sb3_davnav.zoo.read_run_config`) or (trusted files only) from the model's own spaces.
 
-:func:`load_model` checks the file before it unpickles anything it does not have to: that
-it is an SB3 zip and that its policy class (read from the pickle without running it) is a
-recurrent actor-critic. Loading a model file still unpickles it: load only files you trust.
+:func:`load_model` unpickles nothing. SB3 keeps some entries of a model's ``data`` as
+cloudpickle, and unpickling one can run any code; every such entry is given to SB3's
+``load(custom_objects=...)`` instead (which then skips it), rebuilt from what the file and
+the run hold as plain data: the policy class from an allowlist of this package's and
+sb3-contrib's recurrent policies (its name read from the pickle's opcodes, nothing
+imported), the observation and action spaces from an env built from the stored env config,
+the schedules from the run's hyperparameters (constants for evaluation), the rollout state
+left for ``learn`` to reset. The tensors are read by torch with ``weights_only=True``. A
+file that would need unpickling anything else (no env config, a policy or policy kwargs
+outside the allowlist, an unknown pickled entry) is refused unless the caller passes
+``trust=True`` (``--trust-model-file`` on the command line): then SB3 loads it as it is.
 Problems raise :class:`~sb3_davnav.errors.ModelFileError` (an InputError).
 """
 
@@ -17,6 +25,8 @@ from __future__ import annotations
 
 import base64
 import importlib
+import inspect
+import io
 import json
 import math
 import os
@@ -27,9 +37,9 @@ from typing import Any
 
 import gymnasium as gym
 
-from sb3_davnav.errors import ModelFileError
+from sb3_davnav.errors import ModelFileError, UntrustedModelFileError
 from sb3_davnav.files import atomic_path
-from sb3_davnav.model_kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig
+from sb3_davnav.model_kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig, task_of
 from sb3_davnav.zoo import read_run_config
 
 __all__ = [
@@ -43,6 +53,11 @@ __all__ = [
 
 METADATA_ENTRY = "sb3_davnav.json"
 METADATA_FORMAT = 1
+TRUST_HINT = "pass --trust-model-file (trust=True) only if you trust the file: unpickling it can run any code"
+# Pickled entries of SB3's data that learn() resets (a resumed run starts new episodes).
+_ROLLOUT_STATE = ("_last_obs", "_last_original_obs", "_last_episode_starts", "ep_info_buffer", "ep_success_buffer")
+# Pickled entries that are schedules (or a constant SB3 wraps into one).
+_SCHEDULES = ("learning_rate", "lr_schedule", "clip_range", "clip_range_vf", "imitation_coef")
 
 
 def save_model(model: Any, path: str | os.PathLike, metadata: dict | None = None) -> Path:
@@ -60,27 +75,49 @@ def save_model(model: Any, path: str | os.PathLike, metadata: dict | None = None
     return path
 
 
-def _open_model_zip(path: Path) -> zipfile.ZipFile:
+def _read_file(path: Path) -> bytes:
     if not path.is_file():
         raise ModelFileError(f"model file {str(path)!r} does not exist")
-    if not zipfile.is_zipfile(path):
-        raise ModelFileError(f"{path} is not a Stable-Baselines3 model file (not a zip archive)")
-    archive = zipfile.ZipFile(path)
-    if "data" not in archive.namelist():
+    try:
+        return path.read_bytes()
+    except OSError as error:
+        raise ModelFileError(f"{path} cannot be read ({error.strerror or error})") from None
+
+
+def _open_model_zip(path: Path, content: bytes | None = None) -> zipfile.ZipFile:
+    """The zip of a model file (of ``content``, the file's bytes, when given)."""
+    source: Any = io.BytesIO(_read_file(path) if content is None else content)
+    try:
+        archive = zipfile.ZipFile(source)
+        names = archive.namelist()
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as error:
+        problem = f"not a readable zip archive: {error}"
+        raise ModelFileError(f"{path} is not a Stable-Baselines3 model file ({problem})") from None
+    if "data" not in names:
         archive.close()
         raise ModelFileError(f"{path} is not a Stable-Baselines3 model file (it has no 'data' entry)")
     return archive
 
 
-def read_metadata(path: str | os.PathLike) -> dict | None:
+def _read_entry(archive: zipfile.ZipFile, name: str, path: Path) -> bytes:
+    try:
+        return archive.read(name)
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, RuntimeError) as error:  # truncated, bad CRC
+        raise ModelFileError(f"{path}: its {name!r} entry cannot be read ({error}); the file is damaged") from None
+
+
+def read_metadata(path: str | os.PathLike, content: bytes | None = None) -> dict | None:
     """The ``sb3_davnav.json`` entry of a model file, or None when it has none."""
-    with _open_model_zip(Path(path)) as archive:
+    with _open_model_zip(Path(path), content) as archive:
         if METADATA_ENTRY not in archive.namelist():
             return None
         try:
-            return json.loads(archive.read(METADATA_ENTRY))
-        except json.JSONDecodeError as error:
+            metadata = json.loads(_read_entry(archive, METADATA_ENTRY, Path(path)))
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
             raise ModelFileError(f"{path}: its {METADATA_ENTRY} is not valid JSON ({error})") from None
+    if not isinstance(metadata, dict):
+        raise ModelFileError(f"{path}: its {METADATA_ENTRY} must hold a JSON object, got {type(metadata).__name__}")
+    return metadata
 
 
 def _pickled_class(b64: str) -> tuple[str, str] | None:
@@ -101,58 +138,186 @@ def _pickled_class(b64: str) -> tuple[str, str] | None:
     return None
 
 
-def _policy_class_of(path: Path) -> tuple[str, str, dict]:
-    """(module, class name, data dict) of the policy in a model file; checks that it is a
-    recurrent actor-critic policy."""
-    with _open_model_zip(path) as archive:
-        try:
-            data = json.loads(archive.read("data"))
-        except json.JSONDecodeError as error:
-            raise ModelFileError(f"{path}: its 'data' entry is not valid JSON ({error})") from None
+def _known_policies() -> dict[tuple[str, str], type]:
+    """The recurrent actor-critic policies of this package and of sb3-contrib, by the
+    (module, qualified name) a pickle names them with."""
+    from sb3_contrib.common.recurrent import policies as contrib
+    from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+
+    from sb3_davnav import policies as ours
+    from sb3_davnav.policies import recurrent
+
+    found = {}
+    for module in (contrib, ours, recurrent):
+        for value in vars(module).values():
+            if isinstance(value, type) and issubclass(value, RecurrentActorCriticPolicy):
+                found[(value.__module__, value.__qualname__)] = value
+    return found
+
+
+def _read_data(path: Path, content: bytes) -> dict:
+    with _open_model_zip(path, content) as archive:
+        raw = _read_entry(archive, "data", path)
+    try:
+        data = json.loads(raw)
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ModelFileError(f"{path}: its 'data' entry is not valid JSON ({error})") from None
+    if not isinstance(data, dict):
+        raise ModelFileError(f"{path}: its 'data' entry must hold a JSON object, got {type(data).__name__}")
+    return data
+
+
+def _is_pickled(value: Any) -> bool:
+    return isinstance(value, dict) and ":serialized:" in value
+
+
+def _policy_class_of(path: Path, content: bytes | None = None, trust: bool = False) -> tuple[str, str, dict, type]:
+    """(module, class name, data dict, class) of the policy in a model file; checks that it
+    is a recurrent actor-critic policy. Untrusted, the class must be one of
+    :func:`_known_policies` (compared by name: nothing the file names is imported)."""
+    content = _read_file(path) if content is None else content
+    data = _read_data(path, content)
     entry = data.get("policy_class")
-    found = _pickled_class(entry.get(":serialized:", "")) if isinstance(entry, dict) else None
+    found = _pickled_class(entry.get(":serialized:", "")) if _is_pickled(entry) else None
     if found is None:
         raise ModelFileError(f"{path}: cannot tell which policy class it holds (no importable policy_class)")
     module, name = found
-    try:
-        cls = getattr(importlib.import_module(module), name)
-    except (ImportError, AttributeError) as error:
-        raise ModelFileError(f"{path} holds a policy {module}.{name} that cannot be imported ({error})") from None
-    from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+    wrong_kind = (
+        f"{path} holds a {module}.{name} policy, not a recurrent navigation policy: sb3-davnav needs a "
+        "RecurrentPPO / DAVNavPPO model with a recurrent policy (e.g. DAVNavPolicy)"
+    )
+    cls = _known_policies().get((module, name))
+    if cls is None and not trust:
+        raise UntrustedModelFileError(f"{wrong_kind}; if it is a recurrent policy of another package, {TRUST_HINT}")
+    if cls is None:
+        try:
+            cls = getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError) as error:
+            raise ModelFileError(f"{path} holds a policy {module}.{name} that cannot be imported ({error})") from None
+        from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
 
-    if not (isinstance(cls, type) and issubclass(cls, RecurrentActorCriticPolicy)):
-        raise ModelFileError(
-            f"{path} holds a {name} model, not a recurrent navigation policy: sb3-davnav needs a "
-            "RecurrentPPO / DAVNavPPO model with a recurrent policy (e.g. DAVNavPolicy)"
-        )
-    return module, name, data
+        if not (isinstance(cls, type) and issubclass(cls, RecurrentActorCriticPolicy)):
+            raise ModelFileError(wrong_kind)
+    return module, name, data, cls
 
 
-def load_model(path: str | os.PathLike, device: str = "cpu", for_training: bool = False) -> Any:
-    """Load a RecurrentPPO or DAVNavPPO model file.
+_SPACES: dict[str, tuple[gym.spaces.Space, gym.spaces.Space]] = {}
 
-    Without ``for_training`` the learning-rate and clip schedules are replaced by constants,
-    so that files saved by other versions still load for evaluation. Raises
-    :class:`ModelFileError` for a missing file, a file that is not an SB3 model, or a model
-    whose policy is not recurrent.
+
+def _spaces_of(config: EnvConfig, path: Path) -> tuple[gym.spaces.Space, gym.spaces.Space]:
+    """The observation and action spaces of ``config``'s env (built once per process)."""
+    key = json.dumps(config.to_json(), sort_keys=True, default=str)
+    if key not in _SPACES:
+        try:
+            task_of(config.env_id)  # gym.make would import the module of a "module:Env" id
+            env = config.make()
+        except (ValueError, TypeError, gym.error.Error) as error:
+            raise ModelFileError(f"{path}: the env stored with the model cannot be built ({error})") from None
+        try:
+            _SPACES[key] = (env.observation_space, env.action_space)
+        finally:
+            env.close()
+    return _SPACES[key]
+
+
+def _stored_env_config(path: Path, metadata: dict | None) -> EnvConfig | None:
+    """The env of a model file as plain data: its metadata, else its rl-zoo run folder."""
+    if metadata is not None and "env_id" in metadata:
+        try:
+            return EnvConfig.from_json(metadata)
+        except (ValueError, TypeError) as error:
+            raise ModelFileError(f"{path}: its {METADATA_ENTRY} holds no valid env config ({error})") from None
+    zoo = read_run_config(path)
+    return None if zoo is None else EnvConfig(*zoo)
+
+
+def _algorithm_defaults(algo: type) -> dict[str, Any]:
+    return {
+        name: p.default for name, p in inspect.signature(algo.__init__).parameters.items()
+        if p.default is not inspect.Parameter.empty
+    }
+
+
+def _custom_objects(
+    path: Path, content: bytes, data: dict, policy: type, algo: type, for_training: bool, hyperparams: dict | None
+) -> dict[str, Any]:
+    """A value for every pickled entry of ``data``, from plain data only (see the module's
+    docstring); raises :class:`ModelFileError` for an entry it cannot rebuild."""
+    from sb3_davnav.zoo import schedule
+
+    custom: dict[str, Any] = {"policy_class": policy}
+    pickled = [key for key, value in data.items() if _is_pickled(value) and key != "policy_class"]
+    if "observation_space" in pickled or "action_space" in pickled:
+        config = _stored_env_config(path, read_metadata(path, content))
+        if config is None:
+            raise UntrustedModelFileError(
+                f"{path} has no {METADATA_ENTRY} (it was not saved by sb3-davnav) and no rl-zoo run folder, so "
+                f"its observation and action spaces can only be read by unpickling them; {TRUST_HINT}"
+            )
+        custom["observation_space"], custom["action_space"] = _spaces_of(config, path)
+    if for_training:
+        if hyperparams is None:
+            raise UntrustedModelFileError(
+                f"{path}: loading it for training needs the run's hyperparameters (its schedules are pickled); "
+                f"{TRUST_HINT}"
+            )
+        settings = {**_algorithm_defaults(algo), **hyperparams}
+    for key in pickled:
+        if key in ("observation_space", "action_space"):
+            continue
+        if key in _ROLLOUT_STATE:
+            custom[key] = None
+        elif key in _SCHEDULES:
+            if not for_training:  # evaluation never reads them
+                custom[key] = 0.0 if key in ("learning_rate", "imitation_coef") else (lambda _: 0.0)
+            elif key == "lr_schedule":  # SB3 makes it again from learning_rate
+                custom[key] = lambda _: 0.0
+            else:
+                custom[key] = schedule(settings.get(key), key)
+        else:  # policy_kwargs with classes in them, or an entry no sb3-davnav model has
+            raise UntrustedModelFileError(f"{path}: its {key!r} entry can only be read by unpickling it; {TRUST_HINT}")
+    return custom
+
+
+def load_model(
+    path: str | os.PathLike,
+    device: str = "cpu",
+    for_training: bool = False,
+    *,
+    trust: bool = False,
+    env: Any = None,
+    hyperparams: dict | None = None,
+    **kwargs: Any,
+) -> Any:
+    """Load a RecurrentPPO or DAVNavPPO model file without unpickling anything.
+
+    Without ``for_training`` the learning-rate and clip schedules are constants, so that
+    files saved by other versions still load for evaluation; with it they are rebuilt from
+    ``hyperparams`` (the run's, over DAVNavPPO's defaults). ``env`` and ``kwargs`` go to
+    SB3's ``load``. ``trust=True`` lets SB3 unpickle what this function cannot rebuild
+    (only for files you trust: unpickling can run any code). Raises
+    :class:`ModelFileError` for a missing or damaged file, a file that is not an SB3 model,
+    a model whose policy is not recurrent, and :class:`UntrustedModelFileError` for one
+    that needs unpickling without ``trust``.
     """
     path = Path(path)
-    _module, _name, data = _policy_class_of(path)
+    content = _read_file(path)  # read once: what is checked is what SB3 loads
+    _module, _name, data, policy = _policy_class_of(path, content, trust)
     from sb3_contrib import RecurrentPPO
 
     from sb3_davnav.algorithms import DAVNavPPO
 
     # DAVNavPPO saves its own parameters; rl-zoo's ppo_lstm models are plain RecurrentPPO.
     algo = DAVNavPPO if "padding_aware" in data else RecurrentPPO
-    custom = None if for_training else {
-        "learning_rate": 0.0,
-        "lr_schedule": lambda _: 0.0,
-        "clip_range": lambda _: 0.0,
-    }
+    if trust:  # SB3 unpickles the file as it is (the schedules too, when training)
+        constants = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
+        custom = {} if for_training else constants
+    else:
+        custom = _custom_objects(path, content, data, policy, algo, for_training, hyperparams)
     try:
-        return algo.load(path, device=device, custom_objects=custom)
-    except (KeyError, RuntimeError, ValueError, TypeError, AttributeError) as error:
-        problem = f"{type(error).__name__}: {error}"
+        return algo.load(io.BytesIO(content), env=env, device=device, custom_objects=custom or None, **kwargs)
+    except (KeyError, RuntimeError, ValueError, TypeError, AttributeError, EOFError, zipfile.BadZipFile) as error:
+        problem = f"{type(error).__name__}: {error}".splitlines()[0]
         raise ModelFileError(f"{path} cannot be loaded as a {algo.__name__} model ({problem})") from None
 
 
@@ -186,24 +351,26 @@ def _infer_env_kwargs(observation_space: gym.spaces.Dict, action_space: gym.spac
     return kwargs
 
 
-def read_env_config(path: str | os.PathLike, model: Any = None) -> tuple[EnvConfig, dict]:
+def read_env_config(path: str | os.PathLike, model: Any = None, trust: bool = False) -> tuple[EnvConfig, dict]:
     """The env a model file acts in, and its metadata (``label``, ``model``...).
 
-    From the file's ``sb3_davnav.json``; else from its rl-zoo run folder; else inferred from
-    the model's spaces (then the task is taken as dynamic: pass ``--task`` to change it).
+    From the file's ``sb3_davnav.json``; else from its rl-zoo run folder; else (``trust``
+    only: it unpickles the spaces) inferred from the model's spaces (then the task is taken
+    as dynamic: pass ``--task`` to change it).
     """
     path = Path(path)
     metadata = read_metadata(path)
     if metadata is not None and "env_id" in metadata:
-        return EnvConfig.from_json(metadata), metadata
-    _module, policy_name, _data = _policy_class_of(path)
+        return _stored_env_config(path, metadata), metadata  # type: ignore[return-value]
+    _module, policy_name, _data, _cls = _policy_class_of(path, trust=trust)
     kind = KIND_OF_POLICY.get(policy_name)
     if model is None:
-        model = load_model(path)
+        model = load_model(path, trust=trust)
     label = MODEL_KINDS[kind].label if kind else policy_name
     profile = getattr(model.policy, "profile", None)
     metadata = {"model": kind or policy_name, "label": f"{label} ({profile})" if profile else label}
-    inferred = _infer_env_kwargs(model.observation_space, model.action_space)
+    # Untrusted, the model's spaces came from the run folder's env: nothing more to infer.
+    inferred = _infer_env_kwargs(model.observation_space, model.action_space) if trust else {}
     zoo = read_run_config(path)
     if zoo is not None:
         env_id, env_kwargs = zoo

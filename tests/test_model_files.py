@@ -3,6 +3,12 @@ and files that cannot act in the env refused."""
 
 from __future__ import annotations
 
+import base64
+import json
+import os
+import pickle
+import sys
+import zipfile
 from collections import OrderedDict
 
 import pytest
@@ -30,11 +36,13 @@ def test_a_model_files_env_is_stored_or_inferred(tmp_path, model):
     stored = save_model(agent, tmp_path / "with.zip", {**config.to_json(), "label": "mine"})
     env_cfg, meta = read_env_config(stored)
     assert env_cfg == config and meta["label"] == "mine"
-    agent.save(tmp_path / "plain.zip")  # no metadata: the env is read off the model's spaces
-    inferred, meta = read_env_config(tmp_path / "plain.zip")
+    agent.save(tmp_path / "plain.zip")  # no metadata: the env is read off the model's (pickled) spaces
+    with pytest.raises(ModelFileError, match="trust-model-file"):
+        read_env_config(tmp_path / "plain.zip")
+    inferred, meta = read_env_config(tmp_path / "plain.zip", trust=True)
     assert {k: inferred.kwargs[k] for k in config.kwargs} == config.kwargs and meta["model"] == model
     assert inferred.make().observation_space == config.make().observation_space
-    check_model_fits_env(load_model(tmp_path / "plain.zip"), inferred.make())
+    check_model_fits_env(load_model(tmp_path / "plain.zip", trust=True), inferred.make())
 
 
 def test_rl_zoo_run_folders_give_the_env_kwargs(tmp_path):
@@ -69,3 +77,79 @@ def test_wrong_model_files_are_refused(tmp_path, tiny_model):
     model = load_model(tiny_model)
     with pytest.raises(ModelFileError, match="expects observations"):
         check_model_fits_env(model, env_config_for("avnav").make())
+
+
+# ---------------------------------------------------------------------------- hostile files
+class _RunsCode:
+    """Unpickled, it runs a shell command (as a hostile model file's pickle would)."""
+
+    def __init__(self, command: str) -> None:
+        self.command = command
+
+    def __reduce__(self):
+        return os.system, (self.command,)
+
+
+def _pickled(obj) -> dict:
+    return {":type:": "<class 'object'>", ":serialized:": base64.b64encode(pickle.dumps(obj)).decode()}
+
+
+def _rewrite(source, target, data_changes=None, metadata=True):
+    """A copy of the model file ``source`` with ``data_changes`` in its ``data`` entry (and
+    without its sb3_davnav.json unless ``metadata``)."""
+    with zipfile.ZipFile(source) as old, zipfile.ZipFile(target, "w") as new:
+        for name in old.namelist():
+            content = old.read(name)
+            if name == "data":
+                data = json.loads(content)
+                data.update(data_changes or {})
+                content = json.dumps(data).encode()
+            if name != "sb3_davnav.json" or metadata:
+                new.writestr(name, content)
+    return target
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory):
+    """A DAV-Nav model file (never trained) with its env in the file."""
+    config = env_config_for("davnav", map_size=24)
+    agent = DAVNavPPO("DAVNavPolicy", config.make_vec(1), n_steps=8, policy_kwargs={"profile": "small"})
+    return save_model(agent, tmp_path_factory.mktemp("model") / "model.zip", {**config.to_json(), "label": "mine"})
+
+
+def test_a_model_file_is_loaded_without_unpickling_anything(tmp_path, model_file):
+    marker = tmp_path / "ran"
+    payload = _pickled(_RunsCode(f"touch {marker}"))
+    # Every pickled entry a model file has carries code: the stored env and the run's settings rebuild them.
+    data = json.loads(zipfile.ZipFile(model_file).read("data"))
+    pickled = [k for k, v in data.items() if isinstance(v, dict) and ":serialized:" in v and k != "policy_class"]
+    assert {"observation_space", "action_space", "lr_schedule", "clip_range"} <= set(pickled)
+    hostile = _rewrite(model_file, tmp_path / "hostile.zip", {key: payload for key in pickled})
+    for for_training in (False, True):
+        model = load_model(hostile, for_training=for_training, hyperparams={"clip_range": 0.2})
+        assert model.observation_space == DAVNavPPO.load(model_file).observation_space
+    assert model.clip_range(1.0) == 0.2 and not marker.exists()
+    with pytest.raises(ModelFileError, match="'notes' entry can only be read by unpickling it; pass --trust"):
+        load_model(_rewrite(model_file, tmp_path / "other.zip", {"notes": payload}))
+    assert not marker.exists()
+
+
+def test_a_hostile_model_file_is_refused_with_exit_code_2_and_runs_nothing(tmp_path, capsys, model_file):
+    from sb3_davnav.cli import main
+
+    marker = tmp_path / "ran"
+    # Without sb3-davnav's metadata (and no rl-zoo run folder) the spaces exist only as pickles.
+    payload = {"observation_space": _pickled(_RunsCode(f"touch {marker}"))}
+    hostile = _rewrite(model_file, tmp_path / "hostile.zip", payload, metadata=False)
+    for argv in (["evaluate", str(hostile), "random", "--episodes", "1"], ["record", str(hostile), "--episodes", "1"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "unpickling" in err and "--trust-model-file" in err, err
+    assert not marker.exists()
+    # A policy class of any other module is refused by its name: the module is not imported.
+    sys.modules.pop("this", None)
+    this_s = base64.b64encode(b"\x80\x04\x8c\x04this\x8c\x01s\x93.").decode()  # the global this.s
+    named = _rewrite(model_file, tmp_path / "named.zip", {"policy_class": {":serialized:": this_s}})
+    assert main(["evaluate", str(named), "--episodes", "1"]) == 2
+    assert "this.s policy, not a recurrent navigation policy" in capsys.readouterr().err
+    assert "this" not in sys.modules
