@@ -2,7 +2,10 @@
 
 A writer works on a temporary file beside the target; on success it is renamed over the
 target (``os.replace`` is atomic on POSIX and Windows), on any error it is removed. An
-interrupted run therefore never leaves a partial cache, model, episode set or image.
+interrupted run therefore never leaves a partial cache, model, episode set or image. A
+killed process (SIGKILL, a power cut) leaves its temporary file, ``.NAME.partial-XXXXXXXX``
+beside the target: :func:`remove_partial_files` cleans them where no other writer can be
+at work (a run's folder when it resumes).
 """
 
 from __future__ import annotations
@@ -14,7 +17,33 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
 
-__all__ = ["atomic_path", "atomic_open", "write_bytes_atomic", "write_text_atomic"]
+from sb3_davnav.errors import InputError
+
+__all__ = [
+    "atomic_path",
+    "atomic_open",
+    "write_bytes_atomic",
+    "write_text_atomic",
+    "partial_files",
+    "remove_partial_files",
+    "check_writable",
+]
+
+_PARTIAL = ".partial-"  # in the name of every temporary file of this module
+
+
+def _umask() -> int:
+    """The process's umask (read without changing it where the system tells it)."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: set and restore (not thread-safe, hence the above first)
+    os.umask(mask)
+    return mask
 
 
 @contextmanager
@@ -23,8 +52,11 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]
     block ends without error; ``suffix`` keeps writers that look at the extension happy."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}{_PARTIAL}", suffix=suffix)
     os.close(fd)
+    # mkstemp makes 0600 files; the target gets the mode open() would give it (0644 under
+    # the usual umask 022), so that other users can read a shared cache.
+    os.chmod(tmp, 0o666 & ~_umask())
     try:
         yield Path(tmp)
         os.replace(tmp, path)
@@ -55,3 +87,52 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes, sync: bool = False)
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
     return write_bytes_atomic(path, text.encode())
+
+
+def partial_files(folder: str | os.PathLike) -> list[Path]:
+    """The temporary files of writes into ``folder`` that never finished (none when
+    ``folder`` does not exist)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    return sorted(p for p in folder.iterdir() if p.name.startswith(".") and _PARTIAL in p.name and p.is_file())
+
+
+def remove_partial_files(*folders: str | os.PathLike) -> list[Path]:
+    """Remove the :func:`partial_files` of ``folders``; returns what was removed. Only for
+    folders no other process writes to at the time."""
+    removed = []
+    for folder in folders:
+        for path in partial_files(folder):
+            try:
+                path.unlink()
+            except FileNotFoundError:
+                continue
+            removed.append(path)
+    return removed
+
+
+def check_writable(path: str | os.PathLike, what: str = "output", folder: bool = False) -> Path:
+    """``path`` as a Path, after checking that a file (with ``folder``: a folder of files)
+    can be written there: by making and removing a temporary file in the nearest folder that
+    exists. Before long work, so that it does not end in a failed write; raises
+    :class:`~sb3_davnav.errors.InputError` naming ``what`` and the path."""
+    path = Path(path)
+    if not folder and path.is_dir():
+        raise InputError(f"{what} {str(path)!r} is a folder; give a file name")
+    if folder and path.exists() and not path.is_dir():
+        raise InputError(f"{what} {str(path)!r} is a file; give a folder")
+    nearest = path if folder else path.parent
+    nearest = Path(os.path.abspath(nearest))
+    while not nearest.exists():
+        nearest = nearest.parent
+    if not nearest.is_dir():
+        raise InputError(f"{what} {str(path)!r} cannot be written: {str(nearest)!r} is not a folder")
+    try:
+        fd, probe = tempfile.mkstemp(dir=nearest, prefix=f".write-check{_PARTIAL}")
+    except OSError as error:
+        problem = f"{error.strerror or error} in {str(nearest)!r}"
+        raise InputError(f"{what} {str(path)!r} cannot be written: {problem}") from None
+    os.close(fd)
+    os.unlink(probe)
+    return path
