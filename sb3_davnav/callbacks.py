@@ -31,6 +31,7 @@ import json
 import os
 import re
 import time
+import warnings
 from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
@@ -55,6 +56,7 @@ __all__ = [
     "StartDistanceCurriculum",
     "LearnFromOracleCallback",
     "learn_from_oracle",
+    "checkpoints",
     "latest_checkpoint",
 ]
 
@@ -197,7 +199,13 @@ class NavigationEvalCallback(BaseCallback):
             Path(self.best_model_save_path).mkdir(parents=True, exist_ok=True)
             score_file = Path(self.best_model_save_path) / "best_model.json"
             if score_file.is_file():  # a resumed run keeps the best score it had
-                self.best_score = float(json.loads(score_file.read_text())["score"])
+                try:
+                    self.best_score = float(json.loads(score_file.read_text())["score"])
+                except (OSError, ValueError, KeyError, TypeError) as error:  # torn or edited by hand
+                    warnings.warn(
+                        f"{score_file} cannot be read ({type(error).__name__}: {error}); the next evaluation "
+                        "counts as the best so far", stacklevel=1,
+                    )
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last_eval_step >= self.eval_freq:
@@ -253,13 +261,18 @@ class NavigationEvalCallback(BaseCallback):
 _CHECKPOINT = re.compile(r"^step_(\d+)\.zip$")
 
 
-def latest_checkpoint(folder: str | os.PathLike) -> Path | None:
-    """The checkpoint of ``folder`` with the most steps, or None when there is none."""
+def checkpoints(folder: str | os.PathLike) -> list[tuple[int, Path]]:
+    """The checkpoints of ``folder`` as (steps, path), fewest steps first."""
     folder = Path(folder)
     if not folder.is_dir():
-        return None
-    found = [(int(m.group(1)), p) for p in folder.iterdir() if (m := _CHECKPOINT.match(p.name))]
-    return max(found)[1] if found else None
+        return []
+    return sorted((int(m.group(1)), p) for p in folder.iterdir() if (m := _CHECKPOINT.match(p.name)))
+
+
+def latest_checkpoint(folder: str | os.PathLike) -> Path | None:
+    """The checkpoint of ``folder`` with the most steps, or None when there is none."""
+    found = checkpoints(folder)
+    return found[-1][1] if found else None
 
 
 class UpdateCheckpointCallback(BaseCallback):
@@ -324,8 +337,7 @@ class UpdateCheckpointCallback(BaseCallback):
         finally:
             self.model.num_timesteps = steps_now
         self._last_save = steps
-        found = sorted((int(m.group(1)), p) for p in self.save_dir.iterdir() if (m := _CHECKPOINT.match(p.name)))
-        for _steps, old in found[: -self.keep]:
+        for _steps, old in checkpoints(self.save_dir)[: -self.keep]:
             old.unlink()
         return path
 

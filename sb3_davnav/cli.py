@@ -199,7 +199,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         cfg = _train_config_from_args(args)
         log_dir = _new_log_dir(Path(args.log_dir) if args.log_dir else default_log_dir(cfg))
     set_threads(args.threads, env_processes(cfg))
-    result = run_training(cfg, log_dir, resume=args.resume)
+    result = run_training(cfg, log_dir, resume=args.resume, trust_model_file=args.trust_model_file)
     print(f"TensorBoard: tensorboard --logdir {log_dir / 'tb'}")
     print(f"trained in {result.seconds / 60:.1f} min")
     return 0
@@ -346,6 +346,8 @@ def _add_train(sub: Any) -> None:
         add_field_option(p, TrainConfig, name, default_text=recipe_defaults.get(name))
     p.add_argument("--log-dir", help="the run's folder (default runs/MODEL-TASK-SCENES-PROFILE)")
     p.add_argument("--resume", action="store_true", help="continue the run in --log-dir from its newest checkpoint")
+    p.add_argument("--trust-model-file", action="store_true",
+                   help="with --resume: load a checkpoint that needs unpickling (which can run any code)")
     for name in _RUN_FLAGS[5:]:
         add_field_option(p, TrainConfig, name)
     p.add_argument("--threads", type=int, help="torch threads of the training process")

@@ -22,6 +22,7 @@ defaults and help are these classes' fields.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import time
@@ -30,10 +31,10 @@ from pathlib import Path
 from typing import Any
 
 from sb3_davnav.datasets.episodes import EVAL_EPISODES
-from sb3_davnav.errors import InputError
+from sb3_davnav.errors import InputError, ModelFileError, UntrustedModelFileError
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
-from sb3_davnav.files import write_text_atomic
-from sb3_davnav.model_files import read_metadata, save_model
+from sb3_davnav.files import remove_partial_files, write_text_atomic
+from sb3_davnav.model_files import load_model, read_metadata, save_model
 from sb3_davnav.model_kinds import (
     MODEL_KINDS,
     PROFILE_MAP_SIZE,
@@ -145,7 +146,22 @@ class TrainConfig:
         check_int("eval_episodes", self.eval_episodes, 0, EVAL_EPISODES["val"])
         check_int("final_episodes", self.final_episodes, 0, EVAL_EPISODES["test"])
         check_choice("vec_env", self.vec_env, VEC_ENVS)
+        self._check_device()
         self.pretrain_settings()
+
+    def _check_device(self) -> None:
+        if not isinstance(self.device, str):
+            raise InputError(f"device must be a torch device name (auto, cpu, cuda, cuda:N, mps), got {self.device!r}")
+        if self.device == "auto":
+            return
+        import torch as th
+
+        try:
+            th.device(self.device)
+        except (RuntimeError, ValueError):
+            raise InputError(
+                f"device must be a torch device (auto, cpu, cuda, cuda:N, mps), got {self.device!r}"
+            ) from None
 
     def pretrain_settings(self) -> dict:
         """``pretrain`` over :data:`PRETRAIN_DEFAULTS`, checked (empty when there is none)."""
@@ -164,8 +180,8 @@ class TrainConfig:
         config's source) before any worker process starts."""
         try:
             self.env.make().close()
-        except ValueError as error:
-            raise InputError(f"{self.source}: {error}") from None
+        except (ValueError, TypeError) as error:
+            raise InputError(f"{self.source}: env_kwargs: {_one_line(error)}") from None
 
     def to_json(self) -> dict:
         """The config as ``run.json`` holds it."""
@@ -390,16 +406,48 @@ def build_model(cfg: TrainConfig, env: Any, tb_dir: Path) -> Any:
         policy_kwargs = dict(cfg.policy_kwargs)
     check_hyperparams(cfg.hyperparams, cfg.source)
     hyperparams = {k: (schedule(v, k) if k in SCHEDULED_KEYS else v) for k, v in cfg.hyperparams.items()}
-    return DAVNavPPO(
-        policy,
-        env,
-        policy_kwargs=policy_kwargs,
-        tensorboard_log=str(tb_dir),
-        seed=cfg.seed,
-        device=cfg.device,
-        verbose=0,
-        **hyperparams,
-    )
+    policy_class = DAVNavPPO.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
+    if isinstance(policy_class, type):
+        unknown = sorted(set(policy_kwargs) - set(_init_parameters(policy_class)))
+        if unknown:
+            raise InputError(
+                f"{cfg.source}: unknown policy_kwargs {', '.join(map(repr, unknown))} for {policy_class.__name__}; "
+                f"allowed: {', '.join(_init_parameters(policy_class))}"
+            )
+    try:
+        return DAVNavPPO(
+            policy,
+            env,
+            policy_kwargs=policy_kwargs,
+            tensorboard_log=str(tb_dir),
+            seed=cfg.seed,
+            device=cfg.device,
+            verbose=0,
+            **hyperparams,
+        )
+    except (ValueError, TypeError) as error:  # a policy kwarg or hyperparameter of the wrong value or type
+        problem = f"{type(error).__name__}: {_one_line(error)}"
+        raise InputError(f"{cfg.source}: the model cannot be built ({problem})") from None
+
+
+def _init_parameters(cls: type) -> list[str]:
+    """The keyword arguments ``cls(...)`` takes, through the ``**kwargs`` its ``__init__``
+    passes on to its bases (the spaces and schedule SB3 passes itself left out)."""
+    import inspect
+
+    names: list[str] = []
+    for klass in cls.__mro__:
+        if "__init__" not in vars(klass):
+            continue
+        passes_on = False
+        for name, parameter in inspect.signature(klass.__init__).parameters.items():
+            if parameter.kind is parameter.VAR_KEYWORD:
+                passes_on = True
+            elif parameter.kind is not parameter.VAR_POSITIONAL and name not in names:
+                names.append(name)
+        if not passes_on:
+            break
+    return [n for n in names if n not in ("self", "observation_space", "action_space", "lr_schedule")]
 
 
 def env_processes(cfg: TrainConfig) -> int:
@@ -421,29 +469,94 @@ class TrainResult:
     seconds: float
 
 
-def _saved_steps(path: Path) -> int:
-    return int((read_metadata(path) or {}).get("num_timesteps", 0))
+def _resume_points(log_dir: Path) -> list[Path]:
+    """The saved states of a run, newest first: its checkpoints, ``final.zip`` (when the
+    run finished; a larger ``timesteps`` extends it) and behaviour cloning's
+    ``pretrained.zip`` (no PPO update saved yet). A file whose step count cannot be read
+    goes by its name (``final.zip``: newest), so that a damaged newest file is tried, and
+    reported, first."""
+    from sb3_davnav.callbacks import checkpoints
+
+    def steps(path: Path, default: float) -> float:
+        try:
+            return int((read_metadata(path) or {}).get("num_timesteps", default))
+        except (ValueError, TypeError):  # ModelFileError: damaged; or a non-integer count
+            return default
+
+    found = [(steps(path, n), path) for n, path in checkpoints(log_dir / "checkpoints")]
+    for path, default in ((log_dir / "final.zip", math.inf), (log_dir / PRETRAINED, 0)):
+        if path.is_file():
+            found.append((steps(path, default), path))
+    return [path for _, path in sorted(found, key=lambda item: item[0], reverse=True)]
 
 
-def _resume_point(log_dir: Path) -> Path | None:
-    """The newest saved state of a run: its latest checkpoint, or ``final.zip`` when the
-    run finished after it (then a larger ``timesteps`` extends the run), or the behaviour
-    cloning's ``pretrained.zip`` when no PPO update was saved yet."""
-    from sb3_davnav.callbacks import latest_checkpoint
+def _resume(cfg: TrainConfig, log_dir: Path, tb_dir: Path, trust: bool) -> tuple[Any, Any, Path] | None:
+    """(model, training env, file) of the newest saved state of the run that can be loaded;
+    a damaged newer file is skipped, and said so. None when the run saved nothing yet."""
+    points = _resume_points(log_dir)
+    problems = []
+    for path in points:
+        try:
+            model = load_model(
+                path, cfg.device, for_training=True, trust=trust, hyperparams=cfg.hyperparams,
+                tensorboard_log=str(tb_dir),
+            )
+        except UntrustedModelFileError:
+            raise
+        except ModelFileError as error:  # a damaged or truncated file: try the next older one
+            problems.append(f"{path.name} ({error})")
+            print(f"resume: cannot read {path}: {error}", file=sys.stderr)
+            continue
+        if problems:
+            print(f"resume: continuing from {path.name}, the newest saved state that can be read", file=sys.stderr)
+        # New episodes after the resume, still decided by the seed and the step count.
+        env = make_training_env(cfg, seed=cfg.seed + int(model.num_timesteps))
+        model.set_env(env, force_reset=True)
+        return model, env, path
+    if problems:
+        raise InputError(
+            f"resume: no saved state in {log_dir} can be read: {'; '.join(problems)}; "
+            "move those files away to start the run over"
+        )
+    return None
 
-    candidates = (latest_checkpoint(log_dir / "checkpoints"), log_dir / "final.zip", log_dir / PRETRAINED)
-    found = [p for p in candidates if p is not None and p.is_file()]
-    return max(found, key=_saved_steps) if found else None
+
+def _continued_logger(tb_dir: Path, tb_log_name: str, steps: int) -> Any:
+    """The logger of a resumed run: SB3's (TensorBoard only, in the run's latest
+    ``tb/<name>_N``) with a writer that purges what a killed run logged after the ``steps``
+    of its checkpoint (``SummaryWriter(purge_step=...)``: TensorBoard hides the events of
+    earlier writers from that step on), so that no step appears twice."""
+    from stable_baselines3.common.logger import Logger, TensorBoardOutputFormat
+    from stable_baselines3.common.utils import get_latest_run_id
+    from torch.utils.tensorboard import SummaryWriter
+
+    class PurgingTensorBoard(TensorBoardOutputFormat):
+        def __init__(self, folder: str, purge_step: int) -> None:
+            self.writer = SummaryWriter(log_dir=folder, purge_step=purge_step)
+            self._is_closed = False
+
+    folder = tb_dir / f"{tb_log_name}_{max(1, get_latest_run_id(str(tb_dir), tb_log_name))}"
+    # The checkpoint's own step was logged before it was saved: keep it.
+    return Logger(str(folder), [PurgingTensorBoard(str(folder), purge_step=int(steps) + 1)])
+
+
+def _one_line(error: BaseException) -> str:
+    return str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
 
 
 def run_training(
-    cfg: TrainConfig, log_dir: str | os.PathLike, resume: bool = False, progress: bool = True, baselines: bool = True
+    cfg: TrainConfig,
+    log_dir: str | os.PathLike,
+    resume: bool = False,
+    progress: bool = True,
+    baselines: bool = True,
+    trust_model_file: bool = False,
 ) -> TrainResult:
     """Train (or, with ``resume``, continue from the newest checkpoint in ``log_dir``), save
     ``final.zip`` and evaluate it with the baselines on the test scenes (``final_episodes``
     per split; 0 skips the evaluation). ``cfg`` is checked first, an env of it built, before
-    anything is written."""
-    from sb3_davnav.algorithms import DAVNavPPO
+    anything is written. A resumed checkpoint is loaded without unpickling
+    (:func:`~sb3_davnav.model_files.load_model`) unless ``trust_model_file``."""
     from sb3_davnav.callbacks import (
         NavigationEvalCallback,
         NavigationMetricsCallback,
@@ -456,29 +569,35 @@ def run_training(
     cfg.check_env()
     log_dir = Path(log_dir)
     tb_dir, ckpt_dir, best_dir = log_dir / "tb", log_dir / "checkpoints", log_dir / "best"
+    metadata = cfg.metadata()
+    callbacks: list = make_callbacks(cfg.callbacks, cfg.source)
+
+    resumed = None
+    if resume:
+        removed = remove_partial_files(log_dir, ckpt_dir, best_dir)
+        if removed:
+            print(f"resume: removed {len(removed)} partial file(s) of writes a kill interrupted: "
+                  f"{', '.join(p.name for p in removed)}", file=sys.stderr)
+        resumed = _resume(cfg, log_dir, tb_dir, trust_model_file)
+        if resumed is None:
+            print(f"{log_dir} has no checkpoint yet: starting the run over")
+    if resumed is not None:
+        model, env, checkpoint = resumed
+        print(f"resuming {log_dir} from {checkpoint.name} ({model.num_timesteps} of {cfg.timesteps} steps)")
+    else:
+        checkpoint = None
+        env = make_training_env(cfg, seed=cfg.seed)
+        try:
+            model = build_model(cfg, env, tb_dir)
+        except BaseException:
+            env.close()
+            raise
+    # Everything is checked (the env, the policy, the device): only now is the folder written.
     log_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(log_dir / "run.json", json.dumps(cfg.to_json(), indent=1, default=str))
-    metadata = cfg.metadata()
-
-    checkpoint = _resume_point(log_dir) if resume else None
-    if resume and checkpoint is None:
-        print(f"{log_dir} has no checkpoint yet: starting the run over")
-    try:
-        if checkpoint is not None:
-            steps = _saved_steps(checkpoint)
-            # New episodes after the resume, still decided by the seed and the step count.
-            env = make_training_env(cfg, seed=cfg.seed + int(steps))
-            model = DAVNavPPO.load(checkpoint, env=env, device=cfg.device, tensorboard_log=str(tb_dir))
-            print(f"resuming {log_dir} from {checkpoint.name} ({model.num_timesteps} of {cfg.timesteps} steps)")
-        else:
-            env = make_training_env(cfg, seed=cfg.seed)
-            model = build_model(cfg, env, tb_dir)
-    except ValueError as error:  # an env or policy argument the user gave
-        raise InputError(f"{cfg.source}: {error}") from None
     if checkpoint is None and cfg.pretrain:
         _pretrain(cfg, model, env, log_dir, metadata, progress)
 
-    callbacks: list = make_callbacks(cfg.callbacks, cfg.source)
     metrics = next((c for c in callbacks if isinstance(c, NavigationMetricsCallback)), None)
     if metrics is None:
         metrics = NavigationMetricsCallback()
@@ -502,6 +621,8 @@ def run_training(
             # A run resumed from its step-0 checkpoint (behaviour cloning done, no PPO update
             # yet) starts its PPO logs afresh.
             fresh = checkpoint is None or model.num_timesteps == 0
+            if not fresh:
+                model.set_logger(_continued_logger(tb_dir, "DAVNavPPO", model.num_timesteps))
             model.learn(remaining, callback=callbacks, reset_num_timesteps=fresh, tb_log_name="DAVNavPPO")
     except KeyboardInterrupt:
         saved = checkpoints.save_now()

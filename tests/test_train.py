@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import glob
+import json
 from pathlib import Path
 
 import pytest
@@ -10,11 +11,25 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_davnav  # noqa: F401
 from sb3_davnav.algorithms import DAVNavPPO
+from sb3_davnav.errors import InputError
 from sb3_davnav.model_files import read_metadata
 from sb3_davnav.train import run_training, train_config_from_zoo
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parent.parent
+
+
+class KillAt(BaseCallback):
+    """Ends the run at a step without the last checkpoint Ctrl-C saves, as SIGKILL would."""
+
+    def __init__(self, step: int) -> None:
+        super().__init__()
+        self.step = step
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.step:
+            raise SystemExit("killed")
+        return True
 
 
 class InterruptAt(BaseCallback):
@@ -32,6 +47,7 @@ class InterruptAt(BaseCallback):
 
 def test_an_interrupted_run_resumes_from_its_last_update_and_extends(tmp_path, tiny_run):
     cfg = tiny_run(timesteps=300, eval_freq=150, callbacks=[{"test_train.InterruptAt": {"step": 200}}])
+    cfg.hyperparams["n_steps"] = 150  # updates at 150, 300, 450 (the cpu recipe's 128 would overshoot 300)
     with pytest.raises(KeyboardInterrupt):
         run_training(cfg, tmp_path, progress=False)
     checkpoint = tmp_path / "checkpoints" / "step_0000000150.zip"
@@ -86,3 +102,62 @@ def test_the_workflow_module_keeps_the_names_scripts_import_from_it():
     assert workflow.load_zoo_config is zoo.load_zoo_config and workflow.record_episodes is record.record_episodes
     assert workflow._set_threads is threads.set_threads  # tools/probe.py
     assert workflow.QUICKSTART_TIMESTEPS == 0 and issubclass(workflow.InputError, ValueError)
+
+
+def _steps_of(tb_run: Path, tag: str) -> list[int]:
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    events = EventAccumulator(str(tb_run))
+    events.Reload()
+    return [event.step for event in events.Scalars(tag)]
+
+
+def test_a_killed_run_resumes_past_damaged_files_and_logs_no_step_twice(tmp_path, tiny_run, capsys):
+    cfg = tiny_run(timesteps=900, save_freq=300, eval_freq=10**6, callbacks=[{"test_train.KillAt": {"step": 500}}])
+    cfg.hyperparams["n_steps"] = 150
+    with pytest.raises(SystemExit):
+        run_training(cfg, tmp_path, progress=False)
+    checkpoints = tmp_path / "checkpoints"
+    assert sorted(p.name for p in checkpoints.iterdir()) == ["step_0000000300.zip"]
+    # Logged after the checkpoint, then lost with the kill: 450 comes again after the resume.
+    assert _steps_of(tmp_path / "tb" / "DAVNavPPO_1", "time/fps") == [150, 300, 450]
+    good = (checkpoints / "step_0000000300.zip").read_bytes()
+    (checkpoints / "step_0000000450.zip").write_bytes(good[: len(good) // 2])  # a torn newest checkpoint
+    partial = checkpoints / ".step_0000000600.zip.partial-k1ll3d00.zip"  # the temp file of a killed write
+    partial.write_bytes(good[:100])
+    (tmp_path / "best").mkdir(exist_ok=True)
+    (tmp_path / "best" / "best_model.json").write_text('{"score": 0.')  # torn by an older version
+    cfg.callbacks, cfg.timesteps = [], 600
+    capsys.readouterr()
+    result = run_training(cfg, tmp_path, resume=True, progress=False)
+    out = capsys.readouterr()
+    assert "cannot read" in out.err and "step_0000000450.zip" in out.err
+    assert "continuing from step_0000000300.zip" in out.err and "resuming" in out.out
+    assert not partial.exists() and "partial file" in out.err
+    assert DAVNavPPO.load(result.model_path).num_timesteps == 600
+    assert _steps_of(tmp_path / "tb" / "DAVNavPPO_1", "time/fps") == [150, 300, 450, 600]
+
+
+def test_a_config_error_writes_nothing_so_the_same_folder_can_be_retried(tmp_path, tiny_run, capsys):
+    from sb3_davnav.cli import main
+
+    for change, message in (
+        (lambda c: c.env.kwargs.update(bogus=1), "unknown env kwarg(s) 'bogus'; allowed: "),
+        (lambda c: c.policy_kwargs.update(bogus=1), "unknown policy_kwargs 'bogus' for DAVNavPolicy; allowed: "),
+        (lambda c: c.policy_kwargs.update(hidden_size="big"), "the model cannot be built"),
+        (lambda c: setattr(c, "device", "tpu"), "device must be a torch device"),
+    ):
+        cfg = tiny_run()
+        change(cfg)
+        with pytest.raises(InputError, match=message.replace("(", r"\(").replace(")", r"\)")):
+            run_training(cfg, tmp_path / "run", progress=False)
+        assert not (tmp_path / "run" / "run.json").exists()
+    config = tmp_path / "bad.yml"
+    config.write_text(json.dumps({"DynamicAudioGoal-v0": {
+        "policy": "DAVNavPolicy", "n_timesteps": 10, "env_kwargs": {"action_space": "waypoints", "size": 3},
+    }}))
+    for argv in (["--config", str(config)], ["--device", "tpu"]):
+        assert main(["train", *argv, "--log-dir", str(tmp_path / "cli"), "--vec-env", "dummy", "--n-envs", "1"]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and ("'size'" in err or "'tpu'" in err), err
+        assert not (tmp_path / "cli" / "run.json").exists()

@@ -8,6 +8,7 @@ when :mod:`sb3_davnav` is imported. Their kwargs ``action_space``, ``waypoint_gr
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Sequence
 from typing import Any
 
@@ -21,6 +22,7 @@ from sb3_davnav.envs.audiogoal import (
     TURN_RIGHT,
     AudioGoalEnv,
 )
+from sb3_davnav.errors import InputError
 from sb3_davnav.validation import check_choice, check_subset
 
 __all__ = [
@@ -65,10 +67,12 @@ def make_audiogoal(
         training signal, see :class:`~sb3_davnav.envs.wrappers.ExpertActionInfo`).
     :param kwargs: passed to :class:`AudioGoalEnv`.
     """
+    unknown = sorted(set(kwargs) - set(_ENV_PARAMETERS))
+    if unknown:
+        allowed = sorted({*_ENV_PARAMETERS, *_WRAPPER_PARAMETERS})
+        raise InputError(f"unknown env kwarg(s) {', '.join(map(repr, unknown))}; allowed: {', '.join(allowed)}")
     check_choice("action_space", action_space, ACTION_SPACES)
     maps = check_subset("maps", (maps,) if isinstance(maps, str) else maps, MAP_KINDS)
-    if not isinstance(waypoint_grid, int) or waypoint_grid < 3 or waypoint_grid % 2 == 0:
-        raise ValueError(f"waypoint_grid must be an odd integer >= 3, got {waypoint_grid!r}")
     if reward_scale is None:
         reward_scale = 0.25 if action_space == "waypoints" else 1.0
     env: gym.Env = AudioGoalEnv(dynamic=dynamic, reward_scale=reward_scale, **kwargs)
@@ -88,6 +92,16 @@ def make_audiogoal(
 
         env = ExpertActionInfo(env)
     return env
+
+
+# What make_audiogoal takes itself, and what it passes on to AudioGoalEnv.
+_WRAPPER_PARAMETERS = (
+    "action_space", "waypoint_grid", "maps", "map_size", "acoustic_map_size", "reward_scale", "expert_actions",
+)
+_ENV_PARAMETERS = tuple(
+    name for name in inspect.signature(AudioGoalEnv.__init__).parameters
+    if name not in ("self", "dynamic", "reward_scale")
+)
 
 
 def _make_static(**kwargs: Any) -> gym.Env:
