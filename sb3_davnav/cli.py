@@ -24,6 +24,7 @@ from typing import Any
 
 from sb3_davnav.errors import DAVNavError, InputError, UsageError
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
+from sb3_davnav.files import check_writable
 from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config
 from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
 from sb3_davnav.recipes import RECIPES
@@ -114,12 +115,15 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
     if len(parts) != 3 or not parts[2].isdigit():
         raise InputError(f"--show takes FAMILY/SPLIT/INDEX (e.g. replica_like/train/0), got {args.show!r}")
     family, split, index = parts
+    out = check_writable(args.output or f"{family}-{split}-{int(index):03d}.png", "--output")
     scene = load_scene(family, split, int(index))
     from sb3_davnav.world.topdown import render_topdown, save_png
 
     image = render_topdown(scene.plan, nodes_xy=scene.positions)
-    out = Path(args.output or f"{family}-{split}-{int(index):03d}.png")
-    save_png(image, out)
+    try:
+        save_png(image, out)
+    except OSError as error:
+        raise InputError(f"writing {out} failed ({error.strerror or error})") from None
     print(f"{scene!r}: {len(scene.plan.rooms)} rooms, {len(scene.plan.doorways)} doorways, "
           f"{len(scene.plan.furniture)} pieces of furniture -> {out}")
     return 0
@@ -279,14 +283,18 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     set_threads(args.threads, 1)
     scene_split = args.scene_split or Condition.scene_split
     conditions = [Condition(s, sc, scene_split) for sc in args.scenarios for s in args.splits]
-    agents = _agent_specs(args.agents, args)
-    results = evaluate(agents, conditions, args.episodes, workers=worker_count(args.workers or 0))
-    first_model = next((a.name for a in agents if a.name not in BASELINES), None)
+    first_model = next((name for name in args.agents if name not in BASELINES), None)
     if args.output:
         output = Path(args.output)
     else:
         output = Path(first_model).parent / "evaluation" if first_model else Path("evaluation")
-    paths = write_results(results, output)
+    check_writable(output, "--output", folder=True)  # before the evaluation, not after it
+    agents = _agent_specs(args.agents, args)
+    results = evaluate(agents, conditions, args.episodes, workers=worker_count(args.workers or 0))
+    try:
+        paths = write_results(results, output)
+    except OSError as error:
+        raise InputError(f"writing the results to {output} failed ({error.strerror or error})") from None
     print("\n" + markdown_tables(results))
     print(f"results: {paths['markdown']}, {paths['csv']}, {paths['episodes']}")
     return 0
@@ -295,8 +303,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _cmd_record(args: argparse.Namespace) -> int:
     set_threads(args.threads, 1)
     condition = Condition(**_given(args, ("sounds", "scenario", "scene_split")))
+    output = check_writable(args.output or default_output(args.agent), "--output")
     (spec,) = _agent_specs([args.agent], args)
-    output = Path(args.output) if args.output else default_output(args.agent)
     path, records = record_episodes(spec, condition, args.episodes, output, args.fps, not args.stochastic)
     wins = sum(r["success"] for r in records)
     print(f"wrote {path}: {len(records)} episodes, {int(wins)} successful")

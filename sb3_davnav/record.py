@@ -17,6 +17,7 @@ import numpy as np
 
 from sb3_davnav.errors import InputError
 from sb3_davnav.evaluation import BASELINES, AgentSpec, ModelAgent, fixed_episodes, make_agent
+from sb3_davnav.files import atomic_path, check_writable
 from sb3_davnav.model_kinds import Condition
 from sb3_davnav.validation import check_number
 
@@ -89,6 +90,7 @@ def record_episodes(
     if output.suffix == ".mp4" and not ffmpeg_available():
         raise InputError("an .mp4 needs imageio and imageio-ffmpeg (pip install 'sb3-davnav[video]'); or write a .gif")
     check_number("fps", fps, 0.0, low_open=True)
+    check_writable(output, "output")  # before the episodes, not after them
     config = spec.env.for_condition(condition)
     agent = make_agent(spec)
     if isinstance(agent, ModelAgent):
@@ -117,16 +119,28 @@ def record_episodes(
             records.append({"episode_id": int(episode.episode_id), "success": success, "decisions": step})
     finally:
         env.close()
-    output.parent.mkdir(parents=True, exist_ok=True)
-    if output.suffix == ".mp4":
-        import imageio
-
-        with imageio.get_writer(output, fps=fps, codec="libx264", macro_block_size=1) as writer:
-            for frame in _pad_frames(frames, 16):
-                writer.append_data(frame)
-    else:
-        from PIL import Image
-
-        images = [Image.fromarray(f) for f in _pad_frames(frames, 1)]
-        images[0].save(output, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    _write_video(frames, output, fps)
     return output, records
+
+
+def _write_video(frames: list[np.ndarray], output: Path, fps: float) -> None:
+    """Write ``frames`` to ``output`` (.mp4 or .gif) atomically; a failed write (ffmpeg's
+    included) raises :class:`~sb3_davnav.errors.InputError` and leaves no file."""
+    try:
+        with atomic_path(output, suffix=output.suffix) as tmp:
+            if output.suffix == ".mp4":
+                import imageio
+
+                with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=1) as writer:
+                    for frame in _pad_frames(frames, 16):
+                        writer.append_data(frame)
+            else:
+                from PIL import Image
+
+                images = [Image.fromarray(f) for f in _pad_frames(frames, 1)]
+                images[0].save(tmp, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+            if tmp.stat().st_size == 0:
+                raise OSError("the encoder wrote nothing")
+    except (OSError, RuntimeError, ValueError) as error:
+        problem = f"{type(error).__name__}: {str(error).strip().splitlines()[0] if str(error).strip() else ''}"
+        raise InputError(f"writing {output} failed ({problem})") from None

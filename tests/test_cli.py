@@ -200,3 +200,33 @@ def test_options_take_their_defaults_from_the_config_dataclasses_and_a_given_zer
     assert f"processes of the final evaluation; 0: one per core (default {TrainConfig.workers})" in text
     assert "parallel envs (default the recipe's: cpu 4, thesis 5)" in text  # the recipe decides these
     assert "(default the recipe's: cpu 0, thesis 7,500,000)" in text
+
+
+def test_outputs_that_cannot_be_written_are_refused_before_the_work_with_exit_code_2(capsys):
+    for argv in (
+        ["record", "random", "-o", "/proc/x.mp4"],
+        ["evaluate", "random", "--episodes", "1", "-o", "/proc/results"],
+        ["scenes", "--show", "replica_like/val/0", "-o", "/proc/x.png"],
+    ):
+        assert main(argv) == 2
+        out = capsys.readouterr()
+        assert out.err.strip().count("\n") == 0 and "/proc/" in out.err and "cannot be written" in out.err
+        assert "wrote" not in out.out and "results:" not in out.out
+
+
+def test_a_failed_video_write_is_an_error_and_leaves_no_file(tmp_path, monkeypatch):
+    from PIL import Image
+
+    from sb3_davnav.errors import InputError
+    from sb3_davnav.evaluation import AgentSpec, Condition, env_config_for
+    from sb3_davnav.files import partial_files
+    from sb3_davnav.record import record_episodes
+
+    def disk_full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Image.Image, "save", disk_full)
+    spec = AgentSpec("random", env_config_for("davnav", map_size=32, max_episode_steps=2))
+    with pytest.raises(InputError, match=r"writing .*episodes\.gif failed \(OSError: .*No space left"):
+        record_episodes(spec, Condition(), 1, tmp_path / "episodes.gif", progress=False)
+    assert list(tmp_path.iterdir()) == [] and partial_files(tmp_path) == []
