@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Collection, Iterable
+from collections.abc import Collection, Iterable, Sequence
 from typing import Any, TypeVar
 
 import numpy as np
@@ -26,6 +26,7 @@ __all__ = [
     "check_choice",
     "check_subset",
     "check_point",
+    "check_action",
 ]
 
 T = TypeVar("T")
@@ -122,3 +123,18 @@ def check_point(name: str, value: Any) -> tuple[float, float]:
     if not (math.isfinite(x) and math.isfinite(y)):
         raise InputError(f"{name} must be a pair (x, y) of finite metres, got {value!r}")
     return x, y
+
+
+def check_action(value: Any, n: int, names: Sequence[str] | None = None) -> int:
+    """A discrete action as an int: an integer (Python or numpy, or a 0-d or one-element
+    integer array, as SB3 passes them) in ``[0, n - 1]``; floats, bools and strings are
+    refused, not rounded. ``names`` name the actions in the message."""
+    allowed = f"an integer in [0, {n - 1}]" + (f" ({', '.join(names)})" if names else "")
+    found = value
+    if isinstance(value, np.ndarray) and value.size == 1 and np.issubdtype(value.dtype, np.integer):
+        found = value.reshape(()).item()
+    if not is_int(found):
+        raise InputTypeError(f"action must be {allowed}, got {value!r} ({type(value).__name__})")
+    if not 0 <= found < n:
+        raise InputError(f"action must be {allowed}, got {value!r}")
+    return int(found)

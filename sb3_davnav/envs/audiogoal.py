@@ -41,6 +41,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource
@@ -63,8 +64,8 @@ from sb3_davnav.envs.metrics import (
 )
 from sb3_davnav.envs.motion import MovingSource
 from sb3_davnav.envs.scenarios import spec_augment
-from sb3_davnav.errors import InputTypeError
-from sb3_davnav.validation import check_choice, check_int, check_number
+from sb3_davnav.errors import InputError, InputTypeError
+from sb3_davnav.validation import check_action, check_choice, check_int, check_number
 from sb3_davnav.world.headings import heading_index, turns_between
 from sb3_davnav.world.scene import Scene
 
@@ -87,6 +88,10 @@ def _check_start_hops(value: Any) -> tuple[int, int | None]:
     low = check_int("start_hops low", value[0], 1)
     high = None if value[1] is None else check_int("start_hops high (None for no bound)", value[1], low)
     return low, high
+
+
+# The bound of max_episode_steps: an episode's trajectory and metrics grow with its steps.
+MAX_EPISODE_STEPS = 100_000
 
 
 class AudioGoalEnv(gym.Env):
@@ -191,8 +196,7 @@ class AudioGoalEnv(gym.Env):
             raise ValueError(
                 f"dynamic_fraction={dynamic_fraction} needs dynamic=True (use DynamicAudioGoal-v0)"
             )
-        if int(max_episode_steps) < 1:
-            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps!r}")
+        check_int("max_episode_steps (primitive steps)", max_episode_steps, 1, MAX_EPISODE_STEPS)
         if render_mode is not None:
             check_choice("render_mode", render_mode, self.metadata["render_modes"])
         if complex_scenarios is True:
@@ -240,6 +244,7 @@ class AudioGoalEnv(gym.Env):
         self.action_space = spaces.Discrete(4)
         self._rng = np.random.default_rng()
         self._scene: Scene | None = None
+        self._done: bool | None = None  # None: never reset
         self.episode: Episode | None = None
         # Called with the env after reset and after every primitive step (the maps of the
         # wrappers follow the agent through them, also between waypoint decisions).
@@ -267,8 +272,18 @@ class AudioGoalEnv(gym.Env):
         return self._scene
 
     def _next_episode(self, options: dict | None) -> Episode:
+        if options is not None and not isinstance(options, dict):
+            raise InputTypeError(f"reset options must be a dict (or None), got {options!r}")
+        unknown = sorted(set(options or {}) - {"episode"}, key=str)
+        if unknown:
+            raise InputError(f"unknown reset option(s) {', '.join(map(repr, unknown))}; allowed: 'episode'")
         if options and "episode" in options:
-            return options["episode"]
+            episode = options["episode"]
+            if not isinstance(episode, Episode):
+                raise InputTypeError(
+                    f"reset option 'episode' must be an Episode (sb3_davnav.datasets.episodes), got {episode!r}"
+                )
+            return episode
         if self._episodes is not None:
             ep = self._episodes[self._episode_cursor % len(self._episodes)]
             self._episode_cursor += 1
@@ -376,11 +391,8 @@ class AudioGoalEnv(gym.Env):
         Returns ``(reward, terminated, truncated, info)``. Wrappers that take several
         primitive steps per decision call this and :meth:`observation` once at the end.
         """
-        if self._done:
-            raise RuntimeError("the episode has ended: call reset()")
-        action = int(action)
-        if not 0 <= action < 4:
-            raise ValueError(f"action must be in [0, 3] ({', '.join(ACTION_NAMES)}), got {action}")
+        self.check_can_step()
+        action = check_action(action, 4, ACTION_NAMES)
         scene = self.scene
         agent_before, source_then = self.agent_node, self.source.node
         self.collision = False
@@ -414,8 +426,7 @@ class AudioGoalEnv(gym.Env):
         wrapper's *idle*): the source may move, the slack reward applies, the step counts
         toward ``max_episode_steps``; it is no agent action, so the metrics' action counts
         and path length do not change."""
-        if self._done:
-            raise RuntimeError("the episode has ended: call reset()")
+        self.check_can_step()
         self.collision = False
         self.num_steps += 1
         source_then = self.source.node
@@ -424,6 +435,14 @@ class AudioGoalEnv(gym.Env):
         reward = self._step_reward(self.agent_node, self.agent_node, source_then)
         truncated = self.num_steps >= self.max_episode_steps
         return reward, False, truncated, self._end_step(False, truncated)
+
+    def check_can_step(self) -> None:
+        """Raise gymnasium's ``ResetNeeded`` before the first ``reset()`` and after an
+        episode's end (the wrappers call it before they act)."""
+        if self._done is None:
+            raise ResetNeeded("call reset() before step(): the env has no episode yet")
+        if self._done:
+            raise ResetNeeded("the episode has ended: call reset()")
 
     def _step_reward(self, agent_before: int, agent_after: int, source_node: int) -> float:
         """Slack plus the progress of the agent's own move: geodesics from its node before

@@ -30,6 +30,8 @@ from gymnasium import spaces
 from sb3_davnav.envs.audiogoal import STOP, bare_env
 from sb3_davnav.envs.mapping import AcousticMapper, audio_intensity
 from sb3_davnav.envs.planner import MAP_CELL, LatticePlanner, geometric_mapper
+from sb3_davnav.errors import InputError
+from sb3_davnav.validation import check_action, check_int
 from sb3_davnav.world.headings import GRID_STEPS, heading_index
 
 __all__ = [
@@ -44,6 +46,13 @@ __all__ = [
 ]
 
 ACOUSTIC_MAP_HIGH = 100.0
+
+# Upper bounds of the size kwargs, so that a typo cannot allocate gigabytes (a map crop is
+# map_size^2 cells per observation and per rollout step): 51.2 m of geometric map, 128
+# acoustic cells, a 31 x 31 waypoint lattice.
+MAX_MAP_SIZE = 512
+MAX_ACOUSTIC_MAP_SIZE = 128
+MAX_WAYPOINT_GRID = 31
 
 
 class _ObservationAdder(gym.Wrapper):
@@ -80,9 +89,7 @@ class GeometricMapObservation(_ObservationAdder):
 
     def __init__(self, env: gym.Env, map_size: int = 200) -> None:
         super().__init__(env)
-        if not isinstance(map_size, int) or map_size < 8:
-            raise ValueError(f"map_size must be an integer >= 8 (cells of 0.1 m), got {map_size!r}")
-        self.map_size = map_size
+        self.map_size = check_int("map_size (cells of 0.1 m)", map_size, 8, MAX_MAP_SIZE)
         self._maps = geometric_mapper(env)
         self.observation_space = spaces.Dict(
             {**env.observation_space.spaces, self.key: spaces.Box(0.0, 1.0, (map_size, map_size, 2), np.float32)}
@@ -103,9 +110,7 @@ class AcousticMapObservation(_ObservationAdder):
 
     def __init__(self, env: gym.Env, map_size: int = 20) -> None:
         super().__init__(env)
-        if not isinstance(map_size, int) or map_size < 1:
-            raise ValueError(f"map_size must be an integer >= 1 (grid cells), got {map_size!r}")
-        self.map_size = map_size
+        self.map_size = check_int("acoustic_map_size (grid cells)", map_size, 1, MAX_ACOUSTIC_MAP_SIZE)
         self._mapper: AcousticMapper | None = None
         self._scene_name: str | None = None
         self.observation_space = spaces.Dict(
@@ -144,8 +149,9 @@ class WaypointActions(gym.Wrapper):
 
     def __init__(self, env: gym.Env, grid: int = 3, max_primitive_steps: int = 10) -> None:
         super().__init__(env)
-        if not isinstance(grid, int) or grid < 3 or grid % 2 == 0:
-            raise ValueError(f"grid must be an odd integer >= 3, got {grid!r}")
+        check_int("waypoint_grid", grid, 3, MAX_WAYPOINT_GRID)
+        if grid % 2 == 0:
+            raise InputError(f"waypoint_grid must be an odd integer in [3, {MAX_WAYPOINT_GRID}], got {grid!r}")
         if max_primitive_steps < 1:
             raise ValueError(f"max_primitive_steps must be >= 1, got {max_primitive_steps!r}")
         self.grid = grid
@@ -210,9 +216,8 @@ class WaypointActions(gym.Wrapper):
 
     def step(self, action: Any):
         base = self._base_env
-        action = int(action)
-        if not 0 <= action < self.grid * self.grid:
-            raise ValueError(f"action must be in [0, {self.grid * self.grid - 1}], got {action}")
+        base.check_can_step()
+        action = check_action(action, self.grid * self.grid)
         if action == self.stop_index:
             reward, terminated, truncated, info = base.primitive_step(STOP)
         else:
@@ -319,8 +324,12 @@ class ContinuousActions(gym.Wrapper):
 
     def step(self, action: Any):
         base = self._base_env
+        base.check_can_step()
         scene = base.scene
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        a = np.asarray(action)
+        if a.dtype.kind not in "iuf":  # strings, bools and objects are no velocities
+            raise ValueError(f"action must be [velocity, angular_velocity] as numbers, got {action!r}")
+        a = a.astype(np.float64).reshape(-1)
         if a.shape != (2,) or not np.all(np.isfinite(a)):
             raise ValueError(f"action must be [velocity, angular_velocity], got {action!r}")
         v = float(np.clip(a[0], 0.0, 1.0))

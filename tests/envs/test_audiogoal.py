@@ -293,3 +293,51 @@ def test_fixed_episode_set_prefixes_match_the_replayed_set():
     assert replay.episode == full[0]
     replay.reset()
     assert replay.episode == full[1]
+
+
+def test_stepping_before_reset_bad_actions_and_bad_reset_options_are_refused():
+    from gymnasium.error import ResetNeeded
+
+    from sb3_davnav.envs import make_audiogoal
+
+    for env in (AudioGoalEnv(), make_audiogoal(action_space="waypoints", maps=["geometric"], map_size=32)):
+        with pytest.raises(ResetNeeded, match="before step"):
+            env.step(0)
+        env.reset(seed=0)
+        for action in (1.7, "1", True, np.float32(1.0), None, [1, 2]):
+            with pytest.raises(TypeError, match="action must be an integer in"):
+                env.step(action)
+        for action in (-1, env.action_space.n):
+            with pytest.raises(ValueError, match="action must be an integer in"):
+                env.step(action)
+        env.step(np.int64(1))  # numpy integers (as SB3 passes them) are actions
+        env.step(np.array(1))
+        for options, error, match in (
+            ({"episode": "garbage"}, TypeError, "'episode' must be an Episode"),
+            ({"episdoe": None}, ValueError, "unknown reset option"),
+            ("episode", TypeError, "reset options must be a dict"),
+        ):
+            with pytest.raises(error, match=match):
+                env.reset(options=options)
+    env = make_audiogoal(action_space="continuous")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="as numbers"):
+        env.step(["1", "0"])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"maps": ["geometric"], "map_size": 600}, r"map_size \(cells of 0\.1 m\) must be an integer in \[8, 512\]"),
+        ({"maps": ["acoustic"], "acoustic_map_size": 10**5}, r"acoustic_map_size .* in \[1, 128\], got 100000"),
+        ({"action_space": "waypoints", "waypoint_grid": 1001}, r"waypoint_grid must be an integer in \[3, 31\]"),
+        ({"action_space": "waypoints", "waypoint_grid": 4}, r"waypoint_grid must be an odd integer in \[3, 31\]"),
+        ({"max_episode_steps": 10**9}, r"max_episode_steps .* in \[1, 100000\], got 1000000000"),
+        ({"map_size": 64.0, "maps": ["geometric"]}, r"map_size .* must be an integer"),
+    ],
+)
+def test_size_kwargs_are_bounded_before_anything_is_allocated(kwargs, match):
+    from sb3_davnav.envs import make_audiogoal
+
+    with pytest.raises(ValueError, match=match):
+        make_audiogoal(**kwargs)
