@@ -9,11 +9,17 @@ and the global, before anything runs. networkx is needed for ``graph.pkl`` only 
 when a scene is first read.
 
 Data files are someone else's: a plain ``pickle.load`` of one would run whatever code it
-names, so these are read with :func:`load_pickle_restricted` only.
+names, so these are read with :func:`load_pickle_restricted` only. The allowed callables are
+guarded too, so that a few bytes cannot make gigabytes: containers are built only from
+containers the pickle holds (``list(range(10**9))`` is refused), ``bytes``/``bytearray``
+never from a size, numpy arrays never from a shape alone, ``_codecs.encode`` only to
+latin-1; files over :data:`MAX_PICKLE_BYTES` are refused unread. Every refusal and every
+failure to read is a :class:`~sb3_davnav.errors.DataError` (a ValueError) naming the file.
 """
 
 from __future__ import annotations
 
+import copyreg
 import importlib
 import os
 import pickle
@@ -22,7 +28,10 @@ from typing import Any
 
 from sb3_davnav.errors import DataError
 
-__all__ = ["load_pickle_restricted"]
+__all__ = ["load_pickle_restricted", "MAX_PICKLE_BYTES"]
+
+# The largest data pickle read (SoundSpaces' rendered observations of a scene are the big ones).
+MAX_PICKLE_BYTES = 8 * 1024**3
 
 _BUILTIN_TYPES = frozenset(
     {"object", "dict", "list", "tuple", "set", "frozenset", "int", "float", "complex", "bool",
@@ -60,6 +69,90 @@ class _ForbiddenGlobal(pickle.UnpicklingError):
         self.qualified = qualified
 
 
+class _Refused(pickle.UnpicklingError):
+    """A call the guarded callables refuse (it would build something the file does not hold)."""
+
+
+# What a container may be built from: containers the pickle already holds.
+_MATERIAL = (list, tuple, set, frozenset, dict, str, bytes, bytearray)
+_CONTAINERS = {"list": list, "tuple": tuple, "set": set, "frozenset": frozenset, "dict": dict}
+
+
+class _Guarded:
+    """An allowed type that pickles call (REDUCE), with its arguments checked; given as an
+    argument (``copyreg._reconstructor``'s base, numpy's subtype) it stands for the type."""
+
+    def __init__(self, kind: type, check: Any) -> None:
+        self.kind = kind
+        self.check = check
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        self.check(self.kind, args, kwargs)
+        return self.kind(*args, **kwargs)
+
+
+def _check_container(kind: type, args: tuple, kwargs: dict) -> None:
+    if kwargs or len(args) > 1 or (args and not isinstance(args[0], _MATERIAL)):
+        found = type(args[0]).__name__ if args else "keywords"
+        raise _Refused(f"{kind.__name__}() of a {found} (only of the containers the pickle holds)")
+
+
+def _check_bytes(kind: type, args: tuple, kwargs: dict) -> None:
+    if kwargs or not args or not isinstance(args[0], (bytes, bytearray, str, list, tuple)):
+        raise _Refused(f"{kind.__name__}() of a size or a {type(args[0]).__name__ if args else 'nothing'}")
+
+
+def _never_called(kind: type, args: tuple, kwargs: dict) -> None:
+    raise _Refused(f"calling {kind.__name__}() (numpy pickles never do; it would allocate an array of any shape)")
+
+
+def _real(value: Any) -> Any:
+    return value.kind if isinstance(value, _Guarded) else value
+
+
+def _reconstructor(cls: Any, base: Any, state: Any) -> Any:
+    cls, base = _real(cls), _real(base)
+    if state is not None and base is not object:
+        _check_container(base, (state,), {})
+    return copyreg._reconstructor(cls, base, state)  # type: ignore[attr-defined]
+
+
+def _numpy_reconstruct(subtype: Any, shape: Any, dtype: Any) -> Any:
+    import numpy as np
+
+    if not (isinstance(shape, tuple) and int(np.prod(shape, dtype=np.int64)) <= 1):
+        raise _Refused(f"numpy _reconstruct of shape {shape!r} (numpy pickles make an empty array, then its data)")
+    from numpy._core.multiarray import _reconstruct
+
+    return _reconstruct(_real(subtype), shape, dtype)
+
+
+def _codecs_encode(obj: Any, encoding: str = "utf-8", errors: str = "strict") -> bytes:
+    import codecs
+
+    if not isinstance(obj, str) or str(encoding).replace("_", "-").lower() not in ("latin1", "latin-1"):
+        raise _Refused(f"_codecs.encode of a {type(obj).__name__} to {encoding!r} (protocol 2 bytes are latin-1 str)")
+    return codecs.encode(obj, "latin-1", errors)
+
+
+def _guarded_global(module: str, name: str, obj: Any) -> Any:
+    """The object a pickle gets for an allowed global: guarded where calling it could make
+    something far larger than the file."""
+    if module == "builtins" and name in _CONTAINERS:
+        return _Guarded(obj, _check_container)
+    if module == "builtins" and name in ("bytes", "bytearray"):
+        return _Guarded(obj, _check_bytes)
+    if (module, name) == ("numpy", "ndarray"):
+        return _Guarded(obj, _never_called)
+    if (module, name) == ("copyreg", "_reconstructor"):
+        return _reconstructor
+    if (module, name) == ("numpy._core.multiarray", "_reconstruct"):
+        return _numpy_reconstruct
+    if (module, name) == ("_codecs", "encode"):
+        return _codecs_encode
+    return obj
+
+
 class _RestrictedUnpickler(pickle.Unpickler):
     """An unpickler that resolves only allowlisted globals; see :func:`load_pickle_restricted`."""
 
@@ -68,9 +161,9 @@ class _RestrictedUnpickler(pickle.Unpickler):
         if module.startswith("numpy.core."):  # numpy 1.x module paths, renamed in numpy 2
             module = "numpy._core." + module[len("numpy.core."):]
         if module == "builtins" and name in _BUILTIN_TYPES:
-            return super().find_class(module, name)
+            return _guarded_global(module, name, super().find_class(module, name))
         if (module, name) in _OTHER_GLOBALS:
-            return super().find_class(module, name)
+            return _guarded_global(module, name, super().find_class(module, name))
         if module in _NETWORKX_MODULES:
             try:
                 obj = getattr(importlib.import_module(module), name)
@@ -94,8 +187,18 @@ def load_pickle_restricted(path: str | os.PathLike) -> Any:
     """
     path = Path(path)
     try:
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise DataError(f"{path} does not exist") from None
+    except OSError as err:
+        raise DataError(f"{path} cannot be read: {err.strerror or err}") from None
+    if size > MAX_PICKLE_BYTES:
+        raise DataError(f"{path}: refusing to unpickle {size:,} bytes (at most {MAX_PICKLE_BYTES:,})")
+    try:
         with open(path, "rb") as f:
             return _RestrictedUnpickler(f, encoding="latin1").load()
+    except _Refused as err:
+        raise DataError(f"{path}: refusing to unpickle: it calls {err}") from None
     except _ForbiddenGlobal as err:
         raise DataError(
             f"{path}: refusing to unpickle: it names the global {err.qualified!r}, which is not a "
@@ -104,6 +207,7 @@ def load_pickle_restricted(path: str | os.PathLike) -> Any:
         ) from None
     except FileNotFoundError:
         raise DataError(f"{path} does not exist") from None
-    except (pickle.UnpicklingError, EOFError, OSError, AttributeError, TypeError, ValueError,
-            IndexError, KeyError, MemoryError, UnicodeDecodeError) as err:
-        raise DataError(f"{path} is not a readable pickle: {type(err).__name__}: {err}") from err
+    except ImportError:  # networkx missing: the message says what to install
+        raise
+    except Exception as err:  # noqa: BLE001 - OverflowError, LookupError, MemoryError...: all mean "not readable"
+        raise DataError(f"{path} is not a readable pickle: {type(err).__name__}: {err}") from None

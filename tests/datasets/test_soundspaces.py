@@ -327,6 +327,44 @@ def test_malicious_graph_pickle_is_refused(tmp_path: Path) -> None:
         reader.scene("train", 0)
 
 
+@pytest.mark.parametrize(
+    ("payload", "match"),
+    [
+        # 30 bytes that would make a list of a million ints (the 49 bytes made 765 MB).
+        (b"cbuiltins\nlist\n(cbuiltins\nrange\n(J\x40\x42\x0f\x00tRtR.", r"list\(\) of a range"),
+        (b"cbuiltins\nbytes\n(L1000000000000000000000000000000L\ntR.", r"bytes\(\) of a size"),  # OverflowError
+        (b"c_codecs\nencode\n(Vx\nVno-such-codec\ntR.", r"_codecs\.encode of a str to 'no-such-codec'"),
+        (b"cnumpy\nndarray\n((J\x40\x42\x0f\x00ttR.", r"calling ndarray\(\)"),
+        (b"cnumpy.core.multiarray\n_reconstruct\n(cnumpy\nndarray\n(J\x40\x42\x0f\x00tVb\ntR.", "shape"),
+        (b"cbuiltins\nset\n(cbuiltins\nrange\n(J\x40\x42\x0f\x00tRtR.", r"set\(\) of a range"),
+        (b"ccopyreg\n_reconstructor\n(cbuiltins\nlist\ncbuiltins\nlist\ncbuiltins\nrange\n(J\x40\x42\x0f\x00tRtR.",
+         r"list\(\) of a range"),
+        (b"\x80\x02]q\x00(K\x01K\x02", "not a readable pickle"),  # truncated
+    ],
+)
+def test_pickles_that_would_make_more_than_they_hold_are_refused_naming_the_file(tmp_path, payload, match) -> None:
+    path = tmp_path / "graph.pkl"
+    path.write_bytes(payload)
+    with pytest.raises(ValueError, match=r"graph\.pkl.*" + match):
+        load_pickle_restricted(path)
+
+
+def test_plain_data_still_unpickles_and_big_files_are_refused_unread(tmp_path, monkeypatch) -> None:
+    from sb3_davnav.datasets import safe_pickle
+
+    data = {"nodes": list(range(5)), "names": {"a", "b"}, "frozen": frozenset([1]), "blob": b"\x00\xff" * 3,
+            "array": np.arange(6, dtype=np.float32).reshape(2, 3), "scalar": np.float64(2.5), "t": (1, 2.0)}
+    path = tmp_path / "data.pkl"
+    for protocol in range(0, pickle.HIGHEST_PROTOCOL + 1):
+        path.write_bytes(pickle.dumps(data, protocol=protocol))
+        loaded = load_pickle_restricted(path)
+        assert np.array_equal(loaded.pop("array"), data["array"])
+        assert loaded == {k: v for k, v in data.items() if k != "array"}, protocol
+    monkeypatch.setattr(safe_pickle, "MAX_PICKLE_BYTES", 100)
+    with pytest.raises(ValueError, match=r"data\.pkl: refusing to unpickle .* bytes \(at most 100\)"):
+        load_pickle_restricted(path)
+
+
 def test_broken_files_are_named(tmp_path: Path) -> None:
     folder = _write_scene(tmp_path, "flat_1", np.array([(0.25, 0.0, -0.25), (0.75, 0.0, -0.25)]), [(0, 1)])
     reader = SoundSpacesSource(tmp_path, "replica", splits={"train": ["flat_1"]})
