@@ -144,6 +144,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_soak(args: argparse.Namespace) -> int:
+    from sb3_davnav.benchmarks import soak
+
+    soak.main(args.steps, args.report_every, args.block, args.seed)
+    return 0
+
+
 # ---------------------------------------------------------------------------- train
 _CHOICE_FLAGS = tuple(f.name for f in dataclasses.fields(TrainChoice))
 _RUN_FLAGS = ("timesteps", "n_envs", "vec_env", "device", "seed", "eval_freq", "eval_episodes", "save_freq",
@@ -474,6 +481,21 @@ def build_parser() -> argparse.ArgumentParser:
     group = p.add_argument_group("learning", "options of 'bench learning'")
     add_arguments(group)  # type: ignore[arg-type]
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser(
+        "soak",
+        help="many env steps in one process over many scenes, sounds and configurations, "
+        "printing resident memory and open files",
+        description="A leak check: random agents step envs of every configuration in turn (a new env every "
+        "--block steps); memory should stay flat once the caches have filled, and no file stays open.",
+    )
+    p.add_argument("--steps", type=int, default=1_000_000, help="env steps (decisions) in all (default 1,000,000)")
+    p.add_argument("--report-every", type=int, default=50_000, dest="report_every",
+                   help="print a line every N steps (default 50,000)")
+    p.add_argument("--block", type=int, default=2_000,
+                   help="steps per env before the next configuration (default 2,000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random agent and episodes (default 0)")
+    p.set_defaults(func=_cmd_soak)
 
     for add in (_add_train, _add_evaluate, _add_record, _add_quickstart):
         add(sub)

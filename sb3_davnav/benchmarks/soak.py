@@ -1,0 +1,172 @@
+"""Soak test: many env steps in one process, with its resident memory and open files
+(``sb3-davnav soak``).
+
+The envs cycle through configurations (both tasks, both scene families, every split and
+sound split, clean and complex audio, raw, waypoint and continuous actions, with and
+without maps): each configuration gets a new env for ``block`` steps of a random agent
+(valid actions only, STOP rarely, so episodes run long as a learner's do), then the env is
+closed. Every ``report_every`` steps a line gives the steps, the rate, the resident memory
+(RSS) and the open file descriptors; the summary compares memory after the first quarter of
+the steps (by then the caches should have filled) with the end. Memory that keeps growing, or
+descriptors that pile up, is a leak.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+
+from sb3_davnav.validation import check_int
+
+__all__ = ["CONFIGS", "run", "main", "resident_mib", "open_files"]
+
+# name -> (env id, kwargs); cycled through, one block of steps each.
+CONFIGS: dict[str, tuple[str, dict[str, Any]]] = {
+    "raw static replica train": ("AudioGoal-v0", {"scenes": "replica_like"}),
+    "raw dynamic mp3d train complex": (
+        "DynamicAudioGoal-v0", {"scenes": "mp3d_like", "complex_scenarios": True, "dynamic_fraction": 1.0},
+    ),
+    "waypoints 3x3 + geometric, dynamic replica val unheard": (
+        "DynamicAudioGoal-v0",
+        {"scenes": "replica_like", "split": "val", "sounds": "val", "action_space": "waypoints", "maps": ["geometric"],
+         "map_size": 64},
+    ),
+    "waypoints 9x9 + both maps, static mp3d test": (
+        "AudioGoal-v0",
+        {"scenes": "mp3d_like", "split": "test", "action_space": "waypoints", "waypoint_grid": 9,
+         "maps": ["geometric", "acoustic"], "map_size": 64},
+    ),
+    "continuous, dynamic replica test unheard complex": (
+        "DynamicAudioGoal-v0",
+        {"scenes": "replica_like", "split": "test", "sounds": "unheard", "action_space": "continuous",
+         "complex_scenarios": True},
+    ),
+    "raw static mp3d val, expert actions": ("AudioGoal-v0", {"scenes": "mp3d_like", "split": "val",
+                                                               "expert_actions": True}),
+}
+
+
+def resident_mib() -> float:
+    """This process's resident memory (VmRSS) in MiB; the peak where /proc is missing."""
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def open_files() -> int:
+    """This process's open file descriptors (-1 where the system does not tell)."""
+    for folder in ("/proc/self/fd", "/dev/fd"):
+        try:
+            return len(os.listdir(folder)) - 1  # listdir's own descriptor
+        except OSError:
+            continue
+    return -1
+
+
+def _random_action(env: Any, obs: dict, rng: np.random.Generator) -> Any:
+    """A valid random action that rarely stops (one step in fifty)."""
+    space = env.action_space
+    if not hasattr(space, "n"):
+        return rng.uniform(space.low, space.high).astype(space.dtype)
+    stop = space.n // 2 if "action_mask" in obs else 0
+    if rng.random() < 0.02:
+        return stop
+    if "action_mask" in obs:
+        allowed = np.flatnonzero(obs["action_mask"] > 0.5)
+        allowed = allowed[allowed != stop]
+        return int(rng.choice(allowed)) if len(allowed) else stop
+    return int(rng.integers(1, space.n))
+
+
+def _steps(
+    configs: dict[str, tuple[str, dict[str, Any]]], block: int, seed: int
+) -> Iterator[tuple[str, int]]:
+    """Run the configurations in turn, ``block`` steps each; yields (config, episodes
+    ended) after every step."""
+    import gymnasium as gym
+
+    import sb3_davnav  # noqa: F401  (registers the env ids)
+
+    rng = np.random.default_rng(seed)
+    for name, (env_id, kwargs) in itertools.cycle(configs.items()):
+        env = gym.make(env_id, max_episode_steps=200, **kwargs)
+        try:
+            obs, _ = env.reset(seed=int(rng.integers(1 << 30)))
+            for _ in range(block):
+                obs, _, terminated, truncated, _ = env.step(_random_action(env, obs, rng))
+                ended = int(terminated or truncated)
+                if ended:
+                    obs, _ = env.reset()
+                yield name, ended
+        finally:
+            env.close()
+
+
+def run(
+    steps: int = 1_000_000,
+    report_every: int = 50_000,
+    block: int = 2_000,
+    seed: int = 0,
+    configs: dict[str, tuple[str, dict[str, Any]]] | None = None,
+    print_fn: Any = print,
+) -> list[dict[str, float]]:
+    """Run ``steps`` env steps (decisions) over :data:`CONFIGS`, ``block`` steps per env;
+    returns (and prints) a report every ``report_every`` steps and at the end: ``steps``,
+    ``seconds``, ``steps_per_second``, ``rss_mib``, ``open_files``, ``episodes``."""
+    import torch
+
+    steps = check_int("steps", steps, 1)
+    report_every = check_int("report_every", report_every, 1)
+    block = check_int("block", block, 1)
+    torch.set_num_threads(1)
+    reports: list[dict[str, float]] = []
+    files_before, rss_before = open_files(), resident_mib()
+    print_fn(f"soak: {steps:,} steps over {len(configs or CONFIGS)} env configurations, {block:,} steps per env; "
+             f"before: RSS {rss_before:.0f} MiB, {files_before} open files")
+    started = last = time.perf_counter()
+    episodes = 0
+    stepping = _steps(configs or CONFIGS, block, seed)
+    for done, (name, ended) in enumerate(stepping, start=1):
+        episodes += ended
+        if done % report_every == 0 or done == steps:
+            now = time.perf_counter()
+            row = {
+                "steps": done,
+                "seconds": now - started,
+                "steps_per_second": (done - (reports[-1]["steps"] if reports else 0)) / max(now - last, 1e-9),
+                "rss_mib": resident_mib(),
+                "open_files": open_files(),
+                "episodes": episodes,
+            }
+            last = now
+            reports.append(row)
+            print_fn(f"{done:>10,} steps  {row['seconds']:7.0f} s  {row['steps_per_second']:6.0f} steps/s  "
+                     f"RSS {row['rss_mib']:6.0f} MiB  open files {row['open_files']}  episodes {episodes:,}  [{name}]")
+        if done == steps:
+            break
+    stepping.close()  # closes the last env
+    filled = next((r for r in reports if r["steps"] >= steps / 4), reports[0])
+    end = reports[-1]
+    growth = end["rss_mib"] - filled["rss_mib"]
+    print_fn(f"soak done: RSS {filled['rss_mib']:.0f} MiB at {int(filled['steps']):,} steps (a quarter in), "
+             f"{end['rss_mib']:.0f} MiB at the end ({growth:+.0f} MiB, {100 * growth / filled['rss_mib']:+.1f}%); "
+             f"open files {files_before} before, {end['open_files']} at the end, "
+             f"{open_files()} with the last env closed")
+    return reports
+
+
+def main(steps: int = 1_000_000, report_every: int = 50_000, block: int = 2_000, seed: int = 0) -> None:
+    """``sb3-davnav soak``."""
+    run(steps, report_every, block, seed)

@@ -1,0 +1,26 @@
+"""The soak command: reports at intervals, memory and open files measured, envs closed."""
+
+from __future__ import annotations
+
+from sb3_davnav.benchmarks import soak
+from sb3_davnav.cli import main
+
+
+def test_soak_reports_memory_and_open_files_and_closes_its_envs():
+    lines: list[str] = []
+    configs = {
+        "raw": ("AudioGoal-v0", {"scenes": "replica_like", "split": "val"}),
+        "waypoints": ("DynamicAudioGoal-v0", {"scenes": "replica_like", "split": "val", "action_space": "waypoints",
+                                              "maps": ["geometric"], "map_size": 32}),
+    }
+    before = soak.open_files()
+    reports = soak.run(steps=50, report_every=20, block=15, configs=configs, print_fn=lines.append)
+    assert [r["steps"] for r in reports] == [20, 40, 50]
+    assert all(r["rss_mib"] > 50 and r["steps_per_second"] > 0 and r["open_files"] >= 0 for r in reports)
+    assert "[waypoints]" in lines[1] and lines[-1].startswith("soak done: RSS")
+    assert soak.open_files() == before  # every env it made is closed
+
+
+def test_soak_refuses_bad_counts(capsys):
+    assert main(["soak", "--steps", "0"]) == 2
+    assert "steps must be an integer >= 1, got 0" in capsys.readouterr().err
