@@ -24,6 +24,7 @@ from typing import Any
 
 from sb3_davnav.errors import DAVNavError, InputError, UsageError
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
+from sb3_davnav.files import check_writable
 from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config
 from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
 from sb3_davnav.recipes import RECIPES
@@ -114,12 +115,15 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
     if len(parts) != 3 or not parts[2].isdigit():
         raise InputError(f"--show takes FAMILY/SPLIT/INDEX (e.g. replica_like/train/0), got {args.show!r}")
     family, split, index = parts
+    out = check_writable(args.output or f"{family}-{split}-{int(index):03d}.png", "--output")
     scene = load_scene(family, split, int(index))
     from sb3_davnav.world.topdown import render_topdown, save_png
 
     image = render_topdown(scene.plan, nodes_xy=scene.positions)
-    out = Path(args.output or f"{family}-{split}-{int(index):03d}.png")
-    save_png(image, out)
+    try:
+        save_png(image, out)
+    except OSError as error:
+        raise InputError(f"writing {out} failed ({error.strerror or error})") from None
     print(f"{scene!r}: {len(scene.plan.rooms)} rooms, {len(scene.plan.doorways)} doorways, "
           f"{len(scene.plan.furniture)} pieces of furniture -> {out}")
     return 0
@@ -137,6 +141,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     for name in names:
         module = importlib.import_module(f"sb3_davnav.benchmarks.{name}")
         module.main(quick=args.quick)
+    return 0
+
+
+def _cmd_soak(args: argparse.Namespace) -> int:
+    from sb3_davnav.benchmarks import soak
+
+    soak.main(args.steps, args.report_every, args.block, args.seed)
     return 0
 
 
@@ -199,7 +210,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
         cfg = _train_config_from_args(args)
         log_dir = _new_log_dir(Path(args.log_dir) if args.log_dir else default_log_dir(cfg))
     set_threads(args.threads, env_processes(cfg))
-    result = run_training(cfg, log_dir, resume=args.resume)
+    result = run_training(cfg, log_dir, resume=args.resume, trust_model_file=args.trust_model_file)
     print(f"TensorBoard: tensorboard --logdir {log_dir / 'tb'}")
     print(f"trained in {result.seconds / 60:.1f} min")
     return 0
@@ -238,8 +249,9 @@ def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSp
     for name in names:
         if name in BASELINES:
             continue
-        model = load_model(name, device=device)
-        env_cfg, meta = read_env_config(name, model)
+        trust = bool(getattr(args, "trust_model_file", False))
+        model = load_model(name, device=device, trust=trust)
+        env_cfg, meta = read_env_config(name, model, trust=trust)
         if args.task:
             env_cfg = env_cfg.with_task(args.task)
         if args.scenes:
@@ -253,7 +265,8 @@ def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSp
         finally:
             env.close()
         model_envs.append(env_cfg)
-        specs.append(AgentSpec(name, env_cfg, meta.get("label") or Path(name).stem, device=device))
+        specs.append(AgentSpec(name, env_cfg, meta.get("label") or Path(name).stem, device=device,
+                               trust_model_file=trust))
     if args.like is not None or not model_envs:
         like = check_choice("model", args.like or "avnav", MODEL_KINDS)
         baseline_env = env_config_for(like, **_given(args, ("task", "scenes")))
@@ -277,14 +290,18 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     set_threads(args.threads, 1)
     scene_split = args.scene_split or Condition.scene_split
     conditions = [Condition(s, sc, scene_split) for sc in args.scenarios for s in args.splits]
-    agents = _agent_specs(args.agents, args)
-    results = evaluate(agents, conditions, args.episodes, workers=worker_count(args.workers or 0))
-    first_model = next((a.name for a in agents if a.name not in BASELINES), None)
+    first_model = next((name for name in args.agents if name not in BASELINES), None)
     if args.output:
         output = Path(args.output)
     else:
         output = Path(first_model).parent / "evaluation" if first_model else Path("evaluation")
-    paths = write_results(results, output)
+    check_writable(output, "--output", folder=True)  # before the evaluation, not after it
+    agents = _agent_specs(args.agents, args)
+    results = evaluate(agents, conditions, args.episodes, workers=worker_count(args.workers or 0))
+    try:
+        paths = write_results(results, output)
+    except OSError as error:
+        raise InputError(f"writing the results to {output} failed ({error.strerror or error})") from None
     print("\n" + markdown_tables(results))
     print(f"results: {paths['markdown']}, {paths['csv']}, {paths['episodes']}")
     return 0
@@ -293,8 +310,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _cmd_record(args: argparse.Namespace) -> int:
     set_threads(args.threads, 1)
     condition = Condition(**_given(args, ("sounds", "scenario", "scene_split")))
+    output = check_writable(args.output or default_output(args.agent), "--output")
     (spec,) = _agent_specs([args.agent], args)
-    output = Path(args.output) if args.output else default_output(args.agent)
     path, records = record_episodes(spec, condition, args.episodes, output, args.fps, not args.stochastic)
     wins = sum(r["success"] for r in records)
     print(f"wrote {path}: {len(records)} episodes, {int(wins)} successful")
@@ -313,6 +330,7 @@ def _add_agent_env_options(p: argparse.ArgumentParser) -> None:
     add_field_option(p, Condition, "scene_split")
     add_field_option(p, AgentSpec, "device")
     add_field_option(p, AgentSpec, "seed")
+    add_field_option(p, AgentSpec, "trust_model_file")
     p.add_argument("--threads", type=int, help="torch threads of this process")
 
 
@@ -343,6 +361,8 @@ def _add_train(sub: Any) -> None:
         add_field_option(p, TrainConfig, name, default_text=recipe_defaults.get(name))
     p.add_argument("--log-dir", help="the run's folder (default runs/MODEL-TASK-SCENES-PROFILE)")
     p.add_argument("--resume", action="store_true", help="continue the run in --log-dir from its newest checkpoint")
+    p.add_argument("--trust-model-file", action="store_true",
+                   help="with --resume: load a checkpoint that needs unpickling (which can run any code)")
     for name in _RUN_FLAGS[5:]:
         add_field_option(p, TrainConfig, name)
     p.add_argument("--threads", type=int, help="torch threads of the training process")
@@ -461,6 +481,21 @@ def build_parser() -> argparse.ArgumentParser:
     group = p.add_argument_group("learning", "options of 'bench learning'")
     add_arguments(group)  # type: ignore[arg-type]
     p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser(
+        "soak",
+        help="many env steps in one process over many scenes, sounds and configurations, "
+        "printing resident memory and open files",
+        description="A leak check: random agents step envs of every configuration in turn (a new env every "
+        "--block steps); memory should stay flat once the caches have filled, and no file stays open.",
+    )
+    p.add_argument("--steps", type=int, default=1_000_000, help="env steps (decisions) in all (default 1,000,000)")
+    p.add_argument("--report-every", type=int, default=50_000, dest="report_every",
+                   help="print a line every N steps (default 50,000)")
+    p.add_argument("--block", type=int, default=2_000,
+                   help="steps per env before the next configuration (default 2,000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random agent and episodes (default 0)")
+    p.set_defaults(func=_cmd_soak)
 
     for add in (_add_train, _add_evaluate, _add_record, _add_quickstart):
         add(sub)
