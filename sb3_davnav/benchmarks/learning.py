@@ -39,7 +39,7 @@ from sb3_davnav.validation import check_choice, check_int
 __all__ = ["RunPlan", "LearningPlan", "load_plan", "run_plan", "write_report", "main", "DEFAULT_PLAN"]
 
 DEFAULT_PLAN = Path(__file__).with_name("learning.yml")
-_RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "pretrain", "seeds")
+_RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "pretrain", "eval_episodes", "seeds")
 _PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "eval_episodes", "baselines", "runs")
 
 
@@ -55,6 +55,7 @@ class RunPlan:
     timesteps: int = 0
     pretrain: dict = field(default_factory=dict)
     seeds: tuple[int, ...] = (0,)
+    eval_episodes: int | None = None  # validation episodes of the learning curve; None: the plan's
 
     @property
     def scenario(self) -> str:
@@ -107,6 +108,8 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
             timesteps=check_int(f"run {name} timesteps", spec.get("timesteps", 0), 0),
             pretrain=dict(spec.get("pretrain") or {}),
             seeds=tuple(check_int("seeds", s, 0) for s in spec.get("seeds", seeds)),
+            eval_episodes=(None if spec.get("eval_episodes") is None
+                           else check_int(f"run {name} eval_episodes", spec["eval_episodes"], 0, 500)),
         )
     return LearningPlan(
         runs=runs,
@@ -132,7 +135,8 @@ def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
         timesteps=run.timesteps,
         seed=seed,
         eval_freq=0,  # no evaluations during PPO: the final evaluation is the benchmark's
-        eval_episodes=plan.eval_episodes,  # of the learning curve while cloning the oracle
+        # Validation episodes of the learning curve while cloning the oracle.
+        eval_episodes=plan.eval_episodes if run.eval_episodes is None else run.eval_episodes,
         save_freq=max(1, run.timesteps // 10) if run.timesteps else 25_000,
         final_episodes=plan.final_episodes,
     )

@@ -7,6 +7,7 @@
 # checkpoints and resumes, so the benchmark can be spread over several sittings.
 #
 # Keys of a run: model (avnav, avwan, davnav), task (static, dynamic), complex (bool),
+# eval_episodes (validation episodes per split of its learning curve, over the plan's),
 # audio_ablation (bool: the spectrogram zeroed, the control), timesteps (PPO steps after
 # the cloning; 0, the cpu recipe's default: none), pretrain (overrides of the recipe's
 # cloning of the oracle: decisions, epochs, eval_every, expert_share...).
@@ -28,12 +29,13 @@ runs:
     task: dynamic
     timesteps: 0
     pretrain: {decisions: 40000, epochs: 12}
-  davnav-dynamic-noaudio:      # the control: validated after the last epoch only (without
-    model: davnav                # audio the policy walks 500-step failures, and each
-    task: dynamic                # validation would take minutes)
+  davnav-dynamic-noaudio:      # the control: no learning curve (without audio the policy
+    model: davnav                # walks 500-step failures: the first run of it, validated
+    task: dynamic                # once on 20 episodes per split, took over 45 minutes)
     audio_ablation: true
     timesteps: 0
-    pretrain: {decisions: 40000, epochs: 12, eval_every: 0}
+    eval_episodes: 0
+    pretrain: {decisions: 40000, epochs: 12}
   davnav-static:
     model: davnav
     task: static

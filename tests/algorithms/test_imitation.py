@@ -154,14 +154,15 @@ def test_the_imitation_state_is_not_saved(tmp_path):
 
 def test_during_the_value_warm_up_only_the_value_head_learns():
     venv = DummyVecEnv([tagged_env for _ in range(2)])
+    # Constant rate and clip: the thesis's linear decay reaches 0 at the end of each learn().
     model = DAVNavPPO("DAVNavPolicy", venv, n_steps=16, batch_size=32, n_epochs=2, value_warmup=2,
-                      policy_kwargs=SMALL, seed=0)
+                      learning_rate=3e-4, clip_range=0.2, policy_kwargs=SMALL, seed=0)
     before = {name: p.detach().clone() for name, p in model.policy.named_parameters()}
-    model.learn(32)  # two updates: both in the warm-up
+    model.learn(64)  # two rollouts of 2 envs x 16 steps, two updates: both in the warm-up
     assert model.updates_done == 2
     changed = {name for name, p in model.policy.named_parameters() if not th.equal(p, before[name])}
     assert changed and all(name.startswith("value_net") for name in changed)
-    model.learn(16, reset_num_timesteps=False)  # the third update trains everything
+    model.learn(32, reset_num_timesteps=False)  # the third update trains everything
     changed = {name for name, p in model.policy.named_parameters() if not th.equal(p, before[name])}
     assert any(name.startswith("action_net") for name in changed) and any("lstm" in name for name in changed)
     with pytest.raises(ValueError, match="value_warmup"):
