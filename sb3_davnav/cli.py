@@ -423,38 +423,6 @@ def _add_quickstart(sub: Any) -> None:
     p.set_defaults(func=_cmd_quickstart)
 
 
-def _add_evaluation_subcommands(sub: Any) -> None:
-    p = sub.add_parser(
-        "evaluate",
-        help="evaluate models and the random/oracle baselines on the fixed episode sets (Markdown, CSV, JSON)",
-        description="Deterministic evaluation; a table in the thesis layout "
-        "(SPL/SR/SNA static, DSPL/SR/DSNA dynamic).",
-    )
-    p.add_argument("agents", nargs="+", metavar="AGENT", help="MODEL.zip, random or oracle")
-    _add_agent_env_options(p)
-    p.add_argument("--splits", nargs="+", default=list(SOUNDS), help="sound splits: heard unheard (default both)")
-    p.add_argument("--scenarios", nargs="+", default=[Condition.scenario],
-                   help=f"clean and/or complex audio (default {Condition.scenario})")
-    p.add_argument("--episodes", type=int,
-                   help="the first N episodes of each fixed set (default all: val 500, test 1000)")
-    p.add_argument("--workers", type=int, help="parallel processes (default: one per core)")
-    p.add_argument("--output", "-o", help="folder of results.md/csv and episodes.json (default: MODEL_DIR/evaluation)")
-    p.set_defaults(func=_cmd_evaluate)
-
-    p = sub.add_parser("record", help="write an mp4 (or GIF) of episodes from the top-down view")
-    p.add_argument("agent", metavar="AGENT", help="MODEL.zip, random or oracle")
-    _add_agent_env_options(p)
-    add_field_option(p, Condition, "sounds")
-    add_field_option(p, Condition, "scenario")
-    p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
-                   help=f"episodes to record (default {DEFAULT_EPISODES})")
-    p.add_argument("--fps", type=float, default=DEFAULT_FPS,
-                   help=f"frames (decisions) per second (default {DEFAULT_FPS:g})")
-    p.add_argument("--stochastic", action="store_true", help="sample actions instead of the most likely ones")
-    p.add_argument("--output", "-o", help=".mp4 or .gif (default MODEL.mp4, or .gif without imageio-ffmpeg)")
-    p.set_defaults(func=_cmd_record)
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``sb3-davnav`` and its subcommands."""
     parser = argparse.ArgumentParser(
