@@ -2,7 +2,8 @@
 Stable-Baselines3, with an embedded simulator.
 
 Importing the package registers the Gymnasium ids ``AudioGoal-v0`` and
-``DynamicAudioGoal-v0``.
+``DynamicAudioGoal-v0``, and the ids that carry each model's env configuration
+(``DAVNav-Small-Dynamic-v0``...; see :mod:`sb3_davnav.envs`).
 """
 
 from sb3_davnav.datasets.base import SceneSource

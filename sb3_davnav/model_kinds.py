@@ -4,7 +4,9 @@
   acoustic maps) and DAV-Nav (3 x 3 waypoints, geometric map), each with its policy name,
   env kwargs and entropy coefficient; :data:`PROFILE_MAP_SIZE` the map crop of each model
   profile.
-* :data:`TASKS`: the static and dynamic tasks and their env ids.
+* :data:`TASKS`: the static and dynamic tasks and their env ids; the ids that carry a
+  model's env configuration (``DAVNav-Small-Dynamic-v0``...) belong to their task too
+  (:func:`task_of`).
 * :class:`EnvConfig`: how to build an env (id, kwargs, time limit), as a model file stores
   it; :func:`env_config_for` gives a thesis agent's training env.
 * :class:`Condition`: which episodes an agent is evaluated on (scene split, heard or unheard
@@ -24,7 +26,7 @@ from typing import Any
 import gymnasium as gym
 
 from sb3_davnav.datasets.embedded import FAMILIES
-from sb3_davnav.envs import register_envs
+from sb3_davnav.envs import MODEL_ENV_IDS, MODEL_ENV_KWARGS, PROFILE_MAP_SIZE, model_env_id, register_envs
 from sb3_davnav.errors import InputError
 from sb3_davnav.threads import one_thread_in_workers
 from sb3_davnav.validation import check_choice
@@ -45,6 +47,9 @@ __all__ = [
     "env_config_for",
     "task_env_id",
     "task_of",
+    "env_id_for_task",
+    "known_env_ids",
+    "model_env_id",
 ]
 
 TASKS: dict[str, str] = {"static": "AudioGoal-v0", "dynamic": "DynamicAudioGoal-v0"}
@@ -75,36 +80,26 @@ class ModelKind:
 
 
 MODEL_KINDS: dict[str, ModelKind] = {
-    "avnav": ModelKind("avnav", "AV-Nav", "AVNavPolicy", {"action_space": "raw"}, 0.2),
-    "avwan": ModelKind(
-        "avwan",
-        "AV-WaN",
-        "AVWaNPolicy",
-        {"action_space": "waypoints", "waypoint_grid": 9, "maps": ["geometric", "acoustic"]},
-        0.02,
-    ),
-    "davnav": ModelKind(
-        "davnav",
-        "DAV-Nav",
-        "DAVNavPolicy",
-        {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"]},
-        0.02,
-    ),
+    "avnav": ModelKind("avnav", "AV-Nav", "AVNavPolicy", MODEL_ENV_KWARGS["avnav"], 0.2),
+    "avwan": ModelKind("avwan", "AV-WaN", "AVWaNPolicy", MODEL_ENV_KWARGS["avwan"], 0.02),
+    "davnav": ModelKind("davnav", "DAV-Nav", "DAVNavPolicy", MODEL_ENV_KWARGS["davnav"], 0.02),
 }
 # The model kind of each thesis policy class name.
 KIND_OF_POLICY: dict[str, str] = {kind.policy: kind.name for kind in MODEL_KINDS.values()}
-# The geometric-map crop of each profile (0.1 m cells): the thesis's 200 (20 m) for the full
-# model; 64 (6.4 m) for the small one, whose fusion CNN would otherwise dominate CPU time.
-PROFILE_MAP_SIZE = {"full": 200, "small": 64}
+
+
+def known_env_ids() -> list[str]:
+    """Every env id of this package: the two tasks', then the models'."""
+    return list(TASKS.values()) + list(MODEL_ENV_IDS)
 
 
 def task_env_id(task: str) -> str:
-    """The env id of ``task`` (``static``, ``dynamic`` or an env id itself)."""
+    """The env id of ``task`` (``static``, ``dynamic`` or a registered env id itself)."""
     if task in TASKS:
         return TASKS[task]
-    if task in TASKS.values():
+    if task in TASKS.values() or task in MODEL_ENV_IDS:
         return task
-    allowed = list(TASKS) + list(TASKS.values())
+    allowed = list(TASKS) + known_env_ids()
     raise InputError(f"unknown task or env id {task!r}; allowed: {', '.join(allowed)}")
 
 
@@ -113,7 +108,19 @@ def task_of(env_id: str) -> str:
     for task, known in TASKS.items():
         if env_id == known:
             return task
-    raise InputError(f"unknown env id {env_id!r}; allowed: {', '.join(TASKS.values())}")
+    if env_id in MODEL_ENV_IDS:
+        return MODEL_ENV_IDS[env_id][1]
+    raise InputError(f"unknown env id {env_id!r}; allowed: {', '.join(known_env_ids())}")
+
+
+def env_id_for_task(env_id: str, task: str) -> str:
+    """The id of ``env_id``'s env on another ``task`` (``static``, ``dynamic`` or an env id):
+    a model's id stays that model's (``DAVNav-Dynamic-v0`` -> ``DAVNav-Static-v0``)."""
+    target = task_env_id(task)
+    if env_id in MODEL_ENV_IDS and task in TASKS:
+        model, _, profile = MODEL_ENV_IDS[env_id]
+        return model_env_id(model, task, profile)
+    return target
 
 
 # ---------------------------------------------------------------------------- env configs
@@ -178,7 +185,7 @@ class EnvConfig:
 
     def with_task(self, task: str) -> EnvConfig:
         """The same env on another task (``static``/``dynamic``)."""
-        return replace(self, env_id=task_env_id(task))
+        return replace(self, env_id=env_id_for_task(self.env_id, task))
 
     def for_condition(self, condition: Condition) -> EnvConfig:
         """This env's agent-side kwargs (action space, maps, scenes...) with the episodes,

@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from sb3_davnav.errors import InputError, ModelFileError
-from sb3_davnav.model_kinds import TASKS, task_env_id
+from sb3_davnav.model_kinds import TASKS, known_env_ids, task_env_id, task_of
 
 __all__ = [
     "ZooEntry",
@@ -75,21 +75,42 @@ def load_zoo_config(path: str | os.PathLike, task: str | None = None) -> tuple[s
     if not isinstance(content, dict) or not content:
         raise InputError(f"config {path} must map env ids to hyperparameters, got {type(content).__name__}")
     if task is not None:
-        env_id = task_env_id(task)
-        if env_id not in content:
-            raise InputError(f"config {path} has no entry for {env_id} (it has: {', '.join(map(str, content))})")
+        env_id = _entry_of_task(content, task, path)
     elif len(content) == 1:
         env_id = str(next(iter(content)))
-    elif TASKS["dynamic"] in content:
-        env_id = TASKS["dynamic"]
     else:
-        raise InputError(f"config {path} has several entries ({', '.join(map(str, content))}): pick one with --task")
-    if env_id not in TASKS.values():
-        raise InputError(f"unknown env id {env_id!r} in config {path}; registered: {', '.join(TASKS.values())}")
+        dynamic = [str(key) for key in content if _is_known(str(key)) and task_of(str(key)) == "dynamic"]
+        if len(dynamic) != 1:
+            raise InputError(
+                f"config {path} has several entries ({', '.join(map(str, content))}): pick one with --task"
+            )
+        env_id = dynamic[0]
+    if not _is_known(env_id):
+        raise InputError(f"unknown env id {env_id!r} in config {path}; registered: {', '.join(known_env_ids())}")
     hyperparams = content[env_id]
     if not isinstance(hyperparams, dict):
         raise InputError(f"config {path}: the entry {env_id} must be a mapping of hyperparameters")
     return env_id, dict(hyperparams)
+
+
+def _is_known(env_id: str) -> bool:
+    return env_id in known_env_ids()
+
+
+def _entry_of_task(content: dict, task: str, path: Path) -> str:
+    """The key of ``content`` for ``task``: an env id itself, or ``static``/``dynamic`` (the
+    file's one entry of that task)."""
+    if task not in TASKS:
+        env_id = task_env_id(task)
+        if env_id not in content:
+            raise InputError(f"config {path} has no entry for {env_id} (it has: {', '.join(map(str, content))})")
+        return env_id
+    matching = [str(key) for key in content if _is_known(str(key)) and task_of(str(key)) == task]
+    if len(matching) != 1:
+        raise InputError(
+            f"config {path} has {len(matching)} entries for the {task} task (it has: {', '.join(map(str, content))})"
+        )
+    return matching[0]
 
 
 @dataclass
@@ -295,7 +316,7 @@ def read_run_config(model_path: str | os.PathLike) -> tuple[str, dict] | None:
 
     path = Path(model_path)
     loader = _zoo_yaml_loader()
-    for env_id in TASKS.values():
+    for env_id in known_env_ids():
         config_path = path.parent / env_id / "config.yml"
         if not config_path.is_file():
             continue

@@ -52,10 +52,12 @@ def test_an_interrupted_run_resumes_from_its_last_update_and_extends(tmp_path, t
 
 def test_train_reads_an_rl_zoo_config(tmp_path):
     cfg = train_config_from_zoo(REPO / "zoo_configs" / "avwan_complex_small.yml", "static", n_envs=1)
-    assert cfg.model == "avwan" and cfg.env.env_id == "AudioGoal-v0" and cfg.profile == "small"
+    assert cfg.model == "avwan" and cfg.env.env_id == "AVWaN-Small-Static-v0" and cfg.profile == "small"
     assert cfg.env.kwargs["complex_scenarios"] is True and cfg.env.kwargs["waypoint_grid"] == 9
-    assert cfg.timesteps == 1_000_000 and cfg.n_envs == 1 and cfg.eval_freq == 50_000
-    assert cfg.hyperparams["learning_rate"] == "lin_2.5e-4" and cfg.hyperparams["ent_coef"] == 0.02
+    # The small files follow the cpu recipe: cloning of the oracle, then no PPO by default.
+    assert cfg.timesteps == 0 and cfg.n_envs == 1 and cfg.eval_freq == 25_000 and cfg.eval_episodes == 20
+    assert cfg.pretrain == {"decisions": 20_000, "epochs": 12, "eval_every": 4}
+    assert cfg.hyperparams["learning_rate"] == 1e-4 and cfg.hyperparams["ent_coef"] == 0.01
     assert cfg.callbacks == []  # train adds its own metrics and evaluation callbacks
     assert cfg.label == "AV-WaN (small) + complex"
 

@@ -10,12 +10,22 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
 REPO = Path(__file__).resolve().parent.parent
 ZOO_FILES = sorted((REPO / "zoo_configs").glob("*.yml"))
-ENV_IDS = ("AudioGoal-v0", "DynamicAudioGoal-v0")
+TASKS = ("static", "dynamic")
+MODEL_IDS = {"avnav": "AVNav", "avwan": "AVWaN", "davnav": "DAVNav"}
+
+
+def _env_ids(path: Path) -> dict[str, str]:
+    """task -> the env id of the file's entry: its model's id (``DAVNav-Small-Dynamic-v0``)."""
+    small = "-Small" if "_small" in path.stem else ""
+    return {task: f"{MODEL_IDS[path.stem.split('_')[0]]}{small}-{task.capitalize()}-v0" for task in TASKS}
+
+
 MODELS = {
     "avnav": ("sb3_davnav.policies.AVNavPolicy", {"action_space": "raw"}, 0.2),
     "avwan": (
@@ -42,11 +52,11 @@ def test_zoo_files_hold_the_thesis_settings_or_the_cpu_recipe(path):
     from sb3_davnav.recipes import RECIPES
 
     content = yaml.safe_load(path.read_text())
-    assert set(content) == set(ENV_IDS)
+    assert set(content) == set(_env_ids(path).values())
     model = path.stem.split("_")[0]
     policy, env_kwargs, ent_coef = MODELS[model]
     small, complex_ = "_small" in path.stem, "_complex" in path.stem
-    for env_id in ENV_IDS:
+    for env_id in content:
         hp = content[env_id]
         assert hp["policy"] == policy
         for key, value in env_kwargs.items():
@@ -80,6 +90,42 @@ def test_zoo_files_hold_the_thesis_settings_or_the_cpu_recipe(path):
         assert {k: oracle[k] for k in ("decisions", "epochs", "eval_every")} == {
             k: cpu.pretrain[k] for k in ("decisions", "epochs", "eval_every")
         }
+
+
+# The env kwargs that decide an env's observation and action spaces.
+SPACE_KEYS = ("action_space", "waypoint_grid", "maps", "map_size", "acoustic_map_size")
+
+
+@pytest.mark.parametrize("path", ZOO_FILES, ids=[p.stem for p in ZOO_FILES])
+def test_each_entry_s_env_id_alone_builds_its_model_s_env(path):
+    """rl-zoo makes its evaluation env (and each Optuna trial's) from the id without the
+    file's env_kwargs: the id must carry every kwarg that shapes the spaces."""
+    import gymnasium as gym
+
+    import sb3_davnav  # noqa: F401  (registers the ids)
+
+    content = yaml.safe_load(path.read_text())
+    for task, env_id in _env_ids(path).items():
+        registered = gym.spec(env_id).kwargs
+        file_kwargs = content[env_id]["env_kwargs"]
+        for key in SPACE_KEYS:
+            assert registered.get(key) == file_kwargs.get(key), (env_id, key)
+        assert gym.spec(env_id).entry_point.endswith("_make_dynamic" if task == "dynamic" else "_make_static")
+
+
+def test_a_model_env_id_builds_the_spaces_of_its_kwargs():
+    import gymnasium as gym
+
+    from sb3_davnav.model_kinds import EnvConfig, env_config_for
+
+    by_id = gym.make("AVWaN-Small-Dynamic-v0")
+    by_kwargs = env_config_for("avwan", "dynamic", map_size=64).make()
+    assert by_id.observation_space == by_kwargs.observation_space and by_id.action_space == by_kwargs.action_space
+    assert by_id.unwrapped.dynamic and not gym.make("AVWaN-Small-Static-v0").unwrapped.dynamic
+    # kwargs given to gym.make still win over the registered ones.
+    assert gym.make("DAVNav-Dynamic-v0", map_size=32).observation_space["geometric_map"].shape[:2] == (32, 32)
+    assert EnvConfig("DAVNav-Small-Dynamic-v0").with_task("static").env_id == "DAVNav-Small-Static-v0"
+    assert EnvConfig("DAVNav-Small-Dynamic-v0").task == "dynamic"
 
 
 def _tiny_copy(path: Path, folder: Path) -> Path:
@@ -124,7 +170,7 @@ def _tensorboard_tags(folder: Path, env_id: str) -> list[str]:
 
 
 # Every file once, alternating the static and dynamic entries.
-CASES = [(p, ENV_IDS[i % 2]) for i, p in enumerate(ZOO_FILES)]
+CASES = [(p, _env_ids(p)[TASKS[i % 2]]) for i, p in enumerate(ZOO_FILES)]
 
 
 @pytest.mark.slow
@@ -149,7 +195,7 @@ def test_every_zoo_file_trains_and_logs_nav_scalars(tmp_path, monkeypatch, path,
 def test_the_documented_commands_train_enjoy_and_record(tmp_path):
     """The README's commands as a user types them: train, enjoy, then a video."""
     config = _tiny_copy(REPO / "zoo_configs" / "davnav_small.yml", tmp_path)
-    env_id = "DynamicAudioGoal-v0"
+    env_id = "DAVNav-Small-Dynamic-v0"
     # The README's way of naming a class of the package in policy_kwargs.
     content = yaml.safe_load(config.read_text())
     content[env_id]["policy_kwargs"] = (
@@ -171,3 +217,26 @@ def test_the_documented_commands_train_enjoy_and_record(tmp_path):
     done = run("-m", "sb3_davnav", "record", str(model), "--episodes", "1", "-o", str(tmp_path / "zoo.gif"))
     assert done.returncode == 0, done.stderr[-2000:]
     assert (tmp_path / "zoo.gif").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_rl_zoo_s_own_evaluation_runs_on_the_registered_ids(tmp_path, monkeypatch):
+    """rl-zoo's evaluation env gets none of the file's env_kwargs (rl_zoo3 2.9): with the
+    model's id it is still the model's env. The map keeps the id's 64 cells for that; the
+    evaluation env gets only a short time limit, so that the test stays small."""
+    from rl_zoo3.train import train
+
+    config = _tiny_copy(REPO / "zoo_configs" / "avwan_small.yml", tmp_path)
+    content = yaml.safe_load(config.read_text())
+    env_id = "AVWaN-Small-Dynamic-v0"
+    content[env_id]["env_kwargs"]["map_size"] = 64
+    config.write_text(yaml.safe_dump(content))
+    argv = _zoo_args(config, env_id, tmp_path)
+    argv[argv.index("--eval-freq") + 1] = "16"
+    argv += ["--eval-episodes", "1", "--eval-env-kwargs", "max_episode_steps:6"]
+    monkeypatch.setattr(sys, "argv", ["rl_zoo3.train", *argv])
+    train()
+    run = tmp_path / "logs" / "ppo_lstm" / f"{env_id}_1"
+    evaluations = np.load(run / "evaluations.npz")
+    assert list(evaluations["timesteps"]) == [16, 32] and evaluations["results"].shape == (2, 1)
+    assert (run / "best_model.zip").is_file()

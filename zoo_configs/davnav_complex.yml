@@ -3,11 +3,12 @@
 # PPO settings of the thesis (FACTS section 2): clip 0.1 and lr 2.5e-4 decaying linearly,
 # 4 epochs of one minibatch (batch_size = n_steps * n_envs), 150 steps per rollout, 5 envs.
 #
-#   python -m rl_zoo3.train --algo ppo_lstm --env DynamicAudioGoal-v0 --gym-packages sb3_davnav \
+#   python -m rl_zoo3.train --algo ppo_lstm --env DAVNav-Dynamic-v0 --gym-packages sb3_davnav \
 #       --conf-file zoo_configs/davnav_complex.yml --vec-env subproc --eval-freq -1 -tb runs/zoo
 #
-# (AudioGoal-v0 for the static task.) See zoo_configs/README.md for enjoy and video.
-DynamicAudioGoal-v0: &davnav
+# (DAVNav-Static-v0 for the static task.) The id alone builds this model's env, so rl-zoo's own
+# evaluation env (made without env_kwargs) works too. See zoo_configs/README.md for enjoy and video.
+DAVNav-Dynamic-v0: &davnav
   policy: sb3_davnav.policies.DAVNavPolicy
   policy_kwargs: "dict(profile='full')"
   env_kwargs:
@@ -37,5 +38,5 @@ DynamicAudioGoal-v0: &davnav
         n_eval_episodes: 20
 
 # The static task: the same agent; its training episodes all have a static source.
-AudioGoal-v0:
+DAVNav-Static-v0:
   <<: *davnav

@@ -6,11 +6,12 @@
 # default; `-n 50000` adds PPO: constant lr 1e-4, clip 0.1, 128-step rollouts of 4 envs).
 # The thesis's PPO settings are in the full-profile files.
 #
-#   python -m rl_zoo3.train --algo ppo_lstm --env DynamicAudioGoal-v0 --gym-packages sb3_davnav \
+#   python -m rl_zoo3.train --algo ppo_lstm --env DAVNav-Small-Dynamic-v0 --gym-packages sb3_davnav \
 #       --conf-file zoo_configs/davnav_complex_small.yml --vec-env subproc --eval-freq -1 -tb runs/zoo
 #
-# (AudioGoal-v0 for the static task.) See zoo_configs/README.md for enjoy and video.
-DynamicAudioGoal-v0: &davnav
+# (DAVNav-Small-Static-v0 for the static task.) The id alone builds this model's env, so rl-zoo's own
+# evaluation env (made without env_kwargs) works too. See zoo_configs/README.md for enjoy and video.
+DAVNav-Small-Dynamic-v0: &davnav
   policy: sb3_davnav.policies.DAVNavPolicy
   policy_kwargs: "dict(profile='small', ortho_init=False, features_extractor_kwargs=dict(audio_normalization='log', audio_encoder='spectrum', mask_features=True))"
   env_kwargs:
@@ -46,5 +47,5 @@ DynamicAudioGoal-v0: &davnav
         n_eval_episodes: 20
 
 # The static task: the same agent; its training episodes all have a static source.
-AudioGoal-v0:
+DAVNav-Small-Static-v0:
   <<: *davnav

@@ -4,6 +4,13 @@
 when :mod:`sb3_davnav` is imported. Their kwargs ``action_space``, ``waypoint_grid`` and
 ``maps`` compose the wrappers of :mod:`sb3_davnav.envs.wrappers` around the bare
 :class:`AudioGoalEnv`.
+
+Beside them, one id per thesis model, profile and task carries that model's env
+configuration (:data:`MODEL_ENV_IDS`), so that ``gymnasium.make(id)`` alone builds the env a
+model acts in: ``AVNav-Dynamic-v0``, ``AVWaN-Static-v0``, ``DAVNav-Small-Dynamic-v0``...
+(``-Small-``: the small profile's 64-cell map crop; without it the thesis's 200 cells). Tools
+that make an env from its id and nothing else (rl-zoo's evaluation env, its Optuna trials)
+get the right observation and action spaces this way.
 """
 
 from __future__ import annotations
@@ -28,6 +35,10 @@ __all__ = [
     "make_audiogoal",
     "register_envs",
     "ENV_IDS",
+    "MODEL_ENV_KWARGS",
+    "MODEL_ENV_IDS",
+    "PROFILE_MAP_SIZE",
+    "model_env_id",
     "ACTION_NAMES",
     "STOP",
     "MOVE_FORWARD",
@@ -38,6 +49,46 @@ __all__ = [
 ENV_IDS = ("AudioGoal-v0", "DynamicAudioGoal-v0")
 ACTION_SPACES = ("raw", "waypoints", "continuous")
 MAP_KINDS = ("geometric", "acoustic")
+
+# The env kwargs of each thesis model (action space and maps), keyed by the model kind's name
+# (sb3_davnav.model_kinds.MODEL_KINDS reads them from here, so that the registered ids and
+# the model kinds cannot disagree).
+MODEL_ENV_KWARGS: dict[str, dict[str, Any]] = {
+    "avnav": {"action_space": "raw"},
+    "avwan": {"action_space": "waypoints", "waypoint_grid": 9, "maps": ["geometric", "acoustic"]},
+    "davnav": {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"]},
+}
+# The geometric-map crop of each profile (0.1 m cells): the thesis's 200 (20 m) for the full
+# model; 64 (6.4 m) for the small one, whose fusion CNN would otherwise dominate CPU time.
+PROFILE_MAP_SIZE: dict[str, int] = {"full": 200, "small": 64}
+_MODEL_ID_NAMES = {"avnav": "AVNav", "avwan": "AVWaN", "davnav": "DAVNav"}
+_TASK_ID_NAMES = {"static": "Static", "dynamic": "Dynamic"}
+
+
+def model_env_id(model: str, task: str, profile: str = "full") -> str:
+    """The registered id of ``model``'s env (``avnav``, ``avwan``, ``davnav``) on ``task``
+    (``static``, ``dynamic``) with ``profile``'s map crop (``full``, ``small``)."""
+    check_choice("model", model, _MODEL_ID_NAMES)
+    check_choice("task", task, _TASK_ID_NAMES)
+    check_choice("profile", profile, PROFILE_MAP_SIZE)
+    small = "-Small" if profile == "small" else ""
+    return f"{_MODEL_ID_NAMES[model]}{small}-{_TASK_ID_NAMES[task]}-v0"
+
+
+def _model_env_kwargs(model: str, profile: str) -> dict[str, Any]:
+    kwargs = {key: list(value) if isinstance(value, list) else value for key, value in MODEL_ENV_KWARGS[model].items()}
+    if "geometric" in kwargs.get("maps", ()):
+        kwargs["map_size"] = PROFILE_MAP_SIZE[profile]
+    return kwargs
+
+
+# id -> (model, task, profile) of every model env id.
+MODEL_ENV_IDS: dict[str, tuple[str, str, str]] = {
+    model_env_id(model, task, profile): (model, task, profile)
+    for model in MODEL_ENV_KWARGS
+    for profile in PROFILE_MAP_SIZE
+    for task in _TASK_ID_NAMES
+}
 
 
 def make_audiogoal(
@@ -99,9 +150,15 @@ def _make_dynamic(**kwargs: Any) -> gym.Env:
 
 
 def register_envs() -> None:
-    """Register the env ids with Gymnasium (idempotent)."""
+    """Register the env ids with Gymnasium (idempotent): the two tasks, and each model's
+    env on each task and profile (kwargs given to ``gymnasium.make`` override the
+    registered ones)."""
     registry = gym.envs.registration.registry
     if "AudioGoal-v0" not in registry:
         gym.register("AudioGoal-v0", entry_point="sb3_davnav.envs:_make_static")
     if "DynamicAudioGoal-v0" not in registry:
         gym.register("DynamicAudioGoal-v0", entry_point="sb3_davnav.envs:_make_dynamic")
+    for env_id, (model, task, profile) in MODEL_ENV_IDS.items():
+        if env_id not in registry:
+            entry_point = "sb3_davnav.envs:_make_dynamic" if task == "dynamic" else "sb3_davnav.envs:_make_static"
+            gym.register(env_id, entry_point=entry_point, kwargs=_model_env_kwargs(model, profile))
