@@ -43,7 +43,7 @@ from stable_baselines3.common.logger import Image
 from sb3_davnav.datasets.episodes import MIN_START_HOPS
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.files import write_text_atomic
-from sb3_davnav.model_files import save_model
+from sb3_davnav.model_files import save_model, vecnormalize_path
 from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig
 
 __all__ = [
@@ -207,7 +207,9 @@ class NavigationEvalCallback(BaseCallback):
 
     def run_evaluation(self) -> dict[str, dict[str, float]]:
         """Evaluate now; log and return the means per sound split."""
-        agent = ModelAgent(self.model, deterministic=self.deterministic)
+        # Behind VecNormalize (rl-zoo's normalize) the model sees normalised observations.
+        normalizer = self.model.get_vec_normalize_env()
+        agent = ModelAgent(self.model, deterministic=self.deterministic, obs_normalizer=normalizer)
         with_image = self.image_freq > 0 and self.evaluations % self.image_freq == 0
         results = {}
         for i, (sounds, config) in enumerate(self.configs.items()):
@@ -327,6 +329,7 @@ class UpdateCheckpointCallback(BaseCallback):
         found = sorted((int(m.group(1)), p) for p in self.save_dir.iterdir() if (m := _CHECKPOINT.match(p.name)))
         for _steps, old in found[: -self.keep]:
             old.unlink()
+            vecnormalize_path(old).unlink(missing_ok=True)
         return path
 
 
@@ -444,7 +447,7 @@ def learn_from_oracle(
 
     def evaluate(epoch: int) -> dict[str, float]:
         assert eval_env is not None
-        agent, figures = ModelAgent(model), {}
+        agent, figures = ModelAgent(model, obs_normalizer=model.get_vec_normalize_env()), {}
         for sounds in SOUNDS:
             config = eval_env.for_condition(Condition(sounds, "clean", "val"))
             means = summarize(evaluate_in_process(agent, config, fixed_episodes(config, eval_episodes))[0])

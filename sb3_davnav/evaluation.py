@@ -38,7 +38,14 @@ import numpy as np
 from sb3_davnav.datasets.episodes import EVAL_EPISODES
 from sb3_davnav.errors import InputError, ModelFileError
 from sb3_davnav.files import write_text_atomic
-from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config, read_metadata, save_model
+from sb3_davnav.model_files import (
+    check_model_fits_env,
+    load_model,
+    load_obs_normalizer,
+    read_env_config,
+    read_metadata,
+    save_model,
+)
 from sb3_davnav.model_kinds import (
     MODEL_KINDS,
     SCENARIOS,
@@ -114,11 +121,13 @@ class Agent(Protocol):
 
 class ModelAgent:
     """A trained recurrent model; its recurrent state is carried from step to step and
-    reset at each episode's start (``episode_start``)."""
+    reset at each episode's start (``episode_start``). ``obs_normalizer``: the VecNormalize
+    the model was trained behind (its ``normalize_obs`` is applied to each observation)."""
 
-    def __init__(self, model: Any, deterministic: bool = True) -> None:
+    def __init__(self, model: Any, deterministic: bool = True, obs_normalizer: Any = None) -> None:
         self.model = model
         self.deterministic = deterministic
+        self.obs_normalizer = obs_normalizer
         self._state: Any = None
         self._start = True
 
@@ -126,6 +135,8 @@ class ModelAgent:
         self._state, self._start = None, True
 
     def act(self, observation: dict, env: gym.Env) -> Any:
+        if self.obs_normalizer is not None:
+            observation = self.obs_normalizer.normalize_obs(observation)
         action, self._state = self.model.predict(
             observation, state=self._state, episode_start=np.array([self._start]), deterministic=self.deterministic
         )
@@ -188,7 +199,8 @@ def make_agent(spec: AgentSpec) -> Agent:
         return RandomAgent(spec.seed)
     if spec.name == "oracle":
         return OracleAgent()
-    return ModelAgent(load_model(spec.name, device=spec.device))
+    # A run trained behind VecNormalize (rl-zoo's normalize) is evaluated with its statistics.
+    return ModelAgent(load_model(spec.name, device=spec.device), obs_normalizer=load_obs_normalizer(spec.name))
 
 
 # ---------------------------------------------------------------------------- episodes

@@ -6,6 +6,8 @@ model kind, label and profile (:func:`save_model`; written to a temporary file a
 :func:`read_env_config` rebuilds the env of any model file: from that entry; for files
 without it (rl-zoo runs, a plain ``model.save``) from the rl-zoo run folder
 (:func:`sb3_davnav.zoo.read_run_config`) or from the model's own spaces.
+:func:`load_obs_normalizer` reads the run's VecNormalize statistics (``vecnormalize.pkl``),
+when it has them, for the observations of an evaluation.
 
 :func:`load_model` checks the file before it unpickles anything it does not have to: that
 it is an SB3 zip and that its policy class (read from the pickle without running it) is a
@@ -30,7 +32,7 @@ import gymnasium as gym
 from sb3_davnav.errors import ModelFileError
 from sb3_davnav.files import atomic_path
 from sb3_davnav.model_kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig
-from sb3_davnav.zoo import read_run_config
+from sb3_davnav.zoo import read_run_config, run_vecnormalize
 
 __all__ = [
     "METADATA_ENTRY",
@@ -39,16 +41,20 @@ __all__ = [
     "load_model",
     "read_env_config",
     "check_model_fits_env",
+    "load_obs_normalizer",
+    "vecnormalize_path",
 ]
 
 METADATA_ENTRY = "sb3_davnav.json"
 METADATA_FORMAT = 1
+VECNORMALIZE_FILE = "vecnormalize.pkl"
 
 
 def save_model(model: Any, path: str | os.PathLike, metadata: dict | None = None) -> Path:
     """``model.save`` to ``path`` (a ``.zip``) with ``metadata`` stored in the zip as
     ``sb3_davnav.json``; written to a temporary file and renamed, so an interruption never
-    leaves a partial model file."""
+    leaves a partial model file. A model trained behind VecNormalize gets its statistics
+    beside it (``final.zip``: ``final.vecnormalize.pkl``), as they are now."""
     path = Path(path)
     if path.suffix != ".zip":
         path = path.with_name(path.name + ".zip")
@@ -57,7 +63,17 @@ def save_model(model: Any, path: str | os.PathLike, metadata: dict | None = None
         if metadata is not None:
             with zipfile.ZipFile(tmp, "a") as archive:
                 archive.writestr(METADATA_ENTRY, json.dumps({"format": METADATA_FORMAT, **metadata}, indent=1))
+    normalizer = model.get_vec_normalize_env() if hasattr(model, "get_vec_normalize_env") else None
+    if normalizer is not None:
+        with atomic_path(vecnormalize_path(path), suffix=".pkl") as tmp:
+            normalizer.save(tmp)
     return path
+
+
+def vecnormalize_path(model_path: str | os.PathLike) -> Path:
+    """Where :func:`save_model` keeps a model's VecNormalize statistics."""
+    path = Path(model_path)
+    return path.with_name(f"{path.stem}.{VECNORMALIZE_FILE}")
 
 
 def _open_model_zip(path: Path) -> zipfile.ZipFile:
@@ -232,3 +248,47 @@ def check_model_fits_env(model: Any, env: gym.Env, name: str = "the model") -> N
         )
     if model.action_space != env.action_space:
         raise ModelFileError(f"{name} acts in {model.action_space} but the env's actions are {env.action_space}")
+
+
+# The globals a VecNormalize pickle names (SB3 2.x, numpy 2): its class, its running
+# statistics, the spaces it keeps and the random generator of its spaces.
+_VECNORMALIZE_GLOBALS = frozenset(
+    {
+        ("stable_baselines3.common.vec_env.vec_normalize", "VecNormalize"),
+        ("stable_baselines3.common.running_mean_std", "RunningMeanStd"),
+        ("collections", "OrderedDict"),
+        ("gymnasium.spaces.box", "Box"),
+        ("gymnasium.spaces.dict", "Dict"),
+        ("gymnasium.spaces.discrete", "Discrete"),
+        ("numpy.random._pcg64", "PCG64"),
+        ("numpy.random._pickle", "__bit_generator_ctor"),
+        ("numpy.random._pickle", "__generator_ctor"),
+        ("numpy.random.bit_generator", "SeedSequence"),
+        ("numpy.random.bit_generator", "__pyx_unpickle_SeedSequence"),
+    }
+)
+
+
+def load_obs_normalizer(model_path: str | os.PathLike) -> Any:
+    """The VecNormalize statistics of a model: :func:`save_model`'s beside it, or its rl-zoo
+    run's (:func:`sb3_davnav.zoo.run_vecnormalize`), frozen
+    (``training=False``, no reward normalisation), whose ``normalize_obs`` gives the
+    observations the model was trained on; None when the run has no statistics. The pickle
+    is read with a restricted unpickler that admits only what VecNormalize holds."""
+    from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
+
+    path = vecnormalize_path(model_path)
+    if not path.is_file():
+        path = run_vecnormalize(model_path)
+    if path is None:
+        return None
+    try:
+        normalizer = load_pickle_restricted(path, allow=_VECNORMALIZE_GLOBALS)
+    except ValueError as error:
+        raise ModelFileError(str(error)) from None
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    if not isinstance(normalizer, VecNormalize):
+        raise ModelFileError(f"{path} holds a {type(normalizer).__name__}, not VecNormalize statistics")
+    normalizer.training, normalizer.norm_reward = False, False
+    return normalizer

@@ -33,7 +33,7 @@ from sb3_davnav.datasets.episodes import EVAL_EPISODES
 from sb3_davnav.errors import InputError
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
 from sb3_davnav.files import write_text_atomic
-from sb3_davnav.model_files import read_metadata, save_model
+from sb3_davnav.model_files import read_metadata, save_model, vecnormalize_path
 from sb3_davnav.model_kinds import (
     MODEL_KINDS,
     PROFILE_MAP_SIZE,
@@ -53,6 +53,7 @@ from sb3_davnav.zoo import (
     eval_policy_kwargs,
     import_dotted,
     make_callbacks,
+    normalize_kwargs,
     read_zoo_entry,
     schedule,
     wrapper_from_spec,
@@ -124,6 +125,9 @@ class TrainConfig:
     workers: int = field(default=0, metadata=_help("processes of the final evaluation; 0: one per core"))
     callbacks: list = field(default_factory=list)
     env_wrapper: Any = None
+    # rl-zoo's normalize entry (true, a mapping or a dict(...) string): the envs are wrapped
+    # in VecNormalize, the action mask left out (sb3_davnav.zoo.normalize_kwargs).
+    normalize: Any = None
     source: str = "command line"
     # Behaviour cloning of the oracle before PPO (a warm start; empty: none): keys of
     # PRETRAIN_DEFAULTS. Needs envs made with expert_actions=True.
@@ -315,6 +319,7 @@ def train_config_from_zoo(path: str | os.PathLike, task: str | None = None, **se
         profile=str(profile),
         callbacks=entry.callbacks,
         env_wrapper=entry.env_wrapper,
+        normalize=entry.normalize,
         pretrain=entry.pretrain,
         source=f"rl-zoo config {Path(path).resolve()}",
         **settings,
@@ -370,11 +375,22 @@ class QuickstartConfig:
 
 
 # ---------------------------------------------------------------------------- building a run
-def make_training_env(cfg: TrainConfig, seed: int) -> Any:
-    """The VecEnv of a run (``cfg.n_envs`` envs, SubprocVecEnv or DummyVecEnv)."""
+def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = None) -> Any:
+    """The VecEnv of a run (``cfg.n_envs`` envs, SubprocVecEnv or DummyVecEnv), behind
+    VecNormalize when ``cfg.normalize`` asks for it (with the statistics saved beside the
+    model ``resume_from``, when it has them)."""
     wrapper_class, wrapper_kwargs = wrapper_from_spec(cfg.env_wrapper, cfg.source)
     subprocess = cfg.vec_env == "subproc" and cfg.n_envs > 1
-    return cfg.env.make_vec(cfg.n_envs, seed, subprocess, wrapper_class, wrapper_kwargs)
+    env = cfg.env.make_vec(cfg.n_envs, seed, subprocess, wrapper_class, wrapper_kwargs)
+    if not cfg.normalize:
+        return env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    stats = vecnormalize_path(resume_from) if resume_from is not None else None
+    if stats is not None and stats.is_file():
+        return VecNormalize.load(str(stats), env)
+    gamma = cfg.hyperparams.get("gamma")
+    return VecNormalize(env, **normalize_kwargs(cfg.normalize, env.observation_space, cfg.source, gamma))
 
 
 def build_model(cfg: TrainConfig, env: Any, tb_dir: Path) -> Any:
@@ -467,7 +483,7 @@ def run_training(
         if checkpoint is not None:
             steps = _saved_steps(checkpoint)
             # New episodes after the resume, still decided by the seed and the step count.
-            env = make_training_env(cfg, seed=cfg.seed + int(steps))
+            env = make_training_env(cfg, seed=cfg.seed + int(steps), resume_from=checkpoint)
             model = DAVNavPPO.load(checkpoint, env=env, device=cfg.device, tensorboard_log=str(tb_dir))
             print(f"resuming {log_dir} from {checkpoint.name} ({model.num_timesteps} of {cfg.timesteps} steps)")
         else:

@@ -43,12 +43,24 @@ __all__ = [
     "make_callbacks",
     "wrapper_from_spec",
     "read_run_config",
+    "run_vecnormalize",
+    "normalize_kwargs",
+    "MASK_KEYS",
+    "UNNORMALIZED_KEYS",
 ]
 
 # Keys of an rl-zoo hyperparameter entry that are not algorithm arguments.
-_ZOO_KEYS = ("policy", "policy_kwargs", "env_kwargs", "n_envs", "n_timesteps", "callback", "env_wrapper")
+_ZOO_KEYS = (
+    "policy", "policy_kwargs", "env_kwargs", "n_envs", "n_timesteps", "callback", "env_wrapper", "normalize",
+)
+# Observation keys VecNormalize must leave alone: the waypoint action mask is 0/1 by contract.
+MASK_KEYS = ("action_mask",)
+# Keys normalize leaves out unless norm_obs_keys names them: the mask, and the spectrogram,
+# which the extractors normalise themselves (audio_normalization="log" takes the log of it,
+# undefined for the negative values VecNormalize gives).
+UNNORMALIZED_KEYS = (*MASK_KEYS, "spectrogram")
 _ZOO_UNSUPPORTED = (
-    "normalize", "frame_stack", "vec_env_wrapper", "monitor_kwargs", "replay_buffer_class", "replay_buffer_kwargs",
+    "frame_stack", "vec_env_wrapper", "monitor_kwargs", "replay_buffer_class", "replay_buffer_kwargs",
 )
 # Algorithm arguments that rl-zoo's lin_<x> may give as a schedule.
 SCHEDULED_KEYS = ("learning_rate", "clip_range", "clip_range_vf", "imitation_coef")
@@ -140,6 +152,7 @@ class ZooEntry:
     callbacks: list = field(default_factory=list)
     env_wrapper: Any = None
     pretrain: dict = field(default_factory=dict)
+    normalize: Any = None
 
     @property
     def where(self) -> str:
@@ -185,7 +198,10 @@ def read_zoo_entry(path: str | os.PathLike, task: str | None = None) -> ZooEntry
         timesteps=int(float(hp["n_timesteps"])) if "n_timesteps" in hp else None,
         n_envs=int(hp["n_envs"]) if "n_envs" in hp else None,
         env_wrapper=hp.get("env_wrapper"),
+        normalize=hp.get("normalize") or None,
     )
+    if entry.normalize is not None:
+        normalize_kwargs(entry.normalize, None, where)  # checked now, completed when the env exists
     listed = hp.get("callback") or []
     for spec in listed if isinstance(listed, list) else [listed]:
         callback_name, kwargs = next(iter(spec.items())) if isinstance(spec, dict) else (spec, {})
@@ -207,8 +223,9 @@ def read_zoo_entry(path: str | os.PathLike, task: str | None = None) -> ZooEntry
 
 
 # ---------------------------------------------------------------------------- rl-zoo's conventions
-def eval_policy_kwargs(text: str, where: str) -> dict:
-    """rl-zoo's policy_kwargs string, evaluated with the names rl-zoo gives it."""
+def eval_policy_kwargs(text: str, where: str, what: str = "policy_kwargs") -> dict:
+    """rl-zoo's policy_kwargs string (or another ``what`` it evaluates, e.g. normalize),
+    evaluated with the names rl-zoo gives it."""
     import gymnasium as gym
     import torch as th
     from torch import nn
@@ -219,9 +236,9 @@ def eval_policy_kwargs(text: str, where: str) -> dict:
     try:
         value = eval(text, scope)  # noqa: S307 - the user's own config, as rl-zoo does
     except Exception as error:
-        raise InputError(f"{where}: policy_kwargs cannot be evaluated ({type(error).__name__}: {error})") from None
+        raise InputError(f"{where}: {what} cannot be evaluated ({type(error).__name__}: {error})") from None
     if not isinstance(value, dict):
-        raise InputError(f"{where}: policy_kwargs must give a dict, got {type(value).__name__}")
+        raise InputError(f"{where}: {what} must give a dict, got {type(value).__name__}")
     return value
 
 
@@ -290,6 +307,44 @@ def wrapper_from_spec(spec: Any, where: str) -> tuple[Any, dict | None]:
     return import_dotted(name, "env_wrapper", where), kwargs
 
 
+def normalize_kwargs(value: Any, observation_space: Any, where: str, gamma: float | None = None) -> dict:
+    """VecNormalize's kwargs of rl-zoo's ``normalize:`` entry (``true``, a mapping, or a
+    string rl-zoo evaluates, e.g. ``"dict(norm_obs=True, norm_reward=False)"``), as rl-zoo
+    reads it (``gamma`` from the hyperparameters); ``norm_obs_keys`` defaults to every key
+    of ``observation_space`` but :data:`UNNORMALIZED_KEYS` (the action mask and the
+    spectrogram; with None it is left unset), and a ``norm_obs_keys`` that names the mask is
+    refused."""
+    if value is True:
+        kwargs: dict = {}
+    elif isinstance(value, str):
+        kwargs = eval_policy_kwargs(value, where, "normalize") if value.strip() else {}
+    elif isinstance(value, dict):
+        kwargs = dict(value)
+    else:
+        raise InputError(f"{where}: normalize must be true, a mapping or a dict(...) string, got {value!r}")
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    allowed = set(inspect.signature(VecNormalize.__init__).parameters) - {"self", "venv"}
+    unknown = sorted(set(kwargs) - allowed)
+    if unknown:
+        raise InputError(
+            f"{where}: unknown normalize key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
+        )
+    keys = kwargs.get("norm_obs_keys")
+    if keys is not None:
+        masked = sorted(set(keys) & set(MASK_KEYS))
+        if masked:
+            raise InputError(
+                f"{where}: normalize's norm_obs_keys must not name {', '.join(masked)} (a 0/1 action mask), "
+                f"got {list(keys)}"
+            )
+    elif observation_space is not None and hasattr(observation_space, "spaces"):
+        kwargs["norm_obs_keys"] = [key for key in observation_space.spaces if key not in UNNORMALIZED_KEYS]
+    if gamma is not None and "gamma" not in kwargs:
+        kwargs["gamma"] = float(gamma)
+    return kwargs
+
+
 # ---------------------------------------------------------------------------- run folders
 def _zoo_yaml_loader() -> type:
     """A safe YAML loader that also reads the OrderedDicts rl-zoo writes (and nothing else
@@ -335,4 +390,16 @@ def read_run_config(model_path: str | os.PathLike) -> tuple[str, dict] | None:
         if args.get("env_kwargs"):  # the command line replaced the file's env_kwargs
             env_kwargs = dict(args["env_kwargs"])
         return env_id, env_kwargs
+    return None
+
+
+def run_vecnormalize(model_path: str | os.PathLike) -> Path | None:
+    """The VecNormalize statistics of a model saved by rl-zoo: its run's
+    ``<run>/<EnvId>/vecnormalize.pkl`` (also for the run's best model and checkpoints);
+    None when there is none."""
+    path = Path(model_path)
+    for env_id in known_env_ids():
+        candidate = path.parent / env_id / "vecnormalize.pkl"
+        if candidate.is_file():
+            return candidate
     return None

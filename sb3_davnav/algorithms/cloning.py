@@ -77,8 +77,11 @@ class Demonstrations:
 
 def _expert_actions(venv: VecEnv, infos: list[dict], dones: np.ndarray | None) -> np.ndarray:
     out = np.empty(venv.num_envs, dtype=np.int64)
+    # A VecEnvWrapper (VecNormalize) keeps reset_infos of its own that stay empty: read the
+    # innermost VecEnv's.
+    reset_infos = venv.unwrapped.reset_infos
     for i in range(venv.num_envs):
-        info = venv.reset_infos[i] if dones is not None and dones[i] else infos[i]
+        info = reset_infos[i] if dones is not None and dones[i] else infos[i]
         if EXPERT_KEY not in info:
             raise ValueError(
                 f"the training envs give no info[{EXPERT_KEY!r}]: make them with expert_actions=True "
@@ -118,7 +121,7 @@ def collect_demonstrations(
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
     obs = venv.reset()
-    experts = _expert_actions(venv, list(venv.reset_infos), np.ones(venv.num_envs, dtype=bool))
+    experts = _expert_actions(venv, list(venv.unwrapped.reset_infos), np.ones(venv.num_envs, dtype=bool))
     rows: dict[str, list[np.ndarray]] = {key: [] for key in obs}
     labels: list[int] = []
     current: list[list[int]] = [[] for _ in range(venv.num_envs)]

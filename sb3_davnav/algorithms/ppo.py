@@ -304,7 +304,9 @@ class DAVNavPPO(RecurrentPPO):
     def _expert_of(self, infos: Sequence[dict], dones: np.ndarray | None) -> np.ndarray:
         """The expert action of each env's newest observation: that of the step's info, or
         after an episode ended, that of the reset's info (the new episode's first one)."""
-        reset_infos = getattr(self.env, "reset_infos", None) or [{}] * len(infos)
+        # The innermost VecEnv's: a VecEnvWrapper (VecNormalize) keeps an empty list of its own.
+        inner = self.env.unwrapped if self.env is not None else None
+        reset_infos = getattr(inner, "reset_infos", None) or [{}] * len(infos)
         out = np.full(len(infos), -1, dtype=np.int64)
         for i, info in enumerate(infos):
             source = reset_infos[i] if dones is not None and dones[i] else info

@@ -63,13 +63,15 @@ class _ForbiddenGlobal(pickle.UnpicklingError):
 class _RestrictedUnpickler(pickle.Unpickler):
     """An unpickler that resolves only allowlisted globals; see :func:`load_pickle_restricted`."""
 
+    allowed: frozenset[tuple[str, str]] = frozenset()
+
     def find_class(self, module: str, name: str) -> Any:
         module = {"__builtin__": "builtins", "copy_reg": "copyreg"}.get(module, module)
         if module.startswith("numpy.core."):  # numpy 1.x module paths, renamed in numpy 2
             module = "numpy._core." + module[len("numpy.core."):]
         if module == "builtins" and name in _BUILTIN_TYPES:
             return super().find_class(module, name)
-        if (module, name) in _OTHER_GLOBALS:
+        if (module, name) in _OTHER_GLOBALS or (module, name) in self.allowed:
             return super().find_class(module, name)
         if module in _NETWORKX_MODULES:
             try:
@@ -85,9 +87,10 @@ class _RestrictedUnpickler(pickle.Unpickler):
         raise _ForbiddenGlobal(f"{module}.{name}")
 
 
-def load_pickle_restricted(path: str | os.PathLike) -> Any:
+def load_pickle_restricted(path: str | os.PathLike, allow: frozenset[tuple[str, str]] = frozenset()) -> Any:
     """Unpickle ``path`` admitting only networkx graph/view classes, numpy arrays, dtypes and
-    scalars, and builtin container and number types; no other code can run.
+    scalars, builtin container and number types, and the ``(module, name)`` globals of
+    ``allow``; no other code can run.
 
     :raises DataError: (a ValueError) naming the file when it is missing, not a pickle, or
         names any other global (the message names that global).
@@ -95,12 +98,14 @@ def load_pickle_restricted(path: str | os.PathLike) -> Any:
     path = Path(path)
     try:
         with open(path, "rb") as f:
-            return _RestrictedUnpickler(f, encoding="latin1").load()
+            unpickler = _RestrictedUnpickler(f, encoding="latin1")
+            unpickler.allowed = frozenset(allow)
+            return unpickler.load()
     except _ForbiddenGlobal as err:
         raise DataError(
             f"{path}: refusing to unpickle: it names the global {err.qualified!r}, which is not a "
-            "networkx graph class, a numpy array type or a builtin type (loading it could run "
-            "arbitrary code)"
+            "networkx graph class, a numpy array type, a builtin type or one of the types this file "
+            "may hold (loading it could run arbitrary code)"
         ) from None
     except FileNotFoundError:
         raise DataError(f"{path} does not exist") from None

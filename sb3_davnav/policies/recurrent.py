@@ -48,6 +48,20 @@ def masked_logits(logits: th.Tensor, action_mask: th.Tensor) -> th.Tensor:
     return th.where(valid, logits, th.full_like(logits, MASKED_LOGIT))
 
 
+def check_action_mask(action_mask: th.Tensor) -> th.Tensor:
+    """``action_mask`` itself; a ValueError when it holds anything but 0 and 1 (a mask
+    scaled by VecNormalize, whose defaults normalise every Dict key, would otherwise let
+    invalid actions through without a sign)."""
+    bad = (action_mask != 0) & (action_mask != 1)
+    if bool(bad.any()):
+        value = float(action_mask[bad][0])
+        raise ValueError(
+            f"{ACTION_MASK_KEY} must hold only 0 and 1 (1 = valid action), got {value:.4g}: a VecNormalize "
+            f"normalising every key changes it; pass norm_obs_keys without {ACTION_MASK_KEY!r}"
+        )
+    return action_mask
+
+
 class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
     """Actor-critic with ONE recurrent core (GRU by default) feeding a linear actor and a
     linear critic; the gradients of both heads flow into the core and the extractor.
@@ -235,7 +249,7 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
 
     def _action_mask(self, obs: dict[str, th.Tensor] | th.Tensor) -> th.Tensor | None:
         if self.has_action_mask and isinstance(obs, dict):
-            return obs[ACTION_MASK_KEY].float()
+            return check_action_mask(obs[ACTION_MASK_KEY].float())
         return None
 
     def forward(
