@@ -42,6 +42,17 @@ class SceneSource(ABC):
     def scene(self, split: str, index: int) -> Scene:
         """The ``index``-th scene of ``split``."""
 
+    def largest_plan(self) -> tuple[float, float]:
+        """(width, length) in metres that every scene's plan of every split fits in: what
+        an env pads its rendered frames to, so that they keep one size across scenes. This
+        reads every scene; a source that knows a bound without that overrides it."""
+        sizes = [
+            (self.scene(split, index).plan.width, self.scene(split, index).plan.length)
+            for split, count in self.splits().items()
+            for index in range(count)
+        ]
+        return max(w for w, _ in sizes), max(length for _, length in sizes)
+
     def locate(self, scene_id: str) -> tuple[str, int]:
         """``(split, index)`` of a scene name as written in episode files."""
         for split, count in self.splits().items():

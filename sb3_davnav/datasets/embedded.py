@@ -39,6 +39,7 @@ from sb3_davnav.world.floorplan import (
     PlanParameters,
     Room,
     generate_floorplan,
+    largest_plan_side,
 )
 from sb3_davnav.world.scene import Scene
 
@@ -296,6 +297,11 @@ class EmbeddedSceneSource(SceneSource):
 
     def scene(self, split: str, index: int) -> Scene:
         return load_scene(self.name, split, index)
+
+    def largest_plan(self) -> tuple[float, float]:
+        # The family's bound, without generating its scenes (either side may be the long one).
+        side = largest_plan_side(self._family.params)
+        return side, side
 
     def locate(self, scene_id: str) -> tuple[str, int]:
         parts = scene_id.split("/")

@@ -214,6 +214,7 @@ class AudioGoalEnv(gym.Env):
         self.wrong_stop_reward = check_number("wrong_stop_reward", wrong_stop_reward)
         self.start_hops = _check_start_hops(start_hops)
         self.render_mode = render_mode
+        self._frame_shape: tuple[int, int] | None = None  # of render(), found on first use
 
         self.episode_seed = int(episode_seed)
         if episodes is None:
@@ -541,9 +542,16 @@ class AudioGoalEnv(gym.Env):
         return best_action
 
     def render(self):
+        """The top-down view (uint8 RGB): the plan, the shortest path from the start
+        (green), the source's path (red) and the agent's (blue). Every frame of an env has
+        one size, that of the scene source's largest plan (smaller plans are centred on it),
+        as video recorders (SB3's VecVideoRecorder, Gymnasium's RecordVideo) need."""
         if self.render_mode != "rgb_array":
             return None
-        from sb3_davnav.world.topdown import render_topdown
+        from sb3_davnav.world.topdown import pad_image, render_topdown, topdown_shape
+
+        if self._frame_shape is None:
+            self._frame_shape = topdown_shape(*self.scene_source.largest_plan())
 
         scene = self.scene
         pos = scene.positions
@@ -556,7 +564,7 @@ class AudioGoalEnv(gym.Env):
         ax, ay = pos[self.agent_node]
         sx, sy = pos[self.source.node]
         markers = [(float(sx), float(sy), (220, 40, 40), 6), (float(ax), float(ay), (40, 80, 230), 6)]
-        return render_topdown(scene.plan, paths=paths, markers=markers)
+        return pad_image(render_topdown(scene.plan, paths=paths, markers=markers), self._frame_shape)
 
     def close(self) -> None:
         self._scene = None

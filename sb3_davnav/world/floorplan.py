@@ -21,6 +21,7 @@ arithmetic on multiples of the grid).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +34,7 @@ __all__ = [
     "PlanParameters",
     "FURNITURE_KINDS",
     "generate_floorplan",
+    "largest_plan_side",
 ]
 
 
@@ -386,6 +388,14 @@ def _place_furniture(
             if wanted and kind == wanted[0]:
                 wanted.pop(0)
     return placed
+
+
+def largest_plan_side(params: PlanParameters) -> float:
+    """An upper bound (metres) of either side of every plan :func:`generate_floorplan` makes
+    with ``params``: the outline's long side is at most sqrt(2 max_area) (aspect <= 2),
+    plus the grid snapping; its short side is shorter."""
+    g = params.grid_size
+    return float(math.ceil((math.sqrt(2.0 * params.max_area) + g) / g) * g)
 
 
 def generate_floorplan(params: PlanParameters, seed: int) -> FloorPlan:

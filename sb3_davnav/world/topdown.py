@@ -85,6 +85,28 @@ def plan_to_pixel(floorplan: FloorPlan, xy: np.ndarray, pixels_per_metre: float 
     return np.stack([col, row], axis=-1)
 
 
+def topdown_shape(width: float, length: float, pixels_per_metre: float = 40) -> tuple[int, int]:
+    """(rows, columns) of :func:`render_topdown`'s image of a ``width`` x ``length`` plan
+    (metres)."""
+    ppm = check_positive("pixels_per_metre", pixels_per_metre)
+    m = topdown_margin(ppm)
+    return int(math.ceil(length * ppm)) + 2 * m + 1, int(math.ceil(width * ppm)) + 2 * m + 1
+
+
+def pad_image(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """``image`` (H, W, 3) centred on a ``shape`` (rows, columns) canvas of the background
+    colour; a ValueError when it is larger than that."""
+    rows, cols = int(shape[0]), int(shape[1])
+    h, w = image.shape[:2]
+    if h > rows or w > cols:
+        raise ValueError(f"pad_image: a {h}x{w} image does not fit a {rows}x{cols} canvas")
+    canvas = np.empty((rows, cols, 3), dtype=np.uint8)
+    canvas[:] = BACKGROUND_COLOUR
+    top, left = (rows - h) // 2, (cols - w) // 2
+    canvas[top:top + h, left:left + w] = image
+    return canvas
+
+
 def render_topdown(
     floorplan: FloorPlan,
     nodes_xy: np.ndarray | None = None,
@@ -104,9 +126,7 @@ def render_topdown(
         plus a margin of :func:`topdown_margin` pixels on every side.
     """
     ppm = check_positive("pixels_per_metre", pixels_per_metre)
-    m = topdown_margin(ppm)
-    width_px = int(math.ceil(floorplan.width * ppm)) + 2 * m + 1
-    height_px = int(math.ceil(floorplan.length * ppm)) + 2 * m + 1
+    height_px, width_px = topdown_shape(floorplan.width, floorplan.length, ppm)
     if width_px * height_px > _MAX_PIXELS:
         raise ValueError(
             f"render_topdown: pixels_per_metre = {ppm} gives a {width_px}x{height_px} image, "
