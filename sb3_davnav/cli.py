@@ -464,6 +464,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     for add in (_add_train, _add_evaluate, _add_record, _add_quickstart):
         add(sub)
+
+    from sb3_davnav import tune
+
+    p = sub.add_parser(
+        "tune",
+        help="a hyperparameter sweep on Optuna (processes sharing --storage share one study)",
+        description="Optuna trials of PPO's settings for one model (its profile kept), pruned on the "
+        "navigation evaluation (SPL/DSPL on validation episodes). --storage is any Optuna RDB URL: "
+        "sqlite for one machine, postgresql://USER:PASSWORD@HOST/DB for many.",
+    )
+    tune.add_arguments(p)
+    p.set_defaults(func=tune.run_from_args)
     return parser
 
 

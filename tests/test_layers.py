@@ -30,7 +30,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("sb3_davnav.zoo",),
     ("sb3_davnav.model_files",),
     ("sb3_davnav.evaluation", "sb3_davnav.callbacks"),
-    ("sb3_davnav.train", "sb3_davnav.record"),
+    ("sb3_davnav.train", "sb3_davnav.record", "sb3_davnav.tune"),
     ("sb3_davnav.benchmarks",),
     ("sb3_davnav.cli", "sb3_davnav.workflow", "sb3_davnav.__main__"),
 ]

@@ -1,0 +1,265 @@
+"""Hyperparameter sweeps on Optuna: ``sb3-davnav tune``.
+
+Each trial trains one model kind (its profile and its recipe's policy options kept: only
+PPO's arguments are searched, :func:`sample_hyperparams`) for ``timesteps`` PPO steps and
+evaluates it ``evaluations`` times on the validation episodes (heard and unheard sounds,
+the fixed sets); each evaluation's primary metric (SPL on the static task, DSPL on the
+dynamic one) is reported to Optuna, whose pruner stops trials that fall behind, and the
+last one is the trial's value (its success rate is kept as a user attribute).
+
+The study lives in an Optuna RDB storage (``--storage``, any SQLAlchemy URL; a sqlite file by
+default): every process started with the same ``--storage`` and ``--study-name`` works on
+one study, on one machine (sqlite) or many (PostgreSQL or MySQL, e.g.
+``postgresql://user:password@db-host/optuna``, with ``psycopg2`` installed). ``--trials`` is
+the number of trials *this* process runs.
+
+Why not ``rl_zoo3.train -optimize``: its generic ``ppo_lstm`` space draws rollouts these
+envs cannot finish on a CPU (n_steps 4096, batch 4, 20 epochs), it replaces
+``policy_kwargs`` (the profile is lost) and it scores the episode reward on the training
+scenes. It still runs with the zoo files (their env ids carry the env kwargs its trial envs
+need) and the ``zoo`` extra (pandas for its report).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_davnav.errors import InputError
+from sb3_davnav.model_kinds import MODEL_KINDS, task_env_id
+from sb3_davnav.validation import check_choice, check_int
+
+__all__ = [
+    "TuneConfig", "sample_hyperparams", "run_study", "add_arguments", "run_from_args", "PRUNERS", "ROLLOUT_STEPS",
+]
+
+PRUNERS = ("median", "none")
+ROLLOUT_STEPS = (32, 64, 128, 256)  # n_steps choices (per env)
+
+
+def _help(text: str) -> dict:
+    return {"help": text}
+
+
+@dataclass
+class TuneConfig:
+    """A sweep: which model, how long each trial trains, how it is evaluated, where the
+    study is kept."""
+
+    model: str = field(default="davnav", metadata=_help("model kind: avnav, avwan or davnav"))
+    task: str = field(default="dynamic", metadata=_help("static or dynamic"))
+    profile: str = field(default="small", metadata=_help("model profile (kept in every trial): small or full"))
+    recipe: str = field(default="cpu", metadata=_help("the recipe whose env and policy options every trial keeps"))
+    study_name: str | None = field(default=None, metadata=_help("Optuna study name; default MODEL-TASK-PROFILE"))
+    storage: str | None = field(
+        default=None,
+        metadata=_help("Optuna RDB storage URL, shared by every process of the study; default sqlite:///LOG_DIR/optuna.db"),
+    )
+    trials: int = field(default=10, metadata=_help("trials this process runs"))
+    timesteps: int = field(default=50_000, metadata=_help("PPO steps per trial"))
+    max_n_steps: int = field(default=256, metadata=_help("the longest rollout (steps per env) trials draw, >= 32"))
+    evaluations: int = field(default=4, metadata=_help("evaluations per trial (Optuna's pruning points)"))
+    eval_episodes: int = field(default=10, metadata=_help("validation episodes per sound split in each evaluation"))
+    n_envs: int = field(default=4, metadata=_help("parallel envs per trial"))
+    vec_env: str = field(default="subproc", metadata=_help("subproc or dummy"))
+    pruner: str = field(default="median", metadata=_help("median (Optuna's MedianPruner) or none"))
+    map_size: int | None = field(default=None, metadata=_help("geometric-map crop; default the profile's"))
+    max_episode_steps: int | None = field(default=None, metadata=_help("decisions per training episode"))
+    seed: int = field(default=0, metadata=_help("seed of trial N's envs and model (seed + N)"))
+    device: str = field(default="auto", metadata=_help("torch device: auto, cpu, cuda"))
+
+    def __post_init__(self) -> None:
+        check_choice("model", self.model, MODEL_KINDS)
+        task_env_id(self.task)
+        check_choice("pruner", self.pruner, PRUNERS)
+        for name in ("trials", "timesteps", "evaluations", "eval_episodes", "n_envs"):
+            check_int(name, getattr(self, name), 1)
+        check_int("max_n_steps", self.max_n_steps, ROLLOUT_STEPS[0])
+        if self.storage is not None and "://" not in self.storage:
+            raise InputError(
+                f"storage must be an Optuna RDB URL (sqlite:///FILE.db, postgresql://USER:PASSWORD@HOST/DB...), "
+                f"got {self.storage!r}"
+            )
+
+    @property
+    def name(self) -> str:
+        """The study's name."""
+        return self.study_name or f"{self.model}-{self.task}-{self.profile}"
+
+
+def sample_hyperparams(trial: Any, n_envs: int, max_n_steps: int = ROLLOUT_STEPS[-1]) -> dict[str, Any]:
+    """PPO's arguments for one trial: rollouts a CPU finishes (32-256 steps per env, at most
+    ``max_n_steps``), 1, 2 or 4 minibatches per epoch, 2-8 epochs; learning rate, clip range,
+    entropy, gamma and GAE lambda around the thesis's and the cpu recipe's values. The
+    policy is not searched."""
+    n_steps = trial.suggest_categorical("n_steps", [n for n in ROLLOUT_STEPS if n <= max_n_steps])
+    minibatches = trial.suggest_categorical("minibatches", [1, 2, 4])
+    return {
+        "n_steps": n_steps,
+        "batch_size": max(1, n_steps * n_envs // minibatches),
+        "n_epochs": trial.suggest_int("n_epochs", 2, 8),
+        "learning_rate": trial.suggest_float("learning_rate", 1e-5, 1e-3, log=True),
+        "clip_range": trial.suggest_categorical("clip_range", [0.1, 0.2, 0.3]),
+        "ent_coef": trial.suggest_float("ent_coef", 1e-4, 0.05, log=True),
+        "gamma": trial.suggest_categorical("gamma", [0.98, 0.99, 0.995]),
+        "gae_lambda": trial.suggest_categorical("gae_lambda", [0.9, 0.95, 0.98]),
+    }
+
+
+def _storage(cfg: TuneConfig, log_dir: Path) -> Any:
+    import optuna
+
+    url = cfg.storage or f"sqlite:///{(log_dir / 'optuna.db').resolve()}"
+    # sqlite locks the whole file per write: processes sharing it wait for it a while.
+    engine_kwargs = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
+    from sqlalchemy.exc import IntegrityError, OperationalError
+
+    for attempt in range(5):
+        try:
+            return optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs)
+        except (OperationalError, IntegrityError):
+            # Processes that open a new storage at once race to create its tables and its
+            # schema version ("already exists", "UNIQUE constraint failed"): the loser finds
+            # them made when it tries again.
+            if attempt == 4:
+                raise
+            time.sleep(0.5 + attempt)
+        except (ImportError, ValueError) as error:  # an unknown dialect, a driver not installed
+            raise InputError(f"storage {url!r} cannot be opened ({type(error).__name__}: {error})") from None
+    raise AssertionError("unreachable")
+
+
+def _objective(cfg: TuneConfig, log_dir: Path, trial: Any) -> float:
+    import optuna
+
+    from sb3_davnav.callbacks import NavigationMetricsCallback
+    from sb3_davnav.train import build_model, make_training_env, train_config
+
+    run = train_config(
+        cfg.model, cfg.task, profile=cfg.profile, recipe=cfg.recipe, map_size=cfg.map_size,
+        max_episode_steps=cfg.max_episode_steps, pretrain={}, timesteps=cfg.timesteps, n_envs=cfg.n_envs,
+        vec_env=cfg.vec_env, eval_freq=0, final_episodes=0, seed=cfg.seed + trial.number, device=cfg.device,
+    )
+    # The recipe's value warm-up follows a cloning, which trials leave out; its imitation
+    # term stays (it is the recipe's PPO).
+    run.hyperparams.pop("value_warmup", None)
+    run.hyperparams.update(sample_hyperparams(trial, run.n_envs, cfg.max_n_steps))
+    evaluator = _pruning_callback(trial, max(1, cfg.timesteps // cfg.evaluations), cfg.eval_episodes, run.env)
+    env = make_training_env(run, seed=run.seed)
+    try:
+        model = build_model(run, env, log_dir / "tb")
+        callbacks = [NavigationMetricsCallback(), evaluator]
+        model.learn(cfg.timesteps, callback=callbacks, tb_log_name=f"trial_{trial.number}")
+    except (AssertionError, ValueError) as error:  # e.g. NaN losses of an unlucky draw, as rl-zoo prunes them
+        raise optuna.TrialPruned(f"trial {trial.number}: {error}") from None
+    finally:
+        env.close()
+    if evaluator.pruned:
+        raise optuna.TrialPruned(f"pruned after {evaluator.evaluations} evaluations")
+    if not evaluator.scores:  # no evaluation period was reached: evaluate once at the end
+        evaluator.evaluate_and_report(int(model.num_timesteps))
+    trial.set_user_attr("success", evaluator.last_success)
+    trial.set_user_attr("primary", evaluator.primary)
+    return evaluator.scores[-1]
+
+
+def _pruning_callback(trial: Any, eval_freq: int, n_eval_episodes: int, env_config: Any) -> Any:
+    """The navigation evaluation of a trial (validation episodes, heard and unheard), its
+    score reported to Optuna after each one; it stops the training when Optuna prunes."""
+    from sb3_davnav.callbacks import NavigationEvalCallback
+
+    class PruningEvalCallback(NavigationEvalCallback):
+        def __init__(self) -> None:
+            super().__init__(eval_freq, n_eval_episodes, image_freq=0, env_config=env_config, verbose=0)
+            self.trial = trial
+            self.pruned = False
+            self.scores: list[float] = []
+            self.last_success = 0.0
+
+        def evaluate_and_report(self, step: int) -> None:
+            results = self.run_evaluation()
+            score = float(np.mean([r[self.primary] for r in results.values()]))
+            self.last_success = float(np.mean([r["success"] for r in results.values()]))
+            self.scores.append(score)
+            self.trial.report(score, step)
+
+        def _on_step(self) -> bool:
+            if self.num_timesteps - self._last_eval_step < self.eval_freq:
+                return True
+            self._last_eval_step = self.num_timesteps
+            self.evaluate_and_report(self.num_timesteps)
+            if self.trial.should_prune():
+                self.pruned = True
+                return False
+            return True
+
+    return PruningEvalCallback()
+
+
+def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
+    """Run ``cfg.trials`` trials of the study ``cfg.name`` in ``cfg.storage`` (created, or
+    joined when another process made it first); returns the study. Writes ``tune.json``
+    (this sweep's settings) and ``trials.json`` (every trial of the study so far) in
+    ``log_dir``."""
+    import optuna
+
+    log_dir = Path(log_dir)
+    log_dir.mkdir(parents=True, exist_ok=True)
+    from sb3_davnav.files import write_text_atomic
+
+    write_text_atomic(log_dir / "tune.json", json.dumps(asdict(cfg), indent=1))
+    storage = _storage(cfg, log_dir)
+    # Processes of one study with one sampler seed would draw the same configurations: the
+    # process id goes into it. (A trial's envs and model are seeded by seed + its number.)
+    sampler = optuna.samplers.TPESampler(seed=cfg.seed + os.getpid(), n_startup_trials=5)
+    pruner = (
+        optuna.pruners.MedianPruner(n_startup_trials=2, n_warmup_steps=0)
+        if cfg.pruner == "median" else optuna.pruners.NopPruner()
+    )
+    study = optuna.create_study(
+        study_name=cfg.name, storage=storage, sampler=sampler, pruner=pruner, direction="maximize", load_if_exists=True
+    )
+    started = time.perf_counter()
+    study.optimize(lambda trial: _objective(cfg, log_dir, trial), n_trials=cfg.trials, gc_after_trial=True)
+    trials = [
+        {"number": t.number, "state": t.state.name, "value": t.value, "params": t.params, **t.user_attrs}
+        for t in study.get_trials(deepcopy=False)
+    ]
+    write_text_atomic(log_dir / "trials.json", json.dumps(trials, indent=1))
+    done = [t for t in trials if t["state"] == "COMPLETE"]
+    print(f"tune: {cfg.trials} trials in {(time.perf_counter() - started) / 60:.1f} min; "
+          f"the study {cfg.name!r} holds {len(trials)} ({len(done)} complete)")
+    if done:
+        best = study.best_trial
+        print(f"best: trial {best.number}, {best.user_attrs.get('primary', 'score')} {best.value:.3f}, {best.params}")
+    return study
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``sb3-davnav tune`` (one per :class:`TuneConfig` field, and --log-dir)."""
+    for f in fields(TuneConfig):
+        flag = f"--{f.name.replace('_', '-')}"
+        default = f.default
+        kind = int if isinstance(default, int) or f.name in ("map_size", "max_episode_steps") else str
+        suffix = f" (default {default})" if default is not None else ""
+        parser.add_argument(flag, dest=f.name, type=kind, default=default, help=f.metadata["help"] + suffix)
+    parser.add_argument("--log-dir", help="folder of tune.json, trials.json, TensorBoard and the default sqlite "
+                        "storage (default runs/tune/STUDY_NAME)")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    """``sb3-davnav tune``."""
+    try:
+        cfg = TuneConfig(**{f.name: getattr(args, f.name) for f in fields(TuneConfig)})
+    except ValueError as error:
+        raise InputError(str(error)) from None
+    log_dir = Path(args.log_dir) if args.log_dir else Path("runs") / "tune" / cfg.name
+    run_study(cfg, log_dir)
+    return 0
