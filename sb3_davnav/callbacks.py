@@ -591,7 +591,11 @@ class LearnFromOracleCallback(BaseCallback):
 
 class NavigationProgressCallback(BaseCallback):
     """A tqdm progress bar over the run's steps (plain tqdm: no rich needed), with the
-    latest rolling success rate and SPL/DSPL of ``metrics`` when given."""
+    latest rolling success rate and SPL/DSPL of ``metrics`` when given; periodic plain lines
+    when the output is not a terminal (:func:`sb3_davnav.progress.progress_bar`).
+
+    Not SB3's ``ProgressBarCallback``: that one needs rich (``tqdm.rich``), redraws in place
+    even in a log file, and has no place for the navigation metrics."""
 
     def __init__(self, metrics: NavigationMetricsCallback | None = None, primary: str = "spl") -> None:
         super().__init__()
@@ -600,10 +604,10 @@ class NavigationProgressCallback(BaseCallback):
         self.bar: Any = None
 
     def _on_training_start(self) -> None:
-        from tqdm.auto import tqdm
+        from sb3_davnav.progress import progress_bar
 
         total = int(self.locals["total_timesteps"])
-        self.bar = tqdm(
+        self.bar = progress_bar(
             total=total,
             initial=self.model.num_timesteps,
             unit="step",

@@ -331,7 +331,7 @@ def evaluate(
     model once); results do not depend on ``workers``. Returns one result per (agent,
     condition), in that order.
     """
-    from tqdm.auto import tqdm
+    from sb3_davnav.progress import progress_bar
 
     check_int("workers", workers, 1)
     jobs = []  # (agent spec, env config of the condition, condition, episodes)
@@ -341,7 +341,7 @@ def evaluate(
             jobs.append((spec, config, condition, fixed_episodes(config, num_episodes)))
     total = sum(len(job[3]) for job in jobs)
     records: list[list[dict]] = [[] for _ in jobs]
-    with tqdm(total=total, desc="evaluate", unit="episode", disable=not progress, dynamic_ncols=True) as bar:
+    with progress_bar(total=total, desc="evaluate", unit="episode", disable=not progress, dynamic_ncols=True) as bar:
         if workers == 1:
             for i, (spec, config, _condition, episodes) in enumerate(jobs):
                 bar.set_postfix_str(f"{spec.label} {_condition.sounds}/{_condition.scenario}")

@@ -81,7 +81,7 @@ def record_episodes(
     """Play the first ``num_episodes`` of ``condition``'s fixed set and write a video of
     the top-down view, one frame per decision: ``.mp4`` (needs imageio-ffmpeg) or
     ``.gif``. Returns the file and the episodes' records."""
-    from tqdm.auto import tqdm
+    from sb3_davnav.progress import progress_bar
 
     output = Path(output)
     if output.suffix not in (".mp4", ".gif"):
@@ -97,7 +97,8 @@ def record_episodes(
     frames: list[np.ndarray] = []
     records = []
     try:
-        for episode in tqdm(fixed_episodes(config, num_episodes), desc="record", unit="episode", disable=not progress):
+        episodes = fixed_episodes(config, num_episodes)
+        for episode in progress_bar(episodes, desc="record", unit="episode", disable=not progress):
             obs, _ = env.reset(options={"episode": episode})
             agent.reset(int(episode.seed))
             title = f"{spec.label} | {condition.sounds} {condition.scenario} | episode {episode.episode_id}"

@@ -24,9 +24,12 @@ def _run(script: str, cwd: Path, *args: str) -> str:
 
 
 def test_train_then_evaluate_a_saved_model(tmp_path):
-    out = _run("train_davnav.py", tmp_path)
+    out = _run("train_davnav.py", tmp_path, "--timesteps", "96")
     model = tmp_path / "runs" / "example" / "davnav.zip"
     assert model.is_file() and "last evaluation" in out
+    from sb3_davnav.model_files import load_model
+
+    assert load_model(model).num_timesteps == 96  # --timesteps: 3 rollouts of 2 envs x 16 steps
     assert list((tmp_path / "runs" / "example").glob("DAVNavPPO_*/events.out.tfevents.*"))
     out = _run("evaluate_model.py", tmp_path, str(model))
     assert "| DAV-Nav (small) |" in out and "| Random |" in out and "| Oracle |" in out

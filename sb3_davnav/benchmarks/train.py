@@ -274,20 +274,30 @@ def run(
     torch_threads: int = 1,
     warmup_updates: int = 1,
     subprocess_envs: bool = False,
+    progress: bool = False,
 ) -> list[dict[str, Any]]:
     """``measure`` for every policy and profile; ``env_factory(policy, profile)`` makes one
-    env (default ``synthetic_env_factory``). Torch runs ``torch_threads`` threads meanwhile."""
+    env (default ``synthetic_env_factory``). Torch runs ``torch_threads`` threads meanwhile.
+    With ``progress``, a line before and after each measurement (each takes tens of
+    seconds to minutes, and the table comes at the end)."""
     threads = th.get_num_threads()
     th.set_num_threads(torch_threads)
+    pairs = [(policy, profile) for policy in policies for profile in profiles]
+    records = []
     try:
-        return [
-            measure(
+        for i, (policy, profile) in enumerate(pairs, 1):
+            if progress:
+                print(f"bench train {i}/{len(pairs)}: {policy} {profile}, {repeats} repeat(s) of "
+                      f"{warmup_updates} + {total_updates} updates ...", flush=True)
+            started = time.perf_counter()
+            records.append(measure(
                 policy, profile, env_factory, n_envs, n_steps, n_epochs, total_updates, repeats, padding_aware,
                 batch_size, warmup_updates=warmup_updates, subprocess_envs=subprocess_envs,
-            )
-            for policy in policies
-            for profile in profiles
-        ]
+            ))
+            if progress:
+                print(f"bench train {i}/{len(pairs)}: {policy} {profile} done in "
+                      f"{time.perf_counter() - started:.0f} s", flush=True)
+        return records
     finally:
         th.set_num_threads(threads)
 
@@ -382,7 +392,9 @@ def main(quick: bool = False, argv: Sequence[str] | None = None) -> list[dict[st
         return records
     for profile in args.profiles:
         repeats = args.full_repeats if profile == "full" else args.repeats
-        records += run(args.policies, [profile], repeats=repeats, padding_aware=not args.padded, **common)  # type: ignore[arg-type]
+        records += run(  # type: ignore[arg-type]
+            args.policies, [profile], repeats=repeats, padding_aware=not args.padded, progress=True, **common
+        )
     print(f"training env steps per second incl. updates ({args.env} env, {args.threads} torch thread(s), "
           f"median of repeats; cpu = CPU s per wall s)")
     print(format_table(records))

@@ -277,9 +277,11 @@ class WaypointActions(gym.Wrapper):
 
 
 class ContinuousActions(gym.Wrapper):
-    """Continuous actions (thesis Algorithm 3): ``[velocity, angular_velocity]`` with
-    velocity in [0, 1] metres and angular velocity in [-90, 90] degrees relative to the
-    agent's heading.
+    """Continuous actions (thesis Algorithm 3): ``[velocity, angular_velocity]``, each in
+    [-1, 1] as SB3 expects of a Box (its Gaussian policies start with a standard deviation of
+    1 in action units; over the thesis's raw [-90, 90] degrees that explored about one
+    degree): velocity ``(a0 + 1) / 2`` in [0, 1] metres, angular velocity ``90 * a1`` in
+    [-90, 90] degrees relative to the agent's heading (:meth:`thesis_units`).
 
     Each action adds ``v * (cos, sin)(heading + w)`` to an accumulated position that starts
     at the agent's node; per axis, the whole grid steps of the difference, plus one more
@@ -296,9 +298,7 @@ class ContinuousActions(gym.Wrapper):
         self._base_env = bare_env(env)
         self._maps = geometric_mapper(env)
         self._planner = LatticePlanner(self._base_env, self._maps, radius=8)
-        self.action_space = spaces.Box(
-            np.array([0.0, -90.0], np.float32), np.array([1.0, 90.0], np.float32), dtype=np.float32
-        )
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self._accumulated = np.zeros(2)
         self._discretised = np.zeros(2)
 
@@ -317,14 +317,20 @@ class ContinuousActions(gym.Wrapper):
         sign = 1.0 if delta >= 0 else -1.0
         return current + sign * (steps + (1 if remainder > grid / 2 else 0)) * grid
 
+    @staticmethod
+    def thesis_units(action: Any) -> tuple[float, float]:
+        """(velocity in metres, angular velocity in degrees) of an action in [-1, 1]^2
+        (clipped to it first)."""
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        return float((a[0] + 1.0) / 2.0), float(90.0 * a[1])
+
     def step(self, action: Any):
         base = self._base_env
         scene = base.scene
         a = np.asarray(action, dtype=np.float64).reshape(-1)
         if a.shape != (2,) or not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be [velocity, angular_velocity], got {action!r}")
-        v = float(np.clip(a[0], 0.0, 1.0))
-        w = float(np.clip(a[1], -90.0, 90.0))
+            raise ValueError(f"action must be [velocity, angular_velocity] in [-1, 1], got {action!r}")
+        v, w = self.thesis_units(a)
         current = scene.positions[base.agent_node]
         if not np.allclose(current, self._discretised):
             self._accumulated, self._discretised = current.copy(), current.copy()

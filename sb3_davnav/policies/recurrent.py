@@ -342,7 +342,8 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
 
 class _NamedGRUPolicy(GRUPolicy):
     """A GRUPolicy with a default extractor and a ``profile`` that sizes both the extractor
-    and the core (full: 512, small: 128 hidden units)."""
+    and the core (full: 512, small: 128 hidden units). Without ``profile``, that of
+    ``features_extractor_kwargs``, else ``full`` (the thesis model)."""
 
     default_extractor: type[BaseFeaturesExtractor] = CombinedExtractor
 
@@ -351,14 +352,16 @@ class _NamedGRUPolicy(GRUPolicy):
         observation_space: spaces.Dict,
         action_space: spaces.Space,
         lr_schedule: Schedule,
-        profile: str = "full",
+        profile: str | None = None,
         hidden_size: int | None = None,
         features_extractor_class: type[BaseFeaturesExtractor] | None = None,
         features_extractor_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
-        spec = profile_spec(profile)
         extractor_kwargs = dict(features_extractor_kwargs or {})
+        if profile is None:
+            profile = str(extractor_kwargs.get("profile", "full"))
+        spec = profile_spec(profile)
         if extractor_kwargs.setdefault("profile", profile) != profile:
             raise ValueError(
                 f"profile={profile!r} disagrees with features_extractor_kwargs profile={extractor_kwargs['profile']!r}"

@@ -194,7 +194,11 @@ def test_benchmark_command_line_and_padding_comparison(capsys, tiny):
     threads = th.get_num_threads()
     records = main(argv=["--policies", "avnav", "--profiles", "small", "--n-envs", "1", "--n-steps", "8",
                          "--n-epochs", "1", "--repeats", "1", "--warmup", "0"])
-    assert len(records) == 1 and "avnav" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert len(records) == 1 and "avnav" in out
+    # A line before and after each measurement, ahead of the table.
+    assert "bench train 1/1: avnav small, 1 repeat(s) of 0 + 2 updates ..." in out
+    assert out.index("bench train 1/1: avnav small done in") < out.index("training env steps per second")
     assert th.get_num_threads() == threads  # restored
     result = compare_padding(profile="small", n_envs=2, n_steps=8, n_epochs=1, repeats=1, warmup_updates=0,
                              env_factory=tiny.factory)

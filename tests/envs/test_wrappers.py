@@ -179,13 +179,16 @@ def test_continuous_actions_discretise_as_algorithm_3():
     assert d(1.25, 1.25 + 1.3, 0.5) == 2.75
     assert d(1.25, 1.25 - 0.3, 0.5) == 0.75
     env = gym.make("AudioGoal-v0", action_space="continuous", maps=["geometric"], map_size=32)
-    assert isinstance(env.action_space, gym.spaces.Box) and env.action_space.shape == (2,)
+    # SB3's normalised box; the thesis's units through (a0 + 1) / 2 metres and 90 * a1 degrees.
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+    units = ContinuousActions.thesis_units
+    assert units([-1.0, -1.0]) == (0.0, -90.0) and units([1.0, 0.5]) == (1.0, 45.0) and units([3, 0]) == (1.0, 0.0)
     env.reset(seed=2)
     base = env.unwrapped
     steps = base.num_steps
-    # A tiny velocity is an idle step: time passes, the agent stays.
+    # A tiny velocity (0.1 m) is an idle step: time passes, the agent stays.
     node = base.agent_node
-    _, reward, _, _, info = env.step(np.array([0.1, 0.0], np.float32))
+    _, reward, _, _, info = env.step(np.array([-0.8, 0.0], np.float32))
     assert base.agent_node == node and base.num_steps == steps + 1 and reward == pytest.approx(-0.01)
     # Walking straight ahead at full speed moves forward when the way is open.
     ahead = base.scene.forward_neighbor(base.agent_node, base.agent_heading)

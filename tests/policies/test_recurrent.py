@@ -189,6 +189,11 @@ def test_bad_policy_arguments_are_rejected(tiny):
         DAVNavPolicy(space, actions, lr, profile="big")
     with pytest.raises(ValueError, match="disagrees"):
         DAVNavPolicy(space, actions, lr, profile="full", features_extractor_kwargs={"profile": "small"})
+    # Without the policy's own profile, the extractor's sizes both (the thesis's full one when
+    # neither says).
+    taken = DAVNavPolicy(space, actions, lr, features_extractor_kwargs={"profile": "small"})
+    assert taken.profile == "small" and taken.features_extractor.profile == "small"
+    assert DAVNavPolicy(space, actions, lr).profile == "full"
     from gymnasium import spaces
 
     with pytest.raises(ValueError, match=r"'action_mask' must be a Box of shape \(4,\)"):
