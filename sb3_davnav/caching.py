@@ -5,6 +5,11 @@ images, ego maps, image-source lists, RIR spectra, clip spectra, spectrograms).
 ``max_entries`` entries or, with ``max_bytes``, more bytes than that (as the ``nbytes``
 given to :meth:`LRUCache.put` count them; the newest entry is always kept). ``hits`` and
 ``misses`` count the lookups of :meth:`LRUCache.get`: ``bench env`` reports them.
+
+Why not a library's: ``functools.lru_cache`` bounds entries only and wraps a function (these
+caches are filled by several code paths, keyed by content); ``cachetools.LRUCache`` bounds
+one size (entries *or* a ``getsizeof`` sum), not both at once, and counts no hits, and it
+would be one more dependency for some 60 lines.
 """
 
 from __future__ import annotations

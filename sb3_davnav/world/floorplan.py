@@ -25,6 +25,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.cluster.hierarchy import DisjointSet
 
 __all__ = [
     "Room",
@@ -455,25 +456,20 @@ def generate_floorplan(params: PlanParameters, seed: int) -> FloorPlan:
             if e is not None and max(e[2] - e[0], e[3] - e[1]) >= params.door_width + 2 * g - 1e-9:
                 edges.append((i, j, e))
     order = rng.permutation(len(edges))
-    parent = list(range(n))
-
-    def find(a: int) -> int:
-        while parent[a] != a:
-            parent[a] = parent[parent[a]]
-            a = parent[a]
-        return a
+    # Which rooms the doors placed so far connect (a random spanning tree, Kruskal-style).
+    connected = DisjointSet(range(n))
 
     doors: list[Doorway] = []
     for k in order:
         i, j, e = edges[k]
         is_corridor = rooms[i].kind == "corridor" or rooms[j].kind == "corridor"
-        joins = find(i) != find(j)
+        joins = not connected.connected(i, j)
         if joins or is_corridor or rng.random() < params.extra_door_probability:
             d = _place_door(e, params, rng)
             if d is None:
                 continue
             doors.append(Doorway(*d, rooms=(i, j)))
-            parent[find(i)] = find(j)
+            connected.merge(i, j)
 
     walls = _wall_segments(rooms, doors, g)
     furniture = _place_furniture(rooms, doors, params, rng)

@@ -272,6 +272,10 @@ class Scene:
         """A shortest node path from ``a`` to ``b`` (both included), deterministic: among
         equal choices the neighbour with the lowest heading index wins."""
         a, b = self._check_node(a, "a"), self._check_node(b, "b")
+        # Not scipy.sparse.csgraph's predecessors: among equal-length paths they keep
+        # whichever the search met first, while this walk down the hop table (already held
+        # for the geodesics) breaks ties by heading index, the rule the oracle and the
+        # recorded episodes rely on.
         hb = self.hops[b]
         if hb[a] < 0:
             return []
