@@ -16,8 +16,8 @@ the number of trials *this* process runs.
 Why not ``rl_zoo3.train -optimize``: its generic ``ppo_lstm`` space draws rollouts these
 envs cannot finish on a CPU (n_steps 4096, batch 4, 20 epochs), it replaces
 ``policy_kwargs`` (the profile is lost) and it scores the episode reward on the training
-scenes. It still runs with the zoo files (their env ids carry the env kwargs its trial envs
-need) and the ``zoo`` extra (pandas for its report).
+scenes. What it needs with these envs: the zoo files' model ids (its trial evaluation env
+is made without the file's env kwargs) and the ``zoo`` extra (pandas, for its report).
 """
 
 from __future__ import annotations
