@@ -44,7 +44,7 @@ from stable_baselines3.common.logger import Image
 from sb3_davnav.datasets.episodes import MIN_START_HOPS
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.files import write_text_atomic
-from sb3_davnav.model_files import save_model
+from sb3_davnav.model_files import save_model, vecnormalize_path
 from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig
 
 __all__ = [
@@ -214,7 +214,9 @@ class NavigationEvalCallback(BaseCallback):
 
     def run_evaluation(self) -> dict[str, dict[str, float]]:
         """Evaluate now; log and return the means per sound split."""
-        agent = ModelAgent(self.model, deterministic=self.deterministic)
+        # Behind VecNormalize (rl-zoo's normalize) the model sees normalised observations.
+        normalizer = self.model.get_vec_normalize_env()
+        agent = ModelAgent(self.model, deterministic=self.deterministic, obs_normalizer=normalizer)
         with_image = self.image_freq > 0 and self.evaluations % self.image_freq == 0
         results = {}
         for i, (sounds, config) in enumerate(self.configs.items()):
@@ -338,6 +340,7 @@ class UpdateCheckpointCallback(BaseCallback):
         self._last_save = steps
         for _steps, old in checkpoints(self.save_dir)[: -self.keep]:
             old.unlink()
+            vecnormalize_path(old).unlink(missing_ok=True)
         return path
 
 
@@ -456,7 +459,11 @@ class LearnFromOracleCallback(BaseCallback):
 
 class NavigationProgressCallback(BaseCallback):
     """A tqdm progress bar over the run's steps (plain tqdm: no rich needed), with the
-    latest rolling success rate and SPL/DSPL of ``metrics`` when given."""
+    latest rolling success rate and SPL/DSPL of ``metrics`` when given; periodic plain lines
+    when the output is not a terminal (:func:`sb3_davnav.progress.progress_bar`).
+
+    Not SB3's ``ProgressBarCallback``: that one needs rich (``tqdm.rich``), redraws in place
+    even in a log file, and has no place for the navigation metrics."""
 
     def __init__(self, metrics: NavigationMetricsCallback | None = None, primary: str = "spl") -> None:
         super().__init__()
@@ -465,10 +472,10 @@ class NavigationProgressCallback(BaseCallback):
         self.bar: Any = None
 
     def _on_training_start(self) -> None:
-        from tqdm.auto import tqdm
+        from sb3_davnav.progress import progress_bar
 
         total = int(self.locals["total_timesteps"])
-        self.bar = tqdm(
+        self.bar = progress_bar(
             total=total,
             initial=self.model.num_timesteps,
             unit="step",

@@ -70,7 +70,8 @@ def learn_from_oracle(
 
     def evaluate(epoch: int) -> dict[str, float]:
         assert eval_env is not None
-        agent, figures = ModelAgent(model), {}
+        # Behind VecNormalize (rl-zoo's normalize) the model sees normalised observations.
+        agent, figures = ModelAgent(model, obs_normalizer=model.get_vec_normalize_env()), {}
         for sounds in SOUNDS:
             config = eval_env.for_condition(Condition(sounds, "clean", "val"))
             means = summarize(evaluate_in_process(agent, config, fixed_episodes(config, eval_episodes))[0])

@@ -34,7 +34,7 @@ from sb3_davnav.datasets.episodes import EVAL_EPISODES
 from sb3_davnav.errors import InputError, ModelFileError, UntrustedModelFileError
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
 from sb3_davnav.files import remove_partial_files, write_text_atomic
-from sb3_davnav.model_files import load_model, read_metadata, save_model
+from sb3_davnav.model_files import load_model, read_metadata, save_model, vecnormalize_path
 from sb3_davnav.model_kinds import (
     MODEL_KINDS,
     PROFILE_MAP_SIZE,
@@ -54,6 +54,7 @@ from sb3_davnav.zoo import (
     eval_policy_kwargs,
     import_dotted,
     make_callbacks,
+    normalize_kwargs,
     read_zoo_entry,
     schedule,
     wrapper_from_spec,
@@ -130,6 +131,9 @@ class TrainConfig:
     workers: int = field(default=0, metadata=_help("processes of the final evaluation; 0: one per core"))
     callbacks: list = field(default_factory=list)
     env_wrapper: Any = None
+    # rl-zoo's normalize entry (true, a mapping or a dict(...) string): the envs are wrapped
+    # in VecNormalize, the action mask left out (sb3_davnav.zoo.normalize_kwargs).
+    normalize: Any = None
     source: str = "command line"
     # Behaviour cloning of the oracle before PPO (a warm start; empty: none): keys of
     # PRETRAIN_DEFAULTS. Needs envs made with expert_actions=True.
@@ -336,6 +340,7 @@ def train_config_from_zoo(path: str | os.PathLike, task: str | None = None, **se
         profile=str(profile),
         callbacks=entry.callbacks,
         env_wrapper=entry.env_wrapper,
+        normalize=entry.normalize,
         pretrain=entry.pretrain,
         source=f"rl-zoo config {Path(path).resolve()}",
         **settings,
@@ -392,11 +397,22 @@ class QuickstartConfig:
 
 
 # ---------------------------------------------------------------------------- building a run
-def make_training_env(cfg: TrainConfig, seed: int) -> Any:
-    """The VecEnv of a run (``cfg.n_envs`` envs, SubprocVecEnv or DummyVecEnv)."""
+def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = None) -> Any:
+    """The VecEnv of a run (``cfg.n_envs`` envs, SubprocVecEnv or DummyVecEnv), behind
+    VecNormalize when ``cfg.normalize`` asks for it (with the statistics saved beside the
+    model ``resume_from``, when it has them)."""
     wrapper_class, wrapper_kwargs = wrapper_from_spec(cfg.env_wrapper, cfg.source)
     subprocess = cfg.vec_env == "subproc" and cfg.n_envs > 1
-    return cfg.env.make_vec(cfg.n_envs, seed, subprocess, wrapper_class, wrapper_kwargs)
+    env = cfg.env.make_vec(cfg.n_envs, seed, subprocess, wrapper_class, wrapper_kwargs)
+    if not cfg.normalize:
+        return env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    stats = vecnormalize_path(resume_from) if resume_from is not None else None
+    if stats is not None and stats.is_file():
+        return VecNormalize.load(str(stats), env)
+    gamma = cfg.hyperparams.get("gamma")
+    return VecNormalize(env, **normalize_kwargs(cfg.normalize, env.observation_space, cfg.source, gamma))
 
 
 def build_model(cfg: TrainConfig, env: Any, tb_dir: Path) -> Any:
@@ -516,7 +532,7 @@ def _resume(cfg: TrainConfig, log_dir: Path, tb_dir: Path, trust: bool) -> tuple
         if problems:
             print(f"resume: continuing from {path.name}, the newest saved state that can be read", file=sys.stderr)
         # New episodes after the resume, still decided by the seed and the step count.
-        env = make_training_env(cfg, seed=cfg.seed + int(model.num_timesteps))
+        env = make_training_env(cfg, seed=cfg.seed + int(model.num_timesteps), resume_from=path)
         model.set_env(env, force_reset=True)
         return model, env, path
     if problems:

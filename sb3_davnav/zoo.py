@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from sb3_davnav.errors import InputError, ModelFileError
-from sb3_davnav.model_kinds import TASKS, task_env_id
+from sb3_davnav.model_kinds import TASKS, known_env_ids, task_env_id, task_of
 
 __all__ = [
     "ZooEntry",
@@ -43,12 +43,24 @@ __all__ = [
     "make_callbacks",
     "wrapper_from_spec",
     "read_run_config",
+    "run_vecnormalize",
+    "normalize_kwargs",
+    "MASK_KEYS",
+    "UNNORMALIZED_KEYS",
 ]
 
 # Keys of an rl-zoo hyperparameter entry that are not algorithm arguments.
-_ZOO_KEYS = ("policy", "policy_kwargs", "env_kwargs", "n_envs", "n_timesteps", "callback", "env_wrapper")
+_ZOO_KEYS = (
+    "policy", "policy_kwargs", "env_kwargs", "n_envs", "n_timesteps", "callback", "env_wrapper", "normalize",
+)
+# Observation keys VecNormalize must leave alone: the waypoint action mask is 0/1 by contract.
+MASK_KEYS = ("action_mask",)
+# Keys normalize leaves out unless norm_obs_keys names them: the mask, and the spectrogram,
+# which the extractors normalise themselves (audio_normalization="log" takes the log of it,
+# undefined for the negative values VecNormalize gives).
+UNNORMALIZED_KEYS = (*MASK_KEYS, "spectrogram")
 _ZOO_UNSUPPORTED = (
-    "normalize", "frame_stack", "vec_env_wrapper", "monitor_kwargs", "replay_buffer_class", "replay_buffer_kwargs",
+    "frame_stack", "vec_env_wrapper", "monitor_kwargs", "replay_buffer_class", "replay_buffer_kwargs",
 )
 # Algorithm arguments that rl-zoo's lin_<x> may give as a schedule.
 SCHEDULED_KEYS = ("learning_rate", "clip_range", "clip_range_vf", "imitation_coef")
@@ -75,21 +87,42 @@ def load_zoo_config(path: str | os.PathLike, task: str | None = None) -> tuple[s
     if not isinstance(content, dict) or not content:
         raise InputError(f"config {path} must map env ids to hyperparameters, got {type(content).__name__}")
     if task is not None:
-        env_id = task_env_id(task)
-        if env_id not in content:
-            raise InputError(f"config {path} has no entry for {env_id} (it has: {', '.join(map(str, content))})")
+        env_id = _entry_of_task(content, task, path)
     elif len(content) == 1:
         env_id = str(next(iter(content)))
-    elif TASKS["dynamic"] in content:
-        env_id = TASKS["dynamic"]
     else:
-        raise InputError(f"config {path} has several entries ({', '.join(map(str, content))}): pick one with --task")
-    if env_id not in TASKS.values():
-        raise InputError(f"unknown env id {env_id!r} in config {path}; registered: {', '.join(TASKS.values())}")
+        dynamic = [str(key) for key in content if _is_known(str(key)) and task_of(str(key)) == "dynamic"]
+        if len(dynamic) != 1:
+            raise InputError(
+                f"config {path} has several entries ({', '.join(map(str, content))}): pick one with --task"
+            )
+        env_id = dynamic[0]
+    if not _is_known(env_id):
+        raise InputError(f"unknown env id {env_id!r} in config {path}; registered: {', '.join(known_env_ids())}")
     hyperparams = content[env_id]
     if not isinstance(hyperparams, dict):
         raise InputError(f"config {path}: the entry {env_id} must be a mapping of hyperparameters")
     return env_id, dict(hyperparams)
+
+
+def _is_known(env_id: str) -> bool:
+    return env_id in known_env_ids()
+
+
+def _entry_of_task(content: dict, task: str, path: Path) -> str:
+    """The key of ``content`` for ``task``: an env id itself, or ``static``/``dynamic`` (the
+    file's one entry of that task)."""
+    if task not in TASKS:
+        env_id = task_env_id(task)
+        if env_id not in content:
+            raise InputError(f"config {path} has no entry for {env_id} (it has: {', '.join(map(str, content))})")
+        return env_id
+    matching = [str(key) for key in content if _is_known(str(key)) and task_of(str(key)) == task]
+    if len(matching) != 1:
+        raise InputError(
+            f"config {path} has {len(matching)} entries for the {task} task (it has: {', '.join(map(str, content))})"
+        )
+    return matching[0]
 
 
 @dataclass
@@ -119,6 +152,7 @@ class ZooEntry:
     callbacks: list = field(default_factory=list)
     env_wrapper: Any = None
     pretrain: dict = field(default_factory=dict)
+    normalize: Any = None
 
     @property
     def where(self) -> str:
@@ -164,7 +198,10 @@ def read_zoo_entry(path: str | os.PathLike, task: str | None = None) -> ZooEntry
         timesteps=int(float(hp["n_timesteps"])) if "n_timesteps" in hp else None,
         n_envs=int(hp["n_envs"]) if "n_envs" in hp else None,
         env_wrapper=hp.get("env_wrapper"),
+        normalize=hp.get("normalize") or None,
     )
+    if entry.normalize is not None:
+        normalize_kwargs(entry.normalize, None, where)  # checked now, completed when the env exists
     listed = hp.get("callback") or []
     for spec in listed if isinstance(listed, list) else [listed]:
         callback_name, kwargs = next(iter(spec.items())) if isinstance(spec, dict) else (spec, {})
@@ -186,8 +223,9 @@ def read_zoo_entry(path: str | os.PathLike, task: str | None = None) -> ZooEntry
 
 
 # ---------------------------------------------------------------------------- rl-zoo's conventions
-def eval_policy_kwargs(text: str, where: str) -> dict:
-    """rl-zoo's policy_kwargs string, evaluated with the names rl-zoo gives it."""
+def eval_policy_kwargs(text: str, where: str, what: str = "policy_kwargs") -> dict:
+    """rl-zoo's policy_kwargs string (or another ``what`` it evaluates, e.g. normalize),
+    evaluated with the names rl-zoo gives it."""
     import gymnasium as gym
     import torch as th
     from torch import nn
@@ -198,9 +236,9 @@ def eval_policy_kwargs(text: str, where: str) -> dict:
     try:
         value = eval(text, scope)  # noqa: S307 - the user's own config, as rl-zoo does
     except Exception as error:
-        raise InputError(f"{where}: policy_kwargs cannot be evaluated ({type(error).__name__}: {error})") from None
+        raise InputError(f"{where}: {what} cannot be evaluated ({type(error).__name__}: {error})") from None
     if not isinstance(value, dict):
-        raise InputError(f"{where}: policy_kwargs must give a dict, got {type(value).__name__}")
+        raise InputError(f"{where}: {what} must give a dict, got {type(value).__name__}")
     return value
 
 
@@ -269,6 +307,44 @@ def wrapper_from_spec(spec: Any, where: str) -> tuple[Any, dict | None]:
     return import_dotted(name, "env_wrapper", where), kwargs
 
 
+def normalize_kwargs(value: Any, observation_space: Any, where: str, gamma: float | None = None) -> dict:
+    """VecNormalize's kwargs of rl-zoo's ``normalize:`` entry (``true``, a mapping, or a
+    string rl-zoo evaluates, e.g. ``"dict(norm_obs=True, norm_reward=False)"``), as rl-zoo
+    reads it (``gamma`` from the hyperparameters); ``norm_obs_keys`` defaults to every key
+    of ``observation_space`` but :data:`UNNORMALIZED_KEYS` (the action mask and the
+    spectrogram; with None it is left unset), and a ``norm_obs_keys`` that names the mask is
+    refused."""
+    if value is True:
+        kwargs: dict = {}
+    elif isinstance(value, str):
+        kwargs = eval_policy_kwargs(value, where, "normalize") if value.strip() else {}
+    elif isinstance(value, dict):
+        kwargs = dict(value)
+    else:
+        raise InputError(f"{where}: normalize must be true, a mapping or a dict(...) string, got {value!r}")
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    allowed = set(inspect.signature(VecNormalize.__init__).parameters) - {"self", "venv"}
+    unknown = sorted(set(kwargs) - allowed)
+    if unknown:
+        raise InputError(
+            f"{where}: unknown normalize key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
+        )
+    keys = kwargs.get("norm_obs_keys")
+    if keys is not None:
+        masked = sorted(set(keys) & set(MASK_KEYS))
+        if masked:
+            raise InputError(
+                f"{where}: normalize's norm_obs_keys must not name {', '.join(masked)} (a 0/1 action mask), "
+                f"got {list(keys)}"
+            )
+    elif observation_space is not None and hasattr(observation_space, "spaces"):
+        kwargs["norm_obs_keys"] = [key for key in observation_space.spaces if key not in UNNORMALIZED_KEYS]
+    if gamma is not None and "gamma" not in kwargs:
+        kwargs["gamma"] = float(gamma)
+    return kwargs
+
+
 # ---------------------------------------------------------------------------- run folders
 def _zoo_yaml_loader() -> type:
     """A safe YAML loader that also reads the OrderedDicts rl-zoo writes (and nothing else
@@ -295,7 +371,7 @@ def read_run_config(model_path: str | os.PathLike) -> tuple[str, dict] | None:
 
     path = Path(model_path)
     loader = _zoo_yaml_loader()
-    for env_id in TASKS.values():
+    for env_id in known_env_ids():
         config_path = path.parent / env_id / "config.yml"
         if not config_path.is_file():
             continue
@@ -314,4 +390,16 @@ def read_run_config(model_path: str | os.PathLike) -> tuple[str, dict] | None:
         if args.get("env_kwargs"):  # the command line replaced the file's env_kwargs
             env_kwargs = dict(args["env_kwargs"])
         return env_id, env_kwargs
+    return None
+
+
+def run_vecnormalize(model_path: str | os.PathLike) -> Path | None:
+    """The VecNormalize statistics of a model saved by rl-zoo: its run's
+    ``<run>/<EnvId>/vecnormalize.pkl`` (also for the run's best model and checkpoints);
+    None when there is none."""
+    path = Path(model_path)
+    for env_id in known_env_ids():
+        candidate = path.parent / env_id / "vecnormalize.pkl"
+        if candidate.is_file():
+            return candidate
     return None
