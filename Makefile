@@ -11,7 +11,7 @@ $(STAMP): setup.cfg pyproject.toml
 	$(PY) -m pip install -q --upgrade pip
 	# torch first: the CPU wheel; a bare `torch` requirement would pull a CUDA build.
 	$(PY) -m pip install -q "torch==2.13.0"
-	$(PY) -m pip install -q -e ".[test,zoo,video,soundspaces,bench]"
+	$(PY) -m pip install -q -e ".[test,zoo,video,soundspaces,bench,tune]"
 	touch $(STAMP)
 
 install: $(STAMP)
