@@ -276,9 +276,9 @@ def _audio_control(results: Sequence[EvaluationResult]) -> list[str]:
     lines = []
     for (label, task, scenario, sounds), rates in sorted(found.items()):
         if True in rates and False in rates:
-            ratio = rates[False] / rates[True] if rates[True] > 0 else float("inf")
+            ratio = f"{rates[False] / rates[True]:.1f}x" if rates[True] > 0 else "the control never succeeded"
             lines.append(f"- {label}, {task} {scenario}, {sounds}: SR {100 * rates[False]:.1f} with audio, "
-                         f"{100 * rates[True]:.1f} with the spectrogram zeroed ({ratio:.1f}x)")
+                         f"{100 * rates[True]:.1f} with the spectrogram zeroed ({ratio})")
     return lines
 
 

@@ -30,8 +30,8 @@ runs:
     timesteps: 0
     pretrain: {decisions: 40000, epochs: 12}
   davnav-dynamic-noaudio:      # the control: no learning curve (without audio the policy
-    model: davnav                # walks 500-step failures: the first run of it, validated
-    task: dynamic                # once on 20 episodes per split, took over 45 minutes)
+    model: davnav                # walks 500-step failures: its first run, validated
+    task: dynamic                # once on 20 episodes per split, took 55.6 minutes)
     audio_ablation: true
     timesteps: 0
     eval_episodes: 0
