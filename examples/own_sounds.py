@@ -64,6 +64,9 @@ if __name__ == "__main__":
     model.learn(32 if TINY else 20_000)
     model.save("runs/own_sounds/davnav.zip")
     # ... and evaluate on heard and unheard sounds (workers=1: the bank is not sent to other processes).
-    agents = [AgentSpec("runs/own_sounds/davnav.zip", config, "DAV-Nav (own sounds)"), AgentSpec("oracle", config)]
+    # A plain model.save has no sb3-davnav metadata, so loading it unpickles: trust the file this
+    # script has just written (sb3_davnav.model_files.save_model would need no trust).
+    model_spec = AgentSpec("runs/own_sounds/davnav.zip", config, "DAV-Nav (own sounds)", trust_model_file=True)
+    agents = [model_spec, AgentSpec("oracle", config)]
     results = evaluate(agents, [Condition("heard"), Condition("unheard")], num_episodes=2 if TINY else 50, workers=1)
     print(markdown_tables(results))

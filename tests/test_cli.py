@@ -138,7 +138,7 @@ def bad_inputs(tmp_path, tiny_model):
         "bad_yaml": str(_write(tmp_path / "bad.yml", "DynamicAudioGoal-v0:\n  policy: [unclosed\n")),
         "a_list": str(_write(tmp_path / "list.yml", "- policy\n")),
         "unknown_env": str(_write(tmp_path / "env.yml", "Moving-v0:\n  policy: DAVNavPolicy\n")),
-        "bad_kwargs": str(_write(tmp_path / "kw.yml", zoo.replace("dict(profile='small')", "dict(profile=small"))),
+        "bad_kwargs": str(_write(tmp_path / "kw.yml", zoo.replace("dict(profile='small',", "dict(profile=small,"))),
         "bad_hp": str(_write(tmp_path / "hp.yml", zoo.replace("n_epochs: 4", "n_epoch: 4"))),
         "bad_scenes": str(_write(tmp_path / "sc.yml", zoo.replace("scenes: replica_like", "scenes: moon"))),
         "text_zip": str(_write(tmp_path / "text.zip", "hello")),

@@ -214,7 +214,9 @@ def test_the_documented_commands_train_enjoy_and_record(tmp_path):
     assert done.returncode == 0, done.stderr[-2000:]
     assert "Episode Length" in done.stdout
     model = tmp_path / "logs" / "ppo_lstm" / f"{env_id}_1" / f"{env_id}.zip"
-    done = run("-m", "sb3_davnav", "record", str(model), "--episodes", "1", "-o", str(tmp_path / "zoo.gif"))
+    # rl-zoo pickles the policy_kwargs, with the extractor class in them: a file to trust.
+    done = run("-m", "sb3_davnav", "record", str(model), "--trust-model-file", "--episodes", "1",
+               "-o", str(tmp_path / "zoo.gif"))
     assert done.returncode == 0, done.stderr[-2000:]
     assert (tmp_path / "zoo.gif").stat().st_size > 0
 
