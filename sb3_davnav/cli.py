@@ -30,19 +30,15 @@ from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Conditio
 from sb3_davnav.recipes import RECIPES
 from sb3_davnav.recipes import recipe as get_recipe
 from sb3_davnav.record import DEFAULT_EPISODES, DEFAULT_FPS, default_output, record_episodes
+from sb3_davnav.run_config import QuickstartConfig, TrainChoice, TrainConfig, train_config, train_config_from_zoo
 from sb3_davnav.threads import set_threads, worker_count
 from sb3_davnav.train import (
     RESUME_OVERRIDES,
-    QuickstartConfig,
-    TrainChoice,
-    TrainConfig,
     default_log_dir,
     env_processes,
     fresh_log_dir,
     resumed_config,
     run_training,
-    train_config,
-    train_config_from_zoo,
 )
 from sb3_davnav.validation import check_choice
 

@@ -25,6 +25,7 @@ __all__ = [
     "UntrustedModelFileError",
     "DataError",
     "UsageError",
+    "first_line",
 ]
 
 
@@ -58,3 +59,10 @@ class DataError(InputError):
 
 # The name the command line used for InputError before the hierarchy existed.
 UsageError = InputError
+
+
+def first_line(error: BaseException) -> str:
+    """The first line of ``error``'s message (its type's name when it has none), for the
+    one-line reports of errors that wrap it."""
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__

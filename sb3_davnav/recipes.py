@@ -82,7 +82,7 @@ class Recipe:
     """One way to train: PPO's arguments over the thesis's defaults (``hyperparams``, with
     rl-zoo's ``lin_<x>`` schedules), training-only env kwargs, features-extractor and other
     policy options, a behaviour-cloning warm start (``pretrain``, keys of
-    ``sb3_davnav.train.PRETRAIN_DEFAULTS``; empty: none), the number of envs, and the entropy
+    ``sb3_davnav.run_config.PRETRAIN_DEFAULTS``; empty: none), the number of envs, and the entropy
     coefficient of each model kind when it differs from ``hyperparams``."""
 
     name: str

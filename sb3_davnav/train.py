@@ -1,5 +1,6 @@
-"""Training runs: what decides one (:class:`TrainConfig`), the thesis's recipes for it, and
-running, interrupting and resuming it.
+"""Training runs: running, interrupting and resuming one, in its folder (what decides a
+run, :class:`TrainConfig` and the recipes that make one, is :mod:`sb3_davnav.run_config`'s;
+its names are importable from here too).
 
 A training run lives in one folder (``log_dir``)::
 
@@ -10,13 +11,6 @@ A training run lives in one folder (``log_dir``)::
     pretrained.zip        the policy behaviour cloning gave, before PPO (recipes that clone)
     final.zip             the trained model
     evaluation/           results.md (thesis layout), results.csv, episodes.json
-
-Recipes: :func:`train_config` (a thesis agent with the thesis's PPO settings, chosen by a
-:class:`TrainChoice`), :func:`train_config_from_zoo` (an rl-zoo hyperparameter file) and
-:class:`QuickstartConfig` (the README's short demonstration run). A :class:`TrainConfig`
-checks its fields when it is made and :func:`run_training` checks it again (and builds one
-env) before it starts, so a run from Python gets the checks of the command line, whose
-defaults and help are these classes' fields.
 """
 
 from __future__ import annotations
@@ -26,28 +20,29 @@ import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sb3_davnav.datasets.episodes import EVAL_EPISODES
-from sb3_davnav.errors import InputError, ModelFileError, UntrustedModelFileError
+from sb3_davnav.errors import InputError, ModelFileError, UntrustedModelFileError, first_line
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
 from sb3_davnav.files import remove_partial_files, write_text_atomic
 from sb3_davnav.model_files import load_model, read_metadata, save_model, vecnormalize_path
-from sb3_davnav.model_kinds import (
-    MODEL_KINDS,
-    PROFILE_MAP_SIZE,
-    SCENE_FAMILIES,
-    SOUNDS,
-    Condition,
-    EnvConfig,
-    env_config_for,
+from sb3_davnav.model_kinds import SOUNDS, Condition
+from sb3_davnav.run_config import (
+    PRETRAIN_DEFAULTS,
+    QUICKSTART_DECISIONS,
+    QUICKSTART_EVAL_EPISODES,
+    QUICKSTART_TIMESTEPS,
+    THESIS_TIMESTEPS,
+    VEC_ENVS,
+    QuickstartConfig,
+    TrainChoice,
+    TrainConfig,
+    train_config,
+    train_config_from_zoo,
 )
-from sb3_davnav.recipes import ORACLE_DEFAULTS, oracle_settings
-from sb3_davnav.recipes import recipe as get_recipe
 from sb3_davnav.threads import worker_count
-from sb3_davnav.validation import check_choice, check_int
 from sb3_davnav.zoo import (
     SCHEDULED_KEYS,
     check_hyperparams,
@@ -55,7 +50,6 @@ from sb3_davnav.zoo import (
     import_dotted,
     make_callbacks,
     normalize_kwargs,
-    read_zoo_entry,
     schedule,
     wrapper_from_spec,
 )
@@ -63,6 +57,9 @@ from sb3_davnav.zoo import (
 __all__ = [
     "THESIS_TIMESTEPS",
     "QUICKSTART_TIMESTEPS",
+    "QUICKSTART_DECISIONS",
+    "QUICKSTART_EVAL_EPISODES",
+    "PRETRAIN_DEFAULTS",
     "VEC_ENVS",
     "TrainConfig",
     "TrainChoice",
@@ -80,320 +77,7 @@ __all__ = [
     "env_processes",
 ]
 
-THESIS_TIMESTEPS = 7_500_000  # 10k updates x 150 steps x 5 processes
-# Learning from the oracle before PPO (TrainConfig.pretrain): the keys and defaults of
-# sb3_davnav.oracle_learning.learn_from_oracle.
-PRETRAIN_DEFAULTS = ORACLE_DEFAULTS
-# PPO steps of the quickstart after it learned from the oracle: none by default (in the
-# minutes a CPU affords PPO lowered the cloned policy's success, docs/learning.md); the
-# whole quickstart, evaluation included, takes about 10 minutes on a 2-core CPU.
-QUICKSTART_TIMESTEPS = 0
-# The quickstart is the cpu recipe with 16,000 recorded decisions (not 20,000) and 5
-# validation episodes per split every 4 epochs, so that all of it, the final evaluation
-# included, stays within 15 minutes on 2 cores (docs/probes.jsonl, runs qs2 and qs3).
-QUICKSTART_DECISIONS = 16_000
-QUICKSTART_EVAL_EPISODES = 5
-VEC_ENVS = ("subproc", "dummy")
 PRETRAINED = "pretrained.zip"  # the policy behaviour cloning gave, in the run's folder
-
-
-def _help(text: str) -> dict:
-    return {"help": text}
-
-
-# ---------------------------------------------------------------------------- the config
-@dataclass
-class TrainConfig:
-    """Everything that decides a training run; saved as ``run.json`` in its folder.
-
-    ``policy`` is a name of :mod:`sb3_davnav.policies` or a dotted path; ``policy_kwargs``
-    a dict, or (from an rl-zoo file) the string rl-zoo evaluates; ``hyperparams`` are
-    DAVNavPPO arguments over the thesis defaults, with rl-zoo's ``lin_<x>`` schedules. The
-    fields are checked when the config is made (:meth:`check`).
-    """
-
-    model: str
-    label: str
-    env: EnvConfig
-    policy: str
-    policy_kwargs: dict | str = field(default_factory=dict)
-    hyperparams: dict = field(default_factory=dict)
-    profile: str = "small"
-    timesteps: int = field(default=THESIS_TIMESTEPS, metadata=_help("environment steps in all"))
-    n_envs: int = field(default=5, metadata=_help("parallel envs"))
-    vec_env: str = field(default="subproc", metadata=_help("subproc or dummy"))
-    device: str = field(default="auto", metadata=_help("torch device: auto, cpu, cuda"))
-    seed: int = field(default=0, metadata=_help("seed of the run's envs and model"))
-    eval_freq: int = field(default=50_000, metadata=_help("evaluate every N steps during training; 0: never"))
-    eval_episodes: int = field(default=20, metadata=_help("episodes per sound split in those evaluations"))
-    save_freq: int = field(default=25_000, metadata=_help("checkpoint every N steps"))
-    final_episodes: int = field(default=100, metadata=_help("test episodes per split in the final table; 0: none"))
-    workers: int = field(default=0, metadata=_help("processes of the final evaluation; 0: one per core"))
-    callbacks: list = field(default_factory=list)
-    env_wrapper: Any = None
-    # rl-zoo's normalize entry (true, a mapping or a dict(...) string): the envs are wrapped
-    # in VecNormalize, the action mask left out (sb3_davnav.zoo.normalize_kwargs).
-    normalize: Any = None
-    source: str = "command line"
-    # Behaviour cloning of the oracle before PPO (a warm start; empty: none): keys of
-    # PRETRAIN_DEFAULTS. Needs envs made with expert_actions=True.
-    pretrain: dict = field(default_factory=dict)
-    recipe: str = "custom"
-
-    def __post_init__(self) -> None:
-        self.check()
-
-    def check(self) -> None:
-        """Check the run's numbers and choices (a config is mutable: :func:`run_training`
-        checks it again); raise :class:`~sb3_davnav.errors.InputError` naming the field."""
-        # With learning from the oracle first, PPO may be left out (timesteps 0).
-        check_int("timesteps", self.timesteps, 0 if self.pretrain else 1)
-        for name in ("n_envs", "save_freq"):
-            check_int(name, getattr(self, name), 1)
-        for name in ("eval_freq", "workers"):
-            check_int(name, getattr(self, name), 0)
-        check_int("eval_episodes", self.eval_episodes, 0, EVAL_EPISODES["val"])
-        check_int("final_episodes", self.final_episodes, 0, EVAL_EPISODES["test"])
-        check_choice("vec_env", self.vec_env, VEC_ENVS)
-        self._check_device()
-        self.pretrain_settings()
-
-    def _check_device(self) -> None:
-        if not isinstance(self.device, str):
-            raise InputError(f"device must be a torch device name (auto, cpu, cuda, cuda:N, mps), got {self.device!r}")
-        if self.device == "auto":
-            return
-        import torch as th
-
-        try:
-            th.device(self.device)
-        except (RuntimeError, ValueError):
-            raise InputError(
-                f"device must be a torch device (auto, cpu, cuda, cuda:N, mps), got {self.device!r}"
-            ) from None
-
-    def pretrain_settings(self) -> dict:
-        """``pretrain`` over :data:`PRETRAIN_DEFAULTS`, checked (empty when there is none)."""
-        if not self.pretrain:
-            return {}
-        try:
-            settings = oracle_settings(self.pretrain)
-        except ValueError as error:
-            raise InputError(f"pretrain: {error}") from None
-        if not self.env.kwargs.get("expert_actions"):
-            raise InputError("pretrain needs the env kwarg expert_actions=True (the oracle's action in info)")
-        return settings
-
-    def check_env(self) -> None:
-        """Build one env of the run now, so that a bad env kwarg is reported (naming the
-        config's source) before any worker process starts."""
-        try:
-            self.env.make().close()
-        except (ValueError, TypeError) as error:
-            raise InputError(f"{self.source}: env_kwargs: {_one_line(error)}") from None
-
-    def to_json(self) -> dict:
-        """The config as ``run.json`` holds it."""
-        data = asdict(self)
-        data["env"] = self.env.to_json()
-        return data
-
-    @classmethod
-    def from_json(cls, data: dict) -> TrainConfig:
-        """The config of a ``run.json``; keys that are no field are ignored."""
-        data = dict(data)
-        data["env"] = EnvConfig.from_json(data["env"])
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in names})
-
-    @property
-    def primary(self) -> str:
-        """The table's main metric: DSPL on the dynamic task, SPL on the static one."""
-        return "dspl" if self.env.task == "dynamic" else "spl"
-
-    def metadata(self) -> dict:
-        """What a saved model carries: its env, kind, label and profile."""
-        from sb3_davnav import __version__
-
-        return {
-            **self.env.to_json(),
-            "model": self.model,
-            "label": self.label,
-            "profile": self.profile,
-            "algo": "DAVNavPPO",
-            "sb3_davnav_version": __version__,
-        }
-
-
-# ---------------------------------------------------------------------------- recipes
-@dataclass(frozen=True)
-class TrainChoice:
-    """Which thesis agent :func:`train_config` trains, on which task, scenes and audio, at
-    which size."""
-
-    model: str = field(
-        default="davnav",
-        metadata=_help("davnav (3x3 waypoints + geometric map), avwan (9x9 + both maps), avnav (raw actions)"),
-    )
-    task: str = field(default="dynamic", metadata=_help("static or dynamic (or an env id)"))
-    scenes: str = field(default="replica_like", metadata=_help("replica_like or mp3d_like"))
-    complex_scenarios: bool = field(default=False, metadata=_help("train with the complex audio scenarios"))
-    profile: str = field(default="small", metadata=_help("small (CPU) or full (the thesis model, for GPUs)"))
-    map_size: int | None = field(
-        default=None, metadata=_help("geometric-map crop in 0.1 m cells (default 64 small, 200 full)")
-    )
-    max_episode_steps: int | None = field(
-        default=None,
-        metadata=_help("decisions per episode before truncation (default: none; the env stops at 500 primitive steps)"),
-    )
-    recipe: str = field(
-        default="cpu",
-        metadata=_help("how to train: cpu (learns in minutes on a CPU) or thesis (the thesis's settings exactly)"),
-    )
-
-
-def _label(model: str, profile: str, complex_scenarios: bool) -> str:
-    name = MODEL_KINDS[model].label if model in MODEL_KINDS else model
-    return f"{name} ({profile})" + (" + complex" if complex_scenarios else "")
-
-
-def train_config(
-    model: str = TrainChoice.model,
-    task: str = TrainChoice.task,
-    scenes: str = TrainChoice.scenes,
-    complex_scenarios: bool = TrainChoice.complex_scenarios,
-    profile: str = TrainChoice.profile,
-    map_size: int | None = TrainChoice.map_size,
-    max_episode_steps: int | None = TrainChoice.max_episode_steps,
-    recipe: str = TrainChoice.recipe,
-    **settings: Any,
-) -> TrainConfig:
-    """The run of a thesis agent (``davnav``, ``avwan``, ``avnav``) trained by ``recipe``
-    (:mod:`sb3_davnav.recipes`: ``cpu`` by default, ``thesis`` for the thesis's settings);
-    ``map_size`` defaults to the profile's (200 full, 64 small); ``settings`` are further
-    :class:`TrainConfig` fields (timesteps, n_envs, seed, ``pretrain``...), over the
-    recipe's (``pretrain={}``: no learning from the oracle)."""
-    from sb3_davnav.policies.extractors import PROFILES
-
-    check_choice("model", model, MODEL_KINDS)
-    check_choice("scenes", scenes, SCENE_FAMILIES)
-    check_choice("profile", profile, PROFILES)
-    how = get_recipe(recipe)
-    env = env_config_for(
-        model,
-        task=task,
-        scenes=scenes,
-        complex_scenarios=complex_scenarios,
-        map_size=PROFILE_MAP_SIZE[profile] if map_size is None else map_size,
-        max_episode_steps=max_episode_steps,
-        **how.env_kwargs,
-    )
-    kind = MODEL_KINDS[model]
-    hyperparams = dict(how.hyperparams)
-    if how.thesis_entropy:
-        hyperparams["ent_coef"] = kind.ent_coef
-    policy_kwargs: dict[str, Any] = {"profile": profile, **how.policy_kwargs}
-    if how.extractor_kwargs:
-        policy_kwargs["features_extractor_kwargs"] = dict(how.extractor_kwargs)
-    settings.setdefault("n_envs", how.n_envs)
-    settings.setdefault("timesteps", how.timesteps)
-    settings.setdefault("pretrain", dict(how.pretrain))
-    return TrainConfig(
-        model=model,
-        label=_label(model, profile, complex_scenarios),
-        env=env,
-        policy=kind.policy,
-        policy_kwargs=policy_kwargs,
-        hyperparams=hyperparams,
-        profile=profile,
-        recipe=how.name,
-        **settings,
-    )
-
-
-def _policy_name(policy: Any) -> str:
-    return policy.rpartition(".")[2] if isinstance(policy, str) else getattr(policy, "__name__", str(policy))
-
-
-def train_config_from_zoo(path: str | os.PathLike, task: str | None = None, **settings: Any) -> TrainConfig:
-    """The run an rl-zoo hyperparameter file describes (``settings`` override its
-    ``n_timesteps`` as ``timesteps`` and ``n_envs``, and set the other run fields)."""
-    entry = read_zoo_entry(path, task)
-    profile = entry.evaluated_policy_kwargs.get("profile", "full")
-    name = _policy_name(entry.policy)
-    model = next((k.name for k in MODEL_KINDS.values() if k.policy == name), name)
-    for key, value in (
-        ("timesteps", entry.timesteps),
-        ("n_envs", entry.n_envs),
-        ("eval_freq", entry.eval_freq),
-        ("eval_episodes", entry.eval_episodes),
-    ):
-        if value is not None:
-            settings.setdefault(key, value)
-    return TrainConfig(
-        model=model,
-        label=_label(model, profile, bool(entry.env_kwargs.get("complex_scenarios"))),
-        env=EnvConfig(entry.env_id, entry.env_kwargs, entry.max_episode_steps),
-        policy=entry.policy,
-        policy_kwargs=entry.policy_kwargs,
-        hyperparams=entry.hyperparams,
-        profile=str(profile),
-        callbacks=entry.callbacks,
-        env_wrapper=entry.env_wrapper,
-        normalize=entry.normalize,
-        pretrain=entry.pretrain,
-        source=f"rl-zoo config {Path(path).resolve()}",
-        **settings,
-    )
-
-
-@dataclass(frozen=True)
-class QuickstartConfig:
-    """The README's main job: the small DAV-Nav learns the dynamic task from the oracle (the
-    cpu recipe's behaviour cloning on 16,000 decisions, 12 epochs, 5 validation episodes per
-    sound split every 4 epochs for the learning curve), optionally PPO after it, then its
-    table on the first 50 test episodes per split beside the random and oracle agents."""
-
-    decisions: int = field(
-        default=QUICKSTART_DECISIONS, metadata=_help("decisions recorded for learning from the oracle")
-    )
-    epochs: int = field(default=ORACLE_DEFAULTS["epochs"], metadata=_help("epochs of cloning the oracle"))
-    timesteps: int = field(
-        default=QUICKSTART_TIMESTEPS,
-        metadata=_help("PPO steps after learning from the oracle; 0: none"),
-    )
-    n_envs: int = field(default=4, metadata=_help("parallel envs"))
-    final_episodes: int = field(default=50, metadata=_help("test episodes per split in the final table"))
-    eval_episodes: int = field(
-        default=QUICKSTART_EVAL_EPISODES,
-        metadata=_help("validation episodes per split in each evaluation of the learning curve"),
-    )
-    workers: int = field(default=0, metadata=_help("processes of the final evaluation; 0: one per core"))
-    device: str = field(default="auto", metadata=_help("torch device: auto, cpu, cuda"))
-    seed: int = field(default=0, metadata=_help("seed of the run's envs and model"))
-
-    def train_config(self) -> TrainConfig:
-        """The :class:`TrainConfig` of this quickstart."""
-        timesteps = check_int("timesteps", self.timesteps, 0)
-        how = get_recipe("cpu")
-        pretrain = {**how.pretrain, "decisions": self.decisions, "epochs": self.epochs}
-        return train_config(
-            "davnav",
-            "dynamic",
-            "replica_like",
-            profile="small",
-            recipe=how.name,
-            pretrain=pretrain,
-            timesteps=timesteps,
-            n_envs=self.n_envs,
-            eval_freq=max(1, timesteps // 4) if timesteps else 0,
-            eval_episodes=self.eval_episodes,
-            save_freq=max(1, timesteps // 6) if timesteps else 25_000,
-            final_episodes=self.final_episodes,
-            device=self.device,
-            seed=self.seed,
-            workers=self.workers,
-        )
 
 
 # ---------------------------------------------------------------------------- building a run
@@ -448,7 +132,7 @@ def build_model(cfg: TrainConfig, env: Any, tb_dir: Path) -> Any:
             **hyperparams,
         )
     except (ValueError, TypeError) as error:  # a policy kwarg or hyperparameter of the wrong value or type
-        problem = f"{type(error).__name__}: {_one_line(error)}"
+        problem = f"{type(error).__name__}: {first_line(error)}"
         raise InputError(f"{cfg.source}: the model cannot be built ({problem})") from None
 
 
@@ -560,10 +244,6 @@ def _continued_logger(tb_dir: Path, tb_log_name: str, steps: int) -> Any:
     folder = tb_dir / f"{tb_log_name}_{max(1, get_latest_run_id(str(tb_dir), tb_log_name))}"
     # The checkpoint's own step was logged before it was saved: keep it.
     return Logger(str(folder), [PurgingTensorBoard(str(folder), purge_step=int(steps) + 1)])
-
-
-def _one_line(error: BaseException) -> str:
-    return str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
 
 
 def run_training(

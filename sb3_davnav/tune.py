@@ -140,7 +140,8 @@ def _objective(cfg: TuneConfig, log_dir: Path, trial: Any) -> float:
     import optuna
 
     from sb3_davnav.callbacks import NavigationMetricsCallback
-    from sb3_davnav.train import build_model, make_training_env, train_config
+    from sb3_davnav.run_config import train_config
+    from sb3_davnav.train import build_model, make_training_env
 
     run = train_config(
         cfg.model, cfg.task, profile=cfg.profile, recipe=cfg.recipe, map_size=cfg.map_size,

@@ -4,9 +4,9 @@ scripts that import them from here (``tools/probe.py``, older notebooks).
 Each name is defined in its own module, and new code should import it from there:
 
 ==================================================  =====================================
-``train_config``, ``train_config_from_zoo``,        :mod:`sb3_davnav.train`
-``run_training``, ``TrainConfig``, ``TrainResult``,
-``QUICKSTART_TIMESTEPS``
+``train_config``, ``train_config_from_zoo``,        :mod:`sb3_davnav.run_config`
+``TrainConfig``, ``QUICKSTART_TIMESTEPS``
+``run_training``, ``TrainResult``                   :mod:`sb3_davnav.train`
 ``load_zoo_config``                                 :mod:`sb3_davnav.zoo`
 ``record_episodes``                                 :mod:`sb3_davnav.record`
 ``InputError``                                      :mod:`sb3_davnav.errors`

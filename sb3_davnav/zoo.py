@@ -3,7 +3,7 @@ folders ``rl_zoo3.train`` writes.
 
 * :func:`read_zoo_entry` reads one env id's entry of a hyperparameter file into a
   :class:`ZooEntry` (policy, its kwargs, env kwargs, algorithm arguments, callbacks...);
-  :func:`sb3_davnav.train.train_config_from_zoo` turns it into a training run.
+  :func:`sb3_davnav.run_config.train_config_from_zoo` turns it into a training run.
 * rl-zoo's conventions: ``policy_kwargs`` is a string evaluated with the names rl-zoo gives
   it (:func:`eval_policy_kwargs`), ``lin_<x>`` a linear schedule (:func:`schedule`),
   ``callback`` and ``env_wrapper`` dotted paths or ``{path: {kwargs}}``

@@ -28,7 +28,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("sb3_davnav.algorithms",),
     ("sb3_davnav.model_kinds", "sb3_davnav.recipes"),
     ("sb3_davnav.zoo",),
-    ("sb3_davnav.model_files",),
+    ("sb3_davnav.model_files", "sb3_davnav.run_config"),
     ("sb3_davnav.evaluation", "sb3_davnav.callbacks", "sb3_davnav.oracle_learning"),
     ("sb3_davnav.train", "sb3_davnav.record", "sb3_davnav.tune"),
     ("sb3_davnav.benchmarks",),

@@ -32,8 +32,9 @@ from sb3_davnav.errors import InputError
 from sb3_davnav.evaluation import AgentSpec, EvaluationResult, evaluate, markdown_tables
 from sb3_davnav.files import write_text_atomic
 from sb3_davnav.model_kinds import MODEL_KINDS, SOUNDS, TASKS, Condition, EnvConfig, env_config_for
+from sb3_davnav.run_config import TrainConfig, train_config
 from sb3_davnav.threads import set_threads, worker_count
-from sb3_davnav.train import TrainConfig, env_processes, run_training, train_config
+from sb3_davnav.train import env_processes, run_training
 from sb3_davnav.validation import check_choice, check_int
 
 __all__ = ["RunPlan", "LearningPlan", "load_plan", "run_plan", "write_report", "main", "DEFAULT_PLAN"]
