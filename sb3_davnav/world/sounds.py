@@ -32,7 +32,6 @@ peak above 1.0: the audio pipeline is floating point throughout, so nothing clip
 from __future__ import annotations
 
 import json
-from collections import OrderedDict
 from collections.abc import Callable
 from fractions import Fraction
 from functools import lru_cache
@@ -42,6 +41,7 @@ import numpy as np
 import scipy.io.wavfile
 import scipy.signal
 
+from sb3_davnav.caching import LRUCache
 from sb3_davnav.world.sound_synthesis import SOUND_CLASSES, SYNTH_RATE, VARIANTS_PER_CLASS, sound_class, synthesise
 
 __all__ = [
@@ -169,7 +169,7 @@ class SoundBank:
         self._native = native
         self._rendered: dict[str, np.ndarray] = {}
         self._splits = {s: list(splits.get(s, [])) for s in SPLITS}
-        self._cache: OrderedDict[tuple[str, int], np.ndarray] = OrderedDict()
+        self._cache = LRUCache(_CACHE_ENTRIES)  # (name, rate) -> clip
         self.description = description
 
     def __repr__(self) -> str:
@@ -261,7 +261,6 @@ class SoundBank:
         key = (name, int(sample_rate))
         clip = self._cache.get(key)
         if clip is not None:
-            self._cache.move_to_end(key)
             return clip
         native, rate = self._native_clip(name)
         if rate == sample_rate:
@@ -271,9 +270,7 @@ class SoundBank:
             resampled = scipy.signal.resample_poly(native.astype(np.float64), ratio.numerator, ratio.denominator)
             clip = _fit_length(resampled, int(sample_rate)).astype(np.float32)
         clip.setflags(write=False)
-        self._cache[key] = clip
-        if len(self._cache) > _CACHE_ENTRIES:
-            self._cache.popitem(last=False)
+        self._cache.put(key, clip, clip.nbytes)
         return clip
 
     def _native_clip(self, name: str) -> tuple[np.ndarray, int]:
