@@ -6,6 +6,11 @@ images, ego maps, image-source lists, RIR spectra, clip spectra, spectrograms).
 given to :meth:`LRUCache.put` count them; the newest entry is always kept). ``hits`` and
 ``misses`` count the lookups of :meth:`LRUCache.get`: ``bench env`` reports them.
 
+:func:`cached_bytes` sums the arrays every live cache of the process holds (walking into
+the values: a cached scene's arrays, also those it computed after it was cached), so that a
+memory figure can be split into what the bounded caches hold and the rest (``sb3-davnav
+soak``: a leak is the rest growing).
+
 Why not a library's: ``functools.lru_cache`` bounds entries only and wraps a function (these
 caches are filled by several code paths, keyed by content); ``cachetools.LRUCache`` bounds
 one size (entries *or* a ``getsizeof`` sum), not both at once, and counts no hits, and it
@@ -14,13 +19,18 @@ would be one more dependency for some 60 lines.
 
 from __future__ import annotations
 
+import weakref
 from collections import OrderedDict
 from collections.abc import Hashable
 from typing import Any
 
+import numpy as np
+
 from sb3_davnav.validation import check_int
 
-__all__ = ["LRUCache"]
+__all__ = ["LRUCache", "cached_bytes", "live_caches"]
+
+_LIVE: weakref.WeakSet = weakref.WeakSet()  # every LRUCache of the process
 
 
 class LRUCache:
@@ -38,6 +48,7 @@ class LRUCache:
         self.hits = 0
         self.misses = 0
         self._data: OrderedDict[Hashable, tuple[Any, int]] = OrderedDict()
+        _LIVE.add(self)
 
     def get(self, key: Hashable) -> Any:
         """The value of ``key`` (now the most recently used), or None when it is not held."""
@@ -74,3 +85,47 @@ class LRUCache:
     def __repr__(self) -> str:
         bound = f", {self.nbytes}/{self.max_bytes} bytes" if self.max_bytes is not None else ""
         return f"LRUCache({len(self)}/{self.max_entries} entries{bound}, {self.hits} hits, {self.misses} misses)"
+
+    def values(self) -> list[Any]:
+        """The values held, least recently used first (no lookup is counted)."""
+        return [value for value, _ in self._data.values()]
+
+
+def live_caches() -> list[LRUCache]:
+    """Every :class:`LRUCache` of this process that is still referenced."""
+    return list(_LIVE)
+
+
+def _array_bytes(value: Any, seen: set[int], depth: int = 0) -> int:
+    """Bytes of the numpy arrays in ``value``, walking tuples, lists, dicts and the
+    attributes of objects (four levels deep; arrays counted once; caches inside a value are
+    left to :func:`cached_bytes`, views count their base once)."""
+    if isinstance(value, np.ndarray):
+        base = value if value.base is None or not isinstance(value.base, np.ndarray) else value.base
+        if id(base) in seen:
+            return 0
+        seen.add(id(base))
+        return int(base.nbytes)
+    if depth >= 4 or isinstance(value, (str, bytes, int, float, bool, type(None), LRUCache)):
+        return 0
+    if id(value) in seen:
+        return 0
+    seen.add(id(value))
+    if isinstance(value, dict):
+        items: Any = value.values()
+    elif isinstance(value, (tuple, list, set, frozenset)):
+        items = value
+    elif hasattr(value, "__dict__"):
+        items = vars(value).values()
+    elif hasattr(value, "__slots__"):
+        items = [getattr(value, name, None) for name in value.__slots__]
+    else:
+        return 0
+    return sum(_array_bytes(item, seen, depth + 1) for item in items)
+
+
+def cached_bytes() -> int:
+    """Bytes of the numpy arrays the live caches of this process hold, each array once (the
+    Python objects around them are not counted: a lower bound of the caches' memory)."""
+    seen: set[int] = set()
+    return sum(_array_bytes(value, seen) for cache in live_caches() for value in cache.values())

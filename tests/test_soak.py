@@ -17,6 +17,9 @@ def test_soak_reports_memory_and_open_files_and_closes_its_envs():
     reports = soak.run(steps=50, report_every=20, block=15, configs=configs, print_fn=lines.append)
     assert [r["steps"] for r in reports] == [20, 40, 50]
     assert all(r["rss_mib"] > 50 and r["steps_per_second"] > 0 and r["open_files"] >= 0 for r in reports)
+    # The envs cached depth images and spectrograms: the caches' share is counted, and is part of RSS.
+    assert all(0 < r["cache_mib"] < r["rss_mib"] and r["rest_mib"] == r["rss_mib"] - r["cache_mib"] for r in reports)
+    assert "caches" in lines[1] and "without the caches" in lines[-1]
     assert "[waypoints]" in lines[1] and lines[-1].startswith("soak done: RSS")
     assert soak.open_files() == before  # every env it made is closed
 
@@ -24,3 +27,18 @@ def test_soak_reports_memory_and_open_files_and_closes_its_envs():
 def test_soak_refuses_bad_counts(capsys):
     assert main(["soak", "--steps", "0"]) == 2
     assert "steps must be an integer >= 1, got 0" in capsys.readouterr().err
+
+
+def test_cached_bytes_counts_each_array_of_the_live_caches_once():
+    import numpy as np
+
+    from sb3_davnav.caching import LRUCache, cached_bytes
+
+    before = cached_bytes()
+    cache = LRUCache(4)
+    shared = np.zeros(1000)  # 8,000 bytes
+    cache.put("a", shared)
+    cache.put("b", (shared, shared[:10], {"x": np.zeros(10, np.float32)}))  # a view of it, and 40 bytes
+    assert cached_bytes() - before == 8040
+    cache.clear()
+    assert cached_bytes() == before

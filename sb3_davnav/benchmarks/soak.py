@@ -6,9 +6,11 @@ sound split, clean and complex audio, raw, waypoint and continuous actions, with
 without maps): each configuration gets a new env for ``block`` steps of a random agent
 (valid actions only, STOP rarely, so episodes run long as a learner's do), then the env is
 closed. Every ``report_every`` steps a line gives the steps, the rate, the resident memory
-(RSS) and the open file descriptors; the summary compares memory after the first quarter of
-the steps (by then the caches should have filled) with the end. Memory that keeps growing, or
-descriptors that pile up, is a leak.
+(RSS), what of it the bounded in-memory caches hold (the arrays of every live cache,
+:func:`sb3_davnav.caching.cached_bytes`), the rest (RSS minus the caches) and the open file
+descriptors. The summary compares the first quarter of the steps with the end, for RSS and
+for the rest: caches grow until they reach their bounds, which takes many scenes; the rest
+that keeps growing, or descriptors that pile up, is a leak.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_davnav.caching import cached_bytes
 from sb3_davnav.validation import check_int
 
 __all__ = ["CONFIGS", "run", "main", "resident_mib", "open_files"]
@@ -124,7 +127,8 @@ def run(
 ) -> list[dict[str, float]]:
     """Run ``steps`` env steps (decisions) over :data:`CONFIGS`, ``block`` steps per env;
     returns (and prints) a report every ``report_every`` steps and at the end: ``steps``,
-    ``seconds``, ``steps_per_second``, ``rss_mib``, ``open_files``, ``episodes``."""
+    ``seconds``, ``steps_per_second``, ``rss_mib``, ``cache_mib`` (the caches' arrays),
+    ``rest_mib`` (RSS minus them), ``open_files``, ``episodes``."""
     import torch
 
     steps = check_int("steps", steps, 1)
@@ -142,26 +146,33 @@ def run(
         episodes += ended
         if done % report_every == 0 or done == steps:
             now = time.perf_counter()
+            rss, cache = resident_mib(), cached_bytes() / 2**20
             row = {
                 "steps": done,
                 "seconds": now - started,
                 "steps_per_second": (done - (reports[-1]["steps"] if reports else 0)) / max(now - last, 1e-9),
-                "rss_mib": resident_mib(),
+                "rss_mib": rss,
+                "cache_mib": cache,
+                "rest_mib": rss - cache,
                 "open_files": open_files(),
                 "episodes": episodes,
             }
-            last = now
+            last = time.perf_counter()  # the cache count is not the envs' time
             reports.append(row)
             print_fn(f"{done:>10,} steps  {row['seconds']:7.0f} s  {row['steps_per_second']:6.0f} steps/s  "
-                     f"RSS {row['rss_mib']:6.0f} MiB  open files {row['open_files']}  episodes {episodes:,}  [{name}]")
+                     f"RSS {rss:6.0f} MiB = caches {cache:6.0f} + rest {rss - cache:6.0f}  "
+                     f"open files {row['open_files']}  episodes {episodes:,}  [{name}]")
         if done == steps:
             break
     stepping.close()  # closes the last env
     filled = next((r for r in reports if r["steps"] >= steps / 4), reports[0])
     end = reports[-1]
     growth = end["rss_mib"] - filled["rss_mib"]
+    rest = end["rest_mib"] - filled["rest_mib"]
     print_fn(f"soak done: RSS {filled['rss_mib']:.0f} MiB at {int(filled['steps']):,} steps (a quarter in), "
              f"{end['rss_mib']:.0f} MiB at the end ({growth:+.0f} MiB, {100 * growth / filled['rss_mib']:+.1f}%); "
+             f"without the caches {filled['rest_mib']:.0f} -> {end['rest_mib']:.0f} MiB ({rest:+.0f} MiB, "
+             f"{100 * rest / max(filled['rest_mib'], 1e-9):+.1f}%); "
              f"open files {files_before} before, {end['open_files']} at the end, "
              f"{open_files()} with the last env closed")
     return reports
