@@ -63,3 +63,5 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
     assert (tmp_path / "docs" / "results" / "curves-static.png").stat().st_size > 1000
     pretrain = json.loads((tmp_path / "runs" / "tiny-seed0" / "pretrain.json").read_text())
     assert [p["epoch"] for p in pretrain["validation_curve"]] == [1, 2]
+    # Why the figures differ from the thesis's quotes the run's own agreement with the oracle.
+    assert f"imitates the oracle at {100 * pretrain['agreement']:.0f} % agreement" in text

@@ -252,15 +252,25 @@ THESIS_REPLICA: dict[str, dict[str, tuple[float, ...]]] = {
         "DAV-Nav": (62.4, 93.1, 33.6, 23.1, 36.0, 12.4),
     },
 }
-_GAP_TEXT = (
-    "The thesis trains the full models with PPO for 7.5M steps on the real Replica scenes and "
-    "SoundSpaces sounds; these runs clone the shortest-path oracle into the small models for "
-    "minutes on the embedded `replica_like` stand-ins. Where SR comes close to the thesis's or "
-    "above it on unheard sounds, the stand-ins are the reason: procedural homes are smaller and "
-    "simpler, and procedural unheard sounds differ less from the heard ones than real ones do. "
-    "Where SPL/DSPL stays below, the cloned policy is the reason: it imitates the oracle at about "
-    "80 % agreement and pays for each disagreement with detours. See docs/learning.md."
-)
+def _gap_text(agreements: Sequence[float]) -> str:
+    """Why the figures differ from the thesis's; ``agreements``: the runs' final agreement
+    with the oracle on their recorded decisions."""
+    found = sorted(a for a in agreements if a == a)  # NaN: a run without cloning
+    if not found:
+        how = "imitates the oracle"
+    elif round(100 * found[0]) == round(100 * found[-1]):
+        how = f"imitates the oracle at {100 * found[0]:.0f} % agreement"
+    else:
+        how = f"imitates the oracle at {100 * found[0]:.0f}-{100 * found[-1]:.0f} % agreement (by run)"
+    return (
+        "The thesis trains the full models with PPO for 7.5M steps on the real Replica scenes and "
+        "SoundSpaces sounds; these runs clone the shortest-path oracle into the small models for "
+        "minutes on the embedded `replica_like` stand-ins. Where SR comes close to the thesis's or "
+        "above it on unheard sounds, the stand-ins are the reason: procedural homes are smaller and "
+        "simpler, and procedural unheard sounds differ less from the heard ones than real ones do. "
+        f"Where SPL/DSPL stays below, the cloned policy is the reason: it {how} "
+        "and pays for each disagreement with detours. See docs/learning.md."
+    )
 
 
 def _audio_control(results: Sequence[EvaluationResult]) -> list[str]:
@@ -409,6 +419,7 @@ def write_report(
     cloning: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
     ppo: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
     missing = []
+    agreements: list[float] = []
     for run in plan.runs.values():
         for seed in run.seeds:
             log_dir = _log_dir(log_root, run, seed)
@@ -419,6 +430,7 @@ def write_report(
                 continue
             results += found
             pretrain = _read_json(log_dir / "pretrain.json") or {}
+            agreements.append(float(pretrain.get("agreement", float("nan"))))
             label = found[0].label + (f" seed {seed}" if len(run.seeds) > 1 else "") + f" [{run.scenario}]"
             validation = {sounds: _validation_curve(pretrain, sounds) for sounds in SOUNDS}
             for sounds, points in validation.items():
@@ -469,7 +481,7 @@ def write_report(
     if gaps:
         lines += ["How far each run is from the thesis's figure for the same model (percentage points), "
                   "and what the audio bought:", "", *gaps, ""]
-    lines += [_GAP_TEXT, ""]
+    lines += [_gap_text(agreements), ""]
     for task in ("dynamic", "static"):
         if cloning[task] and _plot(cloning[task], figures / f"curves-{task}.png",
                                    f"{task.capitalize()} task: learning from the oracle",
