@@ -42,3 +42,20 @@ def test_cached_bytes_counts_each_array_of_the_live_caches_once():
     assert cached_bytes() - before == 8040
     cache.clear()
     assert cached_bytes() == before
+
+
+def test_ctrl_c_ends_the_soak_with_the_summary_of_the_steps_done():
+    lines: list[str] = []
+
+    def print_then_interrupt(line: str) -> None:
+        lines.append(line)
+        if len(lines) == 3:  # the second report line: Ctrl-C
+            raise KeyboardInterrupt
+
+    configs = {"raw": ("AudioGoal-v0", {"scenes": "replica_like", "split": "val"})}
+    before = soak.open_files()
+    reports = soak.run(steps=1000, report_every=10, block=15, configs=configs, print_fn=print_then_interrupt)
+    assert [r["steps"] for r in reports] == [10, 20]
+    assert lines[3] == "soak interrupted after 20 of 1,000 steps" and lines[-1].startswith("soak done: RSS")
+    assert "at 10 steps (a quarter in)" in lines[-1]
+    assert soak.open_files() == before

@@ -10,7 +10,8 @@ closed. Every ``report_every`` steps a line gives the steps, the rate, the resid
 :func:`sb3_davnav.caching.cached_bytes`), the rest (RSS minus the caches) and the open file
 descriptors. The summary compares the first quarter of the steps with the end, for RSS and
 for the rest: caches grow until they reach their bounds, which takes many scenes; the rest
-that keeps growing, or descriptors that pile up, is a leak.
+that keeps growing, or descriptors that pile up, is a leak. Ctrl-C ends a soak early with
+the summary of the steps done.
 """
 
 from __future__ import annotations
@@ -140,31 +141,46 @@ def run(
     print_fn(f"soak: {steps:,} steps over {len(configs or CONFIGS)} env configurations, {block:,} steps per env; "
              f"before: RSS {rss_before:.0f} MiB, {files_before} open files")
     started = last = time.perf_counter()
-    episodes = 0
+    episodes = done = 0
+    name = ""
+
+    def report() -> None:
+        nonlocal last
+        now = time.perf_counter()
+        rss, cache = resident_mib(), cached_bytes() / 2**20
+        row = {
+            "steps": done,
+            "seconds": now - started,
+            "steps_per_second": (done - (reports[-1]["steps"] if reports else 0)) / max(now - last, 1e-9),
+            "rss_mib": rss,
+            "cache_mib": cache,
+            "rest_mib": rss - cache,
+            "open_files": open_files(),
+            "episodes": episodes,
+        }
+        last = time.perf_counter()  # the cache count is not the envs' time
+        reports.append(row)
+        print_fn(f"{done:>10,} steps  {row['seconds']:7.0f} s  {row['steps_per_second']:6.0f} steps/s  "
+                 f"RSS {rss:6.0f} MiB = caches {cache:6.0f} + rest {rss - cache:6.0f}  "
+                 f"open files {row['open_files']}  episodes {episodes:,}  [{name}]")
+
     stepping = _steps(configs or CONFIGS, block, seed)
-    for done, (name, ended) in enumerate(stepping, start=1):
-        episodes += ended
-        if done % report_every == 0 or done == steps:
-            now = time.perf_counter()
-            rss, cache = resident_mib(), cached_bytes() / 2**20
-            row = {
-                "steps": done,
-                "seconds": now - started,
-                "steps_per_second": (done - (reports[-1]["steps"] if reports else 0)) / max(now - last, 1e-9),
-                "rss_mib": rss,
-                "cache_mib": cache,
-                "rest_mib": rss - cache,
-                "open_files": open_files(),
-                "episodes": episodes,
-            }
-            last = time.perf_counter()  # the cache count is not the envs' time
-            reports.append(row)
-            print_fn(f"{done:>10,} steps  {row['seconds']:7.0f} s  {row['steps_per_second']:6.0f} steps/s  "
-                     f"RSS {rss:6.0f} MiB = caches {cache:6.0f} + rest {rss - cache:6.0f}  "
-                     f"open files {row['open_files']}  episodes {episodes:,}  [{name}]")
-        if done == steps:
-            break
-    stepping.close()  # closes the last env
+    try:
+        for done, (name, ended) in enumerate(stepping, start=1):  # noqa: B007 (report() reads name)
+            episodes += ended
+            if done % report_every == 0 or done == steps:
+                report()
+            if done == steps:
+                break
+    except KeyboardInterrupt:  # Ctrl-C: the summary of the steps done so far
+        print_fn(f"soak interrupted after {done:,} of {steps:,} steps")
+        if done and (not reports or reports[-1]["steps"] != done):
+            report()
+        if not reports:
+            return reports
+        steps = done
+    finally:
+        stepping.close()  # closes the last env
     filled = next((r for r in reports if r["steps"] >= steps / 4), reports[0])
     end = reports[-1]
     growth = end["rss_mib"] - filled["rss_mib"]
