@@ -30,8 +30,8 @@ runs:
     timesteps: 0
     pretrain: {decisions: 40000, epochs: 12}
   davnav-dynamic-noaudio:      # the control: no learning curve (without audio the policy
-    model: davnav                # walks 500-step failures: its first run, validated
-    task: dynamic                # once on 20 episodes per split, took 55.6 minutes)
+    model: davnav                # walks 500-step failures: validated once on 20 episodes
+    task: dynamic                # per split it took 55.6 minutes, without 24.8 on one core)
     audio_ablation: true
     timesteps: 0
     eval_episodes: 0
