@@ -115,9 +115,11 @@ def learn_from_oracle(
         for index in range(rounds):
             share = settings["expert_share"] * ((rounds - 1 - index) / (rounds - 1) if rounds > 1 else 1.0)
             if progress:
-                rest = "the learner" if index else "random moves"
+                rest = "the learner's" if index else "random moves"
+                whose = ("all of them the oracle's" if share >= 1.0 else f"none of them the oracle's: {rest}"
+                         if share <= 0.0 else f"{share:.0%} of them the oracle's, the rest {rest}")
                 print(f"learning from the oracle, round {index + 1}/{rounds}: recording {per_round:,} decisions "
-                      f"({share:.0%} of them the oracle's, the rest {rest})", flush=True)
+                      f"({whose})", flush=True)
             clock = time.perf_counter()
             part = collect_demonstrations(venv, per_round, share, seed=seed + index,
                                           learner=model if index > 0 else None)

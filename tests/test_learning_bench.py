@@ -65,3 +65,15 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
     assert [p["epoch"] for p in pretrain["validation_curve"]] == [1, 2]
     # Why the figures differ from the thesis's quotes the run's own agreement with the oracle.
     assert f"imitates the oracle at {100 * pretrain['agreement']:.0f} % agreement" in text
+
+
+def test_a_table_without_curves_plots_an_empty_figure_without_a_warning(tmp_path):
+    # The audio control has no learning curve: its table's figure has nothing to label.
+    import warnings
+
+    pytest.importorskip("matplotlib")
+    path = tmp_path / "curves.png"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert learning._plot({"control": []}, path, "dynamic", "epoch", "SR (%)")
+    assert path.stat().st_size > 1000 and not list(tmp_path.glob(".*.tmp.png"))

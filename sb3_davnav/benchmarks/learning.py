@@ -398,7 +398,8 @@ def _plot(curves: dict[str, list[tuple[int, float]]], path: Path, title: str, xl
     axis.set_ylim(0, 100)
     axis.set_title(title)
     axis.grid(alpha=0.3)
-    axis.legend(fontsize=8)
+    if any(curves.values()):  # a table of runs without curves (the control) has nothing to label
+        axis.legend(fontsize=8)
     figure.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.png")
