@@ -59,3 +59,16 @@ def test_ctrl_c_ends_the_soak_with_the_summary_of_the_steps_done():
     assert lines[3] == "soak interrupted after 20 of 1,000 steps" and lines[-1].startswith("soak done: RSS")
     assert "at 10 steps (a quarter in)" in lines[-1]
     assert soak.open_files() == before
+
+
+def test_the_summary_gives_the_ranges_from_a_quarter_in():
+    def row(steps, rss, cache):
+        return {"steps": steps, "rss_mib": rss, "cache_mib": cache, "rest_mib": rss - cache, "open_files": 5}
+
+    # The first report (the caches filling) is left out of the ranges; the rest swings against the caches.
+    reports = [row(10, 1000, 200), row(25, 2000, 1200), row(50, 2100, 1000), row(75, 2050, 1250), row(100, 2040, 1100)]
+    line = soak.summary(reports, 100, 5, 5)
+    assert line.startswith("soak done: RSS 2000 MiB at 25 steps (a quarter in), 2040 MiB at the end (+40 MiB, +2.0%)")
+    assert "2000-2100 MiB from a quarter in; without the caches 800-1100 MiB" in line
+    assert "from a quarter in (800 then, 940 at the end)" in line
+    assert line.endswith("open files 5 before, 5 at the end, 5 with the last env closed")

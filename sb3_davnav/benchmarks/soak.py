@@ -181,17 +181,26 @@ def run(
         steps = done
     finally:
         stepping.close()  # closes the last env
+    print_fn(summary(reports, steps, files_before, open_files()))
+    return reports
+
+
+def summary(reports: list[dict[str, float]], steps: int, files_before: int, files_after: int) -> str:
+    """The last line of a soak: RSS a quarter in (the caches have filled) against the end, and
+    the range of RSS and of the rest (RSS minus the caches' arrays) over the reports from a
+    quarter in. The rest swings against the caches (memory they free stays with the
+    allocator for their next entries), so its range says more than its two end points."""
     filled = next((r for r in reports if r["steps"] >= steps / 4), reports[0])
+    late = reports[reports.index(filled):]
     end = reports[-1]
     growth = end["rss_mib"] - filled["rss_mib"]
-    rest = end["rest_mib"] - filled["rest_mib"]
-    print_fn(f"soak done: RSS {filled['rss_mib']:.0f} MiB at {int(filled['steps']):,} steps (a quarter in), "
-             f"{end['rss_mib']:.0f} MiB at the end ({growth:+.0f} MiB, {100 * growth / filled['rss_mib']:+.1f}%); "
-             f"without the caches {filled['rest_mib']:.0f} -> {end['rest_mib']:.0f} MiB ({rest:+.0f} MiB, "
-             f"{100 * rest / max(filled['rest_mib'], 1e-9):+.1f}%); "
-             f"open files {files_before} before, {end['open_files']} at the end, "
-             f"{open_files()} with the last env closed")
-    return reports
+    rss = [r["rss_mib"] for r in late]
+    rest = [r["rest_mib"] for r in late]
+    return (f"soak done: RSS {filled['rss_mib']:.0f} MiB at {int(filled['steps']):,} steps (a quarter in), "
+            f"{end['rss_mib']:.0f} MiB at the end ({growth:+.0f} MiB, {100 * growth / filled['rss_mib']:+.1f}%), "
+            f"{min(rss):.0f}-{max(rss):.0f} MiB from a quarter in; without the caches {min(rest):.0f}-{max(rest):.0f} "
+            f"MiB from a quarter in ({filled['rest_mib']:.0f} then, {end['rest_mib']:.0f} at the end); "
+            f"open files {files_before} before, {end['open_files']} at the end, {files_after} with the last env closed")
 
 
 def main(steps: int = 1_000_000, report_every: int = 50_000, block: int = 2_000, seed: int = 0) -> None:
