@@ -18,19 +18,21 @@ behaviour-cloning warm start and a curriculum. Two are named:
     - *behaviour cloning first*: the run records 20,000 decisions in its own envs, half of
       them taken by the shortest-path oracle and half random open waypoints (so the data
       also holds the way back from mistakes), and clones the oracle's action at every one
-      (12 epochs on sequences of 64 decisions); PPO then starts from that policy;
-    - *an imitation term* in PPO, toward the oracle's action on the agent's own states,
-      decaying from 0.5 to 0 over the run, so the first PPO updates do not undo the
-      cloning while the value function is still untrained;
+      (12 epochs on sequences of 64 decisions); no PPO by default (``timesteps=0``);
     - *audio the small networks can read*: the spectrogram on a log scale as mid (level)
       and side (interaural level difference) channels, averaged over time per band and
       through an MLP (``audio_encoder="spectrum"``), and the action mask as an input of the
-      recurrent core;
+      recurrent core (the ablations found the raw spectrogram, ``audio_normalization="none"``,
+      better on two seeds, and the mask input worth nothing measurable; the recipe keeps
+      both until the learning benchmark is rerun without them);
     - *SB3's orthogonal initialisation off*: its 0.01 gain on the action head scales every
       gradient into the recurrent core and the encoders down a hundredfold at the start
-      (cloning reached 43 % agreement with it after 4 epochs, 58 % without);
-    - *PPO for short runs*: a constant learning rate of 2.5e-4 and clip 0.1, 128-step
-      rollouts of 4 envs in two minibatches, entropy 0.01.
+      (with it the cloning stalls near 47 % agreement and the policy never succeeds);
+    - *PPO, when asked for* (``--timesteps``): a constant learning rate of 1e-4 and clip 0.1,
+      128-step rollouts of 4 envs in two minibatches, entropy 0.01, an imitation term toward
+      the oracle's action on the agent's own states (``imitation_coef=1.0``) and a value
+      warm-up (``value_warmup=5``), so the first updates do not undo the cloning while the
+      value function is still untrained.
 """
 
 from __future__ import annotations
@@ -104,7 +106,7 @@ RECIPES: dict[str, Recipe] = {
     ),
     "cpu": Recipe(
         name="cpu",
-        summary="behaviour cloning of the oracle, then PPO with a decaying imitation term; "
+        summary="behaviour cloning of the oracle (PPO after it optional, with an imitation term); "
         "log mid/side audio, spectrum audio encoder, mask features (learns in minutes on 2 cores)",
         hyperparams={
             "learning_rate": 1e-4,
