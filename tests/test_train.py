@@ -131,7 +131,8 @@ def test_a_killed_run_resumes_past_damaged_files_and_logs_no_step_twice(tmp_path
     (tmp_path / "best" / "best_model.json").write_text('{"score": 0.')  # torn by an older version
     cfg.callbacks, cfg.timesteps = [], 600
     capsys.readouterr()
-    result = run_training(cfg, tmp_path, resume=True, progress=False)
+    with pytest.warns(UserWarning, match="best_model.json cannot be read .*JSONDecodeError.*counts as the best so far"):
+        result = run_training(cfg, tmp_path, resume=True, progress=False)
     out = capsys.readouterr()
     assert "cannot read" in out.err and "step_0000000450.zip" in out.err
     assert "continuing from step_0000000300.zip" in out.err and "resuming" in out.out
