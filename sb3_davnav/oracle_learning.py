@@ -115,9 +115,13 @@ def learn_from_oracle(
         for index in range(rounds):
             share = settings["expert_share"] * ((rounds - 1 - index) / (rounds - 1) if rounds > 1 else 1.0)
             if progress:
-                rest = "the learner's" if index else "random moves"
-                whose = ("all of them the oracle's" if share >= 1.0 else f"none of them the oracle's: {rest}"
-                         if share <= 0.0 else f"{share:.0%} of them the oracle's, the rest {rest}")
+                others = "the learner's" if index else "random moves"
+                if share >= 1.0:
+                    whose = "all of them the oracle's"
+                elif share <= 0.0:
+                    whose = f"all of them {others}"
+                else:
+                    whose = f"{share:.0%} of them the oracle's, the rest {others}"
                 print(f"learning from the oracle, round {index + 1}/{rounds}: recording {per_round:,} decisions "
                       f"({whose})", flush=True)
             clock = time.perf_counter()

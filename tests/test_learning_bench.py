@@ -5,6 +5,7 @@ learning curve."""
 from __future__ import annotations
 
 import json
+import warnings
 
 import pytest
 
@@ -69,8 +70,6 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
 
 def test_a_table_without_curves_plots_an_empty_figure_without_a_warning(tmp_path):
     # The audio control has no learning curve: its table's figure has nothing to label.
-    import warnings
-
     pytest.importorskip("matplotlib")
     path = tmp_path / "curves.png"
     with warnings.catch_warnings():

@@ -190,9 +190,8 @@ def summary(reports: list[dict[str, float]], steps: int, files_before: int, file
     the range of RSS and of the rest (RSS minus the caches' arrays) over the reports from a
     quarter in. The rest swings against the caches (memory they free stays with the
     allocator for their next entries), so its range says more than its two end points."""
-    filled = next((r for r in reports if r["steps"] >= steps / 4), reports[0])
-    late = reports[reports.index(filled):]
-    end = reports[-1]
+    first = next((i for i, r in enumerate(reports) if r["steps"] >= steps / 4), 0)
+    filled, late, end = reports[first], reports[first:], reports[-1]
     growth = end["rss_mib"] - filled["rss_mib"]
     rss = [r["rss_mib"] for r in late]
     rest = [r["rest_mib"] for r in late]
