@@ -11,7 +11,10 @@ episodes), so every agent meets the same episodes.
 
 :func:`evaluate` runs agents over conditions in parallel worker processes; :func:`markdown_tables`
 lays the means out as the thesis does (SPL, SR, SNA on the static task; DSPL, SR, DSNA on the
-dynamic one, in percent); :func:`write_results` adds a CSV and the per-episode JSON.
+dynamic one, in percent), each with its 95 % confidence interval (:mod:`sb3_davnav.statistics`:
+Wilson for SR, a bootstrap for the path metrics, over seeds and episodes for a result of
+several seeds); :func:`write_results` adds a CSV (means and interval bounds) and the
+per-episode JSON (to recompute them).
 
 The env configs and conditions are in :mod:`sb3_davnav.model_kinds`, model files in
 :mod:`sb3_davnav.model_files`; their names are importable from here as well, as they were
@@ -59,6 +62,7 @@ from sb3_davnav.model_kinds import (
     env_config_for,
     task_env_id,
 )
+from sb3_davnav.statistics import format_interval, metric_interval
 from sb3_davnav.threads import one_thread_in_workers
 from sb3_davnav.validation import check_int
 
@@ -76,6 +80,7 @@ __all__ = [
     "evaluate_in_process",
     "evaluate",
     "summarize",
+    "INTERVAL_METRICS",
     "markdown_tables",
     "write_results",
     # Defined in sb3_davnav.model_kinds and sb3_davnav.model_files; importable from here too.
@@ -104,6 +109,8 @@ TABLE_METRICS: dict[str, tuple[tuple[str, str], ...]] = {
     "static": (("spl", "SPL"), ("success", "SR"), ("sna", "SNA")),
     "dynamic": (("dspl", "DSPL"), ("success", "SR"), ("dsna", "DSNA")),
 }
+# The metrics that get a 95 % confidence interval (sb3_davnav.statistics) in tables and CSV.
+INTERVAL_METRICS: tuple[str, ...] = ("success", "spl", "sna", "dspl", "dsna")
 _EPISODE_FIELDS = ("success", "spl", "sna", "dspl", "dsna", "num_actions", "path_length", "geodesic_start")
 _SUMMARY_FIELDS = (
     "success", "spl", "sna", "dspl", "dsna", "num_actions", "decisions", "path_length", "reward", "collisions",
@@ -300,17 +307,36 @@ def _worker_run(spec: AgentSpec, config: EnvConfig, episodes: list) -> list[dict
 
 @dataclass
 class EvaluationResult:
-    """One agent on one condition: the per-episode records and their means."""
+    """One agent on one condition: the per-episode records and their means. A result of
+    several training seeds (the benchmark's) has ``seed_records``, each seed's records;
+    ``records`` are then all of them, the summary the mean over seeds of each seed's mean,
+    and the intervals over seeds and episodes."""
 
     label: str
     agent: str
     env: EnvConfig
     condition: Condition
     records: list[dict]
+    seed_records: dict[int, list[dict]] = field(default_factory=dict)
+
+    def _groups(self) -> list[list[dict]]:
+        return [recs for recs in self.seed_records.values() if recs] if self.seed_records else [self.records]
 
     @property
     def summary(self) -> dict[str, float]:
-        return summarize(self.records)
+        groups = self._groups()
+        if len(groups) == 1:
+            return summarize(groups[0])
+        summaries = [summarize(recs) for recs in groups]
+        out = {key: float(np.mean([s[key] for s in summaries])) for key in _SUMMARY_FIELDS}
+        return {"episodes": sum(len(recs) for recs in groups), **out}
+
+    @property
+    def intervals(self) -> dict[str, tuple[float, float]]:
+        """The 95 % interval of each of INTERVAL_METRICS (fractions; see
+        :func:`sb3_davnav.statistics.metric_interval`)."""
+        groups = self._groups()
+        return {key: metric_interval(key, [[r[key] for r in recs] for recs in groups]) for key in INTERVAL_METRICS}
 
 
 def summarize(records: Sequence[dict]) -> dict[str, float]:
@@ -374,14 +400,11 @@ def evaluate(
 
 
 # ---------------------------------------------------------------------------- tables
-def _percent(value: float) -> str:
-    return "-" if not np.isfinite(value) else f"{100.0 * value:.1f}"
-
-
-def markdown_tables(results: Sequence[EvaluationResult]) -> str:
+def markdown_tables(results: Sequence[EvaluationResult], intervals: bool = True) -> str:
     """Markdown tables in the thesis's layout: one per (task, scenes, scene split, audio),
     a row per agent, and per sound split the columns SPL, SR, SNA (static) or DSPL, SR,
-    DSNA (dynamic), in percent."""
+    DSNA (dynamic), in percent, each with its 95 % interval (``74.0 [61.9, 84.0]``;
+    ``intervals=False``: the means alone)."""
     groups: dict[tuple, list[EvaluationResult]] = {}
     for result in results:
         key = (result.env.task, result.env.scenes, result.condition.scene_split, result.condition.scenario)
@@ -390,10 +413,14 @@ def markdown_tables(results: Sequence[EvaluationResult]) -> str:
     for (task, scenes, scene_split, scenario), group in groups.items():
         sounds = [s for s in SOUNDS if any(r.condition.sounds == s for r in group)]
         metrics = TABLE_METRICS[task]
-        counts = sorted({len(r.records) for r in group})
+        counts = sorted({len(r._groups()[0]) for r in group})
+        seeds = sorted({len(r._groups()) for r in group})
+        over = f", mean over {'/'.join(map(str, seeds))} seeds" if seeds != [1] else ""
+        how = " (seeds and episodes resampled)" if seeds != [1] else " (Wilson for SR, bootstrap for the rest)"
         title = (
             f"**{task.capitalize()} AudioGoal, {scenario} audio** - {scenes}, {scene_split} scenes, "
-            f"{'/'.join(map(str, counts))} episodes per split, deterministic actions"
+            f"{'/'.join(map(str, counts))} episodes per split{over}, deterministic actions"
+            + (f"; [95 % interval]{how}" if intervals else "")
         )
         header = ["Model"] + [f"{s.capitalize()} {name}" for s in sounds for _key, name in metrics]
         lines = [title, "", "| " + " | ".join(header) + " |", "|:--" + "|--:" * (len(header) - 1) + "|"]
@@ -404,7 +431,8 @@ def markdown_tables(results: Sequence[EvaluationResult]) -> str:
             cells = [label]
             for s in sounds:
                 summary = by_sounds[s].summary if s in by_sounds else {}
-                cells += [_percent(summary.get(key, float("nan"))) for key, _name in metrics]
+                bounds = by_sounds[s].intervals if s in by_sounds and intervals else {}
+                cells += [format_interval(summary.get(key, float("nan")), bounds.get(key)) for key, _name in metrics]
             lines.append("| " + " | ".join(cells) + " |")
         blocks.append("\n".join(lines))
     return "\n\n".join(blocks) + "\n"
@@ -413,12 +441,15 @@ def markdown_tables(results: Sequence[EvaluationResult]) -> str:
 CSV_COLUMNS = (
     "model", "agent", "task", "env_id", "scenes", "scene_split", "sounds", "scenario", "episodes",
     "success", "spl", "sna", "dspl", "dsna", "num_actions", "decisions", "path_length", "reward", "collisions",
+    *(f"{key}_{end}" for key in INTERVAL_METRICS for end in ("low", "high")),
 )
 
 
 def write_results(results: Sequence[EvaluationResult], output_dir: str | os.PathLike) -> dict[str, Path]:
     """Write ``results.md`` (the tables), ``results.csv`` (one row per agent and condition,
-    metrics as fractions) and ``episodes.json`` (every episode's record) to ``output_dir``."""
+    metrics as fractions, with the bounds of their 95 % intervals in ``<metric>_low`` and
+    ``<metric>_high``) and ``episodes.json`` (every episode's record, to recompute them) to
+    ``output_dir``."""
     out = Path(output_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"markdown": out / "results.md", "csv": out / "results.csv", "episodes": out / "episodes.json"}
@@ -438,7 +469,8 @@ def write_results(results: Sequence[EvaluationResult], output_dir: str | os.Path
             "sounds": r.condition.sounds,
             "scenario": r.condition.scenario,
         }
-        writer.writerow({**labels, **{k: v for k, v in r.summary.items() if k in CSV_COLUMNS}})
+        bounds = {f"{k}_{end}": v for k, pair in r.intervals.items() for end, v in zip(("low", "high"), pair)}
+        writer.writerow({**labels, **{k: v for k, v in {**r.summary, **bounds}.items() if k in CSV_COLUMNS}})
         episodes += [{**labels, **record} for record in r.records]
     write_text_atomic(paths["csv"], buffer.getvalue())
     write_text_atomic(paths["episodes"], json.dumps(episodes, indent=1))

@@ -95,7 +95,7 @@ def test_tables_follow_the_thesis_layout():
         _result("Ours", "static", "heard", "complex", _records((0, 0, 0, 0, 0))),
         _result("Ours", "dynamic", "heard", "clean", _records((1, 0.9, 0.6, 0.5, 0.25))),
     ]
-    text = markdown_tables(results)
+    text = markdown_tables(results, intervals=False)
     blocks = text.strip().split("\n\n")
     assert len(blocks) == 3 * 2  # (title, table) per (task, scenario)
     static_clean = blocks[1].splitlines()
@@ -109,6 +109,27 @@ def test_tables_follow_the_thesis_layout():
     assert "mp3d_like, test scenes" in blocks[4]
 
 
+def test_tables_give_each_metric_its_interval():
+    # 5 of 10 succeed: SR 50.0 with the Wilson interval [23.7, 76.3]; the path metric is
+    # constant, so its bootstrap interval has no width.
+    records = _records(*[(1, 0.5, 0.4, 0.5, 0.4)] * 5, *[(0, 0.5, 0.4, 0.5, 0.4)] * 5)
+    text = markdown_tables([_result("Ours", "dynamic", "heard", "clean", records)])
+    title, table = text.strip().split("\n\n")
+    assert "[95 % interval] (Wilson for SR, bootstrap for the rest)" in title
+    assert table.splitlines()[2] == "| Ours | 50.0 [50.0, 50.0] | 50.0 [23.7, 76.3] | 40.0 [40.0, 40.0] |"
+
+
+def test_a_result_of_several_seeds_is_the_mean_over_seeds_with_their_interval():
+    # Seed 0 always succeeds, seed 1 never: SR 50 over seeds, and the interval spans both.
+    seeds = {0: _records(*[(1, 1, 1, 1, 1)] * 4), 1: _records(*[(0, 0, 0, 0, 0)] * 2)}
+    result = _result("Ours", "dynamic", "heard", "clean", seeds[0] + seeds[1])
+    result.seed_records = seeds
+    assert result.summary["success"] == pytest.approx(0.5) and result.summary["episodes"] == 6
+    low, high = result.intervals["success"]
+    assert low == 0.0 and high == 1.0
+    assert "mean over 2 seeds" in markdown_tables([result])
+
+
 def test_results_files_hold_means_and_every_episode(tmp_path):
     results = [
         _result("Ours", "dynamic", "heard", "clean", _records((1, 0.9, 0.6, 0.5, 0.25), (0, 0, 0, 0, 0))),
@@ -119,6 +140,11 @@ def test_results_files_hold_means_and_every_episode(tmp_path):
     assert [r["model"] for r in rows] == ["Ours", "Oracle"]
     assert float(rows[0]["dspl"]) == pytest.approx(0.25) and float(rows[0]["success"]) == pytest.approx(0.5)
     assert rows[0]["task"] == "dynamic" and rows[0]["scenes"] == "mp3d_like" and rows[0]["episodes"] == "2"
+    # Each metric's 95 % interval beside it: Wilson for SR (1 of 2), the bootstrap for DSPL.
+    assert float(rows[0]["success_low"]) == pytest.approx(0.0945, abs=1e-4)
+    assert float(rows[0]["success_high"]) == pytest.approx(0.9055, abs=1e-4)
+    assert 0.0 <= float(rows[0]["dspl_low"]) <= 0.25 <= float(rows[0]["dspl_high"]) <= 0.5
+    assert float(rows[1]["dspl_low"]) == float(rows[1]["dspl_high"]) == pytest.approx(0.9)
     episodes = json.loads(paths["episodes"].read_text())
     assert len(episodes) == 3 and episodes[2]["model"] == "Oracle" and episodes[2]["dspl"] == 0.9
     assert paths["markdown"].read_text() == markdown_tables(results)

@@ -17,7 +17,8 @@ PACKAGE = Path(__file__).resolve().parent.parent / "sb3_davnav"
 LAYERS: list[tuple[str, ...]] = [
     ("sb3_davnav.errors",),
     ("sb3_davnav.validation",),
-    ("sb3_davnav.files", "sb3_davnav.caching", "sb3_davnav.threads", "sb3_davnav.progress"),
+    ("sb3_davnav.files", "sb3_davnav.caching", "sb3_davnav.threads", "sb3_davnav.progress",
+     "sb3_davnav.statistics"),
     ("sb3_davnav.world",),
     ("sb3_davnav.datasets",),
     ("sb3_davnav.envs",),

@@ -1,0 +1,74 @@
+"""The confidence intervals (sb3_davnav.statistics) on hand-made data with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sb3_davnav.statistics import (
+    bootstrap_interval,
+    format_interval,
+    metric_interval,
+    seed_bootstrap_interval,
+    wilson_interval,
+)
+
+
+@pytest.mark.parametrize(
+    "successes, trials, low, high",
+    [
+        # The Wilson score interval at 95 %: 0/10, 5/10, 10/10 as textbooks tabulate them, and
+        # Newcombe's examples (Statistics in Medicine 17, 1998, table I, method 3).
+        (0, 10, 0.0, 0.2775),
+        (5, 10, 0.2366, 0.7634),
+        (10, 10, 0.7225, 1.0),
+        (81, 263, 0.2553, 0.3662),
+        (15, 148, 0.0624, 0.1605),
+        (0, 20, 0.0, 0.1611),
+        (1, 29, 0.0061, 0.1718),
+    ],
+)
+def test_wilson_interval_has_the_textbook_values(successes, trials, low, high):
+    found = wilson_interval(successes, trials)
+    assert found == pytest.approx((low, high), abs=1e-4)
+
+
+def test_wilson_interval_narrows_with_more_episodes_and_has_none_without():
+    assert np.diff(wilson_interval(50, 100)) < np.diff(wilson_interval(5, 10))
+    assert all(np.isnan(wilson_interval(0, 0)))
+
+
+def test_a_bootstrap_of_constant_values_has_zero_width():
+    assert bootstrap_interval([0.4] * 30) == (0.4, 0.4)
+    assert seed_bootstrap_interval([[0.4] * 30, [0.4] * 10]) == pytest.approx((0.4, 0.4))
+
+
+def test_the_bootstraps_are_deterministic_under_a_seed_and_hold_the_mean():
+    values = np.random.default_rng(5).random(80)
+    first, again = bootstrap_interval(values), bootstrap_interval(values)
+    assert first == again and first[0] < values.mean() < first[1]
+    assert bootstrap_interval(values, seed=1) != first
+    groups = [values[:40], values[40:] + 0.2]
+    assert seed_bootstrap_interval(groups) == seed_bootstrap_interval(groups)
+    # One seed: the two-stage bootstrap is the bootstrap over that seed's episodes.
+    assert seed_bootstrap_interval([values]) == pytest.approx(first)
+
+
+def test_the_interval_over_seeds_holds_the_spread_between_seeds():
+    # Within each seed no spread at all; between seeds 0.2 against 0.8: the interval spans them.
+    low, high = seed_bootstrap_interval([[0.2] * 50, [0.8] * 50, [0.5] * 50])
+    assert low == pytest.approx(0.2) and high == pytest.approx(0.8)
+    assert low < 0.5 < high
+
+
+def test_metric_interval_picks_wilson_for_one_seeds_sr_and_the_bootstrap_otherwise():
+    assert metric_interval("success", [[1] * 5 + [0] * 5]) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    assert metric_interval("spl", [[0.5] * 10]) == (0.5, 0.5)
+    assert metric_interval("success", [[1] * 5, [0] * 5]) == pytest.approx((0.0, 1.0))
+    assert all(np.isnan(metric_interval("spl", [[]])))
+
+
+def test_format_interval_reads_as_percent():
+    assert format_interval(0.74, (0.619, 0.84)) == "74.0 [61.9, 84.0]"
+    assert format_interval(0.74) == "74.0"
+    assert format_interval(float("nan"), (0.1, 0.2)) == "-"
