@@ -30,6 +30,7 @@ __all__ = [
     "bootstrap_interval",
     "seed_bootstrap_interval",
     "seed_bootstrap_means",
+    "difference_interval",
     "metric_interval",
     "format_interval",
 ]
@@ -133,3 +134,21 @@ def format_interval(value: float, interval: tuple[float, float] | None = None) -
     if interval is not None and all(np.isfinite(interval)):
         text += f" [{100.0 * interval[0]:.1f}, {100.0 * interval[1]:.1f}]"
     return text
+
+
+def difference_interval(
+    a_per_seed: Sequence[Sequence[float]],
+    b_per_seed: Sequence[Sequence[float]],
+    confidence: float = CONFIDENCE,
+    resamples: int = RESAMPLES,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """The interval of mean(a) - mean(b), each a mean over seeds of per-episode values,
+    bootstrapped apart (two samples: a heard and an unheard split, say)."""
+    a = seed_bootstrap_means(a_per_seed, resamples, seed)
+    b = seed_bootstrap_means(b_per_seed, resamples, seed + 1)
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        return _NAN
+    tail = 100 * (1 - confidence) / 2
+    low, high = np.percentile(a - b, [tail, 100 - tail])
+    return float(low), float(high)

@@ -52,15 +52,20 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
         "  later:\n    model: avnav\n    task: static\n"
     )
     plan = learning.load_plan(plan_file)
-    learning.run_plan(plan, ["tiny"], tmp_path / "runs", progress=False)
+    kept = tmp_path / "kept"
+    learning.run_plan(plan, ["tiny"], tmp_path / "runs", progress=False, summaries=kept)
     bench = json.loads((tmp_path / "runs" / "tiny-seed0" / "bench.json").read_text())
-    assert bench["finished"] and bench["timesteps"] == 0 and bench["command"] == "sb3-davnav bench learning --runs tiny"
-    learning.run_plan(plan, ["tiny"], tmp_path / "runs", progress=False)
+    assert bench["finished"] and bench["timesteps"] == 0
+    assert bench["command"] == f"sb3-davnav bench learning --config {plan_file} --runs tiny"
+    learning.run_plan(plan, ["tiny"], tmp_path / "runs", progress=False, summaries=kept)
     assert "finished already" in capsys.readouterr().out
-    report = learning.write_report(plan, tmp_path / "runs", tmp_path / "docs" / "results.md")
+    # The summary is kept small (no model) and the report needs nothing else.
+    assert not list(kept.rglob("*.zip")) and (kept / "tiny" / "seed0" / "evaluation" / "episodes.json").is_file()
+    assert (kept / "baselines-static-clean" / "episodes.json").is_file()
+    report = learning.write_report(plan, kept, tmp_path / "docs" / "results.md")
     text = report.read_text()
     assert "**Static AudioGoal, clean audio**" in text and "| DAV-Nav (small) |" in text and "| Oracle" in text
-    assert "| tiny | 0 | 30 | 2 |" in text and "Not run yet: later (seed 0)." in text
+    assert "| tiny | replica_like | 0 |" in text and "| 30 | 2 |" in text and "Not run yet: later (seed 0)." in text
     assert (tmp_path / "docs" / "results" / "curves-static.png").stat().st_size > 1000
     pretrain = json.loads((tmp_path / "runs" / "tiny-seed0" / "pretrain.json").read_text())
     assert [p["epoch"] for p in pretrain["validation_curve"]] == [1, 2]
@@ -76,3 +81,146 @@ def test_a_table_without_curves_plots_an_empty_figure_without_a_warning(tmp_path
         warnings.simplefilter("error")
         assert learning._plot({"control": []}, path, "dynamic", "epoch", "SR (%)")
     assert path.stat().st_size > 1000 and not list(tmp_path.glob(".*.tmp.png"))
+
+
+# ---------------------------------------------------------------------------- the report, from fixture summaries
+_PLAN = """\
+final_episodes: 40
+seeds: [0, 1, 2]
+runs:
+  davnav-dynamic: {model: davnav, task: dynamic}
+  avwan-dynamic: {model: avwan, task: dynamic}
+  avnav-dynamic: {model: avnav, task: dynamic}
+  davnav-dynamic-mp3d: {model: davnav, task: dynamic, scenes: mp3d_like, seeds: [0]}
+  avwan-dynamic-mp3d: {model: avwan, task: dynamic, scenes: mp3d_like, seeds: [0]}
+"""
+# Successes out of 40 per (run, sound split): DAV-Nav clearly beats AV-WaN on unheard sounds on
+# replica_like and the AV-Nav intervals overlap DAV-Nav's; on mp3d_like the two overlap.
+_SUCCESSES = {
+    "davnav-dynamic": {"heard": 36, "unheard": 36},
+    "avwan-dynamic": {"heard": 36, "unheard": 8},
+    "avnav-dynamic": {"heard": 34, "unheard": 34},
+    "davnav-dynamic-mp3d": {"heard": 30, "unheard": 20},
+    "avwan-dynamic-mp3d": {"heard": 30, "unheard": 19},
+}
+_LABELS = {"davnav": "DAV-Nav (small)", "avwan": "AV-WaN (small)", "avnav": "AV-Nav (small)"}
+
+
+def _fixture_summaries(root, plan, split="test", successes=_SUCCESSES):
+    """Kept summaries of finished runs, made by hand: what a run's end copies."""
+    for run in plan.runs.values():
+        for seed in run.seeds:
+            folder = root / run.name / f"seed{seed}"
+            (folder / "evaluation").mkdir(parents=True)
+            bench = {"run": run.name, "seed": seed, "finished": True, "seconds": 600.0 + seed, "timesteps": 0,
+                     "command": f"sb3-davnav bench learning --runs {run.name}"}
+            (folder / "bench.json").write_text(json.dumps(bench))
+            pretrain = {"decisions": 1000, "epochs": 2, "agreement": 0.8, "seconds": 500.0, "record_seconds": 10.0,
+                        "validation_curve": [{"epoch": 2, "eval/heard/success": 0.5, "eval/unheard/success": 0.4}]}
+            (folder / "pretrain.json").write_text(json.dumps(pretrain))
+            rows = []
+            for sounds, wins in successes[run.name].items():
+                for i in range(plan.final_episodes):
+                    won = float(i < wins)
+                    rows.append({"model": run.label or _LABELS[run.model], "agent": "final.zip",
+                                 "task": run.task, "env_id": "DynamicAudioGoal-v0", "scenes": run.scenes,
+                                 "scene_split": split, "sounds": sounds, "scenario": "clean", "episode_id": i,
+                                 "success": won, "spl": 0.6 * won, "sna": 0.5 * won, "dspl": 0.6 * won,
+                                 "dsna": 0.5 * won, "num_actions": 20, "decisions": 8, "path_length": 5.0,
+                                 "reward": 1.0, "collisions": 0})
+            (folder / "evaluation" / "episodes.json").write_text(json.dumps(rows))
+
+
+def test_the_report_is_generated_from_kept_summaries_with_intervals(tmp_path):
+    plan_file = tmp_path / "plan.yml"
+    plan_file.write_text(_PLAN)
+    plan = learning.load_plan(plan_file)
+    _fixture_summaries(tmp_path / "kept", plan)
+    text = learning.write_report(plan, tmp_path / "kept", tmp_path / "docs" / "results.md").read_text()
+    # The mean over three seeds with its interval, on replica_like; mp3d_like in a table of its own.
+    assert "replica_like, test scenes, 40 episodes per split, mean over 3 seeds" in text
+    row = next(line for line in text.splitlines() if line.startswith("| DAV-Nav (small) | "))
+    assert row.startswith("| DAV-Nav (small) | 54.0 [") and "| 90.0 [" in row
+    assert "mp3d_like, test scenes, 40 episodes per split" in text
+    # The Runs table: each seed's own figures.
+    for seed in (0, 1, 2):
+        assert f"| avwan-dynamic | replica_like | {seed} | 90.0 / 20.0 | 54.0 / 12.0 |" in text
+    # The thesis's tables for both families, Matterport3D's beside mp3d_like.
+    assert "Matterport3D (beside `mp3d_like`)" in text
+    assert "| DAV-Nav | 63.9 | 95.0 | 36.7 | 29.9 | 46.3 | 17.6 |" in text
+    # Generated twice, the same report: the intervals are seeded.
+    again = learning.write_report(plan, tmp_path / "kept", tmp_path / "docs" / "again.md").read_text()
+    assert again == text
+
+
+def test_what_the_benchmark_says_follows_the_intervals(tmp_path):
+    plan_file = tmp_path / "plan.yml"
+    plan_file.write_text(_PLAN)
+    plan = learning.load_plan(plan_file)
+    _fixture_summaries(tmp_path / "kept", plan)
+    text = learning.write_report(plan, tmp_path / "kept", tmp_path / "results.md").read_text()
+    said = text.split("## What the benchmark says")[1].split("## Against the thesis")[0]
+    replica, mp3d = said.split("**mp3d_like, dynamic task")
+    # replica_like: 90 % against AV-WaN's 20 % separates; against AV-Nav's 85 % it does not.
+    assert "DAV-Nav beats AV-WaN (SR 90.0 [" in replica and "the intervals do not overlap" in replica
+    assert "The intervals overlap: the benchmark cannot tell DAV-Nav and AV-Nav apart (SR 90.0 [" in replica
+    assert "In part:" in replica
+    assert "(The thesis on Replica, unheard SR: DAV-Nav 36.0, AV-WaN 38.7, AV-Nav 35.0.)" in replica
+    # The heard/unheard gap: none for DAV-Nav, against the thesis's +57.1; AV-WaN's +70 is beyond the thesis's +50.1.
+    assert "- DAV-Nav: heard SR 90.0 [" in replica and "gap +0.0 [" in replica
+    assert "Replica +57.1, smaller than the thesis's" in replica
+    assert "gap +70.0 [" in replica and "Replica +50.1, larger than the thesis's" in replica
+    assert "Matterport3D +47.4, like the thesis's: its gap lies inside this interval" in mp3d
+    # mp3d_like, one seed: 50 % against 47.5 % overlap; AV-Nav has no result.
+    assert "The intervals overlap: the benchmark cannot tell DAV-Nav and AV-WaN apart" in mp3d
+    assert "- AV-Nav: no result yet." in mp3d and "Not shown:" in mp3d
+    assert "DAV-Nav beats" not in mp3d
+    # The figures are the data's, not written in: swap the models' results and the verdict turns.
+    swapped = {**_SUCCESSES, "davnav-dynamic": _SUCCESSES["avwan-dynamic"],
+               "avwan-dynamic": _SUCCESSES["davnav-dynamic"]}
+    _fixture_summaries(tmp_path / "swapped", plan, successes=swapped)
+    text = learning.write_report(plan, tmp_path / "swapped", tmp_path / "swapped.md").read_text()
+    assert "AV-WaN beats DAV-Nav (SR 90.0 [" in text and "AV-Nav beats DAV-Nav" in text and "No: " in text
+
+
+def test_a_kept_summary_holds_the_per_episode_results_and_no_model(tmp_path):
+    run = tmp_path / "run"
+    (run / "evaluation").mkdir(parents=True)
+    (run / "checkpoints").mkdir()
+    (run / "final.zip").write_bytes(b"model")
+    (run / "checkpoints" / "model_100_steps.zip").write_bytes(b"model")
+    (run / "bench.json").write_text(json.dumps({"finished": True, "timesteps": 0}))
+    (run / "pretrain.json").write_text(json.dumps({"decisions": 3}, indent=4))
+    episodes = [{"episode_id": 0, "success": 1.0, "spl": 0.5}, {"episode_id": 1, "success": 0.0, "spl": 0.0}]
+    (run / "evaluation" / "episodes.json").write_text(json.dumps(episodes, indent=1))
+    (run / "evaluation" / "results.csv").write_text("model,success,success_low\n")
+    kept = learning.keep_summary(run, tmp_path / "kept" / "r" / "seed0")
+    assert sorted(p.relative_to(kept).as_posix() for p in kept.rglob("*") if p.is_file()) == [
+        "bench.json", "curves.json", "evaluation/episodes.json", "evaluation/results.csv", "pretrain.json"]
+    assert json.loads((kept / "evaluation" / "episodes.json").read_text()) == episodes
+
+
+def test_a_validation_plan_judges_choices_on_validation_episodes_only(tmp_path):
+    plan_file = tmp_path / "plan.yml"
+    plan_file.write_text(
+        "split: val\nfinal_episodes: 40\nseeds: [0, 1]\nbaselines: []\nruns:\n"
+        "  recipe: {model: davnav, task: dynamic, label: 'DAV-Nav (small), recipe'}\n"
+        "  raw_no_mask:\n    model: davnav\n    task: dynamic\n    label: 'DAV-Nav (small), raw, no mask'\n"
+        "    policy_kwargs: {features_extractor_kwargs: {audio_normalization: none, mask_features: false}}\n"
+    )
+    plan = learning.load_plan(plan_file)
+    cfg = learning.run_config(plan, plan.runs["raw_no_mask"], 1)
+    extractor = cfg.policy_kwargs["features_extractor_kwargs"]
+    assert extractor["audio_normalization"] == "none" and extractor["mask_features"] is False
+    assert extractor["audio_encoder"] == "spectrum"  # the recipe's other settings stay
+    assert cfg.label == "DAV-Nav (small), raw, no mask" and cfg.seed == 1
+    assert cfg.final_episodes == 0  # run_training's table is the test set's: the benchmark evaluates on val
+    assert learning._baseline_name(plan, "replica_like", "dynamic", "clean") == "baselines-dynamic-clean-val"
+    _fixture_summaries(tmp_path / "kept", plan, split="val",
+                       successes={"recipe": {"heard": 20, "unheard": 20}, "raw_no_mask": {"heard": 38, "unheard": 22}})
+    text = learning.write_report(plan, tmp_path / "kept", tmp_path / "results.md").read_text()
+    assert "replica_like, val scenes, 40 episodes per split, mean over 2 seeds" in text
+    assert "## What the benchmark says" not in text and "## Against the thesis" not in text
+    choices = text.split("## Which choice wins")[1]
+    assert "DAV-Nav (small), raw, no mask beats DAV-Nav (small), recipe (SR 95.0 [" in choices
+    assert "cannot tell DAV-Nav (small), recipe and DAV-Nav (small), raw, no mask apart (SR 50.0 [" in choices

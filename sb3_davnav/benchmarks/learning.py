@@ -2,20 +2,30 @@
 
     sb3-davnav bench learning                        # every run of the plan, then the report
     sb3-davnav bench learning --runs davnav-dynamic  # one run (resumes it if it was cut off)
-    sb3-davnav bench learning --report-only          # the report from the runs done so far
+    sb3-davnav bench learning --report-only          # the report from the kept summaries
 
-The plan (budgets, seeds, models, tasks; ``sb3_davnav/benchmarks/learning.yml`` by default,
-``--config`` for another) lists runs; each trains one model with its recipe in its own
-folder under ``--log-root`` (``runs/learning/<run>-seed<k>``) and evaluates it on the fixed
-test episodes with heard and unheard sounds. A run that was cut off resumes from its newest
-checkpoint when the command is given again; a finished one is not run twice. The random and
-oracle baselines are evaluated once per table, in the DAV-Nav env.
+The plan (budgets, seeds, models, tasks, scene families; ``sb3_davnav/benchmarks/learning.yml``
+by default, ``--config`` for another) lists runs; each (run, seed) trains one model with its
+recipe in its own folder under ``--log-root`` (``runs/learning/<run>-seed<k>``) and evaluates
+it on the fixed test episodes (``split: val`` in the plan: the validation episodes, for
+choosing a recipe; see docs/learning.md) with heard and unheard sounds. A run that was cut
+off resumes from its newest checkpoint when the command is given again; a finished one is
+not run twice. The random and oracle baselines are evaluated once per table, in the DAV-Nav
+env.
+
+At its end each (run, seed) copies its small summary (``bench.json``, ``pretrain.json``, the
+per-episode results, the PPO curve; no model) to ``--summaries``
+(``docs/results/runs/<run>/seed<k>/`` by default), which is kept in the repository: the report
+is written from there alone, so ``--report-only`` regenerates it on a fresh clone.
 
 The report (``--output``, ``docs/results.md`` by default) holds the tables in the layout of
 the thesis's (SPL, SR, SNA on the static task; DSPL, SR, DSNA on the dynamic one; heard and
-unheard), one row per model, the audio-ablated DAV-Nav and the baselines beside them; a
-table of the runs (seeds, behaviour-cloning decisions, PPO steps, wall time, steps per
-second, the command); and the learning curves as PNG beside it (``results/``).
+unheard), one row per model (the mean over its seeds, with the 95 % interval over seeds and
+episodes), the audio-ablated DAV-Nav and the baselines beside them; a table of the runs (each
+seed's figures, behaviour-cloning decisions, PPO steps, wall time, steps per second, the
+command); the thesis's tables for each scene family; what the benchmark says (does DAV-Nav
+beat AV-WaN and AV-Nav on unheard sounds, is the heard/unheard gap the thesis's), from the
+intervals; and the learning curves as PNG beside it (``results/``).
 """
 
 from __future__ import annotations
@@ -23,16 +33,18 @@ from __future__ import annotations
 import argparse
 import json
 import shlex
+import shutil
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from sb3_davnav.errors import InputError
-from sb3_davnav.evaluation import AgentSpec, EvaluationResult, evaluate, markdown_tables
+from sb3_davnav.evaluation import AgentSpec, EvaluationResult, evaluate, markdown_tables, write_results
 from sb3_davnav.files import write_text_atomic
-from sb3_davnav.model_kinds import MODEL_KINDS, SOUNDS, TASKS, Condition, EnvConfig, env_config_for
+from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, TASKS, Condition, EnvConfig, env_config_for
 from sb3_davnav.run_config import TrainConfig, train_config
+from sb3_davnav.statistics import difference_interval, format_interval
 from sb3_davnav.threads import set_threads, worker_count
 from sb3_davnav.train import env_processes, run_training
 from sb3_davnav.validation import check_choice, check_int
@@ -40,8 +52,12 @@ from sb3_davnav.validation import check_choice, check_int
 __all__ = ["RunPlan", "LearningPlan", "load_plan", "run_plan", "write_report", "main", "DEFAULT_PLAN"]
 
 DEFAULT_PLAN = Path(__file__).with_name("learning.yml")
-_RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "pretrain", "eval_episodes", "seeds")
-_PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "eval_episodes", "baselines", "runs")
+DEFAULT_SUMMARIES = "docs/results/runs"
+_RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "pretrain", "eval_episodes", "seeds",
+             "scenes", "policy_kwargs", "label")
+_PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "eval_episodes", "baselines", "runs",
+              "split")
+_SPLITS = ("test", "val")
 
 
 @dataclass(frozen=True)
@@ -57,6 +73,9 @@ class RunPlan:
     pretrain: dict = field(default_factory=dict)
     seeds: tuple[int, ...] = (0,)
     eval_episodes: int | None = None  # validation episodes of the learning curve; None: the plan's
+    scenes: str = "replica_like"
+    policy_kwargs: dict = field(default_factory=dict)  # over the recipe's (features_extractor_kwargs merged)
+    label: str = ""  # the row's name in the tables; "": the model's label
 
     @property
     def scenario(self) -> str:
@@ -75,6 +94,7 @@ class LearningPlan:
     eval_episodes: int = 20
     baselines: tuple[str, ...] = ("random", "oracle")
     source: str = str(DEFAULT_PLAN)
+    split: str = "test"  # the scenes and sounds of the final evaluation: test, or val (choosing a recipe)
 
 
 def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
@@ -111,16 +131,21 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
             seeds=tuple(check_int("seeds", s, 0) for s in spec.get("seeds", seeds)),
             eval_episodes=(None if spec.get("eval_episodes") is None
                            else check_int(f"run {name} eval_episodes", spec["eval_episodes"], 0, 500)),
+            scenes=check_choice(f"run {name} scenes", spec.get("scenes", data.get("scenes", "replica_like")),
+                                SCENE_FAMILIES),
+            policy_kwargs=dict(spec.get("policy_kwargs") or {}),
+            label=str(spec.get("label") or ""),
         )
     return LearningPlan(
         runs=runs,
         scenes=str(data.get("scenes", "replica_like")),
         profile=str(data.get("profile", "small")),
         recipe=str(data.get("recipe", "cpu")),
-        final_episodes=check_int("final_episodes", data.get("final_episodes", 100), 1, 1000),
+        final_episodes=check_int("final_episodes", data.get("final_episodes", 100), 1, 500),
         eval_episodes=check_int("eval_episodes", data.get("eval_episodes", 20), 0, 500),
         baselines=tuple(data.get("baselines", ("random", "oracle"))),
         source=str(path),
+        split=check_choice("split", data.get("split", "test"), _SPLITS),
     )
 
 
@@ -129,7 +154,7 @@ def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
     cfg = train_config(
         run.model,
         run.task,
-        plan.scenes,
+        run.scenes,
         complex_scenarios=run.complex,
         profile=plan.profile,
         recipe=plan.recipe,
@@ -139,14 +164,24 @@ def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
         # Validation episodes of the learning curve while cloning the oracle.
         eval_episodes=plan.eval_episodes if run.eval_episodes is None else run.eval_episodes,
         save_freq=max(1, run.timesteps // 10) if run.timesteps else 25_000,
-        final_episodes=plan.final_episodes,
+        # On validation the benchmark evaluates the model itself (run_training's table is the test set's).
+        final_episodes=plan.final_episodes if plan.split == "test" else 0,
     )
     if run.pretrain:
         cfg.pretrain.update(run.pretrain)
+    if run.policy_kwargs:
+        extra = dict(run.policy_kwargs)
+        extractor = {**(cfg.policy_kwargs.get("features_extractor_kwargs") or {}),
+                     **(extra.pop("features_extractor_kwargs", None) or {})}
+        cfg.policy_kwargs.update(extra)
+        if extractor:
+            cfg.policy_kwargs["features_extractor_kwargs"] = extractor
     if run.audio_ablation:
         extractor = dict(cfg.policy_kwargs.get("features_extractor_kwargs") or {})
         cfg.policy_kwargs["features_extractor_kwargs"] = {**extractor, "audio_ablation": True}
         cfg.label = cfg.label.replace(")", ", no audio)", 1)
+    if run.label:
+        cfg.label = run.label
     cfg.source = f"learning plan {plan.source}, run {run.name}"
     cfg.check()
     return cfg
@@ -172,9 +207,11 @@ def run_plan(
     names: Sequence[str] | None = None,
     log_root: str | Path = "runs/learning",
     progress: bool = True,
+    summaries: str | Path | None = DEFAULT_SUMMARIES,
 ) -> None:
     """Train and evaluate the runs ``names`` (all by default) that are not finished yet,
-    resuming the ones that were cut off, then evaluate the baselines of their tables."""
+    resuming the ones that were cut off, then evaluate the baselines of their tables; each
+    finished (run, seed) and baseline is copied, small, to ``summaries`` (None: not)."""
     log_root = Path(log_root)
     names = list(names or plan.runs)
     for name in names:
@@ -186,6 +223,8 @@ def run_plan(
             bench = _read_json(_bench_file(log_dir)) or {"segments": []}
             if bench.get("finished"):
                 print(f"{log_dir}: finished already ({bench['seconds'] / 60:.1f} min)")
+                if summaries is not None:
+                    keep_summary(log_dir, _summary_dir(Path(summaries), run, seed))
                 continue
             cfg = run_config(plan, run, seed)
             resume = (log_dir / "run.json").is_file()
@@ -193,6 +232,8 @@ def run_plan(
             set_threads(None, env_processes(cfg))
             started = time.time()
             result = run_training(cfg, log_dir, resume=resume, progress=progress, baselines=False)
+            if plan.split != "test":
+                _evaluate_run(plan, run, cfg, result.model_path, log_dir, progress)
             bench["segments"].append({"started": started, "seconds": round(result.seconds, 1)})
             bench.update(
                 run=run.name,
@@ -200,31 +241,96 @@ def run_plan(
                 finished=True,
                 seconds=round(sum(s["seconds"] for s in bench["segments"]), 1),
                 timesteps=cfg.timesteps,
-                command=_command(run.name),
+                command=_command(plan, run.name),
             )
             write_text_atomic(_bench_file(log_dir), json.dumps(bench, indent=1))
-    for task, scenario in sorted({(plan.runs[n].task, plan.runs[n].scenario) for n in names}):
-        _baselines(plan, task, scenario, log_root, progress)
+            if summaries is not None:
+                keep_summary(log_dir, _summary_dir(Path(summaries), run, seed))
+    for scenes, task, scenario in sorted({_table_key(plan.runs[n]) for n in names}):
+        folder = _baselines(plan, scenes, task, scenario, log_root, progress)
+        if folder is not None and summaries is not None:
+            target = Path(summaries) / _baseline_name(plan, scenes, task, scenario)
+            target.mkdir(parents=True, exist_ok=True)
+            _copy_json(folder / "episodes.json", target / "episodes.json")
 
 
-def _command(name: str) -> str:
-    return f"sb3-davnav bench learning --runs {shlex.quote(name)}"
+def _evaluate_run(plan: LearningPlan, run: RunPlan, cfg: TrainConfig, model: Path, log_dir: Path,
+                  progress: bool) -> None:
+    """The final table of a run on ``plan.split``'s episodes (validation: val scenes, val sounds
+    for 'unheard'), written where run_training writes the test set's."""
+    scenarios = ["clean", "complex"] if run.complex else ["clean"]
+    conditions = [Condition(sounds, scenario, plan.split) for scenario in scenarios for sounds in SOUNDS]
+    agents = [AgentSpec(str(model), cfg.env, cfg.label, device="cpu")]
+    results = evaluate(agents, conditions, plan.final_episodes, workers=worker_count(cfg.workers), progress=progress)
+    write_results(results, log_dir / "evaluation")
+    print("\n" + markdown_tables(results))
 
 
-def _baseline_env(plan: LearningPlan, task: str, scenario: str) -> EnvConfig:
-    return env_config_for("davnav", task=task, scenes=plan.scenes, complex_scenarios=scenario == "complex", map_size=64)
+def _command(plan: LearningPlan, name: str) -> str:
+    config = "" if Path(plan.source) == DEFAULT_PLAN else f" --config {shlex.quote(plan.source)}"
+    return f"sb3-davnav bench learning{config} --runs {shlex.quote(name)}"
 
 
-def _baselines(plan: LearningPlan, task: str, scenario: str, log_root: Path, progress: bool) -> None:
-    folder = log_root / f"baselines-{task}-{scenario}"
-    if (folder / "episodes.json").is_file() or not plan.baselines:
-        return
-    env = _baseline_env(plan, task, scenario)
+def _table_key(run: RunPlan) -> tuple[str, str, str]:
+    return run.scenes, run.task, run.scenario
+
+
+def _baseline_name(plan: LearningPlan, scenes: str, task: str, scenario: str) -> str:
+    # replica_like's test baselines keep the folder name they had before scene families and splits.
+    name = f"baselines-{task}-{scenario}" if scenes == "replica_like" else f"baselines-{scenes}-{task}-{scenario}"
+    return name if plan.split == "test" else f"{name}-{plan.split}"
+
+
+def _baseline_env(scenes: str, task: str, scenario: str) -> EnvConfig:
+    return env_config_for("davnav", task=task, scenes=scenes, complex_scenarios=scenario == "complex", map_size=64)
+
+
+def _baselines(plan: LearningPlan, scenes: str, task: str, scenario: str, log_root: Path,
+               progress: bool) -> Path | None:
+    """Evaluate the baselines of a table once; their folder (None: the plan has none)."""
+    if not plan.baselines:
+        return None
+    folder = log_root / _baseline_name(plan, scenes, task, scenario)
+    if (folder / "episodes.json").is_file():
+        return folder
+    env = _baseline_env(scenes, task, scenario)
     agents = [AgentSpec(name, env, f"{name.capitalize()} (3x3 waypoints)") for name in plan.baselines]
-    conditions = [Condition(sounds, scenario, "test") for sounds in SOUNDS]
+    conditions = [Condition(sounds, scenario, plan.split) for sounds in SOUNDS]
     results = evaluate(agents, conditions, plan.final_episodes, workers=worker_count(0), progress=progress)
     folder.mkdir(parents=True, exist_ok=True)
     write_text_atomic(folder / "episodes.json", json.dumps(_records(results), indent=1))
+    return folder
+
+
+# ---------------------------------------------------------------------------- summaries
+def _summary_dir(summaries: Path, run: RunPlan, seed: int) -> Path:
+    return summaries / run.name / f"seed{seed}"
+
+
+def _copy_json(source: Path, target: Path) -> None:
+    """``source`` rewritten compactly at ``target`` (if it is there)."""
+    data = _read_json(source)
+    if data is not None:
+        write_text_atomic(target, json.dumps(data, separators=(",", ":")))
+
+
+def keep_summary(log_dir: Path, target: Path) -> Path:
+    """Copy a finished run's small summary (no model, no checkpoint, no TensorBoard events)
+    to ``target``: ``bench.json``, ``pretrain.json``, ``evaluation/episodes.json`` and
+    ``results.csv``/``results.md``, and ``curves.json`` (the PPO phase's training success);
+    everything the report reads."""
+    target.mkdir(parents=True, exist_ok=True)
+    for name in ("bench.json", "pretrain.json"):
+        _copy_json(log_dir / name, target / name)
+    (target / "evaluation").mkdir(exist_ok=True)
+    _copy_json(log_dir / "evaluation" / "episodes.json", target / "evaluation" / "episodes.json")
+    for name in ("results.csv", "results.md"):
+        if (log_dir / "evaluation" / name).is_file():
+            shutil.copyfile(log_dir / "evaluation" / name, target / "evaluation" / name)
+    bench = _read_json(log_dir / "bench.json") or {}
+    curve = _curve(log_dir, "nav/success") if bench.get("timesteps") else []
+    write_text_atomic(target / "curves.json", json.dumps({"nav/success": curve}))
+    return target
 
 
 def _records(results: Sequence[EvaluationResult]) -> list[dict]:
@@ -237,9 +343,9 @@ def _records(results: Sequence[EvaluationResult]) -> list[dict]:
 
 
 # ---------------------------------------------------------------------------- the report
-# The thesis's figures on Replica (full models, 7.5M PPO steps, clean audio in training and
-# evaluation): its tables "static" and "dynamic" without complex scenarios, the rows of the
-# models trained on clean audio. Heard SPL/DSPL, SR, SNA/DSNA, then unheard.
+# The thesis's figures (full models, 7.5M PPO steps, clean audio in training and evaluation):
+# its tables "static" and "dynamic" without complex scenarios, the rows of the models trained
+# on clean audio, Replica's columns and MP3D's. Heard SPL/DSPL, SR, SNA/DSNA, then unheard.
 THESIS_REPLICA: dict[str, dict[str, tuple[float, ...]]] = {
     "static": {
         "AV-Nav": (54.1, 73.9, 30.3, 34.1, 51.1, 16.7),
@@ -252,6 +358,40 @@ THESIS_REPLICA: dict[str, dict[str, tuple[float, ...]]] = {
         "DAV-Nav": (62.4, 93.1, 33.6, 23.1, 36.0, 12.4),
     },
 }
+THESIS_MP3D: dict[str, dict[str, tuple[float, ...]]] = {
+    "static": {
+        "AV-Nav": (53.7, 69.8, 30.2, 28.3, 38.2, 14.8),
+        "AV-WaN": (55.4, 81.4, 44.0, 39.6, 56.6, 31.1),
+        "DAV-Nav": (66.2, 86.7, 48.5, 46.3, 60.6, 33.8),
+    },
+    "dynamic": {
+        "AV-Nav": (39.9, 70.1, 16.4, 21.8, 38.7, 8.8),
+        "AV-WaN": (57.9, 85.8, 34.9, 26.2, 38.4, 16.0),
+        "DAV-Nav": (63.9, 95.0, 36.7, 29.9, 46.3, 17.6),
+    },
+}
+# Each embedded scene family stands in for one of the thesis's datasets.
+THESIS: dict[str, tuple[str, dict[str, dict[str, tuple[float, ...]]]]] = {
+    "replica_like": ("Replica", THESIS_REPLICA),
+    "mp3d_like": ("Matterport3D", THESIS_MP3D),
+}
+_THESIS_MODELS = ("DAV-Nav", "AV-WaN", "AV-Nav")
+_METRIC_NAMES = {"success": "SR", "spl": "SPL", "sna": "SNA", "dspl": "DSPL", "dsna": "DSNA"}
+
+
+def _primary(task: str) -> str:
+    return "dspl" if task == "dynamic" else "spl"
+
+
+def _thesis_model(label: str) -> str | None:
+    """The thesis's model a row is (``DAV-Nav (small)``: DAV-Nav); None for the controls,
+    the complex-trained models, the baselines and renamed rows."""
+    if "no audio" in label:
+        return None
+    return next((m for m in _THESIS_MODELS if label == m or (label.startswith(m + " (") and label.endswith(")"))),
+                None)
+
+
 def _gap_text(agreements: Sequence[float]) -> str:
     """Why the figures differ from the thesis's; ``agreements``: the runs' final agreement
     with the oracle on their recorded decisions."""
@@ -263,11 +403,11 @@ def _gap_text(agreements: Sequence[float]) -> str:
     else:
         how = f"imitates the oracle at {100 * found[0]:.0f}-{100 * found[-1]:.0f} % agreement (by run)"
     return (
-        "The thesis trains the full models with PPO for 7.5M steps on the real Replica scenes and "
-        "SoundSpaces sounds; these runs clone the shortest-path oracle into the small models for "
-        "minutes on the embedded `replica_like` stand-ins. Where SR comes close to the thesis's or "
-        "above it on unheard sounds, the stand-ins are the reason: procedural homes are smaller and "
-        "simpler, and procedural unheard sounds differ less from the heard ones than real ones do. "
+        "The thesis trains the full models with PPO for 7.5M steps on the real Replica and Matterport3D "
+        "scenes and SoundSpaces sounds; these runs clone the shortest-path oracle into the small models for "
+        "minutes on the embedded `replica_like` and `mp3d_like` stand-ins. Where SR comes close to the "
+        "thesis's or above it on unheard sounds, the stand-ins are the reason: procedural homes are smaller "
+        "and simpler, and procedural unheard sounds differ less from the heard ones than real ones do. "
         f"Where SPL/DSPL stays below, the cloned policy is the reason: it {how} "
         "and pays for each disagreement with detours. See docs/learning.md."
     )
@@ -276,60 +416,190 @@ def _gap_text(agreements: Sequence[float]) -> str:
 def _audio_control(results: Sequence[EvaluationResult]) -> list[str]:
     """A line per (task, scenario, sounds) where a model and its audio-ablated control both
     ran: how many times the control's SR the model's is."""
-    found: dict[tuple, dict[bool, float]] = {}
+    found: dict[tuple, dict[bool, EvaluationResult]] = {}
     for result in results:
         if result.agent in ("random", "oracle"):
             continue
         ablated = "no audio" in result.label
         base = result.label.replace(", no audio", "")
-        key = (base, result.env.task, result.condition.scenario, result.condition.sounds)
-        found.setdefault(key, {})[ablated] = result.summary["success"]
+        key = (base, result.env.scenes, result.env.task, result.condition.scenario, result.condition.sounds)
+        found.setdefault(key, {})[ablated] = result
     lines = []
-    for (label, task, scenario, sounds), rates in sorted(found.items()):
-        if True in rates and False in rates:
+    for (label, scenes, task, scenario, sounds), pair in sorted(found.items()):
+        if True in pair and False in pair:
+            rates = {k: r.summary["success"] for k, r in pair.items()}
             ratio = f"{rates[False] / rates[True]:.1f}x" if rates[True] > 0 else "the control never succeeded"
-            lines.append(f"- {label}, {task} {scenario}, {sounds}: SR {100 * rates[False]:.1f} with audio, "
-                         f"{100 * rates[True]:.1f} with the spectrogram zeroed ({ratio})")
+            lines.append(
+                f"- {label}, {scenes}, {task} {scenario}, {sounds}: SR "
+                f"{format_interval(rates[False], pair[False].intervals['success'])} with audio, "
+                f"{format_interval(rates[True], pair[True].intervals['success'])} with the spectrogram zeroed ({ratio})"
+            )
     return lines
 
 
-def _thesis_tables(tasks: Sequence[str]) -> list[str]:
+def _thesis_tables(families: Sequence[str], tasks: Sequence[str]) -> list[str]:
     lines = []
-    for task in tasks:
-        path = "DSPL" if task == "dynamic" else "SPL"
-        nav = "DSNA" if task == "dynamic" else "SNA"
-        lines += [
-            f"**The thesis, {task} AudioGoal, clean audio** - Replica, full models, 7.5M PPO steps",
-            "",
-            f"| Model | Heard {path} | Heard SR | Heard {nav} | Unheard {path} | Unheard SR | Unheard {nav} |",
-            "|:--|--:|--:|--:|--:|--:|--:|",
-            *(f"| {model} | " + " | ".join(f"{v:.1f}" for v in values) + " |"
-              for model, values in THESIS_REPLICA[task].items()),
-            "",
-        ]
+    for scenes in families:
+        if scenes not in THESIS:
+            continue
+        dataset, figures = THESIS[scenes]
+        for task in tasks:
+            path = "DSPL" if task == "dynamic" else "SPL"
+            nav = "DSNA" if task == "dynamic" else "SNA"
+            lines += [
+                f"**The thesis, {task} AudioGoal, clean audio** - {dataset} (beside `{scenes}`), full models, "
+                "7.5M PPO steps",
+                "",
+                f"| Model | Heard {path} | Heard SR | Heard {nav} | Unheard {path} | Unheard SR | Unheard {nav} |",
+                "|:--|--:|--:|--:|--:|--:|--:|",
+                *(f"| {model} | " + " | ".join(f"{v:.1f}" for v in values) + " |"
+                  for model, values in figures[task].items()),
+                "",
+            ]
     return lines
 
 
 def _gaps(results: Sequence[EvaluationResult]) -> list[str]:
-    """One line per model result on clean audio: its SR and SPL/DSPL against the thesis's."""
+    """One line per model result on clean audio: its SR and SPL/DSPL (with their intervals)
+    against the thesis's on the dataset its scene family stands in for."""
     lines = []
     for result in results:
         if result.agent in ("random", "oracle") or result.condition.scenario != "clean":
             continue
-        task = result.env.task
-        model = next((m for m in THESIS_REPLICA[task] if result.label.startswith(m + " ")), None)
+        scenes, task = result.env.scenes, result.env.task
+        if scenes not in THESIS:
+            continue
+        dataset, figures = THESIS[scenes]
+        model = next((m for m in figures[task] if result.label.startswith(m + " ")), None)
         if model is None or "no audio" in result.label:
             continue
-        thesis = THESIS_REPLICA[task][model]
+        thesis = figures[task][model]
         offset = 0 if result.condition.sounds == "heard" else 3
-        summary = result.summary
-        primary = "dspl" if task == "dynamic" else "spl"
+        summary, bounds = result.summary, result.intervals
+        primary = _primary(task)
         lines.append(
-            f"- {result.label}, {task}, {result.condition.sounds}: SR {100 * summary['success']:.1f} "
-            f"(thesis {thesis[offset + 1]:.1f}, {100 * summary['success'] - thesis[offset + 1]:+.1f}), "
-            f"{primary.upper()} {100 * summary[primary]:.1f} (thesis {thesis[offset]:.1f}, "
+            f"- {result.label}, {scenes}, {task}, {result.condition.sounds}: SR "
+            f"{format_interval(summary['success'], bounds['success'])} "
+            f"({dataset} {thesis[offset + 1]:.1f}, {100 * summary['success'] - thesis[offset + 1]:+.1f}), "
+            f"{primary.upper()} {format_interval(summary[primary], bounds[primary])} ({dataset} {thesis[offset]:.1f}, "
             f"{100 * summary[primary] - thesis[offset]:+.1f})"
         )
+    return lines
+
+
+def _versus(a: EvaluationResult, b: EvaluationResult, key: str, a_name: str, b_name: str) -> tuple[int, str]:
+    """+1 when ``a``'s interval of ``key`` lies above ``b``'s, -1 below, 0 when they overlap;
+    and a sentence that says which, with the figures."""
+    ia, ib = a.intervals[key], b.intervals[key]
+    first, second = format_interval(a.summary[key], ia), format_interval(b.summary[key], ib)
+    name = _METRIC_NAMES[key]
+    if ia[0] > ib[1]:
+        return 1, f"{a_name} beats {b_name} ({name} {first} against {second}; the intervals do not overlap)"
+    if ia[1] < ib[0]:
+        return -1, f"{b_name} beats {a_name} ({name} {second} against {first}; the intervals do not overlap)"
+    return 0, (f"the intervals overlap: the benchmark cannot tell {a_name} and {b_name} apart "
+               f"({name} {first} against {second})")
+
+
+def _per_seed(result: EvaluationResult, key: str) -> list[list[float]]:
+    groups = result.seed_records.values() if result.seed_records else [result.records]
+    return [[r[key] for r in recs] for recs in groups if recs]
+
+
+def _claim(results: Sequence[EvaluationResult]) -> list[str]:
+    """What the benchmark says about the thesis's central claim, per scene family and task,
+    from the intervals: does DAV-Nav beat AV-WaN and AV-Nav on unheard sounds? And is each
+    model's heard/unheard gap the thesis's?"""
+    rows: dict[tuple, dict[str, dict[str, EvaluationResult]]] = {}
+    for result in results:
+        model = _thesis_model(result.label)
+        if model is None or result.agent in ("random", "oracle") or result.condition.scenario != "clean":
+            continue
+        key = (result.env.scenes, result.env.task)
+        rows.setdefault(key, {}).setdefault(model, {})[result.condition.sounds] = result
+    lines: list[str] = []
+    order = sorted(rows.items(), key=lambda item: (item[0][0] != "replica_like", item[0][0], item[0][1] != "static"))
+    for (scenes, task), models in order:
+        primary = _primary(task)
+        dataset, figures = THESIS.get(scenes, ("", {}))
+        ours = models.get("DAV-Nav", {}).get("unheard")
+        lines.append(f"**{scenes}, {task} task, unheard sounds, clean audio.**")
+        lines.append("")
+        if ours is None:
+            lines += ["DAV-Nav has no result here yet: no answer.", ""]
+        else:
+            verdicts, said = [], []
+            for other in ("AV-WaN", "AV-Nav"):
+                theirs = models.get(other, {}).get("unheard")
+                if theirs is None:
+                    said.append(f"- {other}: no result yet.")
+                    continue
+                for key in ("success", primary):
+                    verdict, text = _versus(ours, theirs, key, "DAV-Nav", other)
+                    verdicts.append(verdict)
+                    said.append(f"- {text[0].upper()}{text[1:]}.")
+            if not verdicts:
+                answer = "No answer yet: neither AV-WaN nor AV-Nav has a result here."
+            elif all(v == 1 for v in verdicts) and len(verdicts) == 4:
+                answer = f"Yes: DAV-Nav beats AV-WaN and AV-Nav on SR and {primary.upper()}."
+            elif all(v == 0 for v in verdicts):
+                answer = "Not shown: every interval overlaps its rival's, so the benchmark cannot tell them apart."
+            elif any(v == -1 for v in verdicts) and not any(v == 1 for v in verdicts):
+                answer = "No: a baseline model beats DAV-Nav where the intervals separate, and it wins nowhere."
+            else:
+                answer = "In part: DAV-Nav wins some comparisons; where the intervals overlap it is not shown."
+            if figures:
+                thesis = ", ".join(f"{m} {figures[task][m][4]:.1f}" for m in _THESIS_MODELS)
+                answer += f" (The thesis on {dataset}, unheard SR: {thesis}.)"
+            lines += [answer, "", *said, ""]
+        gaps = []
+        for model in _THESIS_MODELS:
+            pair = models.get(model, {})
+            if "heard" not in pair or "unheard" not in pair:
+                continue
+            heard, unheard = pair["heard"], pair["unheard"]
+            gap = heard.summary["success"] - unheard.summary["success"]
+            low, high = difference_interval(_per_seed(heard, "success"), _per_seed(unheard, "success"))
+            text = (f"- {model}: heard SR {format_interval(heard.summary['success'], heard.intervals['success'])}, "
+                    f"unheard {format_interval(unheard.summary['success'], unheard.intervals['success'])}: "
+                    f"gap {100 * gap:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]")
+            if figures:
+                theirs = (figures[task][model][1] - figures[task][model][4]) / 100
+                if low <= theirs <= high:
+                    how = "like the thesis's: its gap lies inside this interval"
+                elif high < theirs:
+                    how = "smaller than the thesis's: its gap lies above this interval"
+                else:
+                    how = "larger than the thesis's: its gap lies below this interval"
+                text += f"; {dataset} {100 * theirs:+.1f}, {how}"
+            gaps.append(text + ".")
+        if gaps:
+            lines += ["The heard/unheard gap in SR (heard minus unheard, with its 95 % interval):", "", *gaps, ""]
+    return lines
+
+
+def _choices(results: Sequence[EvaluationResult]) -> list[str]:
+    """For a plan on validation episodes: each pair of rows of a table compared on SR and
+    the path metric, from the intervals (which choice wins, or that they cannot be told apart)."""
+    tables: dict[tuple, dict[str, dict[str, EvaluationResult]]] = {}
+    for result in results:
+        if result.agent in ("random", "oracle"):
+            continue
+        key = (result.env.scenes, result.env.task, result.condition.scenario)
+        tables.setdefault(key, {}).setdefault(result.label, {})[result.condition.sounds] = result
+    lines: list[str] = []
+    for (scenes, task, scenario), rows in sorted(tables.items()):
+        labels = list(rows)
+        for sounds in SOUNDS:
+            said = []
+            for i, first in enumerate(labels):
+                for second in labels[i + 1 :]:
+                    if sounds in rows[first] and sounds in rows[second]:
+                        for key in ("success", _primary(task)):
+                            _verdict, text = _versus(rows[first][sounds], rows[second][sounds], key, first, second)
+                            said.append(f"- {text[0].upper()}{text[1:]}.")
+            if said:
+                lines += [f"**{scenes}, {task} task, {sounds} sounds, {scenario} audio.**", "", *said, ""]
     return lines
 
 
@@ -349,6 +619,20 @@ def _results_of(log_dir: Path) -> list[EvaluationResult]:
     ]
 
 
+def _over_seeds(by_seed: dict[int, list[EvaluationResult]]) -> list[EvaluationResult]:
+    """One result per (row, condition) of a run's seeds: all their episodes (each record
+    with its ``seed``), and each seed's in ``seed_records``."""
+    merged: dict[tuple, EvaluationResult] = {}
+    for seed, results in sorted(by_seed.items()):
+        for r in results:
+            key = (r.label, r.condition)
+            if key not in merged:
+                merged[key] = EvaluationResult(r.label, r.agent, r.env, r.condition, [], {})
+            merged[key].seed_records[seed] = r.records
+            merged[key].records += [{**record, "seed": seed} for record in r.records]
+    return list(merged.values())
+
+
 def _baseline_results(folder: Path) -> list[EvaluationResult]:
     data = _read_json(folder / "episodes.json") or []
     return [
@@ -360,8 +644,10 @@ def _baseline_results(folder: Path) -> list[EvaluationResult]:
 
 def _curve(log_dir: Path, tag: str) -> list[tuple[int, float]]:
     """The TensorBoard scalar ``tag`` of a run's PPO phase, as (step, value) points."""
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
+    try:
+        from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    except ImportError:
+        return []
     runs = sorted((log_dir / "tb").glob("DAVNavPPO_*"))
     points: list[tuple[int, float]] = []
     for folder in runs:
@@ -409,11 +695,22 @@ def _plot(curves: dict[str, list[tuple[int, float]]], path: Path, title: str, xl
     return True
 
 
+def _seed_figures(results: Sequence[EvaluationResult], task: str) -> tuple[str, str]:
+    """A seed's SR and path metric, heard / unheard, on clean audio (for the Runs table)."""
+    found = {r.condition.sounds: r.summary for r in results if r.condition.scenario == "clean"}
+    primary = _primary(task)
+    return tuple(  # type: ignore[return-value]
+        " / ".join(f"{100 * found[s][key]:.1f}" if s in found else "-" for s in SOUNDS)
+        for key in ("success", primary)
+    )
+
+
 def write_report(
-    plan: LearningPlan, log_root: str | Path = "runs/learning", output: str | Path = "docs/results.md"
+    plan: LearningPlan, summaries: str | Path = DEFAULT_SUMMARIES, output: str | Path = "docs/results.md"
 ) -> Path:
-    """Write the report of the runs done so far (see the module docstring)."""
-    log_root, output = Path(log_root), Path(output)
+    """Write the report from the runs' kept summaries in ``summaries`` (see the module
+    docstring); the report never reads a run folder, so it regenerates on a fresh clone."""
+    summaries, output = Path(summaries), Path(output)
     figures = output.parent / "results"
     results: list[EvaluationResult] = []
     rows = []
@@ -422,67 +719,93 @@ def write_report(
     missing = []
     agreements: list[float] = []
     for run in plan.runs.values():
+        by_seed: dict[int, list[EvaluationResult]] = {}
         for seed in run.seeds:
-            log_dir = _log_dir(log_root, run, seed)
-            bench = _read_json(_bench_file(log_dir))
-            found = _results_of(log_dir) if bench and bench.get("finished") else []
+            folder = _summary_dir(summaries, run, seed)
+            bench = _read_json(_bench_file(folder))
+            found = _results_of(folder) if bench and bench.get("finished") else []
             if not found:
                 missing.append(f"{run.name} (seed {seed})")
                 continue
-            results += found
-            pretrain = _read_json(log_dir / "pretrain.json") or {}
+            by_seed[seed] = found
+            pretrain = _read_json(folder / "pretrain.json") or {}
             agreements.append(float(pretrain.get("agreement", float("nan"))))
-            label = found[0].label + (f" seed {seed}" if len(run.seeds) > 1 else "") + f" [{run.scenario}]"
+            label = (found[0].label + (f" seed {seed}" if len(run.seeds) > 1 else "")
+                     + f" [{run.scenes}, {run.scenario}]")
             validation = {sounds: _validation_curve(pretrain, sounds) for sounds in SOUNDS}
             for sounds, points in validation.items():
                 cloning[run.task][f"{label}, {sounds}"] = points
-            success = _curve(log_dir, "nav/success") if bench["timesteps"] else []
+            success = (_read_json(folder / "curves.json") or {}).get("nav/success", []) if bench["timesteps"] else []
             if success:
-                ppo[run.task][label] = success
+                ppo[run.task][label] = [tuple(point) for point in success]
             last = " / ".join(f"{100 * points[-1][1]:.0f}" if points else "-" for points in validation.values())
             ppo_seconds = bench["seconds"] - pretrain.get("seconds", 0.0)
             speed = f"{bench['timesteps'] / max(ppo_seconds, 1e-9):.0f}" if bench["timesteps"] else "-"
             record = pretrain.get("record_seconds", 0.0)
+            sr, path = _seed_figures(found, run.task)
             rows.append(
-                f"| {run.name} | {seed} | {pretrain.get('decisions', 0):,} | {pretrain.get('epochs', 0)} "
-                f"| {pretrain.get('agreement', float('nan')):.2f} | {last} "
+                f"| {run.name} | {run.scenes} | {seed} | {sr} | {path} | {pretrain.get('decisions', 0):,} "
+                f"| {pretrain.get('epochs', 0)} | {pretrain.get('agreement', float('nan')):.2f} | {last} "
                 f"| {bench['timesteps']:,} | {bench['seconds'] / 60:.1f} | {pretrain.get('seconds', 0) / 60:.1f} "
                 f"| {pretrain.get('decisions', 0) / max(record, 1e-9):.0f} | {speed} | `{bench['command']}` |"
             )
-    for task, scenario in sorted({(r.task, r.scenario) for r in plan.runs.values()}):
-        results += _baseline_results(log_root / f"baselines-{task}-{scenario}")
+        results += _over_seeds(by_seed)
+    for scenes, task, scenario in sorted({_table_key(r) for r in plan.runs.values()}):
+        results += _baseline_results(summaries / _baseline_name(plan, scenes, task, scenario))
+    families = sorted({r.scenes for r in plan.runs.values()}, key=lambda f: f != "replica_like")
+    seeds = sorted({len(r.seeds) for r in plan.runs.values()})
+    episodes = "test" if plan.split == "test" else "validation (val scenes; unheard: the val sounds)"
     lines = [
-        "# Learning benchmark",
+        "# Learning benchmark" + (" on validation episodes" if plan.split != "test" else ""),
         "",
-        f"Made by `sb3-davnav bench learning` from the plan `{Path(plan.source).name}` (recipe `{plan.recipe}`, "
-        f"{plan.profile} profile, {plan.scenes}); {plan.final_episodes} test episodes per sound split, "
-        "deterministic actions. Heard: the training sounds in the unseen test scenes; unheard: sounds never "
-        "trained on.",
+        f"Made by `sb3-davnav bench learning --report-only` from the plan `{Path(plan.source).name}` "
+        f"(recipe `{plan.recipe}`, {plan.profile} profile, {', '.join(families)}) and the run summaries kept in "
+        f"`{summaries.as_posix()}`; never edited by hand. {plan.final_episodes} {episodes} episodes per sound "
+        f"split, deterministic actions; {'/'.join(map(str, seeds))} training seeds per run, each model's row "
+        "the mean over its seeds with its 95 % interval in brackets (seeds and episodes resampled; with one "
+        "seed: Wilson for SR, the bootstrap over episodes for the rest). Heard: the training sounds in unseen "
+        "scenes; unheard: sounds never trained on.",
         "",
     ]
     lines += [markdown_tables(results) if results else "_No run has finished yet._", ""]
+    split_name = "test" if plan.split == "test" else "val"
     lines += [
         "## Runs",
         "",
-        "| run | seed | cloned decisions | epochs | agreement with the oracle | validation SR heard / unheard (%) "
+        f"| run | scenes | seed | {split_name} SR heard / unheard (%) | {split_name} SPL or DSPL heard / unheard "
+        "| cloned decisions | epochs | agreement with the oracle | validation SR heard / unheard (%) "
         "| PPO steps | wall time (min) | of it learning from the oracle (min) | recorded decisions/s "
         "| PPO steps/s | command |",
-        "|:--|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|:--|",
+        "|:--|:--|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|:--|",
         *rows,
         "",
-        "Wall time includes the final evaluation of the model (the baselines are evaluated once per table, "
-        "apart). Validation SR: the last evaluation during the cloning, on validation episodes.",
+        "Each seed's own figures (clean audio; SPL on the static task, DSPL on the dynamic one). Wall time "
+        "includes the final evaluation of the model (the baselines are evaluated once per table, apart). "
+        "Validation SR: the last evaluation during the cloning, on validation episodes.",
         "",
     ]
     if missing:
         lines += [f"Not run yet: {', '.join(missing)}.", ""]
     tasks = sorted({r.task for r in plan.runs.values()}, reverse=True)
-    lines += ["## Against the thesis", "", *_thesis_tables(tasks)]
-    gaps = _gaps(results) + _audio_control(results)
-    if gaps:
-        lines += ["How far each run is from the thesis's figure for the same model (percentage points), "
-                  "and what the audio bought:", "", *gaps, ""]
-    lines += [_gap_text(agreements), ""]
+    if plan.split == "test":
+        claim = _claim(results)
+        if claim:
+            lines += ["## What the benchmark says", "",
+                      "Generated from the intervals above: a model beats another only where their 95 % intervals "
+                      "do not overlap.", "", *claim]
+        lines += ["## Against the thesis", "", *_thesis_tables(families, tasks)]
+        gaps = _gaps(results) + _audio_control(results)
+        if gaps:
+            lines += ["How far each model is from the thesis's figure for the same model on the dataset its scene "
+                      "family stands in for (percentage points), and what the audio bought:", "", *gaps, ""]
+        lines += [_gap_text(agreements), ""]
+    else:
+        choices = _choices(results)
+        if choices:
+            lines += ["## Which choice wins", "",
+                      "Generated from the intervals above: one choice beats another only where their 95 % "
+                      "intervals do not overlap. Validation episodes only: the test episodes are kept for the "
+                      "final tables.", "", *choices]
     for task in ("dynamic", "static"):
         if cloning[task] and _plot(cloning[task], figures / f"curves-{task}.png",
                                    f"{task.capitalize()} task: learning from the oracle",
@@ -503,7 +826,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--runs", nargs="+", metavar="RUN", help="runs of the plan to do (default: all)")
     parser.add_argument("--log-root", default="runs/learning", help="where the runs live (default runs/learning)")
     parser.add_argument("--output", default="docs/results.md", help="the report (default docs/results.md)")
-    parser.add_argument("--report-only", action="store_true", help="write the report from the runs done so far")
+    parser.add_argument("--summaries", "--keep-summaries", default=DEFAULT_SUMMARIES, metavar="DIR",
+                        help="where each finished run's small summary is copied and the report reads them "
+                             f"(default {DEFAULT_SUMMARIES}, kept in the repository)")
+    parser.add_argument("--report-only", action="store_true",
+                        help="write the report from the kept summaries (no run, no run folder needed)")
 
 
 def main(args: argparse.Namespace | None = None, quick: bool = False) -> None:
@@ -514,6 +841,6 @@ def main(args: argparse.Namespace | None = None, quick: bool = False) -> None:
         args = parser.parse_args([])
     plan = load_plan(args.config)
     if not args.report_only:
-        run_plan(plan, args.runs, args.log_root)
-    path = write_report(plan, args.log_root, args.output)
+        run_plan(plan, args.runs, args.log_root, summaries=args.summaries)
+    path = write_report(plan, args.summaries, args.output)
     print(f"report: {path}")
