@@ -1,12 +1,21 @@
 # The learning benchmark: `sb3-davnav bench learning` (see sb3_davnav/benchmarks/learning.py).
 #
-# Each run trains one small model with the named recipe on replica_like, then evaluates it
-# on the fixed test episodes with heard and unheard sounds (clean audio; complex audio too
-# where the run trains on it). The budgets are sized so that each run takes at most 45
-# minutes on a 2-core CPU (behaviour cloning, PPO and the final evaluation together); a run
-# checkpoints and resumes, so the benchmark can be spread over several sittings.
+# Each run trains one small model with the named recipe on its scene family (replica_like
+# unless it says scenes: mp3d_like) for each of its seeds, then evaluates it on the fixed test
+# episodes with heard and unheard sounds (clean audio; complex audio too where the run trains
+# on it). Every replica_like run has the seeds 0, 1, 2 (the tables give the mean over seeds
+# with its 95 % interval, the Runs table each seed); the mp3d_like runs seed 0 (add seeds
+# where the budget allows). The budgets are sized so that each (run, seed) takes at most 45
+# minutes on a 2-core CPU (behaviour cloning, PPO and the final evaluation together; the
+# complex-audio DAV-Nav took 47.1); each (run, seed) has its own folder, checkpoints and
+# resumes, so the benchmark can be spread over several sittings.
 #
+# Keys of the plan: scenes, profile, recipe, seeds (of every run that names none), split
+# (test, the default; val: the final tables on validation episodes, for choosing a recipe,
+# see docs/learning.md), final_episodes, eval_episodes, baselines, runs.
 # Keys of a run: model (avnav, avwan, davnav), task (static, dynamic), complex (bool),
+# scenes (replica_like, mp3d_like), seeds, label (its row's name), policy_kwargs (over the
+# recipe's; features_extractor_kwargs merged key by key),
 # eval_episodes (validation episodes per split of its learning curve, over the plan's),
 # audio_ablation (bool: the spectrogram zeroed, the control), timesteps (PPO steps after
 # the cloning; 0, the cpu recipe's default: none), pretrain (overrides of the recipe's
@@ -18,7 +27,7 @@
 scenes: replica_like
 profile: small
 recipe: cpu
-seeds: [0]
+seeds: [0, 1, 2]
 final_episodes: 100     # per sound split, the first episodes of the fixed test set
 eval_episodes: 20       # validation episodes per split in each evaluation of the learning curve
 baselines: [random, oracle]
@@ -67,3 +76,58 @@ runs:
     task: static
     timesteps: 0
     pretrain: {decisions: 80000, epochs: 8}
+
+  # Matterport3D-scale scenes (the thesis's MP3D columns beside them): mp3d_like has a 1 m
+  # grid, larger homes and 16 kHz audio. Sized from the replica_like runs (docs/results.md's
+  # Runs table, seed 0: DAV-Nav 40k decisions in 21.2 min of cloning + 2.1 min of evaluation,
+  # AV-WaN 30k in 14.6 + 1.3, AV-Nav 80k in 16.4 + 1.5) and a measurement of the oracle in
+  # both families (40 test episodes each, DAV-Nav env): mp3d_like's decisions cost no more
+  # than replica_like's (268 against 191 decisions/s; the spectrogram is 65x26, not 65x69),
+  # but an episode holds about 1.35x as many (16.0 against 12.2 waypoints, 20.7 against 15.2
+  # primitive steps; 16.4 against 5.9 m). The cloning budgets are raised by about that much,
+  # so the runs see as many episodes as on replica_like, and the final evaluation is counted
+  # 1.4x longer: DAV-Nav 50k decisions about 21.2 * 1.25 + 2.1 * 1.4 = 30 min, AV-WaN 40k
+  # about 14.6 * 1.33 + 1.3 * 1.4 = 21 min, AV-Nav 100k about 16.4 * 1.25 + 1.5 * 1.4 = 23
+  # min: under 45 even if mp3d_like's decisions turn out 1.5x dearer than measured.
+  davnav-dynamic-mp3d:
+    model: davnav
+    task: dynamic
+    scenes: mp3d_like
+    seeds: [0]
+    timesteps: 0
+    pretrain: {decisions: 50000, epochs: 12}
+  davnav-static-mp3d:
+    model: davnav
+    task: static
+    scenes: mp3d_like
+    seeds: [0]
+    timesteps: 0
+    pretrain: {decisions: 50000, epochs: 12}
+  avwan-dynamic-mp3d:
+    model: avwan
+    task: dynamic
+    scenes: mp3d_like
+    seeds: [0]
+    timesteps: 0
+    pretrain: {decisions: 40000, epochs: 12}
+  avwan-static-mp3d:
+    model: avwan
+    task: static
+    scenes: mp3d_like
+    seeds: [0]
+    timesteps: 0
+    pretrain: {decisions: 40000, epochs: 12}
+  avnav-dynamic-mp3d:
+    model: avnav
+    task: dynamic
+    scenes: mp3d_like
+    seeds: [0]
+    timesteps: 0
+    pretrain: {decisions: 100000, epochs: 8}
+  avnav-static-mp3d:
+    model: avnav
+    task: static
+    scenes: mp3d_like
+    seeds: [0]
+    timesteps: 0
+    pretrain: {decisions: 100000, epochs: 8}
