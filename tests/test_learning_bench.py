@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import warnings
+from pathlib import Path
 
 import pytest
 
@@ -15,9 +16,16 @@ from sb3_davnav.errors import InputError
 
 def test_the_packaged_plan_has_the_thesis_models_tasks_and_the_audio_control():
     plan = learning.load_plan()
-    assert {(r.model, r.task) for r in plan.runs.values()} == {
-        (m, t) for m in ("avnav", "avwan", "davnav") for t in ("static", "dynamic")
-    }
+    for scenes in ("replica_like", "mp3d_like"):
+        assert {(r.model, r.task) for r in plan.runs.values() if r.scenes == scenes and not r.audio_ablation} == {
+            (m, t) for m in ("avnav", "avwan", "davnav") for t in ("static", "dynamic")
+        }
+    # Three seeds for every replica_like run, at least seed 0 on mp3d_like.
+    assert all(r.seeds == (0, 1, 2) for r in plan.runs.values() if r.scenes == "replica_like")
+    assert all(0 in r.seeds for r in plan.runs.values() if r.scenes == "mp3d_like")
+    mp3d = plan.runs["davnav-dynamic-mp3d"]
+    assert learning.run_config(plan, mp3d, 0).env.kwargs["scenes"] == "mp3d_like"
+    assert plan.split == "test" and learning.default_paths(plan)[1].as_posix() == "docs/results.md"
     ablated = [r for r in plan.runs.values() if r.audio_ablation]
     assert [(r.model, r.task) for r in ablated] == [("davnav", "dynamic")]
     assert plan.final_episodes >= 50 and plan.recipe == "cpu" and set(plan.baselines) == {"random", "oracle"}
@@ -224,3 +232,16 @@ def test_a_validation_plan_judges_choices_on_validation_episodes_only(tmp_path):
     choices = text.split("## Which choice wins")[1]
     assert "DAV-Nav (small), raw, no mask beats DAV-Nav (small), recipe (SR 95.0 [" in choices
     assert "cannot tell DAV-Nav (small), recipe and DAV-Nav (small), raw, no mask apart (SR 50.0 [" in choices
+
+
+def test_the_validation_plan_of_the_recipe_choice_plays_no_test_episode():
+    plan = learning.load_plan(Path(__file__).resolve().parent.parent / "docs" / "ablations" / "validation.yml")
+    assert plan.split == "val" and plan.final_episodes >= 200 and set(plan.runs) == {"recipe", "raw_no_mask"}
+    assert all(r.seeds == (0, 1) for r in plan.runs.values())
+    summaries, output = learning.default_paths(plan)
+    assert output.parts[-3:] == ("docs", "ablations", "validation.md")
+    assert summaries.parts[-3:] == ("docs", "ablations", "validation-runs")
+    recipe, raw = (learning.run_config(plan, plan.runs[name], 0) for name in ("recipe", "raw_no_mask"))
+    assert recipe.final_episodes == raw.final_episodes == 0  # no test table at the end of training
+    assert recipe.policy_kwargs["features_extractor_kwargs"]["audio_normalization"] == "log"
+    assert raw.policy_kwargs["features_extractor_kwargs"]["mask_features"] is False

@@ -7,6 +7,7 @@ import pytest
 
 from sb3_davnav.statistics import (
     bootstrap_interval,
+    difference_interval,
     format_interval,
     metric_interval,
     seed_bootstrap_interval,
@@ -72,3 +73,11 @@ def test_format_interval_reads_as_percent():
     assert format_interval(0.74, (0.619, 0.84)) == "74.0 [61.9, 84.0]"
     assert format_interval(0.74) == "74.0"
     assert format_interval(float("nan"), (0.1, 0.2)) == "-"
+
+
+def test_the_interval_of_a_difference():
+    # Constant samples: the difference has no width; two clearly apart: the interval excludes 0.
+    assert difference_interval([[0.9] * 20], [[0.4] * 20]) == pytest.approx((0.5, 0.5))
+    low, high = difference_interval([[1] * 36 + [0] * 4] * 3, [[1] * 8 + [0] * 32] * 3)
+    assert 0.5 < low < 0.7 < high < 0.9
+    assert difference_interval([[1, 0]], [[0, 1]]) == difference_interval([[1, 0]], [[0, 1]])

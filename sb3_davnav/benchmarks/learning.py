@@ -761,7 +761,8 @@ def write_report(
         f"Made by `sb3-davnav bench learning --report-only` from the plan `{Path(plan.source).name}` "
         f"(recipe `{plan.recipe}`, {plan.profile} profile, {', '.join(families)}) and the run summaries kept in "
         f"`{summaries.as_posix()}`; never edited by hand. {plan.final_episodes} {episodes} episodes per sound "
-        f"split, deterministic actions; {'/'.join(map(str, seeds))} training seeds per run, each model's row "
+        f"split, deterministic actions; {'/'.join(map(str, seeds))} training seed{'' if seeds == [1] else 's'} per "
+        "run, each model's row "
         "the mean over its seeds with its 95 % interval in brackets (seeds and episodes resampled; with one "
         "seed: Wilson for SR, the bootstrap over episodes for the rest). Heard: the training sounds in unseen "
         "scenes; unheard: sounds never trained on.",
@@ -825,12 +826,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", default=str(DEFAULT_PLAN), help="the plan (default: the packaged learning.yml)")
     parser.add_argument("--runs", nargs="+", metavar="RUN", help="runs of the plan to do (default: all)")
     parser.add_argument("--log-root", default="runs/learning", help="where the runs live (default runs/learning)")
-    parser.add_argument("--output", default="docs/results.md", help="the report (default docs/results.md)")
-    parser.add_argument("--summaries", "--keep-summaries", default=DEFAULT_SUMMARIES, metavar="DIR",
+    parser.add_argument("--output", help="the report (default docs/results.md; for a plan with split: val, "
+                                         "PLAN.md beside the plan)")
+    parser.add_argument("--summaries", "--keep-summaries", metavar="DIR",
                         help="where each finished run's small summary is copied and the report reads them "
-                             f"(default {DEFAULT_SUMMARIES}, kept in the repository)")
+                             f"(default {DEFAULT_SUMMARIES}, kept in the repository; for a plan with split: val, "
+                             "PLAN-runs/ beside the plan)")
     parser.add_argument("--report-only", action="store_true",
                         help="write the report from the kept summaries (no run, no run folder needed)")
+
+
+def default_paths(plan: LearningPlan) -> tuple[Path, Path]:
+    """Where a plan's summaries and report go by default: docs/results/runs and docs/results.md
+    for the benchmark (test episodes); beside the plan file for one on validation episodes, so
+    that choosing a recipe never overwrites the benchmark's report."""
+    if plan.split == "test":
+        return Path(DEFAULT_SUMMARIES), Path("docs/results.md")
+    source = Path(plan.source)
+    return source.with_name(f"{source.stem}-runs"), source.with_suffix(".md")
 
 
 def main(args: argparse.Namespace | None = None, quick: bool = False) -> None:
@@ -840,7 +853,10 @@ def main(args: argparse.Namespace | None = None, quick: bool = False) -> None:
         add_arguments(parser)
         args = parser.parse_args([])
     plan = load_plan(args.config)
+    summaries, output = default_paths(plan)
+    summaries = args.summaries or summaries
+    output = args.output or output
     if not args.report_only:
-        run_plan(plan, args.runs, args.log_root, summaries=args.summaries)
-    path = write_report(plan, args.summaries, args.output)
+        run_plan(plan, args.runs, args.log_root, summaries=summaries)
+    path = write_report(plan, summaries, output)
     print(f"report: {path}")
