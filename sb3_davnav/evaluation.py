@@ -414,9 +414,11 @@ def markdown_tables(results: Sequence[EvaluationResult], intervals: bool = True)
         sounds = [s for s in SOUNDS if any(r.condition.sounds == s for r in group)]
         metrics = TABLE_METRICS[task]
         counts = sorted({len(r._groups()[0]) for r in group})
-        seeds = sorted({len(r._groups()) for r in group})
-        over = f", mean over {'/'.join(map(str, seeds))} seeds" if seeds != [1] else ""
-        how = " (seeds and episodes resampled)" if seeds != [1] else " (Wilson for SR, bootstrap for the rest)"
+        # Rows of several seeds (a benchmark's models) beside rows of one (its baselines).
+        seeds = sorted({len(r._groups()) for r in group if len(r._groups()) > 1})
+        over = f", models: the mean over {'/'.join(map(str, seeds))} seeds" if seeds else ""
+        how = (" (over seeds and episodes; rows of one seed: Wilson for SR, bootstrap for the rest)" if seeds
+               else " (Wilson for SR, bootstrap for the rest)")
         title = (
             f"**{task.capitalize()} AudioGoal, {scenario} audio** - {scenes}, {scene_split} scenes, "
             f"{'/'.join(map(str, counts))} episodes per split{over}, deterministic actions"

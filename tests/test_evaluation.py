@@ -127,7 +127,7 @@ def test_a_result_of_several_seeds_is_the_mean_over_seeds_with_their_interval():
     assert result.summary["success"] == pytest.approx(0.5) and result.summary["episodes"] == 6
     low, high = result.intervals["success"]
     assert low == 0.0 and high == 1.0
-    assert "mean over 2 seeds" in markdown_tables([result])
+    assert "models: the mean over 2 seeds" in markdown_tables([result])
 
 
 def test_results_files_hold_means_and_every_episode(tmp_path):

@@ -137,6 +137,16 @@ def _fixture_summaries(root, plan, split="test", successes=_SUCCESSES):
                                  "dsna": 0.5 * won, "num_actions": 20, "decisions": 8, "path_length": 5.0,
                                  "reward": 1.0, "collisions": 0})
             (folder / "evaluation" / "episodes.json").write_text(json.dumps(rows))
+    # The oracle's table of one (scenes, task, scenario), as run_plan keeps it.
+    oracle = [{"label": "Oracle (3x3 waypoints)", "agent": "oracle", "env_id": "DynamicAudioGoal-v0",
+               "scenes": "replica_like", "sounds": sounds, "scenario": "clean", "scene_split": split,
+               "records": [{"episode_id": i, "success": 1.0, "spl": 1.0, "sna": 1.0, "dspl": 0.9, "dsna": 0.9,
+                            "num_actions": 10, "decisions": 4, "path_length": 5.0, "reward": 1.0, "collisions": 0}
+                           for i in range(plan.final_episodes)]}
+              for sounds in ("heard", "unheard")]
+    name = learning._baseline_name(plan, "replica_like", "dynamic", "clean")
+    (root / name).mkdir(parents=True, exist_ok=True)
+    (root / name / "episodes.json").write_text(json.dumps(oracle))
 
 
 def test_the_report_is_generated_from_kept_summaries_with_intervals(tmp_path):
@@ -146,10 +156,12 @@ def test_the_report_is_generated_from_kept_summaries_with_intervals(tmp_path):
     _fixture_summaries(tmp_path / "kept", plan)
     text = learning.write_report(plan, tmp_path / "kept", tmp_path / "docs" / "results.md").read_text()
     # The mean over three seeds with its interval, on replica_like; mp3d_like in a table of its own.
-    assert "replica_like, test scenes, 40 episodes per split, mean over 3 seeds" in text
+    assert "replica_like, test scenes, 40 episodes per split, models: the mean over 3 seeds" in text
     row = next(line for line in text.splitlines() if line.startswith("| DAV-Nav (small) | "))
     assert row.startswith("| DAV-Nav (small) | 54.0 [") and "| 90.0 [" in row
     assert "mp3d_like, test scenes, 40 episodes per split" in text
+    # The baseline beside them, one evaluation: Wilson for its SR (40 of 40).
+    assert "| Oracle (3x3 waypoints) | 90.0 [90.0, 90.0] | 100.0 [91.2, 100.0] |" in text
     # The Runs table: each seed's own figures.
     for seed in (0, 1, 2):
         assert f"| avwan-dynamic | replica_like | {seed} | 90.0 / 20.0 | 54.0 / 12.0 |" in text
@@ -227,7 +239,7 @@ def test_a_validation_plan_judges_choices_on_validation_episodes_only(tmp_path):
     _fixture_summaries(tmp_path / "kept", plan, split="val",
                        successes={"recipe": {"heard": 20, "unheard": 20}, "raw_no_mask": {"heard": 38, "unheard": 22}})
     text = learning.write_report(plan, tmp_path / "kept", tmp_path / "results.md").read_text()
-    assert "replica_like, val scenes, 40 episodes per split, mean over 2 seeds" in text
+    assert "replica_like, val scenes, 40 episodes per split, models: the mean over 2 seeds" in text
     assert "## What the benchmark says" not in text and "## Against the thesis" not in text
     choices = text.split("## Which choice wins")[1]
     assert "DAV-Nav (small), raw, no mask beats DAV-Nav (small), recipe (SR 95.0 [" in choices
