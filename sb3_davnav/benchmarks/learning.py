@@ -131,8 +131,8 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
             seeds=tuple(check_int("seeds", s, 0) for s in spec.get("seeds", seeds)),
             eval_episodes=(None if spec.get("eval_episodes") is None
                            else check_int(f"run {name} eval_episodes", spec["eval_episodes"], 0, 500)),
-            scenes=check_choice(f"run {name} scenes", spec.get("scenes", data.get("scenes", "replica_like")),
-                                SCENE_FAMILIES),
+            scenes=str(check_choice(f"run {name} scenes", spec.get("scenes", data.get("scenes", "replica_like")),
+                                    SCENE_FAMILIES)),
             policy_kwargs=dict(spec.get("policy_kwargs") or {}),
             label=str(spec.get("label") or ""),
         )
@@ -534,8 +534,8 @@ def _claim(results: Sequence[EvaluationResult]) -> list[str]:
                 if theirs is None:
                     said.append(f"- {other}: no result yet.")
                     continue
-                for key in ("success", primary):
-                    verdict, text = _versus(ours, theirs, key, "DAV-Nav", other)
+                for metric in ("success", primary):
+                    verdict, text = _versus(ours, theirs, metric, "DAV-Nav", other)
                     verdicts.append(verdict)
                     said.append(f"- {text[0].upper()}{text[1:]}.")
             if not verdicts:
@@ -564,14 +564,14 @@ def _claim(results: Sequence[EvaluationResult]) -> list[str]:
                     f"unheard {format_interval(unheard.summary['success'], unheard.intervals['success'])}: "
                     f"gap {100 * gap:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]")
             if figures:
-                theirs = (figures[task][model][1] - figures[task][model][4]) / 100
-                if low <= theirs <= high:
+                thesis_gap = (figures[task][model][1] - figures[task][model][4]) / 100
+                if low <= thesis_gap <= high:
                     how = "like the thesis's: its gap lies inside this interval"
-                elif high < theirs:
+                elif high < thesis_gap:
                     how = "smaller than the thesis's: its gap lies above this interval"
                 else:
                     how = "larger than the thesis's: its gap lies below this interval"
-                text += f"; {dataset} {100 * theirs:+.1f}, {how}"
+                text += f"; {dataset} {100 * thesis_gap:+.1f}, {how}"
             gaps.append(text + ".")
         if gaps:
             lines += ["The heard/unheard gap in SR (heard minus unheard, with its 95 % interval):", "", *gaps, ""]
@@ -595,8 +595,9 @@ def _choices(results: Sequence[EvaluationResult]) -> list[str]:
             for i, first in enumerate(labels):
                 for second in labels[i + 1 :]:
                     if sounds in rows[first] and sounds in rows[second]:
-                        for key in ("success", _primary(task)):
-                            _verdict, text = _versus(rows[first][sounds], rows[second][sounds], key, first, second)
+                        for metric in ("success", _primary(task)):
+                            _verdict, text = _versus(rows[first][sounds], rows[second][sounds], metric, first,
+                                                     second)
                             said.append(f"- {text[0].upper()}{text[1:]}.")
             if said:
                 lines += [f"**{scenes}, {task} task, {sounds} sounds, {scenario} audio.**", "", *said, ""]
