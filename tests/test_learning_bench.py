@@ -4,6 +4,7 @@ learning curve."""
 
 from __future__ import annotations
 
+import csv
 import json
 import warnings
 from pathlib import Path
@@ -168,8 +169,16 @@ def test_the_report_is_generated_from_kept_summaries_with_intervals(tmp_path):
     # The thesis's tables for both families, Matterport3D's beside mp3d_like.
     assert "Matterport3D (beside `mp3d_like`)" in text
     assert "| DAV-Nav | 63.9 | 95.0 | 36.7 | 29.9 | 46.3 | 17.6 |" in text
+    # The CSV beside it: each seed's line and the mean over seeds, with the bounds.
+    rows = list(csv.DictReader((tmp_path / "docs" / "results.csv").open()))
+    davnav = [r for r in rows if r["model"] == "DAV-Nav (small)" and r["scenes"] == "replica_like"
+              and r["sounds"] == "unheard"]
+    assert [r["seed"] for r in davnav] == ["0", "1", "2", "mean"]
+    assert all(float(r["success"]) == pytest.approx(0.9) for r in davnav)
+    assert float(davnav[-1]["success_low"]) < 0.9 < float(davnav[-1]["success_high"])
+    assert [r["seed"] for r in rows if r["model"].startswith("Oracle")] == ["", ""]
     # Generated twice, the same report: the intervals are seeded.
-    again = learning.write_report(plan, tmp_path / "kept", tmp_path / "docs" / "again.md").read_text()
+    again = learning.write_report(plan, tmp_path / "kept", tmp_path / "again" / "results.md").read_text()
     assert again == text
 
 

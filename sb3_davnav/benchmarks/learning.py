@@ -31,6 +31,8 @@ intervals; and the learning curves as PNG beside it (``results/``).
 from __future__ import annotations
 
 import argparse
+import csv
+import io
 import json
 import shlex
 import shutil
@@ -40,7 +42,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sb3_davnav.errors import InputError
-from sb3_davnav.evaluation import AgentSpec, EvaluationResult, evaluate, markdown_tables, write_results
+from sb3_davnav.evaluation import (
+    CSV_COLUMNS,
+    AgentSpec,
+    EvaluationResult,
+    evaluate,
+    markdown_tables,
+    write_results,
+)
 from sb3_davnav.files import write_text_atomic
 from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, TASKS, Condition, EnvConfig, env_config_for
 from sb3_davnav.run_config import TrainConfig, train_config
@@ -706,6 +715,26 @@ def _seed_figures(results: Sequence[EvaluationResult], task: str) -> tuple[str, 
     )
 
 
+def _results_csv(results: Sequence[EvaluationResult]) -> str:
+    """The report's figures as CSV: per row of a table and sound split, one line per seed
+    (its mean and its interval over its episodes) and one ``mean`` line (the mean over seeds
+    and the interval over seeds and episodes); metrics as fractions."""
+    columns = ["seed", *CSV_COLUMNS]
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, extrasaction="ignore")
+    writer.writeheader()
+    for r in results:
+        labels = {"model": r.label, "agent": r.agent, "task": r.env.task, "env_id": r.env.env_id,
+                  "scenes": r.env.scenes, "scene_split": r.condition.scene_split, "sounds": r.condition.sounds,
+                  "scenario": r.condition.scenario}
+        parts = [(str(seed), EvaluationResult(r.label, r.agent, r.env, r.condition, recs))
+                 for seed, recs in sorted(r.seed_records.items())] if len(r.seed_records) > 1 else []
+        for seed, part in [*parts, ("mean" if parts else "", r)]:
+            bounds = {f"{k}_{end}": v for k, pair in part.intervals.items() for end, v in zip(("low", "high"), pair)}
+            writer.writerow({"seed": seed, **labels, **part.summary, **bounds})
+    return buffer.getvalue()
+
+
 def write_report(
     plan: LearningPlan, summaries: str | Path = DEFAULT_SUMMARIES, output: str | Path = "docs/results.md"
 ) -> Path:
@@ -770,6 +799,9 @@ def write_report(
         "",
     ]
     lines += [markdown_tables(results) if results else "_No run has finished yet._", ""]
+    lines += [f"The figures as CSV, each seed's and the mean over seeds with the bounds of the intervals: "
+              f"[{output.with_suffix('.csv').name}]({output.with_suffix('.csv').name}); every episode in the "
+              "summaries' `evaluation/episodes.json`.", ""]
     split_name = "test" if plan.split == "test" else "val"
     lines += [
         "## Runs",
@@ -818,6 +850,7 @@ def write_report(
             lines += [f"![{task} PPO curves](results/ppo-{task}.png)", ""]
     output.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(output, "\n".join(lines))
+    write_text_atomic(output.with_suffix(".csv"), _results_csv(results))
     return output
 
 
