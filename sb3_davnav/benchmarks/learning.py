@@ -243,7 +243,8 @@ def run_plan(
             result = run_training(cfg, log_dir, resume=resume, progress=progress, baselines=False)
             if plan.split != "test":
                 _evaluate_run(plan, run, cfg, result.model_path, log_dir, progress)
-            bench["segments"].append({"started": started, "seconds": round(result.seconds, 1)})
+            # The wall time of the training and of the final evaluation (on val: the benchmark's own).
+            bench["segments"].append({"started": started, "seconds": round(time.time() - started, 1)})
             bench.update(
                 run=run.name,
                 seed=seed,
