@@ -86,9 +86,12 @@ runs:
   # but an episode holds about 1.35x as many (16.0 against 12.2 waypoints, 20.7 against 15.2
   # primitive steps; 16.4 against 5.9 m). The cloning budgets are raised by about that much,
   # so the runs see as many episodes as on replica_like, and the final evaluation is counted
-  # 1.4x longer: DAV-Nav 50k decisions about 21.2 * 1.25 + 2.1 * 1.4 = 30 min, AV-WaN 40k
-  # about 14.6 * 1.33 + 1.3 * 1.4 = 21 min, AV-Nav 100k about 16.4 * 1.25 + 1.5 * 1.4 = 23
-  # min: under 45 even if mp3d_like's decisions turn out 1.5x dearer than measured.
+  # 1.4x longer. The cloning itself, measured back to back on the same (loaded) machine,
+  # small DAV-Nav, dynamic task, 3,000 decisions and 2 epochs: mp3d_like 85.3 s (record
+  # 51.6, clone 33) against replica_like 76.8 s (47.3, 29), 1.11x per decision, 54 against
+  # 83 episodes. Hence: DAV-Nav 50k decisions about 21.2 * 1.25 * 1.11 + 2.1 * 1.4 = 32 min,
+  # AV-WaN 40k about 14.6 * 1.33 * 1.11 + 1.3 * 1.4 = 24 min, AV-Nav 100k about
+  # 16.4 * 1.25 * 1.11 + 1.5 * 1.4 = 25 min: under 45 with a third to spare.
   davnav-dynamic-mp3d:
     model: davnav
     task: dynamic
