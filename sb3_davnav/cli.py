@@ -165,7 +165,7 @@ def _train_config_from_args(args: argparse.Namespace) -> TrainConfig:
         given.pop("task", None)  # --task picks the file's entry
         if given:
             raise InputError(f"{_flags(given)} cannot be combined with --config (the config file sets them)")
-        return train_config_from_zoo(args.config, args.task, **settings)
+        return train_config_from_zoo(args.config, args.task, trust=args.trust_model_file, **settings)
     choice = _given(args, _CHOICE_FLAGS)
     oracle = _given(args, _PRETRAIN_FLAGS)
     if oracle:
@@ -190,7 +190,8 @@ def _resume_train(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
         raise InputError(
             f"--resume continues {args.log_dir} with its own settings (run.json); {_flags(given)} cannot change them"
         )
-    return resumed_config(args.log_dir, **_given(args, RESUME_OVERRIDES)), Path(args.log_dir)
+    overrides = _given(args, RESUME_OVERRIDES)
+    return resumed_config(args.log_dir, trust=args.trust_model_file, **overrides), Path(args.log_dir)
 
 
 def _new_log_dir(log_dir: Path) -> Path:
@@ -358,7 +359,9 @@ def _add_train(sub: Any) -> None:
     p.add_argument("--log-dir", help="the run's folder (default runs/MODEL-TASK-SCENES-PROFILE)")
     p.add_argument("--resume", action="store_true", help="continue the run in --log-dir from its newest checkpoint")
     p.add_argument("--trust-model-file", action="store_true",
-                   help="with --resume: load a checkpoint that needs unpickling (which can run any code)")
+                   help="with --resume: load a checkpoint that needs unpickling, and a run.json (or with --config "
+                   "a zoo file) naming classes outside sb3-davnav's, SB3's, sb3-contrib's, torch.nn's and "
+                   "Gymnasium's; both can run any code")
     for name in _RUN_FLAGS[5:]:
         add_field_option(p, TrainConfig, name)
     p.add_argument("--threads", type=int, help="torch threads of the training process")

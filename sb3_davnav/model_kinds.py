@@ -213,11 +213,24 @@ class EnvConfig:
         return {"env_id": self.env_id, "env_kwargs": kwargs, "max_episode_steps": self.max_episode_steps}
 
     @classmethod
-    def from_json(cls, data: dict) -> EnvConfig:
-        """The config of :meth:`to_json`'s dict (also a model file's metadata)."""
+    def from_json(cls, data: dict, trust: bool = False) -> EnvConfig:
+        """The config of :meth:`to_json`'s dict (also a model file's metadata). Its env id
+        must be a registered one (``trust``: also ``module:Env``, which imports ``module``)."""
         if not isinstance(data, dict) or "env_id" not in data:
-            raise InputError(f"an env config needs 'env_id' (and 'env_kwargs'), got {data!r}")
-        return cls(str(data["env_id"]), dict(data.get("env_kwargs") or {}), data.get("max_episode_steps"))
+            raise InputError(f"an env config needs 'env_id' (and 'env_kwargs'), got {str(data)[:200]}")
+        env_id = data["env_id"]
+        register_envs()
+        # Only a registered id: gymnasium.make imports the module of a "module:Env" id.
+        if not isinstance(env_id, str) or not (env_id in gym.registry or (trust and ":" in env_id)):
+            hint = "; pass --trust-model-file only if you trust it (it imports that module)"
+            raise InputError(
+                f"env_id must be a registered Gymnasium id (e.g. {TASKS['dynamic']}), got {env_id!r}"
+                + (hint if ":" in str(env_id) else "")
+            )
+        kwargs = data.get("env_kwargs") or {}
+        if not isinstance(kwargs, dict):
+            raise InputError(f"env_kwargs must be a mapping, got {type(kwargs).__name__}")
+        return cls(env_id, dict(kwargs), data.get("max_episode_steps"))
 
     @classmethod
     def from_spec(cls, spec: Any) -> EnvConfig:

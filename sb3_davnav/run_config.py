@@ -13,7 +13,7 @@ classes' fields. Running, interrupting and resuming a run are :mod:`sb3_davnav.t
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +23,19 @@ from sb3_davnav.model_kinds import MODEL_KINDS, PROFILE_MAP_SIZE, SCENE_FAMILIES
 from sb3_davnav.recipes import ORACLE_DEFAULTS, oracle_settings
 from sb3_davnav.recipes import recipe as get_recipe
 from sb3_davnav.validation import check_choice, check_int
-from sb3_davnav.zoo import read_zoo_entry
+from sb3_davnav.zoo import (
+    SCHEDULED_KEYS,
+    callback_specs,
+    check_hyperparams,
+    normalize_spec,
+    parse_zoo_value,
+    plain_policy_kwargs,
+    read_zoo_entry,
+    resolve_class,
+    resolve_policy_kwargs,
+    schedule,
+    wrapper_spec,
+)
 
 __all__ = [
     "THESIS_TIMESTEPS",
@@ -33,6 +45,7 @@ __all__ = [
     "PRETRAIN_DEFAULTS",
     "VEC_ENVS",
     "TrainConfig",
+    "ResolvedConfig",
     "TrainChoice",
     "QuickstartConfig",
     "train_config",
@@ -64,17 +77,22 @@ def _help(text: str) -> dict:
 class TrainConfig:
     """Everything that decides a training run; saved as ``run.json`` in its folder.
 
+    Every field is plain data, parsed once when the config is made (rl-zoo's text included):
     ``policy`` is a name of :mod:`sb3_davnav.policies` or a dotted path; ``policy_kwargs``
-    a dict, or (from an rl-zoo file) the string rl-zoo evaluates; ``hyperparams`` are
-    DAVNavPPO arguments over the thesis defaults, with rl-zoo's ``lin_<x>`` schedules. The
-    fields are checked when the config is made (:meth:`check`).
+    a dict of literals, each class (at a ``*_class`` / ``*_fn`` key) as its dotted name (an
+    rl-zoo string is parsed without eval, :func:`sb3_davnav.zoo.parse_zoo_value`);
+    ``hyperparams`` are DAVNavPPO arguments over the thesis defaults, with rl-zoo's
+    ``lin_<x>`` schedules; ``callbacks`` ``[{dotted name: {kwargs}}]``, ``env_wrapper``
+    ``{dotted name: {kwargs}}`` or None, ``normalize`` VecNormalize's kwargs or None. The
+    fields are checked when the config is made (:meth:`check`); :meth:`resolve` turns the
+    names into classes, from an allow-list unless trusted.
     """
 
     model: str
     label: str
     env: EnvConfig
     policy: str
-    policy_kwargs: dict | str = field(default_factory=dict)
+    policy_kwargs: dict = field(default_factory=dict)
     hyperparams: dict = field(default_factory=dict)
     profile: str = "small"
     timesteps: int = field(default=THESIS_TIMESTEPS, metadata=_help("environment steps in all"))
@@ -88,10 +106,11 @@ class TrainConfig:
     final_episodes: int = field(default=100, metadata=_help("test episodes per split in the final table; 0: none"))
     workers: int = field(default=0, metadata=_help("processes of the final evaluation; 0: one per core"))
     callbacks: list = field(default_factory=list)
-    env_wrapper: Any = None
-    # rl-zoo's normalize entry (true, a mapping or a dict(...) string): the envs are wrapped
-    # in VecNormalize, the action mask left out (sb3_davnav.zoo.normalize_kwargs).
-    normalize: Any = None
+    env_wrapper: dict | None = None
+    # VecNormalize's kwargs (rl-zoo's normalize entry: true, a mapping or a dict(...) string,
+    # parsed): the envs are wrapped in VecNormalize, the action mask left out
+    # (sb3_davnav.zoo.normalize_kwargs); None: no VecNormalize.
+    normalize: dict | None = None
     source: str = "command line"
     # Behaviour cloning of the oracle before PPO (a warm start; empty: none): keys of
     # PRETRAIN_DEFAULTS. Needs envs made with expert_actions=True.
@@ -99,7 +118,19 @@ class TrainConfig:
     recipe: str = "custom"
 
     def __post_init__(self) -> None:
+        self._parse(self.source)
         self.check()
+
+    def _parse(self, where: str, trust: bool = False) -> None:
+        """rl-zoo's forms of the fields (a policy_kwargs or normalize string, a callback or
+        wrapper given as a bare name) as the plain data the config keeps."""
+        if isinstance(self.policy_kwargs, str):
+            self.policy_kwargs = parse_zoo_value(self.policy_kwargs, where, "policy_kwargs", trust)
+        else:
+            self.policy_kwargs = plain_policy_kwargs(self.policy_kwargs, where)
+        self.callbacks = callback_specs(self.callbacks, where)
+        self.env_wrapper = wrapper_spec(self.env_wrapper, where)
+        self.normalize = normalize_spec(self.normalize, where, trust)
 
     def check(self) -> None:
         """Check the run's numbers and choices (a config is mutable: :func:`run_training`
@@ -115,6 +146,39 @@ class TrainConfig:
         check_choice("vec_env", self.vec_env, VEC_ENVS)
         self._check_device()
         self.pretrain_settings()
+        if not isinstance(self.policy, str) or not self.policy:
+            raise InputError(f"policy must be a policy name or a dotted class name, got {self.policy!r}")
+        if not isinstance(self.hyperparams, dict):
+            raise InputError(f"hyperparams must be a mapping, got {type(self.hyperparams).__name__}")
+        check_hyperparams(self.hyperparams, self.source)
+        for key in SCHEDULED_KEYS:
+            if key in self.hyperparams:
+                schedule(self.hyperparams[key], key)
+
+    def resolve(self, trust: bool = False, where: str | None = None) -> ResolvedConfig:
+        """The classes the config names (policy, policy_kwargs classes, callbacks, env
+        wrapper), resolved from the allow-list of :func:`sb3_davnav.zoo.resolve_class`
+        (anything else refused naming --trust-model-file) unless ``trust``. Nothing is
+        called."""
+        where = where or self.source
+        policy: Any = self.policy
+        if "." in policy:
+            policy = resolve_class(policy, "policy", where, trust)
+        else:
+            from sb3_davnav.algorithms import DAVNavPPO
+
+            check_choice("policy", policy, DAVNavPPO.policy_aliases)
+        callbacks = []
+        for spec in self.callbacks:
+            ((name, kwargs),) = spec.items()
+            callbacks.append((resolve_class(name, "callback", where, trust), dict(kwargs)))
+        wrapper, wrapper_kwargs = None, None
+        if self.env_wrapper is not None:
+            ((name, kwargs),) = self.env_wrapper.items()
+            wrapper, wrapper_kwargs = resolve_class(name, "env_wrapper", where, trust), (dict(kwargs) or None)
+        return ResolvedConfig(
+            policy, resolve_policy_kwargs(self.policy_kwargs, where, trust), callbacks, wrapper, wrapper_kwargs
+        )
 
     def _check_device(self) -> None:
         if not isinstance(self.device, str):
@@ -157,12 +221,27 @@ class TrainConfig:
         return data
 
     @classmethod
-    def from_json(cls, data: dict) -> TrainConfig:
-        """The config of a ``run.json``; keys that are no field are ignored."""
+    def from_json(cls, data: dict, trust: bool = False, where: str | None = None) -> TrainConfig:
+        """The config of a ``run.json`` (``where`` names it in errors); keys that are no
+        field are ignored. Its env id must be a registered one; with ``trust`` an rl-zoo
+        policy_kwargs string the restricted parser refuses is evaluated."""
+        if not isinstance(data, dict):
+            raise InputError(f"{where or 'run.json'} must hold a JSON object, got {type(data).__name__}")
         data = dict(data)
-        data["env"] = EnvConfig.from_json(data["env"])
-        names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in names})
+        data["env"] = EnvConfig.from_json(data["env"], trust)
+        cfg = cls.__new__(cls)
+        for f in fields(cls):  # the defaults, then the file's values, parsed before checking
+            if f.name in data:
+                setattr(cfg, f.name, data[f.name])
+            elif f.default is not MISSING:
+                setattr(cfg, f.name, f.default)
+            elif f.default_factory is not MISSING:
+                setattr(cfg, f.name, f.default_factory())
+            else:
+                raise InputError(f"{where or 'run.json'} has no {f.name!r}")
+        cfg._parse(where or cfg.source, trust)
+        cfg.check()
+        return cfg
 
     @property
     def primary(self) -> str:
@@ -181,6 +260,19 @@ class TrainConfig:
             "algo": "DAVNavPPO",
             "sb3_davnav_version": __version__,
         }
+
+
+@dataclass
+class ResolvedConfig:
+    """The classes a :class:`TrainConfig` names (:meth:`TrainConfig.resolve`): the policy (a
+    class, or a name of DAVNavPPO's policy aliases), the policy kwargs with their classes,
+    the callbacks as (class, kwargs) and the env wrapper and its kwargs (None: none)."""
+
+    policy: Any
+    policy_kwargs: dict
+    callbacks: list
+    wrapper_class: Any
+    wrapper_kwargs: dict | None
 
 
 # ---------------------------------------------------------------------------- recipes
@@ -273,11 +365,15 @@ def _policy_name(policy: Any) -> str:
     return policy.rpartition(".")[2] if isinstance(policy, str) else getattr(policy, "__name__", str(policy))
 
 
-def train_config_from_zoo(path: str | os.PathLike, task: str | None = None, **settings: Any) -> TrainConfig:
+def train_config_from_zoo(
+    path: str | os.PathLike, task: str | None = None, trust: bool = False, **settings: Any
+) -> TrainConfig:
     """The run an rl-zoo hyperparameter file describes (``settings`` override its
-    ``n_timesteps`` as ``timesteps`` and ``n_envs``, and set the other run fields)."""
-    entry = read_zoo_entry(path, task)
-    profile = entry.evaluated_policy_kwargs.get("profile", "full")
+    ``n_timesteps`` as ``timesteps`` and ``n_envs``, and set the other run fields), parsed
+    into plain data once; ``trust`` admits classes outside the allow-list
+    (:func:`sb3_davnav.zoo.read_zoo_entry`)."""
+    entry = read_zoo_entry(path, task, trust)
+    profile = entry.policy_kwargs.get("profile", "full")
     name = _policy_name(entry.policy)
     model = next((k.name for k in MODEL_KINDS.values() if k.policy == name), name)
     for key, value in (

@@ -43,16 +43,7 @@ from sb3_davnav.run_config import (
     train_config_from_zoo,
 )
 from sb3_davnav.threads import worker_count
-from sb3_davnav.zoo import (
-    SCHEDULED_KEYS,
-    check_hyperparams,
-    eval_policy_kwargs,
-    import_dotted,
-    make_callbacks,
-    normalize_kwargs,
-    schedule,
-    wrapper_from_spec,
-)
+from sb3_davnav.zoo import SCHEDULED_KEYS, class_name, normalize_kwargs, schedule
 
 __all__ = [
     "THESIS_TIMESTEPS",
@@ -81,14 +72,15 @@ PRETRAINED = "pretrained.zip"  # the policy behaviour cloning gave, in the run's
 
 
 # ---------------------------------------------------------------------------- building a run
-def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = None) -> Any:
+def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = None, trust: bool = False) -> Any:
     """The VecEnv of a run (``cfg.n_envs`` envs, SubprocVecEnv or DummyVecEnv), behind
     VecNormalize when ``cfg.normalize`` asks for it (with the statistics saved beside the
-    model ``resume_from``, when it has them)."""
-    wrapper_class, wrapper_kwargs = wrapper_from_spec(cfg.env_wrapper, cfg.source)
+    model ``resume_from``, when it has them); the env wrapper from the allow-list unless
+    ``trust`` (:meth:`TrainConfig.resolve`)."""
+    resolved = cfg.resolve(trust)
     subprocess = cfg.vec_env == "subproc" and cfg.n_envs > 1
-    env = cfg.env.make_vec(cfg.n_envs, seed, subprocess, wrapper_class, wrapper_kwargs)
-    if not cfg.normalize:
+    env = cfg.env.make_vec(cfg.n_envs, seed, subprocess, resolved.wrapper_class, resolved.wrapper_kwargs)
+    if cfg.normalize is None:
         return env
     from stable_baselines3.common.vec_env import VecNormalize
 
@@ -99,18 +91,14 @@ def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = No
     return VecNormalize(env, **normalize_kwargs(cfg.normalize, env.observation_space, cfg.source, gamma))
 
 
-def build_model(cfg: TrainConfig, env: Any, tb_dir: Path) -> Any:
-    """A new DAVNavPPO for ``cfg`` (thesis PPO defaults, then ``cfg.hyperparams``)."""
+def build_model(cfg: TrainConfig, env: Any, tb_dir: Path, trust: bool = False) -> Any:
+    """A new DAVNavPPO for ``cfg`` (thesis PPO defaults, then ``cfg.hyperparams``); the
+    classes the config names come from the allow-list unless ``trust``
+    (:meth:`TrainConfig.resolve`)."""
     from sb3_davnav.algorithms import DAVNavPPO
 
-    policy: Any = cfg.policy
-    if "." in policy:
-        policy = import_dotted(policy, "policy", cfg.source)
-    if isinstance(cfg.policy_kwargs, str):
-        policy_kwargs = eval_policy_kwargs(cfg.policy_kwargs, cfg.source)
-    else:
-        policy_kwargs = dict(cfg.policy_kwargs)
-    check_hyperparams(cfg.hyperparams, cfg.source)
+    resolved = cfg.resolve(trust)
+    policy, policy_kwargs = resolved.policy, resolved.policy_kwargs
     hyperparams = {k: (schedule(v, k) if k in SCHEDULED_KEYS else v) for k, v in cfg.hyperparams.items()}
     policy_class = DAVNavPPO.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
     if isinstance(policy_class, type):
@@ -216,7 +204,7 @@ def _resume(cfg: TrainConfig, log_dir: Path, tb_dir: Path, trust: bool) -> tuple
         if problems:
             print(f"resume: continuing from {path.name}, the newest saved state that can be read", file=sys.stderr)
         # New episodes after the resume, still decided by the seed and the step count.
-        env = make_training_env(cfg, seed=cfg.seed + int(model.num_timesteps), resume_from=path)
+        env = make_training_env(cfg, seed=cfg.seed + int(model.num_timesteps), resume_from=path, trust=trust)
         model.set_env(env, force_reset=True)
         return model, env, path
     if problems:
@@ -272,7 +260,13 @@ def run_training(
     log_dir = Path(log_dir)
     tb_dir, ckpt_dir, best_dir = log_dir / "tb", log_dir / "checkpoints", log_dir / "best"
     metadata = cfg.metadata()
-    callbacks: list = make_callbacks(cfg.callbacks, cfg.source)
+    resolved = cfg.resolve(trust_model_file)  # the allow-list, before anything is made
+    callbacks: list = []
+    for cls, kwargs in resolved.callbacks:
+        try:
+            callbacks.append(cls(**kwargs))
+        except (TypeError, ValueError) as error:
+            raise InputError(f"{cfg.source}: callback {class_name(cls)} cannot be made ({first_line(error)})") from None
 
     resumed = None
     if resume:
@@ -288,9 +282,9 @@ def run_training(
         print(f"resuming {log_dir} from {checkpoint.name} ({model.num_timesteps} of {cfg.timesteps} steps)")
     else:
         checkpoint = None
-        env = make_training_env(cfg, seed=cfg.seed)
+        env = make_training_env(cfg, seed=cfg.seed, trust=trust_model_file)
         try:
-            model = build_model(cfg, env, tb_dir)
+            model = build_model(cfg, env, tb_dir, trust_model_file)
         except BaseException:
             env.close()
             raise
@@ -384,23 +378,32 @@ def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: d
 RESUME_OVERRIDES = ("timesteps", "device", "eval_freq", "eval_episodes", "save_freq", "final_episodes", "workers")
 
 
-def resumed_config(log_dir: str | os.PathLike, **overrides: Any) -> TrainConfig:
+def resumed_config(log_dir: str | os.PathLike, trust: bool = False, **overrides: Any) -> TrainConfig:
     """The settings of the run in ``log_dir`` (its ``run.json``), with ``overrides`` of the
-    fields in :data:`RESUME_OVERRIDES` (None values are left out)."""
+    fields in :data:`RESUME_OVERRIDES` (None values are left out). A run folder is read as
+    plain data: the classes it names (policy, policy_kwargs classes, callbacks, env wrapper)
+    must be allow-listed ones and its env id a registered one, or the run is refused with
+    one line naming --trust-model-file (``trust``), which admits other classes."""
     run_file = Path(log_dir) / "run.json"
     if not run_file.is_file():
         raise InputError(f"resume: {log_dir} holds no run (no run.json)")
     fixed = sorted(k for k, v in overrides.items() if v is not None and k not in RESUME_OVERRIDES)
     if fixed:
         raise InputError(f"resume: {', '.join(fixed)} cannot change a run (allowed: {', '.join(RESUME_OVERRIDES)})")
+    where = str(run_file)
     try:
-        cfg = TrainConfig.from_json(json.loads(run_file.read_text()))
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
-        raise InputError(f"{run_file} is not a valid run file ({error})") from None
+        cfg = TrainConfig.from_json(json.loads(run_file.read_text()), trust, where)
+    except InputError as error:
+        raise InputError(f"{where}: {error}" if where not in str(error) else str(error)) from None
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError, UnicodeDecodeError) as error:
+        raise InputError(f"{run_file} is not a valid run file ({first_line(error)})") from None
+    except OSError as error:
+        raise InputError(f"{run_file} cannot be read ({error.strerror or error})") from None
     for key, value in overrides.items():
         if value is not None:
             setattr(cfg, key, value)
     cfg.check()
+    cfg.resolve(trust, where)  # refused now, in one line, not after the envs are built
     return cfg
 
 

@@ -4,10 +4,13 @@ folders ``rl_zoo3.train`` writes.
 * :func:`read_zoo_entry` reads one env id's entry of a hyperparameter file into a
   :class:`ZooEntry` (policy, its kwargs, env kwargs, algorithm arguments, callbacks...);
   :func:`sb3_davnav.run_config.train_config_from_zoo` turns it into a training run.
-* rl-zoo's conventions: ``policy_kwargs`` is a string evaluated with the names rl-zoo gives
-  it (:func:`eval_policy_kwargs`), ``lin_<x>`` a linear schedule (:func:`schedule`),
-  ``callback`` and ``env_wrapper`` dotted paths or ``{path: {kwargs}}``
-  (:func:`make_callbacks`, :func:`wrapper_from_spec`).
+* rl-zoo's conventions: ``policy_kwargs`` is a string rl-zoo evaluates; here it is parsed
+  without eval (:func:`parse_zoo_value`: literals, ``dict(...)``, allow-listed class names),
+  ``lin_<x>`` a linear schedule (:func:`schedule`), ``callback`` and ``env_wrapper`` dotted
+  paths or ``{path: {kwargs}}`` (:func:`callback_specs`, :func:`wrapper_spec`), made by
+  :func:`make_callbacks` and :func:`wrapper_from_spec`. Every class a config names is
+  resolved by :func:`resolve_class` from an allow-list (this package's, SB3's,
+  sb3-contrib's, torch.nn's, Gymnasium's wrappers) unless the config is trusted.
 * :func:`read_run_config` reads the env of a model saved by rl-zoo from its run folder, with
   a safe YAML loader that reads the OrderedDicts rl-zoo writes and runs no code.
 
@@ -17,8 +20,10 @@ User errors (a missing or malformed file, an unknown env id or hyperparameter) r
 
 from __future__ import annotations
 
+import ast
 import importlib
 import inspect
+import numbers
 import os
 import sys
 from collections import OrderedDict
@@ -36,6 +41,15 @@ __all__ = [
     "load_zoo_config",
     "read_zoo_entry",
     "eval_policy_kwargs",
+    "parse_zoo_value",
+    "plain_policy_kwargs",
+    "resolve_policy_kwargs",
+    "resolve_class",
+    "class_name",
+    "callback_specs",
+    "wrapper_spec",
+    "normalize_spec",
+    "TRUST_CONFIG_HINT",
     "import_dotted",
     "check_hyperparams",
     "schedule",
@@ -127,21 +141,23 @@ def _entry_of_task(content: dict, task: str, path: Path) -> str:
 
 @dataclass
 class ZooEntry:
-    """One env id's entry of an rl-zoo hyperparameter file, checked.
+    """One env id's entry of an rl-zoo hyperparameter file, checked and parsed into plain
+    data once (:func:`read_zoo_entry`).
 
-    ``policy_kwargs`` is as the file gives it (rl-zoo's string, or a mapping) and
-    ``evaluated_policy_kwargs`` its value; ``hyperparams`` are the algorithm arguments (with
+    ``policy_kwargs`` is a dict of literals, classes as dotted names (rl-zoo's string parsed
+    by :func:`parse_zoo_value`, no eval); ``hyperparams`` are the algorithm arguments (with
     ``lin_<x>`` strings kept); ``timesteps``, ``n_envs``, ``eval_freq`` and
     ``eval_episodes`` are None where the file does not set them; ``callbacks`` are the
     file's callbacks other than the navigation metrics and evaluation ones and the learning
-    from the oracle, whose settings are ``pretrain`` (empty: none).
+    from the oracle, whose settings are ``pretrain`` (empty: none), each ``{name: {kwargs}}``;
+    ``env_wrapper`` is ``{name: {kwargs}}`` or None, ``normalize`` VecNormalize's kwargs
+    (a dict; None: no VecNormalize).
     """
 
     path: Path
     env_id: str
     policy: str
-    policy_kwargs: dict | str
-    evaluated_policy_kwargs: dict
+    policy_kwargs: dict
     env_kwargs: dict
     max_episode_steps: int | None
     hyperparams: dict
@@ -150,9 +166,9 @@ class ZooEntry:
     eval_freq: int | None = None
     eval_episodes: int | None = None
     callbacks: list = field(default_factory=list)
-    env_wrapper: Any = None
+    env_wrapper: dict | None = None
     pretrain: dict = field(default_factory=dict)
-    normalize: Any = None
+    normalize: dict | None = None
 
     @property
     def where(self) -> str:
@@ -160,10 +176,20 @@ class ZooEntry:
         return f"config {self.path} ({self.env_id})"
 
 
-def read_zoo_entry(path: str | os.PathLike, task: str | None = None) -> ZooEntry:
+def normalize_spec(value: Any, where: str, trust: bool = False) -> dict | None:
+    """rl-zoo's ``normalize:`` entry (true/false, a mapping or a dict(...) string) as
+    VecNormalize's kwargs, checked (:func:`normalize_kwargs`); None for none."""
+    if value is None or value is False:
+        return None
+    return normalize_kwargs(value, None, where, trust=trust)
+
+
+def read_zoo_entry(path: str | os.PathLike, task: str | None = None, trust: bool = False) -> ZooEntry:
     """The entry of ``task`` in an rl-zoo hyperparameter file (see :func:`load_zoo_config`),
-    checked: a supported key set, an importable policy, evaluable policy_kwargs, known
-    algorithm arguments."""
+    checked and parsed once into plain data: a supported key set, an allow-listed policy
+    (:func:`resolve_class`), policy_kwargs read without eval (:func:`parse_zoo_value`),
+    known algorithm arguments, allow-listed callbacks and wrapper. ``trust`` lifts the
+    allow-list (and lets policy_kwargs be evaluated as rl-zoo does)."""
     env_id, hp = load_zoo_config(path, task)
     where = f"config {path} ({env_id})"
     for key in _ZOO_UNSUPPORTED:
@@ -173,12 +199,13 @@ def read_zoo_entry(path: str | os.PathLike, task: str | None = None) -> ZooEntry
         raise InputError(f"{where}: needs a 'policy' (e.g. sb3_davnav.policies.DAVNavPolicy)")
     policy = hp["policy"]
     if "." in policy:
-        import_dotted(policy, "policy", where)
-    policy_kwargs = hp.get("policy_kwargs", {})
+        resolve_class(policy, "policy", where, trust)
+    policy_kwargs = hp.get("policy_kwargs") or {}
     if isinstance(policy_kwargs, str):
-        evaluated = eval_policy_kwargs(policy_kwargs, where)
+        policy_kwargs = parse_zoo_value(policy_kwargs, where, "policy_kwargs", trust)
     else:
-        evaluated = dict(policy_kwargs or {})
+        policy_kwargs = plain_policy_kwargs(policy_kwargs, where)
+    resolve_policy_kwargs(policy_kwargs, where, trust)
     env_kwargs = hp.get("env_kwargs") or {}
     if not isinstance(env_kwargs, dict):
         raise InputError(f"{where}: env_kwargs must be a mapping, got {type(env_kwargs).__name__}")
@@ -190,42 +217,289 @@ def read_zoo_entry(path: str | os.PathLike, task: str | None = None) -> ZooEntry
         path=Path(path),
         env_id=env_id,
         policy=policy,
-        policy_kwargs=policy_kwargs if isinstance(policy_kwargs, str) else evaluated,
-        evaluated_policy_kwargs=evaluated,
+        policy_kwargs=policy_kwargs,
         env_kwargs=env_kwargs,
         max_episode_steps=max_steps,
         hyperparams=hyperparams,
-        timesteps=int(float(hp["n_timesteps"])) if "n_timesteps" in hp else None,
-        n_envs=int(hp["n_envs"]) if "n_envs" in hp else None,
-        env_wrapper=hp.get("env_wrapper"),
-        normalize=hp.get("normalize") or None,
+        timesteps=_count(hp, "n_timesteps", where) if "n_timesteps" in hp else None,
+        n_envs=_count(hp, "n_envs", where) if "n_envs" in hp else None,
+        env_wrapper=wrapper_spec(hp.get("env_wrapper"), where),
+        normalize=normalize_spec(hp.get("normalize"), where, trust),
     )
-    if entry.normalize is not None:
-        normalize_kwargs(entry.normalize, None, where)  # checked now, completed when the env exists
-    listed = hp.get("callback") or []
-    for spec in listed if isinstance(listed, list) else [listed]:
-        callback_name, kwargs = next(iter(spec.items())) if isinstance(spec, dict) else (spec, {})
+    if entry.env_wrapper is not None:
+        resolve_class(next(iter(entry.env_wrapper)), "env_wrapper", where, trust)
+    for spec in callback_specs(hp.get("callback"), where):
+        ((callback_name, kwargs),) = spec.items()
         # sb3-davnav train adds its own metrics and evaluation callbacks; the file's
         # evaluation settings become the defaults of --eval-freq and --eval-episodes.
-        if str(callback_name).endswith(".NavigationEvalCallback"):
-            entry.eval_freq = int((kwargs or {}).get("eval_freq", 50_000))
-            entry.eval_episodes = int((kwargs or {}).get("n_eval_episodes", 20))
-        elif str(callback_name).endswith(".LearnFromOracleCallback"):
+        if callback_name.endswith(".NavigationEvalCallback"):
+            entry.eval_freq = _count(kwargs, "eval_freq", where, 50_000)
+            entry.eval_episodes = _count(kwargs, "n_eval_episodes", where, 20)
+        elif callback_name.endswith(".LearnFromOracleCallback"):
             # sb3-davnav train learns from the oracle itself (pretrained.zip, resumable).
-            settings = dict(kwargs or {})
+            settings = dict(kwargs)
             settings.pop("verbose", None)
             if "eval_episodes" in settings:
-                entry.eval_episodes = int(settings.pop("eval_episodes"))
+                entry.eval_episodes = _count(settings, "eval_episodes", where)
+                settings.pop("eval_episodes")
             entry.pretrain = settings
-        elif not str(callback_name).endswith(".NavigationMetricsCallback"):
+        elif not callback_name.endswith(".NavigationMetricsCallback"):
+            resolve_class(callback_name, "callback", where, trust)
             entry.callbacks.append(spec)
     return entry
+
+
+def _count(values: dict, key: str, where: str, default: int | None = None) -> int:
+    """An integer setting of a zoo entry (``7.5e6`` and ``!!float 7.5e6`` included), or a
+    one-line error naming it."""
+    value = values.get(key, default)
+    try:
+        number = float(value)
+        if not number.is_integer():
+            raise ValueError
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{where}: {key} must be a whole number, got {value!r}") from None
+    return int(number)
+
+
+# ---------------------------------------------------------------------------- names a config may hold
+# A config (an rl-zoo file, a run folder's run.json) names classes by dotted paths. Untrusted,
+# a name is resolved only to a class of these packages that is of the kind its entry needs:
+# nothing else is imported, nothing the name points to is called. --trust-model-file
+# (trust=True) lifts the package limit, as rl-zoo itself imports any name.
+_POLICY_PACKAGES = ("sb3_davnav", "sb3_contrib")
+_SB3_PACKAGES = ("sb3_davnav", "stable_baselines3", "sb3_contrib")
+_NAME_KINDS: dict[str, tuple[tuple[str, ...], str]] = {
+    # what: (packages whose classes are allowed, the base class, as module:name)
+    "policy": (_POLICY_PACKAGES, "sb3_contrib.common.recurrent.policies:RecurrentActorCriticPolicy"),
+    "callback": (_SB3_PACKAGES, "stable_baselines3.common.callbacks:BaseCallback"),
+    "env_wrapper": (("gymnasium.wrappers", *_SB3_PACKAGES), "gymnasium:Wrapper"),
+    "policy_kwargs class": (("torch.nn", "torch.optim", *_SB3_PACKAGES), "torch.nn:Module|torch.optim:Optimizer"),
+}
+TRUST_CONFIG_HINT = "pass --trust-model-file (trust=True) only if you trust it: that imports and runs the named code"
+# How rl-zoo's policy_kwargs strings name modules (the names it puts in scope).
+_ALIASES = {"nn": "torch.nn", "th": "torch", "torch": "torch"}
+_CLASS_KEY_SUFFIXES = ("_class", "_fn")
+
+
+def _bases(kind: str) -> tuple[type, ...]:
+    out = []
+    for item in _NAME_KINDS[kind][1].split("|"):
+        module, _, name = item.partition(":")
+        out.append(getattr(importlib.import_module(module), name))
+    return tuple(out)
+
+
+def _within(name: str, packages: tuple[str, ...]) -> bool:
+    return any(name == p or name.startswith(p + ".") for p in packages)
+
+
+def resolve_class(name: Any, what: str, where: str, trust: bool = False) -> type:
+    """The class a config's dotted ``name`` gives its ``what`` entry (``policy``,
+    ``callback``, ``env_wrapper``, ``policy_kwargs class``). Untrusted, only a class of the
+    packages :data:`_NAME_KINDS` lists for ``what``, of its base class, defined there (not one
+    they import), by a path with no private part; anything else is refused with an
+    :class:`InputError` naming --trust-model-file, before anything is imported."""
+    packages, base_text = _NAME_KINDS[what]
+    bases = _bases(what)
+    allowed = f"a {base_text.replace('|', ' or ').replace(':', '.')} subclass of {', '.join(packages)}"
+    if not isinstance(name, str) or not name:
+        raise InputError(f"{where}: {what} must be a dotted class name ({allowed}), got {name!r}")
+    parts = name.split(".")
+    plain = len(parts) >= 2 and all(p.isidentifier() and not p.startswith("_") for p in parts)
+    if not trust and not (plain and _within(name, packages)):
+        raise InputError(f"{where}: {what} {name!r} is not {allowed}; {TRUST_CONFIG_HINT}")
+    obj = import_dotted(name, what, where)
+    if not (isinstance(obj, type) and issubclass(obj, bases)):
+        raise InputError(f"{where}: {what} {name!r} is not {allowed}")
+    if not trust and not _within(obj.__module__, packages):
+        raise InputError(f"{where}: {what} {name!r} is defined in {obj.__module__}, not in {', '.join(packages)}; "
+                         f"{TRUST_CONFIG_HINT}")
+    return obj
+
+
+def class_name(cls: type) -> str:
+    """The dotted name a config stores for a class."""
+    return f"{cls.__module__}.{cls.__qualname__}"
+
+
+def is_class_key(key: Any) -> bool:
+    """Whether a policy_kwargs key takes a class (``activation_fn``, ``*_class``): its value
+    is stored as a dotted name."""
+    return isinstance(key, str) and key.endswith(_CLASS_KEY_SUFFIXES)
+
+
+def plain_policy_kwargs(value: Any, where: str, what: str = "policy_kwargs") -> dict:
+    """``value`` (a mapping) as plain data: literals, lists and string-keyed dicts, each class
+    (at a ``*_class`` / ``*_fn`` key) as its dotted name; anything else is refused."""
+    if not isinstance(value, dict):
+        raise InputError(f"{where}: {what} must be a mapping, got {type(value).__name__}")
+    return _plain(value, where, what)
+
+
+def _plain(value: Any, where: str, what: str, key: Any = None) -> Any:
+    if isinstance(value, type) or (isinstance(value, str) and is_class_key(key)):
+        if not is_class_key(key):
+            raise InputError(f"{where}: {what}: a class ({class_name(value)}) may only be the value of a "
+                             f"*_class or *_fn key, not of {key!r}")
+        return class_name(value) if isinstance(value, type) else value
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        return float(value)
+    if isinstance(value, (list, tuple)):
+        return [_plain(v, where, what, key) for v in value]
+    if isinstance(value, dict):
+        for k in value:
+            if not isinstance(k, str):
+                raise InputError(f"{where}: {what}: keys must be strings, got {k!r}")
+        return {k: _plain(v, where, what, k) for k, v in value.items()}
+    raise InputError(f"{where}: {what}[{key!r}] must be a literal or a class, got a {type(value).__name__}")
+
+
+def resolve_policy_kwargs(kwargs: dict, where: str, trust: bool = False) -> dict:
+    """Plain policy_kwargs (:func:`plain_policy_kwargs`) with each dotted name at a class
+    key resolved (:func:`resolve_class`)."""
+
+    def resolve(value: Any, key: Any) -> Any:
+        if isinstance(value, str) and is_class_key(key):
+            return resolve_class(value, "policy_kwargs class", f"{where}: policy_kwargs {key}", trust)
+        if isinstance(value, list):
+            return [resolve(v, key) for v in value]
+        if isinstance(value, dict):
+            return {k: resolve(v, k) for k, v in value.items()}
+        return value
+
+    return resolve(dict(kwargs), None)
+
+
+def parse_zoo_value(text: str, where: str, what: str = "policy_kwargs", trust: bool = False) -> dict:
+    """rl-zoo's ``policy_kwargs`` string (or another ``what`` it evaluates, e.g. normalize) as
+    plain data, without eval: literals, ``dict(key=...)`` calls, and class names (``nn.ReLU``,
+    ``th.nn.Tanh``, ``sb3_davnav.policies.DAVNavExtractor``,
+    ``importlib.import_module('sb3_davnav.policies').DAVNavExtractor``) of the allow-list of
+    :func:`resolve_class`, kept as dotted names. Anything else is refused naming
+    --trust-model-file; with ``trust`` the string is evaluated as rl-zoo does."""
+    if not isinstance(text, str):
+        raise InputError(f"{where}: {what} must be a dict(...) string or a mapping, got {type(text).__name__}")
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+        value = _parse_node(tree.body, where, what, None)
+    except SyntaxError as error:
+        raise InputError(f"{where}: {what} is not a Python expression ({error.msg}): {text[:200]!r}") from None
+    except InputError:
+        raise
+    except (RecursionError, MemoryError, ValueError):  # nested too deep, a number too long
+        raise InputError(
+            f"{where}: {what} is too deeply nested or too long to read ({len(text):,} characters)"
+        ) from None
+    except _NotPlain as refusal:
+        if not trust:
+            raise InputError(f"{where}: {what} holds {refusal}, which is not a literal, dict(...) or an allowed class "
+                             f"name; {TRUST_CONFIG_HINT}") from None
+        value = eval_policy_kwargs(text, where, what)
+    if not isinstance(value, dict):
+        raise InputError(f"{where}: {what} must give a dict, got {type(value).__name__}")
+    return plain_policy_kwargs(value, where, what)
+
+
+class _NotPlain(Exception):
+    """A part of a zoo expression the restricted parser does not admit (its text)."""
+
+
+def _dotted(node: ast.AST) -> str | None:
+    """``a.b.c`` of a Name/Attribute chain, with ``importlib.import_module('m').X`` as
+    ``m.X``; None for anything else."""
+    if isinstance(node, ast.Name):
+        return node.id
+    if isinstance(node, ast.Attribute):
+        inner = node.value
+        if (
+            isinstance(inner, ast.Call)
+            and _dotted(inner.func) == "importlib.import_module"
+            and len(inner.args) == 1
+            and not inner.keywords
+            and isinstance(inner.args[0], ast.Constant)
+            and isinstance(inner.args[0].value, str)
+        ):
+            return f"{inner.args[0].value}.{node.attr}"
+        base = _dotted(inner)
+        return None if base is None else f"{base}.{node.attr}"
+    return None
+
+
+def _parse_node(node: ast.AST, where: str, what: str, key: Any) -> Any:
+    if isinstance(node, ast.Constant) and (node.value is None or isinstance(node.value, (bool, int, float, str))):
+        return node.value
+    if (
+        isinstance(node, ast.UnaryOp)
+        and isinstance(node.op, (ast.USub, ast.UAdd))
+        and isinstance(node.operand, ast.Constant)
+        and type(node.operand.value) in (int, float)
+    ):
+        return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
+    if isinstance(node, (ast.List, ast.Tuple)):
+        return [_parse_node(e, where, what, key) for e in node.elts]
+    if isinstance(node, ast.Dict):
+        out = {}
+        for k, v in zip(node.keys, node.values):
+            if not (isinstance(k, ast.Constant) and isinstance(k.value, str)):
+                raise _NotPlain(ast.unparse(node))
+            out[k.value] = _parse_node(v, where, what, k.value)
+        return out
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
+        if node.args or any(kw.arg is None for kw in node.keywords):
+            raise _NotPlain(ast.unparse(node))
+        return {kw.arg: _parse_node(kw.value, where, what, kw.arg) for kw in node.keywords}
+    name = _dotted(node)
+    if name is not None and name not in ("True", "False", "None"):
+        root, _, rest = name.partition(".")
+        full = f"{_ALIASES[root]}.{rest}" if root in _ALIASES and rest else name
+        try:
+            resolve_class(full, "policy_kwargs class", where)
+        except InputError:
+            raise _NotPlain(repr(ast.unparse(node))) from None
+        if not is_class_key(key):
+            raise InputError(f"{where}: {what}: a class ({full}) may only be the value of a *_class or *_fn key, "
+                             f"not of {key!r}")
+        return full
+    raise _NotPlain(repr(ast.unparse(node)))
+
+
+def callback_specs(value: Any, where: str) -> list[dict]:
+    """rl-zoo's ``callback:`` entry (a dotted name, ``{name: {kwargs}}``, or a list of them)
+    as ``[{name: {kwargs}}, ...]`` of plain data."""
+    if value is None:
+        return []
+    listed = value if isinstance(value, list) else [value]
+    return [_name_and_kwargs(spec, "callback", where) for spec in listed]
+
+
+def wrapper_spec(value: Any, where: str) -> dict | None:
+    """rl-zoo's ``env_wrapper:`` entry (a dotted name or ``{name: {kwargs}}``) as
+    ``{name: {kwargs}}``; None for none."""
+    if not value:
+        return None
+    return _name_and_kwargs(value, "env_wrapper", where)
+
+
+def _name_and_kwargs(spec: Any, what: str, where: str) -> dict:
+    if isinstance(spec, str):
+        return {spec: {}}
+    if isinstance(spec, dict) and len(spec) == 1:
+        name, kwargs = next(iter(spec.items()))
+        if isinstance(name, str) and (kwargs is None or isinstance(kwargs, dict)):
+            return {name: _plain(dict(kwargs or {}), where, f"{what} {name}")}
+    raise InputError(f"{where}: a {what} entry must be a dotted name or {{name: {{kwargs}}}}, got {spec!r}")
 
 
 # ---------------------------------------------------------------------------- rl-zoo's conventions
 def eval_policy_kwargs(text: str, where: str, what: str = "policy_kwargs") -> dict:
     """rl-zoo's policy_kwargs string (or another ``what`` it evaluates, e.g. normalize),
-    evaluated with the names rl-zoo gives it."""
+    evaluated with the names rl-zoo gives it: for trusted configs only (it runs any code);
+    :func:`parse_zoo_value` reads the same strings without eval."""
     import gymnasium as gym
     import torch as th
     from torch import nn
@@ -286,28 +560,34 @@ def schedule(value: Any, key: str) -> Any:
     return value
 
 
-def make_callbacks(specs: list, where: str) -> list:
-    """rl-zoo's ``callback:`` entries (dotted paths, or ``{path: {kwargs}}``), made."""
+def make_callbacks(specs: list, where: str, trust: bool = False) -> list:
+    """rl-zoo's ``callback:`` entries (:func:`callback_specs`), made: each class resolved
+    by :func:`resolve_class` (untrusted: an allow-listed callback only), then called with
+    its literal kwargs."""
     out = []
-    for spec in specs:
-        name, kwargs = next(iter(spec.items())) if isinstance(spec, dict) else (spec, {})
-        cls = import_dotted(str(name), "callback", where)
+    for spec in callback_specs(specs, where):
+        ((name, kwargs),) = spec.items()
+        cls = resolve_class(name, "callback", where, trust)
         try:
-            out.append(cls(**(kwargs or {})))
+            out.append(cls(**kwargs))
         except (TypeError, ValueError) as error:
             raise InputError(f"{where}: callback {name} cannot be made ({error})") from None
     return out
 
 
-def wrapper_from_spec(spec: Any, where: str) -> tuple[Any, dict | None]:
-    """(wrapper class, its kwargs) of rl-zoo's ``env_wrapper:`` entry; (None, None) for none."""
-    if not spec:
+def wrapper_from_spec(spec: Any, where: str, trust: bool = False) -> tuple[Any, dict | None]:
+    """(wrapper class, its kwargs) of rl-zoo's ``env_wrapper:`` entry (:func:`wrapper_spec`,
+    the class resolved by :func:`resolve_class`); (None, None) for none."""
+    found = wrapper_spec(spec, where)
+    if found is None:
         return None, None
-    name, kwargs = next(iter(spec.items())) if isinstance(spec, dict) else (spec, None)
-    return import_dotted(name, "env_wrapper", where), kwargs
+    ((name, kwargs),) = found.items()
+    return resolve_class(name, "env_wrapper", where, trust), kwargs or None
 
 
-def normalize_kwargs(value: Any, observation_space: Any, where: str, gamma: float | None = None) -> dict:
+def normalize_kwargs(
+    value: Any, observation_space: Any, where: str, gamma: float | None = None, trust: bool = False
+) -> dict:
     """VecNormalize's kwargs of rl-zoo's ``normalize:`` entry (``true``, a mapping, or a
     string rl-zoo evaluates, e.g. ``"dict(norm_obs=True, norm_reward=False)"``), as rl-zoo
     reads it (``gamma`` from the hyperparameters); ``norm_obs_keys`` defaults to every key
@@ -317,7 +597,7 @@ def normalize_kwargs(value: Any, observation_space: Any, where: str, gamma: floa
     if value is True:
         kwargs: dict = {}
     elif isinstance(value, str):
-        kwargs = eval_policy_kwargs(value, where, "normalize") if value.strip() else {}
+        kwargs = parse_zoo_value(value, where, "normalize", trust) if value.strip() else {}
     elif isinstance(value, dict):
         kwargs = dict(value)
     else:

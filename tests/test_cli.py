@@ -154,7 +154,7 @@ BAD_INPUTS = [
     (["train", "--config", "{bad_yaml}"], "is not valid YAML"),
     (["train", "--config", "{a_list}"], "must map env ids to hyperparameters"),
     (["train", "--config", "{unknown_env}"], "unknown env id 'Moving-v0'"),
-    (["train", "--config", "{bad_kwargs}"], "policy_kwargs cannot be evaluated"),
+    (["train", "--config", "{bad_kwargs}"], "policy_kwargs holds 'small', which is not a literal"),
     (["train", "--config", "{bad_hp}"], "unknown hyperparameter(s) n_epoch"),
     (["train", "--config", "{bad_scenes}"], "scenes must be one of"),
     (["train", "--config", "{zoo}", "--model", "avnav"], "--model cannot be combined with --config"),

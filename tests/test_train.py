@@ -49,7 +49,7 @@ def test_an_interrupted_run_resumes_from_its_last_update_and_extends(tmp_path, t
     cfg = tiny_run(timesteps=300, eval_freq=150, callbacks=[{"test_train.InterruptAt": {"step": 200}}])
     cfg.hyperparams["n_steps"] = 150  # updates at 150, 300, 450 (the cpu recipe's 128 would overshoot 300)
     with pytest.raises(KeyboardInterrupt):
-        run_training(cfg, tmp_path, progress=False)
+        run_training(cfg, tmp_path, progress=False, trust_model_file=True)  # a callback of this test module
     checkpoint = tmp_path / "checkpoints" / "step_0000000150.zip"
     assert read_metadata(checkpoint)["num_timesteps"] == 150  # 50 unfinished steps are not counted
     cfg.callbacks, cfg.final_episodes = [], 1
@@ -118,7 +118,7 @@ def test_a_killed_run_resumes_past_damaged_files_and_logs_no_step_twice(tmp_path
     cfg = tiny_run(timesteps=900, save_freq=300, eval_freq=10**6, callbacks=[{"test_train.KillAt": {"step": 500}}])
     cfg.hyperparams["n_steps"] = 150
     with pytest.raises(SystemExit):
-        run_training(cfg, tmp_path, progress=False)
+        run_training(cfg, tmp_path, progress=False, trust_model_file=True)  # a callback of this test module
     checkpoints = tmp_path / "checkpoints"
     assert sorted(p.name for p in checkpoints.iterdir()) == ["step_0000000300.zip"]
     # Logged after the checkpoint, then lost with the kill: 450 comes again after the resume.
