@@ -1,4 +1,6 @@
-"""Atomic file writes: every file this package writes appears whole or not at all.
+"""Atomic file writes: every file this package writes appears whole or not at all; and
+bounded reads of the files it is given (:func:`zip_size_problem`, :func:`read_gzip_bounded`):
+a declared or decompressed size is checked against a cap before the bytes are read.
 
 A writer works on a temporary file beside the target; on success it is renamed over the
 target (``os.replace`` is atomic on POSIX and Windows), on any error it is removed. An
@@ -10,14 +12,16 @@ at work (a run's folder when it resumes).
 
 from __future__ import annotations
 
+import gzip
 import os
 import tempfile
+import zipfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
 
-from sb3_davnav.errors import InputError
+from sb3_davnav.errors import DataError, InputError
 
 __all__ = [
     "atomic_path",
@@ -27,7 +31,16 @@ __all__ = [
     "partial_files",
     "remove_partial_files",
     "check_writable",
+    "zip_size_problem",
+    "read_gzip_bounded",
+    "MAX_GZIP_BYTES",
 ]
+
+# The most a gzipped data file (an episode set) may decompress to.
+MAX_GZIP_BYTES = 512 * 1024**2
+# A zip entry that inflates more than this many times over (and past 1 MiB) is a zip bomb:
+# SB3 stores its entries uncompressed, numpy's savez_compressed deflates arrays 2-20x.
+MAX_ZIP_RATIO = 200
 
 _PARTIAL = ".partial-"  # in the name of every temporary file of this module
 
@@ -136,3 +149,43 @@ def check_writable(path: str | os.PathLike, what: str = "output", folder: bool =
     os.close(fd)
     os.unlink(probe)
     return path
+
+
+def zip_size_problem(
+    archive: zipfile.ZipFile, max_entry: int, max_total: int, limits: dict | None = None
+) -> str | None:
+    """What is wrong with the sizes a zip's entries declare (None: nothing): an entry over
+    ``max_entry`` bytes (over ``limits[name]`` for the entries it names), all of them over
+    ``max_total``, or an entry that inflates more than :data:`MAX_ZIP_RATIO` times. zipfile
+    stops reading an entry at its declared size, so these bound what reading it allocates."""
+    total = 0
+    for info in archive.infolist():
+        cap = (limits or {}).get(info.filename, max_entry)
+        if info.file_size > cap:
+            return f"its {info.filename!r} entry declares {info.file_size:,} bytes (at most {cap:,})"
+        if info.file_size > 1024**2 and info.file_size > MAX_ZIP_RATIO * max(info.compress_size, 1):
+            return (f"its {info.filename!r} entry inflates {info.compress_size:,} bytes to {info.file_size:,} "
+                    f"(at most {MAX_ZIP_RATIO} times: a zip bomb)")
+        total += info.file_size
+    if total > max_total:
+        return f"its entries declare {total:,} bytes in all (at most {max_total:,})"
+    return None
+
+
+def read_gzip_bounded(path: str | os.PathLike, limit: int | None = None) -> bytes:
+    """The decompressed bytes of a gzip file, read in chunks and refused with an
+    :class:`~sb3_davnav.errors.DataError` naming the file and the limit as soon as they pass ``limit``
+    (default :data:`MAX_GZIP_BYTES`), never decompressed whole first. OSError and EOFError
+    (a missing, truncated or non-gzip file) pass to the caller."""
+    limit = MAX_GZIP_BYTES if limit is None else limit
+    chunks, size = [], 0
+    with gzip.open(path, "rb") as f:
+        while True:
+            chunk = f.read(min(16 * 1024**2, limit + 1 - size))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+            if size > limit:
+                raise DataError(f"{path} decompresses to more than {limit:,} bytes (the limit of a gzipped data file)")
+    return b"".join(chunks)

@@ -40,7 +40,7 @@ from typing import Any
 import gymnasium as gym
 
 from sb3_davnav.errors import ModelFileError, UntrustedModelFileError
-from sb3_davnav.files import atomic_path
+from sb3_davnav.files import atomic_path, zip_size_problem
 from sb3_davnav.model_kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig, task_of
 from sb3_davnav.zoo import read_run_config, run_vecnormalize
 
@@ -63,6 +63,14 @@ _ROLLOUT_STATE = ("_last_obs", "_last_original_obs", "_last_episode_starts", "ep
 # Pickled entries that are schedules (or a constant SB3 wraps into one).
 _SCHEDULES = ("learning_rate", "lr_schedule", "clip_range", "clip_range_vf", "imitation_coef")
 VECNORMALIZE_FILE = "vecnormalize.pkl"
+# Bounds on what reading a model file may allocate, checked before reading: the file (read
+# whole, once), each entry as its zip declares it (the JSON ones smaller), all of them.
+# The full-profile DAV-Nav (13.2M parameters) with its optimizer state is about 160 MB.
+MAX_MODEL_FILE_BYTES = 2 * 1024**3
+MAX_MODEL_ENTRY_BYTES = 2 * 1024**3
+MAX_MODEL_TOTAL_BYTES = 4 * 1024**3
+MAX_JSON_ENTRY_BYTES = 64 * 1024**2
+_JSON_ENTRIES = ("data", METADATA_ENTRY, "_stable_baselines3_version", "system_info.txt")
 
 
 def save_model(model: Any, path: str | os.PathLike, metadata: dict | None = None) -> Path:
@@ -95,6 +103,9 @@ def _read_file(path: Path) -> bytes:
     if not path.is_file():
         raise ModelFileError(f"model file {str(path)!r} does not exist")
     try:
+        size = path.stat().st_size
+        if size > MAX_MODEL_FILE_BYTES:
+            raise ModelFileError(f"{path} is {size:,} bytes, over the {MAX_MODEL_FILE_BYTES:,} a model file may be")
         return path.read_bytes()
     except OSError as error:
         raise ModelFileError(f"{path} cannot be read ({error.strerror or error})") from None
@@ -112,6 +123,12 @@ def _open_model_zip(path: Path, content: bytes | None = None) -> zipfile.ZipFile
     if "data" not in names:
         archive.close()
         raise ModelFileError(f"{path} is not a Stable-Baselines3 model file (it has no 'data' entry)")
+    problem = zip_size_problem(
+        archive, MAX_MODEL_ENTRY_BYTES, MAX_MODEL_TOTAL_BYTES, dict.fromkeys(_JSON_ENTRIES, MAX_JSON_ENTRY_BYTES)
+    )
+    if problem is not None:
+        archive.close()
+        raise ModelFileError(f"{path} is refused unread: {problem}")
     return archive
 
 
@@ -295,6 +312,31 @@ def _custom_objects(
     return custom
 
 
+def _check_network_size(path: Path, content: bytes, policy: type, custom: dict, policy_kwargs: Any) -> None:
+    """Refuse a file whose policy_kwargs (plain JSON, e.g. a hidden_size of millions) would
+    build a network larger than the parameters its ``policy.pth`` holds: the policy is built
+    on torch's meta device first, which allocates nothing."""
+    import torch as th
+
+    with _open_model_zip(path, content) as archive:
+        stored = next((i.file_size for i in archive.infolist() if i.filename == "policy.pth"), None)
+    if stored is None or not isinstance(policy_kwargs, dict):
+        return  # SB3's load reports it
+    try:
+        with th.device("meta"):
+            network = policy(custom["observation_space"], custom["action_space"], lambda _: 0.0, **policy_kwargs)
+    except Exception as error:  # noqa: BLE001 - any failure to build: the kwargs do not fit the policy
+        problem = f"{type(error).__name__}: {error}".splitlines()[0]
+        raise ModelFileError(f"{path}: its policy_kwargs do not build a {policy.__name__} ({problem})") from None
+    tensors = {id(t): t for t in network.state_dict(keep_vars=True).values()}  # shared ones once, as torch saves
+    needed = sum(t.numel() * t.element_size() for t in tensors.values())
+    if needed > stored + 1024**2:
+        raise ModelFileError(
+            f"{path}: its policy_kwargs build a network of {needed:,} bytes, but its policy.pth holds {stored:,}: "
+            "refused before allocating it"
+        )
+
+
 def load_model(
     path: str | os.PathLike,
     device: str = "cpu",
@@ -330,6 +372,12 @@ def load_model(
         custom = {} if for_training else constants
     else:
         custom = _custom_objects(path, content, data, policy, algo, for_training, hyperparams)
+        if "observation_space" in custom and not _is_pickled(data.get("policy_kwargs")):
+            _check_network_size(path, content, policy, custom, data.get("policy_kwargs") or {})
+        if for_training and "observation_space" in custom:
+            from sb3_davnav.validation import check_rollout_memory
+
+            check_rollout_memory(data.get("n_steps"), data.get("n_envs"), custom["observation_space"], str(path))
     try:
         return algo.load(io.BytesIO(content), env=env, device=device, custom_objects=custom or None, **kwargs)
     except (KeyError, RuntimeError, ValueError, TypeError, AttributeError, EOFError, zipfile.BadZipFile) as error:

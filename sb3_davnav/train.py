@@ -43,6 +43,7 @@ from sb3_davnav.run_config import (
     train_config_from_zoo,
 )
 from sb3_davnav.threads import worker_count
+from sb3_davnav.validation import check_rollout_memory
 from sb3_davnav.zoo import SCHEDULED_KEYS, class_name, normalize_kwargs, schedule
 
 __all__ = [
@@ -100,6 +101,10 @@ def build_model(cfg: TrainConfig, env: Any, tb_dir: Path, trust: bool = False) -
     resolved = cfg.resolve(trust)
     policy, policy_kwargs = resolved.policy, resolved.policy_kwargs
     hyperparams = {k: (schedule(v, k) if k in SCHEDULED_KEYS else v) for k, v in cfg.hyperparams.items()}
+    import inspect
+
+    default_steps = inspect.signature(DAVNavPPO.__init__).parameters["n_steps"].default
+    check_rollout_memory(hyperparams.get("n_steps", default_steps), env.num_envs, env.observation_space, cfg.source)
     policy_class = DAVNavPPO.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
     if isinstance(policy_class, type):
         unknown = sorted(set(policy_kwargs) - set(_init_parameters(policy_class)))

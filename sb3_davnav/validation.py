@@ -27,6 +27,8 @@ __all__ = [
     "check_subset",
     "check_point",
     "check_action",
+    "available_memory",
+    "check_rollout_memory",
 ]
 
 T = TypeVar("T")
@@ -138,3 +140,41 @@ def check_action(value: Any, n: int, names: Sequence[str] | None = None) -> int:
     if not 0 <= found < n:
         raise InputError(f"action must be {allowed}, got {value!r}")
     return int(found)
+
+
+def available_memory() -> int:
+    """Bytes of memory this machine can still give (``MemAvailable``; the physical memory
+    where /proc/meminfo is missing)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    import os
+
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 2**63
+
+
+def check_rollout_memory(n_steps: Any, n_envs: Any, observation_space: Any, where: str) -> None:
+    """Refuse (one line naming ``where``, the values and the memory) a rollout buffer of
+    ``n_steps`` x ``n_envs`` observations that this machine cannot hold, before PPO
+    allocates it (n_steps 1e12 would end in a MemoryError)."""
+    if not (is_int(n_steps) and is_int(n_envs)) or n_steps < 1 or n_envs < 1:
+        return  # the algorithm reports a wrong type or sign itself
+    spaces_ = getattr(observation_space, "spaces", None) or {"obs": observation_space}
+    per_step = 64  # rewards, values, log-probs, starts, actions
+    for space in spaces_.values():
+        shape = getattr(space, "shape", None) or ()
+        per_step += 4 * math.prod(int(n) for n in shape)  # stored as float32
+    needed = int(n_steps) * int(n_envs) * per_step
+    free = available_memory()
+    if needed > free:
+        raise InputError(
+            f"{where}: n_steps={int(n_steps):,} x n_envs={int(n_envs)} needs a rollout buffer of {needed:,} bytes, "
+            f"more than the {free:,} bytes of memory available"
+        )

@@ -153,3 +153,214 @@ def test_a_zoo_file_naming_code_is_refused_unless_trusted(tmp_path, capsys):
     assert main(["train", "--config", str(config), "--log-dir", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "policy_kwargs holds" in err and "--trust-model-file" in err
+
+
+# ---------------------------------------------------------------------------- 23.2: bounded reads
+def _rewrite_zip(source: Path, target: Path, replace: dict[str, bytes], compress: bool = False) -> Path:
+    """A copy of a model zip with the entries of ``replace`` swapped (deflated with ``compress``)."""
+    import zipfile
+
+    with zipfile.ZipFile(source) as old, zipfile.ZipFile(target, "w") as new:
+        for info in old.infolist():
+            data = replace.get(info.filename, old.read(info.filename))
+            new.writestr(info.filename, data, zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED)
+    return target
+
+
+def _model_data(path: Path) -> dict:
+    import zipfile
+
+    with zipfile.ZipFile(path) as archive:
+        return json.loads(archive.read("data"))
+
+
+def test_a_model_zip_whose_entry_inflates_past_the_cap_is_refused_unread(tmp_path, tiny_model):
+    import tracemalloc
+
+    from sb3_davnav.model_files import MAX_JSON_ENTRY_BYTES, load_model, read_metadata
+
+    bomb = b" " * (MAX_JSON_ENTRY_BYTES + 1024)  # 64 MiB of JSON whitespace deflate to about 64 kB
+    path = _rewrite_zip(tiny_model, tmp_path / "bomb.zip", {"data": bomb}, compress=True)
+    del bomb
+    assert path.stat().st_size < 4 * 1024**2  # a few MB on disk
+    tracemalloc.start()
+    try:
+        for read in (load_model, read_metadata):
+            with pytest.raises(InputError, match=rf"bomb\.zip is refused unread: its 'data' entry declares "
+                                                 rf"67,109,888 bytes \(at most {MAX_JSON_ENTRY_BYTES:,}\)"):
+                read(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 16 * 1024**2, peak
+
+
+def test_a_model_file_whose_policy_kwargs_build_gigabytes_is_refused_before_building(tmp_path, tiny_model):
+    from sb3_davnav.model_files import load_model
+
+    data = _model_data(tiny_model)
+    assert isinstance(data["policy_kwargs"], dict)  # plain JSON: SB3 builds what it says
+    data["policy_kwargs"]["hidden_size"] = 1_000_000
+    path = _rewrite_zip(tiny_model, tmp_path / "wide.zip", {"data": json.dumps(data).encode()})
+    with pytest.raises(InputError, match=r"wide\.zip: its policy_kwargs build a network of [\d,]+ bytes, but its "
+                                         r"policy\.pth holds [\d,]+"):
+        load_model(path)
+
+
+def test_a_model_file_whose_n_steps_the_memory_cannot_hold_is_refused_for_training(tmp_path, tiny_model):
+    from sb3_davnav.model_files import load_model
+
+    data = _model_data(tiny_model)
+    data["n_steps"] = 10**12
+    path = _rewrite_zip(tiny_model, tmp_path / "long.zip", {"data": json.dumps(data).encode()})
+    with pytest.raises(InputError, match=r"long\.zip: n_steps=1,000,000,000,000 x n_envs=1 needs a rollout buffer "
+                                         r"of [\d,]+ bytes, more than the [\d,]+ bytes of memory available"):
+        load_model(path, for_training=True, hyperparams={})
+
+
+def test_a_run_whose_n_steps_the_memory_cannot_hold_is_one_line(tmp_path, tiny_run):
+    from sb3_davnav.train import run_training
+
+    cfg = tiny_run()
+    cfg.hyperparams["n_steps"] = 10**12
+    with pytest.raises(InputError, match=r"n_steps=1,000,000,000,000 x n_envs=1 needs a rollout buffer"):
+        run_training(cfg, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(("payload", "match"), [
+    # 105 bytes: an array of one item of a 1 GiB sub-array dtype.
+    (b"\x80\x02cnumpy._core.multiarray\n_reconstruct\n(cnumpy\nndarray\n(J\x01\x00\x00\x00tcnumpy\ndtype\n"
+     b"((X\x02\x00\x00\x00u1(L1073741824L\ntttRtR.", r"_reconstruct of shape \(1,\) and dtype .*sub-array"),
+    # 117 bytes: an object array of 2**30 items given an empty list (numpy itself crashes on it).
+    (b"\x80\x02cnumpy._core.multiarray\n_reconstruct\n(cnumpy\nndarray\n(J\x00\x00\x00\x00tC\x01btR"
+     b"(J\x01\x00\x00\x00(L1073741824L\ntcnumpy\ndtype\n(X\x01\x00\x00\x00O\x89\x88tR\x89]tb.",
+     r"object array state of shape \(1073741824,\) whose list does not hold 1,073,741,824 items"),
+    # A raw-data array whose shape declares more than its bytes.
+    (b"\x80\x02cnumpy._core.multiarray\n_reconstruct\n(cnumpy\nndarray\n(J\x00\x00\x00\x00tC\x01btR"
+     b"(J\x01\x00\x00\x00(L1073741824L\ntcnumpy\ndtype\n(X\x02\x00\x00\x00f8\x89\x88tR\x89C\x00tb.",
+     r"array state of shape \(1073741824,\) and dtype float64 \(8,589,934,592 bytes\) from 0 bytes"),
+])
+def test_a_small_pickle_cannot_make_a_large_array(tmp_path, payload, match):
+    from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
+
+    path = tmp_path / "graph.pkl"
+    path.write_bytes(payload)
+    with pytest.raises(InputError, match=r"graph\.pkl: refusing to unpickle: it calls numpy " + match):
+        load_pickle_restricted(path)
+
+
+def test_numpy_s_own_pickles_still_load(tmp_path):
+    import pickle
+
+    import numpy as np
+
+    from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
+
+    data = {"objects": np.array([1, "a", None], dtype=object), "empty": np.zeros((0, 3)),
+            "record": np.zeros(2, dtype=[("x", "f4"), ("y", "i8", (2,))]), "scalar": np.int16(-3),
+            "big": np.arange(100_000, dtype=np.float32).reshape(100, 1000), "fortran": np.asfortranarray(np.eye(3))}
+    for protocol in (2, 4, 5):
+        (tmp_path / "a.pkl").write_bytes(pickle.dumps(data, protocol=protocol))
+        loaded = load_pickle_restricted(tmp_path / "a.pkl")
+        for key, value in data.items():
+            assert np.array_equal(loaded[key], value) and loaded[key].dtype == value.dtype, (protocol, key)
+
+
+def test_an_episode_file_that_decompresses_past_the_cap_is_refused_naming_it(tmp_path, monkeypatch):
+    import gzip
+
+    from sb3_davnav import files
+    from sb3_davnav.datasets.episodes import load_episodes
+
+    path = tmp_path / "episodes.json.gz"
+    path.write_bytes(gzip.compress(json.dumps({"episodes": [], "pad": " " * 3_000_000}).encode()))
+    monkeypatch.setattr(files, "MAX_GZIP_BYTES", 1_000_000)
+    with pytest.raises(InputError, match=r"episodes\.json\.gz decompresses to more than 1,000,000 bytes"):
+        load_episodes(path)
+
+
+def test_a_cache_file_is_not_decompressed_past_its_cap(tmp_path, monkeypatch):
+    import tracemalloc
+
+    import numpy as np
+
+    from sb3_davnav.datasets import embedded
+
+    path = tmp_path / "scene.npz"
+    np.savez_compressed(path, junk=np.zeros(64 * 1024**2, dtype=np.uint8))  # 64 MiB that deflate to 64 kB
+    monkeypatch.setattr(embedded, "MAX_CACHE_BYTES", 32 * 1024**2)
+    tracemalloc.start()
+    try:
+        assert embedded.read_npz_checked(path) is None
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 8 * 1024**2, peak
+
+
+def test_a_long_wav_is_read_for_its_first_second_only(tmp_path):
+    import tracemalloc
+
+    import numpy as np
+    import scipy.io.wavfile
+
+    from sb3_davnav.world import sounds
+
+    rate = 44_100
+    samples = (np.sin(np.arange(rate * 120) / 10.0) * 10_000).astype(np.int16)  # two minutes, 10.6 MB
+    scipy.io.wavfile.write(tmp_path / "long.wav", rate, samples)
+    del samples
+    tracemalloc.start()
+    try:
+        clip, found = sounds._read_wav(tmp_path / "long.wav", seconds=1.0)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert found == rate and clip.shape == (rate,)
+    assert peak < 2 * 1024**2, peak  # a second of float64 samples is 353 kB
+
+
+# ---------------------------------------------------------------------------- 23.5: caches
+def test_another_scene_s_valid_cache_file_is_not_used(scene_cache):
+    import shutil
+
+    import numpy as np
+
+    from sb3_davnav.datasets import embedded
+    from sb3_davnav.datasets.embedded import load_scene
+
+    ours = load_scene("replica_like", "val", 0)
+    other = load_scene("replica_like", "val", 1)
+    assert ours.num_nodes != other.num_nodes or not np.array_equal(ours.cells, other.cells)
+    shutil.copyfile(embedded._scene_path("replica_like", "val", 1), embedded._scene_path("replica_like", "val", 0))
+    embedded._SCENES.clear()
+    again = load_scene("replica_like", "val", 0)
+    assert np.array_equal(again.cells, ours.cells) and np.array_equal(again.neighbors, ours.neighbors)
+
+
+@pytest.mark.parametrize("damage", ["neighbour out of range", "one-way edge", "missing array", "moved node"])
+def test_a_crafted_cache_file_with_a_recomputed_checksum_is_checked_and_rebuilt(scene_cache, damage):
+    import numpy as np
+
+    from sb3_davnav.datasets import embedded
+    from sb3_davnav.datasets.embedded import load_scene
+
+    first = load_scene("replica_like", "val", 2)
+    path = embedded._scene_path("replica_like", "val", 2)
+    with np.load(path) as stored:
+        arrays = {k: stored[k] for k in stored.files if k != "checksum"}
+    if damage == "neighbour out of range":
+        arrays["neighbors"][0, 0] = 10**6
+    elif damage == "one-way edge":
+        node, heading = np.argwhere(arrays["neighbors"] >= 0)[0]
+        arrays["neighbors"][arrays["neighbors"][node, heading], (heading + 2) % 4] = -1
+    elif damage == "missing array":
+        del arrays["neighbors"]
+    else:
+        arrays["positions"][0] += 3.0
+    embedded.write_npz_atomic(path, arrays, embedded._scene_address("replica_like", "val", 2))  # a valid checksum
+    embedded._SCENES.clear()
+    again = load_scene("replica_like", "val", 2)
+    assert np.array_equal(again.neighbors, first.neighbors) and np.array_equal(again.positions, first.positions)
+    assert embedded.read_npz_checked(path, embedded._scene_address("replica_like", "val", 2))["neighbors"].shape

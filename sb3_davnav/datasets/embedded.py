@@ -12,8 +12,10 @@ mp3d_like      50 - 1500 m^2   1.0 m   16 kHz       train 59, val 10, test 12
 
 A scene is addressed as ``(family, split, index)``. Built scenes are cached on disk under
 :func:`cache_dir` (``SB3_DAVNAV_CACHE`` overrides it) as ``.npz`` files written atomically
-(temporary file + rename) and carrying a checksum; a corrupt or partial file is detected
-and rebuilt, never used.
+(temporary file + rename) and carrying a checksum bound to the scene's address, seed and
+generator version; a corrupt or partial file, another scene's, one that would decompress
+past a cap, or one whose graph breaks its invariants (a crafted file with a recomputed
+checksum) is detected and rebuilt, never used.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import numpy as np
 from sb3_davnav.caching import LRUCache
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.errors import InputError
-from sb3_davnav.files import atomic_open
+from sb3_davnav.files import atomic_open, zip_size_problem
 from sb3_davnav.validation import check_choice, is_int
 from sb3_davnav.world.floorplan import (
     Doorway,
@@ -181,8 +183,9 @@ def floorplan_from_arrays(a: dict[str, np.ndarray]) -> FloorPlan:
     )
 
 
-def _checksum(arrays: dict[str, np.ndarray]) -> str:
+def _checksum(arrays: dict[str, np.ndarray], address: str = "") -> str:
     h = hashlib.sha256()
+    h.update(address.encode())  # binds the file to what it caches (another scene's file fails)
     for key in sorted(arrays):
         value = np.ascontiguousarray(arrays[key])
         h.update(key.encode())
@@ -192,28 +195,85 @@ def _checksum(arrays: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
-def write_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    """Write ``arrays`` plus their checksum to ``path`` atomically (temp file + rename)."""
+# The most a cache file may decompress to (the largest mp3d_like scene holds about 1 MB).
+MAX_CACHE_BYTES = 256 * 1024**2
+
+
+def write_npz_atomic(path: Path, arrays: dict[str, np.ndarray], address: str = "") -> None:
+    """Write ``arrays`` plus their checksum (bound to ``address``, what the file caches) to
+    ``path`` atomically (temp file + rename)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = dict(arrays)
-    payload["checksum"] = np.array(_checksum(arrays))
+    payload["checksum"] = np.array(_checksum(arrays, address))
     buf = io.BytesIO()
     np.savez_compressed(buf, **payload)
     with atomic_open(path, sync=True) as f:
         f.write(buf.getvalue())
 
 
-def read_npz_checked(path: Path) -> dict[str, np.ndarray] | None:
-    """The arrays of a cache file, or None when it is missing, partial or corrupt."""
+def read_npz_checked(path: Path, address: str = "") -> dict[str, np.ndarray] | None:
+    """The arrays of a cache file, or None when it is missing, partial, corrupt, larger than
+    :data:`MAX_CACHE_BYTES` once decompressed (checked on the sizes its zip declares, before
+    decompressing anything), or not the file of ``address``."""
     try:
         with np.load(path, allow_pickle=False) as data:
+            if zip_size_problem(data.zip, MAX_CACHE_BYTES, MAX_CACHE_BYTES) is not None:
+                return None
             arrays = {k: data[k] for k in data.files}
     except Exception:  # noqa: BLE001 - any read error (zlib.error, a bad CRC, a torn header...) means rebuild
         return None
     stored = arrays.pop("checksum", None)
-    if stored is None or str(stored) != _checksum(arrays):
+    if stored is None or str(stored) != _checksum(arrays, address):
         return None
     return arrays
+
+
+_SCENE_ARRAYS = (
+    "rooms", "room_kinds", "walls", "wall_rooms", "doorways", "doorway_rooms", "furniture", "furniture_kinds",
+    "scalars", "positions", "cells", "neighbors",
+)
+
+
+def _scene_address(family: str, split: str, index: int) -> str:
+    """What a scene's cache file is bound to: the scene, its seed and the generator version."""
+    return f"sb3_davnav scene {family}/{split}/{index} seed {scene_seed(family, split, index)} v{CACHE_VERSION}"
+
+
+def _valid_graph(arrays: dict[str, np.ndarray], fam: SceneFamily, split: str, index: int) -> bool:
+    """Whether a cache file's arrays hold a navigation graph of this scene: every array there
+    with its shape and kind, the scene's seed, nodes on distinct cells inside the plan at
+    their cells' centres, and neighbours that are in range, adjacent cells, and mutual (a
+    crafted file with a recomputed checksum is still checked)."""
+    if any(key not in arrays for key in _SCENE_ARRAYS):
+        return False
+    scalars, cells, positions, neighbors = (arrays[k] for k in ("scalars", "cells", "positions", "neighbors"))
+    n = len(cells)
+    shapes_ok = (
+        scalars.shape == (4,) and scalars.dtype.kind == "f" and np.isfinite(scalars).all()
+        and cells.ndim == 2 and cells.shape[1] == 2 and cells.dtype.kind == "i" and n >= 1
+        and positions.shape == (n, 2) and positions.dtype.kind == "f"
+        and neighbors.shape == (n, 4) and neighbors.dtype.kind == "i"
+    )
+    if not shapes_ok or int(scalars[3]) != scene_seed(fam.name, split, index):
+        return False
+    nx, ny = int(round(scalars[1] / fam.grid_size)), int(round(scalars[2] / fam.grid_size))
+    if cells.min() < 0 or cells[:, 0].max() >= nx or cells[:, 1].max() >= ny:
+        return False
+    if len(np.unique(cells[:, 0] * ny + cells[:, 1])) != n:
+        return False
+    if not np.allclose(positions, (cells + 0.5) * fam.grid_size):
+        return False
+    if neighbors.min() < -1 or neighbors.max() >= n:
+        return False
+    from sb3_davnav.world.headings import GRID_STEPS
+
+    for h, step in enumerate(GRID_STEPS):
+        nodes = np.nonzero(neighbors[:, h] >= 0)[0]
+        others = neighbors[nodes, h]
+        if not (np.array_equal(cells[others] - cells[nodes], np.broadcast_to(step, (len(nodes), 2)))
+                and np.array_equal(neighbors[others, (h + 2) % 4], nodes)):
+            return False
+    return True
 
 
 # ------------------------------------------------------------------ scenes
@@ -254,31 +314,41 @@ def load_scene(family: str, split: str, index: int, *, use_cache: bool = True) -
     if scene is not None:
         return scene
     path = _scene_path(family, split, index)
-    arrays = read_npz_checked(path) if use_cache else None
-    if arrays is not None:
-        scene = Scene(
+    address = _scene_address(family, split, index)
+    arrays = read_npz_checked(path, address) if use_cache else None
+    scene = None
+    if arrays is not None and _valid_graph(arrays, fam, split, index):
+        scene = _scene_of_arrays(arrays, fam, split, index)
+    if scene is None:
+        scene = _build(fam, split, index)
+        if use_cache:
+            arrays = floorplan_to_arrays(scene.plan)
+            arrays.update(positions=scene.positions, cells=scene.cells, neighbors=scene.neighbors)
+            try:
+                write_npz_atomic(path, arrays, address)
+            except OSError:
+                pass  # A read-only cache folder costs speed only, never correctness.
+    if use_cache:
+        _SCENES.put(key, scene)
+    return scene
+
+
+def _scene_of_arrays(arrays: dict[str, np.ndarray], fam: SceneFamily, split: str, index: int) -> Scene | None:
+    """The scene of a checked cache file's arrays; None when its plan cannot be rebuilt."""
+    try:
+        return Scene(
             floorplan_from_arrays(arrays),
             grid_size=fam.grid_size,
             sample_rate=fam.sample_rate,
-            family=family,
+            family=fam.name,
             split=split,
             index=index,
             positions=arrays["positions"],
             cells=arrays["cells"],
             neighbors=arrays["neighbors"],
         )
-    else:
-        scene = _build(fam, split, index)
-        if use_cache:
-            arrays = floorplan_to_arrays(scene.plan)
-            arrays.update(positions=scene.positions, cells=scene.cells, neighbors=scene.neighbors)
-            try:
-                write_npz_atomic(path, arrays)
-            except OSError:
-                pass  # A read-only cache folder costs speed only, never correctness.
-    if use_cache:
-        _SCENES.put(key, scene)
-    return scene
+    except (KeyError, ValueError, TypeError, IndexError):  # a plan the arrays cannot give: rebuild
+        return None
 
 
 class EmbeddedSceneSource(SceneSource):

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sb3_davnav.errors import DataError
-from sb3_davnav.files import atomic_open
+from sb3_davnav.files import atomic_open, read_gzip_bounded
 
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_davnav.datasets.base import SceneSource
@@ -299,9 +299,8 @@ def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) ->
     ``source`` maps positions to nodes and ``scene_id`` must name one of its scenes)."""
     path = Path(path)
     try:
-        with gzip.open(path, "rt") as f:
-            data = json.load(f)
-    except (OSError, json.JSONDecodeError, EOFError) as err:
+        data = json.loads(read_gzip_bounded(path))
+    except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
         raise DataError(f"episode file {path} is not gzipped JSON: {err}") from err
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
         raise DataError(f"episode file {path} has no 'episodes' list")

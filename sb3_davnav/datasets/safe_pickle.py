@@ -12,8 +12,11 @@ Data files are someone else's: a plain ``pickle.load`` of one would run whatever
 names, so these are read with :func:`load_pickle_restricted` only. The allowed callables are
 guarded too, so that a few bytes cannot make gigabytes: containers are built only from
 containers the pickle holds (``list(range(10**9))`` is refused), ``bytes``/``bytearray``
-never from a size, numpy arrays never from a shape alone, ``_codecs.encode`` only to
-latin-1; files over :data:`MAX_PICKLE_BYTES` are refused unread. Every refusal and every
+never from a size, numpy arrays never from a shape or a sub-array dtype alone (an empty
+array of at most 4 kB, then exactly the data its shape and dtype declare: an array's state
+must hold ``shape x itemsize`` bytes, or as many objects), numpy scalars only from their
+own bytes, ``_codecs.encode`` only to latin-1; files over :data:`MAX_PICKLE_BYTES` are
+refused unread. Every refusal and every
 failure to read is a :class:`~sb3_davnav.errors.DataError` (a ValueError) naming the file.
 """
 
@@ -21,6 +24,7 @@ from __future__ import annotations
 
 import copyreg
 import importlib
+import math
 import os
 import pickle
 from pathlib import Path
@@ -98,7 +102,9 @@ def _check_container(kind: type, args: tuple, kwargs: dict) -> None:
 
 
 def _check_bytes(kind: type, args: tuple, kwargs: dict) -> None:
-    if kwargs or not args or not isinstance(args[0], (bytes, bytearray, str, list, tuple)):
+    if not args and not kwargs:
+        return  # b"": numpy's pickles of empty arrays
+    if kwargs or not isinstance(args[0], (bytes, bytearray, str, list, tuple)):
         raise _Refused(f"{kind.__name__}() of a size or a {type(args[0]).__name__ if args else 'nothing'}")
 
 
@@ -117,14 +123,69 @@ def _reconstructor(cls: Any, base: Any, state: Any) -> Any:
     return copyreg._reconstructor(cls, base, state)  # type: ignore[attr-defined]
 
 
-def _numpy_reconstruct(subtype: Any, shape: Any, dtype: Any) -> Any:
+# The most bytes an empty array or a scalar a pickle makes before its data may take: numpy
+# pickles make a 0-element array of a one-character dtype, then set its data (BUILD).
+_EMPTY_ARRAY_BYTES = 4096
+
+
+def _item_bytes(dtype: Any) -> int:
     import numpy as np
 
-    if not (isinstance(shape, tuple) and int(np.prod(shape, dtype=np.int64)) <= 1):
+    try:
+        return int(np.dtype(dtype).itemsize)
+    except TypeError:
+        return 1  # numpy's own pickles pass the dtype as a one-character bytes code
+
+
+def _numpy_reconstruct(subtype: Any, shape: Any, dtype: Any) -> Any:
+    if not (isinstance(shape, tuple) and all(isinstance(n, int) and n >= 0 for n in shape)):
         raise _Refused(f"numpy _reconstruct of shape {shape!r} (numpy pickles make an empty array, then its data)")
+    count = math.prod(shape)
+    if count > 1 or count * _item_bytes(dtype) > _EMPTY_ARRAY_BYTES:
+        raise _Refused(
+            f"numpy _reconstruct of shape {shape!r} and dtype {dtype!r} (numpy pickles make an empty array, then "
+            "its data: a shape or a sub-array dtype alone would allocate memory the file does not hold)"
+        )
     from numpy._core.multiarray import _reconstruct
 
     return _reconstruct(_real(subtype), shape, dtype)
+
+
+def _numpy_scalar(dtype: Any, *args: Any) -> Any:
+    import numpy as np
+
+    if isinstance(dtype, np.dtype) and dtype.kind != "O":
+        data = args[0] if args else b""
+        if not isinstance(data, (bytes, bytearray)) or len(data) != dtype.itemsize:
+            raise _Refused(f"numpy scalar of dtype {dtype} from {len(data) if isinstance(data, bytes) else '?'} bytes")
+    from numpy._core.multiarray import scalar
+
+    return scalar(dtype, *args)
+
+
+def _check_array_state(state: Any) -> None:
+    """The state an ndarray's ``__setstate__`` gets (BUILD) must hold the data its shape and
+    dtype declare, so that setting it allocates only what the file holds (numpy itself
+    crashes on an object array whose list is shorter than its shape)."""
+    import numpy as np
+
+    if not isinstance(state, tuple) or len(state) not in (4, 5):
+        raise _Refused(f"numpy array state of a {type(state).__name__} (not numpy's 4- or 5-tuple)")
+    shape, dtype, _fortran, data = state[-4:]
+    if not (isinstance(shape, tuple) and all(isinstance(n, int) and n >= 0 for n in shape)):
+        raise _Refused(f"numpy array state of shape {shape!r}")
+    if not isinstance(dtype, np.dtype):
+        raise _Refused(f"numpy array state with a dtype of type {type(dtype).__name__}")
+    count = math.prod(shape)
+    if dtype.hasobject:
+        if not (isinstance(data, list) and len(data) == count) or dtype.kind != "O":
+            raise _Refused(f"numpy object array state of shape {shape!r} whose list does not hold {count:,} items")
+    elif not isinstance(data, (bytes, bytearray, str)) or len(data) != count * dtype.itemsize:
+        size = len(data) if isinstance(data, (bytes, bytearray, str)) else type(data).__name__
+        raise _Refused(
+            f"numpy array state of shape {shape!r} and dtype {dtype} ({count * dtype.itemsize:,} bytes) from {size} "
+            "bytes of data"
+        )
 
 
 def _codecs_encode(obj: Any, encoding: str = "utf-8", errors: str = "strict") -> bytes:
@@ -150,13 +211,28 @@ def _guarded_global(module: str, name: str, obj: Any) -> Any:
         return _numpy_reconstruct
     if (module, name) == ("_codecs", "encode"):
         return _codecs_encode
+    if (module, name) == ("numpy._core.multiarray", "scalar"):
+        return _numpy_scalar
     return obj
 
 
-class _RestrictedUnpickler(pickle.Unpickler):
-    """An unpickler that resolves only allowlisted globals; see :func:`load_pickle_restricted`."""
+class _RestrictedUnpickler(pickle._Unpickler):  # type: ignore[name-defined]
+    """An unpickler that resolves only allowlisted globals and checks the state an array is
+    given; see :func:`load_pickle_restricted`. It is pickle's Python unpickler (the C one
+    gives no hook on BUILD): about as fast on data files, whose time goes into large byte
+    strings, not opcodes."""
 
     allowed: frozenset[tuple[str, str]] = frozenset()
+    dispatch = dict(pickle._Unpickler.dispatch)  # type: ignore[attr-defined]
+
+    def load_build(self) -> None:
+        import numpy as np
+
+        if len(self.stack) >= 2 and isinstance(self.stack[-2], np.ndarray):
+            _check_array_state(self.stack[-1])
+        super().load_build()
+
+    dispatch[pickle.BUILD[0]] = load_build
 
     def find_class(self, module: str, name: str) -> Any:
         module = {"__builtin__": "builtins", "copy_reg": "copyreg"}.get(module, module)

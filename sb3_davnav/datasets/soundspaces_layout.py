@@ -53,7 +53,6 @@ and, where it can, the line or node that is broken.
 
 from __future__ import annotations
 
-import gzip
 import json
 import math
 import os
@@ -67,6 +66,7 @@ from scipy.sparse.csgraph import connected_components
 
 from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
 from sb3_davnav.errors import DataError
+from sb3_davnav.files import read_gzip_bounded
 from sb3_davnav.validation import check_choice, is_int
 from sb3_davnav.world.floorplan import FloorPlan, Room
 from sb3_davnav.world.headings import GRID_STEPS, HEADINGS, heading_index
@@ -345,9 +345,8 @@ def episodes_dir(root: Path, dataset: str) -> Path | None:
 
 def read_json_gz(path: Path) -> dict:
     try:
-        with gzip.open(path, "rt") as f:
-            data = json.load(f)
-    except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError) as err:
+        data = json.loads(read_gzip_bounded(path))
+    except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
         raise DataError(f"episode file {path} is not gzipped JSON: {err}") from err
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
         raise DataError(f"episode file {path} has no 'episodes' list")

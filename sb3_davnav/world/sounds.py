@@ -78,12 +78,35 @@ def _fit_length(x: np.ndarray, length: int) -> np.ndarray:
     return np.concatenate([x, np.zeros(length - len(x), dtype=x.dtype)])
 
 
-def _read_wav(path: Path) -> tuple[np.ndarray, int]:
-    """Mono float64 samples in [-1, 1] and the rate (Hz) of a wav file."""
+# The most bytes of a wav file read whole: larger files are memory-mapped, and only the
+# seconds a clip needs are read (a one-hour file for a one-second clip).
+MAX_WAV_READ_BYTES = 64 * 1024**2
+
+
+def _read_wav(path: Path, seconds: float | None = None) -> tuple[np.ndarray, int]:
+    """Mono float64 samples in [-1, 1] and the rate (Hz) of a wav file; with ``seconds``,
+    only its first ``seconds`` (the file memory-mapped: the rest is never read)."""
     try:
-        rate, data = scipy.io.wavfile.read(path)
-    except Exception as error:  # scipy raises ValueError, EOFError, struct.error...
+        rate, data = scipy.io.wavfile.read(path, mmap=True)
+    except ValueError:  # formats scipy cannot map (24-bit samples...): read whole, if small
+        try:
+            size = Path(path).stat().st_size
+        except OSError as error:
+            raise ValueError(f"{path}: not a readable wav file ({error})") from error
+        if size > MAX_WAV_READ_BYTES:
+            raise ValueError(
+                f"{path}: {size:,} bytes in a sample format that cannot be memory-mapped (at most "
+                f"{MAX_WAV_READ_BYTES:,} bytes are read whole); convert it to 16-bit or float wav"
+            ) from None
+        try:
+            rate, data = scipy.io.wavfile.read(path)
+        except Exception as error:  # scipy raises ValueError, EOFError, struct.error...
+            raise ValueError(f"{path}: not a readable wav file ({error})") from error
+    except Exception as error:  # scipy raises EOFError, struct.error...
         raise ValueError(f"{path}: not a readable wav file ({error})") from error
+    if seconds is not None and rate > 0:
+        data = data[: max(1, int(round(rate * seconds)))]
+    data = np.array(data)  # off the map: the file may be closed or replaced later
     if data.dtype == np.uint8:
         samples = (data.astype(np.float64) - 128.0) / 128.0
     elif data.dtype == np.int16:
@@ -228,7 +251,7 @@ class SoundBank:
 
         native = {}
         for file in files:
-            samples, rate = _read_wav(file)
+            samples, rate = _read_wav(file, seconds=1.0)
             clip = _fit_length(samples, rate)  # one second at the file's own rate
             if normalize:
                 clip = _normalise(clip, str(file))

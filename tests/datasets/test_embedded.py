@@ -94,6 +94,7 @@ def test_floorplan_round_trips_through_arrays():
 def test_disk_cache_is_used_and_a_corrupt_file_is_rebuilt(tmp_path):
     first = load_scene("replica_like", "test", 2)
     path = embedded._scene_path("replica_like", "test", 2)
+    address = embedded._scene_address("replica_like", "test", 2)
     assert path.exists()
     embedded._SCENES.clear()
     again = load_scene("replica_like", "test", 2)
@@ -104,14 +105,14 @@ def test_disk_cache_is_used_and_a_corrupt_file_is_rebuilt(tmp_path):
     embedded._SCENES.clear()
     rebuilt = load_scene("replica_like", "test", 2)
     assert np.array_equal(rebuilt.neighbors, first.neighbors)
-    assert embedded.read_npz_checked(path) is not None
+    assert embedded.read_npz_checked(path, address) is not None
     # A file whose content was altered fails its checksum.
     with np.load(path) as stored:
         arrays = {k: stored[k] for k in stored.files}
     assert "checksum" in arrays
     arrays["positions"] = arrays["positions"] + 1.0
     np.savez(path, **arrays)
-    assert embedded.read_npz_checked(path) is None
+    assert embedded.read_npz_checked(path, address) is None
     embedded._SCENES.clear()
     assert np.array_equal(load_scene("replica_like", "test", 2).positions, first.positions)
     assert not list(path.parent.glob("*.tmp"))
@@ -120,6 +121,7 @@ def test_disk_cache_is_used_and_a_corrupt_file_is_rebuilt(tmp_path):
 def test_a_flipped_bit_anywhere_in_a_cached_scene_means_a_rebuild():
     first = load_scene("replica_like", "val", 1)
     path = embedded._scene_path("replica_like", "val", 1)
+    address = embedded._scene_address("replica_like", "val", 1)
     good = path.read_bytes()
     # One bit in the compressed arrays (a zlib error), in a header or a CRC: never an error,
     # and what is read is the scene (its checksum holds) or nothing.
@@ -128,10 +130,10 @@ def test_a_flipped_bit_anywhere_in_a_cached_scene_means_a_rebuild():
         data = bytearray(good)
         data[position] ^= 0x10
         path.write_bytes(bytes(data))
-        arrays = embedded.read_npz_checked(path)
+        arrays = embedded.read_npz_checked(path, address)
         assert arrays is None or np.array_equal(arrays["neighbors"], first.neighbors), position
         refused += arrays is None
     assert refused > 80
     embedded._SCENES.clear()
     assert np.array_equal(load_scene("replica_like", "val", 1).neighbors, first.neighbors)
-    assert embedded.read_npz_checked(path) is not None  # rebuilt and written again
+    assert embedded.read_npz_checked(path, address) is not None  # rebuilt and written again
