@@ -40,7 +40,7 @@ from sb3_davnav.train import (
     resumed_config,
     run_training,
 )
-from sb3_davnav.validation import check_choice
+from sb3_davnav.validation import MAX_SEED, check_choice, check_device, check_int
 
 __all__ = ["main", "build_parser", "add_field_option", "UsageError"]
 
@@ -108,7 +108,7 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
             )
         return 0
     parts = args.show.split("/")
-    if len(parts) != 3 or not parts[2].isdigit():
+    if len(parts) != 3 or not (parts[2].isascii() and parts[2].isdigit()):
         raise InputError(f"--show takes FAMILY/SPLIT/INDEX (e.g. replica_like/train/0), got {args.show!r}")
     family, split, index = parts
     out = check_writable(args.output or f"{family}-{split}-{int(index):03d}.png", "--output")
@@ -142,6 +142,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _cmd_soak(args: argparse.Namespace) -> int:
     from sb3_davnav.benchmarks import soak
+
+    check_int("--steps", args.steps, 1)
+    check_int("--report-every", args.report_every, 1)
+    check_int("--block", args.block, 1)
+    check_int("--seed", args.seed, 0, MAX_SEED)
 
     soak.main(args.steps, args.report_every, args.block, args.seed)
     return 0
@@ -206,6 +211,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     else:
         cfg = _train_config_from_args(args)
         log_dir = _new_log_dir(Path(args.log_dir) if args.log_dir else default_log_dir(cfg))
+    check_writable(log_dir, "--log-dir", folder=True)  # before the setup, not after it
     set_threads(args.threads, env_processes(cfg))
     result = run_training(cfg, log_dir, resume=args.resume, trust_model_file=args.trust_model_file)
     print(f"TensorBoard: tensorboard --logdir {log_dir / 'tb'}")
@@ -228,6 +234,7 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
     print(f"quickstart: {cfg.label} on the dynamic task ({cfg.env.scenes}) "
           f"{', then '.join(filter(None, (learning, ppo)))}; {cfg.n_envs} envs, logs in {log_dir}")
     print(f"follow it with: tensorboard --logdir {log_dir / 'tb'}")
+    check_writable(log_dir, "--log-dir", folder=True)
     set_threads(args.threads, env_processes(cfg))
     result = run_training(cfg, log_dir, resume=args.resume)
     print(f"quickstart done in {result.seconds / 60:.1f} min")
@@ -240,7 +247,7 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------- evaluate, record
 def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSpec]:
     """The agents named on the command line, each with the env it acts in."""
-    device = args.device or AgentSpec.device
+    device = check_device("--device", args.device or AgentSpec.device)
     specs: list[AgentSpec] = []
     model_envs: list[EnvConfig] = []
     for name in names:
@@ -273,7 +280,7 @@ def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSp
     for spec in specs:  # two models of one kind: tell them apart by file
         if labels.count(spec.label) > 1:
             spec.label = f"{spec.label} [{Path(spec.name).stem}]"
-    seed = AgentSpec.seed if args.seed is None else args.seed
+    seed = AgentSpec.seed if args.seed is None else check_int("--seed", args.seed, 0, MAX_SEED)
     out = []
     for name in names:
         if name in BASELINES:

@@ -131,6 +131,17 @@ def check_writable(path: str | os.PathLike, what: str = "output", folder: bool =
     exists. Before long work, so that it does not end in a failed write; raises
     :class:`~sb3_davnav.errors.InputError` naming ``what`` and the path."""
     path = Path(path)
+    name_max = 255
+    try:
+        name_max = os.pathconf("/", "PC_NAME_MAX")
+    except (OSError, ValueError, AttributeError):
+        pass
+    for part in Path(os.path.abspath(path)).parts:
+        if len(os.fsencode(part)) > name_max:  # before any stat, which would fail on it
+            raise InputError(
+                f"{what} {str(path)!r} cannot be written: the name {part[:40]!r}... is {len(os.fsencode(part))} "
+                f"bytes, more than the {name_max} the file system allows"
+            )
     if not folder and path.is_dir():
         raise InputError(f"{what} {str(path)!r} is a folder; give a file name")
     if folder and path.exists() and not path.is_dir():

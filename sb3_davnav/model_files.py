@@ -32,6 +32,7 @@ import io
 import json
 import math
 import os
+import pickle
 import pickletools
 import zipfile
 from pathlib import Path
@@ -380,6 +381,11 @@ def load_model(
             check_rollout_memory(data.get("n_steps"), data.get("n_envs"), custom["observation_space"], str(path))
     try:
         return algo.load(io.BytesIO(content), env=env, device=device, custom_objects=custom or None, **kwargs)
+    except pickle.UnpicklingError as error:  # torch's weights_only refused an object in a .pth entry
+        problem = f"{error}".strip().splitlines()[0] if str(error).strip() else "UnpicklingError"
+        raise ModelFileError(
+            f"{path}: its tensors hold objects torch's weights_only loader refuses ({problem[:200]}); {TRUST_HINT}"
+        ) from None
     except (KeyError, RuntimeError, ValueError, TypeError, AttributeError, EOFError, zipfile.BadZipFile) as error:
         problem = f"{type(error).__name__}: {error}".splitlines()[0]
         raise ModelFileError(f"{path} cannot be loaded as a {algo.__name__} model ({problem})") from None

@@ -29,7 +29,7 @@ from sb3_davnav.datasets.embedded import FAMILIES
 from sb3_davnav.envs import MODEL_ENV_IDS, MODEL_ENV_KWARGS, PROFILE_MAP_SIZE, model_env_id, register_envs
 from sb3_davnav.errors import InputError
 from sb3_davnav.threads import one_thread_in_workers
-from sb3_davnav.validation import check_choice
+from sb3_davnav.validation import check_choice, check_int
 
 __all__ = [
     "TASKS",
@@ -141,7 +141,9 @@ class EnvConfig:
         self.kwargs = dict(self.kwargs)
         if "max_episode_steps" in self.kwargs:
             steps = self.kwargs.pop("max_episode_steps")
-            self.max_episode_steps = self.max_episode_steps if steps is None else int(steps)
+            self.max_episode_steps = self.max_episode_steps if steps is None else steps
+        if self.max_episode_steps is not None:  # gymnasium's TimeLimit would take 0 or -1 as "never"
+            self.max_episode_steps = check_int("max_episode_steps", self.max_episode_steps, 1)
 
     @property
     def task(self) -> str:

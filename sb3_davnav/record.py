@@ -25,6 +25,7 @@ __all__ = ["record_episodes", "default_output", "ffmpeg_available", "DEFAULT_FPS
 
 DEFAULT_FPS = 4.0  # frames (decisions) per second
 DEFAULT_EPISODES = 3  # episodes per recording on the command line
+MAX_FPS = 100.0  # GIF frames last a whole number of 10 ms; more would only make longer frame lists
 
 
 def _caption(frame: np.ndarray, text: str) -> np.ndarray:
@@ -89,7 +90,7 @@ def record_episodes(
         raise InputError(f"output must end in .mp4 or .gif, got {str(output)!r}")
     if output.suffix == ".mp4" and not ffmpeg_available():
         raise InputError("an .mp4 needs imageio and imageio-ffmpeg (pip install 'sb3-davnav[video]'); or write a .gif")
-    check_number("fps", fps, 0.0, low_open=True)
+    check_number("fps", fps, 0.0, MAX_FPS, low_open=True)
     check_writable(output, "output")  # before the episodes, not after them
     config = spec.env.for_condition(condition)
     agent = make_agent(spec)

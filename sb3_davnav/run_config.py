@@ -22,7 +22,8 @@ from sb3_davnav.errors import InputError, first_line
 from sb3_davnav.model_kinds import MODEL_KINDS, PROFILE_MAP_SIZE, SCENE_FAMILIES, EnvConfig, env_config_for
 from sb3_davnav.recipes import ORACLE_DEFAULTS, oracle_settings
 from sb3_davnav.recipes import recipe as get_recipe
-from sb3_davnav.validation import check_choice, check_int
+from sb3_davnav.threads import MAX_DUMMY_ENVS, max_processes
+from sb3_davnav.validation import MAX_SEED, check_choice, check_device, check_int
 from sb3_davnav.zoo import (
     SCHEDULED_KEYS,
     callback_specs,
@@ -137,13 +138,15 @@ class TrainConfig:
         checks it again); raise :class:`~sb3_davnav.errors.InputError` naming the field."""
         # With learning from the oracle first, PPO may be left out (timesteps 0).
         check_int("timesteps", self.timesteps, 0 if self.pretrain else 1)
-        for name in ("n_envs", "save_freq"):
-            check_int(name, getattr(self, name), 1)
-        for name in ("eval_freq", "workers"):
-            check_int(name, getattr(self, name), 0)
+        check_int("seed", self.seed, 0, MAX_SEED)
+        check_int("save_freq", self.save_freq, 1)
+        check_int("eval_freq", self.eval_freq, 0)
+        check_int("workers", self.workers, 0, max_processes())
+        check_choice("vec_env", self.vec_env, VEC_ENVS)
+        # One process per env with subproc: as many as the machine's cores and open files allow.
+        check_int("n_envs", self.n_envs, 1, max_processes() if self.vec_env == "subproc" else MAX_DUMMY_ENVS)
         check_int("eval_episodes", self.eval_episodes, 0, EVAL_EPISODES["val"])
         check_int("final_episodes", self.final_episodes, 0, EVAL_EPISODES["test"])
-        check_choice("vec_env", self.vec_env, VEC_ENVS)
         self._check_device()
         self.pretrain_settings()
         if not isinstance(self.policy, str) or not self.policy:
@@ -181,18 +184,7 @@ class TrainConfig:
         )
 
     def _check_device(self) -> None:
-        if not isinstance(self.device, str):
-            raise InputError(f"device must be a torch device name (auto, cpu, cuda, cuda:N, mps), got {self.device!r}")
-        if self.device == "auto":
-            return
-        import torch as th
-
-        try:
-            th.device(self.device)
-        except (RuntimeError, ValueError):
-            raise InputError(
-                f"device must be a torch device (auto, cpu, cuda, cuda:N, mps), got {self.device!r}"
-            ) from None
+        check_device("device", self.device)
 
     def pretrain_settings(self) -> dict:
         """``pretrain`` over :data:`PRETRAIN_DEFAULTS`, checked (empty when there is none)."""

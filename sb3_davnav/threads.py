@@ -12,7 +12,34 @@ import os
 
 from sb3_davnav.validation import check_int
 
-__all__ = ["set_threads", "one_thread_in_workers", "worker_count"]
+__all__ = ["set_threads", "one_thread_in_workers", "worker_count", "max_processes", "max_threads", "MAX_DUMMY_ENVS"]
+
+# Envs one process steps in turn (DummyVecEnv): each keeps its scene, maps and audio buffers.
+MAX_DUMMY_ENVS = 256
+
+
+def _cores() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+def max_processes() -> int:
+    """The most worker processes a job may start: four per core (at least 8), and no more
+    than the open-file limit leaves room for (each worker keeps pipes open in the parent)."""
+    limit = max(8, 4 * _cores())
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+        if soft != resource.RLIM_INFINITY:
+            limit = min(limit, max(1, (int(soft) - 64) // 4))
+    except (ImportError, OSError, ValueError):
+        pass
+    return limit
+
+
+def max_threads() -> int:
+    """The most torch threads a process may ask for: four per core (at least 8)."""
+    return max(8, 4 * _cores())
 
 
 def set_threads(threads: int | None, other_processes: int = 0) -> int:
@@ -24,7 +51,7 @@ def set_threads(threads: int | None, other_processes: int = 0) -> int:
         threads = max(1, (os.cpu_count() or 1) - other_processes)
         threads = min(threads, torch.get_num_threads())
     else:
-        threads = check_int("threads", threads, 1)
+        threads = check_int("threads", threads, 1, max_threads())
     torch.set_num_threads(threads)
     return threads
 
@@ -39,5 +66,7 @@ def one_thread_in_workers() -> None:
 
 
 def worker_count(requested: int) -> int:
-    """``requested`` processes, or one per core for 0."""
-    return requested if requested > 0 else max(1, os.cpu_count() or 1)
+    """``requested`` processes, or one per core for 0; a negative count or one over
+    :func:`max_processes` is an :class:`~sb3_davnav.errors.InputError` naming ``workers``."""
+    requested = check_int("workers", requested, 0, max_processes())
+    return requested if requested > 0 else _cores()

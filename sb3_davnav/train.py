@@ -26,7 +26,7 @@ from typing import Any
 
 from sb3_davnav.errors import InputError, ModelFileError, UntrustedModelFileError, first_line
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
-from sb3_davnav.files import remove_partial_files, write_text_atomic
+from sb3_davnav.files import check_writable, remove_partial_files, write_text_atomic
 from sb3_davnav.model_files import load_model, read_metadata, save_model, vecnormalize_path
 from sb3_davnav.model_kinds import SOUNDS, Condition
 from sb3_davnav.run_config import (
@@ -206,6 +206,11 @@ def _resume(cfg: TrainConfig, log_dir: Path, tb_dir: Path, trust: bool) -> tuple
             problems.append(f"{path.name} ({error})")
             print(f"resume: cannot read {path}: {error}", file=sys.stderr)
             continue
+        if int(model.n_envs) != cfg.n_envs:
+            raise InputError(
+                f"resume: {path} was saved with n_envs={model.n_envs}, but {log_dir / 'run.json'} has "
+                f"n_envs={cfg.n_envs}; a run continues with the envs it was saved with"
+            )
         if problems:
             print(f"resume: continuing from {path.name}, the newest saved state that can be read", file=sys.stderr)
         # New episodes after the resume, still decided by the seed and the step count.
@@ -261,8 +266,8 @@ def run_training(
 
     started = time.perf_counter()
     cfg.check()
+    log_dir = check_writable(log_dir, "log_dir", folder=True)  # before the setup, not after it
     cfg.check_env()
-    log_dir = Path(log_dir)
     tb_dir, ckpt_dir, best_dir = log_dir / "tb", log_dir / "checkpoints", log_dir / "best"
     metadata = cfg.metadata()
     resolved = cfg.resolve(trust_model_file)  # the allow-list, before anything is made

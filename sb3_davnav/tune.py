@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import time
 from dataclasses import asdict, dataclass, field, fields
@@ -32,9 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from sb3_davnav.errors import InputError
+from sb3_davnav.errors import DAVNavError, InputError, first_line
 from sb3_davnav.model_kinds import MODEL_KINDS, task_env_id
-from sb3_davnav.validation import check_choice, check_int
+from sb3_davnav.validation import MAX_SEED, check_choice, check_int
 
 __all__ = [
     "TuneConfig", "sample_hyperparams", "run_study", "add_arguments", "run_from_args", "PRUNERS", "ROLLOUT_STEPS",
@@ -82,6 +83,7 @@ class TuneConfig:
         for name in ("trials", "timesteps", "evaluations", "eval_episodes", "n_envs"):
             check_int(name, getattr(self, name), 1)
         check_int("max_n_steps", self.max_n_steps, ROLLOUT_STEPS[0])
+        check_int("seed", self.seed, 0, MAX_SEED)
         if self.storage is not None and "://" not in self.storage:
             raise InputError(
                 f"storage must be an Optuna RDB URL (sqlite:///FILE.db, postgresql://USER:PASSWORD@HOST/DB...), "
@@ -119,21 +121,31 @@ def _storage(cfg: TuneConfig, log_dir: Path) -> Any:
     url = cfg.storage or f"sqlite:///{(log_dir / 'optuna.db').resolve()}"
     # sqlite locks the whole file per write: processes sharing it wait for it a while.
     engine_kwargs = {"connect_args": {"timeout": 60}} if url.startswith("sqlite") else {}
-    from sqlalchemy.exc import IntegrityError, OperationalError
+    from sqlalchemy.exc import ArgumentError, IntegrityError, OperationalError
 
     for attempt in range(5):
         try:
             return optuna.storages.RDBStorage(url, engine_kwargs=engine_kwargs)
-        except (OperationalError, IntegrityError):
+        except (OperationalError, IntegrityError) as error:
             # Processes that open a new storage at once race to create its tables and its
             # schema version ("already exists", "UNIQUE constraint failed"): the loser finds
-            # them made when it tries again.
-            if attempt == 4:
-                raise
+            # them made when it tries again. A sqlite file that cannot be made fails at once.
+            if attempt == 4 or not _storage_may_race(url):
+                raise InputError(f"storage {url!r} cannot be opened ({first_line(error)})") from None
             time.sleep(0.5 + attempt)
-        except (ImportError, ValueError) as error:  # an unknown dialect, a driver not installed
-            raise InputError(f"storage {url!r} cannot be opened ({type(error).__name__}: {error})") from None
+        except (ImportError, ValueError, ArgumentError) as error:  # an unknown dialect, a driver not installed
+            problem = f"{type(error).__name__}: {first_line(error)}"
+            raise InputError(f"storage {url!r} cannot be opened ({problem})") from None
     raise AssertionError("unreachable")
+
+
+def _storage_may_race(url: str) -> bool:
+    """Whether a failure to open ``url`` may be another process creating it (not a sqlite
+    file whose folder is missing or cannot be written)."""
+    if not url.startswith("sqlite:///"):
+        return True
+    folder = Path(url[len("sqlite:///"):]).parent
+    return folder.is_dir() and os.access(folder, os.W_OK)
 
 
 def _objective(cfg: TuneConfig, log_dir: Path, trial: Any) -> float:
@@ -212,11 +224,18 @@ def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
     import optuna
 
     log_dir = Path(log_dir)
-    log_dir.mkdir(parents=True, exist_ok=True)
-    from sb3_davnav.files import write_text_atomic
+    from sb3_davnav.files import check_writable, write_text_atomic
 
+    check_writable(log_dir, "--log-dir", folder=True)
+    made = not log_dir.exists()
+    log_dir.mkdir(parents=True, exist_ok=True)
+    try:  # the storage first: a sweep that cannot start leaves no tune.json behind
+        storage = _storage(cfg, log_dir)
+    except BaseException:
+        if made and not any(log_dir.iterdir()):
+            log_dir.rmdir()
+        raise
     write_text_atomic(log_dir / "tune.json", json.dumps(asdict(cfg), indent=1))
-    storage = _storage(cfg, log_dir)
     # Processes of one study with one sampler seed would draw the same configurations: the
     # process id goes into it. (A trial's envs and model are seeded by seed + its number.)
     sampler = optuna.samplers.TPESampler(seed=cfg.seed + os.getpid(), n_startup_trials=5)
@@ -228,7 +247,15 @@ def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
         study_name=cfg.name, storage=storage, sampler=sampler, pruner=pruner, direction="maximize", load_if_exists=True
     )
     started = time.perf_counter()
-    study.optimize(lambda trial: _objective(cfg, log_dir, trial), n_trials=cfg.trials, gc_after_trial=True)
+    # A trial that ends in a user error is reported in one line by the command line: optuna
+    # logs it with its traceback first, which is left out.
+    quiet = _DropUserErrors()
+    optimize_logger = logging.getLogger("optuna.study._optimize")
+    optimize_logger.addFilter(quiet)
+    try:
+        study.optimize(lambda trial: _objective(cfg, log_dir, trial), n_trials=cfg.trials, gc_after_trial=True)
+    finally:
+        optimize_logger.removeFilter(quiet)
     trials = [
         {"number": t.number, "state": t.state.name, "value": t.value, "params": t.params, **t.user_attrs}
         for t in study.get_trials(deepcopy=False)
@@ -241,6 +268,24 @@ def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
         best = study.best_trial
         print(f"best: trial {best.number}, {best.user_attrs.get('primary', 'score')} {best.value:.3f}, {best.params}")
     return study
+
+
+class _DropUserErrors(logging.Filter):
+    """Drops optuna's log records of a trial that failed with a :class:`DAVNavError`."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.dropped = False
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        error = record.exc_info[1] if record.exc_info else None
+        if isinstance(error, DAVNavError):
+            self.dropped = True  # and the "failed with value None" line that follows it
+            return False
+        if self.dropped and "failed with value" in record.getMessage():
+            self.dropped = False
+            return False
+        return True
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

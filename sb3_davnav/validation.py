@@ -27,11 +27,15 @@ __all__ = [
     "check_subset",
     "check_point",
     "check_action",
+    "check_device",
+    "MAX_SEED",
     "available_memory",
     "check_rollout_memory",
 ]
 
 T = TypeVar("T")
+# Seeds are numpy's and gymnasium's: non-negative and within 32 bits.
+MAX_SEED = 2**32 - 1
 
 
 def is_int(value: Any) -> bool:
@@ -178,3 +182,27 @@ def check_rollout_memory(n_steps: Any, n_envs: Any, observation_space: Any, wher
             f"{where}: n_steps={int(n_steps):,} x n_envs={int(n_envs)} needs a rollout buffer of {needed:,} bytes, "
             f"more than the {free:,} bytes of memory available"
         )
+
+
+def check_device(name: str, value: Any) -> str:
+    """``value``, a torch device name (``auto``, ``cpu``, ``cuda``, ``cuda:N``, ``mps``) this
+    machine has: ``cuda`` without CUDA (or an index past its GPUs) is refused, not run on
+    the CPU without a word."""
+    allowed = "auto, cpu, cuda, cuda:N, mps"
+    if not isinstance(value, str):
+        raise InputError(f"{name} must be a torch device name ({allowed}), got {value!r}")
+    if value == "auto":
+        return value
+    import torch as th
+
+    try:
+        device = th.device(value)
+    except (RuntimeError, ValueError):
+        raise InputError(f"{name} must be a torch device ({allowed}), got {value!r}") from None
+    if device.type == "cuda":
+        count = th.cuda.device_count() if th.cuda.is_available() else 0
+        if count == 0 or (device.index is not None and device.index >= count):
+            raise InputError(f"{name} {value!r}: torch sees {count} CUDA device(s) here; use auto or cpu")
+    elif device.type == "mps" and not (hasattr(th.backends, "mps") and th.backends.mps.is_available()):
+        raise InputError(f"{name} {value!r}: torch has no MPS device here; use auto or cpu")
+    return value

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_davnav.errors import InputError, ModelFileError
+from sb3_davnav.errors import InputError, ModelFileError, first_line
 from sb3_davnav.model_kinds import TASKS, known_env_ids, task_env_id, task_of
 
 __all__ = [
@@ -657,15 +657,22 @@ def read_run_config(model_path: str | os.PathLike) -> tuple[str, dict] | None:
             continue
         try:
             config = yaml.load(config_path.read_text(), Loader=loader) or {}
-        except yaml.YAMLError as error:
-            raise ModelFileError(f"{config_path}: cannot read rl-zoo's config ({error})") from None
+        except (yaml.YAMLError, UnicodeDecodeError, OSError) as error:
+            raise ModelFileError(f"{config_path}: cannot read rl-zoo's config ({first_line(error)})") from None
+        if not isinstance(config, dict) or not isinstance(config.get("env_kwargs") or {}, dict):
+            raise ModelFileError(
+                f"{config_path}: rl-zoo's config must be a mapping with an env_kwargs mapping, "
+                f"got {type(config).__name__}"
+            )
         env_kwargs = dict(config.get("env_kwargs") or {})
         args: dict = {}
         args_path = config_path.parent / "args.yml"
         if args_path.is_file():
             try:
                 args = yaml.load(args_path.read_text(), Loader=loader) or {}
-            except yaml.YAMLError:  # objects only the unsafe loader builds: keep the file's kwargs
+            except (yaml.YAMLError, UnicodeDecodeError, OSError):  # objects only the unsafe loader builds
+                args = {}
+            if not isinstance(args, dict) or not isinstance(args.get("env_kwargs") or {}, dict):
                 args = {}
         if args.get("env_kwargs"):  # the command line replaced the file's env_kwargs
             env_kwargs = dict(args["env_kwargs"])

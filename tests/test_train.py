@@ -83,7 +83,7 @@ def test_a_config_checks_its_fields_when_made_and_before_it_runs(tmp_path, tiny_
         tiny_run(timesteps=0)
     with pytest.raises(ValueError, match=r"final_episodes must be an integer in \[0, 1000\], got 1001"):
         tiny_run(final_episodes=1001)
-    with pytest.raises(TypeError, match="n_envs must be an integer >= 1, got 1.5"):
+    with pytest.raises(TypeError, match=r"n_envs must be an integer in \[1, \d+\], got 1.5"):
         tiny_run(n_envs=1.5)
     cfg = tiny_run()
     cfg.vec_env = "threads"  # a config is mutable: run_training checks it again, before writing anything

@@ -306,6 +306,8 @@ def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) ->
         raise DataError(f"episode file {path} has no 'episodes' list")
     episodes = []
     for i, item in enumerate(data["episodes"]):
+        if not isinstance(item, dict):
+            raise DataError(f"episode {i} of {path} must be a JSON object, got {type(item).__name__}")
         try:
             own = item.get("sb3_davnav")
             if own is not None:
@@ -348,6 +350,6 @@ def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) ->
                     split=split,
                 )
             )
-        except (KeyError, TypeError, IndexError) as err:
+        except (KeyError, TypeError, IndexError, AttributeError) as err:
             raise DataError(f"episode {i} of {path} is malformed: missing or bad field {err}") from err
     return episodes

@@ -440,6 +440,9 @@ class SoundSpacesSource(SceneSource):
         for path in self.episode_files(split):
             data = read_json_gz(path)
             items = data["episodes"]
+            for i, item in enumerate(items):
+                if not isinstance(item, dict):
+                    raise DataError(f"episode {i} of {path} must be a JSON object, got {type(item).__name__}")
             if items and all("sb3_davnav" in item for item in items):
                 out.extend(load_episodes(path, self))
             else:

@@ -97,10 +97,10 @@ def make_audiogoal(
     *,
     dynamic: bool = False,
     action_space: str = "raw",
-    waypoint_grid: int = 3,
+    waypoint_grid: int | None = None,
     maps: Sequence[str] | str = (),
-    map_size: int = 200,
-    acoustic_map_size: int = 20,
+    map_size: int | None = None,
+    acoustic_map_size: int | None = None,
     reward_scale: float | None = None,
     expert_actions: bool = False,
     **kwargs: Any,
@@ -109,10 +109,13 @@ def make_audiogoal(
 
     :param action_space: ``"raw"`` (Discrete(4)), ``"waypoints"`` (an S x S lattice with an
         action mask, S = ``waypoint_grid``) or ``"continuous"`` (velocity, angular velocity).
-    :param waypoint_grid: S, odd, at least 3 (3 for DAV-Nav, 9 for AV-WaN).
+    :param waypoint_grid: S, odd, at least 3 (3 for DAV-Nav, 9 for AV-WaN; default 3); only
+        with ``action_space="waypoints"``.
     :param maps: a subset of ``("geometric", "acoustic")`` added as observations.
-    :param map_size: side of the egocentric geometric-map crop in 0.1 m cells (200).
-    :param acoustic_map_size: side of the egocentric acoustic-map crop in grid cells (20).
+    :param map_size: side of the egocentric geometric-map crop in 0.1 m cells (default 200);
+        only with the geometric map.
+    :param acoustic_map_size: side of the egocentric acoustic-map crop in grid cells
+        (default 20); only with the acoustic map.
     :param reward_scale: the geodesic progress weight; default 1.0 raw, 0.25 waypoints.
     :param expert_actions: add the oracle's action for each observation to ``info`` (a
         training signal, see :class:`~sb3_davnav.envs.wrappers.ExpertActionInfo`).
@@ -124,6 +127,17 @@ def make_audiogoal(
         raise InputError(f"unknown env kwarg(s) {', '.join(map(repr, unknown))}; allowed: {', '.join(allowed)}")
     check_choice("action_space", action_space, ACTION_SPACES)
     maps = check_subset("maps", (maps,) if isinstance(maps, str) else maps, MAP_KINDS)
+    # A setting of a part the env does not have would be ignored: refuse it instead.
+    for name, value, needs, present in (
+        ("waypoint_grid", waypoint_grid, "action_space='waypoints'", action_space == "waypoints"),
+        ("map_size", map_size, "maps including 'geometric'", "geometric" in maps),
+        ("acoustic_map_size", acoustic_map_size, "maps including 'acoustic'", "acoustic" in maps),
+    ):
+        if value is not None and not present:
+            raise InputError(f"{name}={value!r} needs {needs} (got action_space={action_space!r}, maps={list(maps)})")
+    waypoint_grid = 3 if waypoint_grid is None else waypoint_grid
+    map_size = 200 if map_size is None else map_size
+    acoustic_map_size = 20 if acoustic_map_size is None else acoustic_map_size
     if reward_scale is None:
         reward_scale = 0.25 if action_space == "waypoints" else 1.0
     env: gym.Env = AudioGoalEnv(dynamic=dynamic, reward_scale=reward_scale, **kwargs)

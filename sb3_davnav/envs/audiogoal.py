@@ -220,14 +220,20 @@ class AudioGoalEnv(gym.Env):
         self.render_mode = render_mode
         self._frame_shape: tuple[int, int] | None = None  # of render(), found on first use
 
-        self.episode_seed = int(episode_seed)
+        self.episode_seed = check_int("episode_seed", episode_seed, 0, 2**32 - 1)
         if episodes is None:
             self._episodes: list[Episode] | None = None
         elif isinstance(episodes, str):
             check_choice("episodes", episodes, ["fixed"])
             self._episodes = self.fixed_episode_set()
         else:
-            self._episodes = list(episodes)
+            self._episodes = list(episodes) if isinstance(episodes, (list, tuple)) else None
+            wrong = None if self._episodes is None else next(
+                (e for e in self._episodes if not isinstance(e, Episode)), None
+            )
+            if self._episodes is None or wrong is not None:
+                found = type(episodes).__name__ if self._episodes is None else f"a list holding {type(wrong).__name__}"
+                raise InputError(f"episodes must be None, 'fixed' or a list of Episode, got {found}")
             if not self._episodes:
                 raise ValueError("episodes must not be empty")
         self._episode_cursor = 0
