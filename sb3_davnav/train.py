@@ -402,17 +402,16 @@ def resumed_config(log_dir: str | os.PathLike, trust: bool = False, **overrides:
         raise InputError(f"resume: {', '.join(fixed)} cannot change a run (allowed: {', '.join(RESUME_OVERRIDES)})")
     where = str(run_file)
     try:
-        cfg = TrainConfig.from_json(json.loads(run_file.read_text()), trust, where)
+        data = json.loads(run_file.read_text())
+        if isinstance(data, dict):  # the overrides first: a run made on a GPU resumes with --device cpu
+            data.update({key: value for key, value in overrides.items() if value is not None})
+        cfg = TrainConfig.from_json(data, trust, where)
     except InputError as error:
         raise InputError(f"{where}: {error}" if where not in str(error) else str(error)) from None
     except (json.JSONDecodeError, KeyError, TypeError, ValueError, UnicodeDecodeError) as error:
         raise InputError(f"{run_file} is not a valid run file ({first_line(error)})") from None
     except OSError as error:
         raise InputError(f"{run_file} cannot be read ({error.strerror or error})") from None
-    for key, value in overrides.items():
-        if value is not None:
-            setattr(cfg, key, value)
-    cfg.check()
     cfg.resolve(trust, where)  # refused now, in one line, not after the envs are built
     return cfg
 

@@ -179,7 +179,7 @@ class ZooEntry:
 def normalize_spec(value: Any, where: str, trust: bool = False) -> dict | None:
     """rl-zoo's ``normalize:`` entry (true/false, a mapping or a dict(...) string) as
     VecNormalize's kwargs, checked (:func:`normalize_kwargs`); None for none."""
-    if value is None or value is False:
+    if value is None or value is False or (isinstance(value, str) and not value.strip()):
         return None
     return normalize_kwargs(value, None, where, trust=trust)
 

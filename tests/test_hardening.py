@@ -562,3 +562,12 @@ def test_a_time_limit_that_is_not_positive_is_refused_before_training(tmp_path, 
     _one_line(capsys, ["train", "--max-episode-steps", "0", "--log-dir", str(tmp_path / "r"), "--n-envs", "1",
                        "--vec-env", "dummy"], "max_episode_steps must be an integer >= 1, got 0")
     assert not (tmp_path / "r").exists()
+
+
+def test_a_run_made_on_a_gpu_resumes_on_the_cpu_with_device_cpu(tmp_path, tiny_run):
+    folder = _run_folder(tmp_path, tiny_run, lambda d: d.update(device="cuda:7"))
+    if th.cuda.device_count() > 7:
+        pytest.skip("this machine has a cuda:7")
+    with pytest.raises(InputError, match=r"device 'cuda:7': torch sees \d+ CUDA device"):
+        resumed_config(folder)
+    assert resumed_config(folder, device="cpu").device == "cpu"
