@@ -119,7 +119,6 @@ class TrainConfig:
     recipe: str = "custom"
 
     def __post_init__(self) -> None:
-        self._parse(self.source)
         self.check()
 
     def _parse(self, where: str, trust: bool = False) -> None:
@@ -135,7 +134,9 @@ class TrainConfig:
 
     def check(self) -> None:
         """Check the run's numbers and choices (a config is mutable: :func:`run_training`
-        checks it again); raise :class:`~sb3_davnav.errors.InputError` naming the field."""
+        checks it again); raise :class:`~sb3_davnav.errors.InputError` naming the field.
+        rl-zoo's forms and classes put in since are turned into plain data first."""
+        self._parse(self.source)
         # With learning from the oracle first, PPO may be left out (timesteps 0).
         check_int("timesteps", self.timesteps, 0 if self.pretrain else 1)
         check_int("seed", self.seed, 0, MAX_SEED)

@@ -571,3 +571,11 @@ def test_a_run_made_on_a_gpu_resumes_on_the_cpu_with_device_cpu(tmp_path, tiny_r
     with pytest.raises(InputError, match=r"device 'cuda:7': torch sees \d+ CUDA device"):
         resumed_config(folder)
     assert resumed_config(folder, device="cpu").device == "cpu"
+
+
+def test_a_class_put_into_a_config_after_it_was_made_is_stored_by_name(tmp_path, tiny_run):
+    cfg = tiny_run()
+    cfg.policy_kwargs["activation_fn"] = th.nn.Tanh  # a config is mutable: run_training checks it again
+    cfg.check()
+    assert cfg.policy_kwargs["activation_fn"] == "torch.nn.modules.activation.Tanh"
+    assert json.loads(json.dumps(cfg.to_json()))["policy_kwargs"]["activation_fn"] == cfg.policy_kwargs["activation_fn"]
