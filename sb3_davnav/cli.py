@@ -40,7 +40,7 @@ from sb3_davnav.train import (
     resumed_config,
     run_training,
 )
-from sb3_davnav.validation import check_choice
+from sb3_davnav.validation import MAX_SEED, check_choice, check_device, check_int
 
 __all__ = ["main", "build_parser", "add_field_option", "UsageError"]
 
@@ -108,7 +108,7 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
             )
         return 0
     parts = args.show.split("/")
-    if len(parts) != 3 or not parts[2].isdigit():
+    if len(parts) != 3 or not (parts[2].isascii() and parts[2].isdigit()):
         raise InputError(f"--show takes FAMILY/SPLIT/INDEX (e.g. replica_like/train/0), got {args.show!r}")
     family, split, index = parts
     out = check_writable(args.output or f"{family}-{split}-{int(index):03d}.png", "--output")
@@ -143,6 +143,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _cmd_soak(args: argparse.Namespace) -> int:
     from sb3_davnav.benchmarks import soak
 
+    check_int("--steps", args.steps, 1)
+    check_int("--report-every", args.report_every, 1)
+    check_int("--block", args.block, 1)
+    check_int("--seed", args.seed, 0, MAX_SEED)
+
     soak.main(args.steps, args.report_every, args.block, args.seed)
     return 0
 
@@ -165,7 +170,7 @@ def _train_config_from_args(args: argparse.Namespace) -> TrainConfig:
         given.pop("task", None)  # --task picks the file's entry
         if given:
             raise InputError(f"{_flags(given)} cannot be combined with --config (the config file sets them)")
-        return train_config_from_zoo(args.config, args.task, **settings)
+        return train_config_from_zoo(args.config, args.task, trust=args.trust_model_file, **settings)
     choice = _given(args, _CHOICE_FLAGS)
     oracle = _given(args, _PRETRAIN_FLAGS)
     if oracle:
@@ -190,7 +195,8 @@ def _resume_train(args: argparse.Namespace) -> tuple[TrainConfig, Path]:
         raise InputError(
             f"--resume continues {args.log_dir} with its own settings (run.json); {_flags(given)} cannot change them"
         )
-    return resumed_config(args.log_dir, **_given(args, RESUME_OVERRIDES)), Path(args.log_dir)
+    overrides = _given(args, RESUME_OVERRIDES)
+    return resumed_config(args.log_dir, trust=args.trust_model_file, **overrides), Path(args.log_dir)
 
 
 def _new_log_dir(log_dir: Path) -> Path:
@@ -205,6 +211,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
     else:
         cfg = _train_config_from_args(args)
         log_dir = _new_log_dir(Path(args.log_dir) if args.log_dir else default_log_dir(cfg))
+    check_writable(log_dir, "--log-dir", folder=True)  # before the setup, not after it
     set_threads(args.threads, env_processes(cfg))
     result = run_training(cfg, log_dir, resume=args.resume, trust_model_file=args.trust_model_file)
     print(f"TensorBoard: tensorboard --logdir {log_dir / 'tb'}")
@@ -227,6 +234,7 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
     print(f"quickstart: {cfg.label} on the dynamic task ({cfg.env.scenes}) "
           f"{', then '.join(filter(None, (learning, ppo)))}; {cfg.n_envs} envs, logs in {log_dir}")
     print(f"follow it with: tensorboard --logdir {log_dir / 'tb'}")
+    check_writable(log_dir, "--log-dir", folder=True)
     set_threads(args.threads, env_processes(cfg))
     result = run_training(cfg, log_dir, resume=args.resume)
     print(f"quickstart done in {result.seconds / 60:.1f} min")
@@ -239,7 +247,7 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------- evaluate, record
 def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSpec]:
     """The agents named on the command line, each with the env it acts in."""
-    device = args.device or AgentSpec.device
+    device = check_device("--device", args.device or AgentSpec.device)
     specs: list[AgentSpec] = []
     model_envs: list[EnvConfig] = []
     for name in names:
@@ -272,7 +280,7 @@ def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSp
     for spec in specs:  # two models of one kind: tell them apart by file
         if labels.count(spec.label) > 1:
             spec.label = f"{spec.label} [{Path(spec.name).stem}]"
-    seed = AgentSpec.seed if args.seed is None else args.seed
+    seed = AgentSpec.seed if args.seed is None else check_int("--seed", args.seed, 0, MAX_SEED)
     out = []
     for name in names:
         if name in BASELINES:
@@ -358,7 +366,9 @@ def _add_train(sub: Any) -> None:
     p.add_argument("--log-dir", help="the run's folder (default runs/MODEL-TASK-SCENES-PROFILE)")
     p.add_argument("--resume", action="store_true", help="continue the run in --log-dir from its newest checkpoint")
     p.add_argument("--trust-model-file", action="store_true",
-                   help="with --resume: load a checkpoint that needs unpickling (which can run any code)")
+                   help="with --resume: load a checkpoint that needs unpickling, and a run.json (or with --config "
+                   "a zoo file) naming classes outside sb3-davnav's, SB3's, sb3-contrib's, torch.nn's and "
+                   "Gymnasium's; both can run any code")
     for name in _RUN_FLAGS[5:]:
         add_field_option(p, TrainConfig, name)
     p.add_argument("--threads", type=int, help="torch threads of the training process")

@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from sb3_davnav.errors import DataError
-from sb3_davnav.files import atomic_open
+from sb3_davnav.files import atomic_open, read_gzip_bounded
 
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_davnav.datasets.base import SceneSource
@@ -299,14 +299,15 @@ def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) ->
     ``source`` maps positions to nodes and ``scene_id`` must name one of its scenes)."""
     path = Path(path)
     try:
-        with gzip.open(path, "rt") as f:
-            data = json.load(f)
-    except (OSError, json.JSONDecodeError, EOFError) as err:
+        data = json.loads(read_gzip_bounded(path))
+    except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
         raise DataError(f"episode file {path} is not gzipped JSON: {err}") from err
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
         raise DataError(f"episode file {path} has no 'episodes' list")
     episodes = []
     for i, item in enumerate(data["episodes"]):
+        if not isinstance(item, dict):
+            raise DataError(f"episode {i} of {path} must be a JSON object, got {type(item).__name__}")
         try:
             own = item.get("sb3_davnav")
             if own is not None:
@@ -349,6 +350,6 @@ def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) ->
                     split=split,
                 )
             )
-        except (KeyError, TypeError, IndexError) as err:
+        except (KeyError, TypeError, IndexError, AttributeError) as err:
             raise DataError(f"episode {i} of {path} is malformed: missing or bad field {err}") from err
     return episodes
