@@ -63,7 +63,7 @@ from sb3_davnav.model_kinds import (
     task_env_id,
 )
 from sb3_davnav.statistics import format_interval, metric_interval
-from sb3_davnav.threads import one_thread_in_workers
+from sb3_davnav.threads import max_processes, one_thread_in_workers
 from sb3_davnav.validation import check_int
 
 __all__ = [
@@ -364,7 +364,7 @@ def evaluate(
     """
     from sb3_davnav.progress import progress_bar
 
-    check_int("workers", workers, 1)
+    check_int("workers", workers, 1, max_processes())
     jobs = []  # (agent spec, env config of the condition, condition, episodes)
     for spec in agents:
         for condition in conditions:

@@ -579,3 +579,19 @@ def test_a_class_put_into_a_config_after_it_was_made_is_stored_by_name(tmp_path,
     cfg.check()
     assert cfg.policy_kwargs["activation_fn"] == "torch.nn.modules.activation.Tanh"
     assert json.loads(json.dumps(cfg.to_json()))["policy_kwargs"]["activation_fn"] == cfg.policy_kwargs["activation_fn"]
+
+
+def test_a_plan_file_that_is_not_utf8_is_one_line(tmp_path, capsys):
+    plan = tmp_path / "plan.yml"
+    plan.write_bytes(b"runs:\n  a: {model: davnav}\n# \xff\xfe not utf-8\n")
+    assert main(["bench", "learning", "--config", str(plan), "--report-only"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "plan.yml" in err[0] and "cannot be read" in err[0]
+
+
+def test_evaluate_from_python_refuses_more_workers_than_the_machine_can_hold():
+    from sb3_davnav.evaluation import evaluate
+    from sb3_davnav.threads import max_processes
+
+    with pytest.raises(InputError, match="workers"):
+        evaluate([], [], workers=max_processes() + 1)

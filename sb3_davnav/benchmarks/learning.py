@@ -41,7 +41,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sb3_davnav.errors import InputError
+from sb3_davnav.errors import InputError, first_line
 from sb3_davnav.evaluation import (
     CSV_COLUMNS,
     AgentSpec,
@@ -112,9 +112,9 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
 
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as error:
-        raise InputError(f"learning plan {path} cannot be read ({error})") from None
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
+        raise InputError(f"learning plan {path} cannot be read ({first_line(error)})") from None
     if not isinstance(data, dict) or not isinstance(data.get("runs"), dict) or not data["runs"]:
         raise InputError(f"learning plan {path} needs a mapping 'runs' of run names to runs")
     unknown = sorted(set(data) - set(_PLAN_KEYS))
