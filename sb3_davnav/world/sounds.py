@@ -6,16 +6,31 @@ The synthesis (one generator per class) is in :mod:`sb3_davnav.world.sound_synth
 bank can also be read from any folder of ``.wav`` files (SoundSpaces' ``sounds/1s_all``,
 for example) with :meth:`SoundBank.from_folder`.
 
-Splits follow SoundSpaces' proportions, 73 / 11 / 18 of 102:
+Splits follow SoundSpaces': its 102 sounds are distinct sources split 73 / 11 / 18, so an
+``unheard`` sound is a sound of a kind never heard in training:
 
 * ``heard``: the training sounds (alias ``train``);
 * ``val``: validation sounds never heard in training;
 * ``unheard``: test sounds never heard in training (alias ``test``).
 
-Without a split file, sounds are split by a seeded, class-stratified rule: the class of
-``phone_ring_03`` is ``phone_ring`` (the name without a trailing number), and sounds are dealt
-round-robin across classes, ``unheard`` first, then ``val``, so every split holds as many
-different classes as its size allows. A split file is JSON::
+Without a split file, the default rule (``split_rule="classes"``) splits by *class*: the class
+of ``phone_ring_03`` is ``phone_ring`` (the name without a trailing number; a name without one
+is its own class, so a folder of plain names is split by file), and whole classes are dealt,
+in a seeded order, to ``unheard``, ``val`` and ``heard`` in the proportions 18 / 11 / 73 of
+the number of classes (at least one class each when there are three or more). The splits share
+no class. For the default bank (17 classes, seed 0) that is 12 / 2 / 3 classes, 72 / 12 / 18
+sounds:
+
+* ``heard``: beep, buzzer, cat, chirp, clock, dog, engine, phone_ring, piano, rain, speech, wind;
+* ``val``: alarm, organ;
+* ``unheard``: bell, bird, knock.
+
+``split_rule="variants"`` keeps the earlier within-class rule for a different question (unseen
+*variants* of heard classes): sounds are split 73 / 11 / 18 by count and dealt round-robin
+across classes, ``unheard`` first, then ``val``, so every split holds as many classes as its
+size allows and ``heard`` holds every class.
+
+A split file is JSON::
 
     {"heard": ["dog", "phone_ring_01"], "val": ["bird_02"], "unheard": ["siren"]}
 
@@ -49,6 +64,7 @@ __all__ = [
     "SPLITS",
     "SPLIT_ALIASES",
     "SPLIT_PROPORTIONS",
+    "SPLIT_RULES",
     "TARGET_RMS",
     "SYNTH_RATE",
     "SOUND_CLASSES",
@@ -57,6 +73,7 @@ __all__ = [
 SPLITS = ("heard", "val", "unheard")
 SPLIT_ALIASES = {"train": "heard", "test": "unheard"}
 SPLIT_PROPORTIONS = (73, 11, 18)  # heard, val, unheard, out of 102 (SoundSpaces)
+SPLIT_RULES = ("classes", "variants")  # the default first; see the module docstring
 TARGET_RMS = 0.1
 _CACHE_ENTRIES = 1024  # resampled clips kept in memory (about 180 kB each at 44.1 kHz)
 
@@ -105,15 +122,13 @@ def _read_wav(path: Path) -> tuple[np.ndarray, int]:
     return samples, int(rate)
 
 
-def _stratified_split(names: list[str], seed: int) -> dict[str, list[str]]:
-    """Seeded 73/11/18-proportional split that spreads classes across the splits."""
+def _variant_split(names: list[str], seed: int) -> dict[str, list[str]]:
+    """Seeded 73/11/18-proportional split of sounds that spreads classes across the splits."""
     total = len(names)
     n_val = round(total * SPLIT_PROPORTIONS[1] / sum(SPLIT_PROPORTIONS))
     n_unheard = round(total * SPLIT_PROPORTIONS[2] / sum(SPLIT_PROPORTIONS))
     rng = np.random.default_rng(seed)
-    classes: dict[str, list[str]] = {}
-    for name in sorted(names):
-        classes.setdefault(sound_class(name), []).append(name)
+    classes = _classes(names)
     groups = [classes[c] for c in sorted(classes)]
     groups = [[g[i] for i in rng.permutation(len(g))] for g in groups]
     order = [groups[i] for i in rng.permutation(len(groups))]
@@ -124,6 +139,39 @@ def _stratified_split(names: list[str], seed: int) -> dict[str, list[str]]:
         "val": sorted(dealt[n_unheard : n_unheard + n_val]),
         "heard": sorted(dealt[n_unheard + n_val :]),
     }
+
+
+def _class_split(names: list[str], seed: int) -> dict[str, list[str]]:
+    """Seeded split of whole classes, 73/11/18 of the number of classes: no class is shared."""
+    classes = _classes(names)
+    order = sorted(classes)
+    order = [order[i] for i in np.random.default_rng(seed).permutation(len(order))]
+    total = len(order)
+    n_val = round(total * SPLIT_PROPORTIONS[1] / sum(SPLIT_PROPORTIONS))
+    n_unheard = round(total * SPLIT_PROPORTIONS[2] / sum(SPLIT_PROPORTIONS))
+    if total >= 3:  # every split gets a class when there are enough
+        n_val, n_unheard = max(n_val, 1), max(n_unheard, 1)
+    parts = {
+        "unheard": order[:n_unheard],
+        "val": order[n_unheard : n_unheard + n_val],
+        "heard": order[n_unheard + n_val :],
+    }
+    return {split: sorted(n for c in cs for n in classes[c]) for split, cs in parts.items()}
+
+
+def _classes(names: list[str]) -> dict[str, list[str]]:
+    classes: dict[str, list[str]] = {}
+    for name in sorted(names):
+        classes.setdefault(sound_class(name), []).append(name)
+    return classes
+
+
+def _split(names: list[str], seed: int, split_rule: str) -> dict[str, list[str]]:
+    if split_rule == "classes":
+        return _class_split(names, seed)
+    if split_rule == "variants":
+        return _variant_split(names, seed)
+    raise ValueError(f"split_rule must be one of {list(SPLIT_RULES)}, got {split_rule!r}")
 
 
 def _read_split_file(path: Path, available: set[str]) -> dict[str, list[str]]:
@@ -183,16 +231,22 @@ class SoundBank:
         return name in self._native
 
     @classmethod
-    def procedural(cls) -> SoundBank:
-        """A new bank of the 102 procedural sounds, each synthesised on first use."""
+    def procedural(cls, split_rule: str = "classes") -> SoundBank:
+        """A new bank of the 102 procedural sounds, each synthesised on first use, split by
+        ``split_rule`` (``"classes"``: 12 / 2 / 3 whole classes; ``"variants"``: 73 / 11 / 18
+        sounds, every class in every split) with seed 0."""
         names = [f"{c}_{i:02d}" for c in SOUND_CLASSES for i in range(1, VARIANTS_PER_CLASS + 1)]
         native = {name: (lambda n=name: _normalise(synthesise(n), n), SYNTH_RATE) for name in names}
-        return cls(native, _stratified_split(names, seed=0), "procedural")
+        description = "procedural" if split_rule == "classes" else f"procedural, split by {split_rule}"
+        return cls(native, _split(names, 0, split_rule), description)
 
     @staticmethod
-    def default() -> SoundBank:
-        """The shared procedural bank: one instance per process, so its caches are reused."""
-        return _default_bank()
+    def default(split_rule: str = "classes") -> SoundBank:
+        """The shared procedural bank: one instance per process (and split rule), so its
+        caches are reused."""
+        if split_rule not in SPLIT_RULES:
+            raise ValueError(f"split_rule must be one of {list(SPLIT_RULES)}, got {split_rule!r}")
+        return _default_bank(split_rule)
 
     @classmethod
     def from_folder(
@@ -201,15 +255,20 @@ class SoundBank:
         split_file: str | Path | None = None,
         seed: int = 0,
         normalize: bool = True,
+        split_rule: str = "classes",
     ) -> SoundBank:
         """Every ``*.wav`` in ``path`` (not recursive), named by file stem.
 
         Mono or multichannel (averaged to mono), 8-bit unsigned, 16/24/32-bit integer or
         float files, at any rate. Clips are trimmed or zero-padded to one second and, with
         ``normalize``, scaled to RMS ``TARGET_RMS``. ``split_file``: JSON as in the module
-        docstring; without it a seeded stratified 73/11/18 split is made.
+        docstring; without it a seeded split by ``split_rule`` is made: ``"classes"`` (whole
+        classes under the ``<class>_<NN>`` rule, so plain names are split by file) or
+        ``"variants"`` (every class in every split).
         Raises ValueError naming the file for unreadable, empty or silent files.
         """
+        if split_rule not in SPLIT_RULES:
+            raise ValueError(f"split_rule must be one of {list(SPLIT_RULES)}, got {split_rule!r}")
         folder = Path(path)
         if not folder.is_dir():
             raise ValueError(f"path must be a folder of wav files, got {str(folder)!r}")
@@ -224,7 +283,7 @@ class SoundBank:
             kept = set().union(*map(set, splits.values()))
             files = [p for p in files if p.stem in kept]
         else:
-            splits = _stratified_split(stems, seed)
+            splits = _split(stems, seed, split_rule)
 
         native = {}
         for file in files:
@@ -295,6 +354,6 @@ class SoundBank:
             raise ValueError(f"unknown sound {name!r}; this bank has {len(known)} sounds: {shown}")
 
 
-@lru_cache(maxsize=1)
-def _default_bank() -> SoundBank:
-    return SoundBank.procedural()
+@lru_cache(maxsize=len(SPLIT_RULES))
+def _default_bank(split_rule: str) -> SoundBank:
+    return SoundBank.procedural(split_rule)

@@ -36,7 +36,7 @@ def test_default_bank_size_names_and_splits(bank):
     assert all(class_of(n) in SOUND_CLASSES and n[-2:].isdigit() for n in names)
     assert "phone_ring_03" in bank
     sizes = {s: len(bank.names(s)) for s in ("heard", "val", "unheard")}
-    assert sizes == {"heard": 73, "val": 11, "unheard": 18}
+    assert sizes == {"heard": 72, "val": 12, "unheard": 18}  # 12 / 2 / 3 classes of 6 variants
     splits = [set(bank.names(s)) for s in ("heard", "val", "unheard")]
     assert set.union(*splits) == set(names) and sum(map(len, splits)) == 102  # disjoint
     assert bank.names("train") == bank.names("heard")
@@ -44,14 +44,33 @@ def test_default_bank_size_names_and_splits(bank):
     assert bank.split_of(bank.names("val")[0]) == "val"
 
 
-def test_classes_are_spread_across_splits(bank):
-    assert {class_of(n) for n in bank.names("heard")} == set(SOUND_CLASSES)
-    assert len({class_of(n) for n in bank.names("val")}) == 11  # one per class
-    assert len({class_of(n) for n in bank.names("unheard")}) == 17
+HEARD_CLASSES = {
+    "beep", "buzzer", "cat", "chirp", "clock", "dog", "engine", "phone_ring", "piano", "rain", "speech", "wind"
+}
+
+
+def test_default_splits_share_no_class(bank):
+    classes = {s: {class_of(n) for n in bank.names(s)} for s in ("heard", "val", "unheard")}
+    assert classes == {"heard": HEARD_CLASSES, "val": {"alarm", "organ"}, "unheard": {"bell", "bird", "knock"}}
+    assert set.union(*classes.values()) == set(SOUND_CLASSES)  # the module docstring's lists
+    assert "bell, bird, knock" in sys.modules[SoundBank.__module__].__doc__
+
+
+def test_variant_split_is_a_named_option():
+    variants = SoundBank.default("variants")
+    assert variants is SoundBank.default("variants") and variants is not SoundBank.default()
+    sizes = {s: len(variants.names(s)) for s in ("heard", "val", "unheard")}
+    assert sizes == {"heard": 73, "val": 11, "unheard": 18}
+    assert {class_of(n) for n in variants.names("heard")} == set(SOUND_CLASSES)
+    assert len({class_of(n) for n in variants.names("val")}) == 11  # one per class
+    assert len({class_of(n) for n in variants.names("unheard")}) == 17
+    with pytest.raises(ValueError, match=r"split_rule must be one of \['classes', 'variants'\]"):
+        SoundBank.default("by_class")
 
 
 def test_split_is_stable(bank):
     assert SoundBank.procedural().names("unheard") == bank.names("unheard")
+    assert SoundBank.procedural().names("val") == bank.names("val")
     assert SoundBank.default() is bank
 
 
@@ -200,18 +219,48 @@ def write_tones(folder, names, rate=8000):
         scipy.io.wavfile.write(folder / f"{name}.wav", rate, tone(rate, 0.1, 100.0 + 37 * i).astype(np.float32))
 
 
-def test_from_folder_seeded_stratified_split(tmp_path):
-    names = [f"{c}_{i}" for c in ("dog", "bell", "siren", "rain") for i in range(5)]
+def test_from_folder_splits_by_class(tmp_path):
+    classes = [f"c{k}" for k in range(11)]
+    names = [f"{c}_{i:02d}" for c in classes for i in range(1, 4)]
     write_tones(tmp_path, names)
     bank = SoundBank.from_folder(tmp_path, seed=3)
+    of = {s: {class_of(n) for n in bank.names(s)} for s in ("heard", "val", "unheard")}
+    assert {s: len(c) for s, c in of.items()} == {"heard": 8, "val": 1, "unheard": 2}  # 11 * (73, 11, 18) / 102
+    assert not (of["heard"] & of["val"] or of["heard"] & of["unheard"] or of["val"] & of["unheard"])
+    assert all(len(bank.names(s)) == 3 * len(of[s]) for s in of)  # whole classes
+    assert SoundBank.from_folder(tmp_path, seed=3).names("val") == bank.names("val")  # deterministic
+    others = {tuple(SoundBank.from_folder(tmp_path, seed=s).names("unheard")) for s in range(4, 10)}
+    assert len(others) > 1  # the seed matters
+
+
+def test_from_folder_plain_names_split_by_file(tmp_path):
+    names = [f"sound{chr(97 + i)}" for i in range(20)]  # no trailing number: one class each
+    write_tones(tmp_path, names)
+    bank = SoundBank.from_folder(tmp_path, seed=3)
+    sizes = {s: len(bank.names(s)) for s in ("heard", "val", "unheard")}
+    assert sizes == {"heard": 14, "val": 2, "unheard": 4}  # 20 * (73, 11, 18) / 102
+    assert sorted(sum((bank.names(s) for s in sizes), [])) == sorted(names)
+
+
+def test_from_folder_small_folder_gets_every_split(tmp_path):
+    write_tones(tmp_path, ["dog_1", "dog_2", "bell_1", "siren_1"])
+    bank = SoundBank.from_folder(tmp_path)
+    of = {s: {class_of(n) for n in bank.names(s)} for s in ("heard", "val", "unheard")}
+    assert sorted(len(c) for c in of.values()) == [1, 1, 1]  # three classes: one each
+    assert bank.split_of("dog_1") == bank.split_of("dog_2")
+
+
+def test_from_folder_variant_split(tmp_path):
+    names = [f"{c}_{i}" for c in ("dog", "bell", "siren", "rain") for i in range(5)]
+    write_tones(tmp_path, names)
+    bank = SoundBank.from_folder(tmp_path, seed=3, split_rule="variants")
     sizes = {s: len(bank.names(s)) for s in ("heard", "val", "unheard")}
     assert sizes == {"heard": 14, "val": 2, "unheard": 4}  # 20 * (73, 11, 18) / 102
     assert Counter(n.split("_")[0] for n in bank.names("unheard")) == Counter(
         {"dog": 1, "bell": 1, "siren": 1, "rain": 1}
     )
-    assert SoundBank.from_folder(tmp_path, seed=3).names("val") == bank.names("val")
-    others = {tuple(SoundBank.from_folder(tmp_path, seed=s).names("unheard")) for s in range(4, 10)}
-    assert len(others) > 1  # the seed matters
+    with pytest.raises(ValueError, match="split_rule must be one of"):
+        SoundBank.from_folder(tmp_path, split_rule="class")
 
 
 def test_from_folder_split_file(tmp_path):
