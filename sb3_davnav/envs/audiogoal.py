@@ -564,13 +564,15 @@ class AudioGoalEnv(gym.Env):
         """The top-down view (uint8 RGB): the plan, the shortest path from the start
         (green), the source's path (red) and the agent's (blue). Every frame of an env has
         one size, that of the scene source's largest plan (smaller plans are centred on it),
-        as video recorders (SB3's VecVideoRecorder, Gymnasium's RecordVideo) need."""
+        as video recorders (SB3's VecVideoRecorder, Gymnasium's RecordVideo) need, with
+        sides rounded up to multiples of 16 pixels so that their H.264 videos are yuv420p,
+        which browsers and QuickTime play."""
         if self.render_mode != "rgb_array":
             return None
-        from sb3_davnav.world.topdown import pad_image, render_topdown, topdown_shape
+        from sb3_davnav.world.topdown import pad_image, render_topdown, topdown_shape, video_shape
 
         if self._frame_shape is None:
-            self._frame_shape = topdown_shape(*self.scene_source.largest_plan())
+            self._frame_shape = video_shape(topdown_shape(*self.scene_source.largest_plan()))
 
         scene = self.scene
         pos = scene.positions

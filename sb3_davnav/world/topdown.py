@@ -33,6 +33,8 @@ __all__ = [
     "topdown_margin",
     "render_topdown",
     "save_png",
+    "video_shape",
+    "VIDEO_BLOCK",
 ]
 
 RGB = tuple[int, int, int]
@@ -91,6 +93,17 @@ def topdown_shape(width: float, length: float, pixels_per_metre: float = 40) -> 
     ppm = check_positive("pixels_per_metre", pixels_per_metre)
     m = topdown_margin(ppm)
     return int(math.ceil(length * ppm)) + 2 * m + 1, int(math.ceil(width * ppm)) + 2 * m + 1
+
+
+VIDEO_BLOCK = 16  # video frames' sides are multiples of this (H.264's macroblock)
+
+
+def video_shape(shape: tuple[int, int], multiple: int = VIDEO_BLOCK) -> tuple[int, int]:
+    """``shape`` (rows, columns) rounded up to multiples of ``multiple`` pixels: encoders
+    (H.264 in yuv420p, which browsers and QuickTime play) need even sides, and a multiple
+    of 16 spares them any resizing."""
+    rows, cols = int(shape[0]), int(shape[1])
+    return -(-rows // multiple) * multiple, -(-cols // multiple) * multiple
 
 
 def pad_image(image: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

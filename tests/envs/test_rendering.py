@@ -4,6 +4,9 @@ RecordVideo."""
 
 from __future__ import annotations
 
+import re
+import subprocess
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -11,7 +14,7 @@ import pytest
 import sb3_davnav  # noqa: F401  (registers the env ids)
 from sb3_davnav.datasets.embedded import FAMILIES
 from sb3_davnav.world.floorplan import generate_floorplan, largest_plan_side
-from sb3_davnav.world.topdown import BACKGROUND_COLOUR, pad_image, topdown_shape
+from sb3_davnav.world.topdown import BACKGROUND_COLOUR, pad_image, topdown_shape, video_shape
 
 
 @pytest.mark.parametrize("family, seeds", [("replica_like", 40), ("mp3d_like", 6)])
@@ -35,7 +38,8 @@ def test_pad_image_centres_an_image_and_refuses_a_larger_one():
 def test_frames_keep_one_size_across_scenes():
     env = gym.make("AudioGoal-v0", render_mode="rgb_array", max_episode_steps=2)
     side = largest_plan_side(FAMILIES["replica_like"].params)
-    expected = (*topdown_shape(side, side), 3)
+    expected = (*video_shape(topdown_shape(side, side)), 3)
+    assert expected[0] % 16 == 0 and expected[1] % 16 == 0 and expected[0] >= topdown_shape(side, side)[0]
     plans, shapes = set(), set()
     for seed in range(6):
         env.reset(seed=seed)
@@ -45,6 +49,27 @@ def test_frames_keep_one_size_across_scenes():
         shapes.add(env.render().shape)
     env.close()
     assert len(plans) >= 3 and shapes == {expected}
+
+
+def test_gymnasium_record_video_mp4_plays_in_browsers(tmp_path):
+    """RecordVideo's mp4 has even sides and yuv420p (odd sides fall back to yuv444p, which
+    browsers and QuickTime refuse)."""
+    pytest.importorskip("moviepy")
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    from gymnasium.wrappers import RecordVideo
+
+    env = RecordVideo(gym.make("AudioGoal-v0", render_mode="rgb_array", max_episode_steps=3),
+                      str(tmp_path), episode_trigger=lambda episode: episode == 0, disable_logger=True)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(1)
+    env.close()
+    (video,) = tmp_path.glob("*.mp4")
+    probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(video)],
+                           capture_output=True, text=True).stderr
+    stream = next(line for line in probe.splitlines() if "Video:" in line)
+    width, height = map(int, re.search(r"(\d{2,5})x(\d{2,5})", stream).groups())
+    assert width % 2 == 0 and height % 2 == 0 and "yuv420p" in stream, stream
 
 
 @pytest.mark.slow
