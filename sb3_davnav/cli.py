@@ -25,7 +25,7 @@ from typing import Any
 from sb3_davnav.errors import DAVNavError, InputError, UsageError
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
 from sb3_davnav.files import check_writable
-from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config
+from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config, resolve_model_path
 from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
 from sb3_davnav.recipes import RECIPES
 from sb3_davnav.recipes import recipe as get_recipe
@@ -237,6 +237,27 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------- evaluate, record
+def _resolve_agents(names: Sequence[str], args: argparse.Namespace) -> list[str]:
+    """Model files for the agents named: a run folder (rl-zoo's or sb3-davnav train's) gives
+    the model rl-zoo's enjoy would load (or --load-best's, --load-last-checkpoint's), said on
+    stderr."""
+    choice = "best" if getattr(args, "load_best", False) else None
+    if getattr(args, "load_last_checkpoint", False):
+        if choice:
+            raise UsageError("--load-best and --load-last-checkpoint exclude each other")
+        choice = "last-checkpoint"
+    out = []
+    for name in names:
+        if name in BASELINES:
+            out.append(name)
+            continue
+        path, note = resolve_model_path(name, choice if Path(name).suffix != ".zip" else None)
+        if note:
+            print(note, file=sys.stderr)
+        out.append(str(path))
+    return out
+
+
 def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSpec]:
     """The agents named on the command line, each with the env it acts in."""
     device = args.device or AgentSpec.device
@@ -286,6 +307,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     set_threads(args.threads, 1)
     scene_split = args.scene_split or Condition.scene_split
     conditions = [Condition(s, sc, scene_split) for sc in args.scenarios for s in args.splits]
+    args.agents = _resolve_agents(args.agents, args)
     first_model = next((name for name in args.agents if name not in BASELINES), None)
     if args.output:
         output = Path(args.output)
@@ -306,6 +328,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _cmd_record(args: argparse.Namespace) -> int:
     set_threads(args.threads, 1)
     condition = Condition(**_given(args, ("sounds", "scenario", "scene_split")))
+    (args.agent,) = _resolve_agents([args.agent], args)
     output = check_writable(args.output or default_output(args.agent), "--output")
     (spec,) = _agent_specs([args.agent], args)
     path, records = record_episodes(spec, condition, args.episodes, output, args.fps, not args.stochastic)
@@ -327,6 +350,10 @@ def _add_agent_env_options(p: argparse.ArgumentParser) -> None:
     add_field_option(p, AgentSpec, "device")
     add_field_option(p, AgentSpec, "seed")
     add_field_option(p, AgentSpec, "trust_model_file")
+    p.add_argument("--load-best", action="store_true",
+                   help="of a run folder, its best_model.zip (default: its final model, as rl-zoo's enjoy)")
+    p.add_argument("--load-last-checkpoint", action="store_true",
+                   help="of a run folder, its newest checkpoint (rl_model_<N>_steps.zip, checkpoints/step_<N>.zip)")
     p.add_argument("--threads", type=int, help="torch threads of this process")
 
 
@@ -372,7 +399,9 @@ def _add_evaluate(sub: Any) -> None:
         description="Deterministic evaluation; a table in the thesis layout "
         "(SPL/SR/SNA static, DSPL/SR/DSNA dynamic).",
     )
-    p.add_argument("agents", nargs="+", metavar="AGENT", help="MODEL.zip, random or oracle")
+    p.add_argument("agents", nargs="+", metavar="AGENT",
+                   help="MODEL.zip, a run folder (rl-zoo's logs/ALGO/ENV_ID_N, or logs/ALGO/ENV_ID for the "
+                   "latest run; sb3-davnav train's), random or oracle")
     _add_agent_env_options(p)
     p.add_argument("--splits", nargs="+", default=list(SOUNDS), help="sound splits: heard unheard (default both)")
     p.add_argument("--scenarios", nargs="+", default=[Condition.scenario],
@@ -386,7 +415,7 @@ def _add_evaluate(sub: Any) -> None:
 
 def _add_record(sub: Any) -> None:
     p = sub.add_parser("record", help="write an mp4 (or GIF) of episodes from the top-down view")
-    p.add_argument("agent", metavar="AGENT", help="MODEL.zip, random or oracle")
+    p.add_argument("agent", metavar="AGENT", help="MODEL.zip, a run folder (as for evaluate), random or oracle")
     _add_agent_env_options(p)
     add_field_option(p, Condition, "sounds")
     add_field_option(p, Condition, "scenario")

@@ -44,6 +44,7 @@ from sb3_davnav.model_files import (
     load_obs_normalizer,
     read_env_config,
     read_metadata,
+    resolve_model_path,
     save_model,
 )
 from sb3_davnav.model_kinds import (
@@ -203,9 +204,10 @@ def make_agent(spec: AgentSpec) -> Agent:
         return RandomAgent(spec.seed)
     if spec.name == "oracle":
         return OracleAgent()
+    path, _note = resolve_model_path(spec.name)  # a run folder: the model rl-zoo's enjoy loads
     # A run trained behind VecNormalize (rl-zoo's normalize) is evaluated with its statistics.
-    model = load_model(spec.name, device=spec.device, trust=spec.trust_model_file)
-    return ModelAgent(model, obs_normalizer=load_obs_normalizer(spec.name))
+    model = load_model(path, device=spec.device, trust=spec.trust_model_file)
+    return ModelAgent(model, obs_normalizer=load_obs_normalizer(path))
 
 
 # ---------------------------------------------------------------------------- episodes

@@ -41,7 +41,7 @@ import gymnasium as gym
 
 from sb3_davnav.errors import ModelFileError, UntrustedModelFileError
 from sb3_davnav.files import atomic_path
-from sb3_davnav.model_kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig, task_of
+from sb3_davnav.model_kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig, known_env_ids, task_of
 from sb3_davnav.zoo import read_run_config, run_vecnormalize
 
 __all__ = [
@@ -53,6 +53,8 @@ __all__ = [
     "check_model_fits_env",
     "load_obs_normalizer",
     "vecnormalize_path",
+    "resolve_model_path",
+    "MODEL_CHOICES",
 ]
 
 METADATA_ENTRY = "sb3_davnav.json"
@@ -89,6 +91,91 @@ def vecnormalize_path(model_path: str | os.PathLike) -> Path:
     """Where :func:`save_model` keeps a model's VecNormalize statistics."""
     path = Path(model_path)
     return path.with_name(f"{path.stem}.{VECNORMALIZE_FILE}")
+
+
+# Which model of a run folder: rl-zoo enjoy's default (the final model), --load-best, and
+# --load-last-checkpoint.
+MODEL_CHOICES = ("final", "best", "last-checkpoint")
+
+
+def _latest_zoo_run(path: Path) -> Path | None:
+    """``logs/ppo_lstm/<EnvId>`` (no such folder) -> its latest run ``<EnvId>_<N>``, as
+    rl-zoo's ``--exp-id 0``; None when there is none."""
+    if not path.parent.is_dir():
+        return None
+    runs = [(int(p.name.rsplit("_", 1)[1]), p) for p in path.parent.glob(f"{path.name}_*")
+            if p.is_dir() and p.name.rsplit("_", 1)[1].isdigit()]
+    return max(runs)[1] if runs else None
+
+
+def _run_models(folder: Path) -> dict[str, Path]:
+    """The models of a run folder, by :data:`MODEL_CHOICES`: rl-zoo's ``<EnvId>.zip``,
+    ``best_model.zip`` and ``rl_model_<N>_steps.zip``; sb3-davnav train's ``final.zip``,
+    ``best/best_model.zip`` and ``checkpoints/step_<N>.zip``."""
+    found: dict[str, Path] = {}
+    base = folder.name.rsplit("_", 1)[0] if folder.name.rsplit("_", 1)[-1].isdigit() else folder.name
+    for name in [f"{base}.zip", *(f"{env_id}.zip" for env_id in known_env_ids()), "final.zip"]:
+        if (folder / name).is_file():
+            found["final"] = folder / name
+            break
+    for best in (folder / "best_model.zip", folder / "best" / "best_model.zip"):
+        if best.is_file():
+            found["best"] = best
+            break
+
+    def steps(p: Path) -> int:
+        digits = [part for part in p.stem.split("_") if part.isdigit()]
+        return int(digits[-1]) if digits else -1
+
+    checkpoints = [*folder.glob("rl_model_*_steps.zip"), *(folder / "checkpoints").glob("step_*.zip")]
+    checkpoints = [p for p in checkpoints if p.is_file() and steps(p) >= 0]
+    if checkpoints:
+        found["last-checkpoint"] = max(checkpoints, key=steps)
+    return found
+
+
+def resolve_model_path(path: str | os.PathLike, choice: str | None = None) -> tuple[Path, str | None]:
+    """The model file ``path`` names, and a line saying which model was picked when ``path``
+    is a run folder (None for a file).
+
+    A run folder is rl-zoo's (``logs/ppo_lstm/<EnvId>_<N>``; ``logs/ppo_lstm/<EnvId>`` means
+    its latest run, as ``--exp-id 0``) or ``sb3-davnav train``'s. ``choice`` (one of
+    :data:`MODEL_CHOICES`) picks as rl-zoo's enjoy does: ``final`` (its default),
+    ``best`` (``--load-best``) or ``last-checkpoint`` (``--load-last-checkpoint``); None:
+    the final model, else the best, else the last checkpoint (a run cut short). Raises
+    :class:`ModelFileError` for a folder without the model asked for.
+    """
+    if choice is not None and choice not in MODEL_CHOICES:
+        raise ModelFileError(f"the model to pick must be one of {list(MODEL_CHOICES)}, got {choice!r}")
+    path = Path(path)
+    if path.is_file():
+        return path, None
+    folder, latest = path, False
+    if not path.is_dir():
+        run = _latest_zoo_run(path)
+        if run is None:
+            return path, None  # reading it says that the file does not exist
+        folder, latest = run, True
+    models = _run_models(folder)
+    where = f"{folder} (the latest run of {path})" if latest else str(folder)
+    if not models:
+        raise ModelFileError(
+            f"{where} is a folder without a model: expected an rl-zoo run (<EnvId>.zip, best_model.zip or "
+            "rl_model_<N>_steps.zip) or an sb3-davnav run (final.zip, best/best_model.zip, checkpoints/)"
+        )
+    if choice is not None and choice not in models:
+        raise ModelFileError(f"{where} has no {choice} model; it has: " + ", ".join(
+            f"{k} ({v.relative_to(folder)})" for k, v in models.items()))
+    picked = choice or next(k for k in MODEL_CHOICES if k in models)
+    others = ", ".join(f"{v.relative_to(folder)} ({k})" for k, v in models.items() if k != picked)
+    why = {"final": "the final model, as rl-zoo's enjoy loads by default",
+           "best": "the best evaluated model", "last-checkpoint": "the newest checkpoint"}[picked]
+    if choice is None and picked != "final":
+        why += " (the run has no final model)"
+    note = f"{where}: using {models[picked].relative_to(folder)}, {why}"
+    if others:
+        note += f"; also there: {others} (--load-best, --load-last-checkpoint)"
+    return models[picked], note
 
 
 def _read_file(path: Path) -> bytes:

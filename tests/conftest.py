@@ -133,3 +133,32 @@ def tiny_model(tmp_path_factory):
     log_dir = tmp_path_factory.mktemp("tiny_run")
     result = run_training(_tiny_run(), log_dir, progress=False)
     return result.model_path
+
+
+@pytest.fixture(scope="session")
+def tiny_zoo_run(tmp_path_factory):
+    """An rl-zoo run folder as ``rl_zoo3.train`` leaves it, ``logs/ppo_lstm/AudioGoal-v0_2``
+    (an older ``_1`` beside it): the final ``AudioGoal-v0.zip``, ``best_model.zip``, two
+    checkpoints and ``AudioGoal-v0/config.yml`` and ``args.yml``, of an untrained small DAV-Nav (plain
+    ``model.save``, no sb3-davnav metadata)."""
+    import shutil
+    from collections import OrderedDict
+
+    import yaml
+
+    from sb3_davnav.algorithms import DAVNavPPO
+    from sb3_davnav.model_kinds import env_config_for
+
+    logs = tmp_path_factory.mktemp("logs")
+    env_kwargs = {"action_space": "waypoints", "maps": ["geometric"], "map_size": 24, "scenes": "replica_like"}
+    config = env_config_for("davnav", map_size=24)
+    agent = DAVNavPPO("DAVNavPolicy", config.make_vec(1), n_steps=8, policy_kwargs={"profile": "small"})
+    for run in (logs / "ppo_lstm" / "AudioGoal-v0_1", logs / "ppo_lstm" / "AudioGoal-v0_2"):
+        (run / "AudioGoal-v0").mkdir(parents=True)
+        (run / "AudioGoal-v0" / "config.yml").write_text(yaml.dump(OrderedDict([("env_kwargs", env_kwargs)])))
+        # As `--env-kwargs action_space:"'waypoints'" ...` leaves them on rl-zoo's command line.
+        (run / "AudioGoal-v0" / "args.yml").write_text(yaml.dump(OrderedDict([("env_kwargs", env_kwargs)])))
+        agent.save(run / "AudioGoal-v0.zip")
+        for name in ("best_model.zip", "rl_model_100_steps.zip", "rl_model_1000_steps.zip"):
+            shutil.copy(run / "AudioGoal-v0.zip", run / name)
+    return logs / "ppo_lstm" / "AudioGoal-v0_2"

@@ -78,6 +78,22 @@ def test_evaluate_and_record_from_the_command_line(tmp_path, capsys, tiny_model)
     assert code == 0 and (tmp_path / "m.mp4").stat().st_size > 0
 
 
+def test_evaluate_takes_an_rl_zoo_run_folder_and_says_which_model(tmp_path, capsys, tiny_zoo_run):
+    out = tmp_path / "ev"
+    code, _, err = _cli(capsys, "evaluate", str(tiny_zoo_run), "--episodes", "1", "--splits", "heard",
+                        "--workers", "1", "-o", str(out))
+    assert code == 0, err
+    assert "using AudioGoal-v0.zip, the final model, as rl-zoo's enjoy loads by default" in err
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert len(rows) == 1 and rows[0]["agent"].endswith("AudioGoal-v0.zip")
+    # --load-best, and logs/ALGO/ENV_ID for the latest run (rl-zoo's --exp-id 0)
+    code, _, err = _cli(capsys, "evaluate", str(tiny_zoo_run.parent / "AudioGoal-v0"), "--load-best",
+                        "--episodes", "1", "--splits", "heard", "--workers", "1", "-o", str(out))
+    assert code == 0 and "the latest run of" in err and "using best_model.zip" in err
+    code, _, err = _cli(capsys, "evaluate", str(tmp_path), "--episodes", "1")
+    assert code == 2 and "is a folder without a model" in err and "does not exist" not in err
+
+
 @pytest.mark.slow
 def test_train_from_flags_and_from_a_zoo_file_then_resume(tmp_path, capsys):
     run = tmp_path / "avnav"

@@ -153,3 +153,30 @@ def test_a_hostile_model_file_is_refused_with_exit_code_2_and_runs_nothing(tmp_p
     assert main(["evaluate", str(named), "--episodes", "1"]) == 2
     assert "this.s policy, not a recurrent navigation policy" in capsys.readouterr().err
     assert "this" not in sys.modules
+
+
+# ---------------------------------------------------------------------------- run folders
+def test_a_run_folder_gives_the_model_rl_zoo_s_enjoy_loads(tiny_zoo_run):
+    from sb3_davnav.model_files import resolve_model_path
+
+    path, note = resolve_model_path(tiny_zoo_run)
+    assert path == tiny_zoo_run / "AudioGoal-v0.zip" and "as rl-zoo's enjoy loads by default" in note
+    assert "best_model.zip (best)" in note and "rl_model_1000_steps.zip (last-checkpoint)" in note
+    assert resolve_model_path(tiny_zoo_run, "best")[0] == tiny_zoo_run / "best_model.zip"
+    assert resolve_model_path(tiny_zoo_run, "last-checkpoint")[0] == tiny_zoo_run / "rl_model_1000_steps.zip"
+    latest, note = resolve_model_path(tiny_zoo_run.parent / "AudioGoal-v0")  # rl-zoo's --exp-id 0
+    assert latest == path and "the latest run of" in note
+    assert resolve_model_path(path) == (path, None)
+    read_env_config(path)  # the run's config.yml gives the env
+
+
+def test_a_folder_without_a_model_is_not_said_not_to_exist(tmp_path, tiny_zoo_run):
+    from sb3_davnav.model_files import resolve_model_path
+
+    with pytest.raises(ModelFileError, match="is a folder without a model: expected an rl-zoo run") as error:
+        resolve_model_path(tmp_path)
+    assert "does not exist" not in str(error.value)
+    with pytest.raises(ModelFileError, match=r"has no best model; it has: final \(DAVNav-v0.zip\)"):
+        (tmp_path / "DAVNav-v0_3").mkdir()
+        (tmp_path / "DAVNav-v0_3" / "DAVNav-v0.zip").write_bytes((tiny_zoo_run / "AudioGoal-v0.zip").read_bytes())
+        resolve_model_path(tmp_path / "DAVNav-v0_3", "best")

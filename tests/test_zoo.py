@@ -242,3 +242,26 @@ def test_rl_zoo_s_own_evaluation_runs_on_the_registered_ids(tmp_path, monkeypatc
     evaluations = np.load(run / "evaluations.npz")
     assert list(evaluations["timesteps"]) == [16, 32] and evaluations["results"].shape == (2, 1)
     assert (run / "best_model.zip").is_file()
+
+
+# The README's line: rl-zoo's record_video has no --gym-packages; importing sb3_davnav first
+# registers the ids.
+RECORD_VIDEO = "import sb3_davnav, runpy; runpy.run_module('rl_zoo3.record_video', run_name='__main__')"
+
+
+def test_rl_zoo_s_record_video_through_runpy_writes_a_playable_mp4(tmp_path, tiny_zoo_run):
+    pytest.importorskip("moviepy")
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    logs = tiny_zoo_run.parent.parent
+    done = subprocess.run(
+        [sys.executable, "-c", RECORD_VIDEO, "--algo", "ppo_lstm", "--env", "AudioGoal-v0", "-f", str(logs),
+         "--exp-id", "2", "-n", "3", "--deterministic", "-o", str(tmp_path)],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    (video,) = tmp_path.glob("*.mp4")
+    probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(video)],
+                           capture_output=True, text=True).stderr
+    stream = next(line for line in probe.splitlines() if "Video:" in line)
+    assert "yuv420p" in stream and "736x736" in stream, stream
+    assert RECORD_VIDEO in (REPO / "zoo_configs" / "README.md").read_text()
