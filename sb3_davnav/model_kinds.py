@@ -194,7 +194,7 @@ class EnvConfig:
         kwargs["split"] = condition.scene_split
         sound_split = condition.sound_split
         bank = self.kwargs.get("sounds")
-        if bank is not None and not isinstance(bank, str):  # a SoundBank of the user's own sounds
+        if bank is not None and bank not in ("heard", "val", "unheard"):  # own sounds: a folder or a SoundBank
             kwargs["sounds"], kwargs["sound_split"] = bank, sound_split
         else:
             kwargs["sounds"] = sound_split

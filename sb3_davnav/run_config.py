@@ -208,6 +208,11 @@ class TrainChoice:
         default="cpu",
         metadata=_help("how to train: cpu (learns in minutes on a CPU) or thesis (the thesis's settings exactly)"),
     )
+    sounds: str | None = field(
+        default=None,
+        metadata=_help("a folder of your own wav files: train on its heard split (evaluation takes its unheard "
+                       "one); default: the procedural bank"),
+    )
 
 
 def _label(model: str, profile: str, complex_scenarios: bool) -> str:
@@ -224,13 +229,15 @@ def train_config(
     map_size: int | None = TrainChoice.map_size,
     max_episode_steps: int | None = TrainChoice.max_episode_steps,
     recipe: str = TrainChoice.recipe,
+    sounds: str | None = TrainChoice.sounds,
     **settings: Any,
 ) -> TrainConfig:
     """The run of a thesis agent (``davnav``, ``avwan``, ``avnav``) trained by ``recipe``
     (:mod:`sb3_davnav.recipes`: ``cpu`` by default, ``thesis`` for the thesis's settings);
     ``map_size`` defaults to the profile's (200 full, 64 small); ``settings`` are further
     :class:`TrainConfig` fields (timesteps, n_envs, seed, ``pretrain``...), over the
-    recipe's (``pretrain={}``: no learning from the oracle)."""
+    recipe's (``pretrain={}``: no learning from the oracle); ``sounds``: a folder of wav
+    files to use instead of the procedural bank."""
     from sb3_davnav.policies.extractors import PROFILES
 
     check_choice("model", model, MODEL_KINDS)
@@ -245,6 +252,7 @@ def train_config(
         map_size=PROFILE_MAP_SIZE[profile] if map_size is None else map_size,
         max_episode_steps=max_episode_steps,
         **how.env_kwargs,
+        **({"sounds": str(sounds)} if sounds else {}),
     )
     kind = MODEL_KINDS[model]
     hyperparams = dict(how.hyperparams)

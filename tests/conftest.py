@@ -162,3 +162,19 @@ def tiny_zoo_run(tmp_path_factory):
         for name in ("best_model.zip", "rl_model_100_steps.zip", "rl_model_1000_steps.zip"):
             shutil.copy(run / "AudioGoal-v0.zip", run / name)
     return logs / "ppo_lstm" / "AudioGoal-v0_2"
+
+
+# ---------------------------------------------------------------------------- own sounds
+@pytest.fixture(scope="session")
+def wav_folder(tmp_path_factory):
+    """A folder of nine short 8 kHz wav files, three classes of three (``tone_01``...), as a
+    user's own sounds: split by class, one class per split."""
+    import scipy.io.wavfile
+
+    folder = tmp_path_factory.mktemp("wavs")
+    t = np.arange(800) / 8000
+    for k, kind in enumerate(("tone", "hum", "whistle")):
+        for i in range(1, 4):
+            x = np.sin(2 * np.pi * (150 * (k + 1) + 40 * i) * t)
+            scipy.io.wavfile.write(folder / f"{kind}_{i:02d}.wav", 8000, (0.5 * x * 32767).astype(np.int16))
+    return folder

@@ -251,3 +251,16 @@ def test_a_failed_video_write_is_an_error_and_leaves_no_file(tmp_path, monkeypat
     with pytest.raises(InputError, match=r"writing .*episodes\.gif failed \(OSError: .*No space left"):
         record_episodes(spec, Condition(), 1, tmp_path / "episodes.gif", progress=False)
     assert list(tmp_path.iterdir()) == [] and partial_files(tmp_path) == []
+
+
+def test_train_sounds_flag_names_a_folder_of_own_wav_files(wav_folder, capsys):
+    from sb3_davnav.cli import _train_config_from_args, build_parser
+
+    args = build_parser().parse_args(["train", "--sounds", str(wav_folder), "--timesteps", "0"])
+    config = _train_config_from_args(args)
+    assert config.env.kwargs["sounds"] == str(wav_folder)
+    config.check_env()
+    assert config.env.make().unwrapped.bank.description == f"folder {wav_folder}"
+    code, _, err = _cli(capsys, "train", "--sounds", str(wav_folder / "nope"), "--timesteps", "0",
+                        "--log-dir", str(wav_folder.parent / "never"))
+    assert code == 2 and "a folder of wav files or a SoundBank" in err and "(no such folder)" in err

@@ -122,3 +122,15 @@ def test_results_files_hold_means_and_every_episode(tmp_path):
     episodes = json.loads(paths["episodes"].read_text())
     assert len(episodes) == 3 and episodes[2]["model"] == "Oracle" and episodes[2]["dspl"] == 0.9
     assert paths["markdown"].read_text() == markdown_tables(results)
+
+
+def test_parallel_evaluation_on_own_sounds_from_a_folder(wav_folder):
+    from sb3_davnav.world.sounds import SoundBank
+
+    conditions = [Condition("heard", "clean", "val"), Condition("unheard", "clean", "val")]
+    for sounds in (SoundBank.from_folder(wav_folder), str(wav_folder)):  # a bank (pickled) or its path
+        config = env_config_for("davnav", map_size=32, max_episode_steps=6, sounds=sounds)
+        results = evaluate([AgentSpec("oracle", config)], conditions, num_episodes=2, workers=2, progress=False)
+        bank = SoundBank.from_path(wav_folder)
+        assert {r["sound"] for r in results[0].records} <= set(bank.names("heard"))
+        assert {r["sound"] for r in results[1].records} <= set(bank.names("val"))

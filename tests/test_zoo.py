@@ -265,3 +265,39 @@ def test_rl_zoo_s_record_video_through_runpy_writes_a_playable_mp4(tmp_path, tin
     stream = next(line for line in probe.splitlines() if "Video:" in line)
     assert "yuv420p" in stream and "736x736" in stream, stream
     assert RECORD_VIDEO in (REPO / "zoo_configs" / "README.md").read_text()
+
+
+def _with_own_sounds(config: Path, wav_folder: Path) -> Path:
+    content = yaml.safe_load(config.read_text())
+    for hp in content.values():
+        hp["env_kwargs"]["sounds"] = str(wav_folder)
+    config.write_text(yaml.safe_dump(content))
+    return config
+
+
+def test_a_zoo_file_names_a_folder_of_own_sounds(tmp_path, wav_folder):
+    from sb3_davnav.model_kinds import Condition
+    from sb3_davnav.run_config import train_config_from_zoo
+
+    config = _with_own_sounds(_tiny_copy(REPO / "zoo_configs" / "davnav_small.yml", tmp_path), wav_folder)
+    run = train_config_from_zoo(config, "dynamic")
+    run.check_env()
+    env = run.env.make()
+    assert set(env.unwrapped.sound_names) == set(env.unwrapped.bank.names("heard")) and len(env.unwrapped.bank) == 9
+    env.reset(seed=0)
+    assert env.unwrapped.episode.sound in env.unwrapped.bank.names("heard")
+    # Evaluation keeps the folder and takes its unheard (or val) split.
+    unheard = run.env.for_condition(Condition("unheard", "clean", "test"))
+    assert unheard.kwargs["sounds"] == str(wav_folder) and unheard.kwargs["sound_split"] == "unheard"
+    assert set(unheard.make().unwrapped.sound_names) == set(env.unwrapped.bank.names("unheard"))
+    assert run.env.to_json()["env_kwargs"]["sounds"] == str(wav_folder)  # the model file keeps it
+
+
+@pytest.mark.slow
+def test_rl_zoo_trains_on_a_folder_of_own_sounds(tmp_path, monkeypatch, wav_folder):
+    from rl_zoo3.train import train
+
+    config = _with_own_sounds(_tiny_copy(REPO / "zoo_configs" / "davnav_small.yml", tmp_path), wav_folder)
+    monkeypatch.setattr(sys, "argv", ["rl_zoo3.train", *_zoo_args(config, "DAVNav-Small-Dynamic-v0", tmp_path)])
+    train()
+    assert "eval/unheard/dspl" in _tensorboard_tags(tmp_path, "DAVNav-Small-Dynamic-v0")

@@ -35,7 +35,9 @@ metrics, observations and oracle share its state), so it runs a little past the 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -99,8 +101,10 @@ class AudioGoalEnv(gym.Env):
 
     :param scenes: ``"replica_like"``, ``"mp3d_like"`` or a :class:`SceneSource`.
     :param split: scene split, ``"train"``, ``"val"`` or ``"test"``.
-    :param sounds: ``"heard"``, ``"val"``, ``"unheard"`` (the bank's splits) or a
-        :class:`~sb3_davnav.world.sounds.SoundBank` (then ``sound_split`` picks its split).
+    :param sounds: ``"heard"``, ``"val"``, ``"unheard"`` (the default bank's splits), a
+        folder of ``.wav`` files (a path; read once per process, with ``sound_split_file``
+        when given) or a :class:`~sb3_davnav.world.sounds.SoundBank`; for a folder or a bank
+        ``sound_split`` picks the split.
     :param dynamic: whether sources move (the ``DynamicAudioGoal-v0`` id sets it).
     :param dynamic_fraction: share of episodes with a moving source when ``dynamic``; default
         0.5 on the train split (the thesis trains on a 50/50 mix) and 1.0 otherwise.
@@ -150,6 +154,8 @@ class AudioGoalEnv(gym.Env):
         episodes: str | Sequence[Episode] | None = None,
         episode_seed: int = 0,
         sound_split: str = "heard",
+        sound_split_file: str | None = None,
+        sound_split_rule: str = "classes",
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
@@ -166,15 +172,25 @@ class AudioGoalEnv(gym.Env):
         if self._num_scenes < 1:
             raise ValueError(f"split {split!r} of {scenes.name} has no scene")
 
-        from sb3_davnav.world.sounds import SoundBank
+        from sb3_davnav.world.sounds import SPLIT_RULES, SoundBank
 
+        check_choice("sound_split_rule", sound_split_rule, SPLIT_RULES)
         if isinstance(sounds, SoundBank):
             self.bank = sounds
             self.sound_split = check_choice("sound_split", sound_split, SOUND_SPLITS)
-        else:
-            check_choice("sounds", sounds, SOUND_SPLITS)
-            self.bank = SoundBank.default()
+        elif isinstance(sounds, str) and sounds in SOUND_SPLITS:
+            if sound_split_file is not None:
+                raise ValueError("sound_split_file needs sounds=<a folder of wav files>")
+            self.bank = SoundBank.default(sound_split_rule)
             self.sound_split = sounds
+        elif isinstance(sounds, (str, os.PathLike)) and Path(sounds).expanduser().is_dir():
+            self.bank = SoundBank.from_path(sounds, sound_split_file, sound_split_rule)
+            self.sound_split = check_choice("sound_split", sound_split, SOUND_SPLITS)
+        else:
+            raise ValueError(
+                f"sounds must be one of {list(SOUND_SPLITS)}, a folder of wav files or a SoundBank, got {sounds!r}"
+                + (" (no such folder)" if isinstance(sounds, (str, os.PathLike)) else "")
+            )
         self.sound_names: list[str] = list(self.bank.names(self.sound_split))
         if not self.sound_names:
             raise ValueError(f"sound split {self.sound_split!r} of the sound bank is empty")

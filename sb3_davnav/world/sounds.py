@@ -47,10 +47,12 @@ peak above 1.0: the audio pipeline is floating point throughout, so nothing clip
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from fractions import Fraction
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.io.wavfile
@@ -200,11 +202,22 @@ def _read_split_file(path: Path, available: set[str]) -> dict[str, list[str]]:
     return splits
 
 
+def _procedural_clip(name: str) -> np.ndarray:
+    return _normalise(synthesise(name), name)
+
+
+def _stored_clip(clip: np.ndarray) -> np.ndarray:
+    return clip
+
+
 class SoundBank:
     """Named one-second mono clips in three splits; see the module docstring.
 
-    Build one with :meth:`default` or :meth:`from_folder`. Clips are rendered (or read) at
-    their native rate once, and resampled clips are cached per ``(name, sample_rate)``.
+    Build one with :meth:`default` or :meth:`from_folder` (:meth:`from_path` caches a
+    folder's bank per process). Clips are rendered (or read) at their native rate once, and
+    resampled clips are cached per ``(name, sample_rate)``. A bank pickles (for
+    ``SubprocVecEnv`` workers and ``evaluate(workers=N)``): a folder's clips travel with
+    it, its caches do not, and the default bank unpickles as the receiving process's own.
     """
 
     def __init__(
@@ -219,6 +232,12 @@ class SoundBank:
         self._splits = {s: list(splits.get(s, [])) for s in SPLITS}
         self._cache = LRUCache(_CACHE_ENTRIES)  # (name, rate) -> clip
         self.description = description
+        self._default_rule: str | None = None  # set on the shared default banks
+
+    def __reduce__(self) -> tuple:
+        if self._default_rule is not None:  # the receiving process's own shared bank
+            return (_default_bank, (self._default_rule,))
+        return (_rebuild_bank, (self._native, self._splits, self.description))
 
     def __repr__(self) -> str:
         sizes = ", ".join(f"{s} {len(self._splits[s])}" for s in SPLITS)
@@ -236,7 +255,7 @@ class SoundBank:
         ``split_rule`` (``"classes"``: 12 / 2 / 3 whole classes; ``"variants"``: 73 / 11 / 18
         sounds, every class in every split) with seed 0."""
         names = [f"{c}_{i:02d}" for c in SOUND_CLASSES for i in range(1, VARIANTS_PER_CLASS + 1)]
-        native = {name: (lambda n=name: _normalise(synthesise(n), n), SYNTH_RATE) for name in names}
+        native = {name: (partial(_procedural_clip, name), SYNTH_RATE) for name in names}
         description = "procedural" if split_rule == "classes" else f"procedural, split by {split_rule}"
         return cls(native, _split(names, 0, split_rule), description)
 
@@ -294,8 +313,20 @@ class SoundBank:
             elif not clip.any():
                 raise ValueError(f"{file} is silent (all samples are zero)")
             clip = clip.astype(np.float32)
-            native[file.stem] = (lambda c=clip: c, rate)
+            native[file.stem] = (partial(_stored_clip, clip), rate)
         return cls(native, splits, f"folder {folder}")
+
+    @staticmethod
+    def from_path(
+        path: str | os.PathLike, split_file: str | os.PathLike | None = None, split_rule: str = "classes"
+    ) -> SoundBank:
+        """:meth:`from_folder`'s bank of ``path``, read once per process and folder (the
+        env kwarg ``sounds=FOLDER`` uses it, so envs of one process share the clips)."""
+        folder = Path(path).expanduser()
+        if not folder.is_dir():
+            raise ValueError(f"sounds: {str(path)!r} is not a folder of wav files (nor heard, val or unheard)")
+        split = None if split_file is None else str(Path(split_file).expanduser().resolve())
+        return _folder_bank(str(folder.resolve()), split, split_rule)
 
     def names(self, split: str | None = None) -> list[str]:
         """Sorted names in ``split`` (``heard``, ``val``, ``unheard``, or the aliases
@@ -355,5 +386,16 @@ class SoundBank:
 
 
 @lru_cache(maxsize=len(SPLIT_RULES))
-def _default_bank(split_rule: str) -> SoundBank:
-    return SoundBank.procedural(split_rule)
+def _default_bank(split_rule: str = "classes") -> SoundBank:
+    bank = SoundBank.procedural(split_rule)
+    bank._default_rule = split_rule
+    return bank
+
+
+@lru_cache(maxsize=8)
+def _folder_bank(folder: str, split_file: str | None, split_rule: str) -> SoundBank:
+    return SoundBank.from_folder(folder, split_file=split_file, split_rule=split_rule)
+
+
+def _rebuild_bank(native: dict[str, Any], splits: dict[str, list[str]], description: str) -> SoundBank:
+    return SoundBank(native, splits, description)

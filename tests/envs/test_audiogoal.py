@@ -341,3 +341,20 @@ def test_size_kwargs_are_bounded_before_anything_is_allocated(kwargs, match):
 
     with pytest.raises(ValueError, match=match):
         make_audiogoal(**kwargs)
+
+
+def test_sounds_takes_a_folder_of_wav_files_with_an_optional_split_file(wav_folder, tmp_path):
+    import json
+
+    env = gym.make("AudioGoal-v0", sounds=str(wav_folder), sound_split="val")
+    bank = env.unwrapped.bank
+    assert env.unwrapped.sound_names == bank.names("val") and len(bank) == 9
+    assert gym.make("AudioGoal-v0", sounds=wav_folder).unwrapped.bank is bank  # read once per process
+    split_file = tmp_path / "splits.json"
+    split_file.write_text(json.dumps({"heard": ["tone_01", "hum_01"], "unheard": ["whistle_02"]}))
+    env = gym.make("AudioGoal-v0", sounds=str(wav_folder), sound_split_file=str(split_file))
+    assert env.unwrapped.sound_names == ["hum_01", "tone_01"]
+    with pytest.raises(ValueError, match="sound_split_file needs sounds=<a folder of wav files>"):
+        AudioGoalEnv(sounds="heard", sound_split_file=str(split_file))
+    variants = AudioGoalEnv(sounds="unheard", sound_split_rule="variants")
+    assert len({n.rsplit("_", 1)[0] for n in variants.sound_names}) == 17  # unseen variants of every class

@@ -306,3 +306,24 @@ def test_from_folder_rejects_missing_or_empty_folders(tmp_path):
         SoundBank.from_folder(tmp_path / "nowhere")
     with pytest.raises(ValueError, match="no .wav files"):
         SoundBank.from_folder(tmp_path)
+
+
+def test_banks_pickle_and_the_default_bank_unpickles_as_the_process_s_own(bank, wav_folder):
+    import pickle
+
+    assert pickle.loads(pickle.dumps(bank)) is bank
+    assert pickle.loads(pickle.dumps(SoundBank.default("variants"))) is SoundBank.default("variants")
+    folder_bank = SoundBank.from_folder(wav_folder)
+    folder_bank.get("tone_01", 16000)  # caches stay behind
+    copy = pickle.loads(pickle.dumps(folder_bank))
+    assert all(copy.names(s) == folder_bank.names(s) for s in ("heard", "val", "unheard"))
+    np.testing.assert_array_equal(copy.get("hum_02", 44100), folder_bank.get("hum_02", 44100))
+    procedural = pickle.loads(pickle.dumps(SoundBank.procedural()))
+    np.testing.assert_array_equal(procedural.get("bell_01", 16000), bank.get("bell_01", 16000))
+
+
+def test_from_path_reads_a_folder_once_per_process(wav_folder):
+    a = SoundBank.from_path(wav_folder)
+    assert SoundBank.from_path(str(wav_folder)) is a and len(a) == 9
+    with pytest.raises(ValueError, match="is not a folder of wav files"):
+        SoundBank.from_path(wav_folder / "missing")
