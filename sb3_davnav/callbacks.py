@@ -16,6 +16,12 @@
   episodes as training goes on (a training recipe; evaluation episodes never change).
 * :class:`NavigationProgressCallback` is a plain tqdm bar (no rich needed) with the latest
   success rate and SPL or DSPL.
+* :class:`HParamsCallback` writes the run's hyperparameters (SB3's ``HParam``: the PPO
+  settings, the policy's profile, and what the caller adds) to TensorBoard's HParams tab.
+
+Every tag has one step unit: PPO's environment steps for ``nav/``, ``eval/``, ``train/``,
+``rollout/``; cloning epochs for ``pretrain/`` (the cloning's validation episodes are
+``pretrain/heard/success``..., never ``eval/``).
 
 The first two need no arguments, so rl-zoo's ``callback:`` key can name them::
 
@@ -39,7 +45,7 @@ from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import Image
+from stable_baselines3.common.logger import HParam, Image
 
 from sb3_davnav.datasets.episodes import MIN_START_HOPS
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
@@ -55,12 +61,82 @@ __all__ = [
     "NavigationProgressCallback",
     "StartDistanceCurriculum",
     "LearnFromOracleCallback",
+    "HParamsCallback",
+    "log_hparams",
+    "model_hparams",
     "checkpoints",
     "latest_checkpoint",
 ]
 
 NAV_METRICS: tuple[str, ...] = ("success", "spl", "sna", "dspl", "dsna")
 _ONLY_TENSORBOARD = ("stdout", "log", "json", "csv")
+# The PPO settings HParams shows (schedules at their start value).
+_PPO_HPARAMS = (
+    "learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range", "clip_range_vf",
+    "normalize_advantage", "ent_coef", "vf_coef", "max_grad_norm", "target_kl", "seed",
+)
+# What the HParams tab compares runs by: PPO's logged figures, and the cloning's.
+PPO_HPARAM_METRICS = ("eval/heard/success", "eval/unheard/success", "eval/heard/dspl", "eval/unheard/dspl",
+                      "eval/heard/spl", "eval/unheard/spl", "nav/success")
+PRETRAIN_HPARAM_METRICS = ("pretrain/heard/success", "pretrain/unheard/success", "pretrain/agreement")
+
+
+def _hparam_value(value: Any) -> bool | int | float | str:
+    if isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None:
+        return "none"
+    if callable(value):  # an SB3 schedule: its value at the start of training
+        try:
+            return float(value(1.0))
+        except Exception:  # noqa: BLE001 (a schedule of another shape: say what it is)
+            return getattr(value, "__name__", type(value).__name__)
+    return str(value)
+
+
+def model_hparams(model: Any) -> dict[str, bool | int | float | str]:
+    """The algorithm, policy, profile, env count and PPO settings of ``model``, as HParam
+    values."""
+    out: dict[str, Any] = {"algorithm": type(model).__name__, "policy": type(model.policy).__name__}
+    profile = getattr(model.policy, "profile", None)
+    if profile is not None:
+        out["profile"] = profile
+    out["n_envs"] = getattr(model, "n_envs", None)
+    for name in _PPO_HPARAMS:
+        if hasattr(model, name):
+            out[name] = getattr(model, name)
+    if "learning_rate" in out and hasattr(model, "lr_schedule"):
+        out["learning_rate"] = model.lr_schedule
+    return {k: _hparam_value(v) for k, v in out.items()}
+
+
+def log_hparams(logger: Any, hparams: dict[str, Any], metrics: Sequence[str] = PPO_HPARAM_METRICS) -> None:
+    """Record ``hparams`` (values made bool, int, float or str) with SB3's ``HParam`` for
+    TensorBoard's HParams tab, ``metrics`` the logged tags it shows beside them (written on
+    the logger's next dump)."""
+    values = {k: _hparam_value(v) for k, v in hparams.items()}
+    logger.record("hparams", HParam(values, {m: 0.0 for m in metrics}), exclude=_ONLY_TENSORBOARD)
+
+
+class HParamsCallback(BaseCallback):
+    """Writes the run's hyperparameters to TensorBoard's HParams tab when training starts:
+    :func:`model_hparams` of the model, then ``hparams`` (recipe, task, decisions...) over
+    them. Works in an rl-zoo file's ``callback:`` list too."""
+
+    def __init__(self, hparams: dict[str, Any] | None = None, metrics: Sequence[str] = PPO_HPARAM_METRICS,
+                 verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.hparams = dict(hparams or {})
+        self.metrics = tuple(metrics)
+
+    def _on_training_start(self) -> None:
+        log_hparams(self.logger, {**model_hparams(self.model), **self.hparams}, self.metrics)
+        self.logger.dump(self.num_timesteps)
+
+    def _on_step(self) -> bool:
+        return True
 
 
 class NavigationMetricsCallback(BaseCallback):

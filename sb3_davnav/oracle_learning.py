@@ -15,6 +15,8 @@ import os
 import time
 from typing import Any
 
+from stable_baselines3.common.logger import Image
+
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig
 
@@ -47,7 +49,9 @@ def learn_from_oracle(
     :param logger: an SB3 logger. Its x axis is the cloning epoch (counted over the rounds):
         per epoch ``pretrain/loss`` and ``pretrain/agreement`` (the share of decisions where
         the policy's most likely action is the oracle's); per evaluation
-        ``eval/<sounds>/success`` and ``spl`` (``dspl`` on the dynamic task); per round
+        ``pretrain/<sounds>/success`` and ``spl`` (``dspl`` on the dynamic task) and the
+        top-down image ``pretrain/heard/topdown`` (``eval/`` tags are PPO's, in environment
+        steps: one step unit per tag); per round
         ``pretrain/decisions``, ``pretrain/expert_share`` and ``pretrain/behaviour_success``
         (the success of the recorded behaviour).
     :param close_env: close ``venv`` once the last round is recorded (when no PPO follows:
@@ -74,7 +78,12 @@ def learn_from_oracle(
         agent, figures = ModelAgent(model, obs_normalizer=model.get_vec_normalize_env()), {}
         for sounds in SOUNDS:
             config = eval_env.for_condition(Condition(sounds, "clean", "val"))
-            means = summarize(evaluate_in_process(agent, config, fixed_episodes(config, eval_episodes))[0])
+            render = logger is not None and sounds == SOUNDS[0]  # the top-down image, as train's evaluations
+            records, frame = evaluate_in_process(agent, config, fixed_episodes(config, eval_episodes),
+                                                 render_first=render)
+            if frame is not None:
+                now["frame"] = frame
+            means = summarize(records)
             for key in ("success", primary):
                 figures[f"eval/{sounds}/{key}"] = means[key]
         curve.append({"epoch": epoch, **figures})
@@ -103,8 +112,13 @@ def learn_from_oracle(
         if logger is not None:
             logger.record("pretrain/loss", stats["loss"])
             logger.record("pretrain/agreement", stats["agreement"])
+            # Under pretrain/, in cloning epochs: eval/ tags count PPO's environment steps.
             for key, value in figures.items():
-                logger.record(key, value)
+                logger.record(key.replace("eval/", "pretrain/", 1), value)
+            frame = now.pop("frame", None)
+            if frame is not None:
+                logger.record(f"pretrain/{SOUNDS[0]}/topdown", Image(frame, "HWC"),
+                              exclude=("stdout", "log", "json", "csv"))
             if epoch == epochs:
                 logger.record("pretrain/decisions", now["decisions"])
                 logger.record("pretrain/expert_share", now["share"])

@@ -260,6 +260,7 @@ def run_training(
     anything is written. A resumed checkpoint is loaded without unpickling
     (:func:`~sb3_davnav.model_files.load_model`) unless ``trust_model_file``."""
     from sb3_davnav.callbacks import (
+        HParamsCallback,
         NavigationEvalCallback,
         NavigationMetricsCallback,
         NavigationProgressCallback,
@@ -314,6 +315,7 @@ def run_training(
         evaluator.metadata = evaluator.metadata or metadata
     checkpoints = UpdateCheckpointCallback(cfg.save_freq, ckpt_dir, metadata)
     callbacks.append(checkpoints)
+    callbacks.append(HParamsCallback(run_hparams(cfg)))
     if progress:
         callbacks.append(NavigationProgressCallback(metrics, cfg.primary))
 
@@ -356,6 +358,28 @@ def run_training(
     return TrainResult(log_dir, model_path, tb_runs[-1] if tb_runs else tb_dir, results, tables, seconds)
 
 
+def run_hparams(cfg: TrainConfig) -> dict[str, Any]:
+    """What decides a run, for TensorBoard's HParams tab (beside the model's PPO settings):
+    recipe, model, profile, task, scenes, audio, sounds, budget, seed and the cloning's
+    decisions, epochs and rounds (0 when the run does not clone)."""
+    from sb3_davnav.recipes import oracle_settings
+
+    kwargs = cfg.env.kwargs
+    sounds = kwargs.get("sounds", "heard")
+    out: dict[str, Any] = {
+        "recipe": cfg.recipe, "model": cfg.model, "label": cfg.label, "profile": cfg.profile,
+        "env_id": cfg.env.env_id, "scenes": str(kwargs.get("scenes", "replica_like")),
+        "complex_scenarios": bool(kwargs.get("complex_scenarios", False)),
+        "sounds": sounds if isinstance(sounds, str) else getattr(sounds, "description", "own"),
+        "map_size": int(kwargs.get("map_size", 0)), "timesteps": int(cfg.timesteps), "n_envs": int(cfg.n_envs),
+        "seed": int(cfg.seed),
+    }
+    pretrain = oracle_settings(dict(cfg.pretrain)) if cfg.pretrain else {}
+    for key in ("decisions", "epochs", "rounds"):
+        out[f"pretrain_{key}"] = int(pretrain.get(key, 0))
+    return out
+
+
 def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: dict, progress: bool) -> Path:
     """Learning from the oracle before PPO (:func:`sb3_davnav.oracle_learning.learn_from_oracle`,
     in ``cfg.pretrain``'s rounds; each round evaluated on ``eval_episodes`` validation
@@ -364,9 +388,12 @@ def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: d
     comparing the phases) and its figures in ``pretrain.json``."""
     from stable_baselines3.common.logger import configure
 
+    from sb3_davnav.callbacks import PRETRAIN_HPARAM_METRICS, log_hparams, model_hparams
     from sb3_davnav.oracle_learning import learn_from_oracle
 
     logger = configure(str(log_dir / "tb" / "pretrain"), ["tensorboard"])
+    log_hparams(logger, {**model_hparams(model), **run_hparams(cfg)}, PRETRAIN_HPARAM_METRICS)
+    logger.dump(0)
     try:
         summary = learn_from_oracle(
             model, env, cfg.pretrain_settings(), eval_env=cfg.env, eval_episodes=cfg.eval_episodes,

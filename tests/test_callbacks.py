@@ -218,3 +218,39 @@ def test_latest_checkpoint_orders_by_steps_not_by_name(tmp_path):
         (tmp_path / f"step_{steps}.zip").write_bytes(b"")
     (tmp_path / "final.zip").write_bytes(b"")
     assert latest_checkpoint(tmp_path).name == "step_100.zip"
+
+
+# ---------------------------------------------------------------------------- HParams, step units
+def _events(run_dir):
+    """(scalar tag -> steps, image tags, hparams names) of a TensorBoard run folder."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    acc = EventAccumulator(str(run_dir), size_guidance={"images": 0, "scalars": 0})
+    acc.Reload()
+    steps = {tag: [e.step for e in acc.Scalars(tag)] for tag in acc.Tags()["scalars"]}
+    names = set()
+    for content in acc.PluginTagToContent("hparams").values():
+        data = plugin_data_pb2.HParamsPluginData.FromString(content)
+        if data.HasField("session_start_info"):
+            names |= set(data.session_start_info.hparams)
+    return steps, acc.Tags()["images"], names
+
+
+@pytest.mark.slow
+def test_a_run_writes_its_hparams_and_gives_every_tag_one_step_unit(tmp_path, tiny_run):
+    from sb3_davnav.train import run_training
+
+    cfg = tiny_run(timesteps=32, eval_freq=16, eval_episodes=1,
+                   pretrain={"decisions": 24, "epochs": 2, "eval_every": 1})
+    cfg.hyperparams.update(n_steps=16, batch_size=16)
+    run_training(cfg, tmp_path, progress=False)
+    pretrain, images, names = _events(tmp_path / "tb" / "pretrain")
+    assert {"recipe", "profile", "pretrain_decisions", "learning_rate", "n_steps", "gamma"} <= names
+    assert pretrain["pretrain/heard/success"] == [1, 2] and pretrain["pretrain/agreement"] == [1, 2]
+    assert not [tag for tag in pretrain if tag.startswith("eval/")]  # eval/ counts PPO steps only
+    assert "pretrain/heard/topdown" in images  # the quickstart's run has its image, as train's
+    (ppo_run,) = (tmp_path / "tb").glob("DAVNavPPO_*")
+    ppo, images, names = _events(ppo_run)
+    assert {"recipe", "profile", "timesteps", "n_steps", "clip_range", "ent_coef"} <= names
+    assert ppo["eval/heard/success"] == [16, 32] and "eval/heard/topdown" in images
