@@ -1,6 +1,10 @@
 """A custom policy built from the package's extractors: DAV-Nav's depth, audio and fusion
-encoders, plus a small encoder of AV-WaN's acoustic map, on a GRU (or LSTM) core."""
-import os
+encoders, plus a small encoder of AV-WaN's acoustic map, on a GRU (or LSTM) core.
+
+    python examples/custom_policy.py                      # 20,000 PPO steps, 50 episodes
+    python examples/custom_policy.py --timesteps 32 --n-steps 16 --map-size 32 --max-episode-steps 8 --episodes 2
+"""
+import argparse
 
 import numpy as np
 import torch as th
@@ -13,8 +17,6 @@ from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.model_kinds import Condition, EnvConfig
 from sb3_davnav.policies import DAVNavExtractor, GRUPolicy
-
-TINY = os.environ.get("SB3_DAVNAV_EXAMPLE_TINY") == "1"  # the test suite's smoke run
 
 
 class DAVNavWithAcousticMap(BaseFeaturesExtractor):
@@ -32,10 +34,17 @@ class DAVNavWithAcousticMap(BaseFeaturesExtractor):
 
 
 if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--timesteps", type=int, default=20_000, help="PPO steps (default 20,000)")
+    parser.add_argument("--n-steps", type=int, default=150, help="steps per env per PPO rollout (default 150)")
+    parser.add_argument("--map-size", type=int, default=64, help="geometric-map crop in 0.1 m cells (default 64)")
+    parser.add_argument("--max-episode-steps", type=int, help="decisions per episode (default: the env's limit)")
+    parser.add_argument("--episodes", type=int, default=50, help="validation episodes (default 50)")
+    args = parser.parse_args()
     th.set_num_threads(1)
     env = EnvConfig("DynamicAudioGoal-v0", {"action_space": "waypoints", "waypoint_grid": 3,
-                                            "maps": ["geometric", "acoustic"], "map_size": 32 if TINY else 64},
-                    max_episode_steps=8 if TINY else None)
+                                            "maps": ["geometric", "acoustic"], "map_size": args.map_size},
+                    max_episode_steps=args.max_episode_steps)
     venv = env.make_vec(n_envs=2, seed=0)
     policy_kwargs = dict(
         features_extractor_class=DAVNavWithAcousticMap,
@@ -44,10 +53,10 @@ if __name__ == "__main__":
         recurrent_type="gru",  # or "lstm"
         net_arch=dict(pi=[64], vf=[64]),  # MLPs between the core and each head
     )
-    model = DAVNavPPO(GRUPolicy, venv, policy_kwargs=policy_kwargs, n_steps=16 if TINY else 150, seed=0)
+    model = DAVNavPPO(GRUPolicy, venv, policy_kwargs=policy_kwargs, n_steps=args.n_steps, seed=0)
     print(f"{type(model.policy.features_extractor).__name__}: {model.policy.features_dim} features -> "
           f"{model.policy.recurrent_core}; {sum(p.numel() for p in model.policy.parameters()):,} parameters")
-    model.learn(32 if TINY else 20_000)
+    model.learn(args.timesteps)
     config = env.for_condition(Condition("heard", "clean", "val"))
-    records, _ = evaluate_in_process(ModelAgent(model), config, fixed_episodes(config, 2 if TINY else 50))
+    records, _ = evaluate_in_process(ModelAgent(model), config, fixed_episodes(config, args.episodes))
     print("validation, heard sounds:", summarize(records))

@@ -1,10 +1,14 @@
 """Navigate toward your own sounds: a folder of .wav files (any rate, mono or stereo,
 trimmed or padded to one second) becomes a SoundBank with heard / val / unheard splits.
 
-``python examples/own_sounds.py FOLDER``; without FOLDER a few demo sounds are written first.
+    python examples/own_sounds.py FOLDER      # without FOLDER a few demo sounds are written first
+    python examples/own_sounds.py --timesteps 32 --n-steps 16 --map-size 32 --max-episode-steps 8 --episodes 2
+
+The folder is named by path (``sounds=FOLDER``), as a zoo file's ``env_kwargs`` or
+``sb3-davnav train --sounds FOLDER`` would: each process, the evaluation's workers
+included, reads it once.
 """
-import os
-import sys
+import argparse
 from pathlib import Path
 
 import gymnasium as gym
@@ -15,10 +19,9 @@ import torch
 import sb3_davnav  # noqa: F401
 from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.evaluation import AgentSpec, evaluate, markdown_tables
+from sb3_davnav.model_files import save_model
 from sb3_davnav.model_kinds import Condition, EnvConfig
 from sb3_davnav.world.sounds import SoundBank
-
-TINY = os.environ.get("SB3_DAVNAV_EXAMPLE_TINY") == "1"  # the test suite's smoke run
 
 
 def write_demo_sounds(folder: Path, count: int = 12, rate: int = 22050) -> Path:
@@ -40,14 +43,23 @@ def write_demo_sounds(folder: Path, count: int = 12, rate: int = 22050) -> Path:
     return folder
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # evaluate() starts worker processes: keep the guard
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folder", nargs="?", help="a folder of .wav files (default: write demo sounds)")
+    parser.add_argument("--timesteps", type=int, default=20_000, help="PPO steps (default 20,000)")
+    parser.add_argument("--n-steps", type=int, default=150, help="steps per env per PPO rollout (default 150)")
+    parser.add_argument("--map-size", type=int, default=64, help="geometric-map crop in 0.1 m cells (default 64)")
+    parser.add_argument("--max-episode-steps", type=int, help="decisions per episode (default: the env's limit)")
+    parser.add_argument("--episodes", type=int, default=50, help="evaluation episodes per split (default 50)")
+    parser.add_argument("--workers", type=int, default=2, help="evaluation processes (default 2)")
+    args = parser.parse_args()
     torch.set_num_threads(1)
-    folder = Path(sys.argv[1]) if len(sys.argv) > 1 else write_demo_sounds(Path("runs/own_sounds/wav"))
-    bank = SoundBank.from_folder(folder)  # or split_file=... to choose the splits yourself
+    folder = Path(args.folder) if args.folder else write_demo_sounds(Path("runs/own_sounds/wav"))
+    bank = SoundBank.from_path(folder)  # what sounds=FOLDER reads; SoundBank.from_folder(folder, split_file=...)
     print(bank, "heard:", bank.names("heard"), "unheard:", bank.names("unheard"))
 
     # The oracle walks to a moving source of one of the heard sounds.
-    env = gym.make("DynamicAudioGoal-v0", sounds=bank, sound_split="heard", split="val")
+    env = gym.make("DynamicAudioGoal-v0", sounds=str(folder), sound_split="heard", split="val")
     obs, info = env.reset(seed=0)
     print("episode sound:", env.unwrapped.episode.sound)
     while True:
@@ -56,17 +68,16 @@ if __name__ == "__main__":
             break
     print(f"oracle: success {info['success']}, DSPL {info['dspl']:.2f}")
 
-    # Train on the heard sounds (DummyVecEnv: the bank lives in this process) ...
-    config = EnvConfig("DynamicAudioGoal-v0", {"sounds": bank, "action_space": "waypoints", "maps": ["geometric"],
-                                               "map_size": 32 if TINY else 64}, max_episode_steps=8 if TINY else None)
-    venv = config.make_vec(n_envs=2, seed=0)  # in this process: the bank holds its clips
-    model = DAVNavPPO("DAVNavPolicy", venv, policy_kwargs={"profile": "small"}, n_steps=16 if TINY else 150, seed=0)
-    model.learn(32 if TINY else 20_000)
-    model.save("runs/own_sounds/davnav.zip")
-    # ... and evaluate on heard and unheard sounds (workers=1: the bank is not sent to other processes).
-    # A plain model.save has no sb3-davnav metadata, so loading it unpickles: trust the file this
-    # script has just written (sb3_davnav.model_files.save_model would need no trust).
-    model_spec = AgentSpec("runs/own_sounds/davnav.zip", config, "DAV-Nav (own sounds)", trust_model_file=True)
-    agents = [model_spec, AgentSpec("oracle", config)]
-    results = evaluate(agents, [Condition("heard"), Condition("unheard")], num_episodes=2 if TINY else 50, workers=1)
+    # Train on the heard sounds ...
+    config = EnvConfig("DynamicAudioGoal-v0", {"sounds": str(folder), "action_space": "waypoints",
+                                               "maps": ["geometric"], "map_size": args.map_size},
+                       max_episode_steps=args.max_episode_steps)
+    venv = config.make_vec(n_envs=2, seed=0)
+    model = DAVNavPPO("DAVNavPolicy", venv, policy_kwargs={"profile": "small"}, n_steps=args.n_steps, seed=0)
+    model.learn(args.timesteps)
+    path = save_model(model, "runs/own_sounds/davnav.zip", {**config.to_json(), "label": "DAV-Nav (own sounds)"})
+    # ... and evaluate on heard and unheard sounds, in worker processes (the file keeps the folder's path).
+    agents = [AgentSpec(str(path), config, "DAV-Nav (own sounds)"), AgentSpec("oracle", config)]
+    conditions = [Condition("heard"), Condition("unheard")]
+    results = evaluate(agents, conditions, num_episodes=args.episodes, workers=args.workers)
     print(markdown_tables(results))

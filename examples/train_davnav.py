@@ -2,9 +2,11 @@
 ``tensorboard --logdir runs/example`` (nav/ and eval/ curves, eval images).
 
     python examples/train_davnav.py --timesteps 5000   # default 100,000 PPO steps
+    python examples/train_davnav.py --timesteps 64 --n-steps 16 --map-size 32 --max-episode-steps 8 \\
+        --eval-freq 32 --eval-episodes 1                # a try in seconds (the test suite's run)
 """
 import argparse
-import os
+from pathlib import Path
 
 import torch
 
@@ -14,21 +16,23 @@ from sb3_davnav.callbacks import NavigationEvalCallback, NavigationMetricsCallba
 from sb3_davnav.model_files import save_model
 from sb3_davnav.model_kinds import EnvConfig
 
-TINY = os.environ.get("SB3_DAVNAV_EXAMPLE_TINY") == "1"  # the test suite's smoke run
-env = EnvConfig("DynamicAudioGoal-v0", {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"],
-                                        "map_size": 32 if TINY else 64}, max_episode_steps=8 if TINY else None)
-
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--timesteps", type=int, default=64 if TINY else 100_000, help="PPO steps (default 100,000)")
+    parser.add_argument("--timesteps", type=int, default=100_000, help="PPO steps (default 100,000)")
+    parser.add_argument("--n-steps", type=int, default=150, help="steps per env per PPO rollout (default 150)")
+    parser.add_argument("--map-size", type=int, default=64, help="geometric-map crop in 0.1 m cells (default 64)")
+    parser.add_argument("--max-episode-steps", type=int, help="decisions per episode (default: the env's limit)")
+    parser.add_argument("--eval-freq", type=int, default=10_000, help="evaluate every N steps (default 10,000)")
+    parser.add_argument("--eval-episodes", type=int, default=10, help="episodes per sound split (default 10)")
+    parser.add_argument("--output", default="runs/example", help="folder of davnav.zip and the TensorBoard logs")
     args = parser.parse_args()
+    env = EnvConfig("DynamicAudioGoal-v0", {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"],
+                                            "map_size": args.map_size}, max_episode_steps=args.max_episode_steps)
     torch.set_num_threads(1)  # small models on few cores: one thread is fastest
     venv = env.make_vec(n_envs=2, seed=0)
-    model = DAVNavPPO("DAVNavPolicy", venv, policy_kwargs={"profile": "small"}, n_steps=16 if TINY else 150,
-                      tensorboard_log="runs/example", seed=0)
-    evaluator = NavigationEvalCallback(
-        eval_freq=32 if TINY else 10_000, n_eval_episodes=1 if TINY else 10, env_config=env
-    )
+    model = DAVNavPPO("DAVNavPolicy", venv, policy_kwargs={"profile": "small"}, n_steps=args.n_steps,
+                      tensorboard_log=args.output, seed=0)
+    evaluator = NavigationEvalCallback(eval_freq=args.eval_freq, n_eval_episodes=args.eval_episodes, env_config=env)
     model.learn(args.timesteps, callback=[NavigationMetricsCallback(), evaluator])
-    path = save_model(model, "runs/example/davnav.zip", {**env.to_json(), "label": "DAV-Nav (small)"})
+    path = save_model(model, Path(args.output) / "davnav.zip", {**env.to_json(), "label": "DAV-Nav (small)"})
     print(f"saved {path}; last evaluation: {evaluator.last_results}")

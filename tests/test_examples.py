@@ -1,4 +1,5 @@
-"""Every example script runs, shrunk by SB3_DAVNAV_EXAMPLE_TINY=1, and leaves what it promises."""
+"""Every example script runs, shrunk by its own flags (as a user trying it would), and leaves
+what it promises."""
 
 from __future__ import annotations
 
@@ -12,38 +13,44 @@ import pytest
 
 pytestmark = pytest.mark.slow  # every example trains a few steps
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+# The scripts import this checkout's package, whichever one the interpreter has installed.
+ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(EXAMPLES.parent), os.environ.get("PYTHONPATH", "")])}
+
+
+# The flags that shrink a training example to seconds.
+TINY = ["--n-steps", "16", "--map-size", "32", "--max-episode-steps", "8"]
 
 
 def _run(script: str, cwd: Path, *args: str) -> str:
-    env = {**os.environ, "SB3_DAVNAV_EXAMPLE_TINY": "1"}
     done = subprocess.run(
-        [sys.executable, str(EXAMPLES / script), *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300
+        [sys.executable, str(EXAMPLES / script), *args], cwd=cwd, env=ENV, capture_output=True, text=True,
+        timeout=300,
     )
     assert done.returncode == 0, done.stderr[-3000:]
     return done.stdout
 
 
 def test_train_then_evaluate_a_saved_model(tmp_path):
-    out = _run("train_davnav.py", tmp_path, "--timesteps", "96")
+    out = _run("train_davnav.py", tmp_path, "--timesteps", "96", *TINY, "--eval-freq", "32", "--eval-episodes", "1")
     model = tmp_path / "runs" / "example" / "davnav.zip"
     assert model.is_file() and "last evaluation" in out
     from sb3_davnav.model_files import load_model
 
     assert load_model(model).num_timesteps == 96  # --timesteps: 3 rollouts of 2 envs x 16 steps
     assert list((tmp_path / "runs" / "example").glob("DAVNavPPO_*/events.out.tfevents.*"))
-    out = _run("evaluate_model.py", tmp_path, str(model))
+    out = _run("evaluate_model.py", tmp_path, str(model), "--episodes", "2", "--output", str(tmp_path / "ev"))
     assert "| DAV-Nav (small) |" in out and "| Random |" in out and "| Oracle |" in out
-    episodes = json.loads((tmp_path / "runs" / "example" / "evaluation" / "episodes.json").read_text())
+    episodes = json.loads((tmp_path / "ev" / "episodes.json").read_text())
     assert len(episodes) == 3 * 2 * 2  # agents x sound splits x 2 episodes
 
 
 def test_custom_policy_from_the_extractors(tmp_path):
-    out = _run("custom_policy.py", tmp_path)
+    out = _run("custom_policy.py", tmp_path, "--timesteps", "32", *TINY, "--episodes", "2")
     assert "DAVNavWithAcousticMap" in out and "validation, heard sounds" in out
 
 
 def test_a_folder_of_own_wav_sounds(tmp_path):
-    out = _run("own_sounds.py", tmp_path)
+    out = _run("own_sounds.py", tmp_path, "--timesteps", "32", *TINY, "--episodes", "2")
     assert "SoundBank(folder" in out and "oracle: success 1.0" in out
     assert "| DAV-Nav (own sounds) |" in out
     assert len(list((tmp_path / "runs" / "own_sounds" / "wav").glob("*.wav"))) == 12
@@ -53,5 +60,8 @@ def test_a_folder_of_own_wav_sounds(tmp_path):
 def test_every_example_is_tested_and_documented(script):
     text = (EXAMPLES / script).read_text()
     assert text.startswith('"""'), f"{script} needs a docstring saying what it shows"
-    assert "SB3_DAVNAV_EXAMPLE_TINY" in text, f"{script} needs the tiny mode the test suite runs"
+    assert "argparse" in text and "SB3_DAVNAV_EXAMPLE_TINY" not in text, f"{script}: flags, not a hidden variable"
+    done = subprocess.run([sys.executable, str(EXAMPLES / script), "--help"], env=ENV, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0 and ("--episodes" in done.stdout or "--eval-episodes" in done.stdout)
     assert script in Path(__file__).read_text()
