@@ -29,7 +29,14 @@ from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_co
 from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
 from sb3_davnav.recipes import RECIPES
 from sb3_davnav.recipes import recipe as get_recipe
-from sb3_davnav.record import DEFAULT_EPISODES, DEFAULT_FPS, default_output, record_episodes
+from sb3_davnav.record import (
+    DEFAULT_EPISODES,
+    DEFAULT_FPS,
+    OUTCOMES,
+    SEARCH_EPISODES,
+    default_output,
+    record_episodes,
+)
 from sb3_davnav.run_config import QuickstartConfig, TrainChoice, TrainConfig, train_config, train_config_from_zoo
 from sb3_davnav.threads import set_threads, worker_count
 from sb3_davnav.train import (
@@ -331,9 +338,16 @@ def _cmd_record(args: argparse.Namespace) -> int:
     (args.agent,) = _resolve_agents([args.agent], args)
     output = check_writable(args.output or default_output(args.agent), "--output")
     (spec,) = _agent_specs([args.agent], args)
-    path, records = record_episodes(spec, condition, args.episodes, output, args.fps, not args.stochastic)
+    path, records = record_episodes(spec, condition, args.episodes, output, args.fps, not args.stochastic,
+                                    episode_ids=args.episode_ids, outcome=args.outcome)
     wins = sum(r["success"] for r in records)
-    print(f"wrote {path}: {len(records)} episodes, {int(wins)} successful")
+    outcomes = ", ".join(f"{r['episode_id']} {'success' if r['success'] else 'failed'}" for r in records)
+    skipped = records[-1]["skipped"]
+    left_out = f"; {skipped} other episodes played and left out" if skipped else ""
+    print(f"wrote {path}: {len(records)} episodes, {int(wins)} successful (episode {outcomes}){left_out}")
+    if wins == 0 and args.outcome == "any" and len(records) > 1:
+        print("every recorded episode failed: --outcome success records the first successful ones, "
+              "--episode-ids picks episodes of the fixed set")
     return 0
 
 
@@ -420,7 +434,12 @@ def _add_record(sub: Any) -> None:
     add_field_option(p, Condition, "sounds")
     add_field_option(p, Condition, "scenario")
     p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
-                   help=f"episodes to record (default {DEFAULT_EPISODES})")
+                   help=f"episodes to record (default {DEFAULT_EPISODES}: the fixed set's first ones)")
+    p.add_argument("--episode-ids", type=int, nargs="+", metavar="ID",
+                   help="record these episodes of the fixed set (ids as in evaluate's episodes.json)")
+    p.add_argument("--outcome", choices=OUTCOMES, default="any",
+                   help="keep only episodes that end in success (or failure), playing on until there are "
+                   f"--episodes of them (at most {SEARCH_EPISODES} played); default any")
     p.add_argument("--fps", type=float, default=DEFAULT_FPS,
                    help=f"frames (decisions) per second (default {DEFAULT_FPS:g})")
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the most likely ones")

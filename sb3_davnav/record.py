@@ -1,17 +1,20 @@
 """Videos and GIFs of episodes: the top-down view (agent path blue, source path red,
 shortest path green), one frame per decision, with a caption bar.
 
-:func:`record_episodes` plays the first episodes of a condition's fixed set with an agent
-(a model file or a baseline) and writes an ``.mp4`` (needs imageio-ffmpeg, the ``video``
-extra) or a ``.gif``. rl-zoo's ``record_video`` cannot load this package's envs (it has no
-``--gym-packages``): ``sb3-davnav record`` is the way to film a zoo-trained model.
+:func:`record_episodes` plays episodes of a condition's fixed set with an agent (a model
+file or a baseline): the first ones, those of given ids, or the first that succeed (or
+fail); and writes an ``.mp4`` (needs imageio-ffmpeg, the ``video`` extra) or a ``.gif``.
+rl-zoo's ``record_video`` films a zoo-trained model too when ``sb3_davnav`` is imported
+first (see ``zoo_configs/README.md``); this adds captions and the fixed episodes.
 """
 
 from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -19,12 +22,17 @@ from sb3_davnav.errors import InputError
 from sb3_davnav.evaluation import BASELINES, AgentSpec, ModelAgent, fixed_episodes, make_agent
 from sb3_davnav.files import atomic_path, check_writable
 from sb3_davnav.model_kinds import Condition
-from sb3_davnav.validation import check_number
+from sb3_davnav.validation import check_choice, check_number
 
-__all__ = ["record_episodes", "default_output", "ffmpeg_available", "DEFAULT_FPS", "DEFAULT_EPISODES"]
+__all__ = [
+    "record_episodes", "default_output", "ffmpeg_available", "DEFAULT_FPS", "DEFAULT_EPISODES", "OUTCOMES",
+    "SEARCH_EPISODES",
+]
 
 DEFAULT_FPS = 4.0  # frames (decisions) per second
 DEFAULT_EPISODES = 3  # episodes per recording on the command line
+OUTCOMES = ("any", "success", "failure")  # which episodes a recording keeps
+SEARCH_EPISODES = 100  # episodes played at most to find those of an outcome
 
 
 def _caption(frame: np.ndarray, text: str) -> np.ndarray:
@@ -78,10 +86,15 @@ def record_episodes(
     fps: float = DEFAULT_FPS,
     deterministic: bool = True,
     progress: bool = True,
+    episode_ids: Sequence[int] | None = None,
+    outcome: str = "any",
 ) -> tuple[Path, list[dict]]:
-    """Play the first ``num_episodes`` of ``condition``'s fixed set and write a video of
-    the top-down view, one frame per decision: ``.mp4`` (needs imageio-ffmpeg) or
-    ``.gif``. Returns the file and the episodes' records."""
+    """Write a video of the top-down view, one frame per decision (``.mp4``, which needs
+    imageio-ffmpeg, or ``.gif``), of ``num_episodes`` episodes of ``condition``'s fixed set:
+    the first ones, or those of ``episode_ids`` (ids in the fixed set, in that order); with
+    ``outcome`` ``"success"`` or ``"failure"`` only episodes that end so are kept, playing on
+    (at most :data:`SEARCH_EPISODES`) until there are ``num_episodes``. Returns the file and
+    the recorded episodes' records (``skipped``: how many were played and left out)."""
     from sb3_davnav.progress import progress_bar
 
     output = Path(output)
@@ -90,38 +103,67 @@ def record_episodes(
     if output.suffix == ".mp4" and not ffmpeg_available():
         raise InputError("an .mp4 needs imageio and imageio-ffmpeg (pip install 'sb3-davnav[video]'); or write a .gif")
     check_number("fps", fps, 0.0, low_open=True)
+    check_choice("outcome", outcome, OUTCOMES)
     check_writable(output, "output")  # before the episodes, not after them
     config = spec.env.for_condition(condition)
+    if episode_ids is not None:
+        fixed = fixed_episodes(config)
+        by_id = {int(e.episode_id): e for e in fixed}
+        unknown = [i for i in episode_ids if int(i) not in by_id]
+        if unknown:
+            raise InputError(f"episode ids {unknown} are not in the {len(fixed)}-episode {condition.scene_split} set "
+                             f"(ids 0 to {len(fixed) - 1})")
+        candidates = [by_id[int(i)] for i in episode_ids]
+        num_episodes = len(candidates) if outcome == "any" else num_episodes
+    else:
+        limit = num_episodes if outcome == "any" else max(num_episodes, SEARCH_EPISODES)
+        candidates = fixed_episodes(config, limit)
     agent = make_agent(spec)
     if isinstance(agent, ModelAgent):
         agent.deterministic = deterministic
     env = config.make(render_mode="rgb_array")
     frames: list[np.ndarray] = []
-    records = []
+    records: list[dict] = []
+    skipped = 0
     try:
-        episodes = fixed_episodes(config, num_episodes)
-        for episode in progress_bar(episodes, desc="record", unit="episode", disable=not progress):
-            obs, _ = env.reset(options={"episode": episode})
-            agent.reset(int(episode.seed))
-            title = f"{spec.label} | {condition.sounds} {condition.scenario} | episode {episode.episode_id}"
-            frames.append(_caption(env.render(), f"{title} | start"))
-            step, info, reward_sum = 0, {}, 0.0
-            while True:
-                obs, reward, terminated, truncated, info = env.step(agent.act(obs, env))
-                step += 1
-                reward_sum += float(reward)
-                done = terminated or truncated
-                status = ("success" if info["success"] else "failed") if done else f"step {step}"
-                frames.append(_caption(env.render(), f"{title} | {status}"))
-                if done:
+        bar = progress_bar(total=num_episodes, desc="record", unit="episode", disable=not progress)
+        with bar:
+            for episode in candidates:
+                if len(records) == num_episodes:
                     break
-            frames += [frames[-1]] * max(1, int(fps))  # hold the last frame for a second
-            success = float(info["success"])
-            records.append({"episode_id": int(episode.episode_id), "success": success, "decisions": step})
+                clip, record = _play(env, agent, episode, f"{spec.label} | {condition.sounds} {condition.scenario}",
+                                     fps)
+                if outcome != "any" and (record["success"] == 1.0) != (outcome == "success"):
+                    skipped += 1
+                    continue
+                frames += clip
+                records.append({**record, "skipped": skipped})
+                bar.update(1)
     finally:
         env.close()
+    if not records:
+        raise InputError(f"none of the {skipped} episodes played ended in {outcome}: nothing to record")
     _write_video(frames, output, fps)
     return output, records
+
+
+def _play(env: Any, agent: Any, episode: Any, title: str, fps: float) -> tuple[list[np.ndarray], dict]:
+    """The captioned frames and the record of one episode."""
+    obs, _ = env.reset(options={"episode": episode})
+    agent.reset(int(episode.seed))
+    title = f"{title} | episode {episode.episode_id}"
+    frames = [_caption(env.render(), f"{title} | start")]
+    step, info = 0, {}
+    while True:
+        obs, _reward, terminated, truncated, info = env.step(agent.act(obs, env))
+        step += 1
+        done = terminated or truncated
+        status = ("success" if info["success"] else "failed") if done else f"step {step}"
+        frames.append(_caption(env.render(), f"{title} | {status}"))
+        if done:
+            break
+    frames += [frames[-1]] * max(1, int(fps))  # hold the last frame for a second
+    return frames, {"episode_id": int(episode.episode_id), "success": float(info["success"]), "decisions": step}
 
 
 def _write_video(frames: list[np.ndarray], output: Path, fps: float) -> None:

@@ -264,3 +264,26 @@ def test_train_sounds_flag_names_a_folder_of_own_wav_files(wav_folder, capsys):
     code, _, err = _cli(capsys, "train", "--sounds", str(wav_folder / "nope"), "--timesteps", "0",
                         "--log-dir", str(wav_folder.parent / "never"))
     assert code == 2 and "a folder of wav files or a SoundBank" in err and "(no such folder)" in err
+
+
+def test_record_picks_episodes_by_id_and_by_outcome(tmp_path, capsys):
+    from sb3_davnav.errors import InputError
+    from sb3_davnav.evaluation import AgentSpec, Condition, env_config_for
+    from sb3_davnav.record import record_episodes
+
+    short = env_config_for("davnav", map_size=32, max_episode_steps=2)  # random fails in two decisions
+    _, records = record_episodes(AgentSpec("random", short), Condition(), 2, tmp_path / "a.gif", progress=False,
+                                 episode_ids=[7, 3])
+    assert [r["episode_id"] for r in records] == [7, 3]
+    _, records = record_episodes(AgentSpec("random", short), Condition(), 2, tmp_path / "b.gif", progress=False,
+                                 outcome="failure")
+    assert [r["success"] for r in records] == [0.0, 0.0]
+    with pytest.raises(InputError, match="none of the 2 episodes played ended in success"):
+        record_episodes(AgentSpec("random", short), Condition(), 1, tmp_path / "c.gif", progress=False,
+                        episode_ids=[0, 1], outcome="success")
+    with pytest.raises(InputError, match=r"episode ids \[1000\] are not in the 1000-episode test set"):
+        record_episodes(AgentSpec("random", short), Condition(), 1, tmp_path / "d.gif", progress=False,
+                        episode_ids=[1000])
+    code, stdout, _ = _cli(capsys, "record", "oracle", "--like", "davnav", "--episode-ids", "4", "1",
+                           "-o", str(tmp_path / "o.gif"))
+    assert code == 0 and "2 episodes, 2 successful (episode 4 success, 1 success)" in stdout

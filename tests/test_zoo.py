@@ -301,3 +301,25 @@ def test_rl_zoo_trains_on_a_folder_of_own_sounds(tmp_path, monkeypatch, wav_fold
     monkeypatch.setattr(sys, "argv", ["rl_zoo3.train", *_zoo_args(config, "DAVNav-Small-Dynamic-v0", tmp_path)])
     train()
     assert "eval/unheard/dspl" in _tensorboard_tags(tmp_path, "DAVNav-Small-Dynamic-v0")
+
+
+def test_the_quick_try_params_line_shrinks_the_cloning(tmp_path, monkeypatch):
+    """zoo_configs/README.md's -params override, with fewer decisions still."""
+    import re
+
+    from rl_zoo3.train import train
+
+    text = (REPO / "zoo_configs" / "README.md").read_text()
+    (override,) = re.findall(r'"(callback:\[.*?\])"', text)
+    override = override.replace("decisions=2000, epochs=4", "decisions=20, epochs=1")
+    config = _tiny_copy(REPO / "zoo_configs" / "davnav_small.yml", tmp_path)
+    env_id = "DAVNav-Small-Dynamic-v0"
+    monkeypatch.setattr(sys, "argv", ["rl_zoo3.train", *_zoo_args(config, env_id, tmp_path), "-params", override])
+    train()
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    (run,) = glob.glob(str(tmp_path / "tb" / env_id / "RecurrentPPO_*"))
+    acc = EventAccumulator(run)
+    acc.Reload()
+    assert [e.value for e in acc.Scalars("pretrain/decisions")] == [20]
+    assert acc.PluginTagToContent("hparams")  # HParamsCallback wrote the HParams tab
