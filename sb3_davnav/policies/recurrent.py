@@ -16,6 +16,8 @@ rollout's log-probabilities and values.
 
 from __future__ import annotations
 
+import os
+import warnings
 from typing import Any
 
 import torch as th
@@ -340,10 +342,37 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
         return self.spectrogram_decoder(audio)
 
 
+# The profile of AV-Nav / AV-WaN / DAV-Nav policies given none (in policy_kwargs or
+# features_extractor_kwargs): full, or this variable's value. rl-zoo's -optimize replaces a
+# zoo file's policy_kwargs with its sampler's, so the variable is how its trials keep small.
+PROFILE_ENV = "SB3_DAVNAV_POLICY_PROFILE"
+_warned_full_on_cpu = False
+
+
+def _warn_full_profile_on_cpu(policy: nn.Module, given: bool) -> None:
+    """Once per process: a full-profile policy built where no GPU is, naming how to keep
+    the small one."""
+    global _warned_full_on_cpu
+    if _warned_full_on_cpu or th.cuda.is_available():
+        return
+    _warned_full_on_cpu = True
+    parameters = sum(p.numel() for p in policy.parameters())
+    how = "was asked for" if given else "is the default when policy_kwargs name no profile"
+    warnings.warn(
+        f"{type(policy).__name__} is built with the full profile (the thesis model, {parameters / 1e6:.2f}M "
+        f"parameters) on a machine without a GPU; the full profile {how}. For a CPU pass profile='small' in "
+        f"policy_kwargs; under rl-zoo's -optimize, whose sampler replaces the zoo file's policy_kwargs, set "
+        f"{PROFILE_ENV}=small to keep it.",
+        UserWarning,
+        stacklevel=3,
+    )
+
+
 class _NamedGRUPolicy(GRUPolicy):
     """A GRUPolicy with a default extractor and a ``profile`` that sizes both the extractor
     and the core (full: 512, small: 128 hidden units). Without ``profile``, that of
-    ``features_extractor_kwargs``, else ``full`` (the thesis model)."""
+    ``features_extractor_kwargs``, else the ``SB3_DAVNAV_POLICY_PROFILE`` environment
+    variable's, else ``full`` (the thesis model; built without a GPU, it warns once)."""
 
     default_extractor: type[BaseFeaturesExtractor] = CombinedExtractor
 
@@ -359,8 +388,9 @@ class _NamedGRUPolicy(GRUPolicy):
         **kwargs: Any,
     ) -> None:
         extractor_kwargs = dict(features_extractor_kwargs or {})
+        given = profile is not None or "profile" in extractor_kwargs
         if profile is None:
-            profile = str(extractor_kwargs.get("profile", "full"))
+            profile = str(extractor_kwargs.get("profile", os.environ.get(PROFILE_ENV) or "full"))
         spec = profile_spec(profile)
         if extractor_kwargs.setdefault("profile", profile) != profile:
             raise ValueError(
@@ -376,6 +406,8 @@ class _NamedGRUPolicy(GRUPolicy):
             **kwargs,
         )
         self.profile = profile
+        if profile == "full":
+            _warn_full_profile_on_cpu(self, given)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -202,3 +202,26 @@ def test_bad_policy_arguments_are_rejected(tiny):
         GRUPolicy(space, actions, lr, spectrogram_decoder=True, hidden_size=8)
     with pytest.raises(ValueError, match="policy='NoSuchPolicy' is unknown"):
         DAVNavPPO("NoSuchPolicy", tiny.vec_env(1), n_steps=4)
+
+
+def test_the_full_profile_on_a_cpu_warns_once_and_the_environment_keeps_small(tiny, monkeypatch):
+    """rl-zoo's -optimize replaces policy_kwargs: its trials fell back to the full profile
+    without a word."""
+    import warnings
+
+    from sb3_davnav.policies import recurrent
+
+    if th.cuda.is_available():
+        pytest.skip("the warning is for machines without a GPU")
+    monkeypatch.setattr(recurrent, "_warned_full_on_cpu", False)
+    monkeypatch.delenv(recurrent.PROFILE_ENV, raising=False)
+    sampled = {"net_arch": dict(pi=[64], vf=[64]), "activation_fn": nn.ReLU}  # what the sampler leaves
+    with pytest.warns(UserWarning, match=r"full profile \(the thesis model, .*M parameters\).*"
+                      r"SB3_DAVNAV_POLICY_PROFILE=small"):
+        assert DAVNavPPO("DAVNavPolicy", tiny.env(), policy_kwargs=sampled, n_steps=8).policy.profile == "full"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        DAVNavPPO("DAVNavPolicy", tiny.env(), n_steps=8)  # once per process
+        monkeypatch.setattr(recurrent, "_warned_full_on_cpu", False)
+        monkeypatch.setenv(recurrent.PROFILE_ENV, "small")
+        assert DAVNavPPO("DAVNavPolicy", tiny.env(), policy_kwargs=sampled, n_steps=8).policy.profile == "small"
