@@ -11,6 +11,17 @@ the values: a cached scene's arrays, also those it computed after it was cached)
 memory figure can be split into what the bounded caches hold and the rest (``sb3-davnav
 soak``: a leak is the rest growing).
 
+One memory budget per process bounds them together: ``SB3_DAVNAV_CACHE_MB`` (MiB, default
+:data:`DEFAULT_CACHE_MB`; :func:`set_cache_budget` from Python) is shared out among the
+cache *groups* (:data:`BUDGET_SHARES`: built scenes, depth images, spectrograms, RIR
+spectra, image-source paths, ego maps, clips). A cache made with ``group=`` counts toward
+its group's share, whatever the number of its kind (every scene has its own RIR and
+spectrogram caches: one share bounds them all); past the share, entries are forgotten from
+the group's largest cache, least recently used first. Each env worker is a process with its
+own caches, so ``SubprocVecEnv(n)`` holds ``n`` budgets: the default lets 16 workers fit in
+16 GB (README, "Memory per worker"). A smaller budget costs steps/s (more misses), a larger
+one buys them back.
+
 Why not a library's: ``functools.lru_cache`` bounds entries only and wraps a function (these
 caches are filled by several code paths, keyed by content); ``cachetools.LRUCache`` bounds
 one size (entries *or* a ``getsizeof`` sum), not both at once, and counts no hits, and it
@@ -19,6 +30,7 @@ would be one more dependency for some 60 lines.
 
 from __future__ import annotations
 
+import os
 import weakref
 from collections import OrderedDict
 from collections.abc import Hashable
@@ -28,9 +40,77 @@ import numpy as np
 
 from sb3_davnav.validation import check_int
 
-__all__ = ["LRUCache", "cached_bytes", "live_caches"]
+__all__ = [
+    "LRUCache", "cached_bytes", "live_caches", "array_bytes", "cache_budget_mb", "set_cache_budget", "group_bytes",
+    "CACHE_MB_ENV", "DEFAULT_CACHE_MB", "BUDGET_SHARES",
+]
 
 _LIVE: weakref.WeakSet = weakref.WeakSet()  # every LRUCache of the process
+CACHE_MB_ENV = "SB3_DAVNAV_CACHE_MB"
+DEFAULT_CACHE_MB = 384.0
+# Shares of the budget per group (they sum to 1).
+BUDGET_SHARES: dict[str, float] = {
+    "scenes": 0.20,  # built scenes: graphs, geodesics, plans
+    "depth": 0.20,  # depth images (float16)
+    "spectrograms": 0.20,  # observations' spectrograms, the scene's and every hearing's
+    "rir_spectra": 0.25,  # RIR spectra, every scene's
+    "image_sources": 0.05,  # image-source paths per node pair, every scene's
+    "ego_maps": 0.05,  # local geometric maps per (scene, node, heading)
+    "clips": 0.05,  # clip spectra and resampled sound clips
+}
+_GROUPS: dict[str, weakref.WeakSet] = {group: weakref.WeakSet() for group in BUDGET_SHARES}
+_budget_override: float | None = None
+_parsed: tuple[str | None, float] = (None, DEFAULT_CACHE_MB)
+
+
+def set_cache_budget(mb: float | None) -> None:
+    """Set this process's cache budget in MiB (None: back to ``SB3_DAVNAV_CACHE_MB`` or the
+    default). Caches shrink to it on their next insertions."""
+    global _budget_override
+    if mb is not None and not (float(mb) > 0):
+        raise ValueError(f"the cache budget must be a positive number of MiB, got {mb!r}")
+    _budget_override = None if mb is None else float(mb)
+
+
+def cache_budget_mb() -> float:
+    """This process's cache budget, MiB: :func:`set_cache_budget`'s, else
+    ``SB3_DAVNAV_CACHE_MB``'s, else :data:`DEFAULT_CACHE_MB`."""
+    global _parsed
+    if _budget_override is not None:
+        return _budget_override
+    text = os.environ.get(CACHE_MB_ENV)
+    if text != _parsed[0]:
+        value = DEFAULT_CACHE_MB
+        if text:
+            try:
+                value = float(text)
+            except ValueError:
+                value = -1.0
+            if not value > 0:
+                raise ValueError(f"{CACHE_MB_ENV} must be a positive number of MiB, got {text!r}")
+        _parsed = (text, value)
+    return _parsed[1]
+
+
+def group_bytes() -> dict[str, int]:
+    """Bytes each budget group holds now (as its caches count them)."""
+    return {group: sum(cache.nbytes for cache in members) for group, members in _GROUPS.items()}
+
+
+def _enforce(group: str, newest: LRUCache) -> None:
+    """Forget entries of ``group`` (from its largest cache, least recently used first, never
+    ``newest``'s last entry) until it is within its share of the budget."""
+    limit = int(cache_budget_mb() * 2**20 * BUDGET_SHARES[group])
+    members = list(_GROUPS[group])
+    total = sum(cache.nbytes for cache in members)
+    while total > limit:
+        victims = [c for c in members if len(c._data) > (1 if c is newest else 0) and c.nbytes > 0]
+        if not victims:
+            return
+        victim = max(victims, key=lambda c: c.nbytes)
+        _, (_, size) = victim._data.popitem(last=False)
+        victim.nbytes -= size
+        total -= size
 
 
 class LRUCache:
@@ -39,11 +119,18 @@ class LRUCache:
     :param max_entries: entries kept, >= 1.
     :param max_bytes: bytes kept (the sum of the ``nbytes`` of :meth:`put`); None for no
         byte bound.
+    :param group: a key of :data:`BUDGET_SHARES`: the cache's bytes count toward that
+        group's share of the process's budget.
     """
 
-    def __init__(self, max_entries: int, max_bytes: int | None = None) -> None:
+    def __init__(self, max_entries: int, max_bytes: int | None = None, group: str | None = None) -> None:
         self.max_entries = check_int("LRUCache max_entries", max_entries, 1)
         self.max_bytes = None if max_bytes is None else check_int("LRUCache max_bytes", max_bytes, 0)
+        if group is not None and group not in BUDGET_SHARES:
+            raise ValueError(f"LRUCache group must be one of {sorted(BUDGET_SHARES)}, got {group!r}")
+        self.group = group
+        if group is not None:
+            _GROUPS[group].add(self)
         self.nbytes = 0
         self.hits = 0
         self.misses = 0
@@ -73,6 +160,8 @@ class LRUCache:
         ):
             _, (_, size) = self._data.popitem(last=False)
             self.nbytes -= size
+        if self.group is not None:
+            _enforce(self.group, self)
 
     def clear(self) -> None:
         """Forget every entry (the hit and miss counts stay)."""
@@ -122,6 +211,12 @@ def _array_bytes(value: Any, seen: set[int], depth: int = 0) -> int:
     else:
         return 0
     return sum(_array_bytes(item, seen, depth + 1) for item in items)
+
+
+def array_bytes(value: Any) -> int:
+    """Bytes of the numpy arrays in ``value`` (as :func:`cached_bytes` counts them), e.g.
+    the ``nbytes`` of a scene put in a cache."""
+    return _array_bytes(value, set())
 
 
 def cached_bytes() -> int:

@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import typing
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from sb3_davnav.caching import DEFAULT_CACHE_MB
 from sb3_davnav.errors import DAVNavError, InputError, UsageError
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
 from sb3_davnav.files import check_writable
@@ -150,7 +152,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _cmd_soak(args: argparse.Namespace) -> int:
     from sb3_davnav.benchmarks import soak
 
-    soak.main(args.steps, args.report_every, args.block, args.seed)
+    if args.cache_mb is not None:
+        from sb3_davnav.caching import CACHE_MB_ENV, set_cache_budget
+
+        set_cache_budget(args.cache_mb)
+        os.environ[CACHE_MB_ENV] = str(args.cache_mb)  # the worker processes' too
+    soak.main(args.steps, args.report_every, args.block, args.seed, workers=args.workers)
     return 0
 
 
@@ -507,6 +514,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--block", type=int, default=2_000,
                    help="steps per env before the next configuration (default 2,000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random agent and episodes (default 0)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="soak in N processes at once, as N env workers (SubprocVecEnv) would: RSS per worker")
+    p.add_argument("--cache-mb", type=float, dest="cache_mb",
+                   help="the cache budget per process, MiB (default: SB3_DAVNAV_CACHE_MB, else "
+                   f"{DEFAULT_CACHE_MB:g})")
     p.set_defaults(func=_cmd_soak)
 
     for add in (_add_train, _add_evaluate, _add_record, _add_quickstart):

@@ -72,3 +72,42 @@ def test_the_summary_gives_the_ranges_from_a_quarter_in():
     assert "2000-2100 MiB from a quarter in; without the caches 800-1100 MiB" in line
     assert "from a quarter in (800 then, 940 at the end)" in line
     assert line.endswith("open files 5 before, 5 at the end, 5 with the last env closed")
+
+
+def test_one_cache_budget_per_process_bounds_every_cache_of_a_group(monkeypatch):
+    import numpy as np
+    import pytest
+
+    from sb3_davnav import caching
+    from sb3_davnav.caching import BUDGET_SHARES, LRUCache, cache_budget_mb, group_bytes, set_cache_budget
+
+    assert abs(sum(BUDGET_SHARES.values()) - 1.0) < 1e-9
+    monkeypatch.delenv(caching.CACHE_MB_ENV, raising=False)
+    assert cache_budget_mb() == caching.DEFAULT_CACHE_MB
+    monkeypatch.setenv(caching.CACHE_MB_ENV, "2")
+    assert cache_budget_mb() == 2.0
+    limit = int(2 * 2**20 * BUDGET_SHARES["rir_spectra"])  # about 0.5 MiB
+    scenes = [LRUCache(1 << 30, 1 << 30, group="rir_spectra") for _ in range(3)]  # e.g. three scenes' caches
+    before = group_bytes()["rir_spectra"]
+    block = np.zeros(2**14, np.float32)  # 64 KiB
+    for i in range(30):
+        scenes[i % 3].put(i, block, block.nbytes)
+        assert group_bytes()["rir_spectra"] - before <= max(limit, 0) + block.nbytes
+    assert all(len(c) >= 1 for c in scenes) and sum(len(c) for c in scenes) < 30
+    set_cache_budget(64)  # from Python, over the variable
+    assert cache_budget_mb() == 64
+    set_cache_budget(None)
+    monkeypatch.setenv(caching.CACHE_MB_ENV, "lots")
+    with pytest.raises(ValueError, match="SB3_DAVNAV_CACHE_MB must be a positive number of MiB, got 'lots'"):
+        cache_budget_mb()
+    with pytest.raises(ValueError, match="group must be one of"):
+        LRUCache(4, group="everything")
+
+
+def test_soak_in_worker_processes_reports_rss_per_worker():
+    lines: list[str] = []
+    configs = {"raw": ("AudioGoal-v0", {"scenes": "replica_like", "split": "val"})}
+    results = soak.run_workers(2, steps=20, report_every=10, block=15, configs=configs, cache_mb=64,
+                               print_fn=lines.append)
+    assert len(results) == 2 and all([r["steps"] for r in rows] == [10, 20] for rows in results)
+    assert "cache budget 64 MiB per process" in lines[0] and "RSS per worker" in lines[-1]

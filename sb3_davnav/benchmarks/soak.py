@@ -27,7 +27,7 @@ import numpy as np
 from sb3_davnav.caching import cached_bytes
 from sb3_davnav.validation import check_int
 
-__all__ = ["CONFIGS", "run", "main", "resident_mib", "open_files"]
+__all__ = ["CONFIGS", "run", "run_workers", "main", "resident_mib", "open_files"]
 
 # name -> (env id, kwargs); cycled through, one block of steps each.
 CONFIGS: dict[str, tuple[str, dict[str, Any]]] = {
@@ -202,6 +202,55 @@ def summary(reports: list[dict[str, float]], steps: int, files_before: int, file
             f"open files {files_before} before, {end['open_files']} at the end, {files_after} with the last env closed")
 
 
-def main(steps: int = 1_000_000, report_every: int = 50_000, block: int = 2_000, seed: int = 0) -> None:
+def _worker(args: tuple) -> list[dict[str, float]]:
+    steps, report_every, block, seed, configs, cache_mb = args
+    if cache_mb is not None:
+        from sb3_davnav.caching import set_cache_budget
+
+        set_cache_budget(cache_mb)
+    return run(steps, report_every, block, seed, configs, print_fn=lambda *_: None)
+
+
+def run_workers(
+    workers: int,
+    steps: int = 5_000,
+    report_every: int = 1_000,
+    block: int = 2_000,
+    seed: int = 0,
+    configs: dict[str, tuple[str, dict[str, Any]]] | None = None,
+    cache_mb: float | None = None,
+    print_fn: Any = print,
+) -> list[list[dict[str, float]]]:
+    """``workers`` processes (spawned, as ``SubprocVecEnv`` workers are) each soak ``steps``
+    steps (seeds ``seed``, ``seed + 1``...) with their own caches, under this process's
+    cache budget (or ``cache_mb``); prints, per report, the RSS per worker (mean and
+    largest), their sum, the caches' mean and the steps/s per worker and in all. Returns
+    each worker's reports."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from sb3_davnav.caching import cache_budget_mb
+
+    workers = check_int("workers", workers, 1)
+    budget = cache_budget_mb() if cache_mb is None else float(cache_mb)
+    print_fn(f"soak: {workers} worker processes, {steps:,} steps each, cache budget {budget:.0f} MiB per process")
+    jobs = [(steps, report_every, block, seed + i, configs, budget) for i in range(workers)]
+    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+        results = list(pool.map(_worker, jobs))
+    for rows in zip(*results):
+        rss = [r["rss_mib"] for r in rows]
+        rate = [r["steps_per_second"] for r in rows]
+        print_fn(f"{int(rows[0]['steps']):>10,} steps  RSS per worker {np.mean(rss):6.0f} MiB "
+                 f"(largest {max(rss):.0f}), "
+                 f"{sum(rss):7.0f} MiB in all; caches {np.mean([r['cache_mib'] for r in rows]):5.0f} MiB per worker; "
+                 f"{np.mean(rate):5.0f} steps/s per worker, {sum(rate):6.0f} in all")
+    return results
+
+
+def main(steps: int = 1_000_000, report_every: int = 50_000, block: int = 2_000, seed: int = 0,
+         workers: int = 1) -> None:
     """``sb3-davnav soak``."""
-    run(steps, report_every, block, seed)
+    if workers > 1:
+        run_workers(workers, steps, report_every, block, seed)
+    else:
+        run(steps, report_every, block, seed)

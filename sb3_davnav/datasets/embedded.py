@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_davnav.caching import LRUCache
+from sb3_davnav.caching import LRUCache, array_bytes
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.errors import InputError
 from sb3_davnav.files import atomic_open
@@ -217,7 +217,7 @@ def read_npz_checked(path: Path) -> dict[str, np.ndarray] | None:
 
 
 # ------------------------------------------------------------------ scenes
-_SCENES = LRUCache(64)
+_SCENES = LRUCache(64, group="scenes")
 
 
 def _scene_path(family: str, split: str, index: int) -> Path:
@@ -277,7 +277,8 @@ def load_scene(family: str, split: str, index: int, *, use_cache: bool = True) -
             except OSError:
                 pass  # A read-only cache folder costs speed only, never correctness.
     if use_cache:
-        _SCENES.put(key, scene)
+        # Its size with the all-pairs hops it computes on first use (N x N int32).
+        _SCENES.put(key, scene, array_bytes(scene) + 4 * scene.num_nodes**2)
     return scene
 
 

@@ -31,7 +31,7 @@ __all__ = ["MAP_CELL", "AgentMap", "geometric_mapper", "LatticePlanner"]
 MAP_CELL = 0.1  # metres per geometric-map cell (AV-WaN)
 _MAP_MARGIN = 1.0  # metres of map beyond the plan on each side
 # Ego maps (31 x 31 x 2 uint8, about 2 KiB) per (scene, node, heading), process-wide.
-_EGO_MAPS = LRUCache(16384)
+_EGO_MAPS = LRUCache(16384, group="ego_maps")
 
 
 class AgentMap:
@@ -65,7 +65,7 @@ class AgentMap:
         if ego is None:
             ego = self.mapper.projector.ego_map(scene.depth(env.agent_node, env.agent_heading))
             ego = ego.astype(np.uint8)
-            _EGO_MAPS.put(key, ego)
+            _EGO_MAPS.put(key, ego, ego.nbytes)
         self.mapper.update(None, (x, y), env.agent_heading, ego=ego)
         self.version += 1
 

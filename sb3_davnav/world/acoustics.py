@@ -89,7 +89,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from sb3_davnav.caching import LRUCache
+from sb3_davnav.caching import LRUCache, array_bytes
 from sb3_davnav.validation import check_int, check_number, check_point
 from sb3_davnav.world.floorplan import FloorPlan
 from sb3_davnav.world.hrir import HEAD_RADIUS, SPEED_OF_SOUND, HRIRSet, default_hrir_set
@@ -202,7 +202,7 @@ class BinauralRIRModel:
         # dB per 90 degrees -> natural-log amplitude per radian.
         self._bend_per_radian = self.door_bend_db * math.log(10.0) / 20.0 / (math.pi / 2)
         self.seed = check_int("seed", seed, 0)
-        self._pairs = LRUCache(check_int("cache_size", cache_size, 1))
+        self._pairs = LRUCache(check_int("cache_size", cache_size, 1), group="image_sources")
         ceiling = float(floorplan.ceiling_height)
         if not (math.isfinite(ceiling) and ceiling > EAR_HEIGHT):
             raise ValueError(
@@ -460,7 +460,7 @@ class BinauralRIRModel:
         found = self._pairs.get(key)
         if found is None:
             found = self._compute_arrivals(sx, sy, rx, ry)
-            self._pairs.put(key, found)
+            self._pairs.put(key, found, array_bytes(found))
         return found
 
     def _compute_arrivals(self, sx: float, sy: float, rx: float, ry: float) -> Arrivals:

@@ -71,9 +71,10 @@ class BinauralHearing:
         spec_mb = check_number("spectrogram_cache_mb", spectrogram_cache_mb, 0.0, 1e6, low_open=True)
         self.model = model
         self.sample_rate = model.sample_rate
-        self._rir_spectra = LRUCache(1 << 30, int(rir_mb * 2**20))
-        self._clips = LRUCache(check_int("clip_cache_size", clip_cache_size, 1))
-        self._spectrograms = LRUCache(1 << 30, int(spec_mb * 2**20))
+        # Bounded each, and by the process's cache budget together with every other scene's.
+        self._rir_spectra = LRUCache(1 << 30, int(rir_mb * 2**20), group="rir_spectra")
+        self._clips = LRUCache(check_int("clip_cache_size", clip_cache_size, 1), group="clips")
+        self._spectrograms = LRUCache(1 << 30, int(spec_mb * 2**20), group="spectrograms")
         self._plans: dict[tuple[int, int], tuple[int, int, int]] = {}
 
     def block_plan(self, num_samples: int, rir_length: int) -> tuple[int, int, int]:
@@ -125,7 +126,7 @@ class BinauralHearing:
         padded[: len(sound)] = sound
         spectrum = scipy.fft.rfft(padded.reshape(blocks, block), size, axis=-1, workers=1)
         if key is not None:
-            self._clips.put(key, spectrum)
+            self._clips.put(key, spectrum, spectrum.nbytes)
         return spectrum
 
     def rir_spectrum(

@@ -32,7 +32,9 @@ __all__ = ["Scene", "build_graph", "spectrogram_cache_stats"]
 
 # Process-wide bounds of the per-observation caches, shared by every scene (a training run
 # visits several scenes in each worker process): depth images are kept as float16 (5 mm
-# steps at 10 m), about 32 KiB each; spectrograms about 36 KiB at 44.1 kHz.
+# steps at 10 m), about 32 KiB each; spectrograms about 36 KiB at 44.1 kHz. The process's
+# cache budget (sb3_davnav.caching, SB3_DAVNAV_CACHE_MB) bounds them, and every scene's
+# RIR-spectrum caches together, in bytes too.
 DEPTH_CACHE_ENTRIES = 4096
 SPECTROGRAM_CACHE_ENTRIES = 4096
 RIR_CACHE_MB_PER_SCENE = 32.0
@@ -158,8 +160,8 @@ def build_graph(
     return cells, positions, neighbors
 
 
-_DEPTH_CACHE = LRUCache(DEPTH_CACHE_ENTRIES)
-_SPECTROGRAM_CACHE = LRUCache(SPECTROGRAM_CACHE_ENTRIES)
+_DEPTH_CACHE = LRUCache(DEPTH_CACHE_ENTRIES, group="depth")
+_SPECTROGRAM_CACHE = LRUCache(SPECTROGRAM_CACHE_ENTRIES, group="spectrograms")
 
 
 def spectrogram_cache_stats() -> tuple[int, int]:
@@ -304,7 +306,7 @@ class Scene:
             x, y = self.positions[key[1]]
             cached = self._depth_renderer.render(float(x), float(y), float(HEADINGS[key[2]]))
             cached = cached.astype(np.float16)
-            _DEPTH_CACHE.put(key, cached)
+            _DEPTH_CACHE.put(key, cached, cached.nbytes)
         return cached.astype(np.float32)
 
     # ---------------------------------------------------------------- hearing
@@ -357,7 +359,7 @@ class Scene:
 
             spec = binaural_spectrogram(self.hear_audio(sound_key, clip, source_node, receiver_node, heading))
             spec.setflags(write=False)
-            _SPECTROGRAM_CACHE.put(key, spec)
+            _SPECTROGRAM_CACHE.put(key, spec, spec.nbytes)
         return spec
 
     def __repr__(self) -> str:

@@ -230,7 +230,7 @@ class SoundBank:
         self._native = native
         self._rendered: dict[str, np.ndarray] = {}
         self._splits = {s: list(splits.get(s, [])) for s in SPLITS}
-        self._cache = LRUCache(_CACHE_ENTRIES)  # (name, rate) -> clip
+        self._cache = LRUCache(_CACHE_ENTRIES, group="clips")  # (name, rate) -> clip
         self.description = description
         self._default_rule: str | None = None  # set on the shared default banks
 
