@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -205,6 +206,8 @@ class EnvConfig:
         """A JSON-ready dict; kwargs that JSON cannot hold (a SoundBank) are left out."""
         kwargs = {}
         for key, value in self.kwargs.items():
+            if isinstance(value, os.PathLike):  # a folder of own sounds: kept as its path
+                value = os.fspath(value)
             try:
                 json.dumps(value)
             except TypeError:
