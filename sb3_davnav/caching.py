@@ -42,12 +42,12 @@ from sb3_davnav.validation import check_int
 
 __all__ = [
     "LRUCache", "cached_bytes", "live_caches", "array_bytes", "cache_budget_mb", "set_cache_budget", "group_bytes",
-    "CACHE_MB_ENV", "DEFAULT_CACHE_MB", "BUDGET_SHARES",
+    "release_freed_memory", "CACHE_MB_ENV", "DEFAULT_CACHE_MB", "BUDGET_SHARES", "TRIM_SECONDS", "TRIM_ENV",
 ]
 
 _LIVE: weakref.WeakSet = weakref.WeakSet()  # every LRUCache of the process
 CACHE_MB_ENV = "SB3_DAVNAV_CACHE_MB"
-DEFAULT_CACHE_MB = 384.0
+DEFAULT_CACHE_MB = 256.0
 # Shares of the budget per group (they sum to 1).
 BUDGET_SHARES: dict[str, float] = {
     "scenes": 0.20,  # built scenes: graphs, geodesics, plans
@@ -61,6 +61,45 @@ BUDGET_SHARES: dict[str, float] = {
 _GROUPS: dict[str, weakref.WeakSet] = {group: weakref.WeakSet() for group in BUDGET_SHARES}
 _budget_override: float | None = None
 _parsed: tuple[str | None, float] = (None, DEFAULT_CACHE_MB)
+
+
+TRIM_ENV = "SB3_DAVNAV_TRIM_SECONDS"
+TRIM_SECONDS = 30.0  # at most one malloc_trim per this many seconds (SB3_DAVNAV_TRIM_SECONDS; 0: never)
+_trim: Any = None  # glibc's malloc_trim, False where there is none
+_last_trim = 0.0
+
+
+def release_freed_memory(force: bool = False) -> bool:
+    """Hand the memory that evicted cache entries freed back to the system (glibc's
+    ``malloc_trim``; its allocator otherwise keeps it for the process, and a worker's RSS
+    creeps up as its caches turn over), at most once per ``SB3_DAVNAV_TRIM_SECONDS``
+    (default :data:`TRIM_SECONDS`; 0 or ``off``: never) unless ``force``. Envs call it at
+    reset. Returns whether it trimmed (False off glibc)."""
+    global _trim, _last_trim
+    text = os.environ.get(TRIM_ENV, "").strip().lower()
+    try:
+        interval = TRIM_SECONDS if not text else (0.0 if text == "off" else float(text))
+    except ValueError:
+        raise ValueError(f"{TRIM_ENV} must be a number of seconds or off, got {text!r}") from None
+    if interval <= 0 and not force:
+        return False
+    if _trim is None:
+        try:
+            import ctypes
+
+            _trim = ctypes.CDLL("libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _trim = False
+    if _trim is False:
+        return False
+    import time
+
+    now = time.monotonic()
+    if not force and now - _last_trim < interval:
+        return False
+    _last_trim = now
+    _trim(0)
+    return True
 
 
 def set_cache_budget(mb: float | None) -> None:

@@ -111,3 +111,19 @@ def test_soak_in_worker_processes_reports_rss_per_worker():
                                print_fn=lines.append)
     assert len(results) == 2 and all([r["steps"] for r in rows] == [10, 20] for rows in results)
     assert "cache budget 64 MiB per process" in lines[0] and "RSS per worker" in lines[-1]
+
+
+def test_freed_cache_memory_goes_back_to_the_system_at_most_every_few_seconds(monkeypatch):
+    import ctypes.util
+
+    from sb3_davnav.caching import TRIM_ENV, release_freed_memory
+
+    monkeypatch.setenv(TRIM_ENV, "off")
+    assert release_freed_memory() is False
+    monkeypatch.delenv(TRIM_ENV)
+
+    if ctypes.util.find_library("c") is None or not hasattr(ctypes.CDLL(None), "malloc_trim"):
+        assert release_freed_memory(force=True) is False
+        return
+    assert release_freed_memory(force=True) is True
+    assert release_freed_memory() is False  # rate-limited: envs call it at every reset

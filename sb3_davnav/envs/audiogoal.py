@@ -45,6 +45,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from sb3_davnav.caching import release_freed_memory
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource
 from sb3_davnav.datasets.episodes import (
@@ -326,6 +327,7 @@ class AudioGoalEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        release_freed_memory()  # what evicted cache entries freed, back to the system (rate-limited)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
             self._episode_cursor = 0
