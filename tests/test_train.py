@@ -49,7 +49,7 @@ def test_an_interrupted_run_resumes_from_its_last_update_and_extends(tmp_path, t
     cfg = tiny_run(timesteps=300, eval_freq=150, callbacks=[{"test_train.InterruptAt": {"step": 200}}])
     cfg.hyperparams["n_steps"] = 150  # updates at 150, 300, 450 (the cpu recipe's 128 would overshoot 300)
     with pytest.raises(KeyboardInterrupt):
-        run_training(cfg, tmp_path, progress=False)
+        run_training(cfg, tmp_path, progress=False, trust_model_file=True)  # a callback of this test module
     checkpoint = tmp_path / "checkpoints" / "step_0000000150.zip"
     assert read_metadata(checkpoint)["num_timesteps"] == 150  # 50 unfinished steps are not counted
     cfg.callbacks, cfg.final_episodes = [], 1
@@ -83,7 +83,7 @@ def test_a_config_checks_its_fields_when_made_and_before_it_runs(tmp_path, tiny_
         tiny_run(timesteps=0)
     with pytest.raises(ValueError, match=r"final_episodes must be an integer in \[0, 1000\], got 1001"):
         tiny_run(final_episodes=1001)
-    with pytest.raises(TypeError, match="n_envs must be an integer >= 1, got 1.5"):
+    with pytest.raises(TypeError, match=r"n_envs must be an integer in \[1, \d+\], got 1.5"):
         tiny_run(n_envs=1.5)
     cfg = tiny_run()
     cfg.vec_env = "threads"  # a config is mutable: run_training checks it again, before writing anything
@@ -118,7 +118,7 @@ def test_a_killed_run_resumes_past_damaged_files_and_logs_no_step_twice(tmp_path
     cfg = tiny_run(timesteps=900, save_freq=300, eval_freq=10**6, callbacks=[{"test_train.KillAt": {"step": 500}}])
     cfg.hyperparams["n_steps"] = 150
     with pytest.raises(SystemExit):
-        run_training(cfg, tmp_path, progress=False)
+        run_training(cfg, tmp_path, progress=False, trust_model_file=True)  # a callback of this test module
     checkpoints = tmp_path / "checkpoints"
     assert sorted(p.name for p in checkpoints.iterdir()) == ["step_0000000300.zip"]
     # Logged after the checkpoint, then lost with the kill: 450 comes again after the resume.
