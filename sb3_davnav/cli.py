@@ -16,20 +16,29 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import typing
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from sb3_davnav.caching import DEFAULT_CACHE_MB
 from sb3_davnav.errors import DAVNavError, InputError, UsageError
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
 from sb3_davnav.files import check_writable
-from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config
+from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config, resolve_model_path
 from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
 from sb3_davnav.recipes import RECIPES
 from sb3_davnav.recipes import recipe as get_recipe
-from sb3_davnav.record import DEFAULT_EPISODES, DEFAULT_FPS, default_output, record_episodes
+from sb3_davnav.record import (
+    DEFAULT_EPISODES,
+    DEFAULT_FPS,
+    OUTCOMES,
+    SEARCH_EPISODES,
+    default_output,
+    record_episodes,
+)
 from sb3_davnav.run_config import QuickstartConfig, TrainChoice, TrainConfig, train_config, train_config_from_zoo
 from sb3_davnav.threads import set_threads, worker_count
 from sb3_davnav.train import (
@@ -147,8 +156,13 @@ def _cmd_soak(args: argparse.Namespace) -> int:
     check_int("--report-every", args.report_every, 1)
     check_int("--block", args.block, 1)
     check_int("--seed", args.seed, 0, MAX_SEED)
+    check_int("--workers", args.workers, 1)
+    if args.cache_mb is not None:
+        from sb3_davnav.caching import CACHE_MB_ENV, set_cache_budget
 
-    soak.main(args.steps, args.report_every, args.block, args.seed)
+        set_cache_budget(args.cache_mb)
+        os.environ[CACHE_MB_ENV] = str(args.cache_mb)  # the worker processes' too
+    soak.main(args.steps, args.report_every, args.block, args.seed, workers=args.workers)
     return 0
 
 
@@ -245,6 +259,27 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------- evaluate, record
+def _resolve_agents(names: Sequence[str], args: argparse.Namespace) -> list[str]:
+    """Model files for the agents named: a run folder (rl-zoo's or sb3-davnav train's) gives
+    the model rl-zoo's enjoy would load (or --load-best's, --load-last-checkpoint's), said on
+    stderr."""
+    choice = "best" if getattr(args, "load_best", False) else None
+    if getattr(args, "load_last_checkpoint", False):
+        if choice:
+            raise UsageError("--load-best and --load-last-checkpoint exclude each other")
+        choice = "last-checkpoint"
+    out = []
+    for name in names:
+        if name in BASELINES:
+            out.append(name)
+            continue
+        path, note = resolve_model_path(name, choice if Path(name).suffix != ".zip" else None)
+        if note:
+            print(note, file=sys.stderr)
+        out.append(str(path))
+    return out
+
+
 def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSpec]:
     """The agents named on the command line, each with the env it acts in."""
     device = check_device("--device", args.device or AgentSpec.device)
@@ -294,6 +329,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     set_threads(args.threads, 1)
     scene_split = args.scene_split or Condition.scene_split
     conditions = [Condition(s, sc, scene_split) for sc in args.scenarios for s in args.splits]
+    args.agents = _resolve_agents(args.agents, args)
     first_model = next((name for name in args.agents if name not in BASELINES), None)
     if args.output:
         output = Path(args.output)
@@ -314,11 +350,19 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _cmd_record(args: argparse.Namespace) -> int:
     set_threads(args.threads, 1)
     condition = Condition(**_given(args, ("sounds", "scenario", "scene_split")))
+    (args.agent,) = _resolve_agents([args.agent], args)
     output = check_writable(args.output or default_output(args.agent), "--output")
     (spec,) = _agent_specs([args.agent], args)
-    path, records = record_episodes(spec, condition, args.episodes, output, args.fps, not args.stochastic)
+    path, records = record_episodes(spec, condition, args.episodes, output, args.fps, not args.stochastic,
+                                    episode_ids=args.episode_ids, outcome=args.outcome)
     wins = sum(r["success"] for r in records)
-    print(f"wrote {path}: {len(records)} episodes, {int(wins)} successful")
+    outcomes = ", ".join(f"{r['episode_id']} {'success' if r['success'] else 'failed'}" for r in records)
+    skipped = records[-1]["skipped"]
+    left_out = f"; {skipped} other episodes played and left out" if skipped else ""
+    print(f"wrote {path}: {len(records)} episodes, {int(wins)} successful (episode {outcomes}){left_out}")
+    if wins == 0 and args.outcome == "any" and len(records) > 1:
+        print("every recorded episode failed: --outcome success records the first successful ones, "
+              "--episode-ids picks episodes of the fixed set")
     return 0
 
 
@@ -335,6 +379,10 @@ def _add_agent_env_options(p: argparse.ArgumentParser) -> None:
     add_field_option(p, AgentSpec, "device")
     add_field_option(p, AgentSpec, "seed")
     add_field_option(p, AgentSpec, "trust_model_file")
+    p.add_argument("--load-best", action="store_true",
+                   help="of a run folder, its best_model.zip (default: its final model, as rl-zoo's enjoy)")
+    p.add_argument("--load-last-checkpoint", action="store_true",
+                   help="of a run folder, its newest checkpoint (rl_model_<N>_steps.zip, checkpoints/step_<N>.zip)")
     p.add_argument("--threads", type=int, help="torch threads of this process")
 
 
@@ -382,7 +430,9 @@ def _add_evaluate(sub: Any) -> None:
         description="Deterministic evaluation; a table in the thesis layout "
         "(SPL/SR/SNA static, DSPL/SR/DSNA dynamic).",
     )
-    p.add_argument("agents", nargs="+", metavar="AGENT", help="MODEL.zip, random or oracle")
+    p.add_argument("agents", nargs="+", metavar="AGENT",
+                   help="MODEL.zip, a run folder (rl-zoo's logs/ALGO/ENV_ID_N, or logs/ALGO/ENV_ID for the "
+                   "latest run; sb3-davnav train's), random or oracle")
     _add_agent_env_options(p)
     p.add_argument("--splits", nargs="+", default=list(SOUNDS), help="sound splits: heard unheard (default both)")
     p.add_argument("--scenarios", nargs="+", default=[Condition.scenario],
@@ -396,12 +446,17 @@ def _add_evaluate(sub: Any) -> None:
 
 def _add_record(sub: Any) -> None:
     p = sub.add_parser("record", help="write an mp4 (or GIF) of episodes from the top-down view")
-    p.add_argument("agent", metavar="AGENT", help="MODEL.zip, random or oracle")
+    p.add_argument("agent", metavar="AGENT", help="MODEL.zip, a run folder (as for evaluate), random or oracle")
     _add_agent_env_options(p)
     add_field_option(p, Condition, "sounds")
     add_field_option(p, Condition, "scenario")
     p.add_argument("--episodes", type=int, default=DEFAULT_EPISODES,
-                   help=f"episodes to record (default {DEFAULT_EPISODES})")
+                   help=f"episodes to record (default {DEFAULT_EPISODES}: the fixed set's first ones)")
+    p.add_argument("--episode-ids", type=int, nargs="+", metavar="ID",
+                   help="record these episodes of the fixed set (ids as in evaluate's episodes.json)")
+    p.add_argument("--outcome", choices=OUTCOMES, default="any",
+                   help="keep only episodes that end in success (or failure), playing on until there are "
+                   f"--episodes of them (at most {SEARCH_EPISODES} played); default any")
     p.add_argument("--fps", type=float, default=DEFAULT_FPS,
                    help=f"frames (decisions) per second (default {DEFAULT_FPS:g})")
     p.add_argument("--stochastic", action="store_true", help="sample actions instead of the most likely ones")
@@ -469,6 +524,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--block", type=int, default=2_000,
                    help="steps per env before the next configuration (default 2,000)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random agent and episodes (default 0)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="soak in N processes at once, as N env workers (SubprocVecEnv) would: RSS per worker")
+    p.add_argument("--cache-mb", type=float, dest="cache_mb",
+                   help="the cache budget per process, MiB (default: SB3_DAVNAV_CACHE_MB, else "
+                   f"{DEFAULT_CACHE_MB:g})")
     p.set_defaults(func=_cmd_soak)
 
     for add in (_add_train, _add_evaluate, _add_record, _add_quickstart):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import functools
 import json
+import os
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -196,7 +197,7 @@ class EnvConfig:
         kwargs["split"] = condition.scene_split
         sound_split = condition.sound_split
         bank = self.kwargs.get("sounds")
-        if bank is not None and not isinstance(bank, str):  # a SoundBank of the user's own sounds
+        if bank is not None and bank not in ("heard", "val", "unheard"):  # own sounds: a folder or a SoundBank
             kwargs["sounds"], kwargs["sound_split"] = bank, sound_split
         else:
             kwargs["sounds"] = sound_split
@@ -207,6 +208,8 @@ class EnvConfig:
         """A JSON-ready dict; kwargs that JSON cannot hold (a SoundBank) are left out."""
         kwargs = {}
         for key, value in self.kwargs.items():
+            if isinstance(value, os.PathLike):  # a folder of own sounds: kept as its path
+                value = os.fspath(value)
             try:
                 json.dumps(value)
             except TypeError:

@@ -78,6 +78,22 @@ def test_evaluate_and_record_from_the_command_line(tmp_path, capsys, tiny_model)
     assert code == 0 and (tmp_path / "m.mp4").stat().st_size > 0
 
 
+def test_evaluate_takes_an_rl_zoo_run_folder_and_says_which_model(tmp_path, capsys, tiny_zoo_run):
+    out = tmp_path / "ev"
+    code, _, err = _cli(capsys, "evaluate", str(tiny_zoo_run), "--episodes", "1", "--splits", "heard",
+                        "--workers", "1", "-o", str(out))
+    assert code == 0, err
+    assert "using AudioGoal-v0.zip, the final model, as rl-zoo's enjoy loads by default" in err
+    rows = list(csv.DictReader((out / "results.csv").open()))
+    assert len(rows) == 1 and rows[0]["agent"].endswith("AudioGoal-v0.zip")
+    # --load-best, and logs/ALGO/ENV_ID for the latest run (rl-zoo's --exp-id 0)
+    code, _, err = _cli(capsys, "evaluate", str(tiny_zoo_run.parent / "AudioGoal-v0"), "--load-best",
+                        "--episodes", "1", "--splits", "heard", "--workers", "1", "-o", str(out))
+    assert code == 0 and "the latest run of" in err and "using best_model.zip" in err
+    code, _, err = _cli(capsys, "evaluate", str(tmp_path), "--episodes", "1")
+    assert code == 2 and "is a folder without a model" in err and "does not exist" not in err
+
+
 @pytest.mark.slow
 def test_train_from_flags_and_from_a_zoo_file_then_resume(tmp_path, capsys):
     run = tmp_path / "avnav"
@@ -235,3 +251,39 @@ def test_a_failed_video_write_is_an_error_and_leaves_no_file(tmp_path, monkeypat
     with pytest.raises(InputError, match=r"writing .*episodes\.gif failed \(OSError: .*No space left"):
         record_episodes(spec, Condition(), 1, tmp_path / "episodes.gif", progress=False)
     assert list(tmp_path.iterdir()) == [] and partial_files(tmp_path) == []
+
+
+def test_train_sounds_flag_names_a_folder_of_own_wav_files(wav_folder, capsys):
+    from sb3_davnav.cli import _train_config_from_args, build_parser
+
+    args = build_parser().parse_args(["train", "--sounds", str(wav_folder), "--timesteps", "0"])
+    config = _train_config_from_args(args)
+    assert config.env.kwargs["sounds"] == str(wav_folder)
+    config.check_env()
+    assert config.env.make().unwrapped.bank.description == f"folder {wav_folder}"
+    code, _, err = _cli(capsys, "train", "--sounds", str(wav_folder / "nope"), "--timesteps", "0",
+                        "--log-dir", str(wav_folder.parent / "never"))
+    assert code == 2 and "a folder of wav files or a SoundBank" in err and "(no such folder)" in err
+
+
+def test_record_picks_episodes_by_id_and_by_outcome(tmp_path, capsys):
+    from sb3_davnav.errors import InputError
+    from sb3_davnav.evaluation import AgentSpec, Condition, env_config_for
+    from sb3_davnav.record import record_episodes
+
+    short = env_config_for("davnav", map_size=32, max_episode_steps=2)  # random fails in two decisions
+    _, records = record_episodes(AgentSpec("random", short), Condition(), 2, tmp_path / "a.gif", progress=False,
+                                 episode_ids=[7, 3])
+    assert [r["episode_id"] for r in records] == [7, 3]
+    _, records = record_episodes(AgentSpec("random", short), Condition(), 2, tmp_path / "b.gif", progress=False,
+                                 outcome="failure")
+    assert [r["success"] for r in records] == [0.0, 0.0]
+    with pytest.raises(InputError, match="none of the 2 episodes played ended in success"):
+        record_episodes(AgentSpec("random", short), Condition(), 1, tmp_path / "c.gif", progress=False,
+                        episode_ids=[0, 1], outcome="success")
+    with pytest.raises(InputError, match=r"episode ids \[1000\] are not in the 1000-episode test set"):
+        record_episodes(AgentSpec("random", short), Condition(), 1, tmp_path / "d.gif", progress=False,
+                        episode_ids=[1000])
+    code, stdout, _ = _cli(capsys, "record", "oracle", "--like", "davnav", "--episode-ids", "4", "1",
+                           "-o", str(tmp_path / "o.gif"))
+    assert code == 0 and "2 episodes, 2 successful (episode 4 success, 1 success)" in stdout

@@ -242,3 +242,84 @@ def test_rl_zoo_s_own_evaluation_runs_on_the_registered_ids(tmp_path, monkeypatc
     evaluations = np.load(run / "evaluations.npz")
     assert list(evaluations["timesteps"]) == [16, 32] and evaluations["results"].shape == (2, 1)
     assert (run / "best_model.zip").is_file()
+
+
+# The README's line: rl-zoo's record_video has no --gym-packages; importing sb3_davnav first
+# registers the ids.
+RECORD_VIDEO = "import sb3_davnav, runpy; runpy.run_module('rl_zoo3.record_video', run_name='__main__')"
+
+
+def test_rl_zoo_s_record_video_through_runpy_writes_a_playable_mp4(tmp_path, tiny_zoo_run):
+    pytest.importorskip("moviepy")
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    logs = tiny_zoo_run.parent.parent
+    done = subprocess.run(
+        [sys.executable, "-c", RECORD_VIDEO, "--algo", "ppo_lstm", "--env", "AudioGoal-v0", "-f", str(logs),
+         "--exp-id", "2", "-n", "3", "--deterministic", "-o", str(tmp_path)],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    (video,) = tmp_path.glob("*.mp4")
+    probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(video)],
+                           capture_output=True, text=True).stderr
+    stream = next(line for line in probe.splitlines() if "Video:" in line)
+    assert "yuv420p" in stream and "736x736" in stream, stream
+    assert RECORD_VIDEO in (REPO / "zoo_configs" / "README.md").read_text()
+
+
+def _with_own_sounds(config: Path, wav_folder: Path) -> Path:
+    content = yaml.safe_load(config.read_text())
+    for hp in content.values():
+        hp["env_kwargs"]["sounds"] = str(wav_folder)
+    config.write_text(yaml.safe_dump(content))
+    return config
+
+
+def test_a_zoo_file_names_a_folder_of_own_sounds(tmp_path, wav_folder):
+    from sb3_davnav.model_kinds import Condition
+    from sb3_davnav.run_config import train_config_from_zoo
+
+    config = _with_own_sounds(_tiny_copy(REPO / "zoo_configs" / "davnav_small.yml", tmp_path), wav_folder)
+    run = train_config_from_zoo(config, "dynamic")
+    run.check_env()
+    env = run.env.make()
+    assert set(env.unwrapped.sound_names) == set(env.unwrapped.bank.names("heard")) and len(env.unwrapped.bank) == 9
+    env.reset(seed=0)
+    assert env.unwrapped.episode.sound in env.unwrapped.bank.names("heard")
+    # Evaluation keeps the folder and takes its unheard (or val) split.
+    unheard = run.env.for_condition(Condition("unheard", "clean", "test"))
+    assert unheard.kwargs["sounds"] == str(wav_folder) and unheard.kwargs["sound_split"] == "unheard"
+    assert set(unheard.make().unwrapped.sound_names) == set(env.unwrapped.bank.names("unheard"))
+    assert run.env.to_json()["env_kwargs"]["sounds"] == str(wav_folder)  # the model file keeps it
+
+
+@pytest.mark.slow
+def test_rl_zoo_trains_on_a_folder_of_own_sounds(tmp_path, monkeypatch, wav_folder):
+    from rl_zoo3.train import train
+
+    config = _with_own_sounds(_tiny_copy(REPO / "zoo_configs" / "davnav_small.yml", tmp_path), wav_folder)
+    monkeypatch.setattr(sys, "argv", ["rl_zoo3.train", *_zoo_args(config, "DAVNav-Small-Dynamic-v0", tmp_path)])
+    train()
+    assert "eval/unheard/dspl" in _tensorboard_tags(tmp_path, "DAVNav-Small-Dynamic-v0")
+
+
+def test_the_quick_try_params_line_shrinks_the_cloning(tmp_path, monkeypatch):
+    """zoo_configs/README.md's -params override, with fewer decisions still."""
+    import re
+
+    from rl_zoo3.train import train
+
+    text = (REPO / "zoo_configs" / "README.md").read_text()
+    (override,) = re.findall(r'"(callback:\[.*?\])"', text)
+    override = override.replace("decisions=2000, epochs=4", "decisions=20, epochs=1")
+    config = _tiny_copy(REPO / "zoo_configs" / "davnav_small.yml", tmp_path)
+    env_id = "DAVNav-Small-Dynamic-v0"
+    monkeypatch.setattr(sys, "argv", ["rl_zoo3.train", *_zoo_args(config, env_id, tmp_path), "-params", override])
+    train()
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    (run,) = glob.glob(str(tmp_path / "tb" / env_id / "RecurrentPPO_*"))
+    acc = EventAccumulator(run)
+    acc.Reload()
+    assert [e.value for e in acc.Scalars("pretrain/decisions")] == [20]
+    assert acc.PluginTagToContent("hparams")  # HParamsCallback wrote the HParams tab
