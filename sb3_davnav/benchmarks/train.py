@@ -146,7 +146,10 @@ def real_env_factory(policy: str, profile: str) -> gym.Env:
         "avwan": {"action_space": "waypoints", "waypoint_grid": 9, "maps": ["geometric", "acoustic"]},
         "davnav": {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"]},
     }
-    return gym.make("DynamicAudioGoal-v0", scenes="replica_like", map_size=map_size, **forms[policy])
+    kwargs = forms[policy]
+    if "maps" in kwargs:  # AV-Nav has no map: a map_size there is refused, not ignored
+        kwargs = {**kwargs, "map_size": map_size}
+    return gym.make("DynamicAudioGoal-v0", scenes="replica_like", **kwargs)
 
 
 def synthetic_env_factory(policy: str, profile: str) -> gym.Env:
