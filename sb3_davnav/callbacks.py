@@ -8,8 +8,8 @@
   an episode, and keeps the best model.
 * :class:`UpdateCheckpointCallback` saves the model right after a PPO update, so a resumed
   run continues from a consistent point.
-* :class:`LearnFromOracleCallback` lets the policy learn from the shortest-path oracle
-  before PPO (:func:`sb3_davnav.oracle_learning.learn_from_oracle`: behaviour cloning, in
+* :class:`CloneOracleCallback` lets the policy learn from the shortest-path oracle
+  before PPO (:func:`sb3_davnav.cloning.clone_oracle`: behaviour cloning, in
   DAgger rounds if asked, with validation episodes for the learning curve), the cpu
   recipe's warm start under rl-zoo.
 * :class:`StartDistanceCurriculum` widens the start-to-source distance of the training
@@ -41,9 +41,9 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
 
+from sb3_davnav.common.files import write_text_atomic
 from sb3_davnav.datasets.episodes import MIN_START_HOPS
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
-from sb3_davnav.files import write_text_atomic
 from sb3_davnav.model_files import save_model, vecnormalize_path
 from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig
 
@@ -54,7 +54,7 @@ __all__ = [
     "UpdateCheckpointCallback",
     "NavigationProgressCallback",
     "StartDistanceCurriculum",
-    "LearnFromOracleCallback",
+    "CloneOracleCallback",
     "checkpoints",
     "latest_checkpoint",
 ]
@@ -412,27 +412,27 @@ class StartDistanceCurriculum(BaseCallback):
         return True
 
 
-class LearnFromOracleCallback(BaseCallback):
-    """Runs :func:`~sb3_davnav.oracle_learning.learn_from_oracle` once, when training starts
+class CloneOracleCallback(BaseCallback):
+    """Runs :func:`~sb3_davnav.cloning.clone_oracle` once, when training starts
     from step 0, then lets the algorithm (PPO) go on from the policy it gave: the cpu
     recipe's warm start where the run is not ``sb3-davnav train``'s own, e.g. under rl-zoo::
 
         callback:
-          - sb3_davnav.callbacks.LearnFromOracleCallback:
+          - sb3_davnav.callbacks.CloneOracleCallback:
               decisions: 20000
               epochs: 12
 
-    The training envs must be made with ``expert_actions=True``. The keyword arguments are
-    those of :data:`sb3_davnav.recipes.ORACLE_DEFAULTS`, plus ``eval_episodes`` (validation
+    The training envs must be made with ``oracle_actions=True``. The keyword arguments are
+    those of :data:`sb3_davnav.recipes.CLONING_DEFAULTS`, plus ``eval_episodes`` (validation
     episodes per sound split after each round, in an env like the training env's; 0: none).
-    Its figures are logged under ``pretrain/`` and kept in :attr:`summary`.
+    Its figures are logged under ``cloning/`` and kept in :attr:`summary`.
     """
 
     def __init__(self, eval_episodes: int = 10, verbose: int = 1, **settings: Any) -> None:
         super().__init__(verbose)
-        from sb3_davnav.recipes import oracle_settings
+        from sb3_davnav.recipes import cloning_settings
 
-        self.settings = oracle_settings(settings)
+        self.settings = cloning_settings(settings)
         self.eval_episodes = int(eval_episodes)
         self.summary: dict | None = None
 
@@ -443,9 +443,9 @@ class LearnFromOracleCallback(BaseCallback):
         if self.eval_episodes > 0:
             spec = self.training_env.get_attr("spec", [0])[0]
             eval_env = EnvConfig.from_spec(spec) if spec is not None else None
-        from sb3_davnav.oracle_learning import learn_from_oracle
+        from sb3_davnav.cloning import clone_oracle
 
-        self.summary = learn_from_oracle(
+        self.summary = clone_oracle(
             self.model, self.training_env, self.settings, eval_env, self.eval_episodes,
             seed=int(self.model.seed or 0), logger=self.logger, progress=self.verbose > 0,
         )
@@ -460,7 +460,7 @@ class LearnFromOracleCallback(BaseCallback):
 class NavigationProgressCallback(BaseCallback):
     """A tqdm progress bar over the run's steps (plain tqdm: no rich needed), with the
     latest rolling success rate and SPL/DSPL of ``metrics`` when given; periodic plain lines
-    when the output is not a terminal (:func:`sb3_davnav.progress.progress_bar`).
+    when the output is not a terminal (:func:`sb3_davnav.common.progress.progress_bar`).
 
     Not SB3's ``ProgressBarCallback``: that one needs rich (``tqdm.rich``), redraws in place
     even in a log file, and has no place for the navigation metrics."""
@@ -472,7 +472,7 @@ class NavigationProgressCallback(BaseCallback):
         self.bar: Any = None
 
     def _on_training_start(self) -> None:
-        from sb3_davnav.progress import progress_bar
+        from sb3_davnav.common.progress import progress_bar
 
         total = int(self.locals["total_timesteps"])
         self.bar = progress_bar(

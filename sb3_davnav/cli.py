@@ -9,7 +9,7 @@ written once, in the library; an option left out passes None on, and the datacla
 its own default in.
 
 A user error (bad argument, missing file, wrong model kind: any
-:class:`~sb3_davnav.errors.DAVNavError`) prints one line and exits 2.
+:class:`~sb3_davnav.common.errors.DAVNavError`) prints one line and exits 2.
 """
 
 from __future__ import annotations
@@ -22,16 +22,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from sb3_davnav.errors import DAVNavError, InputError, UsageError
+from sb3_davnav.common.errors import DAVNavError, InputError, UsageError
+from sb3_davnav.common.files import check_writable
+from sb3_davnav.common.threads import set_threads, worker_count
+from sb3_davnav.common.validation import check_choice
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
-from sb3_davnav.files import check_writable
 from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config
 from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
 from sb3_davnav.recipes import RECIPES
 from sb3_davnav.recipes import recipe as get_recipe
 from sb3_davnav.record import DEFAULT_EPISODES, DEFAULT_FPS, default_output, record_episodes
 from sb3_davnav.run_config import QuickstartConfig, TrainChoice, TrainConfig, train_config, train_config_from_zoo
-from sb3_davnav.threads import set_threads, worker_count
 from sb3_davnav.train import (
     RESUME_OVERRIDES,
     default_log_dir,
@@ -40,7 +41,6 @@ from sb3_davnav.train import (
     resumed_config,
     run_training,
 )
-from sb3_davnav.validation import check_choice
 
 __all__ = ["main", "build_parser", "add_field_option", "UsageError"]
 
@@ -152,33 +152,33 @@ _CHOICE_FLAGS = tuple(f.name for f in dataclasses.fields(TrainChoice))
 _RUN_FLAGS = ("timesteps", "n_envs", "vec_env", "device", "seed", "eval_freq", "eval_episodes", "save_freq",
               "final_episodes", "workers")
 # What --resume cannot change (the run's own settings).
-_PRETRAIN_FLAGS = ("pretrain_decisions", "pretrain_epochs")
+_CLONE_FLAGS = ("clone_decisions", "clone_epochs")
 _RESUME_FIXED = tuple(
-    name for name in (*_CHOICE_FLAGS, "config", *_RUN_FLAGS, *_PRETRAIN_FLAGS) if name not in RESUME_OVERRIDES
+    name for name in (*_CHOICE_FLAGS, "config", *_RUN_FLAGS, *_CLONE_FLAGS) if name not in RESUME_OVERRIDES
 )
 
 
 def _train_config_from_args(args: argparse.Namespace) -> TrainConfig:
     settings = _given(args, _RUN_FLAGS)
     if args.config is not None:
-        given = {**_given(args, _CHOICE_FLAGS), **_given(args, _PRETRAIN_FLAGS)}
+        given = {**_given(args, _CHOICE_FLAGS), **_given(args, _CLONE_FLAGS)}
         given.pop("task", None)  # --task picks the file's entry
         if given:
             raise InputError(f"{_flags(given)} cannot be combined with --config (the config file sets them)")
         return train_config_from_zoo(args.config, args.task, **settings)
     choice = _given(args, _CHOICE_FLAGS)
-    oracle = _given(args, _PRETRAIN_FLAGS)
+    oracle = _given(args, _CLONE_FLAGS)
     if oracle:
         how = get_recipe(choice.get("recipe", TrainChoice.recipe))
-        pretrain = {**how.pretrain}
-        if oracle.get("pretrain_decisions") == 0:
-            pretrain = {}
-        elif not pretrain:
-            raise InputError(f"the {how.name} recipe does not learn from the oracle: "
+        cloning = {**how.cloning}
+        if oracle.get("clone_decisions") == 0:
+            cloning = {}
+        elif not cloning:
+            raise InputError(f"the {how.name} recipe does not clone the oracle: "
                              f"{_flags(list(oracle))} need --recipe cpu")
         else:
-            pretrain.update({key.removeprefix("pretrain_"): value for key, value in oracle.items()})
-        settings["pretrain"] = pretrain
+            cloning.update({key.removeprefix("clone_"): value for key, value in oracle.items()})
+        settings["cloning"] = cloning
     return train_config(**choice, **settings)
 
 
@@ -221,7 +221,7 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
         names = [f.name for f in dataclasses.fields(QuickstartConfig)]
         cfg = QuickstartConfig(**_given(args, names)).train_config()
         log_dir = _new_log_dir(Path(args.log_dir) if args.log_dir else fresh_log_dir(Path("runs") / "quickstart"))
-    oracle = cfg.pretrain_settings()
+    oracle = cfg.cloning_settings()
     learning = f"clones the oracle on {oracle['decisions']:,} decisions, {oracle['epochs']} epochs" if oracle else ""
     ppo = f"{cfg.timesteps:,} PPO steps" if cfg.timesteps else ""
     print(f"quickstart: {cfg.label} on the dynamic task ({cfg.env.scenes}) "
@@ -344,11 +344,11 @@ def _add_train(sub: Any) -> None:
         "--config", help="an rl-zoo hyperparameter YAML (zoo_configs/*.yml) instead of --model/--profile/..."
     )
     cpu, thesis = RECIPES["cpu"], RECIPES["thesis"]
-    p.add_argument("--pretrain-decisions", type=int, dest="pretrain_decisions",
-                   help="decisions recorded for learning from the oracle before PPO; 0: none "
-                   f"(default the recipe's: cpu {cpu.pretrain['decisions']:,}, thesis none)")
-    p.add_argument("--pretrain-epochs", type=int, dest="pretrain_epochs",
-                   help=f"epochs of cloning the oracle (default the recipe's: cpu {cpu.pretrain['epochs']})")
+    p.add_argument("--clone-decisions", type=int, dest="clone_decisions",
+                   help="decisions recorded for cloning the oracle before PPO; 0: none "
+                   f"(default the recipe's: cpu {cpu.cloning['decisions']:,}, thesis none)")
+    p.add_argument("--clone-epochs", type=int, dest="clone_epochs",
+                   help=f"epochs of cloning the oracle (default the recipe's: cpu {cpu.cloning['epochs']})")
     recipe_defaults = {
         "timesteps": f"the recipe's: cpu {cpu.timesteps:,}, thesis {thesis.timesteps:,}",
         "n_envs": f"the recipe's: cpu {cpu.n_envs}, thesis {thesis.n_envs}",

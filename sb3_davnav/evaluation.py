@@ -35,9 +35,11 @@ from typing import Any, Protocol
 import gymnasium as gym
 import numpy as np
 
+from sb3_davnav.common.errors import InputError, ModelFileError
+from sb3_davnav.common.files import write_text_atomic
+from sb3_davnav.common.threads import one_thread_in_workers
+from sb3_davnav.common.validation import check_int
 from sb3_davnav.datasets.episodes import EVAL_EPISODES
-from sb3_davnav.errors import InputError, ModelFileError
-from sb3_davnav.files import write_text_atomic
 from sb3_davnav.model_files import (
     check_model_fits_env,
     load_model,
@@ -59,8 +61,6 @@ from sb3_davnav.model_kinds import (
     env_config_for,
     task_env_id,
 )
-from sb3_davnav.threads import one_thread_in_workers
-from sb3_davnav.validation import check_int
 
 __all__ = [
     "BASELINES",
@@ -336,7 +336,7 @@ def evaluate(
     model once); results do not depend on ``workers``. Returns one result per (agent,
     condition), in that order.
     """
-    from sb3_davnav.progress import progress_bar
+    from sb3_davnav.common.progress import progress_bar
 
     check_int("workers", workers, 1)
     jobs = []  # (agent spec, env config of the condition, condition, episodes)

@@ -20,7 +20,7 @@ left for ``learn`` to reset. The tensors are read by torch with ``weights_only=T
 file that would need unpickling anything else (no env config, a policy or policy kwargs
 outside the allowlist, an unknown pickled entry) is refused unless the caller passes
 ``trust=True`` (``--trust-model-file`` on the command line): then SB3 loads it as it is.
-Problems raise :class:`~sb3_davnav.errors.ModelFileError` (an InputError).
+Problems raise :class:`~sb3_davnav.common.errors.ModelFileError` (an InputError).
 """
 
 from __future__ import annotations
@@ -39,8 +39,8 @@ from typing import Any
 
 import gymnasium as gym
 
-from sb3_davnav.errors import ModelFileError, UntrustedModelFileError
-from sb3_davnav.files import atomic_path
+from sb3_davnav.common.errors import ModelFileError, UntrustedModelFileError
+from sb3_davnav.common.files import atomic_path
 from sb3_davnav.model_kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig, task_of
 from sb3_davnav.zoo import read_run_config, run_vecnormalize
 
@@ -61,7 +61,7 @@ TRUST_HINT = "pass --trust-model-file (trust=True) only if you trust the file: u
 # Pickled entries of SB3's data that learn() resets (a resumed run starts new episodes).
 _ROLLOUT_STATE = ("_last_obs", "_last_original_obs", "_last_episode_starts", "ep_info_buffer", "ep_success_buffer")
 # Pickled entries that are schedules (or a constant SB3 wraps into one).
-_SCHEDULES = ("learning_rate", "lr_schedule", "clip_range", "clip_range_vf", "imitation_coef")
+_SCHEDULES = ("learning_rate", "lr_schedule", "clip_range", "clip_range_vf", "cloning_coef")
 VECNORMALIZE_FILE = "vecnormalize.pkl"
 
 
@@ -285,7 +285,7 @@ def _custom_objects(
             custom[key] = None
         elif key in _SCHEDULES:
             if not for_training:  # evaluation never reads them
-                custom[key] = 0.0 if key in ("learning_rate", "imitation_coef") else (lambda _: 0.0)
+                custom[key] = 0.0 if key in ("learning_rate", "cloning_coef") else (lambda _: 0.0)
             elif key == "lr_schedule":  # SB3 makes it again from learning_rate
                 custom[key] = lambda _: 0.0
             else:

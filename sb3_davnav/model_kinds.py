@@ -25,11 +25,11 @@ from typing import Any
 
 import gymnasium as gym
 
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.threads import one_thread_in_workers
+from sb3_davnav.common.validation import check_choice
 from sb3_davnav.datasets.embedded import FAMILIES
 from sb3_davnav.envs import MODEL_ENV_IDS, MODEL_ENV_KWARGS, PROFILE_MAP_SIZE, model_env_id, register_envs
-from sb3_davnav.errors import InputError
-from sb3_davnav.threads import one_thread_in_workers
-from sb3_davnav.validation import check_choice
 
 __all__ = [
     "TASKS",
@@ -63,7 +63,7 @@ _CONDITION_KEYS = (
 )
 # Env kwargs of a training recipe (reward shaping, curriculum) that evaluation leaves out:
 # the evaluated task is always the thesis's.
-TRAINING_ONLY_KEYS = ("slack_reward", "success_reward", "wrong_stop_reward", "start_hops", "expert_actions")
+TRAINING_ONLY_KEYS = ("slack_reward", "success_reward", "wrong_stop_reward", "start_hops", "oracle_actions")
 
 
 # ---------------------------------------------------------------------------- model kinds

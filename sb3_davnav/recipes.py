@@ -29,8 +29,8 @@ behaviour-cloning warm start and a curriculum. Two are named:
       gradient into the recurrent core and the encoders down a hundredfold at the start
       (with it the cloning stalls near 47 % agreement and the policy never succeeds);
     - *PPO, when asked for* (``--timesteps``): a constant learning rate of 1e-4 and clip 0.1,
-      128-step rollouts of 4 envs in two minibatches, entropy 0.01, an imitation term toward
-      the oracle's action on the agent's own states (``imitation_coef=1.0``) and a value
+      128-step rollouts of 4 envs in two minibatches, entropy 0.01, a cloning term toward
+      the oracle's action on the agent's own states (``cloning_coef=1.0``) and a value
       warm-up (``value_warmup=5``), so the first updates do not undo the cloning while the
       value function is still untrained.
 """
@@ -41,17 +41,17 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from sb3_davnav.errors import InputError
-from sb3_davnav.validation import check_choice, check_int, check_number
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.validation import check_choice, check_int, check_number
 
-# Learning from the oracle (sb3_davnav.oracle_learning.learn_from_oracle): decisions recorded in
+# Cloning the oracle (sb3_davnav.cloning.clone_oracle): decisions recorded in
 # all, in how many DAgger rounds, the oracle's share of the first round's decisions, the
 # cloning's epochs per round, sequences and learning rate, and every how many epochs the
 # policy is evaluated on validation episodes (0: only at the end of each round).
-ORACLE_DEFAULTS: dict[str, Any] = {
+CLONING_DEFAULTS: dict[str, Any] = {
     "decisions": 20_000,
     "rounds": 1,
-    "expert_share": 0.5,
+    "oracle_share": 0.5,
     "epochs": 12,
     "learning_rate": 1e-3,
     "sequence_length": 64,
@@ -60,31 +60,31 @@ ORACLE_DEFAULTS: dict[str, Any] = {
 }
 
 
-def oracle_settings(settings: Mapping[str, Any]) -> dict[str, Any]:
-    """``settings`` over :data:`ORACLE_DEFAULTS`, checked; InputError (a ValueError) naming a bad key."""
+def cloning_settings(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """``settings`` over :data:`CLONING_DEFAULTS`, checked; InputError (a ValueError) naming a bad key."""
     if not isinstance(settings, Mapping):
-        raise InputError(f"the oracle settings must be a mapping of {', '.join(ORACLE_DEFAULTS)}, got {settings!r}")
-    unknown = sorted(set(settings) - set(ORACLE_DEFAULTS))
+        raise InputError(f"the oracle settings must be a mapping of {', '.join(CLONING_DEFAULTS)}, got {settings!r}")
+    unknown = sorted(set(settings) - set(CLONING_DEFAULTS))
     if unknown:
-        raise InputError(f"unknown oracle setting(s) {', '.join(unknown)}; allowed: {', '.join(ORACLE_DEFAULTS)}")
-    out = {**ORACLE_DEFAULTS, **settings}
+        raise InputError(f"unknown oracle setting(s) {', '.join(unknown)}; allowed: {', '.join(CLONING_DEFAULTS)}")
+    out = {**CLONING_DEFAULTS, **settings}
     for name in ("decisions", "rounds", "epochs", "sequence_length", "sequences_per_batch"):
         out[name] = check_int(name, out[name], 1)
     out["eval_every"] = check_int("eval_every", out["eval_every"], 0)
-    out["expert_share"] = check_number("expert_share", out["expert_share"], 0.0, 1.0)
+    out["oracle_share"] = check_number("oracle_share", out["oracle_share"], 0.0, 1.0)
     out["learning_rate"] = check_number("learning_rate", out["learning_rate"], 0.0, low_open=True)
     return out
 
 
-__all__ = ["Recipe", "RECIPES", "recipe", "ORACLE_DEFAULTS", "oracle_settings"]
+__all__ = ["Recipe", "RECIPES", "recipe", "CLONING_DEFAULTS", "cloning_settings"]
 
 
 @dataclass(frozen=True)
 class Recipe:
     """One way to train: PPO's arguments over the thesis's defaults (``hyperparams``, with
     rl-zoo's ``lin_<x>`` schedules), training-only env kwargs, features-extractor and other
-    policy options, a behaviour-cloning warm start (``pretrain``, keys of
-    ``sb3_davnav.run_config.PRETRAIN_DEFAULTS``; empty: none), the number of envs, and the entropy
+    policy options, a behaviour-cloning warm start (``cloning``, keys of
+    ``sb3_davnav.run_config.CLONING_DEFAULTS``; empty: none), the number of envs, and the entropy
     coefficient of each model kind when it differs from ``hyperparams``."""
 
     name: str
@@ -93,7 +93,7 @@ class Recipe:
     env_kwargs: Mapping[str, Any] = field(default_factory=dict)
     extractor_kwargs: Mapping[str, Any] = field(default_factory=dict)
     policy_kwargs: Mapping[str, Any] = field(default_factory=dict)
-    pretrain: Mapping[str, Any] = field(default_factory=dict)
+    cloning: Mapping[str, Any] = field(default_factory=dict)
     n_envs: int = 5
     thesis_entropy: bool = True  # take each model kind's own entropy coefficient (0.2 AV-Nav)
     timesteps: int = 7_500_000  # PPO steps when the run does not say (the thesis: 10k updates x 150 x 5)
@@ -106,7 +106,7 @@ RECIPES: dict[str, Recipe] = {
     ),
     "cpu": Recipe(
         name="cpu",
-        summary="behaviour cloning of the oracle (PPO after it optional, with an imitation term); "
+        summary="behaviour cloning of the oracle (PPO after it optional, with a cloning term); "
         "log mid/side audio, spectrum audio encoder, mask features (learns in minutes on 2 cores)",
         hyperparams={
             "learning_rate": 1e-4,
@@ -115,13 +115,13 @@ RECIPES: dict[str, Recipe] = {
             "batch_size": 256,
             "n_epochs": 4,
             "ent_coef": 0.01,
-            "imitation_coef": 1.0,
+            "cloning_coef": 1.0,
             "value_warmup": 5,
         },
-        env_kwargs={"expert_actions": True},
+        env_kwargs={"oracle_actions": True},
         extractor_kwargs={"audio_normalization": "log", "audio_encoder": "spectrum", "mask_features": True},
         policy_kwargs={"ortho_init": False},
-        pretrain={"decisions": 20_000, "rounds": 1, "expert_share": 0.5, "epochs": 12, "eval_every": 4},
+        cloning={"decisions": 20_000, "rounds": 1, "oracle_share": 0.5, "epochs": 12, "eval_every": 4},
         n_envs=4,
         thesis_entropy=False,
         timesteps=0,

@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_davnav.errors import InputError
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.files import atomic_path, check_writable
+from sb3_davnav.common.validation import check_number
 from sb3_davnav.evaluation import BASELINES, AgentSpec, ModelAgent, fixed_episodes, make_agent
-from sb3_davnav.files import atomic_path, check_writable
 from sb3_davnav.model_kinds import Condition
-from sb3_davnav.validation import check_number
 
 __all__ = ["record_episodes", "default_output", "ffmpeg_available", "DEFAULT_FPS", "DEFAULT_EPISODES"]
 
@@ -82,7 +82,7 @@ def record_episodes(
     """Play the first ``num_episodes`` of ``condition``'s fixed set and write a video of
     the top-down view, one frame per decision: ``.mp4`` (needs imageio-ffmpeg) or
     ``.gif``. Returns the file and the episodes' records."""
-    from sb3_davnav.progress import progress_bar
+    from sb3_davnav.common.progress import progress_bar
 
     output = Path(output)
     if output.suffix not in (".mp4", ".gif"):
@@ -126,7 +126,7 @@ def record_episodes(
 
 def _write_video(frames: list[np.ndarray], output: Path, fps: float) -> None:
     """Write ``frames`` to ``output`` (.mp4 or .gif) atomically; a failed write (ffmpeg's
-    included) raises :class:`~sb3_davnav.errors.InputError` and leaves no file."""
+    included) raises :class:`~sb3_davnav.common.errors.InputError` and leaves no file."""
     try:
         with atomic_path(output, suffix=output.suffix) as tmp:
             if output.suffix == ".mp4":

@@ -17,12 +17,12 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from sb3_davnav.common.errors import InputError, first_line
+from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.datasets.episodes import EVAL_EPISODES
-from sb3_davnav.errors import InputError, first_line
 from sb3_davnav.model_kinds import MODEL_KINDS, PROFILE_MAP_SIZE, SCENE_FAMILIES, EnvConfig, env_config_for
-from sb3_davnav.recipes import ORACLE_DEFAULTS, oracle_settings
+from sb3_davnav.recipes import CLONING_DEFAULTS, cloning_settings
 from sb3_davnav.recipes import recipe as get_recipe
-from sb3_davnav.validation import check_choice, check_int
 from sb3_davnav.zoo import read_zoo_entry
 
 __all__ = [
@@ -30,7 +30,7 @@ __all__ = [
     "QUICKSTART_TIMESTEPS",
     "QUICKSTART_DECISIONS",
     "QUICKSTART_EVAL_EPISODES",
-    "PRETRAIN_DEFAULTS",
+    "CLONING_DEFAULTS",
     "VEC_ENVS",
     "TrainConfig",
     "TrainChoice",
@@ -40,9 +40,9 @@ __all__ = [
 ]
 
 THESIS_TIMESTEPS = 7_500_000  # 10k updates x 150 steps x 5 processes
-# Learning from the oracle before PPO (TrainConfig.pretrain): the keys and defaults of
-# sb3_davnav.oracle_learning.learn_from_oracle.
-PRETRAIN_DEFAULTS = ORACLE_DEFAULTS
+# Cloning the oracle before PPO (TrainConfig.cloning): the keys and defaults of
+# sb3_davnav.cloning.clone_oracle.
+CLONING_DEFAULTS = CLONING_DEFAULTS
 # PPO steps of the quickstart after it learned from the oracle: none by default (in the
 # minutes a CPU affords PPO lowered the cloned policy's success, docs/learning.md); the
 # whole quickstart, evaluation included, takes about 10 minutes on a 2-core CPU.
@@ -94,8 +94,8 @@ class TrainConfig:
     normalize: Any = None
     source: str = "command line"
     # Behaviour cloning of the oracle before PPO (a warm start; empty: none): keys of
-    # PRETRAIN_DEFAULTS. Needs envs made with expert_actions=True.
-    pretrain: dict = field(default_factory=dict)
+    # CLONING_DEFAULTS. Needs envs made with oracle_actions=True.
+    cloning: dict = field(default_factory=dict)
     recipe: str = "custom"
 
     def __post_init__(self) -> None:
@@ -103,9 +103,9 @@ class TrainConfig:
 
     def check(self) -> None:
         """Check the run's numbers and choices (a config is mutable: :func:`run_training`
-        checks it again); raise :class:`~sb3_davnav.errors.InputError` naming the field."""
-        # With learning from the oracle first, PPO may be left out (timesteps 0).
-        check_int("timesteps", self.timesteps, 0 if self.pretrain else 1)
+        checks it again); raise :class:`~sb3_davnav.common.errors.InputError` naming the field."""
+        # With cloning the oracle first, PPO may be left out (timesteps 0).
+        check_int("timesteps", self.timesteps, 0 if self.cloning else 1)
         for name in ("n_envs", "save_freq"):
             check_int(name, getattr(self, name), 1)
         for name in ("eval_freq", "workers"):
@@ -114,7 +114,7 @@ class TrainConfig:
         check_int("final_episodes", self.final_episodes, 0, EVAL_EPISODES["test"])
         check_choice("vec_env", self.vec_env, VEC_ENVS)
         self._check_device()
-        self.pretrain_settings()
+        self.cloning_settings()
 
     def _check_device(self) -> None:
         if not isinstance(self.device, str):
@@ -130,16 +130,16 @@ class TrainConfig:
                 f"device must be a torch device (auto, cpu, cuda, cuda:N, mps), got {self.device!r}"
             ) from None
 
-    def pretrain_settings(self) -> dict:
-        """``pretrain`` over :data:`PRETRAIN_DEFAULTS`, checked (empty when there is none)."""
-        if not self.pretrain:
+    def cloning_settings(self) -> dict:
+        """``cloning`` over :data:`CLONING_DEFAULTS`, checked (empty when there is none)."""
+        if not self.cloning:
             return {}
         try:
-            settings = oracle_settings(self.pretrain)
+            settings = cloning_settings(self.cloning)
         except ValueError as error:
-            raise InputError(f"pretrain: {error}") from None
-        if not self.env.kwargs.get("expert_actions"):
-            raise InputError("pretrain needs the env kwarg expert_actions=True (the oracle's action in info)")
+            raise InputError(f"cloning: {error}") from None
+        if not self.env.kwargs.get("oracle_actions"):
+            raise InputError("cloning needs the env kwarg oracle_actions=True (the oracle's action in info)")
         return settings
 
     def check_env(self) -> None:
@@ -229,8 +229,8 @@ def train_config(
     """The run of a thesis agent (``davnav``, ``avwan``, ``avnav``) trained by ``recipe``
     (:mod:`sb3_davnav.recipes`: ``cpu`` by default, ``thesis`` for the thesis's settings);
     ``map_size`` defaults to the profile's (200 full, 64 small); ``settings`` are further
-    :class:`TrainConfig` fields (timesteps, n_envs, seed, ``pretrain``...), over the
-    recipe's (``pretrain={}``: no learning from the oracle)."""
+    :class:`TrainConfig` fields (timesteps, n_envs, seed, ``cloning``...), over the
+    recipe's (``cloning={}``: no cloning the oracle)."""
     from sb3_davnav.policies.extractors import PROFILES
 
     check_choice("model", model, MODEL_KINDS)
@@ -255,7 +255,7 @@ def train_config(
         policy_kwargs["features_extractor_kwargs"] = dict(how.extractor_kwargs)
     settings.setdefault("n_envs", how.n_envs)
     settings.setdefault("timesteps", how.timesteps)
-    settings.setdefault("pretrain", dict(how.pretrain))
+    settings.setdefault("cloning", dict(how.cloning))
     return TrainConfig(
         model=model,
         label=_label(model, profile, complex_scenarios),
@@ -299,7 +299,7 @@ def train_config_from_zoo(path: str | os.PathLike, task: str | None = None, **se
         callbacks=entry.callbacks,
         env_wrapper=entry.env_wrapper,
         normalize=entry.normalize,
-        pretrain=entry.pretrain,
+        cloning=entry.cloning,
         source=f"rl-zoo config {Path(path).resolve()}",
         **settings,
     )
@@ -313,12 +313,12 @@ class QuickstartConfig:
     table on the first 50 test episodes per split beside the random and oracle agents."""
 
     decisions: int = field(
-        default=QUICKSTART_DECISIONS, metadata=_help("decisions recorded for learning from the oracle")
+        default=QUICKSTART_DECISIONS, metadata=_help("decisions recorded for cloning the oracle")
     )
-    epochs: int = field(default=ORACLE_DEFAULTS["epochs"], metadata=_help("epochs of cloning the oracle"))
+    epochs: int = field(default=CLONING_DEFAULTS["epochs"], metadata=_help("epochs of cloning the oracle"))
     timesteps: int = field(
         default=QUICKSTART_TIMESTEPS,
-        metadata=_help("PPO steps after learning from the oracle; 0: none"),
+        metadata=_help("PPO steps after cloning the oracle; 0: none"),
     )
     n_envs: int = field(default=4, metadata=_help("parallel envs"))
     final_episodes: int = field(default=50, metadata=_help("test episodes per split in the final table"))
@@ -334,14 +334,14 @@ class QuickstartConfig:
         """The :class:`TrainConfig` of this quickstart."""
         timesteps = check_int("timesteps", self.timesteps, 0)
         how = get_recipe("cpu")
-        pretrain = {**how.pretrain, "decisions": self.decisions, "epochs": self.epochs}
+        cloning = {**how.cloning, "decisions": self.decisions, "epochs": self.epochs}
         return train_config(
             "davnav",
             "dynamic",
             "replica_like",
             profile="small",
             recipe=how.name,
-            pretrain=pretrain,
+            cloning=cloning,
             timesteps=timesteps,
             n_envs=self.n_envs,
             eval_freq=max(1, timesteps // 4) if timesteps else 0,

@@ -8,7 +8,7 @@ A training run lives in one folder (``log_dir``)::
     tb/DAVNavPPO_1/       TensorBoard logs: nav/, eval/, rollout/, train/ (+ eval images)
     checkpoints/          step_<timesteps>.zip after PPO updates (the newest three)
     best/best_model.zip   the best evaluated model
-    pretrained.zip        the policy behaviour cloning gave, before PPO (recipes that clone)
+    cloned.zip        the policy behaviour cloning gave, before PPO (recipes that clone)
     final.zip             the trained model
     evaluation/           results.md (thesis layout), results.csv, episodes.json
 """
@@ -24,13 +24,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sb3_davnav.errors import InputError, ModelFileError, UntrustedModelFileError, first_line
+from sb3_davnav.common.errors import InputError, ModelFileError, UntrustedModelFileError, first_line
+from sb3_davnav.common.files import remove_partial_files, write_text_atomic
+from sb3_davnav.common.threads import worker_count
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
-from sb3_davnav.files import remove_partial_files, write_text_atomic
 from sb3_davnav.model_files import load_model, read_metadata, save_model, vecnormalize_path
 from sb3_davnav.model_kinds import SOUNDS, Condition
 from sb3_davnav.run_config import (
-    PRETRAIN_DEFAULTS,
+    CLONING_DEFAULTS,
     QUICKSTART_DECISIONS,
     QUICKSTART_EVAL_EPISODES,
     QUICKSTART_TIMESTEPS,
@@ -42,7 +43,6 @@ from sb3_davnav.run_config import (
     train_config,
     train_config_from_zoo,
 )
-from sb3_davnav.threads import worker_count
 from sb3_davnav.zoo import (
     SCHEDULED_KEYS,
     check_hyperparams,
@@ -59,7 +59,7 @@ __all__ = [
     "QUICKSTART_TIMESTEPS",
     "QUICKSTART_DECISIONS",
     "QUICKSTART_EVAL_EPISODES",
-    "PRETRAIN_DEFAULTS",
+    "CLONING_DEFAULTS",
     "VEC_ENVS",
     "TrainConfig",
     "TrainChoice",
@@ -77,7 +77,7 @@ __all__ = [
     "env_processes",
 ]
 
-PRETRAINED = "pretrained.zip"  # the policy behaviour cloning gave, in the run's folder
+CLONED = "cloned.zip"  # the policy behaviour cloning gave, in the run's folder
 
 
 # ---------------------------------------------------------------------------- building a run
@@ -178,7 +178,7 @@ class TrainResult:
 def _resume_points(log_dir: Path) -> list[Path]:
     """The saved states of a run, newest first: its checkpoints, ``final.zip`` (when the
     run finished; a larger ``timesteps`` extends it) and behaviour cloning's
-    ``pretrained.zip`` (no PPO update saved yet). A file whose step count cannot be read
+    ``cloned.zip`` (no PPO update saved yet). A file whose step count cannot be read
     goes by its name (``final.zip``: newest), so that a damaged newest file is tried, and
     reported, first."""
     from sb3_davnav.callbacks import checkpoints
@@ -190,7 +190,7 @@ def _resume_points(log_dir: Path) -> list[Path]:
             return default
 
     found = [(steps(path, n), path) for n, path in checkpoints(log_dir / "checkpoints")]
-    for path, default in ((log_dir / "final.zip", math.inf), (log_dir / PRETRAINED, 0)):
+    for path, default in ((log_dir / "final.zip", math.inf), (log_dir / CLONED, 0)):
         if path.is_file():
             found.append((steps(path, default), path))
     return [path for _, path in sorted(found, key=lambda item: item[0], reverse=True)]
@@ -297,8 +297,8 @@ def run_training(
     # Everything is checked (the env, the policy, the device): only now is the folder written.
     log_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(log_dir / "run.json", json.dumps(cfg.to_json(), indent=1, default=str))
-    if checkpoint is None and cfg.pretrain:
-        _pretrain(cfg, model, env, log_dir, metadata, progress)
+    if checkpoint is None and cfg.cloning:
+        _clone(cfg, model, env, log_dir, metadata, progress)
 
     metrics = next((c for c in callbacks if isinstance(c, NavigationMetricsCallback)), None)
     if metrics is None:
@@ -356,26 +356,26 @@ def run_training(
     return TrainResult(log_dir, model_path, tb_runs[-1] if tb_runs else tb_dir, results, tables, seconds)
 
 
-def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: dict, progress: bool) -> Path:
-    """Learning from the oracle before PPO (:func:`sb3_davnav.oracle_learning.learn_from_oracle`,
-    in ``cfg.pretrain``'s rounds; each round evaluated on ``eval_episodes`` validation
-    episodes per sound split, TensorBoard in ``tb/pretrain``). The result is saved as
-    ``pretrained.zip`` (a resumed run starts from it instead of learning again; it stays, for
-    comparing the phases) and its figures in ``pretrain.json``."""
+def _clone(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: dict, progress: bool) -> Path:
+    """Cloning the oracle before PPO (:func:`sb3_davnav.cloning.clone_oracle`,
+    in ``cfg.cloning``'s rounds; each round evaluated on ``eval_episodes`` validation
+    episodes per sound split, TensorBoard in ``tb/cloning``). The result is saved as
+    ``cloned.zip`` (a resumed run starts from it instead of learning again; it stays, for
+    comparing the phases) and its figures in ``cloning.json``."""
     from stable_baselines3.common.logger import configure
 
-    from sb3_davnav.oracle_learning import learn_from_oracle
+    from sb3_davnav.cloning import clone_oracle
 
-    logger = configure(str(log_dir / "tb" / "pretrain"), ["tensorboard"])
+    logger = configure(str(log_dir / "tb" / "cloning"), ["tensorboard"])
     try:
-        summary = learn_from_oracle(
-            model, env, cfg.pretrain_settings(), eval_env=cfg.env, eval_episodes=cfg.eval_episodes,
+        summary = clone_oracle(
+            model, env, cfg.cloning_settings(), eval_env=cfg.env, eval_episodes=cfg.eval_episodes,
             seed=cfg.seed, logger=logger, progress=progress, close_env=cfg.timesteps == 0,
         )
     finally:
         logger.close()
-    write_text_atomic(log_dir / "pretrain.json", json.dumps(summary, indent=1))
-    return save_model(model, log_dir / PRETRAINED, {**metadata, "num_timesteps": 0, "pretrain": summary})
+    write_text_atomic(log_dir / "cloning.json", json.dumps(summary, indent=1))
+    return save_model(model, log_dir / CLONED, {**metadata, "num_timesteps": 0, "cloning": summary})
 
 
 # ---------------------------------------------------------------------------- resuming and folders

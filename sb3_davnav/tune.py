@@ -32,9 +32,9 @@ from typing import Any
 
 import numpy as np
 
-from sb3_davnav.errors import InputError
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.model_kinds import MODEL_KINDS, task_env_id
-from sb3_davnav.validation import check_choice, check_int
 
 __all__ = [
     "TuneConfig", "sample_hyperparams", "run_study", "add_arguments", "run_from_args", "PRUNERS", "ROLLOUT_STEPS",
@@ -145,10 +145,10 @@ def _objective(cfg: TuneConfig, log_dir: Path, trial: Any) -> float:
 
     run = train_config(
         cfg.model, cfg.task, profile=cfg.profile, recipe=cfg.recipe, map_size=cfg.map_size,
-        max_episode_steps=cfg.max_episode_steps, pretrain={}, timesteps=cfg.timesteps, n_envs=cfg.n_envs,
+        max_episode_steps=cfg.max_episode_steps, cloning={}, timesteps=cfg.timesteps, n_envs=cfg.n_envs,
         vec_env=cfg.vec_env, eval_freq=0, final_episodes=0, seed=cfg.seed + trial.number, device=cfg.device,
     )
-    # The recipe's value warm-up follows a cloning, which trials leave out; its imitation
+    # The recipe's value warm-up follows a cloning, which trials leave out; its cloning
     # term stays (it is the recipe's PPO).
     run.hyperparams.pop("value_warmup", None)
     run.hyperparams.update(sample_hyperparams(trial, run.n_envs, cfg.max_n_steps))
@@ -213,7 +213,7 @@ def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
 
     log_dir = Path(log_dir)
     log_dir.mkdir(parents=True, exist_ok=True)
-    from sb3_davnav.files import write_text_atomic
+    from sb3_davnav.common.files import write_text_atomic
 
     write_text_atomic(log_dir / "tune.json", json.dumps(asdict(cfg), indent=1))
     storage = _storage(cfg, log_dir)

@@ -9,8 +9,8 @@ Each name is defined in its own module, and new code should import it from there
 ``run_training``, ``TrainResult``                   :mod:`sb3_davnav.train`
 ``load_zoo_config``                                 :mod:`sb3_davnav.zoo`
 ``record_episodes``                                 :mod:`sb3_davnav.record`
-``InputError``                                      :mod:`sb3_davnav.errors`
-``_set_threads`` (``set_threads``)                  :mod:`sb3_davnav.threads`
+``InputError``                                      :mod:`sb3_davnav.common.errors`
+``_set_threads`` (``set_threads``)                  :mod:`sb3_davnav.common.threads`
 ==================================================  =====================================
 
 The command line is :mod:`sb3_davnav.cli`.
@@ -18,9 +18,9 @@ The command line is :mod:`sb3_davnav.cli`.
 
 from __future__ import annotations
 
-from sb3_davnav.errors import InputError
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.threads import set_threads
 from sb3_davnav.record import record_episodes
-from sb3_davnav.threads import set_threads
 from sb3_davnav.train import (
     QUICKSTART_TIMESTEPS,
     TrainConfig,

@@ -12,7 +12,7 @@ folders ``rl_zoo3.train`` writes.
   a safe YAML loader that reads the OrderedDicts rl-zoo writes and runs no code.
 
 User errors (a missing or malformed file, an unknown env id or hyperparameter) raise
-:class:`~sb3_davnav.errors.InputError` naming the file.
+:class:`~sb3_davnav.common.errors.InputError` naming the file.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_davnav.errors import InputError, ModelFileError
+from sb3_davnav.common.errors import InputError, ModelFileError
 from sb3_davnav.model_kinds import TASKS, known_env_ids, task_env_id, task_of
 
 __all__ = [
@@ -63,7 +63,7 @@ _ZOO_UNSUPPORTED = (
     "frame_stack", "vec_env_wrapper", "monitor_kwargs", "replay_buffer_class", "replay_buffer_kwargs",
 )
 # Algorithm arguments that rl-zoo's lin_<x> may give as a schedule.
-SCHEDULED_KEYS = ("learning_rate", "clip_range", "clip_range_vf", "imitation_coef")
+SCHEDULED_KEYS = ("learning_rate", "clip_range", "clip_range_vf", "cloning_coef")
 
 
 # ---------------------------------------------------------------------------- hyperparameter files
@@ -134,7 +134,7 @@ class ZooEntry:
     ``lin_<x>`` strings kept); ``timesteps``, ``n_envs``, ``eval_freq`` and
     ``eval_episodes`` are None where the file does not set them; ``callbacks`` are the
     file's callbacks other than the navigation metrics and evaluation ones and the learning
-    from the oracle, whose settings are ``pretrain`` (empty: none).
+    from the oracle, whose settings are ``cloning`` (empty: none).
     """
 
     path: Path
@@ -151,7 +151,7 @@ class ZooEntry:
     eval_episodes: int | None = None
     callbacks: list = field(default_factory=list)
     env_wrapper: Any = None
-    pretrain: dict = field(default_factory=dict)
+    cloning: dict = field(default_factory=dict)
     normalize: Any = None
 
     @property
@@ -210,13 +210,13 @@ def read_zoo_entry(path: str | os.PathLike, task: str | None = None) -> ZooEntry
         if str(callback_name).endswith(".NavigationEvalCallback"):
             entry.eval_freq = int((kwargs or {}).get("eval_freq", 50_000))
             entry.eval_episodes = int((kwargs or {}).get("n_eval_episodes", 20))
-        elif str(callback_name).endswith(".LearnFromOracleCallback"):
-            # sb3-davnav train learns from the oracle itself (pretrained.zip, resumable).
+        elif str(callback_name).endswith(".CloneOracleCallback"):
+            # sb3-davnav train clones the oracle itself (cloned.zip, resumable).
             settings = dict(kwargs or {})
             settings.pop("verbose", None)
             if "eval_episodes" in settings:
                 entry.eval_episodes = int(settings.pop("eval_episodes"))
-            entry.pretrain = settings
+            entry.cloning = settings
         elif not str(callback_name).endswith(".NavigationMetricsCallback"):
             entry.callbacks.append(spec)
     return entry

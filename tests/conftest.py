@@ -17,7 +17,7 @@ import pytest
 import torch as th
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_davnav.benchmarks.train import SyntheticNavEnv
+from sb3_davnav.common.synthetic import SyntheticNavEnv
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -28,7 +28,7 @@ def pytest_configure(config: pytest.Config) -> None:
 class TinyEnvs:
     """Tiny random envs for the policy and algorithm tests.
 
-    The env class is ``sb3_davnav.benchmarks.train.SyntheticNavEnv`` (random float32
+    The env class is ``sb3_davnav.common.synthetic.SyntheticNavEnv`` (random float32
     channels-last observations, short random-length episodes, optional action mask); here it
     gets small shapes so that tests stay fast: the 16 kHz spectrogram (65x26x2), a 32x32
     geometric map, an 8x8 acoustic map. Depth stays 128x128 like the real sensor.
@@ -111,7 +111,7 @@ def _tiny_run(**settings: Any):
 
     base = dict(
         map_size=32, max_episode_steps=6, timesteps=150, n_envs=1, vec_env="dummy", eval_freq=0,
-        eval_episodes=1, save_freq=150, final_episodes=0, workers=1, pretrain={},
+        eval_episodes=1, save_freq=150, final_episodes=0, workers=1, cloning={},
     )
     base.update(settings)
     return train_config("davnav", **base)

@@ -103,8 +103,8 @@ def test_train_from_flags_and_from_a_zoo_file_then_resume(tmp_path, capsys):
     assert code == 0
     saved = json.loads((zoo / "run.json").read_text())
     assert saved["policy"] == "sb3_davnav.policies.AVNavPolicy" and saved["hyperparams"]["clip_range"] == 0.1
-    assert saved["pretrain"] == {"decisions": 30, "epochs": 1, "eval_every": 4}
-    assert (zoo / "pretrained.zip").is_file() and json.loads((zoo / "pretrain.json").read_text())["decisions"] == 30
+    assert saved["cloning"] == {"decisions": 30, "epochs": 1, "eval_every": 4}
+    assert (zoo / "cloned.zip").is_file() and json.loads((zoo / "cloning.json").read_text())["decisions"] == 30
     assert DAVNavPPO.load(zoo / "final.zip").policy.profile == "small"
 
 
@@ -114,7 +114,7 @@ def test_quickstart_runs_end_to_end(tmp_path, capsys):
                            "--n-envs", "1", "--episodes", "1", "--eval-episodes", "1", "--workers", "1",
                            "--log-dir", str(tmp_path / "qs"))
     assert code == 0
-    cloned = json.loads((tmp_path / "qs" / "pretrain.json").read_text())
+    cloned = json.loads((tmp_path / "qs" / "cloning.json").read_text())
     assert cloned["decisions"] == 40 and [p["epoch"] for p in cloned["validation_curve"]] == [2]
     assert f"tensorboard --logdir {tmp_path / 'qs' / 'tb'}" in stdout
     assert (tmp_path / "qs" / "final.zip").is_file() and (tmp_path / "qs" / "evaluation" / "results.md").is_file()
@@ -222,9 +222,9 @@ def test_outputs_that_cannot_be_written_are_refused_before_the_work_with_exit_co
 def test_a_failed_video_write_is_an_error_and_leaves_no_file(tmp_path, monkeypatch):
     from PIL import Image
 
-    from sb3_davnav.errors import InputError
+    from sb3_davnav.common.errors import InputError
+    from sb3_davnav.common.files import partial_files
     from sb3_davnav.evaluation import AgentSpec, Condition, env_config_for
-    from sb3_davnav.files import partial_files
     from sb3_davnav.record import record_episodes
 
     def disk_full(*args, **kwargs):

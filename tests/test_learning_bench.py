@@ -10,7 +10,7 @@ import warnings
 import pytest
 
 from sb3_davnav.benchmarks import learning
-from sb3_davnav.errors import InputError
+from sb3_davnav.common.errors import InputError
 
 
 def test_the_packaged_plan_has_the_thesis_models_tasks_and_the_audio_control():
@@ -23,7 +23,7 @@ def test_the_packaged_plan_has_the_thesis_models_tasks_and_the_audio_control():
     assert plan.final_episodes >= 50 and plan.recipe == "cpu" and set(plan.baselines) == {"random", "oracle"}
     cfg = learning.run_config(plan, ablated[0], 0)
     assert cfg.policy_kwargs["features_extractor_kwargs"]["audio_ablation"] is True
-    assert cfg.pretrain["decisions"] == ablated[0].pretrain["decisions"] and cfg.eval_freq == 0
+    assert cfg.cloning["decisions"] == ablated[0].cloning["decisions"] and cfg.eval_freq == 0
 
 
 @pytest.mark.parametrize(
@@ -48,7 +48,7 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
     plan_file = tmp_path / "plan.yml"
     plan_file.write_text(
         "final_episodes: 1\neval_episodes: 1\nbaselines: [oracle]\n"
-        "runs:\n  tiny:\n    model: davnav\n    task: static\n    pretrain: {decisions: 30, epochs: 2, eval_every: 1}\n"
+        "runs:\n  tiny:\n    model: davnav\n    task: static\n    cloning: {decisions: 30, epochs: 2, eval_every: 1}\n"
         "  later:\n    model: avnav\n    task: static\n"
     )
     plan = learning.load_plan(plan_file)
@@ -62,10 +62,10 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
     assert "**Static AudioGoal, clean audio**" in text and "| DAV-Nav (small) |" in text and "| Oracle" in text
     assert "| tiny | 0 | 30 | 2 |" in text and "Not run yet: later (seed 0)." in text
     assert (tmp_path / "docs" / "results" / "curves-static.png").stat().st_size > 1000
-    pretrain = json.loads((tmp_path / "runs" / "tiny-seed0" / "pretrain.json").read_text())
-    assert [p["epoch"] for p in pretrain["validation_curve"]] == [1, 2]
+    cloning = json.loads((tmp_path / "runs" / "tiny-seed0" / "cloning.json").read_text())
+    assert [p["epoch"] for p in cloning["validation_curve"]] == [1, 2]
     # Why the figures differ from the thesis's quotes the run's own agreement with the oracle.
-    assert f"imitates the oracle at {100 * pretrain['agreement']:.0f} % agreement" in text
+    assert f"imitates the oracle at {100 * cloning['agreement']:.0f} % agreement" in text
 
 
 def test_a_table_without_curves_plots_an_empty_figure_without_a_warning(tmp_path):

@@ -5,16 +5,16 @@ import pytest
 
 from sb3_davnav.model_kinds import Condition
 from sb3_davnav.recipes import RECIPES, recipe
-from sb3_davnav.train import PRETRAIN_DEFAULTS, QuickstartConfig, TrainChoice, TrainConfig, train_config
+from sb3_davnav.train import CLONING_DEFAULTS, QuickstartConfig, TrainChoice, TrainConfig, train_config
 
 
 def test_the_cpu_recipe_is_the_default():
     assert TrainChoice().recipe == "cpu"
     cfg = train_config()
-    assert cfg.recipe == "cpu" and cfg.pretrain and cfg.env.kwargs["expert_actions"] is True
+    assert cfg.recipe == "cpu" and cfg.cloning and cfg.env.kwargs["oracle_actions"] is True
     assert cfg.policy_kwargs["features_extractor_kwargs"]["audio_encoder"] == "spectrum"
     assert cfg.policy_kwargs["ortho_init"] is False and cfg.n_envs == 4
-    assert cfg.timesteps == 0 and cfg.pretrain["rounds"] == 1  # cloning the oracle, no PPO by default
+    assert cfg.timesteps == 0 and cfg.cloning["rounds"] == 1  # cloning the oracle, no PPO by default
     quick = QuickstartConfig().train_config()
     assert quick.recipe == "cpu" and quick.timesteps == 0 and quick.eval_freq == 0
 
@@ -23,7 +23,7 @@ def test_the_cpu_recipe_is_the_default():
 def test_the_thesis_recipe_is_the_thesis_settings(model, entropy):
     cfg = train_config(model, recipe="thesis")
     assert cfg.hyperparams == {"ent_coef": entropy}  # DAVNavPPO's defaults are the thesis's
-    assert cfg.pretrain == {} and "expert_actions" not in cfg.env.kwargs
+    assert cfg.cloning == {} and "oracle_actions" not in cfg.env.kwargs
     assert cfg.policy_kwargs == {"profile": "small"} and cfg.n_envs == 5 and cfg.timesteps == 7_500_000
 
 
@@ -46,12 +46,12 @@ def test_the_evaluated_env_is_the_same_under_both_recipes():
 
 def test_pretraining_settings_are_checked():
     cfg = train_config()
-    assert cfg.pretrain_settings()["epochs"] == 12
-    assert set(cfg.pretrain_settings()) == set(PRETRAIN_DEFAULTS)
+    assert cfg.cloning_settings()["epochs"] == 12
+    assert set(cfg.cloning_settings()) == set(CLONING_DEFAULTS)
     with pytest.raises(ValueError, match="unknown"):
-        TrainConfig(**{**vars(cfg), "pretrain": {"demos": 10}})
-    with pytest.raises(ValueError, match="expert_share"):
-        TrainConfig(**{**vars(cfg), "pretrain": {"expert_share": 2.0}})
+        TrainConfig(**{**vars(cfg), "cloning": {"demos": 10}})
+    with pytest.raises(ValueError, match="oracle_share"):
+        TrainConfig(**{**vars(cfg), "cloning": {"oracle_share": 2.0}})
     without_oracle = train_config(recipe="thesis")
-    with pytest.raises(ValueError, match="expert_actions"):
-        TrainConfig(**{**vars(without_oracle), "pretrain": {"decisions": 10}})
+    with pytest.raises(ValueError, match="oracle_actions"):
+        TrainConfig(**{**vars(without_oracle), "cloning": {"decisions": 10}})

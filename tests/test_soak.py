@@ -32,7 +32,7 @@ def test_soak_refuses_bad_counts(capsys):
 def test_cached_bytes_counts_each_array_of_the_live_caches_once():
     import numpy as np
 
-    from sb3_davnav.caching import LRUCache, cached_bytes
+    from sb3_davnav.common.caching import LRUCache, cached_bytes
 
     before = cached_bytes()
     cache = LRUCache(4)

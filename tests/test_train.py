@@ -11,7 +11,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 import sb3_davnav  # noqa: F401
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.errors import InputError
+from sb3_davnav.common.errors import InputError
 from sb3_davnav.model_files import read_metadata
 from sb3_davnav.train import run_training, train_config_from_zoo
 
@@ -72,7 +72,7 @@ def test_train_reads_an_rl_zoo_config(tmp_path):
     assert cfg.env.kwargs["complex_scenarios"] is True and cfg.env.kwargs["waypoint_grid"] == 9
     # The small files follow the cpu recipe: cloning of the oracle, then no PPO by default.
     assert cfg.timesteps == 0 and cfg.n_envs == 1 and cfg.eval_freq == 25_000 and cfg.eval_episodes == 20
-    assert cfg.pretrain == {"decisions": 20_000, "epochs": 12, "eval_every": 4}
+    assert cfg.cloning == {"decisions": 20_000, "epochs": 12, "eval_every": 4}
     assert cfg.hyperparams["learning_rate"] == 1e-4 and cfg.hyperparams["ent_coef"] == 0.01
     assert cfg.callbacks == []  # train adds its own metrics and evaluation callbacks
     assert cfg.label == "AV-WaN (small) + complex"

@@ -13,7 +13,7 @@ import yaml
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.errors import InputError, ModelFileError
+from sb3_davnav.common.errors import InputError, ModelFileError
 from sb3_davnav.policies import DAVNavPolicy
 from sb3_davnav.zoo import normalize_kwargs
 
@@ -136,19 +136,19 @@ def test_sb3_davnav_train_accepts_rl_zoo_s_normalize(tmp_path):
     hp = content["DAVNav-Small-Dynamic-v0"]
     hp.update(n_timesteps=32, n_steps=16, batch_size=16, normalize=True)
     hp["env_kwargs"].update(map_size=32, max_episode_steps=6)
-    hp["callback"] = [{"sb3_davnav.callbacks.LearnFromOracleCallback": {"decisions": 20, "epochs": 1}}]
+    hp["callback"] = [{"sb3_davnav.callbacks.CloneOracleCallback": {"decisions": 20, "epochs": 1}}]
     config = tmp_path / "davnav.yml"
     config.write_text(yaml.safe_dump({"DAVNav-Small-Dynamic-v0": hp}))
     cfg = train_config_from_zoo(config, n_envs=1, vec_env="dummy", eval_freq=0, eval_episodes=1, final_episodes=0,
                                 save_freq=16, workers=1)
     result = run_training(cfg, tmp_path / "run", progress=False)
     stats = {}
-    for name in ("final", "pretrained"):
+    for name in ("final", "cloned"):
         with open(tmp_path / "run" / f"{name}.vecnormalize.pkl", "rb") as f:
             stats[name] = pickle.load(f)
         assert set(stats[name].norm_obs_keys) == {"depth", "geometric_map"} and stats[name].gamma == 0.99
     # Each model keeps the statistics it was saved with (PPO went on updating them).
-    assert stats["final"].obs_rms["depth"].count > stats["pretrained"].obs_rms["depth"].count
+    assert stats["final"].obs_rms["depth"].count > stats["cloned"].obs_rms["depth"].count
     env_cfg, _ = read_env_config(result.model_path)
     agent = make_agent(AgentSpec(str(result.model_path), env_cfg))
     assert agent.obs_normalizer is not None

@@ -78,17 +78,17 @@ def test_zoo_files_hold_the_thesis_settings_or_the_cpu_recipe(path):
             assert len(names) == 2
             continue
         cpu = RECIPES["cpu"]  # the small files follow the recipe (less DAVNavPPO's own terms)
-        ppo = {k: v for k, v in cpu.hyperparams.items() if k not in ("imitation_coef", "value_warmup")}
+        ppo = {k: v for k, v in cpu.hyperparams.items() if k not in ("cloning_coef", "value_warmup")}
         # Floats must be floats (PyYAML reads a bare 1e-4 as a string).
         assert isinstance(hp["learning_rate"], float) and {k: hp[k] for k in ppo} == ppo and hp["n_envs"] == cpu.n_envs
-        assert hp["n_timesteps"] == cpu.timesteps and hp["env_kwargs"]["expert_actions"] is True
+        assert hp["n_timesteps"] == cpu.timesteps and hp["env_kwargs"]["oracle_actions"] is True
         extractor = ", ".join(f"{k}={v!r}" for k, v in cpu.extractor_kwargs.items())
         expected = f"dict(profile='small', ortho_init=False, features_extractor_kwargs=dict({extractor}))"
         assert hp["policy_kwargs"] == expected
-        assert names[0] == "sb3_davnav.callbacks.LearnFromOracleCallback"
+        assert names[0] == "sb3_davnav.callbacks.CloneOracleCallback"
         oracle = hp["callback"][0][names[0]]
         assert {k: oracle[k] for k in ("decisions", "epochs", "eval_every")} == {
-            k: cpu.pretrain[k] for k in ("decisions", "epochs", "eval_every")
+            k: cpu.cloning[k] for k in ("decisions", "epochs", "eval_every")
         }
 
 
@@ -143,8 +143,8 @@ def _tiny_copy(path: Path, folder: Path) -> Path:
         evaluation = {"eval_freq": 16, "n_eval_episodes": 1, "verbose": 0}
         hp["callback"][-1] = {"sb3_davnav.callbacks.NavigationEvalCallback": evaluation}
         first = hp["callback"][0]
-        if isinstance(first, dict) and "sb3_davnav.callbacks.LearnFromOracleCallback" in first:
-            first["sb3_davnav.callbacks.LearnFromOracleCallback"] = {
+        if isinstance(first, dict) and "sb3_davnav.callbacks.CloneOracleCallback" in first:
+            first["sb3_davnav.callbacks.CloneOracleCallback"] = {
                 "decisions": 20, "epochs": 1, "eval_episodes": 1, "verbose": 0,
             }
     out = folder / path.name
@@ -187,7 +187,7 @@ def test_every_zoo_file_trains_and_logs_nav_scalars(tmp_path, monkeypatch, path,
         assert f"nav/{key}" in tags
     assert "eval/heard/spl" in tags and "eval/unheard/dspl" in tags
     if "_small" in path.stem:  # the cpu recipe cloned the oracle first
-        assert "pretrain/agreement" in tags and "pretrain/behaviour_success" in tags
+        assert "cloning/agreement" in tags and "cloning/behaviour_success" in tags
     assert (tmp_path / "logs" / "ppo_lstm" / f"{env_id}_1" / f"{env_id}.zip").is_file()
 
 

@@ -29,19 +29,19 @@ probe("p4_curriculum", hp=BASE_HP, env=dict(reward_scale=1.0, slack_reward=0.0, 
 
 SHAPED = dict(reward_scale=1.0, slack_reward=0.0, wrong_stop_reward=-0.5)
 LOG = dict(features_extractor_kwargs=dict(audio_normalization="log"))
-probe("p5_imitation", hp={**BASE_HP, "imitation_coef": "lin_1.0"}, env={**SHAPED, "expert_actions": True}, pk=LOG,
+probe("p5_cloning", hp={**BASE_HP, "cloning_coef": "lin_1.0"}, env={**SHAPED, "oracle_actions": True}, pk=LOG,
       curriculum=dict(start_max_hops=6, full_fraction=0.5))
 
-probe("p6_imit_md01", hp={**BASE_HP, "imitation_coef": "lin_1.0"}, env={**SHAPED, "expert_actions": True}, pk=LOG,
+probe("p6_imit_md01", hp={**BASE_HP, "cloning_coef": "lin_1.0"}, env={**SHAPED, "oracle_actions": True}, pk=LOG,
       curriculum=dict(start_max_hops=6, full_fraction=0.5))
 probe("p7_rl_md01", hp=BASE_HP, env=SHAPED, pk=LOG, curriculum=dict(start_max_hops=6, full_fraction=0.5))
 
-probe("p8_imit_near", hp={**BASE_HP, "imitation_coef": "lin_1.0"}, env={**SHAPED, "expert_actions": True}, pk=LOG,
+probe("p8_imit_near", hp={**BASE_HP, "cloning_coef": "lin_1.0"}, env={**SHAPED, "oracle_actions": True}, pk=LOG,
       curriculum=dict(start_max_hops=3, min_hops=1, full_fraction=0.6))
 
 CPU_PK = dict(ortho_init=False, features_extractor_kwargs=dict(audio_normalization="log", audio_encoder="spectrum",
                                                                  mask_features=True))
-probe("p9_imit_cpu", hp={**BASE_HP, "imitation_coef": "lin_1.0"}, env={**SHAPED, "expert_actions": True}, pk=CPU_PK,
+probe("p9_imit_cpu", hp={**BASE_HP, "cloning_coef": "lin_1.0"}, env={**SHAPED, "oracle_actions": True}, pk=CPU_PK,
       curriculum=dict(start_max_hops=3, min_hops=1, full_fraction=0.6))
 probe("p10_rl_cpu", hp=BASE_HP, env=SHAPED, pk=CPU_PK, curriculum=dict(start_max_hops=3, min_hops=1, full_fraction=0.6))
 

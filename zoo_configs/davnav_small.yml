@@ -1,7 +1,7 @@
 # DAV-Nav (the thesis): 3x3 waypoints with a planner, geometric map fused with spatial audio.
 # small profile (fewer channels, 128-d embeddings, 64-cell map): for CPUs; clean audio.
 # The cpu training recipe (sb3_davnav/recipes.py, docs/learning.md): the policy first clones
-# the shortest-path oracle (LearnFromOracleCallback: 20,000 recorded decisions, 12 epochs,
+# the shortest-path oracle (CloneOracleCallback: 20,000 recorded decisions, 12 epochs,
 # validation episodes every 4 epochs), then PPO runs for n_timesteps (0: none, the recipe's
 # default; `-n 50000` adds PPO: constant lr 1e-4, clip 0.1, 128-step rollouts of 4 envs).
 # The thesis's PPO settings are in the full-profile files.
@@ -16,7 +16,7 @@ DAVNav-Small-Dynamic-v0: &davnav
   policy_kwargs: "dict(profile='small', ortho_init=False, features_extractor_kwargs=dict(audio_normalization='log', audio_encoder='spectrum', mask_features=True))"
   env_kwargs:
     scenes: replica_like
-    expert_actions: true  # the oracle's action in info, for the cloning (training only)
+    oracle_actions: true  # the oracle's action in info, for the cloning (training only)
     action_space: waypoints
     waypoint_grid: 3
     maps: [geometric]
@@ -35,7 +35,7 @@ DAVNav-Small-Dynamic-v0: &davnav
   gae_lambda: 0.95
   normalize_advantage: true
   callback:
-    - sb3_davnav.callbacks.LearnFromOracleCallback:
+    - sb3_davnav.callbacks.CloneOracleCallback:
         decisions: 20000
         epochs: 12
         eval_every: 4

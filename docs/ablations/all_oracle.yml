@@ -1,4 +1,4 @@
-# Ablation of docs/learning.md: The cpu recipe recording only the oracle's decisions (expert_share 1.0) instead of half random moves.
+# Ablation of docs/learning.md: The cpu recipe recording only the oracle's decisions (oracle_share 1.0) instead of half random moves.
 # Everything else as zoo_configs/davnav_small.yml (behaviour cloning of the oracle, 20k decisions,
 # 12 epochs, no PPO; validated only after the last epoch). Run:
 #   sb3-davnav train --config docs/ablations/all_oracle.yml --task dynamic --final-episodes 50 \
@@ -8,7 +8,7 @@ DynamicAudioGoal-v0:
   policy_kwargs: dict(profile='small', ortho_init=False, features_extractor_kwargs=dict(audio_normalization='log', audio_encoder='spectrum', mask_features=True))
   env_kwargs:
     scenes: replica_like
-    expert_actions: true
+    oracle_actions: true
     action_space: waypoints
     waypoint_grid: 3
     maps:
@@ -28,11 +28,11 @@ DynamicAudioGoal-v0:
   gae_lambda: 0.95
   normalize_advantage: true
   callback:
-  - sb3_davnav.callbacks.LearnFromOracleCallback:
+  - sb3_davnav.callbacks.CloneOracleCallback:
       decisions: 20000
       epochs: 12
       eval_every: 0
-      expert_share: 1.0
+      oracle_share: 1.0
       eval_episodes: 10
   - sb3_davnav.callbacks.NavigationMetricsCallback
   - sb3_davnav.callbacks.NavigationEvalCallback:

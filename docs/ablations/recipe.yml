@@ -8,7 +8,7 @@ DynamicAudioGoal-v0:
   policy_kwargs: dict(profile='small', ortho_init=False, features_extractor_kwargs=dict(audio_normalization='log', audio_encoder='spectrum', mask_features=True))
   env_kwargs:
     scenes: replica_like
-    expert_actions: true
+    oracle_actions: true
     action_space: waypoints
     waypoint_grid: 3
     maps:
@@ -28,7 +28,7 @@ DynamicAudioGoal-v0:
   gae_lambda: 0.95
   normalize_advantage: true
   callback:
-  - sb3_davnav.callbacks.LearnFromOracleCallback:
+  - sb3_davnav.callbacks.CloneOracleCallback:
       decisions: 20000
       epochs: 12
       eval_every: 0

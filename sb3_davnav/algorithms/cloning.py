@@ -7,8 +7,8 @@ knows the way; cloning it gives the policy a first idea of both skills - walking
 louder side and stopping where the sound is loudest - in a few minutes, and PPO refines it.
 
 * :func:`collect_demonstrations` steps a VecEnv whose envs put the oracle's action in
-  ``info["expert_action"]`` (made with ``expert_actions=True``). Each decision takes the
-  oracle's action with probability ``expert_share``, else the learner's own (or, before
+  ``info["oracle_action"]`` (made with ``oracle_actions=True``). Each decision takes the
+  oracle's action with probability ``oracle_share``, else the learner's own (or, before
   there is one, a random open waypoint other than STOP), so the data also holds states off
   the oracle's path and the way back from them (DAgger, Ross et al. 2011: a clone must learn
   to recover from its own mistakes). Every observation is recorded with the oracle's action
@@ -34,11 +34,11 @@ import torch as th
 from sb3_contrib.common.recurrent.type_aliases import RNNStates
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_davnav.validation import check_int, check_number
+from sb3_davnav.common.validation import check_int, check_number
 
-__all__ = ["Demonstrations", "collect_demonstrations", "behaviour_clone", "EXPERT_KEY"]
+__all__ = ["Demonstrations", "collect_demonstrations", "behaviour_clone", "ORACLE_KEY"]
 
-EXPERT_KEY = "expert_action"
+ORACLE_KEY = "oracle_action"
 _MASK_KEY = "action_mask"
 
 
@@ -48,7 +48,7 @@ class Demonstrations:
     for each, with the episodes as index ranges into them."""
 
     observations: dict[str, np.ndarray]
-    expert_actions: np.ndarray
+    oracle_actions: np.ndarray
     episodes: list[np.ndarray] = field(default_factory=list)
     stop_action: int = 0
     seconds: float = 0.0
@@ -59,7 +59,7 @@ class Demonstrations:
         offset = len(self)
         return Demonstrations(
             observations={k: np.concatenate([v, other.observations[k]]) for k, v in self.observations.items()},
-            expert_actions=np.concatenate([self.expert_actions, other.expert_actions]),
+            oracle_actions=np.concatenate([self.oracle_actions, other.oracle_actions]),
             episodes=[*self.episodes, *(ep + offset for ep in other.episodes)],
             stop_action=self.stop_action,
             seconds=self.seconds + other.seconds,
@@ -67,61 +67,61 @@ class Demonstrations:
         )
 
     def __len__(self) -> int:
-        return len(self.expert_actions)
+        return len(self.oracle_actions)
 
     @property
     def stop_share(self) -> float:
         """The share of decisions where the oracle says STOP."""
-        return float(np.mean(self.expert_actions == self.stop_action)) if len(self) else 0.0
+        return float(np.mean(self.oracle_actions == self.stop_action)) if len(self) else 0.0
 
 
-def _expert_actions(venv: VecEnv, infos: list[dict], dones: np.ndarray | None) -> np.ndarray:
+def _oracle_actions(venv: VecEnv, infos: list[dict], dones: np.ndarray | None) -> np.ndarray:
     out = np.empty(venv.num_envs, dtype=np.int64)
     # A VecEnvWrapper (VecNormalize) keeps reset_infos of its own that stay empty: read the
     # innermost VecEnv's.
     reset_infos = venv.unwrapped.reset_infos
     for i in range(venv.num_envs):
         info = reset_infos[i] if dones is not None and dones[i] else infos[i]
-        if EXPERT_KEY not in info:
+        if ORACLE_KEY not in info:
             raise ValueError(
-                f"the training envs give no info[{EXPERT_KEY!r}]: make them with expert_actions=True "
-                "(sb3_davnav.envs.wrappers.ExpertActionInfo)"
+                f"the training envs give no info[{ORACLE_KEY!r}]: make them with oracle_actions=True "
+                "(sb3_davnav.envs.wrappers.OracleActionInfo)"
             )
-        out[i] = int(info[EXPERT_KEY])
+        out[i] = int(info[ORACLE_KEY])
     return out
 
 
 def collect_demonstrations(
     venv: VecEnv,
     decisions: int,
-    expert_share: float = 0.5,
+    oracle_share: float = 0.5,
     seed: int = 0,
     stop_action: int | None = None,
     learner: Any = None,
 ) -> Demonstrations:
     """Step ``venv`` for ``decisions`` decisions in all (over its envs), acting with the
-    oracle's action with probability ``expert_share`` and otherwise with ``learner``'s
+    oracle's action with probability ``oracle_share`` and otherwise with ``learner``'s
     (sampled, its recurrent state carried) or, without a learner, a random open action other
     than STOP; record every observation and the oracle's action for it.
 
-    :param venv: envs made with ``expert_actions=True`` (Discrete actions; an
+    :param venv: envs made with ``oracle_actions=True`` (Discrete actions; an
         ``action_mask`` observation, when there is one, decides which actions are open).
     :param decisions: observations to record, in all.
-    :param expert_share: probability of acting as the oracle (1: pure behaviour cloning data).
+    :param oracle_share: probability of acting as the oracle (1: pure behaviour cloning data).
     :param seed: seed of the behaviour's own draws.
     :param stop_action: the STOP action (default: the centre waypoint with a mask, else 0).
     :param learner: a recurrent SB3 model whose sampled actions fill in for the oracle's
         (DAgger's rounds after the first); None for random moves.
     """
     decisions = check_int("decisions", decisions, 1)
-    expert_share = check_number("expert_share", expert_share, 0.0, 1.0)
+    oracle_share = check_number("oracle_share", oracle_share, 0.0, 1.0)
     n_actions = int(venv.action_space.n)  # type: ignore[attr-defined]
     if stop_action is None:
         stop_action = n_actions // 2 if _MASK_KEY in getattr(venv.observation_space, "spaces", {}) else 0
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
     obs = venv.reset()
-    experts = _expert_actions(venv, list(venv.unwrapped.reset_infos), np.ones(venv.num_envs, dtype=bool))
+    oracle_actions = _oracle_actions(venv, list(venv.unwrapped.reset_infos), np.ones(venv.num_envs, dtype=bool))
     rows: dict[str, list[np.ndarray]] = {key: [] for key in obs}
     labels: list[int] = []
     current: list[list[int]] = [[] for _ in range(venv.num_envs)]
@@ -137,9 +137,9 @@ def collect_demonstrations(
             current[i].append(len(labels))
             for key, value in obs.items():
                 rows[key].append(np.asarray(value[i], dtype=np.float16))
-            labels.append(int(experts[i]))
-            if rng.random() < expert_share:
-                actions[i] = experts[i]
+            labels.append(int(oracle_actions[i]))
+            if rng.random() < oracle_share:
+                actions[i] = oracle_actions[i]
             elif proposed is not None:
                 actions[i] = int(proposed[i])
             else:
@@ -149,7 +149,7 @@ def collect_demonstrations(
                 actions[i] = int(rng.choice(choices)) if len(choices) else stop_action
         obs, _rewards, dones, infos = venv.step(actions)
         starts = np.asarray(dones, dtype=bool)
-        experts = _expert_actions(venv, infos, dones)
+        oracle_actions = _oracle_actions(venv, infos, dones)
         for i in np.flatnonzero(dones):
             episodes.append(np.asarray(current[i], dtype=np.int64))
             successes.append(float(bool(infos[i].get("is_success", False))))
@@ -157,7 +157,7 @@ def collect_demonstrations(
     episodes += [np.asarray(c, dtype=np.int64) for c in current if c]
     return Demonstrations(
         observations={key: np.stack(values) for key, values in rows.items()},
-        expert_actions=np.asarray(labels, dtype=np.int64),
+        oracle_actions=np.asarray(labels, dtype=np.int64),
         episodes=episodes,
         stop_action=stop_action,
         seconds=time.perf_counter() - started,
@@ -187,7 +187,7 @@ def behaviour_clone(
     decisions (each from a zero recurrent state), ``sequences_per_batch`` per gradient step,
     Adam at ``learning_rate`` (the policy's own optimizer, its rate restored afterwards).
 
-    Logs ``pretrain/loss`` and ``pretrain/agreement`` (the share of decisions where the
+    Logs ``cloning/loss`` and ``cloning/agreement`` (the share of decisions where the
     policy's most likely action is the oracle's) per epoch to ``logger`` when given, calls
     ``on_epoch(epoch, stats)`` after each epoch (``epoch`` from 1; the policy in evaluation
     mode meanwhile), and returns the last epoch's values with ``seconds`` (the time spent
@@ -229,8 +229,8 @@ def behaviour_clone(
                 "agreement": float(np.average(agreements, weights=weights)),
             }
             if logger is not None:
-                logger.record("pretrain/loss", stats["loss"])
-                logger.record("pretrain/agreement", stats["agreement"])
+                logger.record("cloning/loss", stats["loss"])
+                logger.record("cloning/agreement", stats["agreement"])
                 logger.dump(epoch)
             if progress:
                 print(f"behaviour cloning epoch {epoch + 1}/{epochs}: loss {stats['loss']:.3f}, "
@@ -260,7 +260,7 @@ def _clone_step(
     for j, chunk in enumerate(batch):
         valid[j, : len(chunk)] = True
         starts[j, 0] = 1.0
-        actions[j, : len(chunk)] = demos.expert_actions[chunk]
+        actions[j, : len(chunk)] = demos.oracle_actions[chunk]
     rows = np.concatenate(batch)
     obs = {key: th.as_tensor(arr[rows], dtype=th.float32, device=device) for key, arr in demos.observations.items()}
     zeros = th.zeros((hidden_shape[0], n_seq, hidden_shape[1]), device=device)
@@ -270,7 +270,7 @@ def _clone_step(
         obs, states, th.as_tensor(starts.reshape(-1), device=device), valid_rows
     )
     target = th.as_tensor(actions.reshape(-1), device=device)
-    # An expert action the mask closed (never the oracle's) would give -1e8: clamp it.
+    # An oracle action the mask closed (never the oracle's) would give -1e8: clamp it.
     log_prob = distribution.log_prob(target).clamp(min=-20.0)
     loss = -log_prob[valid_rows].mean()
     with th.no_grad():

@@ -8,13 +8,13 @@ unpadded, the encoders run only on the real rows, and their features are scatter
 into the padded layout before the recurrent core. Padded rows are masked out of every
 loss, so the losses (and gradients) equal the padded computation's; a test checks it.
 
-Imitation term (a training recipe, off by default): with ``imitation_coef > 0`` the envs must
-put the oracle's action for each new observation in ``info["expert_action"]`` (made with
-``expert_actions=True``, see :class:`~sb3_davnav.envs.wrappers.ExpertActionInfo`); the
+Cloning term (a training recipe, off by default): with ``cloning_coef > 0`` the envs must
+put the oracle's action for each new observation in ``info["oracle_action"]`` (made with
+``oracle_actions=True``, see :class:`~sb3_davnav.envs.wrappers.OracleActionInfo`); the
 cross-entropy of the policy toward it, weighted by the coefficient (a constant or a schedule
 of the remaining progress, e.g. decaying to 0), is added to the PPO loss and logged as
-``train/imitation_loss`` and ``train/expert_agreement``. The policy still acts on its own in
-every rollout (DAgger's states, not the expert's); at evaluation there is no expert.
+``train/cloning_loss`` and ``train/oracle_agreement``. The policy still acts on its own in
+every rollout (DAgger's states, not the oracle's); at evaluation there is no oracle.
 
 Auxiliary task (an ablation in the thesis, off by default): a decoder maps the audio
 embedding back to the spectrogram; its MSE, weighted by ``aux_spectrogram_coef`` (0.01 in
@@ -72,7 +72,7 @@ class PaddingAwareSamples(NamedTuple):
     lstm_states: RNNStates
     episode_starts: th.Tensor
     mask: th.Tensor
-    expert_actions: th.Tensor | None = None
+    oracle_actions: th.Tensor | None = None
 
 
 class PaddingAwareDictRolloutBuffer(RecurrentDictRolloutBuffer):
@@ -84,19 +84,19 @@ class PaddingAwareDictRolloutBuffer(RecurrentDictRolloutBuffer):
     """
 
     pad_observations: bool = False
-    # (n_steps, n_envs) expert action of each stored observation, -1 where none is known;
-    # None unless the algorithm trains with an imitation term.
-    expert_actions: np.ndarray | None = None
+    # (n_steps, n_envs) oracle action of each stored observation, -1 where none is known;
+    # None unless the algorithm trains with a cloning term.
+    oracle_actions: np.ndarray | None = None
 
     def reset(self) -> None:
         super().reset()
-        if self.expert_actions is not None:
-            self.expert_actions = np.full((self.buffer_size, self.n_envs), -1, dtype=np.int64)
+        if self.oracle_actions is not None:
+            self.oracle_actions = np.full((self.buffer_size, self.n_envs), -1, dtype=np.int64)
 
     def get(self, batch_size: int | None = None):  # type: ignore[override]
-        if self.expert_actions is not None and not self.generator_ready:
+        if self.oracle_actions is not None and not self.generator_ready:
             # The parent swaps and flattens its arrays on the first call; do the same here.
-            self.expert_actions = self.swap_and_flatten(self.expert_actions)
+            self.oracle_actions = self.swap_and_flatten(self.oracle_actions)
         return super().get(batch_size)
 
     def _get_samples(  # type: ignore[override]
@@ -137,9 +137,9 @@ class PaddingAwareDictRolloutBuffer(RecurrentDictRolloutBuffer):
             ),
             episode_starts=self.pad_and_flatten(self.episode_starts[batch_inds]),
             mask=self.pad_and_flatten(np.ones_like(self.returns[batch_inds])),
-            expert_actions=None if self.expert_actions is None else self.pad_and_flatten(
-                self.expert_actions[batch_inds].astype(np.float32) + 1.0
-            ).long() - 1,  # padding (0 after the shift) becomes -1: no expert
+            oracle_actions=None if self.oracle_actions is None else self.pad_and_flatten(
+                self.oracle_actions[batch_inds].astype(np.float32) + 1.0
+            ).long() - 1,  # padding (0 after the shift) becomes -1: no oracle
         )
 
 
@@ -155,7 +155,7 @@ class DAVNavPPO(RecurrentPPO):
         the auxiliary task (the thesis's ablation uses 0.01).
     :param padding_aware: run the encoders only on the real (unpadded) rows in training;
         needs a ``GRUPolicy``.
-    :param imitation_coef: weight of the cross-entropy toward ``info["expert_action"]`` (a
+    :param cloning_coef: weight of the cross-entropy toward ``info["oracle_action"]`` (a
         float or a schedule of the remaining progress, 1 -> 0); 0 disables it. Needs
         ``padding_aware=True``.
     :param value_warmup: the first PPO updates in which only the value head learns (on the
@@ -200,15 +200,15 @@ class DAVNavPPO(RecurrentPPO):
         device: th.device | str = "auto",
         aux_spectrogram_coef: float = 0.0,
         padding_aware: bool = True,
-        imitation_coef: float | Schedule = 0.0,
+        cloning_coef: float | Schedule = 0.0,
         value_warmup: int = 0,
         _init_setup_model: bool = True,
     ) -> None:
         if not aux_spectrogram_coef >= 0.0:
             raise ValueError(f"aux_spectrogram_coef={aux_spectrogram_coef} must be >= 0")
-        if not callable(imitation_coef) and not float(imitation_coef) >= 0.0:
-            raise ValueError(f"imitation_coef={imitation_coef} must be >= 0 or a schedule")
-        self.imitation_coef = imitation_coef
+        if not callable(cloning_coef) and not float(cloning_coef) >= 0.0:
+            raise ValueError(f"cloning_coef={cloning_coef} must be >= 0 or a schedule")
+        self.cloning_coef = cloning_coef
         if isinstance(value_warmup, bool) or not isinstance(value_warmup, int) or value_warmup < 0:
             raise ValueError(f"value_warmup={value_warmup!r} must be an integer >= 0 (PPO updates)")
         self.value_warmup = value_warmup
@@ -259,17 +259,17 @@ class DAVNavPPO(RecurrentPPO):
         )
 
     @property
-    def imitates(self) -> bool:
-        """Whether training adds the imitation term (a schedule, or a constant above 0)."""
-        return callable(self.imitation_coef) or float(self.imitation_coef) > 0.0
+    def clones_oracle(self) -> bool:
+        """Whether training adds the cloning term (a schedule, or a constant above 0)."""
+        return callable(self.cloning_coef) or float(self.cloning_coef) > 0.0
 
-    def _imitation_weight(self) -> float:
-        coef = self.imitation_coef
+    def _cloning_weight(self) -> float:
+        coef = self.cloning_coef
         return float(coef(self._current_progress_remaining)) if callable(coef) else float(coef)
 
     def _setup_model(self) -> None:
-        if self.imitates and not self.padding_aware:
-            raise ValueError("imitation_coef > 0 needs padding_aware=True (its buffer keeps the expert actions)")
+        if self.clones_oracle and not self.padding_aware:
+            raise ValueError("cloning_coef > 0 needs padding_aware=True (its buffer keeps the oracle actions)")
         if self.aux_spectrogram_coef > 0.0:
             # The decoder is part of the policy, so it is optimised and saved with it.
             self.policy_kwargs = {**self.policy_kwargs, "spectrogram_decoder": True}
@@ -297,12 +297,12 @@ class DAVNavPPO(RecurrentPPO):
                 gae_lambda=self.gae_lambda,
                 n_envs=self.n_envs,
             )
-            if self.imitates:
-                self.rollout_buffer.expert_actions = np.full((self.n_steps, self.n_envs), -1, dtype=np.int64)
-        self._last_expert: np.ndarray | None = None
+            if self.clones_oracle:
+                self.rollout_buffer.oracle_actions = np.full((self.n_steps, self.n_envs), -1, dtype=np.int64)
+        self._last_oracle: np.ndarray | None = None
 
-    def _expert_of(self, infos: Sequence[dict], dones: np.ndarray | None) -> np.ndarray:
-        """The expert action of each env's newest observation: that of the step's info, or
+    def _oracle_of(self, infos: Sequence[dict], dones: np.ndarray | None) -> np.ndarray:
+        """The oracle action of each env's newest observation: that of the step's info, or
         after an episode ended, that of the reset's info (the new episode's first one)."""
         # The innermost VecEnv's: a VecEnvWrapper (VecNormalize) keeps an empty list of its own.
         inner = self.env.unwrapped if self.env is not None else None
@@ -310,19 +310,19 @@ class DAVNavPPO(RecurrentPPO):
         out = np.full(len(infos), -1, dtype=np.int64)
         for i, info in enumerate(infos):
             source = reset_infos[i] if dones is not None and dones[i] else info
-            value = source.get("expert_action")
+            value = source.get("oracle_action")
             if value is not None:
                 out[i] = int(value)
         return out
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_last_expert"]
+        return [*super()._excluded_save_params(), "_last_oracle"]
 
     def _setup_learn(self, *args: Any, **kwargs: Any) -> Any:
         result = super()._setup_learn(*args, **kwargs)
-        if self.imitates:
-            # The expert actions of the first observations come with the reset infos.
-            self._last_expert = self._expert_of([{}] * self.n_envs, np.ones(self.n_envs, dtype=bool))
+        if self.clones_oracle:
+            # The oracle actions of the first observations come with the reset infos.
+            self._last_oracle = self._oracle_of([{}] * self.n_envs, np.ones(self.n_envs, dtype=bool))
         return result
 
     def _update_info_buffer(self, infos: list[dict[str, Any]], dones: np.ndarray | None = None) -> None:
@@ -330,10 +330,10 @@ class DAVNavPPO(RecurrentPPO):
         # buffer, so the buffer's position is that of the observation the policy acted on.
         super()._update_info_buffer(infos, dones)
         buffer = self.rollout_buffer
-        if self.imitates and isinstance(buffer, PaddingAwareDictRolloutBuffer) and buffer.expert_actions is not None:
-            if self._last_expert is not None and buffer.pos < buffer.buffer_size:
-                buffer.expert_actions[buffer.pos] = self._last_expert
-            self._last_expert = self._expert_of(infos, dones)
+        if self.clones_oracle and isinstance(buffer, PaddingAwareDictRolloutBuffer) and buffer.oracle_actions is not None:
+            if self._last_oracle is not None and buffer.pos < buffer.buffer_size:
+                buffer.oracle_actions[buffer.pos] = self._last_oracle
+            self._last_oracle = self._oracle_of(infos, dones)
 
     def minibatch_losses(
         self,
@@ -376,18 +376,18 @@ class DAVNavPPO(RecurrentPPO):
                 features, spectrogram = features[mask], spectrogram[mask]
             losses["aux_loss"] = F.mse_loss(self.policy.reconstruct_spectrogram(features), spectrogram)
             loss = loss + self.aux_spectrogram_coef * losses["aux_loss"]
-        expert = getattr(samples, "expert_actions", None)
-        if self.imitates and expert is not None:
-            known = mask & (expert >= 0)
+        oracle = getattr(samples, "oracle_actions", None)
+        if self.clones_oracle and oracle is not None:
+            known = mask & (oracle >= 0)
             if known.any():
-                weight = self._imitation_weight()
-                # A masked-out expert action (never the oracle's) would give -1e8: clamp it.
-                log_prob_expert = distribution.log_prob(expert.clamp(min=0)).clamp(min=-20.0)
-                losses["imitation_loss"] = -th.mean(log_prob_expert[known])
-                loss = loss + weight * losses["imitation_loss"]
+                weight = self._cloning_weight()
+                # A masked-out oracle action (never the oracle's) would give -1e8: clamp it.
+                log_prob_oracle = distribution.log_prob(oracle.clamp(min=0)).clamp(min=-20.0)
+                losses["cloning_loss"] = -th.mean(log_prob_oracle[known])
+                loss = loss + weight * losses["cloning_loss"]
                 with th.no_grad():
                     chosen = distribution.distribution.probs.argmax(dim=-1)  # type: ignore[attr-defined]
-                    losses["expert_agreement"] = th.mean((chosen == expert).float()[known])
+                    losses["oracle_agreement"] = th.mean((chosen == oracle).float()[known])
         losses["loss"] = loss
 
         with th.no_grad():
@@ -439,7 +439,7 @@ class DAVNavPPO(RecurrentPPO):
                 break
 
         explained_var = explained_variance(self.rollout_buffer.values.flatten(), self.rollout_buffer.returns.flatten())
-        for name in ("entropy_loss", "value_loss", "aux_loss", "clip_fraction", "imitation_loss", "expert_agreement"):
+        for name in ("entropy_loss", "value_loss", "aux_loss", "clip_fraction", "cloning_loss", "oracle_agreement"):
             if name in logs:
                 self.logger.record(f"train/{name}", float(np.mean(logs[name])))
         self.logger.record("train/policy_gradient_loss", float(np.mean(logs["policy_loss"])))
@@ -450,8 +450,8 @@ class DAVNavPPO(RecurrentPPO):
         self.logger.record("train/clip_range", clip_range)
         if clip_range_vf is not None:
             self.logger.record("train/clip_range_vf", clip_range_vf)
-        if self.imitates:
-            self.logger.record("train/imitation_coef", self._imitation_weight())
+        if self.clones_oracle:
+            self.logger.record("train/cloning_coef", self._cloning_weight())
 
     def learn(
         self: SelfDAVNavPPO,

@@ -28,19 +28,19 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sb3_davnav.errors import InputError
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.files import write_text_atomic
+from sb3_davnav.common.threads import set_threads, worker_count
+from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.evaluation import AgentSpec, EvaluationResult, evaluate, markdown_tables
-from sb3_davnav.files import write_text_atomic
 from sb3_davnav.model_kinds import MODEL_KINDS, SOUNDS, TASKS, Condition, EnvConfig, env_config_for
 from sb3_davnav.run_config import TrainConfig, train_config
-from sb3_davnav.threads import set_threads, worker_count
 from sb3_davnav.train import env_processes, run_training
-from sb3_davnav.validation import check_choice, check_int
 
 __all__ = ["RunPlan", "LearningPlan", "load_plan", "run_plan", "write_report", "main", "DEFAULT_PLAN"]
 
 DEFAULT_PLAN = Path(__file__).with_name("learning.yml")
-_RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "pretrain", "eval_episodes", "seeds")
+_RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "cloning", "eval_episodes", "seeds")
 _PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "eval_episodes", "baselines", "runs")
 
 
@@ -54,7 +54,7 @@ class RunPlan:
     complex: bool = False
     audio_ablation: bool = False
     timesteps: int = 0
-    pretrain: dict = field(default_factory=dict)
+    cloning: dict = field(default_factory=dict)
     seeds: tuple[int, ...] = (0,)
     eval_episodes: int | None = None  # validation episodes of the learning curve; None: the plan's
 
@@ -107,7 +107,7 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
             complex=bool(spec.get("complex", False)),
             audio_ablation=bool(spec.get("audio_ablation", False)),
             timesteps=check_int(f"run {name} timesteps", spec.get("timesteps", 0), 0),
-            pretrain=dict(spec.get("pretrain") or {}),
+            cloning=dict(spec.get("cloning") or {}),
             seeds=tuple(check_int("seeds", s, 0) for s in spec.get("seeds", seeds)),
             eval_episodes=(None if spec.get("eval_episodes") is None
                            else check_int(f"run {name} eval_episodes", spec["eval_episodes"], 0, 500)),
@@ -141,8 +141,8 @@ def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
         save_freq=max(1, run.timesteps // 10) if run.timesteps else 25_000,
         final_episodes=plan.final_episodes,
     )
-    if run.pretrain:
-        cfg.pretrain.update(run.pretrain)
+    if run.cloning:
+        cfg.cloning.update(run.cloning)
     if run.audio_ablation:
         extractor = dict(cfg.policy_kwargs.get("features_extractor_kwargs") or {})
         cfg.policy_kwargs["features_extractor_kwargs"] = {**extractor, "audio_ablation": True}
@@ -372,10 +372,10 @@ def _curve(log_dir: Path, tag: str) -> list[tuple[int, float]]:
     return sorted(dict(points).items())
 
 
-def _validation_curve(pretrain: dict, sounds: str) -> list[tuple[int, float]]:
-    """Validation success against the cloning epoch (``pretrain.json``'s curve)."""
+def _validation_curve(cloning: dict, sounds: str) -> list[tuple[int, float]]:
+    """Validation success against the cloning epoch (``cloning.json``'s curve)."""
     key = f"eval/{sounds}/success"
-    return [(point["epoch"], point[key]) for point in pretrain.get("validation_curve", []) if key in point]
+    return [(point["epoch"], point[key]) for point in cloning.get("validation_curve", []) if key in point]
 
 
 def _plot(curves: dict[str, list[tuple[int, float]]], path: Path, title: str, xlabel: str, ylabel: str) -> bool:
@@ -417,7 +417,7 @@ def write_report(
     figures = output.parent / "results"
     results: list[EvaluationResult] = []
     rows = []
-    cloning: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
+    cloning_curves: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
     ppo: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
     missing = []
     agreements: list[float] = []
@@ -430,24 +430,24 @@ def write_report(
                 missing.append(f"{run.name} (seed {seed})")
                 continue
             results += found
-            pretrain = _read_json(log_dir / "pretrain.json") or {}
-            agreements.append(float(pretrain.get("agreement", float("nan"))))
+            cloning = _read_json(log_dir / "cloning.json") or {}
+            agreements.append(float(cloning.get("agreement", float("nan"))))
             label = found[0].label + (f" seed {seed}" if len(run.seeds) > 1 else "") + f" [{run.scenario}]"
-            validation = {sounds: _validation_curve(pretrain, sounds) for sounds in SOUNDS}
+            validation = {sounds: _validation_curve(cloning, sounds) for sounds in SOUNDS}
             for sounds, points in validation.items():
-                cloning[run.task][f"{label}, {sounds}"] = points
+                cloning_curves[run.task][f"{label}, {sounds}"] = points
             success = _curve(log_dir, "nav/success") if bench["timesteps"] else []
             if success:
                 ppo[run.task][label] = success
             last = " / ".join(f"{100 * points[-1][1]:.0f}" if points else "-" for points in validation.values())
-            ppo_seconds = bench["seconds"] - pretrain.get("seconds", 0.0)
+            ppo_seconds = bench["seconds"] - cloning.get("seconds", 0.0)
             speed = f"{bench['timesteps'] / max(ppo_seconds, 1e-9):.0f}" if bench["timesteps"] else "-"
-            record = pretrain.get("record_seconds", 0.0)
+            record = cloning.get("record_seconds", 0.0)
             rows.append(
-                f"| {run.name} | {seed} | {pretrain.get('decisions', 0):,} | {pretrain.get('epochs', 0)} "
-                f"| {pretrain.get('agreement', float('nan')):.2f} | {last} "
-                f"| {bench['timesteps']:,} | {bench['seconds'] / 60:.1f} | {pretrain.get('seconds', 0) / 60:.1f} "
-                f"| {pretrain.get('decisions', 0) / max(record, 1e-9):.0f} | {speed} | `{bench['command']}` |"
+                f"| {run.name} | {seed} | {cloning.get('decisions', 0):,} | {cloning.get('epochs', 0)} "
+                f"| {cloning.get('agreement', float('nan')):.2f} | {last} "
+                f"| {bench['timesteps']:,} | {bench['seconds'] / 60:.1f} | {cloning.get('seconds', 0) / 60:.1f} "
+                f"| {cloning.get('decisions', 0) / max(record, 1e-9):.0f} | {speed} | `{bench['command']}` |"
             )
     for task, scenario in sorted({(r.task, r.scenario) for r in plan.runs.values()}):
         results += _baseline_results(log_root / f"baselines-{task}-{scenario}")
@@ -465,7 +465,7 @@ def write_report(
         "## Runs",
         "",
         "| run | seed | cloned decisions | epochs | agreement with the oracle | validation SR heard / unheard (%) "
-        "| PPO steps | wall time (min) | of it learning from the oracle (min) | recorded decisions/s "
+        "| PPO steps | wall time (min) | of it cloning the oracle (min) | recorded decisions/s "
         "| PPO steps/s | command |",
         "|:--|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|:--|",
         *rows,
@@ -484,8 +484,8 @@ def write_report(
                   "and what the audio bought:", "", *gaps, ""]
     lines += [_gap_text(agreements), ""]
     for task in ("dynamic", "static"):
-        if cloning[task] and _plot(cloning[task], figures / f"curves-{task}.png",
-                                   f"{task.capitalize()} task: learning from the oracle",
+        if cloning_curves[task] and _plot(cloning_curves[task], figures / f"curves-{task}.png",
+                                   f"{task.capitalize()} task: cloning the oracle",
                                    "cloning epoch", "validation success (%)"):
             lines += [f"![{task} learning curves](results/curves-{task}.png)", ""]
         if ppo[task] and _plot(ppo[task], figures / f"ppo-{task}.png", f"{task.capitalize()} task: PPO after cloning",

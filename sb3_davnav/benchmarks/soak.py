@@ -7,7 +7,7 @@ without maps): each configuration gets a new env for ``block`` steps of a random
 (valid actions only, STOP rarely, so episodes run long as a learner's do), then the env is
 closed. Every ``report_every`` steps a line gives the steps, the rate, the resident memory
 (RSS), what of it the bounded in-memory caches hold (the arrays of every live cache,
-:func:`sb3_davnav.caching.cached_bytes`), the rest (RSS minus the caches) and the open file
+:func:`sb3_davnav.common.caching.cached_bytes`), the rest (RSS minus the caches) and the open file
 descriptors. The summary compares the first quarter of the steps with the end, for RSS and
 for the rest: caches grow until they reach their bounds, which takes many scenes; the rest
 that keeps growing, or descriptors that pile up, is a leak. Ctrl-C ends a soak early with
@@ -24,8 +24,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_davnav.caching import cached_bytes
-from sb3_davnav.validation import check_int
+from sb3_davnav.common.caching import cached_bytes
+from sb3_davnav.common.validation import check_int
 
 __all__ = ["CONFIGS", "run", "main", "resident_mib", "open_files"]
 
@@ -50,8 +50,8 @@ CONFIGS: dict[str, tuple[str, dict[str, Any]]] = {
         {"scenes": "replica_like", "split": "test", "sounds": "unheard", "action_space": "continuous",
          "complex_scenarios": True},
     ),
-    "raw static mp3d val, expert actions": ("AudioGoal-v0", {"scenes": "mp3d_like", "split": "val",
-                                                               "expert_actions": True}),
+    "raw static mp3d val, oracle actions": ("AudioGoal-v0", {"scenes": "mp3d_like", "split": "val",
+                                                               "oracle_actions": True}),
 }
 
 

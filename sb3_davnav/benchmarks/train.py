@@ -30,9 +30,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_davnav.algorithms.ppo import DAVNavPPO
+from sb3_davnav.common.validation import check_choice
 from sb3_davnav.policies.extractors import PROFILES
 from sb3_davnav.policies.recurrent import AVNavPolicy, AVWaNPolicy, DAVNavPolicy, GRUPolicy
-from sb3_davnav.validation import check_choice
 
 POLICIES: dict[str, type[GRUPolicy]] = {"avnav": AVNavPolicy, "avwan": AVWaNPolicy, "davnav": DAVNavPolicy}
 ACTION_MAP_SIZES: dict[str, int | None] = {"avnav": None, "avwan": 9, "davnav": 3}

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 
-from sb3_davnav.validation import check_choice
+from sb3_davnav.common.validation import check_choice
 from sb3_davnav.world.scene import Scene
 
 __all__ = ["SceneSource"]

@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sb3_davnav.caching import LRUCache
+from sb3_davnav.common.caching import LRUCache
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.files import atomic_open
+from sb3_davnav.common.validation import check_choice, is_int
 from sb3_davnav.datasets.base import SceneSource
-from sb3_davnav.errors import InputError
-from sb3_davnav.files import atomic_open
-from sb3_davnav.validation import check_choice, is_int
 from sb3_davnav.world.floorplan import (
     Doorway,
     FloorPlan,

@@ -32,8 +32,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from sb3_davnav.errors import DataError
-from sb3_davnav.files import atomic_open
+from sb3_davnav.common.errors import DataError
+from sb3_davnav.common.files import atomic_open
 
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_davnav.datasets.base import SceneSource

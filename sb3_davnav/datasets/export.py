@@ -40,13 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_davnav.common.files import atomic_open, write_bytes_atomic, write_text_atomic
+from sb3_davnav.common.validation import is_int
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.embedded import EmbeddedSceneSource
 from sb3_davnav.datasets.episodes import sample_episode, save_episodes
 from sb3_davnav.datasets.soundspaces import MAX_DEPTH, SoundSpacesSource
 from sb3_davnav.datasets.soundspaces_layout import DATASETS, habitat_to_mesh, heading_for_rotation
-from sb3_davnav.files import atomic_open, write_bytes_atomic, write_text_atomic
-from sb3_davnav.validation import is_int
 from sb3_davnav.world.scene import Scene
 
 __all__ = ["export_soundspaces", "export_folder_name"]

@@ -14,7 +14,7 @@ guarded too, so that a few bytes cannot make gigabytes: containers are built onl
 containers the pickle holds (``list(range(10**9))`` is refused), ``bytes``/``bytearray``
 never from a size, numpy arrays never from a shape alone, ``_codecs.encode`` only to
 latin-1; files over :data:`MAX_PICKLE_BYTES` are refused unread. Every refusal and every
-failure to read is a :class:`~sb3_davnav.errors.DataError` (a ValueError) naming the file.
+failure to read is a :class:`~sb3_davnav.common.errors.DataError` (a ValueError) naming the file.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import pickle
 from pathlib import Path
 from typing import Any
 
-from sb3_davnav.errors import DataError
+from sb3_davnav.common.errors import DataError
 
 __all__ = ["load_pickle_restricted", "MAX_PICKLE_BYTES"]
 

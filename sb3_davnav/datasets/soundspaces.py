@@ -31,7 +31,9 @@ from typing import Any
 
 import numpy as np
 
-from sb3_davnav.caching import LRUCache
+from sb3_davnav.common.caching import LRUCache
+from sb3_davnav.common.errors import DataError
+from sb3_davnav.common.validation import check_int, is_int
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.episodes import Episode, load_episodes
 from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
@@ -50,8 +52,6 @@ from sb3_davnav.datasets.soundspaces_layout import (
     rir_azimuth_for_heading,
     rotation_for_heading,
 )
-from sb3_davnav.errors import DataError
-from sb3_davnav.validation import check_int, is_int
 from sb3_davnav.world.headings import HEADINGS, heading_index
 from sb3_davnav.world.scene import RIR_CACHE_MB_PER_SCENE, Scene
 

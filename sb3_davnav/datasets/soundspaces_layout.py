@@ -47,7 +47,7 @@ floors); :attr:`SoundSpacesScene.soundspaces_index` maps our node numbers to row
 ``points.txt`` (the identity when the graph is connected). Edges must join grid neighbours
 along the axes: each becomes the neighbour of its end node in the edge's heading.
 
-Every reader here raises :class:`~sb3_davnav.errors.DataError` (a ValueError) naming the file
+Every reader here raises :class:`~sb3_davnav.common.errors.DataError` (a ValueError) naming the file
 and, where it can, the line or node that is broken.
 """
 
@@ -65,9 +65,9 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from sb3_davnav.common.errors import DataError
+from sb3_davnav.common.validation import check_choice, is_int
 from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
-from sb3_davnav.errors import DataError
-from sb3_davnav.validation import check_choice, is_int
 from sb3_davnav.world.floorplan import FloorPlan, Room
 from sb3_davnav.world.headings import GRID_STEPS, HEADINGS, heading_index
 

@@ -21,6 +21,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.validation import check_choice, check_subset
 from sb3_davnav.envs.audiogoal import (
     ACTION_NAMES,
     MOVE_FORWARD,
@@ -29,8 +31,6 @@ from sb3_davnav.envs.audiogoal import (
     TURN_RIGHT,
     AudioGoalEnv,
 )
-from sb3_davnav.errors import InputError
-from sb3_davnav.validation import check_choice, check_subset
 
 __all__ = [
     "AudioGoalEnv",
@@ -102,7 +102,7 @@ def make_audiogoal(
     map_size: int = 200,
     acoustic_map_size: int = 20,
     reward_scale: float | None = None,
-    expert_actions: bool = False,
+    oracle_actions: bool = False,
     **kwargs: Any,
 ) -> gym.Env:
     """Build an :class:`AudioGoalEnv` and compose its wrappers.
@@ -114,8 +114,8 @@ def make_audiogoal(
     :param map_size: side of the egocentric geometric-map crop in 0.1 m cells (200).
     :param acoustic_map_size: side of the egocentric acoustic-map crop in grid cells (20).
     :param reward_scale: the geodesic progress weight; default 1.0 raw, 0.25 waypoints.
-    :param expert_actions: add the oracle's action for each observation to ``info`` (a
-        training signal, see :class:`~sb3_davnav.envs.wrappers.ExpertActionInfo`).
+    :param oracle_actions: add the oracle's action for each observation to ``info`` (a
+        training signal, see :class:`~sb3_davnav.envs.wrappers.OracleActionInfo`).
     :param kwargs: passed to :class:`AudioGoalEnv`.
     """
     unknown = sorted(set(kwargs) - set(_ENV_PARAMETERS))
@@ -138,16 +138,16 @@ def make_audiogoal(
             env = wrappers.WaypointActions(env, grid=waypoint_grid)
         elif action_space == "continuous":
             env = wrappers.ContinuousActions(env)
-    if expert_actions:
-        from sb3_davnav.envs.wrappers import ExpertActionInfo
+    if oracle_actions:
+        from sb3_davnav.envs.wrappers import OracleActionInfo
 
-        env = ExpertActionInfo(env)
+        env = OracleActionInfo(env)
     return env
 
 
 # What make_audiogoal takes itself, and what it passes on to AudioGoalEnv.
 _WRAPPER_PARAMETERS = (
-    "action_space", "waypoint_grid", "maps", "map_size", "acoustic_map_size", "reward_scale", "expert_actions",
+    "action_space", "waypoint_grid", "maps", "map_size", "acoustic_map_size", "reward_scale", "oracle_actions",
 )
 _ENV_PARAMETERS = tuple(
     name for name in inspect.signature(AudioGoalEnv.__init__).parameters

@@ -43,6 +43,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 
+from sb3_davnav.common.errors import InputError, InputTypeError
+from sb3_davnav.common.validation import check_action, check_choice, check_int, check_number
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource
 from sb3_davnav.datasets.episodes import (
@@ -64,8 +66,6 @@ from sb3_davnav.envs.metrics import (
 )
 from sb3_davnav.envs.motion import MovingSource
 from sb3_davnav.envs.scenarios import spec_augment
-from sb3_davnav.errors import InputError, InputTypeError
-from sb3_davnav.validation import check_action, check_choice, check_int, check_number
 from sb3_davnav.world.headings import heading_index, turns_between
 from sb3_davnav.world.scene import Scene
 

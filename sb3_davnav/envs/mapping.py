@@ -28,7 +28,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from sb3_davnav.validation import check_int, check_point, check_positive
+from sb3_davnav.common.validation import check_int, check_point, check_positive
 from sb3_davnav.world.headings import GRID_STEPS, heading_quarter
 
 __all__ = [

@@ -25,8 +25,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sb3_davnav.errors import InputTypeError
-from sb3_davnav.validation import check_int
+from sb3_davnav.common.errors import InputTypeError
+from sb3_davnav.common.validation import check_int
 from sb3_davnav.world.headings import heading_index, turns_between
 
 __all__ = [

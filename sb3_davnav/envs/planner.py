@@ -20,7 +20,7 @@ from collections import deque
 import gymnasium as gym
 import numpy as np
 
-from sb3_davnav.caching import LRUCache
+from sb3_davnav.common.caching import LRUCache
 from sb3_davnav.envs.audiogoal import AudioGoalEnv, bare_env
 from sb3_davnav.envs.mapping import GeometricMapper
 from sb3_davnav.envs.metrics import MOVE_FORWARD, first_action_toward

@@ -9,8 +9,8 @@
   the agent (``Discrete(S * S)``, see :meth:`WaypointActions.waypoint_offset`; the centre
   is STOP) with an ``action_mask``; a planner on the agent's own map drives up to 10
   primitive steps per decision.
-* :class:`ExpertActionInfo` puts the oracle's action for each new observation in
-  ``info["expert_action"]``, for training recipes that imitate it (training only).
+* :class:`OracleActionInfo` puts the oracle's action for each new observation in
+  ``info["oracle_action"]``, for training recipes that clone it (training only).
 * :class:`ContinuousActions` takes (velocity, angular velocity) and discretises it to grid
   moves (thesis Algorithm 3), with an idle step when the move is below half a cell.
 
@@ -27,11 +27,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.validation import check_action, check_int
 from sb3_davnav.envs.audiogoal import STOP, bare_env
 from sb3_davnav.envs.mapping import AcousticMapper, audio_intensity
 from sb3_davnav.envs.planner import MAP_CELL, LatticePlanner, geometric_mapper
-from sb3_davnav.errors import InputError
-from sb3_davnav.validation import check_action, check_int
 from sb3_davnav.world.headings import GRID_STEPS, heading_index
 
 __all__ = [
@@ -39,7 +39,7 @@ __all__ = [
     "AcousticMapObservation",
     "WaypointActions",
     "ContinuousActions",
-    "ExpertActionInfo",
+    "OracleActionInfo",
     "geometric_mapper",
     "ACOUSTIC_MAP_HIGH",
     "MAP_CELL",
@@ -361,28 +361,28 @@ class ContinuousActions(gym.Wrapper):
         return obs, reward, terminated, truncated, dict(info)
 
 
-class ExpertActionInfo(gym.Wrapper):
-    """Adds ``info["expert_action"]``: the shortest-path oracle's action (``oracle_action``
+class OracleActionInfo(gym.Wrapper):
+    """Adds ``info["oracle_action"]``: the shortest-path oracle's action (``oracle_action``
     of the env's action space, raw or waypoints) for the observation just returned, at reset
     and after every step that does not end the episode.
 
     It reads the true source position, so it is privileged information: a training signal
-    (``DAVNavPPO(imitation_coef=...)``), never an input of the policy, and evaluation envs
+    (``DAVNavPPO(cloning_coef=...)``), never an input of the policy, and evaluation envs
     are made without it.
     """
 
     def __init__(self, env: gym.Env) -> None:
         super().__init__(env)
         if isinstance(env.action_space, spaces.Box):
-            raise ValueError("expert actions need a discrete action space (raw or waypoints), not continuous")
+            raise ValueError("oracle actions need a discrete action space (raw or waypoints), not continuous")
         self._oracle = env.get_wrapper_attr("oracle_action")
 
     def reset(self, **kwargs: Any):
         obs, info = self.env.reset(**kwargs)
-        return obs, {**info, "expert_action": int(self._oracle())}
+        return obs, {**info, "oracle_action": int(self._oracle())}
 
     def step(self, action: Any):
         obs, reward, terminated, truncated, info = self.env.step(action)
         if not (terminated or truncated):
-            info = {**info, "expert_action": int(self._oracle())}
+            info = {**info, "oracle_action": int(self._oracle())}
         return obs, reward, terminated, truncated, info

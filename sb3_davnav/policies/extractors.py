@@ -27,6 +27,7 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from sb3_davnav.common.validation import check_choice
 from sb3_davnav.policies.layers import (
     ACOUSTIC_MAP_LAYOUT,
     AUDIO_ENCODERS,
@@ -49,7 +50,6 @@ from sb3_davnav.policies.layers import (
     conv_output_size,
     layout_output_hw,
 )
-from sb3_davnav.validation import check_choice
 
 ACTION_MASK = "action_mask"
 

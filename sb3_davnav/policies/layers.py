@@ -30,7 +30,7 @@ import torch as th
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_davnav.validation import check_choice
+from sb3_davnav.common.validation import check_choice
 
 __all__ = [
     "Layout",

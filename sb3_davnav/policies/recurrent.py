@@ -27,8 +27,8 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from sb3_davnav.common.validation import check_choice
 from sb3_davnav.policies.extractors import AVNavExtractor, AVWaNExtractor, DAVNavExtractor, profile_spec
-from sb3_davnav.validation import check_choice
 
 RECURRENT_TYPES: tuple[str, ...] = ("gru", "lstm")
 ACTION_MASK_KEY = "action_mask"

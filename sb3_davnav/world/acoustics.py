@@ -89,8 +89,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from sb3_davnav.caching import LRUCache
-from sb3_davnav.validation import check_int, check_number, check_point
+from sb3_davnav.common.caching import LRUCache
+from sb3_davnav.common.validation import check_int, check_number, check_point
 from sb3_davnav.world.floorplan import FloorPlan
 from sb3_davnav.world.hrir import HEAD_RADIUS, SPEED_OF_SOUND, HRIRSet, default_hrir_set
 from sb3_davnav.world.image_sources import DoorPaths, RoomImages, room_images, side_coverage

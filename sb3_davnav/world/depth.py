@@ -38,7 +38,7 @@ import math
 
 import numpy as np
 
-from sb3_davnav.validation import check_positive
+from sb3_davnav.common.validation import check_positive
 from sb3_davnav.world.floorplan import FloorPlan
 
 __all__ = ["DepthRenderer"]

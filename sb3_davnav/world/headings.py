@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 
-from sb3_davnav.errors import InputError
+from sb3_davnav.common.errors import InputError
 
 __all__ = ["HEADINGS", "GRID_STEPS", "heading_quarter", "heading_index", "step_index", "turns_between"]
 

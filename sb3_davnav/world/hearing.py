@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 import scipy.fft
 
-from sb3_davnav.caching import LRUCache
-from sb3_davnav.validation import check_int, check_number, check_point
+from sb3_davnav.common.caching import LRUCache
+from sb3_davnav.common.validation import check_int, check_number, check_point
 from sb3_davnav.world.acoustics import BinauralRIRModel
 
 __all__ = ["BinauralHearing", "convolve_binaural"]

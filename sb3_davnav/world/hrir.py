@@ -28,7 +28,7 @@ import numpy as np
 import scipy.signal
 from scipy.spatial import cKDTree
 
-from sb3_davnav.validation import check_int
+from sb3_davnav.common.validation import check_int
 
 __all__ = [
     "HRIRSet",

@@ -20,7 +20,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, shortest_path
 
-from sb3_davnav.caching import LRUCache
+from sb3_davnav.common.caching import LRUCache
 from sb3_davnav.world.floorplan import FloorPlan
 from sb3_davnav.world.headings import GRID_STEPS, HEADINGS, heading_index
 

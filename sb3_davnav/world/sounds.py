@@ -41,7 +41,7 @@ import numpy as np
 import scipy.io.wavfile
 import scipy.signal
 
-from sb3_davnav.caching import LRUCache
+from sb3_davnav.common.caching import LRUCache
 from sb3_davnav.world.sound_synthesis import SOUND_CLASSES, SYNTH_RATE, VARIANTS_PER_CLASS, sound_class, synthesise
 
 __all__ = [

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from sb3_davnav.files import atomic_open
-from sb3_davnav.validation import check_positive
+from sb3_davnav.common.files import atomic_open
+from sb3_davnav.common.validation import check_positive
 from sb3_davnav.world.floorplan import FloorPlan
 
 __all__ = [

@@ -13,20 +13,20 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
-from sb3_davnav.benchmarks.train import SyntheticNavEnv
+from sb3_davnav.common.synthetic import SyntheticNavEnv
 
 SMALL = {"profile": "small", "hidden_size": 16, "ortho_init": False}
 
 
-class TaggedExpert(gym.Wrapper):
+class TaggedOracle(gym.Wrapper):
     """Tags each observation with a counter, gives ``counter % 9`` (or ``constant``) as the
     oracle's action for it, and records the actions it receives."""
 
-    def __init__(self, env: gym.Env, constant: int | None = None, with_expert: bool = True) -> None:
+    def __init__(self, env: gym.Env, constant: int | None = None, with_oracle: bool = True) -> None:
         super().__init__(env)
         self.counter = 0
         self.constant = constant
-        self.with_expert = with_expert
+        self.with_oracle = with_oracle
         self.taken: list[tuple[int, int]] = []  # (tag of the observation acted on, action)
 
     def _tagged(self, obs: dict, info: dict) -> tuple[dict, dict]:
@@ -34,8 +34,8 @@ class TaggedExpert(gym.Wrapper):
         obs = dict(obs)
         obs["spectrogram"] = obs["spectrogram"].copy()
         obs["spectrogram"][0, 0, 0] = self.counter
-        if self.with_expert:
-            info = {**info, "expert_action": self.counter % 9 if self.constant is None else self.constant}
+        if self.with_oracle:
+            info = {**info, "oracle_action": self.counter % 9 if self.constant is None else self.constant}
         return obs, info
 
     def reset(self, **kwargs):
@@ -57,7 +57,7 @@ def vec(n_envs: int = 2, **kwargs) -> DummyVecEnv:
             episode_length=(3, 8),
             action_mask=kwargs.pop("action_mask", True),
         )
-        return Monitor(TaggedExpert(env, **kwargs))
+        return Monitor(TaggedOracle(env, **kwargs))
 
     venv = DummyVecEnv([make for _ in range(n_envs)])
     venv.seed(0)
@@ -66,10 +66,10 @@ def vec(n_envs: int = 2, **kwargs) -> DummyVecEnv:
 
 def test_every_observation_is_recorded_with_the_oracles_action_for_it():
     venv = vec()
-    demos = collect_demonstrations(venv, 60, expert_share=0.5, seed=1)
+    demos = collect_demonstrations(venv, 60, oracle_share=0.5, seed=1)
     assert len(demos) == 60 and demos.stop_action == 4
     tags = np.rint(demos.observations["spectrogram"][:, 0, 0, 0].astype(np.float32)).astype(int)
-    np.testing.assert_array_equal(demos.expert_actions, tags % 9)
+    np.testing.assert_array_equal(demos.oracle_actions, tags % 9)
     assert demos.observations["depth"].dtype == np.float16
     covered = np.sort(np.concatenate(demos.episodes))
     np.testing.assert_array_equal(covered, np.arange(60))  # the episodes partition the records
@@ -78,14 +78,14 @@ def test_every_observation_is_recorded_with_the_oracles_action_for_it():
 
 def test_the_behaviour_mixes_the_oracle_with_random_open_moves_but_never_a_random_stop():
     venv = vec(n_envs=1)
-    collect_demonstrations(venv, 300, expert_share=0.3, seed=2)
+    collect_demonstrations(venv, 300, oracle_share=0.3, seed=2)
     taken = venv.envs[0].env.taken
     followed = [action == tag % 9 for tag, action in taken]
     assert 0.2 < np.mean(followed) < 0.55
     random_moves = [(tag, action) for tag, action in taken if action != tag % 9]
     assert all(action != 4 for _tag, action in random_moves)
     venv = vec(n_envs=1)
-    collect_demonstrations(venv, 50, expert_share=1.0)
+    collect_demonstrations(venv, 50, oracle_share=1.0)
     assert all(action == tag % 9 for tag, action in venv.envs[0].env.taken)
 
 
@@ -93,9 +93,9 @@ def test_the_behaviour_mixes_the_oracle_with_random_open_moves_but_never_a_rando
 def test_from_the_second_round_on_the_learner_acts_and_rounds_add_up():
     venv = vec(n_envs=2, constant=3)
     model = DAVNavPPO("DAVNavPolicy", venv, policy_kwargs=SMALL, seed=0)
-    first = collect_demonstrations(venv, 30, expert_share=0.0, seed=0)
+    first = collect_demonstrations(venv, 30, oracle_share=0.0, seed=0)
     taken_before = len(venv.envs[0].env.taken)
-    second = collect_demonstrations(venv, 40, expert_share=0.0, seed=1, learner=model)
+    second = collect_demonstrations(venv, 40, oracle_share=0.0, seed=1, learner=model)
     stops = [action for _tag, action in venv.envs[0].env.taken[taken_before:] if action == 4]
     assert stops  # the untrained learner says STOP at times, the random moves never do
     both = first.extend(second)
@@ -105,16 +105,16 @@ def test_from_the_second_round_on_the_learner_acts_and_rounds_add_up():
 
 
 def test_demonstrations_need_the_oracles_action_in_info():
-    with pytest.raises(ValueError, match="expert_actions=True"):
-        collect_demonstrations(vec(with_expert=False), 10)
-    with pytest.raises(ValueError, match="expert_share"):
-        collect_demonstrations(vec(), 10, expert_share=1.5)
+    with pytest.raises(ValueError, match="oracle_actions=True"):
+        collect_demonstrations(vec(with_oracle=False), 10)
+    with pytest.raises(ValueError, match="oracle_share"):
+        collect_demonstrations(vec(), 10, oracle_share=1.5)
 
 
 @pytest.mark.slow
 def test_cloning_lowers_the_cross_entropy_toward_the_oracle_and_restores_the_learning_rate():
     venv = vec(constant=3, action_mask=False)
-    demos = collect_demonstrations(venv, 200, expert_share=0.5)
+    demos = collect_demonstrations(venv, 200, oracle_share=0.5)
     model = DAVNavPPO("DAVNavPolicy", venv, learning_rate=1e-4, policy_kwargs=SMALL, seed=0)
     first = behaviour_clone(model, demos, epochs=1, learning_rate=3e-3)
     last = behaviour_clone(model, demos, epochs=4, learning_rate=3e-3)
@@ -139,17 +139,17 @@ def test_a_run_clones_once_and_resumes_from_the_cloned_policy(tmp_path, scene_ca
         save_freq=10**6,
     )
     cfg.hyperparams.update(n_steps=32, batch_size=32, n_epochs=1)
-    cfg.pretrain.update(decisions=40, epochs=1, rounds=2)  # two DAgger rounds of 20 decisions
+    cfg.cloning.update(decisions=40, epochs=1, rounds=2)  # two DAgger rounds of 20 decisions
     log_dir = tmp_path / "run"
     result = run_training(cfg, log_dir, progress=False)
-    summary = json.loads((log_dir / "pretrain.json").read_text())
+    summary = json.loads((log_dir / "cloning.json").read_text())
     assert summary["decisions"] == 40 and 0.0 <= summary["agreement"] <= 1.0
     rounds = summary["rounds_done"]
-    assert [r["decisions"] for r in rounds] == [20, 40] and [r["expert_share"] for r in rounds] == [0.5, 0.0]
+    assert [r["decisions"] for r in rounds] == [20, 40] and [r["oracle_share"] for r in rounds] == [0.5, 0.0]
     assert all("eval/heard/success" in r and "eval/unheard/spl" in r for r in rounds)
     assert [point["epoch"] for point in summary["validation_curve"]] == [1, 2]  # epochs counted over rounds
-    assert (log_dir / "pretrained.zip").is_file() and result.model_path.is_file()
-    (log_dir / "pretrain.json").unlink()
+    assert (log_dir / "cloned.zip").is_file() and result.model_path.is_file()
+    (log_dir / "cloning.json").unlink()
     (log_dir / "final.zip").unlink()
     run_training(cfg, log_dir, resume=True, progress=False)
-    assert not (log_dir / "pretrain.json").exists()  # resumed from the checkpoint: no second cloning
+    assert not (log_dir / "cloning.json").exists()  # resumed from the checkpoint: no second cloning

@@ -121,25 +121,25 @@ def test_the_curriculum_sets_the_range_on_every_training_env():
     venv.close()
 
 
-def test_expert_actions_are_the_oracles_and_only_where_asked():
+def test_oracle_actions_are_the_oracles_and_only_where_asked():
     env = gym.make(
-        "DynamicAudioGoal-v0", action_space="waypoints", maps=["geometric"], map_size=32, expert_actions=True
+        "DynamicAudioGoal-v0", action_space="waypoints", maps=["geometric"], map_size=32, oracle_actions=True
     )
     obs, info = env.reset(seed=0)
     for _ in range(30):
         expected = env.get_wrapper_attr("oracle_action")()
-        assert info["expert_action"] == expected
+        assert info["oracle_action"] == expected
         obs, _, terminated, truncated, info = env.step(expected)
         if terminated or truncated:
             assert info["success"]
             break
     plain = gym.make("AudioGoal-v0")
-    assert "expert_action" not in plain.reset(seed=0)[1]
-    raw = gym.make("AudioGoal-v0", expert_actions=True)
+    assert "oracle_action" not in plain.reset(seed=0)[1]
+    raw = gym.make("AudioGoal-v0", oracle_actions=True)
     _, info = raw.reset(seed=0)
-    assert info["expert_action"] == raw.unwrapped.oracle_action()
+    assert info["oracle_action"] == raw.unwrapped.oracle_action()
     with pytest.raises(ValueError, match="continuous"):
-        gym.make("AudioGoal-v0", action_space="continuous", expert_actions=True)
+        gym.make("AudioGoal-v0", action_space="continuous", oracle_actions=True)
 
 
 def test_evaluation_envs_drop_the_training_only_kwargs():
@@ -151,10 +151,10 @@ def test_evaluation_envs_drop_the_training_only_kwargs():
             "slack_reward": 0.0,
             "wrong_stop_reward": -1.0,
             "start_hops": [1, 3],
-            "expert_actions": True,
+            "oracle_actions": True,
             "reward_scale": 1.0,
         },
     )
     evaluated = cfg.for_condition(Condition("heard", "clean", "test")).kwargs
-    assert not {"slack_reward", "wrong_stop_reward", "start_hops", "expert_actions"} & set(evaluated)
+    assert not {"slack_reward", "wrong_stop_reward", "start_hops", "oracle_actions"} & set(evaluated)
     assert evaluated["reward_scale"] == 1.0

@@ -1,7 +1,7 @@
 """Argument checks shared by every module, with one message format.
 
-A wrong type raises :class:`~sb3_davnav.errors.InputTypeError` (a ``TypeError``), a wrong
-value :class:`~sb3_davnav.errors.InputError` (a ``ValueError``); each message names the
+A wrong type raises :class:`~sb3_davnav.common.errors.InputTypeError` (a ``TypeError``), a wrong
+value :class:`~sb3_davnav.common.errors.InputError` (a ``ValueError``); each message names the
 field, the value given and what is allowed, e.g. ``max_order must be an integer in [0, 6],
 got 9``. Each check returns the value in its plain Python type (``int``, ``float``).
 """
@@ -15,7 +15,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
-from sb3_davnav.errors import InputError, InputTypeError
+from sb3_davnav.common.errors import InputError, InputTypeError
 
 __all__ = [
     "is_int",

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_davnav.validation import check_int
+from sb3_davnav.common.validation import check_int
 
 __all__ = ["LRUCache", "cached_bytes", "live_caches"]
 

@@ -1,7 +1,7 @@
-"""DAVNavPPO's imitation term: the expert action stored with each observation is the one
+"""DAVNavPPO's cloning term: the oracle action stored with each observation is the one
 the env gave for that very observation (DummyVecEnv and SubprocVecEnv, across episode ends
 and rollouts), the loss is the cross-entropy toward it, and training with it moves the
-policy toward the expert."""
+policy toward the oracle."""
 
 import gymnasium as gym
 import numpy as np
@@ -11,19 +11,19 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_davnav.algorithms import DAVNavPPO, linear_schedule
-from sb3_davnav.benchmarks.train import SyntheticNavEnv
+from sb3_davnav.common.synthetic import SyntheticNavEnv
 
 SMALL = {"profile": "small", "hidden_size": 16}
 
 
-class TaggedExpert(gym.Wrapper):
-    """Writes a counter into each observation and gives ``counter % 9`` as its expert action,
-    so a stored (observation, expert action) pair can be checked for alignment."""
+class TaggedOracle(gym.Wrapper):
+    """Writes a counter into each observation and gives ``counter % 9`` as its oracle action,
+    so a stored (observation, oracle action) pair can be checked for alignment."""
 
-    def __init__(self, env: gym.Env, expert_every: int = 1, constant: int | None = None) -> None:
+    def __init__(self, env: gym.Env, oracle_every: int = 1, constant: int | None = None) -> None:
         super().__init__(env)
         self.counter = 0
-        self.expert_every = expert_every
+        self.oracle_every = oracle_every
         self.constant = constant
 
     def _tagged(self, obs: dict, info: dict) -> tuple[dict, dict]:
@@ -31,8 +31,8 @@ class TaggedExpert(gym.Wrapper):
         obs = dict(obs)
         obs["spectrogram"] = obs["spectrogram"].copy()
         obs["spectrogram"][0, 0, 0] = self.counter % 9
-        if self.counter % self.expert_every == 0:
-            info = {**info, "expert_action": self.counter % 9 if self.constant is None else self.constant}
+        if self.counter % self.oracle_every == 0:
+            info = {**info, "oracle_action": self.counter % 9 if self.constant is None else self.constant}
         return obs, info
 
     def reset(self, **kwargs):
@@ -45,54 +45,54 @@ class TaggedExpert(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-def tagged_env(expert_every: int = 1, constant: int | None = None) -> gym.Env:
-    # No action mask: every expert action stays valid.
+def tagged_env(oracle_every: int = 1, constant: int | None = None) -> gym.Env:
+    # No action mask: every oracle action stays valid.
     env = SyntheticNavEnv(
         policy="davnav", spectrogram_shape=(65, 26, 2), map_size=32, episode_length=(2, 7), action_mask=False
     )
-    return Monitor(TaggedExpert(env, expert_every, constant))
+    return Monitor(TaggedOracle(env, oracle_every, constant))
 
 
 def stored_pairs(model: DAVNavPPO) -> tuple[np.ndarray, np.ndarray]:
     buffer = model.rollout_buffer
     if not buffer.generator_ready:  # the arrays are (n_steps, n_envs) until the update
         tags = buffer.observations["spectrogram"][:, :, 0, 0, 0]
-        return np.rint(tags).astype(int).ravel(), buffer.expert_actions.ravel()
+        return np.rint(tags).astype(int).ravel(), buffer.oracle_actions.ravel()
     tags = buffer.observations["spectrogram"][:, 0, 0, 0]
-    return np.rint(tags).astype(int).ravel(), buffer.expert_actions.ravel()
+    return np.rint(tags).astype(int).ravel(), buffer.oracle_actions.ravel()
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("vec_env_cls", [DummyVecEnv, SubprocVecEnv])
-def test_each_stored_expert_action_belongs_to_its_observation(vec_env_cls):
+def test_each_stored_oracle_action_belongs_to_its_observation(vec_env_cls):
     venv = vec_env_cls([tagged_env for _ in range(2)])
     try:
         model = DAVNavPPO(
-            "DAVNavPolicy", venv, n_steps=12, batch_size=12, n_epochs=1, imitation_coef=0.5, policy_kwargs=SMALL
+            "DAVNavPolicy", venv, n_steps=12, batch_size=12, n_epochs=1, cloning_coef=0.5, policy_kwargs=SMALL
         )
         model.learn(72)  # three rollouts, several episode ends per env
-        tags, experts = stored_pairs(model)
+        tags, oracle_actions = stored_pairs(model)
         assert len(tags) == 24
-        np.testing.assert_array_equal(tags, experts)
+        np.testing.assert_array_equal(tags, oracle_actions)
     finally:
         venv.close()
 
 
 @pytest.mark.slow
-def test_observations_without_an_expert_are_left_out():
-    venv = DummyVecEnv([lambda: tagged_env(expert_every=3)])
+def test_observations_without_an_oracle_are_left_out():
+    venv = DummyVecEnv([lambda: tagged_env(oracle_every=3)])
     model = DAVNavPPO(
-        "DAVNavPolicy", venv, n_steps=18, batch_size=18, n_epochs=1, imitation_coef=1.0, policy_kwargs=SMALL
+        "DAVNavPolicy", venv, n_steps=18, batch_size=18, n_epochs=1, cloning_coef=1.0, policy_kwargs=SMALL
     )
     model.learn(18)
-    tags, experts = stored_pairs(model)
-    known = experts >= 0
-    assert 0 < known.sum() < len(experts)
-    np.testing.assert_array_equal(tags[known], experts[known])
+    tags, oracle_actions = stored_pairs(model)
+    known = oracle_actions >= 0
+    assert 0 < known.sum() < len(oracle_actions)
+    np.testing.assert_array_equal(tags[known], oracle_actions[known])
 
 
 @pytest.mark.slow
-def test_the_imitation_term_pulls_the_policy_toward_the_expert():
+def test_the_cloning_term_pulls_the_policy_toward_the_oracle():
     venv = DummyVecEnv([lambda: tagged_env(constant=3) for _ in range(2)])
     model = DAVNavPPO(
         "DAVNavPolicy",
@@ -102,20 +102,20 @@ def test_the_imitation_term_pulls_the_policy_toward_the_expert():
         n_epochs=4,
         learning_rate=3e-3,
         ent_coef=0.0,
-        imitation_coef=5.0,
+        cloning_coef=5.0,
         policy_kwargs=SMALL,
         seed=0,
     )
     model.learn(64)
-    first = model.logger.name_to_value["train/imitation_loss"]
+    first = model.logger.name_to_value["train/cloning_loss"]
     model.learn(64 * 6, reset_num_timesteps=False)
-    last = model.logger.name_to_value["train/imitation_loss"]
+    last = model.logger.name_to_value["train/cloning_loss"]
     assert last < 0.5 * first
-    assert model.logger.name_to_value["train/expert_agreement"] == pytest.approx(1.0)
-    assert model.logger.name_to_value["train/imitation_coef"] == pytest.approx(5.0)
+    assert model.logger.name_to_value["train/oracle_agreement"] == pytest.approx(1.0)
+    assert model.logger.name_to_value["train/cloning_coef"] == pytest.approx(5.0)
 
 
-def test_a_decaying_imitation_weight_follows_its_schedule():
+def test_a_decaying_cloning_weight_follows_its_schedule():
     venv = DummyVecEnv([tagged_env])
     model = DAVNavPPO(
         "DAVNavPolicy",
@@ -123,31 +123,31 @@ def test_a_decaying_imitation_weight_follows_its_schedule():
         n_steps=8,
         batch_size=8,
         n_epochs=1,
-        imitation_coef=linear_schedule(1.0),
+        cloning_coef=linear_schedule(1.0),
         policy_kwargs=SMALL,
     )
     model._current_progress_remaining = 0.25
-    assert model._imitation_weight() == pytest.approx(0.25)
-    assert model.imitates
+    assert model._cloning_weight() == pytest.approx(0.25)
+    assert model.clones_oracle
 
 
-def test_imitation_is_refused_without_its_buffer():
+def test_cloning_is_refused_without_its_buffer():
     venv = DummyVecEnv([tagged_env])
     with pytest.raises(ValueError, match="padding_aware"):
-        DAVNavPPO("DAVNavPolicy", venv, imitation_coef=1.0, padding_aware=False, policy_kwargs=SMALL)
-    with pytest.raises(ValueError, match="imitation_coef"):
-        DAVNavPPO("DAVNavPolicy", venv, imitation_coef=-1.0, policy_kwargs=SMALL)
+        DAVNavPPO("DAVNavPolicy", venv, cloning_coef=1.0, padding_aware=False, policy_kwargs=SMALL)
+    with pytest.raises(ValueError, match="cloning_coef"):
+        DAVNavPPO("DAVNavPolicy", venv, cloning_coef=-1.0, policy_kwargs=SMALL)
 
 
-def test_the_imitation_state_is_not_saved(tmp_path):
+def test_the_cloning_state_is_not_saved(tmp_path):
     venv = DummyVecEnv([tagged_env])
     model = DAVNavPPO(
-        "DAVNavPolicy", venv, n_steps=8, batch_size=8, n_epochs=1, imitation_coef=1.0, policy_kwargs=SMALL
+        "DAVNavPolicy", venv, n_steps=8, batch_size=8, n_epochs=1, cloning_coef=1.0, policy_kwargs=SMALL
     )
     model.learn(8)
     model.save(tmp_path / "m.zip")
     loaded = DAVNavPPO.load(tmp_path / "m.zip", env=venv)
-    assert loaded.imitates and getattr(loaded, "_last_expert", None) is None
+    assert loaded.clones_oracle and getattr(loaded, "_last_oracle", None) is None
     th.manual_seed(0)
     loaded.learn(8)  # and it trains on after loading
 

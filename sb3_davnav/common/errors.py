@@ -11,7 +11,7 @@
 
 They subclass the builtin exceptions, so library callers catch ``ValueError`` or ``TypeError``
 as usual; :class:`InputTypeError` is a ``ValueError`` too, because these checks raised
-``ValueError`` for a wrong type before they were gathered in :mod:`sb3_davnav.validation`.
+``ValueError`` for a wrong type before they were gathered in :mod:`sb3_davnav.common.validation`.
 The command line prints any :class:`DAVNavError` as one line and exits with code 2.
 """
 

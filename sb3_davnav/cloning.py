@@ -1,12 +1,12 @@
 """Learning from the shortest-path oracle: the cpu recipe's warm start.
 
-:func:`learn_from_oracle` records decisions in a run's own training envs (made with
-``expert_actions=True``, so ``info["expert_action"]`` holds the oracle's action), clones the
+:func:`clone_oracle` records decisions in a run's own training envs (made with
+``oracle_actions=True``, so ``info["oracle_action"]`` holds the oracle's action), clones the
 oracle's actions into the policy (:mod:`sb3_davnav.algorithms.cloning`) and, every few
 epochs, lets the policy play validation episodes: the learning curve of this phase, in
 TensorBoard and in the summary it returns. It sits beside the callbacks (it evaluates, as
-they do) and is run by ``sb3-davnav train`` (``TrainConfig.pretrain``) and by
-:class:`sb3_davnav.callbacks.LearnFromOracleCallback` (rl-zoo, plain SB3 scripts).
+they do) and is run by ``sb3-davnav train`` (``TrainConfig.cloning``) and by
+:class:`sb3_davnav.callbacks.CloneOracleCallback` (rl-zoo, plain SB3 scripts).
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ from typing import Any
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig
 
-__all__ = ["learn_from_oracle"]
+__all__ = ["clone_oracle"]
 
 
-def learn_from_oracle(
+def clone_oracle(
     model: Any,
     venv: Any,
     settings: dict | None = None,
@@ -33,33 +33,33 @@ def learn_from_oracle(
     close_env: bool = False,
 ) -> dict:
     """Let ``model``'s policy learn from the shortest-path oracle of ``venv``'s envs (made
-    with ``expert_actions=True``), in DAgger rounds: each round records ``decisions / rounds``
-    decisions, the oracle acting with a share that falls from ``expert_share`` in the first
+    with ``oracle_actions=True``), in DAgger rounds: each round records ``decisions / rounds``
+    decisions, the oracle acting with a share that falls from ``oracle_share`` in the first
     round to 0 in the last and the learner (in the first round: random open moves other than
     STOP) the rest, adds them to the data set and clones the oracle on all of it for
     ``epochs`` epochs (:mod:`sb3_davnav.algorithms.cloning`). One round (the default) is
     plain behaviour cloning.
 
-    :param settings: keys of :data:`sb3_davnav.recipes.ORACLE_DEFAULTS` over those defaults.
+    :param settings: keys of :data:`sb3_davnav.recipes.CLONING_DEFAULTS` over those defaults.
     :param eval_env: when given (with ``eval_episodes`` > 0), the policy plays that many
         deterministic episodes per sound split of the validation set, in this env, every
         ``eval_every`` epochs and at the end of each round: the learning curve.
     :param logger: an SB3 logger. Its x axis is the cloning epoch (counted over the rounds):
-        per epoch ``pretrain/loss`` and ``pretrain/agreement`` (the share of decisions where
+        per epoch ``cloning/loss`` and ``cloning/agreement`` (the share of decisions where
         the policy's most likely action is the oracle's); per evaluation
         ``eval/<sounds>/success`` and ``spl`` (``dspl`` on the dynamic task); per round
-        ``pretrain/decisions``, ``pretrain/expert_share`` and ``pretrain/behaviour_success``
+        ``cloning/decisions``, ``cloning/oracle_share`` and ``cloning/behaviour_success``
         (the success of the recorded behaviour).
     :param close_env: close ``venv`` once the last round is recorded (when no PPO follows:
         its worker processes hold gigabytes of audio caches while the policy learns).
-    :return: the settings and figures of the rounds (``rounds_done``), for ``pretrain.json``.
+    :return: the settings and figures of the rounds (``rounds_done``), for ``cloning.json``.
     """
     import torch as th
 
     from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
-    from sb3_davnav.recipes import oracle_settings
+    from sb3_davnav.recipes import cloning_settings
 
-    settings = oracle_settings(dict(settings or {}))
+    settings = cloning_settings(dict(settings or {}))
     rounds, epochs, every = settings["rounds"], settings["epochs"], settings["eval_every"]
     per_round = -(-settings["decisions"] // rounds)
     primary = "dspl" if eval_env is not None and eval_env.task == "dynamic" else "spl"
@@ -101,19 +101,19 @@ def learn_from_oracle(
             th.set_num_threads(max(threads, os.cpu_count() or 1))
             now["last"].update(figures)
         if logger is not None:
-            logger.record("pretrain/loss", stats["loss"])
-            logger.record("pretrain/agreement", stats["agreement"])
+            logger.record("cloning/loss", stats["loss"])
+            logger.record("cloning/agreement", stats["agreement"])
             for key, value in figures.items():
                 logger.record(key, value)
             if epoch == epochs:
-                logger.record("pretrain/decisions", now["decisions"])
-                logger.record("pretrain/expert_share", now["share"])
-                logger.record("pretrain/behaviour_success", now["behaviour_success"])
+                logger.record("cloning/decisions", now["decisions"])
+                logger.record("cloning/oracle_share", now["share"])
+                logger.record("cloning/behaviour_success", now["behaviour_success"])
             logger.dump(step)
 
     try:
         for index in range(rounds):
-            share = settings["expert_share"] * ((rounds - 1 - index) / (rounds - 1) if rounds > 1 else 1.0)
+            share = settings["oracle_share"] * ((rounds - 1 - index) / (rounds - 1) if rounds > 1 else 1.0)
             if progress:
                 others = "the learner's" if index else "random moves"
                 if share >= 1.0:
@@ -122,7 +122,7 @@ def learn_from_oracle(
                     whose = f"all of them {others}"
                 else:
                     whose = f"{share:.0%} of them the oracle's, the rest {others}"
-                print(f"learning from the oracle, round {index + 1}/{rounds}: recording {per_round:,} decisions "
+                print(f"cloning the oracle, round {index + 1}/{rounds}: recording {per_round:,} decisions "
                       f"({whose})", flush=True)
             clock = time.perf_counter()
             part = collect_demonstrations(venv, per_round, share, seed=seed + index,
@@ -151,7 +151,7 @@ def learn_from_oracle(
             record: dict[str, float] = {
                 "round": index + 1,
                 "decisions": len(demos),
-                "expert_share": share,
+                "oracle_share": share,
                 "behaviour_success": part.success_rate,
                 "loss": stats["loss"],
                 "agreement": stats["agreement"],
@@ -177,5 +177,5 @@ def learn_from_oracle(
         "seconds": round(time.perf_counter() - started, 1),
     }
     if progress:
-        print(f"learning from the oracle done in {summary['seconds'] / 60:.1f} min", flush=True)
+        print(f"cloning the oracle done in {summary['seconds'] / 60:.1f} min", flush=True)
     return summary

@@ -8,8 +8,8 @@ import stat
 
 import pytest
 
-from sb3_davnav.errors import InputError
-from sb3_davnav.files import atomic_path, check_writable, partial_files, remove_partial_files, write_text_atomic
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.files import atomic_path, check_writable, partial_files, remove_partial_files, write_text_atomic
 
 
 @pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])

@@ -17,7 +17,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
 
-from sb3_davnav.errors import InputError
+from sb3_davnav.common.errors import InputError
 
 __all__ = [
     "atomic_path",
@@ -116,7 +116,7 @@ def check_writable(path: str | os.PathLike, what: str = "output", folder: bool =
     """``path`` as a Path, after checking that a file (with ``folder``: a folder of files)
     can be written there: by making and removing a temporary file in the nearest folder that
     exists. Before long work, so that it does not end in a failed write; raises
-    :class:`~sb3_davnav.errors.InputError` naming ``what`` and the path."""
+    :class:`~sb3_davnav.common.errors.InputError` naming ``what`` and the path."""
     path = Path(path)
     if not folder and path.is_dir():
         raise InputError(f"{what} {str(path)!r} is a folder; give a file name")

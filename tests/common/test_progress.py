@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 
-from sb3_davnav import progress
+from sb3_davnav.common import progress
 
 
 class _Terminal(io.StringIO):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 
-from sb3_davnav.validation import check_int
+from sb3_davnav.common.validation import check_int
 
 __all__ = ["set_threads", "one_thread_in_workers", "worker_count"]
 
