@@ -330,7 +330,11 @@ class DAVNavPPO(RecurrentPPO):
         # buffer, so the buffer's position is that of the observation the policy acted on.
         super()._update_info_buffer(infos, dones)
         buffer = self.rollout_buffer
-        if self.clones_oracle and isinstance(buffer, PaddingAwareDictRolloutBuffer) and buffer.oracle_actions is not None:
+        if (
+            self.clones_oracle
+            and isinstance(buffer, PaddingAwareDictRolloutBuffer)
+            and buffer.oracle_actions is not None
+        ):
             if self._last_oracle is not None and buffer.pos < buffer.buffer_size:
                 buffer.oracle_actions[buffer.pos] = self._last_oracle
             self._last_oracle = self._oracle_of(infos, dones)
