@@ -22,7 +22,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from sb3_davnav.common.errors import DAVNavError, InputError, UsageError
+from sb3_davnav.common.errors import DAVNavError, InputError
 from sb3_davnav.common.files import check_writable
 from sb3_davnav.common.threads import set_threads, worker_count
 from sb3_davnav.common.validation import check_choice
@@ -42,7 +42,7 @@ from sb3_davnav.train import (
     run_training,
 )
 
-__all__ = ["main", "build_parser", "add_field_option", "UsageError"]
+__all__ = ["main", "build_parser", "add_field_option"]
 
 
 # ---------------------------------------------------------------------------- options from fields

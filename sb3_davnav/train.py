@@ -1,6 +1,6 @@
 """Training runs: running, interrupting and resuming one, in its folder (what decides a
-run, :class:`TrainConfig` and the recipes that make one, is :mod:`sb3_davnav.run_config`'s;
-its names are importable from here too).
+run, :class:`~sb3_davnav.run_config.TrainConfig` and the recipes that make one, is
+:mod:`sb3_davnav.run_config`'s).
 
 A training run lives in one folder (``log_dir``)::
 
@@ -30,19 +30,7 @@ from sb3_davnav.common.threads import worker_count
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
 from sb3_davnav.model_files import load_model, read_metadata, save_model, vecnormalize_path
 from sb3_davnav.model_kinds import SOUNDS, Condition
-from sb3_davnav.run_config import (
-    CLONING_DEFAULTS,
-    QUICKSTART_DECISIONS,
-    QUICKSTART_EVAL_EPISODES,
-    QUICKSTART_TIMESTEPS,
-    THESIS_TIMESTEPS,
-    VEC_ENVS,
-    QuickstartConfig,
-    TrainChoice,
-    TrainConfig,
-    train_config,
-    train_config_from_zoo,
-)
+from sb3_davnav.run_config import TrainConfig
 from sb3_davnav.zoo import (
     SCHEDULED_KEYS,
     check_hyperparams,
@@ -55,18 +43,7 @@ from sb3_davnav.zoo import (
 )
 
 __all__ = [
-    "THESIS_TIMESTEPS",
-    "QUICKSTART_TIMESTEPS",
-    "QUICKSTART_DECISIONS",
-    "QUICKSTART_EVAL_EPISODES",
-    "CLONING_DEFAULTS",
-    "VEC_ENVS",
-    "TrainConfig",
-    "TrainChoice",
-    "QuickstartConfig",
     "TrainResult",
-    "train_config",
-    "train_config_from_zoo",
     "make_training_env",
     "build_model",
     "run_training",

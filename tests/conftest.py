@@ -107,7 +107,7 @@ def scene_cache(tmp_path, monkeypatch):
 
 # ---------------------------------------------------------------------------- training
 def _tiny_run(**settings: Any):
-    from sb3_davnav.train import train_config
+    from sb3_davnav.run_config import train_config
 
     base = dict(
         map_size=32, max_episode_steps=6, timesteps=150, n_envs=1, vec_env="dummy", eval_freq=0,

@@ -194,7 +194,7 @@ def test_the_installed_command_exits_2_without_a_traceback(tmp_path):
 
 def test_options_take_their_defaults_from_the_config_dataclasses_and_a_given_zero_counts(capsys):
     from sb3_davnav.cli import _RUN_FLAGS, _given, build_parser
-    from sb3_davnav.train import TrainConfig
+    from sb3_davnav.run_config import TrainConfig
 
     args = build_parser().parse_args(["train", "--final-episodes", "0", "--eval-freq", "0", "--timesteps", "5"])
     assert _given(args, _RUN_FLAGS) == {"timesteps": 5, "eval_freq": 0, "final_episodes": 0}

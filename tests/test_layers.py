@@ -15,9 +15,15 @@ PACKAGE = Path(__file__).resolve().parent.parent / "sb3_davnav"
 
 # Lowest first. A module belongs to the last (longest) prefix that names it.
 LAYERS: list[tuple[str, ...]] = [
-    ("sb3_davnav.common.errors",),
+    ("sb3_davnav.common", "sb3_davnav.common.errors"),
     ("sb3_davnav.common.validation",),
-    ("sb3_davnav.common.files", "sb3_davnav.common.caching", "sb3_davnav.common.threads", "sb3_davnav.common.progress"),
+    (
+        "sb3_davnav.common.files",
+        "sb3_davnav.common.caching",
+        "sb3_davnav.common.threads",
+        "sb3_davnav.common.progress",
+        "sb3_davnav.common.synthetic",
+    ),
     ("sb3_davnav.world",),
     ("sb3_davnav.datasets",),
     ("sb3_davnav.envs",),
@@ -32,7 +38,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("sb3_davnav.evaluation", "sb3_davnav.callbacks", "sb3_davnav.cloning"),
     ("sb3_davnav.train", "sb3_davnav.record", "sb3_davnav.tune"),
     ("sb3_davnav.benchmarks",),
-    ("sb3_davnav.cli", "sb3_davnav.workflow", "sb3_davnav.__main__"),
+    ("sb3_davnav.cli", "sb3_davnav.__main__"),
 ]
 
 

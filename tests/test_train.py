@@ -13,7 +13,8 @@ import sb3_davnav  # noqa: F401
 from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.common.errors import InputError
 from sb3_davnav.model_files import read_metadata
-from sb3_davnav.train import run_training, train_config_from_zoo
+from sb3_davnav.run_config import train_config_from_zoo
+from sb3_davnav.train import run_training
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parent.parent
@@ -94,16 +95,6 @@ def test_a_config_checks_its_fields_when_made_and_before_it_runs(tmp_path, tiny_
     with pytest.raises(ValueError, match="move_probability"):
         run_training(cfg, tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
-
-
-def test_the_workflow_module_keeps_the_names_scripts_import_from_it():
-    from sb3_davnav import record, threads, train, workflow, zoo
-
-    assert workflow.run_training is train.run_training and workflow.train_config is train.train_config
-    assert workflow.train_config_from_zoo is train.train_config_from_zoo and workflow.TrainConfig is train.TrainConfig
-    assert workflow.load_zoo_config is zoo.load_zoo_config and workflow.record_episodes is record.record_episodes
-    assert workflow._set_threads is threads.set_threads  # tools/probe.py
-    assert workflow.QUICKSTART_TIMESTEPS == 0 and issubclass(workflow.InputError, ValueError)
 
 
 def _steps_of(tb_run: Path, tag: str) -> list[int]:

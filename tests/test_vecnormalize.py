@@ -130,7 +130,8 @@ def test_sb3_davnav_train_accepts_rl_zoo_s_normalize(tmp_path):
     statistics are saved beside each model and read back for its evaluation."""
     from sb3_davnav.evaluation import AgentSpec, make_agent
     from sb3_davnav.model_files import read_env_config
-    from sb3_davnav.train import run_training, train_config_from_zoo
+    from sb3_davnav.run_config import train_config_from_zoo
+    from sb3_davnav.train import run_training
 
     content = yaml.safe_load((REPO / "zoo_configs" / "davnav_small.yml").read_text())
     hp = content["DAVNav-Small-Dynamic-v0"]

@@ -70,7 +70,9 @@ def main() -> None:
     parser.add_argument("--task", default="dynamic")
     parser.add_argument("--tag", default="")
     args = parser.parse_args()
-    from sb3_davnav.workflow import _set_threads, run_training, train_config
+    from sb3_davnav.common.threads import set_threads
+    from sb3_davnav.run_config import train_config
+    from sb3_davnav.train import run_training
 
     spec = PROBES[args.name]
     callbacks = []
@@ -87,7 +89,7 @@ def main() -> None:
     cfg.policy_kwargs.update(spec.get("pk", {}))
     name = args.name + (f"-{args.tag}" if args.tag else "")
     log_dir = Path("/tmp/probes") / f"{name}-{int(time.time())}"
-    _set_threads(None, args.n_envs)
+    set_threads(None, args.n_envs)
     started = time.time()
     result = run_training(cfg, log_dir, progress=False, baselines=False)
     wall = time.time() - started

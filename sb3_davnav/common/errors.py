@@ -10,8 +10,7 @@
     └── InputTypeError (TypeError)   an argument of the wrong type
 
 They subclass the builtin exceptions, so library callers catch ``ValueError`` or ``TypeError``
-as usual; :class:`InputTypeError` is a ``ValueError`` too, because these checks raised
-``ValueError`` for a wrong type before they were gathered in :mod:`sb3_davnav.common.validation`.
+as usual.
 The command line prints any :class:`DAVNavError` as one line and exits with code 2.
 """
 
@@ -24,7 +23,6 @@ __all__ = [
     "ModelFileError",
     "UntrustedModelFileError",
     "DataError",
-    "UsageError",
     "first_line",
 ]
 
@@ -38,9 +36,8 @@ class InputError(DAVNavError, ValueError):
     a ValueError for library callers, one line and exit code 2 on the command line."""
 
 
-class InputTypeError(DAVNavError, TypeError, ValueError):
-    """An argument of the wrong type: a TypeError (and, for callers written against the
-    earlier checks, a ValueError)."""
+class InputTypeError(DAVNavError, TypeError):
+    """An argument of the wrong type (a TypeError for library callers)."""
 
 
 class ModelFileError(InputError):
@@ -55,10 +52,6 @@ class UntrustedModelFileError(ModelFileError):
 class DataError(InputError):
     """A data file or folder (scenes, episodes, sounds) that is missing or malformed; the
     message names the file."""
-
-
-# The name the command line used for InputError before the hierarchy existed.
-UsageError = InputError
 
 
 def first_line(error: BaseException) -> str:
