@@ -85,7 +85,7 @@ def _oracle_actions(venv: VecEnv, infos: list[dict], dones: np.ndarray | None) -
         if ORACLE_KEY not in info:
             raise ValueError(
                 f"the training envs give no info[{ORACLE_KEY!r}]: make them with oracle_actions=True "
-                "(sb3_davnav.envs.wrappers.OracleActionInfo)"
+                "(sb3_davnav.envs.oracle.OracleActionInfo)"
             )
         out[i] = int(info[ORACLE_KEY])
     return out

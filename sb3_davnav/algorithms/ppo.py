@@ -10,7 +10,7 @@ loss, so the losses (and gradients) equal the padded computation's; a test check
 
 Cloning term (a training recipe, off by default): with ``cloning_coef > 0`` the envs must
 put the oracle's action for each new observation in ``info["oracle_action"]`` (made with
-``oracle_actions=True``, see :class:`~sb3_davnav.envs.wrappers.OracleActionInfo`); the
+``oracle_actions=True``, see :class:`~sb3_davnav.envs.oracle.OracleActionInfo`); the
 cross-entropy of the policy toward it, weighted by the coefficient (a constant or a schedule
 of the remaining progress, e.g. decaying to 0), is added to the PPO loss and logged as
 ``train/cloning_loss`` and ``train/oracle_agreement``. The policy still acts on its own in

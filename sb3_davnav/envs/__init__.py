@@ -23,14 +23,9 @@ import gymnasium as gym
 
 from sb3_davnav.common.errors import InputError
 from sb3_davnav.common.validation import check_choice, check_subset
-from sb3_davnav.envs.audiogoal import (
-    ACTION_NAMES,
-    MOVE_FORWARD,
-    STOP,
-    TURN_LEFT,
-    TURN_RIGHT,
-    AudioGoalEnv,
-)
+from sb3_davnav.envs.actions import ACTION_NAMES, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
+from sb3_davnav.envs.audiogoal import AudioGoalEnv
+from sb3_davnav.envs.reward import default_reward_scale
 
 __all__ = [
     "AudioGoalEnv",
@@ -113,9 +108,10 @@ def make_audiogoal(
     :param maps: a subset of ``("geometric", "acoustic")`` added as observations.
     :param map_size: side of the egocentric geometric-map crop in 0.1 m cells (200).
     :param acoustic_map_size: side of the egocentric acoustic-map crop in grid cells (20).
-    :param reward_scale: the geodesic progress weight; default 1.0 raw, 0.25 waypoints.
+    :param reward_scale: the geodesic progress weight; default
+        :func:`~sb3_davnav.envs.reward.default_reward_scale` (1.0 raw, 0.25 waypoints).
     :param oracle_actions: add the oracle's action for each observation to ``info`` (a
-        training signal, see :class:`~sb3_davnav.envs.wrappers.OracleActionInfo`).
+        training signal, see :class:`~sb3_davnav.envs.oracle.OracleActionInfo`).
     :param kwargs: passed to :class:`AudioGoalEnv`.
     """
     unknown = sorted(set(kwargs) - set(_ENV_PARAMETERS))
@@ -125,7 +121,7 @@ def make_audiogoal(
     check_choice("action_space", action_space, ACTION_SPACES)
     maps = check_subset("maps", (maps,) if isinstance(maps, str) else maps, MAP_KINDS)
     if reward_scale is None:
-        reward_scale = 0.25 if action_space == "waypoints" else 1.0
+        reward_scale = default_reward_scale(action_space)
     env: gym.Env = AudioGoalEnv(dynamic=dynamic, reward_scale=reward_scale, **kwargs)
     if maps or action_space != "raw":
         from sb3_davnav.envs import wrappers
@@ -139,7 +135,7 @@ def make_audiogoal(
         elif action_space == "continuous":
             env = wrappers.ContinuousActions(env)
     if oracle_actions:
-        from sb3_davnav.envs.wrappers import OracleActionInfo
+        from sb3_davnav.envs.oracle import OracleActionInfo
 
         env = OracleActionInfo(env)
     return env

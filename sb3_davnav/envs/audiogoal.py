@@ -7,16 +7,9 @@ Gymnasium env with Dict observations:
 * ``spectrogram``: float32 (65, T, 2), the binaural log-magnitude spectrogram of what the
   agent hears this step (T = 69 at 44.1 kHz, 26 at 16 kHz).
 
-Raw actions ``Discrete(4)``: STOP, MOVE_FORWARD, TURN_LEFT (+90 degrees), TURN_RIGHT. Success
-is STOP on the source's *current* node. Reward per primitive step: ``slack + scale * (d_prev -
-d_now) + 10 * success``, ``slack = -0.01``, where ``d_prev`` and ``d_now`` are the geodesics
-from the agent's node before and after its own move to the node the source stood on when the
-agent moved (so the agent is neither rewarded nor punished for the source's own moves, which
-come after the agent's in each step); ``scale`` is 1.0 for raw actions and 0.25 for
-waypoints. These are the thesis's rewards; ``slack_reward``, ``success_reward`` and
-``wrong_stop_reward`` (added when STOP is called off the source, 0 in the thesis) change them
-for training recipes. The reward never enters the metrics, so evaluation does not depend
-on it.
+Raw actions ``Discrete(4)`` (:mod:`.actions`): STOP, MOVE_FORWARD, TURN_LEFT (+90 degrees),
+TURN_RIGHT. Success is STOP on the source's *current* node. The reward per primitive step is
+:mod:`.reward`'s (its formula and the thesis's terms are there); it never enters the metrics.
 
 Episodes end on STOP (terminated) or after ``max_episode_steps`` primitive steps
 (truncated). Every step's ``info`` holds the episode's metrics so far (see :mod:`.metrics`):
@@ -28,9 +21,6 @@ Map observations and waypoint actions are wrappers (:mod:`.wrappers`); the env's
 ``action_space``, ``waypoint_grid`` and ``maps`` compose them when made through
 ``gymnasium.make``.
 
-The module is one class, the env (its checks, episodes, primitive step with reward and
-metrics, observations and oracle share its state), so it runs a little past the package's
-500 lines; episodes, motion, scenarios and metrics are modules of their own.
 """
 
 from __future__ import annotations
@@ -55,28 +45,25 @@ from sb3_davnav.datasets.episodes import (
     make_episode_set,
     sample_episode,
 )
-from sb3_davnav.envs.metrics import (
-    MOVE_FORWARD,
-    STOP,
-    TURN_LEFT,
-    TURN_RIGHT,
-    EpisodeRecorder,
-    first_action_toward,
-    least_action_count,
-)
+from sb3_davnav.envs.actions import ACTION_NAMES, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
+from sb3_davnav.envs.metrics import EpisodeRecorder, least_action_count
 from sb3_davnav.envs.motion import MovingSource
+from sb3_davnav.envs.oracle import raw_oracle_action
+from sb3_davnav.envs.reward import (
+    RAW_REWARD_SCALE,
+    SLACK_REWARD,
+    SUCCESS_REWARD,
+    WRONG_STOP_REWARD,
+    progress_reward,
+    stop_reward,
+)
 from sb3_davnav.envs.scenarios import spec_augment
-from sb3_davnav.world.headings import heading_index, turns_between
 from sb3_davnav.world.scene import Scene
 
-__all__ = ["AudioGoalEnv", "bare_env", "STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "ACTION_NAMES"]
+__all__ = ["AudioGoalEnv", "bare_env"]
 
-ACTION_NAMES = ("STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT")
 SOUND_SPLITS = ("heard", "val", "unheard")
 SPECTROGRAM_HIGH = 30.0  # log1p magnitudes stay far below this
-
-SLACK_REWARD = -0.01  # the thesis's reward per primitive step
-SUCCESS_REWARD = 10.0
 
 
 def _check_start_hops(value: Any) -> tuple[int, int | None]:
@@ -142,10 +129,10 @@ class AudioGoalEnv(gym.Env):
         waypoint_grid: int = 3,
         maps: Sequence[str] = (),
         max_episode_steps: int = 500,
-        reward_scale: float = 1.0,
+        reward_scale: float = RAW_REWARD_SCALE,
         slack_reward: float = SLACK_REWARD,
         success_reward: float = SUCCESS_REWARD,
-        wrong_stop_reward: float = 0.0,
+        wrong_stop_reward: float = WRONG_STOP_REWARD,
         start_hops: Sequence[int | None] | None = None,
         episodes: str | Sequence[Episode] | None = None,
         episode_seed: int = 0,
@@ -417,7 +404,7 @@ class AudioGoalEnv(gym.Env):
         self.recorder.step(action, self.agent_node, self.agent_heading, self.source.node)
         reward = self._step_reward(agent_before, self.agent_node, source_then)
         if action == STOP:
-            reward += self.success_reward if success else self.wrong_stop_reward
+            reward += stop_reward(success, success_reward=self.success_reward, wrong_stop_reward=self.wrong_stop_reward)
         terminated = action == STOP
         truncated = not terminated and self.num_steps >= self.max_episode_steps
         return reward, terminated, truncated, self._end_step(terminated, truncated)
@@ -448,9 +435,10 @@ class AudioGoalEnv(gym.Env):
     def _step_reward(self, agent_before: int, agent_after: int, source_node: int) -> float:
         """Slack plus the progress of the agent's own move: geodesics from its node before
         and after the move to ``source_node``, where the source stood when the agent moved."""
-        hops = self.scene.hops
-        progress = float(hops[agent_before, source_node] - hops[agent_after, source_node]) * self.scene.grid_size
-        return self.slack_reward + self.reward_scale * progress
+        return progress_reward(
+            self.scene.hops, self.scene.grid_size, agent_before, agent_after, source_node,
+            slack=self.slack_reward, scale=self.reward_scale,
+        )
 
     def _end_step(self, terminated: bool, truncated: bool) -> dict:
         """What closes every step: the next step's audio draws, the hooks, the info."""
@@ -540,25 +528,8 @@ class AudioGoalEnv(gym.Env):
 
     # ------------------------------------------------------------------ helpers
     def oracle_action(self) -> int:
-        """The next raw action on a shortest path to the source's current node (STOP on it).
-
-        Among equally short next nodes it prefers the one needing the fewest turns.
-        """
-        scene = self.scene
-        if self.agent_node == self.source.node:
-            return STOP
-        to_goal = scene.hops[self.source.node]
-        here = to_goal[self.agent_node]
-        best_action, best_turns = STOP, 9
-        h_now = heading_index(self.agent_heading)
-        for h, nb in enumerate(scene.neighbors[self.agent_node]):
-            if nb < 0 or to_goal[nb] != here - 1:
-                continue
-            turns = turns_between(h_now, h)
-            if turns < best_turns:
-                best_turns = turns
-                best_action = first_action_toward(h_now, h)
-        return best_action
+        """The shortest-path oracle's next raw action (:func:`~.oracle.raw_oracle_action`)."""
+        return raw_oracle_action(self)
 
     def render(self):
         """The top-down view (uint8 RGB): the plan, the shortest path from the start

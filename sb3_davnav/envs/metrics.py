@@ -11,9 +11,8 @@ Definitions (``S`` = 1 for a successful episode, else 0):
   to the earliest point where the agent could have caught a moving source (see
   :func:`dynamic_target`); ``n*_d`` counts turns, forwards and STOP to that node.
 
-Success means STOP called on the source's node. Primitive actions follow SoundSpaces:
-``STOP=0, MOVE_FORWARD=1, TURN_LEFT=2, TURN_RIGHT=3``; turns are exactly 90 degrees; headings
-are degrees counter-clockwise from +x. All functions here are pure and use numpy only.
+Success means STOP called on the source's node; the actions are :mod:`.actions`' (turns
+of exactly 90 degrees). All functions here are pure and use numpy only.
 """
 
 from __future__ import annotations
@@ -27,13 +26,10 @@ import numpy as np
 
 from sb3_davnav.common.errors import InputTypeError
 from sb3_davnav.common.validation import check_int
+from sb3_davnav.envs.actions import ACTIONS, STOP
 from sb3_davnav.world.headings import heading_index, turns_between
 
 __all__ = [
-    "STOP",
-    "MOVE_FORWARD",
-    "TURN_LEFT",
-    "TURN_RIGHT",
     "spl",
     "sna",
     "dspl",
@@ -43,11 +39,7 @@ __all__ = [
     "DynamicTarget",
     "dynamic_target",
     "EpisodeRecorder",
-    "first_action_toward",
 ]
-
-STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
-_ACTIONS = (STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT)
 
 
 # ------------------------------------------------------------------ input checks
@@ -62,13 +54,6 @@ def _check_distance(value: float, field: str) -> float:
     if math.isnan(value) or value < 0:
         raise ValueError(f"{field} must be a distance >= 0 metres, got {value!r}")
     return value
-
-
-def first_action_toward(heading_now: int, heading_goal: int) -> int:
-    """The first primitive action from heading index ``heading_now`` toward ``heading_goal``:
-    MOVE_FORWARD when they agree, TURN_RIGHT for a clockwise quarter, else TURN_LEFT (a half
-    turn starts to the left)."""
-    return {0: MOVE_FORWARD, 1: TURN_LEFT, 2: TURN_LEFT, 3: TURN_RIGHT}[(heading_goal - heading_now) % 4]
 
 
 # ------------------------------------------------------------------ static metrics
@@ -384,8 +369,8 @@ class EpisodeRecorder:
             raise RuntimeError("EpisodeRecorder.step called before reset")
         if self._stopped:
             raise RuntimeError("EpisodeRecorder.step called after STOP ended the episode")
-        if int(action) not in _ACTIONS:
-            raise ValueError(f"action must be one of {_ACTIONS} (STOP, FORWARD, LEFT, RIGHT), got {action!r}")
+        if int(action) not in ACTIONS:
+            raise ValueError(f"action must be one of {ACTIONS} (STOP, FORWARD, LEFT, RIGHT), got {action!r}")
         agent = self._check_node(agent_node, "agent_node")
         heading_index(heading_deg, "heading_deg")
         source = self._check_node(source_node, "source_node")

@@ -21,9 +21,9 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_davnav.common.caching import LRUCache
+from sb3_davnav.envs.actions import MOVE_FORWARD, first_action_toward
 from sb3_davnav.envs.audiogoal import AudioGoalEnv, bare_env
 from sb3_davnav.envs.mapping import GeometricMapper
-from sb3_davnav.envs.metrics import MOVE_FORWARD, first_action_toward
 from sb3_davnav.world.headings import GRID_STEPS, heading_index, step_index
 
 __all__ = ["MAP_CELL", "AgentMap", "geometric_mapper", "LatticePlanner"]

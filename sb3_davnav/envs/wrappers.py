@@ -9,8 +9,6 @@
   the agent (``Discrete(S * S)``, see :meth:`WaypointActions.waypoint_offset`; the centre
   is STOP) with an ``action_mask``; a planner on the agent's own map drives up to 10
   primitive steps per decision.
-* :class:`OracleActionInfo` puts the oracle's action for each new observation in
-  ``info["oracle_action"]``, for training recipes that clone it (training only).
 * :class:`ContinuousActions` takes (velocity, angular velocity) and discretises it to grid
   moves (thesis Algorithm 3), with an idle step when the move is below half a cell.
 
@@ -29,8 +27,10 @@ from gymnasium import spaces
 
 from sb3_davnav.common.errors import InputError
 from sb3_davnav.common.validation import check_action, check_int
-from sb3_davnav.envs.audiogoal import STOP, bare_env
+from sb3_davnav.envs.actions import STOP
+from sb3_davnav.envs.audiogoal import bare_env
 from sb3_davnav.envs.mapping import AcousticMapper, audio_intensity
+from sb3_davnav.envs.oracle import waypoint_oracle_action
 from sb3_davnav.envs.planner import MAP_CELL, LatticePlanner, geometric_mapper
 from sb3_davnav.world.headings import GRID_STEPS, heading_index
 
@@ -39,7 +39,6 @@ __all__ = [
     "AcousticMapObservation",
     "WaypointActions",
     "ContinuousActions",
-    "OracleActionInfo",
     "geometric_mapper",
     "ACOUSTIC_MAP_HIGH",
     "MAP_CELL",
@@ -230,55 +229,8 @@ class WaypointActions(gym.Wrapper):
         return self.full_observation(), reward, terminated, truncated, dict(info)
 
     def oracle_action(self) -> int:
-        """The waypoint on a shortest path to the source's current node (STOP on it).
-
-        Among the unmasked waypoints it takes the one that gains the most geodesic distance
-        with a straight, obstacle-free run along the true graph, so the planner walks an
-        optimal path; ties prefer waypoints straight ahead.
-        """
-        base = self._base_env
-        scene = base.scene
-        if base.agent_node == base.source.node:
-            return self.stop_index
-        mask = self.action_mask()
-        to_goal = scene.hops[base.source.node]
-        here = to_goal[base.agent_node]
-        best, best_key = None, None
-        for a in np.flatnonzero(mask):
-            a = int(a)
-            if a == self.stop_index:
-                continue
-            ahead, right = self.waypoint_offset(a)
-            if ahead != 0 and right != 0:
-                continue  # diagonal runs have two orders: not always optimal
-            heading = base.agent_heading
-            if right > 0:
-                heading = (heading - 90) % 360
-            elif right < 0:
-                heading = (heading + 90) % 360
-            elif ahead < 0:
-                heading = (heading + 180) % 360
-            node, ok = base.agent_node, True
-            for _ in range(abs(ahead) + abs(right)):
-                nb = scene.forward_neighbor(node, heading)
-                if nb is None or to_goal[nb] != to_goal[node] - 1:
-                    ok = False
-                    break
-                node = nb
-            if not ok:
-                continue
-            turns = 0 if (ahead > 0) else (2 if ahead < 0 else 1)
-            key = (here - to_goal[node], -turns)
-            if best_key is None or key > best_key:
-                best, best_key = a, key
-        if best is not None:
-            return best
-        # No clean straight run is open: take the unmasked waypoint nearest the source.
-        candidates = [int(a) for a in np.flatnonzero(mask) if a != self.stop_index]
-        def remaining(a: int) -> int:
-            node = scene.node_at(*((np.array(self.waypoint_cell(a)) + 0.5) * scene.grid_size))
-            return int(to_goal[node]) if node is not None else 10**6
-        return min(candidates, key=remaining) if candidates else self.stop_index
+        """The shortest-path oracle's waypoint (:func:`~.oracle.waypoint_oracle_action`)."""
+        return waypoint_oracle_action(self, self._base_env)
 
 
 class ContinuousActions(gym.Wrapper):
@@ -359,30 +311,3 @@ class ContinuousActions(gym.Wrapper):
             reward += r
         obs = self.env.get_wrapper_attr("full_observation")()
         return obs, reward, terminated, truncated, dict(info)
-
-
-class OracleActionInfo(gym.Wrapper):
-    """Adds ``info["oracle_action"]``: the shortest-path oracle's action (``oracle_action``
-    of the env's action space, raw or waypoints) for the observation just returned, at reset
-    and after every step that does not end the episode.
-
-    It reads the true source position, so it is privileged information: a training signal
-    (``DAVNavPPO(cloning_coef=...)``), never an input of the policy, and evaluation envs
-    are made without it.
-    """
-
-    def __init__(self, env: gym.Env) -> None:
-        super().__init__(env)
-        if isinstance(env.action_space, spaces.Box):
-            raise ValueError("oracle actions need a discrete action space (raw or waypoints), not continuous")
-        self._oracle = env.get_wrapper_attr("oracle_action")
-
-    def reset(self, **kwargs: Any):
-        obs, info = self.env.reset(**kwargs)
-        return obs, {**info, "oracle_action": int(self._oracle())}
-
-    def step(self, action: Any):
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        if not (terminated or truncated):
-            info = {**info, "oracle_action": int(self._oracle())}
-        return obs, reward, terminated, truncated, info

@@ -7,11 +7,8 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
+from sb3_davnav.envs.actions import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
 from sb3_davnav.envs.metrics import (
-    MOVE_FORWARD,
-    STOP,
-    TURN_LEFT,
-    TURN_RIGHT,
     EpisodeRecorder,
     dsna,
     dspl,
