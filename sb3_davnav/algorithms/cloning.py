@@ -35,10 +35,9 @@ from sb3_contrib.common.recurrent.type_aliases import RNNStates
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_davnav.common.validation import check_int, check_number
+from sb3_davnav.envs.oracle import ORACLE_KEY
 
-__all__ = ["Demonstrations", "collect_demonstrations", "behaviour_clone", "ORACLE_KEY"]
-
-ORACLE_KEY = "oracle_action"
+__all__ = ["Demonstrations", "collect_demonstrations", "behaviour_clone"]
 _MASK_KEY = "action_mask"
 
 

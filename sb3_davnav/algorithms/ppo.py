@@ -39,6 +39,7 @@ from stable_baselines3.common.utils import LinearSchedule, explained_variance
 from stable_baselines3.common.vec_env import VecNormalize
 from torch.nn import functional as F
 
+from sb3_davnav.envs.oracle import ORACLE_KEY
 from sb3_davnav.policies.recurrent import AVNavPolicy, AVWaNPolicy, DAVNavPolicy, GRUPolicy
 
 SelfDAVNavPPO = TypeVar("SelfDAVNavPPO", bound="DAVNavPPO")
@@ -310,7 +311,7 @@ class DAVNavPPO(RecurrentPPO):
         out = np.full(len(infos), -1, dtype=np.int64)
         for i, info in enumerate(infos):
             source = reset_infos[i] if dones is not None and dones[i] else info
-            value = source.get("oracle_action")
+            value = source.get(ORACLE_KEY)
             if value is not None:
                 out[i] = int(value)
         return out
