@@ -339,5 +339,5 @@ def test_stepping_before_reset_bad_actions_and_bad_reset_options_are_refused():
 def test_size_kwargs_are_bounded_before_anything_is_allocated(kwargs, match):
     from sb3_davnav.envs import make_audiogoal
 
-    with pytest.raises(ValueError, match=match):
+    with pytest.raises((ValueError, TypeError), match=match):  # a float size: a TypeError
         make_audiogoal(**kwargs)

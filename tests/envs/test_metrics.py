@@ -93,7 +93,8 @@ def test_sna_values():
     ],
 )
 def test_bad_inputs_name_the_field(call, field):
-    with pytest.raises(ValueError, match=field):
+    # A bad value is a ValueError, a value of the wrong type a TypeError.
+    with pytest.raises((ValueError, TypeError), match=field):
         call()
 
 

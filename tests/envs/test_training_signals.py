@@ -63,7 +63,7 @@ def test_the_thesis_reward_is_the_default():
 
 @pytest.mark.parametrize("value", [(0, 5), (5, 4), (4,), "4-6", (4.5, 6), (True, 6)])
 def test_a_bad_start_range_is_refused_naming_it(value):
-    with pytest.raises(ValueError, match="start_hops"):
+    with pytest.raises((ValueError, TypeError), match="start_hops"):
         AudioGoalEnv("replica_like", start_hops=value)
 
 

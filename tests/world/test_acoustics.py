@@ -367,7 +367,7 @@ def test_bad_arguments_raise_naming_the_field(kwargs, field):
 def test_points_outside_the_plan_and_bad_clips_are_rejected(room16):
     with pytest.raises(ValueError, match="no room"):
         room16.rir((9.0, 1.0), (1.0, 1.0), 0.0)
-    with pytest.raises(ValueError, match="source_xy"):
+    with pytest.raises(TypeError, match="source_xy"):
         room16.rir((1.0,), (1.0, 1.0), 0.0)
     with pytest.raises(ValueError, match="sound"):
         BinauralHearing(room16).hear(np.zeros((2, 100), np.float32), (1.0, 1.0), (2.0, 2.0), 0.0)

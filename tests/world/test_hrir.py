@@ -125,7 +125,7 @@ def test_hrirset_validates_shapes():
         HRIRSet(np.zeros((3, 3)), 16000, np.zeros((3, 2, 8)))
     with pytest.raises(ValueError, match="sample_rate"):
         HRIRSet(np.zeros((1, 2)), 0, np.zeros((1, 2, 8)))
-    with pytest.raises(ValueError, match="sample_rate"):
+    with pytest.raises(TypeError, match="sample_rate"):
         load_kemar().resampled(16000.5)
 
 
