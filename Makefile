@@ -19,10 +19,11 @@ install: $(STAMP)
 train: $(STAMP)
 	$(VENV)/bin/sb3-davnav quickstart
 
-# Lint first, so CI fails on a lint error; -q comes from pyproject.toml (a second -q
-# would hide pytest's "N passed" line). All tests run, the slow ones (marked `slow`) too.
+# Lint and type-check first, so CI fails on either; -q comes from pyproject.toml (a second
+# -q would hide pytest's "N passed" line). All tests run, the slow ones (marked `slow`) too.
 test: $(STAMP)
 	$(PY) -m ruff check sb3_davnav tests examples tools
+	$(PY) -m mypy sb3_davnav
 	$(PY) -m pytest -n 2
 
 bench: $(STAMP)

@@ -450,7 +450,7 @@ class CloneOracleCallback(BaseCallback):
             seed=int(self.model.seed or 0), logger=self.logger, progress=self.verbose > 0,
         )
         # The recording stepped the envs: PPO starts from fresh episodes.
-        self.model._last_obs = self.training_env.reset()
+        self.model._last_obs = self.training_env.reset()  # type: ignore[assignment]
         self.model._last_episode_starts = np.ones((self.training_env.num_envs,), dtype=bool)
 
     def _on_step(self) -> bool:

@@ -18,7 +18,7 @@ import argparse
 import dataclasses
 import sys
 import typing
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -54,7 +54,7 @@ def add_field_option(
     (or ``default_text``), its value type that of the default (a False default makes a
     flag). The option's own default is None, so a command passes on only what was given."""
     found = {f.name: f for f in dataclasses.fields(owner)}[name]
-    default = found.default if found.default is not dataclasses.MISSING else found.default_factory()
+    default = found.default if found.default is not dataclasses.MISSING else found.default_factory()  # type: ignore[operator]
     value_type = _value_type(owner, name)
     if value_type is bool:
         kwargs.setdefault("action", "store_true")
@@ -90,7 +90,7 @@ def _given(args: argparse.Namespace, names: Sequence[str]) -> dict[str, Any]:
 _FLAG_NAMES = {"complex_scenarios": "--complex"}
 
 
-def _flags(names: Sequence[str]) -> str:
+def _flags(names: Iterable[str]) -> str:
     return ", ".join(_FLAG_NAMES.get(name, f"--{name.replace('_', '-')}") for name in names)
 
 

@@ -40,6 +40,7 @@ from sb3_davnav.common.files import write_text_atomic
 from sb3_davnav.common.threads import one_thread_in_workers
 from sb3_davnav.common.validation import check_int
 from sb3_davnav.datasets.episodes import EVAL_EPISODES
+from sb3_davnav.envs.audiogoal import bare_env
 from sb3_davnav.model_files import (
     check_model_fits_env,
     load_model,
@@ -161,6 +162,7 @@ class RandomAgent:
             if "action_mask" in observation:
                 return int(self._rng.choice(np.flatnonzero(observation["action_mask"] > 0.5)))
             return int(self._rng.integers(space.n))
+        assert isinstance(space, gym.spaces.Box)
         return self._rng.uniform(space.low, space.high).astype(space.dtype)
 
 
@@ -219,7 +221,7 @@ def fixed_episodes(config: EnvConfig, num_episodes: int | None = None) -> list:
         check_int(f"episodes (of the fixed {split} set)", num_episodes, 1, EVAL_EPISODES[split])
     env = config.make()
     try:
-        return env.unwrapped.fixed_episode_set(num_episodes)
+        return bare_env(env).fixed_episode_set(num_episodes)
     finally:
         env.close()
 
@@ -232,7 +234,8 @@ def run_episode(
     ``decisions``, ``reward`` and ``collisions``) and, with ``render``, the final top-down
     frame (agent path blue, source path red, shortest path green)."""
     obs, info = env.reset(options={"episode": episode} if episode is not None else None)
-    base = env.unwrapped
+    base = bare_env(env)
+    assert base.episode is not None  # reset() set it
     agent.reset(int(base.episode.seed))
     reward_sum, decisions, collisions = 0.0, 0, 0
     while True:
@@ -243,7 +246,8 @@ def run_episode(
         if terminated or truncated:
             break
     ep = base.episode
-    record = {
+    assert ep is not None
+    record: dict[str, Any] = {
         "episode_id": int(ep.episode_id),
         "scene_index": int(ep.scene_index),
         "sound": ep.sound,
@@ -255,7 +259,7 @@ def run_episode(
     }
     record["num_actions"] = int(record["num_actions"])
     frame = env.render() if render else None
-    return record, frame
+    return record, frame  # type: ignore[return-value]  # an rgb_array env renders an array
 
 
 def evaluate_in_process(

@@ -193,7 +193,7 @@ def _policy_class_of(path: Path, content: bytes | None = None, trust: bool = Fal
     :func:`_known_policies` (compared by name: nothing the file names is imported)."""
     content = _read_file(path) if content is None else content
     data = _read_data(path, content)
-    entry = data.get("policy_class")
+    entry: Any = data.get("policy_class")
     found = _pickled_class(entry.get(":serialized:", "")) if _is_pickled(entry) else None
     if found is None:
         raise ModelFileError(f"{path}: cannot tell which policy class it holds (no importable policy_class)")
@@ -249,7 +249,7 @@ def _stored_env_config(path: Path, metadata: dict | None) -> EnvConfig | None:
 
 def _algorithm_defaults(algo: type) -> dict[str, Any]:
     return {
-        name: p.default for name, p in inspect.signature(algo.__init__).parameters.items()
+        name: p.default for name, p in inspect.signature(algo.__init__).parameters.items()  # type: ignore[misc]
         if p.default is not inspect.Parameter.empty
     }
 
@@ -343,7 +343,7 @@ def _infer_env_kwargs(observation_space: gym.spaces.Dict, action_space: gym.spac
     from sb3_davnav.datasets.embedded import FAMILIES
     from sb3_davnav.world.spectrogram import spectrogram_shape
 
-    spaces_ = observation_space.spaces if isinstance(observation_space, gym.spaces.Dict) else {}
+    spaces_: dict[str, Any] = dict(observation_space.spaces) if isinstance(observation_space, gym.spaces.Dict) else {}
     kwargs: dict[str, Any] = {}
     if "spectrogram" in spaces_:
         for name, family in FAMILIES.items():
@@ -398,7 +398,7 @@ def read_env_config(path: str | os.PathLike, model: Any = None, trust: bool = Fa
 
 def _describe_space(space: gym.spaces.Space) -> str:
     if isinstance(space, gym.spaces.Dict):
-        return "{" + ", ".join(f"{k}: {tuple(v.shape)}" for k, v in space.spaces.items()) + "}"
+        return "{" + ", ".join(f"{k}: {v.shape}" for k, v in space.spaces.items()) + "}"
     return str(space)
 
 
@@ -407,8 +407,8 @@ def check_model_fits_env(model: Any, env: gym.Env, name: str = "the model") -> N
     keys or shapes, or another action space)."""
     obs_model, obs_env = model.observation_space, env.observation_space
     same_obs = isinstance(obs_model, gym.spaces.Dict) and isinstance(obs_env, gym.spaces.Dict) and {
-        k: tuple(v.shape) for k, v in obs_model.spaces.items()
-    } == {k: tuple(v.shape) for k, v in obs_env.spaces.items()}
+        k: v.shape for k, v in obs_model.spaces.items()
+    } == {k: v.shape for k, v in obs_env.spaces.items()}
     if not same_obs:
         raise ModelFileError(
             f"{name} expects observations {_describe_space(obs_model)} but the env gives {_describe_space(obs_env)}"
@@ -444,9 +444,8 @@ def load_obs_normalizer(model_path: str | os.PathLike) -> Any:
     is read with a restricted unpickler that admits only what VecNormalize holds."""
     from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
 
-    path = vecnormalize_path(model_path)
-    if not path.is_file():
-        path = run_vecnormalize(model_path)
+    beside = vecnormalize_path(model_path)
+    path = beside if beside.is_file() else run_vecnormalize(model_path)
     if path is None:
         return None
     try:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -25,6 +26,13 @@ __all__ = ["record_episodes", "default_output", "ffmpeg_available", "DEFAULT_FPS
 
 DEFAULT_FPS = 4.0  # frames (decisions) per second
 DEFAULT_EPISODES = 3  # episodes per recording on the command line
+
+
+def _frame(env: Any) -> np.ndarray:
+    """The env's rgb_array frame."""
+    frame = env.render()
+    assert isinstance(frame, np.ndarray)
+    return frame
 
 
 def _caption(frame: np.ndarray, text: str) -> np.ndarray:
@@ -104,15 +112,16 @@ def record_episodes(
             obs, _ = env.reset(options={"episode": episode})
             agent.reset(int(episode.seed))
             title = f"{spec.label} | {condition.sounds} {condition.scenario} | episode {episode.episode_id}"
-            frames.append(_caption(env.render(), f"{title} | start"))
-            step, info, reward_sum = 0, {}, 0.0
+            frames.append(_caption(_frame(env), f"{title} | start"))
+            step, reward_sum = 0, 0.0
+            info: dict = {}
             while True:
                 obs, reward, terminated, truncated, info = env.step(agent.act(obs, env))
                 step += 1
                 reward_sum += float(reward)
                 done = terminated or truncated
                 status = ("success" if info["success"] else "failed") if done else f"step {step}"
-                frames.append(_caption(env.render(), f"{title} | {status}"))
+                frames.append(_caption(_frame(env), f"{title} | {status}"))
                 if done:
                     break
             frames += [frames[-1]] * max(1, int(fps))  # hold the last frame for a second
@@ -134,7 +143,7 @@ def _write_video(frames: list[np.ndarray], output: Path, fps: float) -> None:
 
                 with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=1) as writer:
                     for frame in _pad_frames(frames, 16):
-                        writer.append_data(frame)
+                        writer.append_data(frame)  # type: ignore[attr-defined]
             else:
                 from PIL import Image
 

@@ -123,7 +123,7 @@ def _init_parameters(cls: type) -> list[str]:
         if "__init__" not in vars(klass):
             continue
         passes_on = False
-        for name, parameter in inspect.signature(klass.__init__).parameters.items():
+        for name, parameter in inspect.signature(klass.__init__).parameters.items():  # type: ignore[misc]
             if parameter.kind is parameter.VAR_KEYWORD:
                 passes_on = True
             elif parameter.kind is not parameter.VAR_POSITIONAL and name not in names:

@@ -27,7 +27,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch as th
@@ -119,7 +119,7 @@ def collect_demonstrations(
         stop_action = n_actions // 2 if _MASK_KEY in getattr(venv.observation_space, "spaces", {}) else 0
     rng = np.random.default_rng(seed)
     started = time.perf_counter()
-    obs = venv.reset()
+    obs = cast(dict[str, np.ndarray], venv.reset())  # a Dict observation space
     oracle_actions = _oracle_actions(venv, list(venv.unwrapped.reset_infos), np.ones(venv.num_envs, dtype=bool))
     rows: dict[str, list[np.ndarray]] = {key: [] for key in obs}
     labels: list[int] = []
@@ -146,10 +146,11 @@ def collect_demonstrations(
                 mask[stop_action] = False
                 choices = np.flatnonzero(mask)
                 actions[i] = int(rng.choice(choices)) if len(choices) else stop_action
-        obs, _rewards, dones, infos = venv.step(actions)
+        step_obs, _rewards, dones, infos = venv.step(actions)
+        obs = cast(dict[str, np.ndarray], step_obs)
         starts = np.asarray(dones, dtype=bool)
         oracle_actions = _oracle_actions(venv, infos, dones)
-        for i in np.flatnonzero(dones):
+        for i in map(int, np.flatnonzero(dones)):
             episodes.append(np.asarray(current[i], dtype=np.int64))
             successes.append(float(bool(infos[i].get("is_success", False))))
             current[i] = []

@@ -94,7 +94,7 @@ class PaddingAwareDictRolloutBuffer(RecurrentDictRolloutBuffer):
         if self.oracle_actions is not None:
             self.oracle_actions = np.full((self.buffer_size, self.n_envs), -1, dtype=np.int64)
 
-    def get(self, batch_size: int | None = None):  # type: ignore[override]
+    def get(self, batch_size: int | None = None):
         if self.oracle_actions is not None and not self.generator_ready:
             # The parent swaps and flattens its arrays on the first call; do the same here.
             self.oracle_actions = self.swap_and_flatten(self.oracle_actions)
@@ -108,7 +108,7 @@ class PaddingAwareDictRolloutBuffer(RecurrentDictRolloutBuffer):
     ) -> PaddingAwareSamples | RecurrentDictRolloutBufferSamples:
         if self.pad_observations:
             return super()._get_samples(batch_inds, env_change, env)
-        self.seq_start_indices, self.pad, self.pad_and_flatten = create_sequencers(
+        self.seq_start_indices, self.pad, self.pad_and_flatten = create_sequencers(  # type: ignore[assignment]
             self.episode_starts[batch_inds], env_change[batch_inds], self.device
         )
         actions = self.pad(self.actions[batch_inds])
@@ -165,6 +165,12 @@ class DAVNavPPO(RecurrentPPO):
         nor noisy advantages reach the cloned core and actor. 0 (the thesis) disables it.
     The other parameters are RecurrentPPO's.
     """
+
+    # What the parent's attributes hold here (SB3 types them by their base classes).
+    policy: GRUPolicy
+    rollout_buffer: RecurrentDictRolloutBuffer
+    clip_range: Schedule
+    clip_range_vf: Schedule | None
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
         **RecurrentPPO.policy_aliases,
@@ -223,7 +229,7 @@ class DAVNavPPO(RecurrentPPO):
             env,
             learning_rate=learning_rate,
             n_steps=n_steps,
-            batch_size=batch_size,  # type: ignore[arg-type]
+            batch_size=batch_size,
             n_epochs=n_epochs,
             gamma=gamma,
             gae_lambda=gae_lambda,
@@ -391,7 +397,7 @@ class DAVNavPPO(RecurrentPPO):
                 losses["cloning_loss"] = -th.mean(log_prob_oracle[known])
                 loss = loss + weight * losses["cloning_loss"]
                 with th.no_grad():
-                    chosen = distribution.distribution.probs.argmax(dim=-1)  # type: ignore[attr-defined]
+                    chosen = distribution.distribution.probs.argmax(dim=-1)  # type: ignore[union-attr]
                     losses["oracle_agreement"] = th.mean((chosen == oracle).float()[known])
         losses["loss"] = loss
 

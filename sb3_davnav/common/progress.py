@@ -30,7 +30,7 @@ def progress_bar(iterable: Any = None, **kwargs: Any) -> Any:
     if kwargs.get("disable") or _is_terminal(stream):
         return tqdm(iterable, **kwargs)
 
-    class LineTqdm(tqdm):  # type: ignore[misc, valid-type]
+    class LineTqdm(tqdm):
         def display(self, msg: str | None = None, pos: int | None = None) -> bool:
             self.fp.write((self.__str__() if msg is None else msg).strip("\r") + "\n")
             self.fp.flush()

@@ -62,7 +62,7 @@ class SyntheticNavEnv(gym.Env):
         self.episode_length = episode_length
         self.invalid_fraction = invalid_fraction
         self.truncate_probability = truncate_probability
-        boxes: dict[str, spaces.Box] = {
+        boxes: dict[str, spaces.Space] = {
             "depth": spaces.Box(0.0, 1.0, (depth_size, depth_size, 1), np.float32),
             "spectrogram": spaces.Box(0.0, 10.0, spectrogram_shape, np.float32),
         }
@@ -74,7 +74,7 @@ class SyntheticNavEnv(gym.Env):
         self.n_actions = 4 if side is None else side * side
         if side is not None and action_mask:
             boxes["action_mask"] = spaces.Box(0.0, 1.0, (self.n_actions,), np.float32)
-        self.observation_space = spaces.Dict(boxes)
+        self.observation_space: spaces.Dict = spaces.Dict(boxes)
         self.action_space = spaces.Discrete(self.n_actions)
         self.invalid_actions = 0
         self.actions_taken = 0
@@ -85,6 +85,7 @@ class SyntheticNavEnv(gym.Env):
     def _observation(self) -> dict[str, np.ndarray]:
         obs = {}
         for key, box in self.observation_space.spaces.items():
+            assert isinstance(box, spaces.Box)
             if key == "action_mask":
                 mask = (self.np_random.random(self.n_actions) >= self.invalid_fraction).astype(np.float32)
                 mask[self.n_actions // 2] = 1.0  # STOP is always possible

@@ -157,14 +157,15 @@ def floorplan_to_arrays(plan: FloorPlan) -> dict[str, np.ndarray]:
 def floorplan_from_arrays(a: dict[str, np.ndarray]) -> FloorPlan:
     """Rebuild a :class:`FloorPlan` from :func:`floorplan_to_arrays`' output."""
     rooms = tuple(
-        Room(*map(float, r), kind=str(k)) for r, k in zip(a["rooms"], a["room_kinds"])
+        Room(*map(float, r), kind=str(k))  # type: ignore[misc, arg-type]
+        for r, k in zip(a["rooms"], a["room_kinds"])
     )
     doors = tuple(
-        Doorway(*map(float, d), rooms=(int(r[0]), int(r[1])))
+        Doorway(*map(float, d), rooms=(int(r[0]), int(r[1])))  # type: ignore[misc, arg-type]
         for d, r in zip(a["doorways"], a["doorway_rooms"])
     )
     furniture = tuple(
-        Furniture(*map(float, f[:4]), height=float(f[4]), kind=str(k))
+        Furniture(*map(float, f[:4]), height=float(f[4]), kind=str(k))  # type: ignore[misc, arg-type]
         for f, k in zip(a["furniture"], a["furniture_kinds"])
     )
     ceiling, width, length, seed = a["scalars"].tolist()
@@ -198,7 +199,7 @@ def write_npz_atomic(path: Path, arrays: dict[str, np.ndarray]) -> None:
     payload = dict(arrays)
     payload["checksum"] = np.array(_checksum(arrays))
     buf = io.BytesIO()
-    np.savez_compressed(buf, **payload)
+    np.savez_compressed(buf, **payload)  # type: ignore[arg-type]
     with atomic_open(path, sync=True) as f:
         f.write(buf.getvalue())
 

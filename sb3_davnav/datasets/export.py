@@ -218,7 +218,7 @@ def export_soundspaces(
             if not names_for_split:
                 raise ValueError(f"sounds must not be empty (split {split!r})")
             rng = np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(split.encode())]))
-            episodes = []
+            episodes: list = []
             for index in range(reader.count(split)):
                 for _ in range(int(episodes_per_scene)):
                     episodes.append(

@@ -130,7 +130,7 @@ class SoundSpacesScene(Scene):
         p = np.asarray(points, dtype=np.float64)
         return np.stack([p[..., 0] - self.origin[0], -p[..., 2] - self.origin[1]], axis=-1)
 
-    def node_from_habitat(self, point: Sequence[float]) -> int:
+    def node_from_habitat(self, point: Sequence[float] | np.ndarray) -> int:
         """The node nearest to a Habitat point (x, y, z) (m), in 3-D (floors stay apart)."""
         p = np.asarray(point, dtype=np.float64).reshape(3)
         return int(np.argmin(np.linalg.norm(self.habitat_points - p, axis=1)))
@@ -352,12 +352,12 @@ class SoundSpacesSource(SceneSource):
             index_file = split_dir / f"{split_dir.name}.json.gz"
             if not index_file.is_file():
                 continue
-            names = {self._scene_name_of(str(ep.get("scene_id", "")), known, index_file)
+            found = {self._scene_name_of(str(ep.get("scene_id", "")), known, index_file)
                      for ep in read_json_gz(index_file)["episodes"]}
             content = split_dir / "content"
             if content.is_dir():
-                names |= {p.name[: -len(".json.gz")] for p in content.glob("*.json.gz")}
-            out[split_dir.name] = sorted(names)
+                found |= {p.name[: -len(".json.gz")] for p in content.glob("*.json.gz")}
+            out[split_dir.name] = sorted(found)
         if not out:
             raise DataError(f"{folder} holds no <split>/<split>.json.gz: pass splits={{...}} explicitly")
         return out

@@ -186,18 +186,21 @@ class AudioGoalEnv(gym.Env):
         check_int("max_episode_steps (primitive steps)", max_episode_steps, 1, MAX_EPISODE_STEPS)
         if render_mode is not None:
             check_choice("render_mode", render_mode, self.metadata["render_modes"])
+        scenario_config: ScenarioConfig | None
         if complex_scenarios is True:
-            complex_scenarios = ScenarioConfig()
+            scenario_config = ScenarioConfig()
         elif complex_scenarios is False or complex_scenarios is None:
-            complex_scenarios = None
-        elif not isinstance(complex_scenarios, ScenarioConfig):
+            scenario_config = None
+        elif isinstance(complex_scenarios, ScenarioConfig):
+            scenario_config = complex_scenarios
+        else:
             raise ValueError(
                 f"complex_scenarios must be a bool or a ScenarioConfig, got {complex_scenarios!r}"
             )
         self.dynamic = bool(dynamic)
         self.dynamic_fraction = float(dynamic_fraction)
         self.move_probability = float(move_probability)
-        self.scenario_config: ScenarioConfig | None = complex_scenarios
+        self.scenario_config = scenario_config
         self.max_episode_steps = int(max_episode_steps)
         self.reward_scale = check_number("reward_scale", reward_scale)
         self.slack_reward = check_number("slack_reward", slack_reward)

@@ -220,7 +220,7 @@ class _AllocentricMap:
         self.map_size = check_int(f"{self._name}.map_size_cells", map_size_cells, 1)
         self.cell_size = check_positive(f"{self._name}.cell_size", cell_size)
         self.origin_xy = check_point(f"{self._name}.origin_xy", origin_xy)
-        self._map = np.zeros((self.map_size, self.map_size, channels), dtype=dtype)
+        self._map: np.ndarray = np.zeros((self.map_size, self.map_size, channels), dtype=dtype)
 
     @property
     def grid(self) -> np.ndarray:
@@ -259,8 +259,8 @@ class _AllocentricMap:
 
     def _agent_cell(self, agent_xy: Sequence[float]) -> tuple[int, int]:
         x, y = check_point("agent_xy", agent_xy)
-        iy, ix = self.cell_of(np.array([x, y]))
-        iy, ix = int(iy), int(ix)
+        cell_y, cell_x = self.cell_of(np.array([x, y]))
+        iy, ix = int(cell_y), int(cell_x)
         if not (0 <= iy < self.map_size and 0 <= ix < self.map_size):
             lo = self.origin_xy
             hi = (lo[0] + self.map_size * self.cell_size, lo[1] + self.map_size * self.cell_size)
@@ -393,6 +393,7 @@ class GeometricMapper(_AllocentricMap):
         if q is not None:
             # Collapse the points onto the (small) ego map first, then paste its cells.
             if ego is None:
+                assert depth is not None  # checked above
                 ego = self.projector.ego_map(depth)
             ego = ego.reshape(-1, 2)
             cells = np.flatnonzero(ego[:, 1])
@@ -401,6 +402,7 @@ class GeometricMapper(_AllocentricMap):
             ty = iy + d_iy[cells]
             tx = ix + d_ix[cells]
         else:
+            assert depth is not None  # checked above
             ahead_m, right_m, obstacle = self.projector.points(depth)
             theta = math.radians(float(heading_deg))
             fx, fy = math.cos(theta), math.sin(theta)

@@ -98,9 +98,10 @@ def waypoint_oracle_action(lattice: WaypointLattice, env: NavigationState) -> in
     mask = lattice.action_mask()
     to_goal = scene.hops[env.source.node]
     here = to_goal[env.agent_node]
-    best, best_key = None, None
-    for a in np.flatnonzero(mask):
-        a = int(a)
+    best: int | None = None
+    best_key = None
+    for index in np.flatnonzero(mask):
+        a = int(index)
         if a == lattice.stop_index:
             continue
         ahead, right = lattice.waypoint_offset(a)
@@ -129,7 +130,7 @@ def waypoint_oracle_action(lattice: WaypointLattice, env: NavigationState) -> in
     if best is not None:
         return best
     # No clean straight run is open: take the unmasked waypoint nearest the source.
-    candidates = [int(a) for a in np.flatnonzero(mask) if a != lattice.stop_index]
+    candidates = [int(a) for a in np.flatnonzero(mask) if int(a) != lattice.stop_index]
 
     def remaining(a: int) -> int:
         node = scene.node_at(*((np.array(lattice.waypoint_cell(a)) + 0.5) * scene.grid_size))

@@ -220,7 +220,8 @@ class LatticePlanner:
         ends. Returns ``(steps taken, summed reward, terminated, truncated, last info)``;
         a forward move that collides closes that edge for the rest of the episode."""
         base = self.base
-        reward, terminated, truncated, info = 0.0, False, False, {}
+        reward, terminated, truncated = 0.0, False, False
+        info: dict = {}
         taken = 0
         for _ in range(max_steps):
             ci, cj = (int(v) for v in base.scene.cells[base.agent_node])

@@ -54,6 +54,14 @@ MAX_ACOUSTIC_MAP_SIZE = 128
 MAX_WAYPOINT_GRID = 31
 
 
+def _dict_space(env: gym.Env) -> spaces.Dict:
+    """``env``'s observation space, which these wrappers extend: a Dict."""
+    space = env.observation_space
+    if not isinstance(space, spaces.Dict):
+        raise ValueError(f"these wrappers need a Dict observation space, got {space}")
+    return space
+
+
 class _ObservationAdder(gym.Wrapper):
     """A wrapper that adds one key to the Dict observation."""
 
@@ -91,7 +99,7 @@ class GeometricMapObservation(_ObservationAdder):
         self.map_size = check_int("map_size (cells of 0.1 m)", map_size, 8, MAX_MAP_SIZE)
         self._maps = geometric_mapper(env)
         self.observation_space = spaces.Dict(
-            {**env.observation_space.spaces, self.key: spaces.Box(0.0, 1.0, (map_size, map_size, 2), np.float32)}
+            {**_dict_space(env).spaces, self.key: spaces.Box(0.0, 1.0, (map_size, map_size, 2), np.float32)}
         )
 
     def _extra(self) -> np.ndarray:
@@ -114,7 +122,7 @@ class AcousticMapObservation(_ObservationAdder):
         self._scene_name: str | None = None
         self.observation_space = spaces.Dict(
             {
-                **env.observation_space.spaces,
+                **_dict_space(env).spaces,
                 self.key: spaces.Box(0.0, ACOUSTIC_MAP_HIGH, (map_size, map_size, 1), np.float32),
             }
         )
@@ -161,7 +169,7 @@ class WaypointActions(gym.Wrapper):
         self._planner = LatticePlanner(self._base_env, self._maps, radius=grid // 2 + 4)
         self.action_space = spaces.Discrete(grid * grid)
         self.observation_space = spaces.Dict(
-            {**env.observation_space.spaces, "action_mask": spaces.Box(0.0, 1.0, (grid * grid,), np.float32)}
+            {**_dict_space(env).spaces, "action_mask": spaces.Box(0.0, 1.0, (grid * grid,), np.float32)}
         )
 
     # ------------------------------------------------------------- geometry

@@ -21,6 +21,7 @@ raw form the level and the left-right differences the agent must read are squeez
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import torch as th
 from gymnasium import spaces
@@ -139,6 +140,9 @@ class _MultiEncoderExtractor(BaseFeaturesExtractor):
     encoder, in training and evaluation alike: the control that tells how much a model owes to what it hears.
     """
 
+    # ConvEncoder or SpectrumEncoder: both give mirror_decoder().
+    audio_encoder: Any
+
     def __init__(
         self,
         observation_space: spaces.Dict,
@@ -181,7 +185,8 @@ class _MultiEncoderExtractor(BaseFeaturesExtractor):
 
     def _finish(self, names: list[str], dims: list[int]) -> None:
         if self.mask_features:
-            names, dims = [*names, ACTION_MASK], [*dims, int(self._observation_space[ACTION_MASK].shape[0])]
+            mask_size = int(self._observation_space[ACTION_MASK].shape[0])  # type: ignore[index]
+            names, dims = [*names, ACTION_MASK], [*dims, mask_size]
         self._features_dim = sum(dims)
         start = 0
         self.feature_slices: dict[str, slice] = {}

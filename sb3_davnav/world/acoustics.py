@@ -394,7 +394,7 @@ class BinauralRIRModel:
         routes: list[list[tuple[int, int]]] = []  # [(door, room entered), ...]
         frontier: list[list[tuple[int, int]]] = [[]]
         for _ in range(self.max_doors):
-            grown = []
+            grown: list[list[tuple[int, int]]] = []
             for route in frontier:
                 here = route[-1][1] if route else a
                 visited = {a} | {room for _, room in route}
