@@ -6,6 +6,8 @@ Importing the package registers the Gymnasium ids ``AudioGoal-v0`` and
 (``DAVNav-Small-Dynamic-v0``...; see :mod:`sb3_davnav.envs`).
 """
 
+from typing import TYPE_CHECKING, Any
+
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource, load_scene
 from sb3_davnav.envs import AudioGoalEnv, make_audiogoal, register_envs
@@ -29,20 +31,48 @@ _LAZY = {
     "NavigationMetricsCallback": "sb3_davnav.callbacks",
     "NavigationEvalCallback": "sb3_davnav.callbacks",
     "UpdateCheckpointCallback": "sb3_davnav.callbacks",
+    "NavigationProgressCallback": "sb3_davnav.callbacks",
+    "StartDistanceCurriculum": "sb3_davnav.callbacks",
+    "CloneOracleCallback": "sb3_davnav.callbacks",
     "EnvConfig": "sb3_davnav.model_kinds",
     "Condition": "sb3_davnav.model_kinds",
     "env_config_for": "sb3_davnav.model_kinds",
     "AgentSpec": "sb3_davnav.evaluation",
     "evaluate": "sb3_davnav.evaluation",
     "markdown_tables": "sb3_davnav.evaluation",
+    "write_results": "sb3_davnav.evaluation",
     "save_model": "sb3_davnav.model_files",
     "load_model": "sb3_davnav.model_files",
     "read_env_config": "sb3_davnav.model_files",
     "SoundBank": "sb3_davnav.world.sounds",
 }
 
+if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs (not run)
+    from sb3_davnav.algorithms import DAVNavPPO
+    from sb3_davnav.callbacks import (
+        CloneOracleCallback,
+        NavigationEvalCallback,
+        NavigationMetricsCallback,
+        NavigationProgressCallback,
+        StartDistanceCurriculum,
+        UpdateCheckpointCallback,
+    )
+    from sb3_davnav.evaluation import AgentSpec, evaluate, markdown_tables, write_results
+    from sb3_davnav.model_files import load_model, read_env_config, save_model
+    from sb3_davnav.model_kinds import Condition, EnvConfig, env_config_for
+    from sb3_davnav.policies import (
+        AVNavExtractor,
+        AVNavPolicy,
+        AVWaNExtractor,
+        AVWaNPolicy,
+        DAVNavExtractor,
+        DAVNavPolicy,
+        GRUPolicy,
+    )
+    from sb3_davnav.world.sounds import SoundBank
 
-def __getattr__(name: str):
+
+def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module 'sb3_davnav' has no attribute {name!r}")
@@ -56,6 +86,8 @@ def __getattr__(name: str):
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_LAZY))
 
+
+# Listed in full (not built from _LAZY) so that linters and type checkers read it.
 __all__ = [
     "FAMILIES",
     "AudioGoalEnv",
@@ -66,5 +98,29 @@ __all__ = [
     "make_audiogoal",
     "register_envs",
     "__version__",
-    *_LAZY,
+    "AVNavPolicy",
+    "AVWaNPolicy",
+    "DAVNavPolicy",
+    "GRUPolicy",
+    "AVNavExtractor",
+    "AVWaNExtractor",
+    "DAVNavExtractor",
+    "DAVNavPPO",
+    "NavigationMetricsCallback",
+    "NavigationEvalCallback",
+    "UpdateCheckpointCallback",
+    "NavigationProgressCallback",
+    "StartDistanceCurriculum",
+    "CloneOracleCallback",
+    "EnvConfig",
+    "Condition",
+    "env_config_for",
+    "AgentSpec",
+    "evaluate",
+    "markdown_tables",
+    "write_results",
+    "save_model",
+    "load_model",
+    "read_env_config",
+    "SoundBank",
 ]

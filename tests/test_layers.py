@@ -62,11 +62,31 @@ def _layer(module: str) -> int:
     return found
 
 
+def _is_type_checking(node: ast.AST) -> bool:
+    test = node.test if isinstance(node, ast.If) else None
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
+
+
+def _run_nodes(tree: ast.AST):
+    """Every node of ``tree`` but those under ``if TYPE_CHECKING:`` (never run)."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        yield node
+        if _is_type_checking(node):
+            stack.extend(node.orelse)  # type: ignore[attr-defined]
+            continue
+        stack.extend(ast.iter_child_nodes(node))
+
+
 def _imports(module: str) -> set[str]:
-    """The package modules ``module`` imports, anywhere in its code (functions included)."""
+    """The package modules ``module`` imports when it runs, anywhere in its code (functions
+    included; ``if TYPE_CHECKING:`` blocks, which only type checkers read, left out)."""
     tree = ast.parse(MODULES[module].read_text(), filename=str(MODULES[module]))
     found: set[str] = set()
-    for node in ast.walk(tree):
+    for node in _run_nodes(tree):
         if isinstance(node, ast.Import):
             names = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -137,3 +157,19 @@ def test_every_lazily_exported_name_resolves():
         assert getattr(sb3_davnav, name) is not None, name
     assert sb3_davnav.DAVNavPPO.__module__ == "sb3_davnav.algorithms.ppo"
     assert set(sb3_davnav.__all__) >= set(sb3_davnav._LAZY)
+
+
+def test_type_checkers_see_every_lazily_exported_name():
+    tree = ast.parse(MODULES["sb3_davnav"].read_text())
+    seen = {
+        alias.asname or alias.name
+        for block in ast.walk(tree) if _is_type_checking(block)
+        for node in ast.walk(block) if isinstance(node, ast.ImportFrom)
+        for alias in node.names
+    }
+    import sb3_davnav
+
+    assert seen == set(sb3_davnav._LAZY)
+    for name in sb3_davnav._LAZY:
+        module = __import__(sb3_davnav._LAZY[name], fromlist=[name])
+        assert getattr(module, name) is getattr(sb3_davnav, name), name
