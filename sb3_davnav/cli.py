@@ -1,9 +1,11 @@
 """The ``sb3-davnav`` command line (also ``python -m sb3_davnav``): parsing only.
 
-Subcommands: ``scenes`` (list families and splits, draw a scene), ``bench`` (speed
-figures), ``train``, ``evaluate``, ``record`` and ``quickstart`` (the README's main job).
-Each one turns its flags into the library's own calls (:mod:`sb3_davnav.train`,
-:mod:`sb3_davnav.evaluation`, :mod:`sb3_davnav.record`). The flags take their help and
+Subcommands, each defined the same way (``_add_<name>`` adds its parser, ``_cmd_<name>``
+runs it): ``scenes`` (list families and splits, draw a scene), ``bench`` (speed figures,
+the learning benchmark), ``soak`` (a leak check), ``train``, ``evaluate``, ``record``,
+``quickstart`` (the README's main job) and ``tune`` (an Optuna sweep). Each one turns its
+flags into the library's own calls (:mod:`sb3_davnav.train`, :mod:`sb3_davnav.evaluation`,
+:mod:`sb3_davnav.record`, :mod:`sb3_davnav.tune`). The flags take their help and
 defaults from the config dataclasses' fields (:func:`add_field_option`): every default is
 written once, in the library; an option left out passes None on, and the dataclass fills
 its own default in.
@@ -330,6 +332,46 @@ def _add_agent_env_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, help="torch threads of this process")
 
 
+def _add_scenes(sub: Any) -> None:
+    p = sub.add_parser("scenes", help="list scene families and splits, or draw one scene as a PNG")
+    p.add_argument("--show", metavar="FAMILY/SPLIT/INDEX", help="draw this scene top-down")
+    p.add_argument("--output", "-o", help="PNG path (default FAMILY-SPLIT-INDEX.png)")
+    p.set_defaults(func=_cmd_scenes)
+
+
+def _add_bench(sub: Any) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="speed figures (depth, audio, env, train; all of them by default) or the learning benchmark",
+        description="Speed benchmarks, or 'learning': train the three models by the plan in "
+        "sb3_davnav/benchmarks/learning.yml (about 45 minutes a run), evaluate them and write docs/results.md.",
+    )
+    p.add_argument("what", nargs="?", default="all", choices=["all", "depth", "audio", "env", "train", "learning"])
+    p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run of the speed benchmarks)")
+    from sb3_davnav.benchmarks.learning import add_arguments
+
+    group = p.add_argument_group("learning", "options of 'bench learning'")
+    add_arguments(group)
+    p.set_defaults(func=_cmd_bench)
+
+
+def _add_soak(sub: Any) -> None:
+    p = sub.add_parser(
+        "soak",
+        help="many env steps in one process over many scenes, sounds and configurations, "
+        "printing resident memory and open files",
+        description="A leak check: random agents step envs of every configuration in turn (a new env every "
+        "--block steps); memory should stay flat once the caches have filled, and no file stays open.",
+    )
+    p.add_argument("--steps", type=int, default=1_000_000, help="env steps (decisions) in all (default 1,000,000)")
+    p.add_argument("--report-every", type=int, default=50_000, dest="report_every",
+                   help="print a line every N steps (default 50,000)")
+    p.add_argument("--block", type=int, default=2_000,
+                   help="steps per env before the next configuration (default 2,000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random agent and episodes (default 0)")
+    p.set_defaults(func=_cmd_soak)
+
+
 def _add_train(sub: Any) -> None:
     p = sub.add_parser(
         "train",
@@ -419,51 +461,13 @@ def _add_quickstart(sub: Any) -> None:
     p.set_defaults(func=_cmd_quickstart)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The parser of ``sb3-davnav`` and its subcommands."""
-    parser = argparse.ArgumentParser(
-        prog="sb3-davnav",
-        description="Audio-visual navigation toward static and moving sound sources (SB3).",
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from sb3_davnav import tune
 
-    p = sub.add_parser("scenes", help="list scene families and splits, or draw one scene as a PNG")
-    p.add_argument("--show", metavar="FAMILY/SPLIT/INDEX", help="draw this scene top-down")
-    p.add_argument("--output", "-o", help="PNG path (default FAMILY-SPLIT-INDEX.png)")
-    p.set_defaults(func=_cmd_scenes)
+    return tune.run_from_args(args)
 
-    p = sub.add_parser(
-        "bench",
-        help="speed figures (depth, audio, env, train; all of them by default) or the learning benchmark",
-        description="Speed benchmarks, or 'learning': train the three models by the plan in "
-        "sb3_davnav/benchmarks/learning.yml (about 45 minutes a run), evaluate them and write docs/results.md.",
-    )
-    p.add_argument("what", nargs="?", default="all", choices=["all", "depth", "audio", "env", "train", "learning"])
-    p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run of the speed benchmarks)")
-    from sb3_davnav.benchmarks.learning import add_arguments
 
-    group = p.add_argument_group("learning", "options of 'bench learning'")
-    add_arguments(group)  # type: ignore[arg-type]
-    p.set_defaults(func=_cmd_bench)
-
-    p = sub.add_parser(
-        "soak",
-        help="many env steps in one process over many scenes, sounds and configurations, "
-        "printing resident memory and open files",
-        description="A leak check: random agents step envs of every configuration in turn (a new env every "
-        "--block steps); memory should stay flat once the caches have filled, and no file stays open.",
-    )
-    p.add_argument("--steps", type=int, default=1_000_000, help="env steps (decisions) in all (default 1,000,000)")
-    p.add_argument("--report-every", type=int, default=50_000, dest="report_every",
-                   help="print a line every N steps (default 50,000)")
-    p.add_argument("--block", type=int, default=2_000,
-                   help="steps per env before the next configuration (default 2,000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random agent and episodes (default 0)")
-    p.set_defaults(func=_cmd_soak)
-
-    for add in (_add_train, _add_evaluate, _add_record, _add_quickstart):
-        add(sub)
-
+def _add_tune(sub: Any) -> None:
     from sb3_davnav import tune
 
     p = sub.add_parser(
@@ -474,7 +478,18 @@ def build_parser() -> argparse.ArgumentParser:
         "sqlite for one machine, postgresql://USER:PASSWORD@HOST/DB for many.",
     )
     tune.add_arguments(p)
-    p.set_defaults(func=tune.run_from_args)
+    p.set_defaults(func=_cmd_tune)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``sb3-davnav`` and its subcommands."""
+    parser = argparse.ArgumentParser(
+        prog="sb3-davnav",
+        description="Audio-visual navigation toward static and moving sound sources (SB3).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (_add_scenes, _add_bench, _add_soak, _add_train, _add_evaluate, _add_record, _add_quickstart, _add_tune):
+        add(sub)
     return parser
 
 
