@@ -12,8 +12,8 @@
 * :class:`Condition`: which episodes an agent is evaluated on (scene split, heard or unheard
   sounds, clean or complex audio); :meth:`EnvConfig.for_condition` applies one.
 
-(Named *model kinds*, not agents: :mod:`sb3_davnav.evaluation`'s agents are what acts in an
-episode - a loaded model or a baseline.)
+A model kind is what is trained; :mod:`sb3_davnav.evaluation`'s agents are what acts in an
+episode (a loaded model or a baseline).
 """
 
 from __future__ import annotations

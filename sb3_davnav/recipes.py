@@ -3,36 +3,14 @@
 The evaluated task is always the thesis's (STOP required, 500 primitive steps, its metrics,
 its fixed episode sets); a recipe only decides the training: PPO's settings, training-only
 env kwargs (reward shaping, the oracle's action in ``info``), options of the policy, a
-behaviour-cloning warm start and a curriculum. Two are named:
+cloning of the oracle first and a curriculum. Two are named: ``thesis`` (the thesis's
+settings exactly, for a GPU and 7.5M steps) and ``cpu`` (the default of ``sb3-davnav
+train``, the quickstart and ``zoo_configs/*_small.yml``: it learns the task in minutes on
+two CPU cores). What each piece of ``cpu`` is, and what it bought in the ablations:
+``docs/learning.md``.
 
-``thesis``
-    The thesis's settings exactly: RecurrentPPO with clip 0.1 and learning rate 2.5e-4
-    decaying to 0, 4 epochs of one minibatch over 150-step rollouts of 5 envs, entropy 0.02
-    (0.2 AV-Nav), the thesis's reward, the models as published (SB3's orthogonal
-    initialisation, the raw spectrogram). For a GPU and 7.5M steps.
-
-``cpu`` (the default of ``sb3-davnav train``, the quickstart and ``zoo_configs/*_small.yml``)
-    Learns the task in minutes on two CPU cores. Each piece, and what it bought, is in
-    ``docs/learning.md`` (the probe log is ``docs/probes.jsonl``):
-
-    - *behaviour cloning first*: the run records 20,000 decisions in its own envs, half of
-      them taken by the shortest-path oracle and half random open waypoints (so the data
-      also holds the way back from mistakes), and clones the oracle's action at every one
-      (12 epochs on sequences of 64 decisions); no PPO by default (``timesteps=0``);
-    - *audio the small networks can read*: the spectrogram on a log scale as mid (level)
-      and side (interaural level difference) channels, averaged over time per band and
-      through an MLP (``audio_encoder="spectrum"``), and the action mask as an input of the
-      recurrent core (the ablations found the raw spectrogram, ``audio_normalization="none"``,
-      better on two seeds, and the mask input worth nothing measurable; the recipe keeps
-      both until the learning benchmark is rerun without them);
-    - *SB3's orthogonal initialisation off*: its 0.01 gain on the action head scales every
-      gradient into the recurrent core and the encoders down a hundredfold at the start
-      (with it the cloning stalls near 47 % agreement and the policy never succeeds);
-    - *PPO, when asked for* (``--timesteps``): a constant learning rate of 1e-4 and clip 0.1,
-      128-step rollouts of 4 envs in two minibatches, entropy 0.01, a cloning term toward
-      the oracle's action on the agent's own states (``cloning_coef=1.0``) and a value
-      warm-up (``value_warmup=5``), so the first updates do not undo the cloning while the
-      value function is still untrained.
+    from sb3_davnav.recipes import recipe
+    recipe("cpu").hyperparams["learning_rate"]
 """
 
 from __future__ import annotations

@@ -30,7 +30,6 @@ __all__ = [
     "QUICKSTART_TIMESTEPS",
     "QUICKSTART_DECISIONS",
     "QUICKSTART_EVAL_EPISODES",
-    "CLONING_DEFAULTS",
     "VEC_ENVS",
     "TrainConfig",
     "TrainChoice",
@@ -40,16 +39,12 @@ __all__ = [
 ]
 
 THESIS_TIMESTEPS = 7_500_000  # 10k updates x 150 steps x 5 processes
-# Cloning the oracle before PPO (TrainConfig.cloning): the keys and defaults of
-# sb3_davnav.cloning.clone_oracle.
-CLONING_DEFAULTS = CLONING_DEFAULTS
-# PPO steps of the quickstart after it learned from the oracle: none by default (in the
-# minutes a CPU affords PPO lowered the cloned policy's success, docs/learning.md); the
-# whole quickstart, evaluation included, takes about 10 minutes on a 2-core CPU.
+# PPO steps of the quickstart after it cloned the oracle: none by default (in the time a
+# CPU affords, PPO lowered the cloned policy's success: docs/learning.md).
 QUICKSTART_TIMESTEPS = 0
 # The quickstart is the cpu recipe with 16,000 recorded decisions (not 20,000) and 5
-# validation episodes per split every 4 epochs, so that all of it, the final evaluation
-# included, stays within 15 minutes on 2 cores (docs/probes.jsonl, runs qs2 and qs3).
+# validation episodes per split every 4 epochs, so that it stays short on a 2-core CPU (its
+# measured wall time is in docs/learning.md).
 QUICKSTART_DECISIONS = 16_000
 QUICKSTART_EVAL_EPISODES = 5
 VEC_ENVS = ("subproc", "dummy")

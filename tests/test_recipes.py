@@ -4,8 +4,8 @@ thesis recipe is the thesis's settings exactly, and neither changes what is eval
 import pytest
 
 from sb3_davnav.model_kinds import Condition
-from sb3_davnav.recipes import RECIPES, recipe
-from sb3_davnav.run_config import CLONING_DEFAULTS, QuickstartConfig, TrainChoice, TrainConfig, train_config
+from sb3_davnav.recipes import CLONING_DEFAULTS, RECIPES, recipe
+from sb3_davnav.run_config import QuickstartConfig, TrainChoice, TrainConfig, train_config
 
 
 def test_the_cpu_recipe_is_the_default():

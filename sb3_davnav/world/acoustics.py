@@ -1,82 +1,14 @@
 """Binaural room impulse responses (BRIRs) of the embedded simulator.
 
-The model
----------
-:class:`BinauralRIRModel` is an image-source model of the real floor plan, written here for
-speed, plus a statistical late tail:
+:class:`BinauralRIRModel` is an image-source model of the real floor plan (direct sound
+when the line of sight holds, shoebox reflections in each room, paths through doorways,
+a near-field clamp at the head radius), plus a decorrelated Eyring late tail, every arrival
+through the HRIR pair of its direction (MIT KEMAR by default). The same inputs give the same
+RIR, bit for bit. Its geometry is :mod:`sb3_davnav.world.image_sources`'; what a listener
+hears (convolution, caches, spectrograms) is :mod:`sb3_davnav.world.hearing`'s.
 
-* **Direct sound** when the line of sight holds: the segment source -> receiver crosses no
-  wall segment of ``floorplan.walls``. Sources and ears are at 1.5 m.
-* **Early reflections in the same room**: rooms are axis-aligned boxes from the floor (z = 0)
-  to the ceiling, so each room's images are the shoebox lattice up to ``max_order``
-  reflections, floor and ceiling included. A wall's pressure reflection coefficient is
-  ``sqrt((1 - absorption) * solid)``, ``solid`` the fraction of that side that is wall rather
-  than doorway (an energy average: the opening is not located on the wall).
-* **Sound from other rooms through doorways**: a doorway's centre (at 1.5 m) acts as a
-  secondary source. A path runs source (or one of its images in its room, up to
-  ``door_order`` reflections) -> door centre -> [door centre of an intermediate room] ->
-  receiver (or via one of the door centre's images in the receiver's room, up to
-  ``door_order`` reflections), through at most ``max_doors`` doors. Each door bends the path
-  by an angle theta and attenuates it by ``door_bend_db * theta / 90 deg`` dB (a crude,
-  frequency-independent stand-in for diffraction around the jambs); spreading is 1 / (total
-  path length). When the line of sight runs through the same doors, the unreflected door path
-  is dropped: the direct sound replaces it.
-* **Near field**: spreading is clamped at ``MIN_DISTANCE``, the head radius (8.75 cm): a
-  source on the listener's node is as close to the ears as a source can be, about 13 dB
-  louder than one 0.5 m grid step away (median over sounds and headings; 11 dB at the tenth
-  percentile), the cue that tells
-  an agent it stands on the source.
-* **Late tail**: exponentially decaying white noise, independent per ear, at the Eyring RT60
-  of the room (volume, surface and mean absorption, open doorways counted as fully
-  absorbing). Its energy is the diffuse-field energy ``16 pi / R`` of the source's room
-  (``R = S a / (1 - a)`` the room constant), relative to a direct sound of amplitude 1 at 1 m,
-  times the steady-state coupling ``S_door / (S_door + A_next)`` of every doorway on the
-  best route to the receiver's room; it decays with the longer RT60 of the two rooms, fades in
-  over ``max_order`` mean free paths (where the images carry the energy) and starts with the
-  first arrival. The noise comes from two independent pools (one per ear) drawn once from
-  ``seed``; where each ear's segment starts is a hash of ``seed`` and the pair's coordinates
-  (mm), so the same inputs give the same RIR, bit for bit, and other pairs other noise.
-* **Ears**: every arrival goes through the HRIR pair of the nearest measured direction
-  (MIT KEMAR by default) at a whole-sample delay; the tail gets the diffuse-field level of the
-  HRIR set. The rendered RIR ends at the tail's -60 dB point or after ``rir_seconds``,
-  whichever comes first (a 2 ms fade-out when cut).
-
-Not modelled: transmission through walls (rooms with no doorway route are silent to each
-other), furniture, air absorption, frequency-dependent absorption and diffraction.
-
-Why not pyroomacoustics
------------------------
-Measured with ``python -m sb3_davnav.benchmarks.audio`` on this project's 2-core machine
-(shared, so two runs are quoted), one core, medians over 30 random node pairs, image sources
-to order 3 with floor and ceiling. pyroomacoustics ran its cheapest configuration: two
-omnidirectional microphones, no HRTFs, no late tail; this model renders both ears through
-KEMAR HRIRs with the tail:
-
-===============================================  ==================  =================
-plan (first generated home with >= 4 rooms)      pyroomacoustics     this model
-                                                 ``compute_rir``     (``rir``)
-===============================================  ==================  =================
-replica_like seed 0: 5 rooms, 13 walls, 44.1 kHz  1.8 - 4.9 ms        0.16 - 0.17 ms
-mp3d_like seed 0: 17 rooms, 45 walls, 16 kHz      11.5 - 11.6 ms      0.14 - 0.16 ms
-===============================================  ==================  =================
-
-pyroomacoustics also raised on 2 of the 30 pairs in both plans (receivers that see no image
-source, LCAV/pyroomacoustics #441), needed its inside-the-room test bypassed to accept a
-plan with interior walls, lets sound into another room only along a line of sight, and
-cannot combine HRTF directivities with its ray-traced tail. One uncached observation (RIR +
-convolution + spectrogram) may take about 4 ms at 44.1 kHz and 1.25 ms at 16 kHz in all:
-pyroomacoustics' RIR alone takes half to all of the first and nine times the second, so the
-model here was chosen. With it the whole
-uncached pipeline ran at 400 - 450 per second at 44.1 kHz and 1020 - 1080 per second at
-16 kHz; cached look-ups at over 400,000 per second.
-
-Layout
-------
-This module is the model itself, one concept in one class (about 500 lines of set-up,
-path finding, arrivals and rendering that share the model's precomputed tables), so it is
-longer than the package's other modules. The image-source and doorway-path geometry it
-builds on is in :mod:`sb3_davnav.world.image_sources`; what a listener hears (convolution,
-caches, spectrograms) in :mod:`sb3_davnav.world.hearing`.
+The model in full, what it leaves out, and why it is not pyroomacoustics (with the timings):
+``docs/design.md``, "The acoustic model".
 """
 
 from __future__ import annotations

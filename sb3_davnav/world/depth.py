@@ -8,28 +8,8 @@ distance along the optical axis, not along the ray) in metres, clipped to
 ``[0, max_depth]`` and divided by ``max_depth``. Row 0 is the top of the image, column 0
 its left edge.
 
-How a frame is computed, and why it is fast
--------------------------------------------
-Every pixel ray is parametrised by its forward depth ``z``: the ray through column ``c``
-and row ``r`` is ``camera + z * (forward + u_c * right) + z * s_r * up``. With that
-parametrisation the depth of a hit *is* the parameter, and two facts make the image cheap:
-
-* The horizontal part of the ray depends on the column only, so walls (floor-to-ceiling
-  segments) and the footprints of furniture boxes are intersected once per column
-  (``resolution`` 2-D rays against all segments and boxes at once).
-* The vertical part depends on the row only: the floor is hit at ``z = -h_s / s_r``, the
-  ceiling at ``z = (H - h_s) / s_r`` and the top of a box of height ``h`` at
-  ``z = (h - h_s) / s_r``, whatever the column (``h_s`` the sensor height).
-
-A box is then a slab test in (column, row): the ray is inside the box's footprint for
-``z`` in ``[z_in, z_out]`` (per column) and below its top for ``z`` in ``[lo_r, hi_r]``
-(per row, precomputed per plan); it hits the box at ``max(z_in, lo_r)`` when that interval
-is not empty, on the side face or on the top face. The pixel's depth is the minimum over
-the nearest wall of its column, the floor or ceiling of its row, and the boxes its column
-ray crosses in front of that wall; only those boxes (a handful) enter the per-pixel work.
-Before any of this, walls and boxes wholly behind the camera, beside the view wedge or
-beyond ``max_depth`` are culled (exactly: they could not change a pixel), so the cost of a
-frame follows what is in view, not the size of the home.
+How a frame is computed (one ray per column, one per row, boxes as slab tests, culling) and
+why it is fast: ``docs/design.md``, "Depth by ray casting".
 """
 
 from __future__ import annotations
