@@ -65,7 +65,7 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
     cloning = json.loads((tmp_path / "runs" / "tiny-seed0" / "cloning.json").read_text())
     assert [p["epoch"] for p in cloning["validation_curve"]] == [1, 2]
     # Why the figures differ from the thesis's quotes the run's own agreement with the oracle.
-    assert f"imitates the oracle at {100 * cloning['agreement']:.0f} % agreement" in text
+    assert f"clones the oracle at {100 * cloning['agreement']:.0f} % agreement" in text
 
 
 def test_a_table_without_curves_plots_an_empty_figure_without_a_warning(tmp_path):

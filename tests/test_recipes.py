@@ -44,7 +44,7 @@ def test_the_evaluated_env_is_the_same_under_both_recipes():
     assert cpu.kwargs == thesis.kwargs and cpu.env_id == thesis.env_id
 
 
-def test_pretraining_settings_are_checked():
+def test_cloning_settings_are_checked():
     cfg = train_config()
     assert cfg.cloning_settings()["epochs"] == 12
     assert set(cfg.cloning_settings()) == set(CLONING_DEFAULTS)

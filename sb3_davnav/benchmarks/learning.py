@@ -257,11 +257,11 @@ def _gap_text(agreements: Sequence[float]) -> str:
     with the oracle on their recorded decisions."""
     found = sorted(a for a in agreements if a == a)  # NaN: a run without cloning
     if not found:
-        how = "imitates the oracle"
+        how = "clones the oracle"
     elif round(100 * found[0]) == round(100 * found[-1]):
-        how = f"imitates the oracle at {100 * found[0]:.0f} % agreement"
+        how = f"clones the oracle at {100 * found[0]:.0f} % agreement"
     else:
-        how = f"imitates the oracle at {100 * found[0]:.0f}-{100 * found[-1]:.0f} % agreement (by run)"
+        how = f"clones the oracle at {100 * found[0]:.0f}-{100 * found[-1]:.0f} % agreement (by run)"
     return (
         "The thesis trains the full models with PPO for 7.5M steps on the real Replica scenes and "
         "SoundSpaces sounds; these runs clone the shortest-path oracle into the small models for "
