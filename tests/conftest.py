@@ -133,3 +133,22 @@ def tiny_model(tmp_path_factory):
     log_dir = tmp_path_factory.mktemp("tiny_run")
     result = run_training(_tiny_run(), log_dir, progress=False)
     return result.model_path
+
+
+def _run_oracle(env, seed=None, options=None):
+    """Play one episode with the env's shortest-path oracle: (last obs, return, steps, last info)."""
+    obs, info = env.reset(seed=seed, options=options)
+    total, steps = 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(env.unwrapped.oracle_action())
+        total += reward
+        steps += 1
+        if terminated or truncated:
+            return obs, total, steps, info
+
+
+@pytest.fixture(scope="session")
+def run_oracle() -> Callable[..., Any]:
+    """Plays one episode with the raw oracle (``run_oracle(env, seed=..., options=...)``)."""
+    return _run_oracle
+

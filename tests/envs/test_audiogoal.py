@@ -1,4 +1,5 @@
-"""The AudioGoal environments: spaces, conformance, dynamics, rewards, metrics, episodes."""
+"""The AudioGoal environments: spaces, conformance, dynamics, rewards, metrics, episodes
+(the oracle is test_oracle.py's)."""
 
 from __future__ import annotations
 
@@ -13,17 +14,6 @@ from sb3_davnav.datasets.embedded import EmbeddedSceneSource
 from sb3_davnav.datasets.episodes import load_episodes, make_episode_set, save_episodes
 from sb3_davnav.envs import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT, AudioGoalEnv
 from sb3_davnav.envs.scenarios import ScenarioConfig, spec_augment
-
-
-def _run_oracle(env, seed=None, options=None):
-    obs, info = env.reset(seed=seed, options=options)
-    total, steps = 0.0, 0
-    while True:
-        obs, reward, terminated, truncated, info = env.step(env.unwrapped.oracle_action())
-        total += reward
-        steps += 1
-        if terminated or truncated:
-            return obs, total, steps, info
 
 
 @pytest.mark.parametrize(
@@ -115,29 +105,6 @@ def test_reward_is_slack_plus_scaled_progress_plus_success_bonus():
     assert info["success"] == 1.0 and info["is_success"] is True
 
 
-def test_oracle_succeeds_on_static_episodes_with_spl_one():
-    env = gym.make("AudioGoal-v0", scenes="replica_like")
-    for seed in range(5):
-        _, _, steps, info = _run_oracle(env, seed=seed)
-        assert info["success"] == 1.0
-        assert info["spl"] == pytest.approx(1.0)
-        assert info["dspl"] == pytest.approx(info["spl"]) and info["dsna"] == pytest.approx(info["sna"])
-        assert info["num_actions"] == steps
-        assert info["geodesic_start"] >= 4 * 0.5
-        assert 0.0 < info["sna"] <= 1.0
-
-
-def test_oracle_catches_moving_sources_with_dspl_in_unit_interval():
-    env = gym.make("DynamicAudioGoal-v0", scenes="replica_like", dynamic_fraction=1.0)
-    moved = 0
-    for seed in range(6):
-        _, _, steps, info = _run_oracle(env, seed=seed)
-        assert info["success"] == 1.0
-        assert 0.0 < info["dspl"] <= 1.0 and 0.0 < info["dsna"] <= 1.0
-        moved += len(env.unwrapped.source.trajectory) > 1
-    assert moved > 0, "sources move with probability 0.3 per step"
-
-
 def test_moving_source_follows_graph_edges_one_node_at_a_time():
     env = AudioGoalEnv("replica_like", dynamic=True, dynamic_fraction=1.0, move_probability=1.0)
     env.reset(seed=0)
@@ -181,7 +148,7 @@ def test_episode_sampling_respects_soundspaces_filters():
     assert np.mean(np.array(ratios) > 1.1) > 0.5
 
 
-def test_fixed_evaluation_sets_are_reproducible_and_round_trip_as_json_gz(tmp_path):
+def test_fixed_evaluation_sets_are_reproducible_and_round_trip_as_json_gz(tmp_path, run_oracle):
     source = EmbeddedSceneSource("replica_like")
     from sb3_davnav.world.sounds import SoundBank
 
@@ -197,8 +164,8 @@ def test_fixed_evaluation_sets_are_reproducible_and_round_trip_as_json_gz(tmp_pa
     assert loaded == a[:20]
     # Replaying a loaded episode gives the same metrics as the original.
     env = AudioGoalEnv("replica_like", split="val", sounds="unheard", dynamic=True, complex_scenarios=True)
-    m1 = _run_oracle(env, options={"episode": a[3]})[3]
-    m2 = _run_oracle(env, options={"episode": loaded[3]})[3]
+    m1 = run_oracle(env, options={"episode": a[3]})[3]
+    m2 = run_oracle(env, options={"episode": loaded[3]})[3]
     assert m1 == m2
 
 

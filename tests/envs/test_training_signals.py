@@ -2,7 +2,6 @@
 source stood when the agent moved, slack, success, wrong STOP), the start-distance range of
 sampled episodes and its curriculum, and the oracle's action in ``info``."""
 
-import gymnasium as gym
 import pytest
 
 import sb3_davnav  # noqa: F401
@@ -119,27 +118,6 @@ def test_the_curriculum_sets_the_range_on_every_training_env():
     curriculum.on_training_start({}, {})
     assert venv.get_attr("start_hops") == [(4, 5), (4, 5)]
     venv.close()
-
-
-def test_oracle_actions_are_the_oracles_and_only_where_asked():
-    env = gym.make(
-        "DynamicAudioGoal-v0", action_space="waypoints", maps=["geometric"], map_size=32, oracle_actions=True
-    )
-    obs, info = env.reset(seed=0)
-    for _ in range(30):
-        expected = env.get_wrapper_attr("oracle_action")()
-        assert info["oracle_action"] == expected
-        obs, _, terminated, truncated, info = env.step(expected)
-        if terminated or truncated:
-            assert info["success"]
-            break
-    plain = gym.make("AudioGoal-v0")
-    assert "oracle_action" not in plain.reset(seed=0)[1]
-    raw = gym.make("AudioGoal-v0", oracle_actions=True)
-    _, info = raw.reset(seed=0)
-    assert info["oracle_action"] == raw.unwrapped.oracle_action()
-    with pytest.raises(ValueError, match="continuous"):
-        gym.make("AudioGoal-v0", action_space="continuous", oracle_actions=True)
 
 
 def test_evaluation_envs_drop_the_training_only_kwargs():

@@ -1,4 +1,4 @@
-"""Maps and action spaces: conformance, the planner, the waypoint oracle, continuous actions."""
+"""Maps and action spaces: conformance, the planner, continuous actions (the waypoint oracle: test_oracle.py)."""
 
 from __future__ import annotations
 
@@ -45,22 +45,6 @@ def test_check_env_passes_for_raw_and_waypoint_forms(family, kwargs):
     if "acoustic" in kwargs["maps"]:
         assert obs["acoustic_map"].shape == (20, 20, 1)
         assert obs["acoustic_map"][10, 10, 0] > 0, "the agent's own cell holds what it hears"
-
-
-@pytest.mark.parametrize("grid", [3, 9])
-def test_waypoint_oracle_succeeds_with_near_optimal_spl(grid):
-    env = gym.make("AudioGoal-v0", action_space="waypoints", waypoint_grid=grid, maps=["geometric"])
-    spls = []
-    for seed in range(6):
-        env.reset(seed=seed)
-        while True:
-            action = env.get_wrapper_attr("oracle_action")()
-            obs, reward, terminated, truncated, info = env.step(action)
-            if terminated or truncated:
-                break
-        assert info["success"] == 1.0
-        spls.append(info["spl"])
-    assert min(spls) >= 0.95
 
 
 def test_waypoint_step_sums_primitive_rewards_and_counts_primitive_actions():
