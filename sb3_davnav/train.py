@@ -8,7 +8,7 @@ A training run lives in one folder (``log_dir``)::
     tb/DAVNavPPO_1/       TensorBoard logs: nav/, eval/, rollout/, train/ (+ eval images)
     checkpoints/          step_<timesteps>.zip after PPO updates (the newest three)
     best/best_model.zip   the best evaluated model
-    cloned.zip        the policy behaviour cloning gave, before PPO (recipes that clone)
+    cloned.zip            the policy behaviour cloning gave, before PPO (recipes that clone)
     final.zip             the trained model
     evaluation/           results.md (thesis layout), results.csv, episodes.json
 """
