@@ -35,7 +35,7 @@ import warnings
 from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -46,6 +46,9 @@ from sb3_davnav.datasets.episodes import MIN_START_HOPS
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.model_files import save_model, vecnormalize_path
 from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig
+
+if TYPE_CHECKING:
+    from sb3_contrib import RecurrentPPO
 
 __all__ = [
     "NAV_METRICS",
@@ -446,7 +449,7 @@ class CloneOracleCallback(BaseCallback):
         from sb3_davnav.cloning import clone_oracle
 
         self.summary = clone_oracle(
-            self.model, self.training_env, self.settings, eval_env, self.eval_episodes,
+            cast("RecurrentPPO", self.model), self.training_env, self.settings, eval_env, self.eval_episodes,
             seed=int(self.model.seed or 0), logger=self.logger, progress=self.verbose > 0,
         )
         # The recording stepped the envs: PPO starts from fresh episodes.

@@ -13,17 +13,21 @@ from __future__ import annotations
 
 import os
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig
+
+if TYPE_CHECKING:
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3.common.vec_env import VecEnv
 
 __all__ = ["clone_oracle"]
 
 
 def clone_oracle(
-    model: Any,
-    venv: Any,
+    model: RecurrentPPO,
+    venv: VecEnv,
     settings: dict | None = None,
     eval_env: EnvConfig | None = None,
     eval_episodes: int = 10,

@@ -30,7 +30,7 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -62,6 +62,10 @@ from sb3_davnav.model_kinds import (
     env_config_for,
     task_env_id,
 )
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.vec_env import VecNormalize
 
 __all__ = [
     "BASELINES",
@@ -125,7 +129,9 @@ class ModelAgent:
     reset at each episode's start (``episode_start``). ``obs_normalizer``: the VecNormalize
     the model was trained behind (its ``normalize_obs`` is applied to each observation)."""
 
-    def __init__(self, model: Any, deterministic: bool = True, obs_normalizer: Any = None) -> None:
+    def __init__(
+        self, model: BaseAlgorithm, deterministic: bool = True, obs_normalizer: VecNormalize | None = None
+    ) -> None:
         self.model = model
         self.deterministic = deterministic
         self.obs_normalizer = obs_normalizer
@@ -137,7 +143,7 @@ class ModelAgent:
 
     def act(self, observation: dict, env: gym.Env) -> Any:
         if self.obs_normalizer is not None:
-            observation = self.obs_normalizer.normalize_obs(observation)
+            observation = self.obs_normalizer.normalize_obs(observation)  # type: ignore[assignment]
         action, self._state = self.model.predict(
             observation, state=self._state, episode_start=np.array([self._start]), deterministic=self.deterministic
         )

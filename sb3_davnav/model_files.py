@@ -35,7 +35,7 @@ import os
 import pickletools
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
@@ -43,6 +43,11 @@ from sb3_davnav.common.errors import ModelFileError, UntrustedModelFileError
 from sb3_davnav.common.files import atomic_path
 from sb3_davnav.model_kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig, task_of
 from sb3_davnav.zoo import read_run_config, run_vecnormalize
+
+if TYPE_CHECKING:
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.vec_env import VecNormalize
 
 __all__ = [
     "METADATA_ENTRY",
@@ -65,7 +70,7 @@ _SCHEDULES = ("learning_rate", "lr_schedule", "clip_range", "clip_range_vf", "cl
 VECNORMALIZE_FILE = "vecnormalize.pkl"
 
 
-def save_model(model: Any, path: str | os.PathLike, metadata: dict | None = None) -> Path:
+def save_model(model: BaseAlgorithm, path: str | os.PathLike, metadata: dict | None = None) -> Path:
     """``model.save`` to ``path`` (a ``.zip``) with ``metadata`` stored in the zip as
     ``sb3_davnav.json``; written to a temporary file and renamed, so an interruption never
     leaves a partial model file. A model trained behind VecNormalize gets its statistics
@@ -81,7 +86,7 @@ def save_model(model: Any, path: str | os.PathLike, metadata: dict | None = None
     normalizer = model.get_vec_normalize_env() if hasattr(model, "get_vec_normalize_env") else None
     if normalizer is not None:
         with atomic_path(vecnormalize_path(path), suffix=".pkl") as tmp:
-            normalizer.save(tmp)
+            normalizer.save(tmp)  # type: ignore[arg-type]  # a path
     return path
 
 
@@ -304,7 +309,7 @@ def load_model(
     env: Any = None,
     hyperparams: dict | None = None,
     **kwargs: Any,
-) -> Any:
+) -> RecurrentPPO:
     """Load a RecurrentPPO or DAVNavPPO model file without unpickling anything.
 
     Without ``for_training`` the learning-rate and clip schedules are constants, so that
@@ -402,7 +407,7 @@ def _describe_space(space: gym.spaces.Space) -> str:
     return str(space)
 
 
-def check_model_fits_env(model: Any, env: gym.Env, name: str = "the model") -> None:
+def check_model_fits_env(model: BaseAlgorithm, env: gym.Env, name: str = "the model") -> None:
     """Raise :class:`ModelFileError` when ``model`` cannot act in ``env`` (other observation
     keys or shapes, or another action space)."""
     obs_model, obs_env = model.observation_space, env.observation_space
@@ -436,7 +441,7 @@ _VECNORMALIZE_GLOBALS = frozenset(
 )
 
 
-def load_obs_normalizer(model_path: str | os.PathLike) -> Any:
+def load_obs_normalizer(model_path: str | os.PathLike) -> VecNormalize | None:
     """The VecNormalize statistics of a model: :func:`save_model`'s beside it, or its rl-zoo
     run's (:func:`sb3_davnav.zoo.run_vecnormalize`), frozen
     (``training=False``, no reward normalisation), whose ``normalize_obs`` gives the

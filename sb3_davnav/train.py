@@ -22,7 +22,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sb3_davnav.common.errors import InputError, ModelFileError, UntrustedModelFileError, first_line
 from sb3_davnav.common.files import remove_partial_files, write_text_atomic
@@ -42,6 +42,12 @@ from sb3_davnav.zoo import (
     wrapper_from_spec,
 )
 
+if TYPE_CHECKING:
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3.common.vec_env import VecEnv
+
+    from sb3_davnav.algorithms.ppo import DAVNavPPO
+
 __all__ = [
     "TrainResult",
     "make_training_env",
@@ -58,7 +64,7 @@ CLONED = "cloned.zip"  # the policy behaviour cloning gave, in the run's folder
 
 
 # ---------------------------------------------------------------------------- building a run
-def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = None) -> Any:
+def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = None) -> VecEnv:
     """The VecEnv of a run (``cfg.n_envs`` envs, SubprocVecEnv or DummyVecEnv), behind
     VecNormalize when ``cfg.normalize`` asks for it (with the statistics saved beside the
     model ``resume_from``, when it has them)."""
@@ -76,7 +82,7 @@ def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = No
     return VecNormalize(env, **normalize_kwargs(cfg.normalize, env.observation_space, cfg.source, gamma))
 
 
-def build_model(cfg: TrainConfig, env: Any, tb_dir: Path) -> Any:
+def build_model(cfg: TrainConfig, env: VecEnv, tb_dir: Path) -> DAVNavPPO:
     """A new DAVNavPPO for ``cfg`` (thesis PPO defaults, then ``cfg.hyperparams``)."""
     from sb3_davnav.algorithms import DAVNavPPO
 
@@ -173,7 +179,7 @@ def _resume_points(log_dir: Path) -> list[Path]:
     return [path for _, path in sorted(found, key=lambda item: item[0], reverse=True)]
 
 
-def _resume(cfg: TrainConfig, log_dir: Path, tb_dir: Path, trust: bool) -> tuple[Any, Any, Path] | None:
+def _resume(cfg: TrainConfig, log_dir: Path, tb_dir: Path, trust: bool) -> tuple[RecurrentPPO, VecEnv, Path] | None:
     """(model, training env, file) of the newest saved state of the run that can be loaded;
     a damaged newer file is skipped, and said so. None when the run saved nothing yet."""
     points = _resume_points(log_dir)
@@ -333,7 +339,7 @@ def run_training(
     return TrainResult(log_dir, model_path, tb_runs[-1] if tb_runs else tb_dir, results, tables, seconds)
 
 
-def _clone(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: dict, progress: bool) -> Path:
+def _clone(cfg: TrainConfig, model: RecurrentPPO, env: VecEnv, log_dir: Path, metadata: dict, progress: bool) -> Path:
     """Cloning the oracle before PPO (:func:`sb3_davnav.cloning.clone_oracle`,
     in ``cfg.cloning``'s rounds; each round evaluated on ``eval_episodes`` validation
     episodes per sound split, TensorBoard in ``tb/cloning``). The result is saved as

@@ -31,6 +31,7 @@ from typing import Any, cast
 
 import numpy as np
 import torch as th
+from sb3_contrib import RecurrentPPO
 from sb3_contrib.common.recurrent.type_aliases import RNNStates
 from stable_baselines3.common.vec_env import VecEnv
 
@@ -170,7 +171,7 @@ def _chunks(episodes: list[np.ndarray], length: int) -> list[np.ndarray]:
 
 
 def behaviour_clone(
-    model: Any,
+    model: RecurrentPPO,
     demos: Demonstrations,
     epochs: int = 10,
     sequences_per_batch: int = 16,
@@ -204,7 +205,8 @@ def behaviour_clone(
     for group in optimizer.param_groups:
         group["lr"] = learning_rate
     rng = np.random.default_rng(seed)
-    hidden_shape = (policy.lstm_actor.num_layers, policy.lstm_actor.hidden_size)
+    core: Any = policy.lstm_actor  # the GRU (RecurrentPPO's name for the recurrent core)
+    hidden_shape = (core.num_layers, core.hidden_size)
     device = policy.device
     chunks = _chunks(demos.episodes, sequence_length)
     elsewhere = 0.0  # seconds spent in on_epoch
