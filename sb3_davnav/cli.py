@@ -1,15 +1,17 @@
 """The ``sb3-davnav`` command line (also ``python -m sb3_davnav``): parsing only.
 
-Subcommands: ``scenes`` (list families and splits, draw a scene), ``bench`` (speed
-figures), ``train``, ``evaluate``, ``record`` and ``quickstart`` (the README's main job).
-Each one turns its flags into the library's own calls (:mod:`sb3_davnav.train`,
-:mod:`sb3_davnav.evaluation`, :mod:`sb3_davnav.record`). The flags take their help and
+Subcommands, each defined the same way (``_add_<name>`` adds its parser, ``_cmd_<name>``
+runs it): ``scenes`` (list families and splits, draw a scene), ``bench`` (speed figures,
+the learning benchmark), ``soak`` (a leak check), ``train``, ``evaluate``, ``record``,
+``quickstart`` (the README's main job) and ``tune`` (an Optuna sweep). Each one turns its
+flags into the library's own calls (:mod:`sb3_davnav.train`, :mod:`sb3_davnav.evaluation`,
+:mod:`sb3_davnav.record`, :mod:`sb3_davnav.tune`). The flags take their help and
 defaults from the config dataclasses' fields (:func:`add_field_option`): every default is
 written once, in the library; an option left out passes None on, and the dataclass fills
 its own default in.
 
 A user error (bad argument, missing file, wrong model kind: any
-:class:`~sb3_davnav.errors.DAVNavError`) prints one line and exits 2.
+:class:`~sb3_davnav.common.errors.DAVNavError`) prints one line and exits 2.
 """
 
 from __future__ import annotations
@@ -19,14 +21,16 @@ import dataclasses
 import os
 import sys
 import typing
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from sb3_davnav.caching import DEFAULT_CACHE_MB
-from sb3_davnav.errors import DAVNavError, InputError, UsageError
+from sb3_davnav.common.caching import DEFAULT_CACHE_MB
+from sb3_davnav.common.errors import DAVNavError, InputError
+from sb3_davnav.common.files import check_writable
+from sb3_davnav.common.threads import set_threads, worker_count
+from sb3_davnav.common.validation import MAX_SEED, check_choice, check_device, check_int
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
-from sb3_davnav.files import check_writable
 from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config, resolve_model_path
 from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
 from sb3_davnav.recipes import RECIPES
@@ -40,7 +44,6 @@ from sb3_davnav.record import (
     record_episodes,
 )
 from sb3_davnav.run_config import QuickstartConfig, TrainChoice, TrainConfig, train_config, train_config_from_zoo
-from sb3_davnav.threads import set_threads, worker_count
 from sb3_davnav.train import (
     RESUME_OVERRIDES,
     default_log_dir,
@@ -49,9 +52,8 @@ from sb3_davnav.train import (
     resumed_config,
     run_training,
 )
-from sb3_davnav.validation import MAX_SEED, check_choice, check_device, check_int
 
-__all__ = ["main", "build_parser", "add_field_option", "UsageError"]
+__all__ = ["main", "build_parser", "add_field_option"]
 
 
 # ---------------------------------------------------------------------------- options from fields
@@ -63,7 +65,7 @@ def add_field_option(
     (or ``default_text``), its value type that of the default (a False default makes a
     flag). The option's own default is None, so a command passes on only what was given."""
     found = {f.name: f for f in dataclasses.fields(owner)}[name]
-    default = found.default if found.default is not dataclasses.MISSING else found.default_factory()
+    default = found.default if found.default is not dataclasses.MISSING else found.default_factory()  # type: ignore[operator]
     value_type = _value_type(owner, name)
     if value_type is bool:
         kwargs.setdefault("action", "store_true")
@@ -99,7 +101,7 @@ def _given(args: argparse.Namespace, names: Sequence[str]) -> dict[str, Any]:
 _FLAG_NAMES = {"complex_scenarios": "--complex"}
 
 
-def _flags(names: Sequence[str]) -> str:
+def _flags(names: Iterable[str]) -> str:
     return ", ".join(_FLAG_NAMES.get(name, f"--{name.replace('_', '-')}") for name in names)
 
 
@@ -158,7 +160,7 @@ def _cmd_soak(args: argparse.Namespace) -> int:
     check_int("--seed", args.seed, 0, MAX_SEED)
     check_int("--workers", args.workers, 1)
     if args.cache_mb is not None:
-        from sb3_davnav.caching import CACHE_MB_ENV, set_cache_budget
+        from sb3_davnav.common.caching import CACHE_MB_ENV, set_cache_budget
 
         set_cache_budget(args.cache_mb)
         os.environ[CACHE_MB_ENV] = str(args.cache_mb)  # the worker processes' too
@@ -171,33 +173,33 @@ _CHOICE_FLAGS = tuple(f.name for f in dataclasses.fields(TrainChoice))
 _RUN_FLAGS = ("timesteps", "n_envs", "vec_env", "device", "seed", "eval_freq", "eval_episodes", "save_freq",
               "final_episodes", "workers")
 # What --resume cannot change (the run's own settings).
-_PRETRAIN_FLAGS = ("pretrain_decisions", "pretrain_epochs")
+_CLONE_FLAGS = ("clone_decisions", "clone_epochs")
 _RESUME_FIXED = tuple(
-    name for name in (*_CHOICE_FLAGS, "config", *_RUN_FLAGS, *_PRETRAIN_FLAGS) if name not in RESUME_OVERRIDES
+    name for name in (*_CHOICE_FLAGS, "config", *_RUN_FLAGS, *_CLONE_FLAGS) if name not in RESUME_OVERRIDES
 )
 
 
 def _train_config_from_args(args: argparse.Namespace) -> TrainConfig:
     settings = _given(args, _RUN_FLAGS)
     if args.config is not None:
-        given = {**_given(args, _CHOICE_FLAGS), **_given(args, _PRETRAIN_FLAGS)}
+        given = {**_given(args, _CHOICE_FLAGS), **_given(args, _CLONE_FLAGS)}
         given.pop("task", None)  # --task picks the file's entry
         if given:
             raise InputError(f"{_flags(given)} cannot be combined with --config (the config file sets them)")
         return train_config_from_zoo(args.config, args.task, trust=args.trust_model_file, **settings)
     choice = _given(args, _CHOICE_FLAGS)
-    oracle = _given(args, _PRETRAIN_FLAGS)
+    oracle = _given(args, _CLONE_FLAGS)
     if oracle:
         how = get_recipe(choice.get("recipe", TrainChoice.recipe))
-        pretrain = {**how.pretrain}
-        if oracle.get("pretrain_decisions") == 0:
-            pretrain = {}
-        elif not pretrain:
-            raise InputError(f"the {how.name} recipe does not learn from the oracle: "
+        cloning = {**how.cloning}
+        if oracle.get("clone_decisions") == 0:
+            cloning = {}
+        elif not cloning:
+            raise InputError(f"the {how.name} recipe does not clone the oracle: "
                              f"{_flags(list(oracle))} need --recipe cpu")
         else:
-            pretrain.update({key.removeprefix("pretrain_"): value for key, value in oracle.items()})
-        settings["pretrain"] = pretrain
+            cloning.update({key.removeprefix("clone_"): value for key, value in oracle.items()})
+        settings["cloning"] = cloning
     return train_config(**choice, **settings)
 
 
@@ -242,7 +244,7 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
         names = [f.name for f in dataclasses.fields(QuickstartConfig)]
         cfg = QuickstartConfig(**_given(args, names)).train_config()
         log_dir = _new_log_dir(Path(args.log_dir) if args.log_dir else fresh_log_dir(Path("runs") / "quickstart"))
-    oracle = cfg.pretrain_settings()
+    oracle = cfg.cloning_settings()
     learning = f"clones the oracle on {oracle['decisions']:,} decisions, {oracle['epochs']} epochs" if oracle else ""
     ppo = f"{cfg.timesteps:,} PPO steps" if cfg.timesteps else ""
     print(f"quickstart: {cfg.label} on the dynamic task ({cfg.env.scenes}) "
@@ -266,7 +268,7 @@ def _resolve_agents(names: Sequence[str], args: argparse.Namespace) -> list[str]
     choice = "best" if getattr(args, "load_best", False) else None
     if getattr(args, "load_last_checkpoint", False):
         if choice:
-            raise UsageError("--load-best and --load-last-checkpoint exclude each other")
+            raise InputError("--load-best and --load-last-checkpoint exclude each other")
         choice = "last-checkpoint"
     out = []
     for name in names:
@@ -386,6 +388,51 @@ def _add_agent_env_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, help="torch threads of this process")
 
 
+def _add_scenes(sub: Any) -> None:
+    p = sub.add_parser("scenes", help="list scene families and splits, or draw one scene as a PNG")
+    p.add_argument("--show", metavar="FAMILY/SPLIT/INDEX", help="draw this scene top-down")
+    p.add_argument("--output", "-o", help="PNG path (default FAMILY-SPLIT-INDEX.png)")
+    p.set_defaults(func=_cmd_scenes)
+
+
+def _add_bench(sub: Any) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="speed figures (depth, audio, env, train; all of them by default) or the learning benchmark",
+        description="Speed benchmarks, or 'learning': train the three models by the plan in "
+        "sb3_davnav/benchmarks/learning.yml (about 45 minutes a run), evaluate them and write docs/results.md.",
+    )
+    p.add_argument("what", nargs="?", default="all", choices=["all", "depth", "audio", "env", "train", "learning"])
+    p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run of the speed benchmarks)")
+    from sb3_davnav.benchmarks.learning import add_arguments
+
+    group = p.add_argument_group("learning", "options of 'bench learning'")
+    add_arguments(group)
+    p.set_defaults(func=_cmd_bench)
+
+
+def _add_soak(sub: Any) -> None:
+    p = sub.add_parser(
+        "soak",
+        help="many env steps in one process over many scenes, sounds and configurations, "
+        "printing resident memory and open files",
+        description="A leak check: random agents step envs of every configuration in turn (a new env every "
+        "--block steps); memory should stay flat once the caches have filled, and no file stays open.",
+    )
+    p.add_argument("--steps", type=int, default=1_000_000, help="env steps (decisions) in all (default 1,000,000)")
+    p.add_argument("--report-every", type=int, default=50_000, dest="report_every",
+                   help="print a line every N steps (default 50,000)")
+    p.add_argument("--block", type=int, default=2_000,
+                   help="steps per env before the next configuration (default 2,000)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random agent and episodes (default 0)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="soak in N processes at once, as N env workers (SubprocVecEnv) would: RSS per worker")
+    p.add_argument("--cache-mb", type=float, dest="cache_mb",
+                   help="the cache budget per process, MiB (default: SB3_DAVNAV_CACHE_MB, else "
+                   f"{DEFAULT_CACHE_MB:g})")
+    p.set_defaults(func=_cmd_soak)
+
+
 def _add_train(sub: Any) -> None:
     p = sub.add_parser(
         "train",
@@ -400,11 +447,11 @@ def _add_train(sub: Any) -> None:
         "--config", help="an rl-zoo hyperparameter YAML (zoo_configs/*.yml) instead of --model/--profile/..."
     )
     cpu, thesis = RECIPES["cpu"], RECIPES["thesis"]
-    p.add_argument("--pretrain-decisions", type=int, dest="pretrain_decisions",
-                   help="decisions recorded for learning from the oracle before PPO; 0: none "
-                   f"(default the recipe's: cpu {cpu.pretrain['decisions']:,}, thesis none)")
-    p.add_argument("--pretrain-epochs", type=int, dest="pretrain_epochs",
-                   help=f"epochs of cloning the oracle (default the recipe's: cpu {cpu.pretrain['epochs']})")
+    p.add_argument("--clone-decisions", type=int, dest="clone_decisions",
+                   help="decisions recorded for cloning the oracle before PPO; 0: none "
+                   f"(default the recipe's: cpu {cpu.cloning['decisions']:,}, thesis none)")
+    p.add_argument("--clone-epochs", type=int, dest="clone_epochs",
+                   help=f"epochs of cloning the oracle (default the recipe's: cpu {cpu.cloning['epochs']})")
     recipe_defaults = {
         "timesteps": f"the recipe's: cpu {cpu.timesteps:,}, thesis {thesis.timesteps:,}",
         "n_envs": f"the recipe's: cpu {cpu.n_envs}, thesis {thesis.n_envs}",
@@ -484,56 +531,13 @@ def _add_quickstart(sub: Any) -> None:
     p.set_defaults(func=_cmd_quickstart)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The parser of ``sb3-davnav`` and its subcommands."""
-    parser = argparse.ArgumentParser(
-        prog="sb3-davnav",
-        description="Audio-visual navigation toward static and moving sound sources (SB3).",
-    )
-    sub = parser.add_subparsers(dest="command", required=True)
+def _cmd_tune(args: argparse.Namespace) -> int:
+    from sb3_davnav import tune
 
-    p = sub.add_parser("scenes", help="list scene families and splits, or draw one scene as a PNG")
-    p.add_argument("--show", metavar="FAMILY/SPLIT/INDEX", help="draw this scene top-down")
-    p.add_argument("--output", "-o", help="PNG path (default FAMILY-SPLIT-INDEX.png)")
-    p.set_defaults(func=_cmd_scenes)
+    return tune.run_from_args(args)
 
-    p = sub.add_parser(
-        "bench",
-        help="speed figures (depth, audio, env, train; all of them by default) or the learning benchmark",
-        description="Speed benchmarks, or 'learning': train the three models by the plan in "
-        "sb3_davnav/benchmarks/learning.yml (about 45 minutes a run), evaluate them and write docs/results.md.",
-    )
-    p.add_argument("what", nargs="?", default="all", choices=["all", "depth", "audio", "env", "train", "learning"])
-    p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run of the speed benchmarks)")
-    from sb3_davnav.benchmarks.learning import add_arguments
 
-    group = p.add_argument_group("learning", "options of 'bench learning'")
-    add_arguments(group)  # type: ignore[arg-type]
-    p.set_defaults(func=_cmd_bench)
-
-    p = sub.add_parser(
-        "soak",
-        help="many env steps in one process over many scenes, sounds and configurations, "
-        "printing resident memory and open files",
-        description="A leak check: random agents step envs of every configuration in turn (a new env every "
-        "--block steps); memory should stay flat once the caches have filled, and no file stays open.",
-    )
-    p.add_argument("--steps", type=int, default=1_000_000, help="env steps (decisions) in all (default 1,000,000)")
-    p.add_argument("--report-every", type=int, default=50_000, dest="report_every",
-                   help="print a line every N steps (default 50,000)")
-    p.add_argument("--block", type=int, default=2_000,
-                   help="steps per env before the next configuration (default 2,000)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random agent and episodes (default 0)")
-    p.add_argument("--workers", type=int, default=1,
-                   help="soak in N processes at once, as N env workers (SubprocVecEnv) would: RSS per worker")
-    p.add_argument("--cache-mb", type=float, dest="cache_mb",
-                   help="the cache budget per process, MiB (default: SB3_DAVNAV_CACHE_MB, else "
-                   f"{DEFAULT_CACHE_MB:g})")
-    p.set_defaults(func=_cmd_soak)
-
-    for add in (_add_train, _add_evaluate, _add_record, _add_quickstart):
-        add(sub)
-
+def _add_tune(sub: Any) -> None:
     from sb3_davnav import tune
 
     p = sub.add_parser(
@@ -544,7 +548,18 @@ def build_parser() -> argparse.ArgumentParser:
         "sqlite for one machine, postgresql://USER:PASSWORD@HOST/DB for many.",
     )
     tune.add_arguments(p)
-    p.set_defaults(func=tune.run_from_args)
+    p.set_defaults(func=_cmd_tune)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``sb3-davnav`` and its subcommands."""
+    parser = argparse.ArgumentParser(
+        prog="sb3-davnav",
+        description="Audio-visual navigation toward static and moving sound sources (SB3).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in (_add_scenes, _add_bench, _add_soak, _add_train, _add_evaluate, _add_record, _add_quickstart, _add_tune):
+        add(sub)
     return parser
 
 

@@ -11,7 +11,7 @@ episodes), so every agent meets the same episodes.
 
 :func:`evaluate` runs agents over conditions in parallel worker processes; :func:`markdown_tables`
 lays the means out as the thesis does (SPL, SR, SNA on the static task; DSPL, SR, DSNA on the
-dynamic one, in percent), each with its 95 % confidence interval (:mod:`sb3_davnav.statistics`:
+dynamic one, in percent), each with its 95 % confidence interval (:mod:`sb3_davnav.common.statistics`:
 Wilson for SR, a bootstrap for the path metrics, over seeds and episodes for a result of
 several seeds); :func:`write_results` adds a CSV (means and interval bounds) and the
 per-episode JSON (to recompute them).
@@ -33,14 +33,18 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 import gymnasium as gym
 import numpy as np
 
+from sb3_davnav.common.errors import InputError, ModelFileError
+from sb3_davnav.common.files import write_text_atomic
+from sb3_davnav.common.statistics import format_interval, metric_interval
+from sb3_davnav.common.threads import max_processes, one_thread_in_workers
+from sb3_davnav.common.validation import check_int
 from sb3_davnav.datasets.episodes import EVAL_EPISODES
-from sb3_davnav.errors import InputError, ModelFileError
-from sb3_davnav.files import write_text_atomic
+from sb3_davnav.envs.audiogoal import bare_env
 from sb3_davnav.model_files import (
     check_model_fits_env,
     load_model,
@@ -63,9 +67,10 @@ from sb3_davnav.model_kinds import (
     env_config_for,
     task_env_id,
 )
-from sb3_davnav.statistics import format_interval, metric_interval
-from sb3_davnav.threads import max_processes, one_thread_in_workers
-from sb3_davnav.validation import check_int
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.vec_env import VecNormalize
 
 __all__ = [
     "BASELINES",
@@ -110,7 +115,7 @@ TABLE_METRICS: dict[str, tuple[tuple[str, str], ...]] = {
     "static": (("spl", "SPL"), ("success", "SR"), ("sna", "SNA")),
     "dynamic": (("dspl", "DSPL"), ("success", "SR"), ("dsna", "DSNA")),
 }
-# The metrics that get a 95 % confidence interval (sb3_davnav.statistics) in tables and CSV.
+# The metrics that get a 95 % confidence interval (sb3_davnav.common.statistics) in tables and CSV.
 INTERVAL_METRICS: tuple[str, ...] = ("success", "spl", "sna", "dspl", "dsna")
 _EPISODE_FIELDS = ("success", "spl", "sna", "dspl", "dsna", "num_actions", "path_length", "geodesic_start")
 _SUMMARY_FIELDS = (
@@ -132,7 +137,9 @@ class ModelAgent:
     reset at each episode's start (``episode_start``). ``obs_normalizer``: the VecNormalize
     the model was trained behind (its ``normalize_obs`` is applied to each observation)."""
 
-    def __init__(self, model: Any, deterministic: bool = True, obs_normalizer: Any = None) -> None:
+    def __init__(
+        self, model: BaseAlgorithm, deterministic: bool = True, obs_normalizer: VecNormalize | None = None
+    ) -> None:
         self.model = model
         self.deterministic = deterministic
         self.obs_normalizer = obs_normalizer
@@ -144,7 +151,7 @@ class ModelAgent:
 
     def act(self, observation: dict, env: gym.Env) -> Any:
         if self.obs_normalizer is not None:
-            observation = self.obs_normalizer.normalize_obs(observation)
+            observation = self.obs_normalizer.normalize_obs(observation)  # type: ignore[assignment]
         action, self._state = self.model.predict(
             observation, state=self._state, episode_start=np.array([self._start]), deterministic=self.deterministic
         )
@@ -169,6 +176,7 @@ class RandomAgent:
             if "action_mask" in observation:
                 return int(self._rng.choice(np.flatnonzero(observation["action_mask"] > 0.5)))
             return int(self._rng.integers(space.n))
+        assert isinstance(space, gym.spaces.Box)
         return self._rng.uniform(space.low, space.high).astype(space.dtype)
 
 
@@ -228,7 +236,7 @@ def fixed_episodes(config: EnvConfig, num_episodes: int | None = None) -> list:
         check_int(f"episodes (of the fixed {split} set)", num_episodes, 1, EVAL_EPISODES[split])
     env = config.make()
     try:
-        return env.unwrapped.fixed_episode_set(num_episodes)
+        return bare_env(env).fixed_episode_set(num_episodes)
     finally:
         env.close()
 
@@ -241,7 +249,8 @@ def run_episode(
     ``decisions``, ``reward`` and ``collisions``) and, with ``render``, the final top-down
     frame (agent path blue, source path red, shortest path green)."""
     obs, info = env.reset(options={"episode": episode} if episode is not None else None)
-    base = env.unwrapped
+    base = bare_env(env)
+    assert base.episode is not None  # reset() set it
     agent.reset(int(base.episode.seed))
     reward_sum, decisions, collisions = 0.0, 0, 0
     while True:
@@ -252,7 +261,8 @@ def run_episode(
         if terminated or truncated:
             break
     ep = base.episode
-    record = {
+    assert ep is not None
+    record: dict[str, Any] = {
         "episode_id": int(ep.episode_id),
         "scene_index": int(ep.scene_index),
         "sound": ep.sound,
@@ -264,7 +274,7 @@ def run_episode(
     }
     record["num_actions"] = int(record["num_actions"])
     frame = env.render() if render else None
-    return record, frame
+    return record, frame  # type: ignore[return-value]  # an rgb_array env renders an array
 
 
 def evaluate_in_process(
@@ -336,7 +346,7 @@ class EvaluationResult:
     @property
     def intervals(self) -> dict[str, tuple[float, float]]:
         """The 95 % interval of each of INTERVAL_METRICS (fractions; see
-        :func:`sb3_davnav.statistics.metric_interval`)."""
+        :func:`sb3_davnav.common.statistics.metric_interval`)."""
         groups = self._groups()
         return {key: metric_interval(key, [[r[key] for r in recs] for recs in groups]) for key in INTERVAL_METRICS}
 
@@ -364,7 +374,7 @@ def evaluate(
     model once); results do not depend on ``workers``. Returns one result per (agent,
     condition), in that order.
     """
-    from sb3_davnav.progress import progress_bar
+    from sb3_davnav.common.progress import progress_bar
 
     check_int("workers", workers, 1, max_processes())
     jobs = []  # (agent spec, env config of the condition, condition, episodes)

@@ -20,7 +20,7 @@ left for ``learn`` to reset. The tensors are read by torch with ``weights_only=T
 file that would need unpickling anything else (no env config, a policy or policy kwargs
 outside the allowlist, an unknown pickled entry) is refused unless the caller passes
 ``trust=True`` (``--trust-model-file`` on the command line): then SB3 loads it as it is.
-Problems raise :class:`~sb3_davnav.errors.ModelFileError` (an InputError).
+Problems raise :class:`~sb3_davnav.common.errors.ModelFileError` (an InputError).
 """
 
 from __future__ import annotations
@@ -36,14 +36,19 @@ import pickle
 import pickletools
 import zipfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
-from sb3_davnav.errors import ModelFileError, UntrustedModelFileError
-from sb3_davnav.files import atomic_path, zip_size_problem
+from sb3_davnav.common.errors import ModelFileError, UntrustedModelFileError
+from sb3_davnav.common.files import atomic_path, zip_size_problem
 from sb3_davnav.model_kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig, known_env_ids, task_of
 from sb3_davnav.zoo import read_run_config, run_vecnormalize
+
+if TYPE_CHECKING:
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3.common.base_class import BaseAlgorithm
+    from stable_baselines3.common.vec_env import VecNormalize
 
 __all__ = [
     "METADATA_ENTRY",
@@ -64,7 +69,7 @@ TRUST_HINT = "pass --trust-model-file (trust=True) only if you trust the file: u
 # Pickled entries of SB3's data that learn() resets (a resumed run starts new episodes).
 _ROLLOUT_STATE = ("_last_obs", "_last_original_obs", "_last_episode_starts", "ep_info_buffer", "ep_success_buffer")
 # Pickled entries that are schedules (or a constant SB3 wraps into one).
-_SCHEDULES = ("learning_rate", "lr_schedule", "clip_range", "clip_range_vf", "imitation_coef")
+_SCHEDULES = ("learning_rate", "lr_schedule", "clip_range", "clip_range_vf", "cloning_coef")
 VECNORMALIZE_FILE = "vecnormalize.pkl"
 # Bounds on what reading a model file may allocate, checked before reading: the file (read
 # whole, once), each entry as its zip declares it (the JSON ones smaller), all of them.
@@ -76,7 +81,7 @@ MAX_JSON_ENTRY_BYTES = 64 * 1024**2
 _JSON_ENTRIES = ("data", METADATA_ENTRY, "_stable_baselines3_version", "system_info.txt")
 
 
-def save_model(model: Any, path: str | os.PathLike, metadata: dict | None = None) -> Path:
+def save_model(model: BaseAlgorithm, path: str | os.PathLike, metadata: dict | None = None) -> Path:
     """``model.save`` to ``path`` (a ``.zip``) with ``metadata`` stored in the zip as
     ``sb3_davnav.json``; written to a temporary file and renamed, so an interruption never
     leaves a partial model file. A model trained behind VecNormalize gets its statistics
@@ -92,7 +97,7 @@ def save_model(model: Any, path: str | os.PathLike, metadata: dict | None = None
     normalizer = model.get_vec_normalize_env() if hasattr(model, "get_vec_normalize_env") else None
     if normalizer is not None:
         with atomic_path(vecnormalize_path(path), suffix=".pkl") as tmp:
-            normalizer.save(tmp)
+            normalizer.save(tmp)  # type: ignore[arg-type]  # a path
     return path
 
 
@@ -298,7 +303,7 @@ def _policy_class_of(path: Path, content: bytes | None = None, trust: bool = Fal
     :func:`_known_policies` (compared by name: nothing the file names is imported)."""
     content = _read_file(path) if content is None else content
     data = _read_data(path, content)
-    entry = data.get("policy_class")
+    entry: Any = data.get("policy_class")
     found = _pickled_class(entry.get(":serialized:", "")) if _is_pickled(entry) else None
     if found is None:
         raise ModelFileError(f"{path}: cannot tell which policy class it holds (no importable policy_class)")
@@ -354,7 +359,7 @@ def _stored_env_config(path: Path, metadata: dict | None) -> EnvConfig | None:
 
 def _algorithm_defaults(algo: type) -> dict[str, Any]:
     return {
-        name: p.default for name, p in inspect.signature(algo.__init__).parameters.items()
+        name: p.default for name, p in inspect.signature(algo.__init__).parameters.items()  # type: ignore[misc]
         if p.default is not inspect.Parameter.empty
     }
 
@@ -390,7 +395,7 @@ def _custom_objects(
             custom[key] = None
         elif key in _SCHEDULES:
             if not for_training:  # evaluation never reads them
-                custom[key] = 0.0 if key in ("learning_rate", "imitation_coef") else (lambda _: 0.0)
+                custom[key] = 0.0 if key in ("learning_rate", "cloning_coef") else (lambda _: 0.0)
             elif key == "lr_schedule":  # SB3 makes it again from learning_rate
                 custom[key] = lambda _: 0.0
             else:
@@ -434,7 +439,7 @@ def load_model(
     env: Any = None,
     hyperparams: dict | None = None,
     **kwargs: Any,
-) -> Any:
+) -> RecurrentPPO:
     """Load a RecurrentPPO or DAVNavPPO model file without unpickling anything.
 
     Without ``for_training`` the learning-rate and clip schedules are constants, so that
@@ -463,7 +468,7 @@ def load_model(
         if "observation_space" in custom and not _is_pickled(data.get("policy_kwargs")):
             _check_network_size(path, content, policy, custom, data.get("policy_kwargs") or {})
         if for_training and "observation_space" in custom:
-            from sb3_davnav.validation import check_rollout_memory
+            from sb3_davnav.common.validation import check_rollout_memory
 
             check_rollout_memory(data.get("n_steps"), data.get("n_envs"), custom["observation_space"], str(path))
     try:
@@ -484,7 +489,7 @@ def _infer_env_kwargs(observation_space: gym.spaces.Dict, action_space: gym.spac
     from sb3_davnav.datasets.embedded import FAMILIES
     from sb3_davnav.world.spectrogram import spectrogram_shape
 
-    spaces_ = observation_space.spaces if isinstance(observation_space, gym.spaces.Dict) else {}
+    spaces_: dict[str, Any] = dict(observation_space.spaces) if isinstance(observation_space, gym.spaces.Dict) else {}
     kwargs: dict[str, Any] = {}
     if "spectrogram" in spaces_:
         for name, family in FAMILIES.items():
@@ -539,17 +544,17 @@ def read_env_config(path: str | os.PathLike, model: Any = None, trust: bool = Fa
 
 def _describe_space(space: gym.spaces.Space) -> str:
     if isinstance(space, gym.spaces.Dict):
-        return "{" + ", ".join(f"{k}: {tuple(v.shape)}" for k, v in space.spaces.items()) + "}"
+        return "{" + ", ".join(f"{k}: {v.shape}" for k, v in space.spaces.items()) + "}"
     return str(space)
 
 
-def check_model_fits_env(model: Any, env: gym.Env, name: str = "the model") -> None:
+def check_model_fits_env(model: BaseAlgorithm, env: gym.Env, name: str = "the model") -> None:
     """Raise :class:`ModelFileError` when ``model`` cannot act in ``env`` (other observation
     keys or shapes, or another action space)."""
     obs_model, obs_env = model.observation_space, env.observation_space
     same_obs = isinstance(obs_model, gym.spaces.Dict) and isinstance(obs_env, gym.spaces.Dict) and {
-        k: tuple(v.shape) for k, v in obs_model.spaces.items()
-    } == {k: tuple(v.shape) for k, v in obs_env.spaces.items()}
+        k: v.shape for k, v in obs_model.spaces.items()
+    } == {k: v.shape for k, v in obs_env.spaces.items()}
     if not same_obs:
         raise ModelFileError(
             f"{name} expects observations {_describe_space(obs_model)} but the env gives {_describe_space(obs_env)}"
@@ -577,7 +582,7 @@ _VECNORMALIZE_GLOBALS = frozenset(
 )
 
 
-def load_obs_normalizer(model_path: str | os.PathLike) -> Any:
+def load_obs_normalizer(model_path: str | os.PathLike) -> VecNormalize | None:
     """The VecNormalize statistics of a model: :func:`save_model`'s beside it, or its rl-zoo
     run's (:func:`sb3_davnav.zoo.run_vecnormalize`), frozen
     (``training=False``, no reward normalisation), whose ``normalize_obs`` gives the
@@ -585,9 +590,8 @@ def load_obs_normalizer(model_path: str | os.PathLike) -> Any:
     is read with a restricted unpickler that admits only what VecNormalize holds."""
     from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
 
-    path = vecnormalize_path(model_path)
-    if not path.is_file():
-        path = run_vecnormalize(model_path)
+    beside = vecnormalize_path(model_path)
+    path = beside if beside.is_file() else run_vecnormalize(model_path)
     if path is None:
         return None
     try:

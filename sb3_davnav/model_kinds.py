@@ -12,8 +12,8 @@
 * :class:`Condition`: which episodes an agent is evaluated on (scene split, heard or unheard
   sounds, clean or complex audio); :meth:`EnvConfig.for_condition` applies one.
 
-(Named *model kinds*, not agents: :mod:`sb3_davnav.evaluation`'s agents are what acts in an
-episode - a loaded model or a baseline.)
+A model kind is what is trained; :mod:`sb3_davnav.evaluation`'s agents are what acts in an
+episode (a loaded model or a baseline).
 """
 
 from __future__ import annotations
@@ -26,11 +26,11 @@ from typing import Any
 
 import gymnasium as gym
 
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.threads import one_thread_in_workers
+from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.datasets.embedded import FAMILIES
 from sb3_davnav.envs import MODEL_ENV_IDS, MODEL_ENV_KWARGS, PROFILE_MAP_SIZE, model_env_id, register_envs
-from sb3_davnav.errors import InputError
-from sb3_davnav.threads import one_thread_in_workers
-from sb3_davnav.validation import check_choice, check_int
 
 __all__ = [
     "TASKS",
@@ -64,7 +64,7 @@ _CONDITION_KEYS = (
 )
 # Env kwargs of a training recipe (reward shaping, curriculum) that evaluation leaves out:
 # the evaluated task is always the thesis's.
-TRAINING_ONLY_KEYS = ("slack_reward", "success_reward", "wrong_stop_reward", "start_hops", "expert_actions")
+TRAINING_ONLY_KEYS = ("slack_reward", "success_reward", "wrong_stop_reward", "start_hops", "oracle_actions")
 
 
 # ---------------------------------------------------------------------------- model kinds

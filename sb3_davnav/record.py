@@ -18,11 +18,11 @@ from typing import Any
 
 import numpy as np
 
-from sb3_davnav.errors import InputError
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.files import atomic_path, check_writable
+from sb3_davnav.common.validation import check_choice, check_number
 from sb3_davnav.evaluation import BASELINES, AgentSpec, ModelAgent, fixed_episodes, make_agent
-from sb3_davnav.files import atomic_path, check_writable
 from sb3_davnav.model_kinds import Condition
-from sb3_davnav.validation import check_choice, check_number
 
 __all__ = [
     "record_episodes", "default_output", "ffmpeg_available", "DEFAULT_FPS", "DEFAULT_EPISODES", "OUTCOMES",
@@ -34,6 +34,13 @@ DEFAULT_EPISODES = 3  # episodes per recording on the command line
 OUTCOMES = ("any", "success", "failure")  # which episodes a recording keeps
 SEARCH_EPISODES = 100  # episodes played at most to find those of an outcome
 MAX_FPS = 100.0  # GIF frames last a whole number of 10 ms; more would only make longer frame lists
+
+
+def _frame(env: Any) -> np.ndarray:
+    """The env's rgb_array frame."""
+    frame = env.render()
+    assert isinstance(frame, np.ndarray)
+    return frame
 
 
 def _caption(frame: np.ndarray, text: str) -> np.ndarray:
@@ -96,7 +103,7 @@ def record_episodes(
     ``outcome`` ``"success"`` or ``"failure"`` only episodes that end so are kept, playing on
     (at most :data:`SEARCH_EPISODES`) until there are ``num_episodes``. Returns the file and
     the recorded episodes' records (``skipped``: how many were played and left out)."""
-    from sb3_davnav.progress import progress_bar
+    from sb3_davnav.common.progress import progress_bar
 
     output = Path(output)
     if output.suffix not in (".mp4", ".gif"):
@@ -153,14 +160,14 @@ def _play(env: Any, agent: Any, episode: Any, title: str, fps: float) -> tuple[l
     obs, _ = env.reset(options={"episode": episode})
     agent.reset(int(episode.seed))
     title = f"{title} | episode {episode.episode_id}"
-    frames = [_caption(env.render(), f"{title} | start")]
+    frames = [_caption(_frame(env), f"{title} | start")]
     step, info = 0, {}
     while True:
         obs, _reward, terminated, truncated, info = env.step(agent.act(obs, env))
         step += 1
         done = terminated or truncated
         status = ("success" if info["success"] else "failed") if done else f"step {step}"
-        frames.append(_caption(env.render(), f"{title} | {status}"))
+        frames.append(_caption(_frame(env), f"{title} | {status}"))
         if done:
             break
     frames += [frames[-1]] * max(1, int(fps))  # hold the last frame for a second
@@ -169,7 +176,7 @@ def _play(env: Any, agent: Any, episode: Any, title: str, fps: float) -> tuple[l
 
 def _write_video(frames: list[np.ndarray], output: Path, fps: float) -> None:
     """Write ``frames`` to ``output`` (.mp4 or .gif) atomically; a failed write (ffmpeg's
-    included) raises :class:`~sb3_davnav.errors.InputError` and leaves no file."""
+    included) raises :class:`~sb3_davnav.common.errors.InputError` and leaves no file."""
     try:
         with atomic_path(output, suffix=output.suffix) as tmp:
             if output.suffix == ".mp4":
@@ -177,7 +184,7 @@ def _write_video(frames: list[np.ndarray], output: Path, fps: float) -> None:
 
                 with imageio.get_writer(tmp, fps=fps, codec="libx264", macro_block_size=1) as writer:
                     for frame in _pad_frames(frames, 16):
-                        writer.append_data(frame)
+                        writer.append_data(frame)  # type: ignore[attr-defined]
             else:
                 from PIL import Image
 

@@ -17,13 +17,13 @@ from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from sb3_davnav.common.errors import InputError, first_line
+from sb3_davnav.common.threads import MAX_DUMMY_ENVS, max_processes
+from sb3_davnav.common.validation import MAX_SEED, check_choice, check_device, check_int
 from sb3_davnav.datasets.episodes import EVAL_EPISODES
-from sb3_davnav.errors import InputError, first_line
 from sb3_davnav.model_kinds import MODEL_KINDS, PROFILE_MAP_SIZE, SCENE_FAMILIES, EnvConfig, env_config_for
-from sb3_davnav.recipes import ORACLE_DEFAULTS, oracle_settings
+from sb3_davnav.recipes import CLONING_DEFAULTS, cloning_settings
 from sb3_davnav.recipes import recipe as get_recipe
-from sb3_davnav.threads import MAX_DUMMY_ENVS, max_processes
-from sb3_davnav.validation import MAX_SEED, check_choice, check_device, check_int
 from sb3_davnav.zoo import (
     SCHEDULED_KEYS,
     callback_specs,
@@ -43,7 +43,6 @@ __all__ = [
     "QUICKSTART_TIMESTEPS",
     "QUICKSTART_DECISIONS",
     "QUICKSTART_EVAL_EPISODES",
-    "PRETRAIN_DEFAULTS",
     "VEC_ENVS",
     "TrainConfig",
     "ResolvedConfig",
@@ -54,16 +53,12 @@ __all__ = [
 ]
 
 THESIS_TIMESTEPS = 7_500_000  # 10k updates x 150 steps x 5 processes
-# Learning from the oracle before PPO (TrainConfig.pretrain): the keys and defaults of
-# sb3_davnav.oracle_learning.learn_from_oracle.
-PRETRAIN_DEFAULTS = ORACLE_DEFAULTS
-# PPO steps of the quickstart after it learned from the oracle: none by default (in the
-# minutes a CPU affords PPO lowered the cloned policy's success, docs/learning.md); the
-# whole quickstart, evaluation included, takes about 10 minutes on a 2-core CPU.
+# PPO steps of the quickstart after it cloned the oracle: none by default (in the time a
+# CPU affords, PPO lowered the cloned policy's success: docs/learning.md).
 QUICKSTART_TIMESTEPS = 0
 # The quickstart is the cpu recipe with 16,000 recorded decisions (not 20,000) and 5
-# validation episodes per split every 4 epochs, so that all of it, the final evaluation
-# included, stays within 15 minutes on 2 cores (docs/probes.jsonl, runs qs2 and qs3).
+# validation episodes per split every 4 epochs, so that it stays short on a 2-core CPU (its
+# measured wall time is in docs/learning.md).
 QUICKSTART_DECISIONS = 16_000
 QUICKSTART_EVAL_EPISODES = 5
 VEC_ENVS = ("subproc", "dummy")
@@ -114,8 +109,8 @@ class TrainConfig:
     normalize: dict | None = None
     source: str = "command line"
     # Behaviour cloning of the oracle before PPO (a warm start; empty: none): keys of
-    # PRETRAIN_DEFAULTS. Needs envs made with expert_actions=True.
-    pretrain: dict = field(default_factory=dict)
+    # CLONING_DEFAULTS. Needs envs made with oracle_actions=True.
+    cloning: dict = field(default_factory=dict)
     recipe: str = "custom"
 
     def __post_init__(self) -> None:
@@ -134,11 +129,11 @@ class TrainConfig:
 
     def check(self) -> None:
         """Check the run's numbers and choices (a config is mutable: :func:`run_training`
-        checks it again); raise :class:`~sb3_davnav.errors.InputError` naming the field.
+        checks it again); raise :class:`~sb3_davnav.common.errors.InputError` naming the field.
         rl-zoo's forms and classes put in since are turned into plain data first."""
         self._parse(self.source)
-        # With learning from the oracle first, PPO may be left out (timesteps 0).
-        check_int("timesteps", self.timesteps, 0 if self.pretrain else 1)
+        # With cloning the oracle first, PPO may be left out (timesteps 0).
+        check_int("timesteps", self.timesteps, 0 if self.cloning else 1)
         check_int("seed", self.seed, 0, MAX_SEED)
         check_int("save_freq", self.save_freq, 1)
         check_int("eval_freq", self.eval_freq, 0)
@@ -149,7 +144,7 @@ class TrainConfig:
         check_int("eval_episodes", self.eval_episodes, 0, EVAL_EPISODES["val"])
         check_int("final_episodes", self.final_episodes, 0, EVAL_EPISODES["test"])
         self._check_device()
-        self.pretrain_settings()
+        self.cloning_settings()
         if not isinstance(self.policy, str) or not self.policy:
             raise InputError(f"policy must be a policy name or a dotted class name, got {self.policy!r}")
         if not isinstance(self.hyperparams, dict):
@@ -187,16 +182,16 @@ class TrainConfig:
     def _check_device(self) -> None:
         check_device("device", self.device)
 
-    def pretrain_settings(self) -> dict:
-        """``pretrain`` over :data:`PRETRAIN_DEFAULTS`, checked (empty when there is none)."""
-        if not self.pretrain:
+    def cloning_settings(self) -> dict:
+        """``cloning`` over :data:`CLONING_DEFAULTS`, checked (empty when there is none)."""
+        if not self.cloning:
             return {}
         try:
-            settings = oracle_settings(self.pretrain)
+            settings = cloning_settings(self.cloning)
         except ValueError as error:
-            raise InputError(f"pretrain: {error}") from None
-        if not self.env.kwargs.get("expert_actions"):
-            raise InputError("pretrain needs the env kwarg expert_actions=True (the oracle's action in info)")
+            raise InputError(f"cloning: {error}") from None
+        if not self.env.kwargs.get("oracle_actions"):
+            raise InputError("cloning needs the env kwarg oracle_actions=True (the oracle's action in info)")
         return settings
 
     def check_env(self) -> None:
@@ -320,8 +315,8 @@ def train_config(
     """The run of a thesis agent (``davnav``, ``avwan``, ``avnav``) trained by ``recipe``
     (:mod:`sb3_davnav.recipes`: ``cpu`` by default, ``thesis`` for the thesis's settings);
     ``map_size`` defaults to the profile's (200 full, 64 small); ``settings`` are further
-    :class:`TrainConfig` fields (timesteps, n_envs, seed, ``pretrain``...), over the
-    recipe's (``pretrain={}``: no learning from the oracle); ``sounds``: a folder of wav
+    :class:`TrainConfig` fields (timesteps, n_envs, seed, ``cloning``...), over the
+    recipe's (``cloning={}``: no cloning the oracle); ``sounds``: a folder of wav
     files to use instead of the procedural bank."""
     from sb3_davnav.policies.extractors import PROFILES
 
@@ -348,7 +343,7 @@ def train_config(
         policy_kwargs["features_extractor_kwargs"] = dict(how.extractor_kwargs)
     settings.setdefault("n_envs", how.n_envs)
     settings.setdefault("timesteps", how.timesteps)
-    settings.setdefault("pretrain", dict(how.pretrain))
+    settings.setdefault("cloning", dict(how.cloning))
     return TrainConfig(
         model=model,
         label=_label(model, profile, complex_scenarios),
@@ -396,7 +391,7 @@ def train_config_from_zoo(
         callbacks=entry.callbacks,
         env_wrapper=entry.env_wrapper,
         normalize=entry.normalize,
-        pretrain=entry.pretrain,
+        cloning=entry.cloning,
         source=f"rl-zoo config {Path(path).resolve()}",
         **settings,
     )
@@ -410,12 +405,12 @@ class QuickstartConfig:
     table on the first 50 test episodes per split beside the random and oracle agents."""
 
     decisions: int = field(
-        default=QUICKSTART_DECISIONS, metadata=_help("decisions recorded for learning from the oracle")
+        default=QUICKSTART_DECISIONS, metadata=_help("decisions recorded for cloning the oracle")
     )
-    epochs: int = field(default=ORACLE_DEFAULTS["epochs"], metadata=_help("epochs of cloning the oracle"))
+    epochs: int = field(default=CLONING_DEFAULTS["epochs"], metadata=_help("epochs of cloning the oracle"))
     timesteps: int = field(
         default=QUICKSTART_TIMESTEPS,
-        metadata=_help("PPO steps after learning from the oracle; 0: none"),
+        metadata=_help("PPO steps after cloning the oracle; 0: none"),
     )
     n_envs: int = field(default=4, metadata=_help("parallel envs"))
     final_episodes: int = field(default=50, metadata=_help("test episodes per split in the final table"))
@@ -431,14 +426,14 @@ class QuickstartConfig:
         """The :class:`TrainConfig` of this quickstart."""
         timesteps = check_int("timesteps", self.timesteps, 0)
         how = get_recipe("cpu")
-        pretrain = {**how.pretrain, "decisions": self.decisions, "epochs": self.epochs}
+        cloning = {**how.cloning, "decisions": self.decisions, "epochs": self.epochs}
         return train_config(
             "davnav",
             "dynamic",
             "replica_like",
             profile="small",
             recipe=how.name,
-            pretrain=pretrain,
+            cloning=cloning,
             timesteps=timesteps,
             n_envs=self.n_envs,
             eval_freq=max(1, timesteps // 4) if timesteps else 0,

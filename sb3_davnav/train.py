@@ -1,6 +1,6 @@
 """Training runs: running, interrupting and resuming one, in its folder (what decides a
-run, :class:`TrainConfig` and the recipes that make one, is :mod:`sb3_davnav.run_config`'s;
-its names are importable from here too).
+run, :class:`~sb3_davnav.run_config.TrainConfig` and the recipes that make one, is
+:mod:`sb3_davnav.run_config`'s).
 
 A training run lives in one folder (``log_dir``)::
 
@@ -8,7 +8,7 @@ A training run lives in one folder (``log_dir``)::
     tb/DAVNavPPO_1/       TensorBoard logs: nav/, eval/, rollout/, train/ (+ eval images)
     checkpoints/          step_<timesteps>.zip after PPO updates (the newest three)
     best/best_model.zip   the best evaluated model
-    pretrained.zip        the policy behaviour cloning gave, before PPO (recipes that clone)
+    cloned.zip            the policy behaviour cloning gave, before PPO (recipes that clone)
     final.zip             the trained model
     evaluation/           results.md (thesis layout), results.csv, episodes.json
 """
@@ -22,43 +22,26 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from sb3_davnav.errors import InputError, ModelFileError, UntrustedModelFileError, first_line
+from sb3_davnav.common.errors import InputError, ModelFileError, UntrustedModelFileError, first_line
+from sb3_davnav.common.files import check_writable, remove_partial_files, write_text_atomic
+from sb3_davnav.common.threads import worker_count
+from sb3_davnav.common.validation import check_rollout_memory
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
-from sb3_davnav.files import check_writable, remove_partial_files, write_text_atomic
 from sb3_davnav.model_files import load_model, read_metadata, save_model, vecnormalize_path
 from sb3_davnav.model_kinds import SOUNDS, Condition
-from sb3_davnav.run_config import (
-    PRETRAIN_DEFAULTS,
-    QUICKSTART_DECISIONS,
-    QUICKSTART_EVAL_EPISODES,
-    QUICKSTART_TIMESTEPS,
-    THESIS_TIMESTEPS,
-    VEC_ENVS,
-    QuickstartConfig,
-    TrainChoice,
-    TrainConfig,
-    train_config,
-    train_config_from_zoo,
-)
-from sb3_davnav.threads import worker_count
-from sb3_davnav.validation import check_rollout_memory
+from sb3_davnav.run_config import TrainConfig
 from sb3_davnav.zoo import SCHEDULED_KEYS, class_name, normalize_kwargs, schedule
 
+if TYPE_CHECKING:
+    from sb3_contrib import RecurrentPPO
+    from stable_baselines3.common.vec_env import VecEnv
+
+    from sb3_davnav.algorithms.ppo import DAVNavPPO
+
 __all__ = [
-    "THESIS_TIMESTEPS",
-    "QUICKSTART_TIMESTEPS",
-    "QUICKSTART_DECISIONS",
-    "QUICKSTART_EVAL_EPISODES",
-    "PRETRAIN_DEFAULTS",
-    "VEC_ENVS",
-    "TrainConfig",
-    "TrainChoice",
-    "QuickstartConfig",
     "TrainResult",
-    "train_config",
-    "train_config_from_zoo",
     "make_training_env",
     "build_model",
     "run_training",
@@ -69,11 +52,11 @@ __all__ = [
     "env_processes",
 ]
 
-PRETRAINED = "pretrained.zip"  # the policy behaviour cloning gave, in the run's folder
+CLONED = "cloned.zip"  # the policy behaviour cloning gave, in the run's folder
 
 
 # ---------------------------------------------------------------------------- building a run
-def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = None, trust: bool = False) -> Any:
+def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = None, trust: bool = False) -> VecEnv:
     """The VecEnv of a run (``cfg.n_envs`` envs, SubprocVecEnv or DummyVecEnv), behind
     VecNormalize when ``cfg.normalize`` asks for it (with the statistics saved beside the
     model ``resume_from``, when it has them); the env wrapper from the allow-list unless
@@ -92,7 +75,7 @@ def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = No
     return VecNormalize(env, **normalize_kwargs(cfg.normalize, env.observation_space, cfg.source, gamma))
 
 
-def build_model(cfg: TrainConfig, env: Any, tb_dir: Path, trust: bool = False) -> Any:
+def build_model(cfg: TrainConfig, env: VecEnv, tb_dir: Path, trust: bool = False) -> DAVNavPPO:
     """A new DAVNavPPO for ``cfg`` (thesis PPO defaults, then ``cfg.hyperparams``); the
     classes the config names come from the allow-list unless ``trust``
     (:meth:`TrainConfig.resolve`)."""
@@ -139,7 +122,7 @@ def _init_parameters(cls: type) -> list[str]:
         if "__init__" not in vars(klass):
             continue
         passes_on = False
-        for name, parameter in inspect.signature(klass.__init__).parameters.items():
+        for name, parameter in inspect.signature(klass.__init__).parameters.items():  # type: ignore[misc]
             if parameter.kind is parameter.VAR_KEYWORD:
                 passes_on = True
             elif parameter.kind is not parameter.VAR_POSITIONAL and name not in names:
@@ -171,7 +154,7 @@ class TrainResult:
 def _resume_points(log_dir: Path) -> list[Path]:
     """The saved states of a run, newest first: its checkpoints, ``final.zip`` (when the
     run finished; a larger ``timesteps`` extends it) and behaviour cloning's
-    ``pretrained.zip`` (no PPO update saved yet). A file whose step count cannot be read
+    ``cloned.zip`` (no PPO update saved yet). A file whose step count cannot be read
     goes by its name (``final.zip``: newest), so that a damaged newest file is tried, and
     reported, first."""
     from sb3_davnav.callbacks import checkpoints
@@ -183,13 +166,13 @@ def _resume_points(log_dir: Path) -> list[Path]:
             return default
 
     found = [(steps(path, n), path) for n, path in checkpoints(log_dir / "checkpoints")]
-    for path, default in ((log_dir / "final.zip", math.inf), (log_dir / PRETRAINED, 0)):
+    for path, default in ((log_dir / "final.zip", math.inf), (log_dir / CLONED, 0)):
         if path.is_file():
             found.append((steps(path, default), path))
     return [path for _, path in sorted(found, key=lambda item: item[0], reverse=True)]
 
 
-def _resume(cfg: TrainConfig, log_dir: Path, tb_dir: Path, trust: bool) -> tuple[Any, Any, Path] | None:
+def _resume(cfg: TrainConfig, log_dir: Path, tb_dir: Path, trust: bool) -> tuple[RecurrentPPO, VecEnv, Path] | None:
     """(model, training env, file) of the newest saved state of the run that can be loaded;
     a damaged newer file is skipped, and said so. None when the run saved nothing yet."""
     points = _resume_points(log_dir)
@@ -302,8 +285,8 @@ def run_training(
     # Everything is checked (the env, the policy, the device): only now is the folder written.
     log_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(log_dir / "run.json", json.dumps(cfg.to_json(), indent=1, default=str))
-    if checkpoint is None and cfg.pretrain:
-        _pretrain(cfg, model, env, log_dir, metadata, progress)
+    if checkpoint is None and cfg.cloning:
+        _clone(cfg, model, env, log_dir, metadata, progress)
 
     metrics = next((c for c in callbacks if isinstance(c, NavigationMetricsCallback)), None)
     if metrics is None:
@@ -366,7 +349,7 @@ def run_hparams(cfg: TrainConfig) -> dict[str, Any]:
     """What decides a run, for TensorBoard's HParams tab (beside the model's PPO settings):
     recipe, model, profile, task, scenes, audio, sounds, budget, seed and the cloning's
     decisions, epochs and rounds (0 when the run does not clone)."""
-    from sb3_davnav.recipes import oracle_settings
+    from sb3_davnav.recipes import cloning_settings
 
     kwargs = cfg.env.kwargs
     sounds = kwargs.get("sounds", "heard")
@@ -378,35 +361,35 @@ def run_hparams(cfg: TrainConfig) -> dict[str, Any]:
         "map_size": int(kwargs.get("map_size", 0)), "timesteps": int(cfg.timesteps), "n_envs": int(cfg.n_envs),
         "seed": int(cfg.seed),
     }
-    pretrain = oracle_settings(dict(cfg.pretrain)) if cfg.pretrain else {}
+    cloning = cloning_settings(dict(cfg.cloning)) if cfg.cloning else {}
     for key in ("decisions", "epochs", "rounds"):
-        out[f"pretrain_{key}"] = int(pretrain.get(key, 0))
+        out[f"cloning_{key}"] = int(cloning.get(key, 0))
     return out
 
 
-def _pretrain(cfg: TrainConfig, model: Any, env: Any, log_dir: Path, metadata: dict, progress: bool) -> Path:
-    """Learning from the oracle before PPO (:func:`sb3_davnav.oracle_learning.learn_from_oracle`,
-    in ``cfg.pretrain``'s rounds; each round evaluated on ``eval_episodes`` validation
-    episodes per sound split, TensorBoard in ``tb/pretrain``). The result is saved as
-    ``pretrained.zip`` (a resumed run starts from it instead of learning again; it stays, for
-    comparing the phases) and its figures in ``pretrain.json``."""
+def _clone(cfg: TrainConfig, model: RecurrentPPO, env: VecEnv, log_dir: Path, metadata: dict, progress: bool) -> Path:
+    """Cloning the oracle before PPO (:func:`sb3_davnav.cloning.clone_oracle`,
+    in ``cfg.cloning``'s rounds; each round evaluated on ``eval_episodes`` validation
+    episodes per sound split, TensorBoard in ``tb/cloning``). The result is saved as
+    ``cloned.zip`` (a resumed run starts from it instead of learning again; it stays, for
+    comparing the phases) and its figures in ``cloning.json``."""
     from stable_baselines3.common.logger import configure
 
     from sb3_davnav.callbacks import PRETRAIN_HPARAM_METRICS, log_hparams, model_hparams
-    from sb3_davnav.oracle_learning import learn_from_oracle
+    from sb3_davnav.cloning import clone_oracle
 
-    logger = configure(str(log_dir / "tb" / "pretrain"), ["tensorboard"])
+    logger = configure(str(log_dir / "tb" / "cloning"), ["tensorboard"])
     log_hparams(logger, {**model_hparams(model), **run_hparams(cfg)}, PRETRAIN_HPARAM_METRICS)
     logger.dump(0)
     try:
-        summary = learn_from_oracle(
-            model, env, cfg.pretrain_settings(), eval_env=cfg.env, eval_episodes=cfg.eval_episodes,
+        summary = clone_oracle(
+            model, env, cfg.cloning_settings(), eval_env=cfg.env, eval_episodes=cfg.eval_episodes,
             seed=cfg.seed, logger=logger, progress=progress, close_env=cfg.timesteps == 0,
         )
     finally:
         logger.close()
-    write_text_atomic(log_dir / "pretrain.json", json.dumps(summary, indent=1))
-    return save_model(model, log_dir / PRETRAINED, {**metadata, "num_timesteps": 0, "pretrain": summary})
+    write_text_atomic(log_dir / "cloning.json", json.dumps(summary, indent=1))
+    return save_model(model, log_dir / CLONED, {**metadata, "num_timesteps": 0, "cloning": summary})
 
 
 # ---------------------------------------------------------------------------- resuming and folders

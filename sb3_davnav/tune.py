@@ -33,9 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from sb3_davnav.errors import DAVNavError, InputError, first_line
+from sb3_davnav.common.errors import DAVNavError, InputError, first_line
+from sb3_davnav.common.validation import MAX_SEED, check_choice, check_int
 from sb3_davnav.model_kinds import MODEL_KINDS, task_env_id
-from sb3_davnav.validation import MAX_SEED, check_choice, check_int
 
 __all__ = [
     "TuneConfig", "sample_hyperparams", "run_study", "add_arguments", "run_from_args", "PRUNERS", "ROLLOUT_STEPS",
@@ -157,10 +157,10 @@ def _objective(cfg: TuneConfig, log_dir: Path, trial: Any) -> float:
 
     run = train_config(
         cfg.model, cfg.task, profile=cfg.profile, recipe=cfg.recipe, map_size=cfg.map_size,
-        max_episode_steps=cfg.max_episode_steps, pretrain={}, timesteps=cfg.timesteps, n_envs=cfg.n_envs,
+        max_episode_steps=cfg.max_episode_steps, cloning={}, timesteps=cfg.timesteps, n_envs=cfg.n_envs,
         vec_env=cfg.vec_env, eval_freq=0, final_episodes=0, seed=cfg.seed + trial.number, device=cfg.device,
     )
-    # The recipe's value warm-up follows a cloning, which trials leave out; its imitation
+    # The recipe's value warm-up follows a cloning, which trials leave out; its cloning
     # term stays (it is the recipe's PPO).
     run.hyperparams.pop("value_warmup", None)
     run.hyperparams.update(sample_hyperparams(trial, run.n_envs, cfg.max_n_steps))
@@ -224,7 +224,7 @@ def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
     import optuna
 
     log_dir = Path(log_dir)
-    from sb3_davnav.files import check_writable, write_text_atomic
+    from sb3_davnav.common.files import check_writable, write_text_atomic
 
     check_writable(log_dir, "--log-dir", folder=True)
     made = not log_dir.exists()

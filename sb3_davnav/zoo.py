@@ -15,7 +15,7 @@ folders ``rl_zoo3.train`` writes.
   a safe YAML loader that reads the OrderedDicts rl-zoo writes and runs no code.
 
 User errors (a missing or malformed file, an unknown env id or hyperparameter) raise
-:class:`~sb3_davnav.errors.InputError` naming the file.
+:class:`~sb3_davnav.common.errors.InputError` naming the file.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_davnav.errors import InputError, ModelFileError, first_line
+from sb3_davnav.common.errors import InputError, ModelFileError, first_line
 from sb3_davnav.model_kinds import TASKS, known_env_ids, task_env_id, task_of
 
 __all__ = [
@@ -77,7 +77,7 @@ _ZOO_UNSUPPORTED = (
     "frame_stack", "vec_env_wrapper", "monitor_kwargs", "replay_buffer_class", "replay_buffer_kwargs",
 )
 # Algorithm arguments that rl-zoo's lin_<x> may give as a schedule.
-SCHEDULED_KEYS = ("learning_rate", "clip_range", "clip_range_vf", "imitation_coef")
+SCHEDULED_KEYS = ("learning_rate", "clip_range", "clip_range_vf", "cloning_coef")
 
 
 # ---------------------------------------------------------------------------- hyperparameter files
@@ -149,7 +149,7 @@ class ZooEntry:
     ``lin_<x>`` strings kept); ``timesteps``, ``n_envs``, ``eval_freq`` and
     ``eval_episodes`` are None where the file does not set them; ``callbacks`` are the
     file's callbacks other than the navigation metrics and evaluation ones and the learning
-    from the oracle, whose settings are ``pretrain`` (empty: none), each ``{name: {kwargs}}``;
+    from the oracle, whose settings are ``cloning`` (empty: none), each ``{name: {kwargs}}``;
     ``env_wrapper`` is ``{name: {kwargs}}`` or None, ``normalize`` VecNormalize's kwargs
     (a dict; None: no VecNormalize).
     """
@@ -167,7 +167,7 @@ class ZooEntry:
     eval_episodes: int | None = None
     callbacks: list = field(default_factory=list)
     env_wrapper: dict | None = None
-    pretrain: dict = field(default_factory=dict)
+    cloning: dict = field(default_factory=dict)
     normalize: dict | None = None
 
     @property
@@ -235,14 +235,14 @@ def read_zoo_entry(path: str | os.PathLike, task: str | None = None, trust: bool
         if callback_name.endswith(".NavigationEvalCallback"):
             entry.eval_freq = _count(kwargs, "eval_freq", where, 50_000)
             entry.eval_episodes = _count(kwargs, "n_eval_episodes", where, 20)
-        elif callback_name.endswith(".LearnFromOracleCallback"):
-            # sb3-davnav train learns from the oracle itself (pretrained.zip, resumable).
+        elif callback_name.endswith(".CloneOracleCallback"):
+            # sb3-davnav train clones the oracle itself (cloned.zip, resumable).
             settings = dict(kwargs)
             settings.pop("verbose", None)
             if "eval_episodes" in settings:
                 entry.eval_episodes = _count(settings, "eval_episodes", where)
                 settings.pop("eval_episodes")
-            entry.pretrain = settings
+            entry.cloning = settings
         elif not callback_name.endswith(".NavigationMetricsCallback"):
             resolve_class(callback_name, "callback", where, trust)
             entry.callbacks.append(spec)

@@ -17,7 +17,7 @@ import pytest
 import torch as th
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from sb3_davnav.benchmarks.train import SyntheticNavEnv
+from sb3_davnav.common.synthetic import SyntheticNavEnv
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -28,7 +28,7 @@ def pytest_configure(config: pytest.Config) -> None:
 class TinyEnvs:
     """Tiny random envs for the policy and algorithm tests.
 
-    The env class is ``sb3_davnav.benchmarks.train.SyntheticNavEnv`` (random float32
+    The env class is ``sb3_davnav.common.synthetic.SyntheticNavEnv`` (random float32
     channels-last observations, short random-length episodes, optional action mask); here it
     gets small shapes so that tests stay fast: the 16 kHz spectrogram (65x26x2), a 32x32
     geometric map, an 8x8 acoustic map. Depth stays 128x128 like the real sensor.
@@ -107,11 +107,11 @@ def scene_cache(tmp_path, monkeypatch):
 
 # ---------------------------------------------------------------------------- training
 def _tiny_run(**settings: Any):
-    from sb3_davnav.train import train_config
+    from sb3_davnav.run_config import train_config
 
     base = dict(
         map_size=32, max_episode_steps=6, timesteps=150, n_envs=1, vec_env="dummy", eval_freq=0,
-        eval_episodes=1, save_freq=150, final_episodes=0, workers=1, pretrain={},
+        eval_episodes=1, save_freq=150, final_episodes=0, workers=1, cloning={},
     )
     base.update(settings)
     return train_config("davnav", **base)
@@ -178,3 +178,22 @@ def wav_folder(tmp_path_factory):
             x = np.sin(2 * np.pi * (150 * (k + 1) + 40 * i) * t)
             scipy.io.wavfile.write(folder / f"{kind}_{i:02d}.wav", 8000, (0.5 * x * 32767).astype(np.int16))
     return folder
+
+
+def _run_oracle(env, seed=None, options=None):
+    """Play one episode with the env's shortest-path oracle: (last obs, return, steps, last info)."""
+    obs, info = env.reset(seed=seed, options=options)
+    total, steps = 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(env.unwrapped.oracle_action())
+        total += reward
+        steps += 1
+        if terminated or truncated:
+            return obs, total, steps, info
+
+
+@pytest.fixture(scope="session")
+def run_oracle() -> Callable[..., Any]:
+    """Plays one episode with the raw oracle (``run_oracle(env, seed=..., options=...)``)."""
+    return _run_oracle
+

@@ -15,10 +15,16 @@ PACKAGE = Path(__file__).resolve().parent.parent / "sb3_davnav"
 
 # Lowest first. A module belongs to the last (longest) prefix that names it.
 LAYERS: list[tuple[str, ...]] = [
-    ("sb3_davnav.errors",),
-    ("sb3_davnav.validation",),
-    ("sb3_davnav.files", "sb3_davnav.caching", "sb3_davnav.threads", "sb3_davnav.progress",
-     "sb3_davnav.statistics"),
+    ("sb3_davnav.common", "sb3_davnav.common.errors"),
+    ("sb3_davnav.common.validation",),
+    (
+        "sb3_davnav.common.files",
+        "sb3_davnav.common.caching",
+        "sb3_davnav.common.threads",
+        "sb3_davnav.common.progress",
+        "sb3_davnav.common.statistics",
+        "sb3_davnav.common.synthetic",
+    ),
     ("sb3_davnav.world",),
     ("sb3_davnav.datasets",),
     ("sb3_davnav.envs",),
@@ -30,10 +36,10 @@ LAYERS: list[tuple[str, ...]] = [
     ("sb3_davnav.model_kinds", "sb3_davnav.recipes"),
     ("sb3_davnav.zoo",),
     ("sb3_davnav.model_files", "sb3_davnav.run_config"),
-    ("sb3_davnav.evaluation", "sb3_davnav.callbacks", "sb3_davnav.oracle_learning"),
+    ("sb3_davnav.evaluation", "sb3_davnav.callbacks", "sb3_davnav.cloning"),
     ("sb3_davnav.train", "sb3_davnav.record", "sb3_davnav.tune"),
     ("sb3_davnav.benchmarks",),
-    ("sb3_davnav.cli", "sb3_davnav.workflow", "sb3_davnav.__main__"),
+    ("sb3_davnav.cli", "sb3_davnav.__main__"),
 ]
 
 
@@ -57,11 +63,31 @@ def _layer(module: str) -> int:
     return found
 
 
+def _is_type_checking(node: ast.AST) -> bool:
+    test = node.test if isinstance(node, ast.If) else None
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
+
+
+def _run_nodes(tree: ast.AST):
+    """Every node of ``tree`` but those under ``if TYPE_CHECKING:`` (never run)."""
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        yield node
+        if _is_type_checking(node):
+            stack.extend(node.orelse)  # type: ignore[attr-defined]
+            continue
+        stack.extend(ast.iter_child_nodes(node))
+
+
 def _imports(module: str) -> set[str]:
-    """The package modules ``module`` imports, anywhere in its code (functions included)."""
+    """The package modules ``module`` imports when it runs, anywhere in its code (functions
+    included; ``if TYPE_CHECKING:`` blocks, which only type checkers read, left out)."""
     tree = ast.parse(MODULES[module].read_text(), filename=str(MODULES[module]))
     found: set[str] = set()
-    for node in ast.walk(tree):
+    for node in _run_nodes(tree):
         if isinstance(node, ast.Import):
             names = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -132,3 +158,19 @@ def test_every_lazily_exported_name_resolves():
         assert getattr(sb3_davnav, name) is not None, name
     assert sb3_davnav.DAVNavPPO.__module__ == "sb3_davnav.algorithms.ppo"
     assert set(sb3_davnav.__all__) >= set(sb3_davnav._LAZY)
+
+
+def test_type_checkers_see_every_lazily_exported_name():
+    tree = ast.parse(MODULES["sb3_davnav"].read_text())
+    seen = {
+        alias.asname or alias.name
+        for block in ast.walk(tree) if _is_type_checking(block)
+        for node in ast.walk(block) if isinstance(node, ast.ImportFrom)
+        for alias in node.names
+    }
+    import sb3_davnav
+
+    assert seen == set(sb3_davnav._LAZY)
+    for name in sb3_davnav._LAZY:
+        module = __import__(sb3_davnav._LAZY[name], fromlist=[name])
+        assert getattr(module, name) is getattr(sb3_davnav, name), name

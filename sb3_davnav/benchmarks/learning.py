@@ -13,7 +13,7 @@ off resumes from its newest checkpoint when the command is given again; a finish
 not run twice. The random and oracle baselines are evaluated once per table, in the DAV-Nav
 env.
 
-At its end each (run, seed) copies its small summary (``bench.json``, ``pretrain.json``, the
+At its end each (run, seed) copies its small summary (``bench.json``, ``cloning.json``, the
 per-episode results, the PPO curve; no model) to ``--summaries``
 (``docs/results/runs/<run>/seed<k>/`` by default), which is kept in the repository: the report
 is written from there alone, so ``--report-only`` regenerates it on a fresh clone.
@@ -41,7 +41,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sb3_davnav.errors import InputError, first_line
+from sb3_davnav.common.errors import InputError, first_line
+from sb3_davnav.common.files import write_text_atomic
+from sb3_davnav.common.statistics import difference_interval, format_interval
+from sb3_davnav.common.threads import set_threads, worker_count
+from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.evaluation import (
     CSV_COLUMNS,
     AgentSpec,
@@ -50,19 +54,15 @@ from sb3_davnav.evaluation import (
     markdown_tables,
     write_results,
 )
-from sb3_davnav.files import write_text_atomic
 from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, TASKS, Condition, EnvConfig, env_config_for
 from sb3_davnav.run_config import TrainConfig, train_config
-from sb3_davnav.statistics import difference_interval, format_interval
-from sb3_davnav.threads import set_threads, worker_count
 from sb3_davnav.train import env_processes, run_training
-from sb3_davnav.validation import check_choice, check_int
 
 __all__ = ["RunPlan", "LearningPlan", "load_plan", "run_plan", "write_report", "main", "DEFAULT_PLAN"]
 
 DEFAULT_PLAN = Path(__file__).with_name("learning.yml")
 DEFAULT_SUMMARIES = "docs/results/runs"
-_RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "pretrain", "eval_episodes", "seeds",
+_RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "cloning", "eval_episodes", "seeds",
              "scenes", "policy_kwargs", "label")
 _PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "eval_episodes", "baselines", "runs",
               "split")
@@ -79,7 +79,7 @@ class RunPlan:
     complex: bool = False
     audio_ablation: bool = False
     timesteps: int = 0
-    pretrain: dict = field(default_factory=dict)
+    cloning: dict = field(default_factory=dict)
     seeds: tuple[int, ...] = (0,)
     eval_episodes: int | None = None  # validation episodes of the learning curve; None: the plan's
     scenes: str = "replica_like"
@@ -136,7 +136,7 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
             complex=bool(spec.get("complex", False)),
             audio_ablation=bool(spec.get("audio_ablation", False)),
             timesteps=check_int(f"run {name} timesteps", spec.get("timesteps", 0), 0),
-            pretrain=dict(spec.get("pretrain") or {}),
+            cloning=dict(spec.get("cloning") or {}),
             seeds=tuple(check_int("seeds", s, 0) for s in spec.get("seeds", seeds)),
             eval_episodes=(None if spec.get("eval_episodes") is None
                            else check_int(f"run {name} eval_episodes", spec["eval_episodes"], 0, 500)),
@@ -176,8 +176,8 @@ def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
         # On validation the benchmark evaluates the model itself (run_training's table is the test set's).
         final_episodes=plan.final_episodes if plan.split == "test" else 0,
     )
-    if run.pretrain:
-        cfg.pretrain.update(run.pretrain)
+    if run.cloning:
+        cfg.cloning.update(run.cloning)
     if run.policy_kwargs:
         extra = dict(run.policy_kwargs)
         extractor = {**(cfg.policy_kwargs.get("features_extractor_kwargs") or {}),
@@ -326,11 +326,11 @@ def _copy_json(source: Path, target: Path) -> None:
 
 def keep_summary(log_dir: Path, target: Path) -> Path:
     """Copy a finished run's small summary (no model, no checkpoint, no TensorBoard events)
-    to ``target``: ``bench.json``, ``pretrain.json``, ``evaluation/episodes.json`` and
+    to ``target``: ``bench.json``, ``cloning.json``, ``evaluation/episodes.json`` and
     ``results.csv``/``results.md``, and ``curves.json`` (the PPO phase's training success);
     everything the report reads."""
     target.mkdir(parents=True, exist_ok=True)
-    for name in ("bench.json", "pretrain.json"):
+    for name in ("bench.json", "cloning.json"):
         _copy_json(log_dir / name, target / name)
     (target / "evaluation").mkdir(exist_ok=True)
     _copy_json(log_dir / "evaluation" / "episodes.json", target / "evaluation" / "episodes.json")
@@ -407,11 +407,11 @@ def _gap_text(agreements: Sequence[float]) -> str:
     with the oracle on their recorded decisions."""
     found = sorted(a for a in agreements if a == a)  # NaN: a run without cloning
     if not found:
-        how = "imitates the oracle"
+        how = "clones the oracle"
     elif round(100 * found[0]) == round(100 * found[-1]):
-        how = f"imitates the oracle at {100 * found[0]:.0f} % agreement"
+        how = f"clones the oracle at {100 * found[0]:.0f} % agreement"
     else:
-        how = f"imitates the oracle at {100 * found[0]:.0f}-{100 * found[-1]:.0f} % agreement (by run)"
+        how = f"clones the oracle at {100 * found[0]:.0f}-{100 * found[-1]:.0f} % agreement (by run)"
     return (
         "The thesis trains the full models with PPO for 7.5M steps on the real Replica and Matterport3D "
         "scenes and SoundSpaces sounds; these runs clone the shortest-path oracle into the small models for "
@@ -669,10 +669,10 @@ def _curve(log_dir: Path, tag: str) -> list[tuple[int, float]]:
     return sorted(dict(points).items())
 
 
-def _validation_curve(pretrain: dict, sounds: str) -> list[tuple[int, float]]:
-    """Validation success against the cloning epoch (``pretrain.json``'s curve)."""
+def _validation_curve(cloning: dict, sounds: str) -> list[tuple[int, float]]:
+    """Validation success against the cloning epoch (``cloning.json``'s curve)."""
     key = f"eval/{sounds}/success"
-    return [(point["epoch"], point[key]) for point in pretrain.get("validation_curve", []) if key in point]
+    return [(point["epoch"], point[key]) for point in cloning.get("validation_curve", []) if key in point]
 
 
 def _plot(curves: dict[str, list[tuple[int, float]]], path: Path, title: str, xlabel: str, ylabel: str) -> bool:
@@ -745,7 +745,7 @@ def write_report(
     figures = output.parent / "results"
     results: list[EvaluationResult] = []
     rows = []
-    cloning: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
+    cloning_curves: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
     ppo: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
     missing = []
     agreements: list[float] = []
@@ -759,26 +759,26 @@ def write_report(
                 missing.append(f"{run.name} (seed {seed})")
                 continue
             by_seed[seed] = found
-            pretrain = _read_json(folder / "pretrain.json") or {}
-            agreements.append(float(pretrain.get("agreement", float("nan"))))
+            cloning = _read_json(folder / "cloning.json") or {}
+            agreements.append(float(cloning.get("agreement", float("nan"))))
             label = (found[0].label + (f" seed {seed}" if len(run.seeds) > 1 else "")
                      + f" [{run.scenes}, {run.scenario}]")
-            validation = {sounds: _validation_curve(pretrain, sounds) for sounds in SOUNDS}
+            validation = {sounds: _validation_curve(cloning, sounds) for sounds in SOUNDS}
             for sounds, points in validation.items():
-                cloning[run.task][f"{label}, {sounds}"] = points
+                cloning_curves[run.task][f"{label}, {sounds}"] = points
             success = (_read_json(folder / "curves.json") or {}).get("nav/success", []) if bench["timesteps"] else []
             if success:
                 ppo[run.task][label] = [tuple(point) for point in success]
             last = " / ".join(f"{100 * points[-1][1]:.0f}" if points else "-" for points in validation.values())
-            ppo_seconds = bench["seconds"] - pretrain.get("seconds", 0.0)
+            ppo_seconds = bench["seconds"] - cloning.get("seconds", 0.0)
             speed = f"{bench['timesteps'] / max(ppo_seconds, 1e-9):.0f}" if bench["timesteps"] else "-"
-            record = pretrain.get("record_seconds", 0.0)
+            record = cloning.get("record_seconds", 0.0)
             sr, path = _seed_figures(found, run.task)
             rows.append(
-                f"| {run.name} | {run.scenes} | {seed} | {sr} | {path} | {pretrain.get('decisions', 0):,} "
-                f"| {pretrain.get('epochs', 0)} | {pretrain.get('agreement', float('nan')):.2f} | {last} "
-                f"| {bench['timesteps']:,} | {bench['seconds'] / 60:.1f} | {pretrain.get('seconds', 0) / 60:.1f} "
-                f"| {pretrain.get('decisions', 0) / max(record, 1e-9):.0f} | {speed} | `{bench['command']}` |"
+                f"| {run.name} | {run.scenes} | {seed} | {sr} | {path} | {cloning.get('decisions', 0):,} "
+                f"| {cloning.get('epochs', 0)} | {cloning.get('agreement', float('nan')):.2f} | {last} "
+                f"| {bench['timesteps']:,} | {bench['seconds'] / 60:.1f} | {cloning.get('seconds', 0) / 60:.1f} "
+                f"| {cloning.get('decisions', 0) / max(record, 1e-9):.0f} | {speed} | `{bench['command']}` |"
             )
         results += _over_seeds(by_seed)
     for scenes, task, scenario in sorted({_table_key(r) for r in plan.runs.values()}):
@@ -809,7 +809,7 @@ def write_report(
         "",
         f"| run | scenes | seed | {split_name} SR heard / unheard (%) | {split_name} SPL or DSPL heard / unheard "
         "| cloned decisions | epochs | agreement with the oracle | validation SR heard / unheard (%) "
-        "| PPO steps | wall time (min) | of it learning from the oracle (min) | recorded decisions/s "
+        "| PPO steps | wall time (min) | of it cloning the oracle (min) | recorded decisions/s "
         "| PPO steps/s | command |",
         "|:--|:--|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|--:|:--|",
         *rows,
@@ -842,8 +842,8 @@ def write_report(
                       "intervals do not overlap. Validation episodes only: the test episodes are kept for the "
                       "final tables.", "", *choices]
     for task in ("dynamic", "static"):
-        if cloning[task] and _plot(cloning[task], figures / f"curves-{task}.png",
-                                   f"{task.capitalize()} task: learning from the oracle",
+        if cloning_curves[task] and _plot(cloning_curves[task], figures / f"curves-{task}.png",
+                                   f"{task.capitalize()} task: cloning the oracle",
                                    "cloning epoch", "validation success (%)"):
             lines += [f"![{task} learning curves](results/curves-{task}.png)", ""]
         if ppo[task] and _plot(ppo[task], figures / f"ppo-{task}.png", f"{task.capitalize()} task: PPO after cloning",

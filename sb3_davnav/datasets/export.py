@@ -40,13 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
+from sb3_davnav.common.files import atomic_open, write_bytes_atomic, write_text_atomic
+from sb3_davnav.common.validation import is_int
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.embedded import EmbeddedSceneSource
 from sb3_davnav.datasets.episodes import sample_episode, save_episodes
 from sb3_davnav.datasets.soundspaces import MAX_DEPTH, SoundSpacesSource
 from sb3_davnav.datasets.soundspaces_layout import DATASETS, habitat_to_mesh, heading_for_rotation
-from sb3_davnav.files import atomic_open, write_bytes_atomic, write_text_atomic
-from sb3_davnav.validation import is_int
 from sb3_davnav.world.scene import Scene
 
 __all__ = ["export_soundspaces", "export_folder_name"]
@@ -218,7 +218,7 @@ def export_soundspaces(
             if not names_for_split:
                 raise ValueError(f"sounds must not be empty (split {split!r})")
             rng = np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(split.encode())]))
-            episodes = []
+            episodes: list = []
             for index in range(reader.count(split)):
                 for _ in range(int(episodes_per_scene)):
                     episodes.append(

@@ -17,7 +17,7 @@ array of at most 4 kB, then exactly the data its shape and dtype declare: an arr
 must hold ``shape x itemsize`` bytes, or as many objects), numpy scalars only from their
 own bytes, ``_codecs.encode`` only to latin-1; files over :data:`MAX_PICKLE_BYTES` are
 refused unread. Every refusal and every
-failure to read is a :class:`~sb3_davnav.errors.DataError` (a ValueError) naming the file.
+failure to read is a :class:`~sb3_davnav.common.errors.DataError` (a ValueError) naming the file.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import pickle
 from pathlib import Path
 from typing import Any
 
-from sb3_davnav.errors import DataError
+from sb3_davnav.common.errors import DataError
 
 __all__ = ["load_pickle_restricted", "MAX_PICKLE_BYTES"]
 

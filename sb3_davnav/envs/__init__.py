@@ -21,16 +21,11 @@ from typing import Any
 
 import gymnasium as gym
 
-from sb3_davnav.envs.audiogoal import (
-    ACTION_NAMES,
-    MOVE_FORWARD,
-    STOP,
-    TURN_LEFT,
-    TURN_RIGHT,
-    AudioGoalEnv,
-)
-from sb3_davnav.errors import InputError
-from sb3_davnav.validation import check_choice, check_subset
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.common.validation import check_choice, check_subset
+from sb3_davnav.envs.actions import ACTION_NAMES, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
+from sb3_davnav.envs.audiogoal import AudioGoalEnv
+from sb3_davnav.envs.reward import default_reward_scale
 
 __all__ = [
     "AudioGoalEnv",
@@ -102,7 +97,7 @@ def make_audiogoal(
     map_size: int | None = None,
     acoustic_map_size: int | None = None,
     reward_scale: float | None = None,
-    expert_actions: bool = False,
+    oracle_actions: bool = False,
     **kwargs: Any,
 ) -> gym.Env:
     """Build an :class:`AudioGoalEnv` and compose its wrappers.
@@ -116,9 +111,10 @@ def make_audiogoal(
         only with the geometric map.
     :param acoustic_map_size: side of the egocentric acoustic-map crop in grid cells
         (default 20); only with the acoustic map.
-    :param reward_scale: the geodesic progress weight; default 1.0 raw, 0.25 waypoints.
-    :param expert_actions: add the oracle's action for each observation to ``info`` (a
-        training signal, see :class:`~sb3_davnav.envs.wrappers.ExpertActionInfo`).
+    :param reward_scale: the geodesic progress weight; default
+        :func:`~sb3_davnav.envs.reward.default_reward_scale` (1.0 raw, 0.25 waypoints).
+    :param oracle_actions: add the oracle's action for each observation to ``info`` (a
+        training signal, see :class:`~sb3_davnav.envs.oracle.OracleActionInfo`).
     :param kwargs: passed to :class:`AudioGoalEnv`.
     """
     unknown = sorted(set(kwargs) - set(_ENV_PARAMETERS))
@@ -139,7 +135,7 @@ def make_audiogoal(
     map_size = 200 if map_size is None else map_size
     acoustic_map_size = 20 if acoustic_map_size is None else acoustic_map_size
     if reward_scale is None:
-        reward_scale = 0.25 if action_space == "waypoints" else 1.0
+        reward_scale = default_reward_scale(action_space)
     env: gym.Env = AudioGoalEnv(dynamic=dynamic, reward_scale=reward_scale, **kwargs)
     if maps or action_space != "raw":
         from sb3_davnav.envs import wrappers
@@ -152,16 +148,16 @@ def make_audiogoal(
             env = wrappers.WaypointActions(env, grid=waypoint_grid)
         elif action_space == "continuous":
             env = wrappers.ContinuousActions(env)
-    if expert_actions:
-        from sb3_davnav.envs.wrappers import ExpertActionInfo
+    if oracle_actions:
+        from sb3_davnav.envs.oracle import OracleActionInfo
 
-        env = ExpertActionInfo(env)
+        env = OracleActionInfo(env)
     return env
 
 
 # What make_audiogoal takes itself, and what it passes on to AudioGoalEnv.
 _WRAPPER_PARAMETERS = (
-    "action_space", "waypoint_grid", "maps", "map_size", "acoustic_map_size", "reward_scale", "expert_actions",
+    "action_space", "waypoint_grid", "maps", "map_size", "acoustic_map_size", "reward_scale", "oracle_actions",
 )
 _ENV_PARAMETERS = tuple(
     name for name in inspect.signature(AudioGoalEnv.__init__).parameters

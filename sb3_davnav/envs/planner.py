@@ -20,10 +20,10 @@ from collections import deque
 import gymnasium as gym
 import numpy as np
 
-from sb3_davnav.caching import LRUCache
+from sb3_davnav.common.caching import LRUCache
+from sb3_davnav.envs.actions import MOVE_FORWARD, first_action_toward
 from sb3_davnav.envs.audiogoal import AudioGoalEnv, bare_env
 from sb3_davnav.envs.mapping import GeometricMapper
-from sb3_davnav.envs.metrics import MOVE_FORWARD, first_action_toward
 from sb3_davnav.world.headings import GRID_STEPS, heading_index, step_index
 
 __all__ = ["MAP_CELL", "AgentMap", "geometric_mapper", "LatticePlanner"]
@@ -220,7 +220,8 @@ class LatticePlanner:
         ends. Returns ``(steps taken, summed reward, terminated, truncated, last info)``;
         a forward move that collides closes that edge for the rest of the episode."""
         base = self.base
-        reward, terminated, truncated, info = 0.0, False, False, {}
+        reward, terminated, truncated = 0.0, False, False
+        info: dict = {}
         taken = 0
         for _ in range(max_steps):
             ci, cj = (int(v) for v in base.scene.cells[base.agent_node])

@@ -7,11 +7,8 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
+from sb3_davnav.envs.actions import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
 from sb3_davnav.envs.metrics import (
-    MOVE_FORWARD,
-    STOP,
-    TURN_LEFT,
-    TURN_RIGHT,
     EpisodeRecorder,
     dsna,
     dspl,
@@ -96,7 +93,8 @@ def test_sna_values():
     ],
 )
 def test_bad_inputs_name_the_field(call, field):
-    with pytest.raises(ValueError, match=field):
+    # A bad value is a ValueError, a value of the wrong type a TypeError.
+    with pytest.raises((ValueError, TypeError), match=field):
         call()
 
 

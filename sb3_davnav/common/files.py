@@ -21,7 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
 
-from sb3_davnav.errors import DataError, InputError
+from sb3_davnav.common.errors import DataError, InputError
 
 __all__ = [
     "atomic_path",
@@ -129,7 +129,7 @@ def check_writable(path: str | os.PathLike, what: str = "output", folder: bool =
     """``path`` as a Path, after checking that a file (with ``folder``: a folder of files)
     can be written there: by making and removing a temporary file in the nearest folder that
     exists. Before long work, so that it does not end in a failed write; raises
-    :class:`~sb3_davnav.errors.InputError` naming ``what`` and the path."""
+    :class:`~sb3_davnav.common.errors.InputError` naming ``what`` and the path."""
     path = Path(path)
     name_max = 255
     try:
@@ -185,7 +185,7 @@ def zip_size_problem(
 
 def read_gzip_bounded(path: str | os.PathLike, limit: int | None = None) -> bytes:
     """The decompressed bytes of a gzip file, read in chunks and refused with an
-    :class:`~sb3_davnav.errors.DataError` naming the file and the limit as soon as they pass ``limit``
+    :class:`~sb3_davnav.common.errors.DataError` naming the file and the limit as soon as they pass ``limit``
     (default :data:`MAX_GZIP_BYTES`), never decompressed whole first. OSError and EOFError
     (a missing, truncated or non-gzip file) pass to the caller."""
     limit = MAX_GZIP_BYTES if limit is None else limit
