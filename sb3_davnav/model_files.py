@@ -216,12 +216,12 @@ def _open_model_zip(path: Path, content: bytes | None = None) -> zipfile.ZipFile
     if "data" not in names:
         archive.close()
         raise ModelFileError(f"{path} is not a Stable-Baselines3 model file (it has no 'data' entry)")
-    problem = zip_size_problem(
+    size_problem = zip_size_problem(
         archive, MAX_MODEL_ENTRY_BYTES, MAX_MODEL_TOTAL_BYTES, dict.fromkeys(_JSON_ENTRIES, MAX_JSON_ENTRY_BYTES)
     )
-    if problem is not None:
+    if size_problem is not None:
         archive.close()
-        raise ModelFileError(f"{path} is refused unread: {problem}")
+        raise ModelFileError(f"{path} is refused unread: {size_problem}")
     return archive
 
 

@@ -29,7 +29,7 @@ import sys
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -252,7 +252,7 @@ def read_zoo_entry(path: str | os.PathLike, task: str | None = None, trust: bool
 def _count(values: dict, key: str, where: str, default: int | None = None) -> int:
     """An integer setting of a zoo entry (``7.5e6`` and ``!!float 7.5e6`` included), or a
     one-line error naming it."""
-    value = values.get(key, default)
+    value: Any = values.get(key, default)
     try:
         number = float(value)
         if not number.is_integer():
@@ -340,7 +340,8 @@ def plain_policy_kwargs(value: Any, where: str, what: str = "policy_kwargs") -> 
 def _plain(value: Any, where: str, what: str, key: Any = None) -> Any:
     if isinstance(value, type) or (isinstance(value, str) and is_class_key(key)):
         if not is_class_key(key):
-            raise InputError(f"{where}: {what}: a class ({class_name(value)}) may only be the value of a "
+            shown = class_name(value) if isinstance(value, type) else value
+            raise InputError(f"{where}: {what}: a class ({shown}) may only be the value of a "
                              f"*_class or *_fn key, not of {key!r}")
         return class_name(value) if isinstance(value, type) else value
     if value is None or isinstance(value, (bool, str)):
@@ -439,7 +440,8 @@ def _parse_node(node: ast.AST, where: str, what: str, key: Any) -> Any:
         and isinstance(node.operand, ast.Constant)
         and type(node.operand.value) in (int, float)
     ):
-        return -node.operand.value if isinstance(node.op, ast.USub) else node.operand.value
+        number = cast(float, node.operand.value)
+        return -number if isinstance(node.op, ast.USub) else number
     if isinstance(node, (ast.List, ast.Tuple)):
         return [_parse_node(e, where, what, key) for e in node.elts]
     if isinstance(node, ast.Dict):

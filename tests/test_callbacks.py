@@ -242,14 +242,14 @@ def test_a_run_writes_its_hparams_and_gives_every_tag_one_step_unit(tmp_path, ti
     from sb3_davnav.train import run_training
 
     cfg = tiny_run(timesteps=32, eval_freq=16, eval_episodes=1,
-                   pretrain={"decisions": 24, "epochs": 2, "eval_every": 1})
+                   cloning={"decisions": 24, "epochs": 2, "eval_every": 1})
     cfg.hyperparams.update(n_steps=16, batch_size=16)
     run_training(cfg, tmp_path, progress=False)
-    pretrain, images, names = _events(tmp_path / "tb" / "pretrain")
-    assert {"recipe", "profile", "pretrain_decisions", "learning_rate", "n_steps", "gamma"} <= names
-    assert pretrain["pretrain/heard/success"] == [1, 2] and pretrain["pretrain/agreement"] == [1, 2]
-    assert not [tag for tag in pretrain if tag.startswith("eval/")]  # eval/ counts PPO steps only
-    assert "pretrain/heard/topdown" in images  # the quickstart's run has its image, as train's
+    cloning, images, names = _events(tmp_path / "tb" / "cloning")
+    assert {"recipe", "profile", "clone_decisions", "learning_rate", "n_steps", "gamma"} <= names
+    assert cloning["cloning/heard/success"] == [1, 2] and cloning["cloning/agreement"] == [1, 2]
+    assert not [tag for tag in cloning if tag.startswith("eval/")]  # eval/ counts PPO steps only
+    assert "cloning/heard/topdown" in images  # the quickstart's run has its image, as train's
     (ppo_run,) = (tmp_path / "tb").glob("DAVNavPPO_*")
     ppo, images, names = _events(ppo_run)
     assert {"recipe", "profile", "timesteps", "n_steps", "clip_range", "ent_coef"} <= names

@@ -267,7 +267,7 @@ def test_train_sounds_flag_names_a_folder_of_own_wav_files(wav_folder, capsys):
 
 
 def test_record_picks_episodes_by_id_and_by_outcome(tmp_path, capsys):
-    from sb3_davnav.errors import InputError
+    from sb3_davnav.common.errors import InputError
     from sb3_davnav.evaluation import AgentSpec, Condition, env_config_for
     from sb3_davnav.record import record_episodes
 

@@ -12,8 +12,9 @@ import yaml
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_davnav.cli import main
-from sb3_davnav.errors import InputError
-from sb3_davnav.train import TrainConfig, resumed_config, train_config_from_zoo
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.run_config import TrainConfig, train_config_from_zoo
+from sb3_davnav.train import resumed_config
 from sb3_davnav.zoo import parse_zoo_value, resolve_policy_kwargs
 
 REPO = Path(__file__).resolve().parent.parent
@@ -270,7 +271,7 @@ def test_numpy_s_own_pickles_still_load(tmp_path):
 def test_an_episode_file_that_decompresses_past_the_cap_is_refused_naming_it(tmp_path, monkeypatch):
     import gzip
 
-    from sb3_davnav import files
+    from sb3_davnav.common import files
     from sb3_davnav.datasets.episodes import load_episodes
 
     path = tmp_path / "episodes.json.gz"
@@ -368,10 +369,10 @@ def test_a_crafted_cache_file_with_a_recomputed_checksum_is_checked_and_rebuilt(
 
 # ---------------------------------------------------------------------------- 23.3: counts
 def test_counts_the_machine_cannot_hold_are_refused_in_one_line(tmp_path, tiny_run, capsys):
+    from sb3_davnav.common.threads import max_processes, set_threads, worker_count
     from sb3_davnav.evaluation import AgentSpec
     from sb3_davnav.model_kinds import Condition, env_config_for
     from sb3_davnav.record import record_episodes
-    from sb3_davnav.threads import max_processes, set_threads, worker_count
 
     limit = max_processes()
     with pytest.raises(InputError, match=rf"n_envs must be an integer in \[1, {limit}\], got 10000"):
@@ -487,7 +488,7 @@ def test_a_pth_payload_weights_only_refuses_is_one_line(tmp_path, tiny_model, ca
 
 
 def test_an_rl_zoo_run_config_that_is_a_yaml_list_is_named(tmp_path):
-    from sb3_davnav.errors import ModelFileError
+    from sb3_davnav.common.errors import ModelFileError
     from sb3_davnav.zoo import read_run_config
 
     (tmp_path / "DAVNav-Dynamic-v0").mkdir()
@@ -529,11 +530,11 @@ def test_episodes_that_are_not_episodes_are_one_line(tmp_path):
 def test_what_would_be_ignored_is_refused_naming_the_field(capsys):
     import gymnasium as gym
 
-    from sb3_davnav.errors import InputTypeError
-    from sb3_davnav.threads import worker_count
+    from sb3_davnav.common.errors import InputTypeError
+    from sb3_davnav.common.threads import worker_count
 
     if not th.cuda.is_available():
-        from sb3_davnav.validation import check_device
+        from sb3_davnav.common.validation import check_device
 
         with pytest.raises(InputError, match=r"device 'cuda': torch sees 0 CUDA device\(s\) here; use auto or cpu"):
             check_device("device", "cuda")
@@ -590,8 +591,8 @@ def test_a_plan_file_that_is_not_utf8_is_one_line(tmp_path, capsys):
 
 
 def test_evaluate_from_python_refuses_more_workers_than_the_machine_can_hold():
+    from sb3_davnav.common.threads import max_processes
     from sb3_davnav.evaluation import evaluate
-    from sb3_davnav.threads import max_processes
 
     with pytest.raises(InputError, match="workers"):
         evaluate([], [], workers=max_processes() + 1)

@@ -124,9 +124,9 @@ def _fixture_summaries(root, plan, split="test", successes=_SUCCESSES):
             bench = {"run": run.name, "seed": seed, "finished": True, "seconds": 600.0 + seed, "timesteps": 0,
                      "command": f"sb3-davnav bench learning --runs {run.name}"}
             (folder / "bench.json").write_text(json.dumps(bench))
-            pretrain = {"decisions": 1000, "epochs": 2, "agreement": 0.8, "seconds": 500.0, "record_seconds": 10.0,
+            cloning = {"decisions": 1000, "epochs": 2, "agreement": 0.8, "seconds": 500.0, "record_seconds": 10.0,
                         "validation_curve": [{"epoch": 2, "eval/heard/success": 0.5, "eval/unheard/success": 0.4}]}
-            (folder / "pretrain.json").write_text(json.dumps(pretrain))
+            (folder / "cloning.json").write_text(json.dumps(cloning))
             rows = []
             for sounds, wins in successes[run.name].items():
                 for i in range(plan.final_episodes):
@@ -219,13 +219,13 @@ def test_a_kept_summary_holds_the_per_episode_results_and_no_model(tmp_path):
     (run / "final.zip").write_bytes(b"model")
     (run / "checkpoints" / "model_100_steps.zip").write_bytes(b"model")
     (run / "bench.json").write_text(json.dumps({"finished": True, "timesteps": 0}))
-    (run / "pretrain.json").write_text(json.dumps({"decisions": 3}, indent=4))
+    (run / "cloning.json").write_text(json.dumps({"decisions": 3}, indent=4))
     episodes = [{"episode_id": 0, "success": 1.0, "spl": 0.5}, {"episode_id": 1, "success": 0.0, "spl": 0.0}]
     (run / "evaluation" / "episodes.json").write_text(json.dumps(episodes, indent=1))
     (run / "evaluation" / "results.csv").write_text("model,success,success_low\n")
     kept = learning.keep_summary(run, tmp_path / "kept" / "r" / "seed0")
     assert sorted(p.relative_to(kept).as_posix() for p in kept.rglob("*") if p.is_file()) == [
-        "bench.json", "curves.json", "evaluation/episodes.json", "evaluation/results.csv", "pretrain.json"]
+        "bench.json", "cloning.json", "curves.json", "evaluation/episodes.json", "evaluation/results.csv"]
     assert json.loads((kept / "evaluation" / "episodes.json").read_text()) == episodes
 
 

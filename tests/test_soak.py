@@ -78,8 +78,8 @@ def test_one_cache_budget_per_process_bounds_every_cache_of_a_group(monkeypatch)
     import numpy as np
     import pytest
 
-    from sb3_davnav import caching
-    from sb3_davnav.caching import BUDGET_SHARES, LRUCache, cache_budget_mb, group_bytes, set_cache_budget
+    from sb3_davnav.common import caching
+    from sb3_davnav.common.caching import BUDGET_SHARES, LRUCache, cache_budget_mb, group_bytes, set_cache_budget
 
     assert abs(sum(BUDGET_SHARES.values()) - 1.0) < 1e-9
     monkeypatch.delenv(caching.CACHE_MB_ENV, raising=False)
@@ -116,7 +116,7 @@ def test_soak_in_worker_processes_reports_rss_per_worker():
 def test_freed_cache_memory_goes_back_to_the_system_at_most_every_few_seconds(monkeypatch):
     import ctypes.util
 
-    from sb3_davnav.caching import TRIM_ENV, release_freed_memory
+    from sb3_davnav.common.caching import TRIM_ENV, release_freed_memory
 
     monkeypatch.setenv(TRIM_ENV, "off")
     assert release_freed_memory() is False

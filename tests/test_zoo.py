@@ -321,5 +321,5 @@ def test_the_quick_try_params_line_shrinks_the_cloning(tmp_path, monkeypatch):
     (run,) = glob.glob(str(tmp_path / "tb" / env_id / "RecurrentPPO_*"))
     acc = EventAccumulator(run)
     acc.Reload()
-    assert [e.value for e in acc.Scalars("pretrain/decisions")] == [20]
+    assert [e.value for e in acc.Scalars("cloning/decisions")] == [20]
     assert acc.PluginTagToContent("hparams")  # HParamsCallback wrote the HParams tab

@@ -23,12 +23,12 @@ runs:
     task: dynamic
     label: DAV-Nav (small), cpu recipe
     timesteps: 0
-    pretrain: {decisions: 20000, epochs: 12, eval_every: 0}
+    cloning: {decisions: 20000, epochs: 12, eval_every: 0}
   raw_no_mask:
     model: davnav
     task: dynamic
     label: DAV-Nav (small), raw spectrogram, no mask input
     timesteps: 0
-    pretrain: {decisions: 20000, epochs: 12, eval_every: 0}
+    cloning: {decisions: 20000, epochs: 12, eval_every: 0}
     policy_kwargs:
       features_extractor_kwargs: {audio_normalization: none, mask_features: false}

@@ -205,7 +205,7 @@ def summary(reports: list[dict[str, float]], steps: int, files_before: int, file
 def _worker(args: tuple) -> list[dict[str, float]]:
     steps, report_every, block, seed, configs, cache_mb = args
     if cache_mb is not None:
-        from sb3_davnav.caching import set_cache_budget
+        from sb3_davnav.common.caching import set_cache_budget
 
         set_cache_budget(cache_mb)
     return run(steps, report_every, block, seed, configs, print_fn=lambda *_: None)
@@ -229,7 +229,7 @@ def run_workers(
     from concurrent.futures import ProcessPoolExecutor
     from multiprocessing import get_context
 
-    from sb3_davnav.caching import cache_budget_mb
+    from sb3_davnav.common.caching import cache_budget_mb
 
     workers = check_int("workers", workers, 1)
     budget = cache_budget_mb() if cache_mb is None else float(cache_mb)

@@ -67,6 +67,6 @@ def one_thread_in_workers() -> None:
 
 def worker_count(requested: int) -> int:
     """``requested`` processes, or one per core for 0; a negative count or one over
-    :func:`max_processes` is an :class:`~sb3_davnav.errors.InputError` naming ``workers``."""
+    :func:`max_processes` is an :class:`~sb3_davnav.common.errors.InputError` naming ``workers``."""
     requested = check_int("workers", requested, 0, max_processes())
     return requested if requested > 0 else _cores()

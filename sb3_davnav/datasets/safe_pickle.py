@@ -216,23 +216,24 @@ def _guarded_global(module: str, name: str, obj: Any) -> Any:
     return obj
 
 
-class _RestrictedUnpickler(pickle._Unpickler):  # type: ignore[name-defined]
+class _RestrictedUnpickler(pickle._Unpickler):
     """An unpickler that resolves only allowlisted globals and checks the state an array is
     given; see :func:`load_pickle_restricted`. It is pickle's Python unpickler (the C one
     gives no hook on BUILD): about as fast on data files, whose time goes into large byte
     strings, not opcodes."""
 
     allowed: frozenset[tuple[str, str]] = frozenset()
-    dispatch = dict(pickle._Unpickler.dispatch)  # type: ignore[attr-defined]
+    dispatch = dict(pickle._Unpickler.dispatch)
 
     def load_build(self) -> None:
         import numpy as np
 
-        if len(self.stack) >= 2 and isinstance(self.stack[-2], np.ndarray):
-            _check_array_state(self.stack[-1])
-        super().load_build()
+        stack = self.stack  # type: ignore[attr-defined]  # pickle's Python unpickler, not in typeshed
+        if len(stack) >= 2 and isinstance(stack[-2], np.ndarray):
+            _check_array_state(stack[-1])
+        super().load_build()  # type: ignore[misc]
 
-    dispatch[pickle.BUILD[0]] = load_build
+    dispatch[pickle.BUILD[0]] = load_build  # type: ignore[assignment]
 
     def find_class(self, module: str, name: str) -> Any:
         module = {"__builtin__": "builtins", "copy_reg": "copyreg"}.get(module, module)

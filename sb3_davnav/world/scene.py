@@ -33,7 +33,7 @@ __all__ = ["Scene", "build_graph", "spectrogram_cache_stats"]
 # Process-wide bounds of the per-observation caches, shared by every scene (a training run
 # visits several scenes in each worker process): depth images are kept as float16 (5 mm
 # steps at 10 m), about 32 KiB each; spectrograms about 36 KiB at 44.1 kHz. The process's
-# cache budget (sb3_davnav.caching, SB3_DAVNAV_CACHE_MB) bounds them, and every scene's
+# cache budget (sb3_davnav.common.caching, SB3_DAVNAV_CACHE_MB) bounds them, and every scene's
 # RIR-spectrum caches together, in bytes too.
 DEPTH_CACHE_ENTRIES = 4096
 SPECTROGRAM_CACHE_ENTRIES = 4096

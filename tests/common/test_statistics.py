@@ -1,11 +1,11 @@
-"""The confidence intervals (sb3_davnav.statistics) on hand-made data with known answers."""
+"""The confidence intervals (sb3_davnav.common.statistics) on hand-made data with known answers."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from sb3_davnav.statistics import (
+from sb3_davnav.common.statistics import (
     bootstrap_interval,
     difference_interval,
     format_interval,
