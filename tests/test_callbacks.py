@@ -246,7 +246,7 @@ def test_a_run_writes_its_hparams_and_gives_every_tag_one_step_unit(tmp_path, ti
     cfg.hyperparams.update(n_steps=16, batch_size=16)
     run_training(cfg, tmp_path, progress=False)
     cloning, images, names = _events(tmp_path / "tb" / "cloning")
-    assert {"recipe", "profile", "clone_decisions", "learning_rate", "n_steps", "gamma"} <= names
+    assert {"recipe", "profile", "cloning_decisions", "learning_rate", "n_steps", "gamma"} <= names
     assert cloning["cloning/heard/success"] == [1, 2] and cloning["cloning/agreement"] == [1, 2]
     assert not [tag for tag in cloning if tag.startswith("eval/")]  # eval/ counts PPO steps only
     assert "cloning/heard/topdown" in images  # the quickstart's run has its image, as train's

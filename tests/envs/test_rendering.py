@@ -59,12 +59,12 @@ def test_gymnasium_record_video_mp4_plays_in_browsers(tmp_path):
     from gymnasium.wrappers import RecordVideo
 
     env = RecordVideo(gym.make("AudioGoal-v0", render_mode="rgb_array", max_episode_steps=3),
-                      str(tmp_path), episode_trigger=lambda episode: episode == 0, disable_logger=True)
+                      str(tmp_path / "videos"), episode_trigger=lambda episode: episode == 0, disable_logger=True)
     env.reset(seed=0)
     for _ in range(3):
         env.step(1)
     env.close()
-    (video,) = tmp_path.glob("*.mp4")
+    (video,) = (tmp_path / "videos").glob("*.mp4")
     probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-hide_banner", "-i", str(video)],
                            capture_output=True, text=True).stderr
     stream = next(line for line in probe.splitlines() if "Video:" in line)

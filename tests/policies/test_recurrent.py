@@ -157,12 +157,21 @@ def test_masking_in_rollouts_predict_distribution_and_training_loss(tiny):
             th.testing.assert_close(log_prob[i], th.log_softmax(logits[i], dim=0)[4])
 
 
-def test_named_policies_defaults_and_dotted_names(tiny):
+def test_named_policies_defaults_and_dotted_names(tiny, monkeypatch):
     env = tiny.vec_env(1, policy="davnav")
     model = RecurrentPPO(DAVNavPolicy, env, n_steps=4, policy_kwargs=SMALL)
     assert isinstance(model.policy.features_extractor, DAVNavExtractor)
     assert model.policy.lstm_actor.hidden_size == 128  # the small profile's core
-    full = DAVNavPolicy(env.observation_space, env.action_space, lambda _: 1e-3)
+    import warnings
+
+    from sb3_davnav.policies import recurrent
+
+    monkeypatch.setattr(recurrent, "_warned_full_on_cpu", False)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        full = DAVNavPolicy(env.observation_space, env.action_space, lambda _: 1e-3)
+    # The default profile is the full one, which warns where there is no GPU.
+    assert [str(w.message) for w in caught if "full profile" in str(w.message)] or th.cuda.is_available()
     assert full.lstm_actor.hidden_size == 512 and isinstance(full.lstm_actor, nn.GRU)
     assert full.features_extractor.profile == "full"
 
