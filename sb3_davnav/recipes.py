@@ -85,7 +85,7 @@ RECIPES: dict[str, Recipe] = {
     "cpu": Recipe(
         name="cpu",
         summary="behaviour cloning of the oracle (PPO after it optional, with a cloning term); "
-        "log mid/side audio, spectrum audio encoder, mask features (learns in minutes on 2 cores)",
+        "the raw spectrogram through a spectrum audio encoder, no mask features (learns in minutes on 2 cores)",
         hyperparams={
             "learning_rate": 1e-4,
             "clip_range": 0.1,
@@ -97,7 +97,7 @@ RECIPES: dict[str, Recipe] = {
             "value_warmup": 5,
         },
         env_kwargs={"oracle_actions": True},
-        extractor_kwargs={"audio_normalization": "log", "audio_encoder": "spectrum", "mask_features": True},
+        extractor_kwargs={"audio_normalization": "none", "audio_encoder": "spectrum", "mask_features": False},
         policy_kwargs={"ortho_init": False},
         cloning={"decisions": 20_000, "rounds": 1, "oracle_share": 0.5, "epochs": 12, "eval_every": 4},
         n_envs=4,

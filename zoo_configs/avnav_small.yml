@@ -13,7 +13,7 @@
 # evaluation env (made without env_kwargs) works too. See zoo_configs/README.md for enjoy and video.
 AVNav-Small-Dynamic-v0: &avnav
   policy: sb3_davnav.policies.AVNavPolicy
-  policy_kwargs: "dict(profile='small', ortho_init=False, features_extractor_kwargs=dict(audio_normalization='log', audio_encoder='spectrum', mask_features=True))"
+  policy_kwargs: "dict(profile='small', ortho_init=False, features_extractor_kwargs=dict(audio_normalization='none', audio_encoder='spectrum', mask_features=False))"
   env_kwargs:
     scenes: replica_like
     oracle_actions: true  # the oracle's action in info, for the cloning (training only)

@@ -1,4 +1,5 @@
-# Baseline of the ablations in docs/learning.md: the cpu recipe itself, with nothing taken out.
+# Baseline of the ablations in docs/learning.md: the cpu recipe as it was until 2026-12-17 (log
+# mid/side audio, mask features; the recipe is now raw_no_mask.yml's), with nothing taken out.
 # zoo_configs/davnav_small.yml (behaviour cloning of the oracle, 20k decisions, 12 epochs, no PPO),
 # validated only after the last epoch as every ablation is. Run:
 #   sb3-davnav train --config docs/ablations/recipe.yml --task dynamic --final-episodes 50 \
