@@ -34,6 +34,7 @@ _LAZY = {
     "NavigationProgressCallback": "sb3_davnav.callbacks",
     "StartDistanceCurriculum": "sb3_davnav.callbacks",
     "CloneOracleCallback": "sb3_davnav.callbacks",
+    "HParamsCallback": "sb3_davnav.callbacks",
     "EnvConfig": "sb3_davnav.model_kinds",
     "Condition": "sb3_davnav.model_kinds",
     "env_config_for": "sb3_davnav.model_kinds",
@@ -51,6 +52,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs (not ru
     from sb3_davnav.algorithms import DAVNavPPO
     from sb3_davnav.callbacks import (
         CloneOracleCallback,
+        HParamsCallback,
         NavigationEvalCallback,
         NavigationMetricsCallback,
         NavigationProgressCallback,
@@ -112,6 +114,7 @@ __all__ = [
     "NavigationProgressCallback",
     "StartDistanceCurriculum",
     "CloneOracleCallback",
+    "HParamsCallback",
     "EnvConfig",
     "Condition",
     "env_config_for",
