@@ -202,7 +202,11 @@ def test_bad_policy_arguments_are_rejected(tiny):
     # neither says).
     taken = DAVNavPolicy(space, actions, lr, features_extractor_kwargs={"profile": "small"})
     assert taken.profile == "small" and taken.features_extractor.profile == "small"
-    assert DAVNavPolicy(space, actions, lr).profile == "full"
+    import warnings
+
+    with warnings.catch_warnings():  # the full profile on a CPU warns: tested on its own
+        warnings.filterwarnings("ignore", message="DAVNavPolicy is built with the full profile")
+        assert DAVNavPolicy(space, actions, lr).profile == "full"
     from gymnasium import spaces
 
     with pytest.raises(ValueError, match=r"'action_mask' must be a Box of shape \(4,\)"):
