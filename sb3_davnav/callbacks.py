@@ -81,7 +81,7 @@ _PPO_HPARAMS = (
 # What the HParams tab compares runs by: PPO's logged figures, and the cloning's.
 PPO_HPARAM_METRICS = ("eval/heard/success", "eval/unheard/success", "eval/heard/dspl", "eval/unheard/dspl",
                       "eval/heard/spl", "eval/unheard/spl", "nav/success")
-PRETRAIN_HPARAM_METRICS = ("cloning/heard/success", "cloning/unheard/success", "cloning/agreement")
+CLONING_HPARAM_METRICS = ("cloning/heard/success", "cloning/unheard/success", "cloning/agreement")
 
 
 def _hparam_value(value: Any) -> bool | int | float | str:

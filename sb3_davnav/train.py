@@ -375,11 +375,11 @@ def _clone(cfg: TrainConfig, model: RecurrentPPO, env: VecEnv, log_dir: Path, me
     comparing the phases) and its figures in ``cloning.json``."""
     from stable_baselines3.common.logger import configure
 
-    from sb3_davnav.callbacks import PRETRAIN_HPARAM_METRICS, log_hparams, model_hparams
+    from sb3_davnav.callbacks import CLONING_HPARAM_METRICS, log_hparams, model_hparams
     from sb3_davnav.cloning import clone_oracle
 
     logger = configure(str(log_dir / "tb" / "cloning"), ["tensorboard"])
-    log_hparams(logger, {**model_hparams(model), **run_hparams(cfg)}, PRETRAIN_HPARAM_METRICS)
+    log_hparams(logger, {**model_hparams(model), **run_hparams(cfg)}, CLONING_HPARAM_METRICS)
     logger.dump(0)
     try:
         summary = clone_oracle(
