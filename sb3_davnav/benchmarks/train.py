@@ -29,37 +29,31 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_davnav.algorithms.ppo import DAVNavPPO
-from sb3_davnav.common.synthetic import FULL_MAP_SIZE, SyntheticNavEnv
+from sb3_davnav.common.synthetic import SyntheticNavEnv
 from sb3_davnav.common.validation import check_choice
 from sb3_davnav.policies.extractors import PROFILES
 from sb3_davnav.policies.recurrent import AVNavPolicy, AVWaNPolicy, DAVNavPolicy, GRUPolicy
 
 POLICIES: dict[str, type[GRUPolicy]] = {"avnav": AVNavPolicy, "avwan": AVWaNPolicy, "davnav": DAVNavPolicy}
-SMALL_MAP_SIZE = 64  # the small profile's crop
 
 EnvFactory = Callable[[str, str], gym.Env]
 
 
 def real_env_factory(policy: str, profile: str) -> gym.Env:
-    """The real dynamic task in the model's thesis form; the small profile sees a 64x64 crop."""
-    import sb3_davnav  # noqa: F401  (registers the ids)
+    """The real dynamic task in the model's thesis form (its registered id: the model's
+    action space and maps, the profile's map crop)."""
+    from sb3_davnav.envs import model_env_id, register_envs
 
-    map_size = FULL_MAP_SIZE if profile == "full" else SMALL_MAP_SIZE
-    forms: dict[str, dict[str, Any]] = {
-        "avnav": {"action_space": "raw"},
-        "avwan": {"action_space": "waypoints", "waypoint_grid": 9, "maps": ["geometric", "acoustic"]},
-        "davnav": {"action_space": "waypoints", "waypoint_grid": 3, "maps": ["geometric"]},
-    }
-    kwargs = forms[policy]
-    if "maps" in kwargs:  # AV-Nav has no map: a map_size there is refused, not ignored
-        kwargs = {**kwargs, "map_size": map_size}
-    return gym.make("DynamicAudioGoal-v0", scenes="replica_like", **kwargs)
+    register_envs()
+    return gym.make(model_env_id(policy, "dynamic", profile), scenes="replica_like")
 
 
 def synthetic_env_factory(policy: str, profile: str) -> gym.Env:
     """The default env of the benchmark: ``SyntheticNavEnv`` with the 44.1 kHz spectrogram
-    and a 200x200 map (full profile) or a 64x64 crop (small profile)."""
-    return SyntheticNavEnv(policy=policy, map_size=FULL_MAP_SIZE if profile == "full" else SMALL_MAP_SIZE)
+    and the profile's map crop (200x200 full, 64x64 small)."""
+    from sb3_davnav.envs import PROFILE_MAP_SIZE
+
+    return SyntheticNavEnv(policy=policy, map_size=PROFILE_MAP_SIZE[profile])
 
 
 class _PhaseTimer(BaseCallback):
