@@ -31,6 +31,7 @@ from sb3_davnav.common.threads import one_thread_in_workers
 from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.datasets.embedded import FAMILIES
 from sb3_davnav.envs import MODEL_ENV_IDS, MODEL_ENV_KWARGS, PROFILE_MAP_SIZE, model_env_id, register_envs
+from sb3_davnav.envs.audiogoal import SOUND_SPLITS
 
 __all__ = [
     "TASKS",
@@ -197,7 +198,7 @@ class EnvConfig:
         kwargs["split"] = condition.scene_split
         sound_split = condition.sound_split
         bank = self.kwargs.get("sounds")
-        if bank is not None and bank not in ("heard", "val", "unheard"):  # own sounds: a folder or a SoundBank
+        if bank is not None and bank not in SOUND_SPLITS:  # own sounds: a folder or a SoundBank
             kwargs["sounds"], kwargs["sound_split"] = bank, sound_split
         else:
             kwargs["sounds"] = sound_split
