@@ -146,10 +146,7 @@ def _enforce(group: str, newest: LRUCache) -> None:
         victims = [c for c in members if len(c._data) > (1 if c is newest else 0) and c.nbytes > 0]
         if not victims:
             return
-        victim = max(victims, key=lambda c: c.nbytes)
-        _, (_, size) = victim._data.popitem(last=False)
-        victim.nbytes -= size
-        total -= size
+        total -= max(victims, key=lambda c: c.nbytes)._forget_oldest()
 
 
 class LRUCache:
@@ -197,10 +194,15 @@ class LRUCache:
         while len(self._data) > self.max_entries or (
             self.max_bytes is not None and self.nbytes > self.max_bytes and len(self._data) > 1
         ):
-            _, (_, size) = self._data.popitem(last=False)
-            self.nbytes -= size
+            self._forget_oldest()
         if self.group is not None:
             _enforce(self.group, self)
+
+    def _forget_oldest(self) -> int:
+        """Forget the least recently used entry; returns its bytes."""
+        _, (_, size) = self._data.popitem(last=False)
+        self.nbytes -= size
+        return size
 
     def clear(self) -> None:
         """Forget every entry (the hit and miss counts stay)."""
