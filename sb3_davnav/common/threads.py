@@ -48,7 +48,7 @@ def set_threads(threads: int | None, other_processes: int = 0) -> int:
     import torch
 
     if threads is None:
-        threads = max(1, (os.cpu_count() or 1) - other_processes)
+        threads = max(1, _cores() - other_processes)
         threads = min(threads, torch.get_num_threads())
     else:
         threads = check_int("threads", threads, 1, max_threads())
