@@ -41,10 +41,10 @@ CLONING_DEFAULTS: dict[str, Any] = {
 def cloning_settings(settings: Mapping[str, Any]) -> dict[str, Any]:
     """``settings`` over :data:`CLONING_DEFAULTS`, checked; InputError (a ValueError) naming a bad key."""
     if not isinstance(settings, Mapping):
-        raise InputError(f"the oracle settings must be a mapping of {', '.join(CLONING_DEFAULTS)}, got {settings!r}")
+        raise InputError(f"the cloning settings must be a mapping of {', '.join(CLONING_DEFAULTS)}, got {settings!r}")
     unknown = sorted(set(settings) - set(CLONING_DEFAULTS))
     if unknown:
-        raise InputError(f"unknown oracle setting(s) {', '.join(unknown)}; allowed: {', '.join(CLONING_DEFAULTS)}")
+        raise InputError(f"unknown cloning setting(s) {', '.join(unknown)}; allowed: {', '.join(CLONING_DEFAULTS)}")
     out = {**CLONING_DEFAULTS, **settings}
     for name in ("decisions", "rounds", "epochs", "sequence_length", "sequences_per_batch"):
         out[name] = check_int(name, out[name], 1)
@@ -62,7 +62,7 @@ class Recipe:
     """One way to train: PPO's arguments over the thesis's defaults (``hyperparams``, with
     rl-zoo's ``lin_<x>`` schedules), training-only env kwargs, features-extractor and other
     policy options, a behaviour-cloning warm start (``cloning``, keys of
-    ``sb3_davnav.run_config.CLONING_DEFAULTS``; empty: none), the number of envs, and the entropy
+    ``sb3_davnav.recipes.CLONING_DEFAULTS``; empty: none), the number of envs, and the entropy
     coefficient of each model kind when it differs from ``hyperparams``."""
 
     name: str
