@@ -349,8 +349,6 @@ def run_hparams(cfg: TrainConfig) -> dict[str, Any]:
     """What decides a run, for TensorBoard's HParams tab (beside the model's PPO settings):
     recipe, model, profile, task, scenes, audio, sounds, budget, seed and the cloning's
     decisions, epochs and rounds (0 when the run does not clone)."""
-    from sb3_davnav.recipes import cloning_settings
-
     kwargs = cfg.env.kwargs
     sounds = kwargs.get("sounds", "heard")
     out: dict[str, Any] = {
@@ -361,7 +359,7 @@ def run_hparams(cfg: TrainConfig) -> dict[str, Any]:
         "map_size": int(kwargs.get("map_size", 0)), "timesteps": int(cfg.timesteps), "n_envs": int(cfg.n_envs),
         "seed": int(cfg.seed),
     }
-    cloning = cloning_settings(dict(cfg.cloning)) if cfg.cloning else {}
+    cloning = cfg.cloning_settings()
     for key in ("decisions", "epochs", "rounds"):
         out[f"cloning_{key}"] = int(cloning.get(key, 0))
     return out
