@@ -143,7 +143,7 @@ class TrainConfig:
         check_int("n_envs", self.n_envs, 1, max_processes() if self.vec_env == "subproc" else MAX_DUMMY_ENVS)
         check_int("eval_episodes", self.eval_episodes, 0, EVAL_EPISODES["val"])
         check_int("final_episodes", self.final_episodes, 0, EVAL_EPISODES["test"])
-        self._check_device()
+        check_device("device", self.device)
         self.cloning_settings()
         if not isinstance(self.policy, str) or not self.policy:
             raise InputError(f"policy must be a policy name or a dotted class name, got {self.policy!r}")
@@ -178,9 +178,6 @@ class TrainConfig:
         return ResolvedConfig(
             policy, resolve_policy_kwargs(self.policy_kwargs, where, trust), callbacks, wrapper, wrapper_kwargs
         )
-
-    def _check_device(self) -> None:
-        check_device("device", self.device)
 
     def cloning_settings(self) -> dict:
         """``cloning`` over :data:`CLONING_DEFAULTS`, checked (empty when there is none)."""
