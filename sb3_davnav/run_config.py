@@ -35,6 +35,7 @@ from sb3_davnav.zoo import (
     resolve_class,
     resolve_policy_kwargs,
     schedule,
+    wrapper_from_spec,
     wrapper_spec,
 )
 
@@ -171,10 +172,7 @@ class TrainConfig:
         for spec in self.callbacks:
             ((name, kwargs),) = spec.items()
             callbacks.append((resolve_class(name, "callback", where, trust), dict(kwargs)))
-        wrapper, wrapper_kwargs = None, None
-        if self.env_wrapper is not None:
-            ((name, kwargs),) = self.env_wrapper.items()
-            wrapper, wrapper_kwargs = resolve_class(name, "env_wrapper", where, trust), (dict(kwargs) or None)
+        wrapper, wrapper_kwargs = wrapper_from_spec(self.env_wrapper, where, trust)
         return ResolvedConfig(
             policy, resolve_policy_kwargs(self.policy_kwargs, where, trust), callbacks, wrapper, wrapper_kwargs
         )

@@ -7,8 +7,9 @@ folders ``rl_zoo3.train`` writes.
 * rl-zoo's conventions: ``policy_kwargs`` is a string rl-zoo evaluates; here it is parsed
   without eval (:func:`parse_zoo_value`: literals, ``dict(...)``, allow-listed class names),
   ``lin_<x>`` a linear schedule (:func:`schedule`), ``callback`` and ``env_wrapper`` dotted
-  paths or ``{path: {kwargs}}`` (:func:`callback_specs`, :func:`wrapper_spec`), made by
-  :func:`make_callbacks` and :func:`wrapper_from_spec`. Every class a config names is
+  paths or ``{path: {kwargs}}`` (:func:`callback_specs`, :func:`wrapper_spec`; the classes
+  resolved by :meth:`sb3_davnav.run_config.TrainConfig.resolve`, the wrapper's with
+  :func:`wrapper_from_spec`). Every class a config names is
   resolved by :func:`resolve_class` from an allow-list (this package's, SB3's,
   sb3-contrib's, torch.nn's, Gymnasium's wrappers) unless the config is trusted.
 * :func:`read_run_config` reads the env of a model saved by rl-zoo from its run folder, with
@@ -54,7 +55,6 @@ __all__ = [
     "check_hyperparams",
     "schedule",
     "SCHEDULED_KEYS",
-    "make_callbacks",
     "wrapper_from_spec",
     "read_run_config",
     "run_vecnormalize",
@@ -560,21 +560,6 @@ def schedule(value: Any, key: str) -> Any:
         except ValueError:
             raise InputError(f"{key} must be a number or lin_<number>, got {value!r}") from None
     return value
-
-
-def make_callbacks(specs: list, where: str, trust: bool = False) -> list:
-    """rl-zoo's ``callback:`` entries (:func:`callback_specs`), made: each class resolved
-    by :func:`resolve_class` (untrusted: an allow-listed callback only), then called with
-    its literal kwargs."""
-    out = []
-    for spec in callback_specs(specs, where):
-        ((name, kwargs),) = spec.items()
-        cls = resolve_class(name, "callback", where, trust)
-        try:
-            out.append(cls(**kwargs))
-        except (TypeError, ValueError) as error:
-            raise InputError(f"{where}: callback {name} cannot be made ({error})") from None
-    return out
 
 
 def wrapper_from_spec(spec: Any, where: str, trust: bool = False) -> tuple[Any, dict | None]:
