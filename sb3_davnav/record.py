@@ -10,7 +10,6 @@ first (see ``zoo_configs/README.md``); this adds captions and the fixed episodes
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -57,10 +56,10 @@ def _caption(frame: np.ndarray, text: str) -> np.ndarray:
 
 def _pad_frames(frames: list[np.ndarray], multiple: int) -> list[np.ndarray]:
     """Frames of one size (scenes differ in size), padded with white to a multiple of
-    ``multiple`` pixels (video codecs want multiples of 16)."""
-    h = max(f.shape[0] for f in frames)
-    w = max(f.shape[1] for f in frames)
-    h, w = math.ceil(h / multiple) * multiple, math.ceil(w / multiple) * multiple
+    ``multiple`` pixels (video codecs want multiples of 16: :func:`~sb3_davnav.world.topdown.video_shape`)."""
+    from sb3_davnav.world.topdown import video_shape
+
+    h, w = video_shape((max(f.shape[0] for f in frames), max(f.shape[1] for f in frames)), multiple)
     out = []
     for f in frames:
         canvas = np.full((h, w, 3), 255, dtype=np.uint8)
