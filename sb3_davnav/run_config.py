@@ -59,7 +59,7 @@ THESIS_TIMESTEPS = 7_500_000  # 10k updates x 150 steps x 5 processes
 QUICKSTART_TIMESTEPS = 0
 # The quickstart is the cpu recipe with 16,000 recorded decisions (not 20,000) and 5
 # validation episodes per split every 4 epochs, so that it stays short on a 2-core CPU (its
-# measured wall time is in docs/learning.md).
+# measured wall time: README, "What the quickstart shows"; earlier runs in docs/learning.md).
 QUICKSTART_DECISIONS = 16_000
 QUICKSTART_EVAL_EPISODES = 5
 VEC_ENVS = ("subproc", "dummy")
