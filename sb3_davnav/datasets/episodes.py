@@ -48,6 +48,7 @@ __all__ = [
     "make_episode_set",
     "save_episodes",
     "load_episodes",
+    "read_json_gz",
     "EVAL_EPISODES",
     "MIN_START_HOPS",
     "MIN_GEODESIC_RATIO",
@@ -294,16 +295,23 @@ def save_episodes(
         f.write(json.dumps({"episodes": items}).encode())
 
 
-def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) -> list[Episode]:
-    """Read episodes written by :func:`save_episodes`, or plain SoundSpaces episodes (then
-    ``source`` maps positions to nodes and ``scene_id`` must name one of its scenes)."""
-    path = Path(path)
+def read_json_gz(path: str | os.PathLike) -> dict:
+    """A gzipped JSON episode file (bounded: :func:`~sb3_davnav.common.files.read_gzip_bounded`)
+    holding an ``episodes`` list; a :class:`DataError` naming the file otherwise."""
     try:
         data = json.loads(read_gzip_bounded(path))
     except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
         raise DataError(f"episode file {path} is not gzipped JSON: {err}") from err
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
         raise DataError(f"episode file {path} has no 'episodes' list")
+    return data
+
+
+def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) -> list[Episode]:
+    """Read episodes written by :func:`save_episodes`, or plain SoundSpaces episodes (then
+    ``source`` maps positions to nodes and ``scene_id`` must name one of its scenes)."""
+    path = Path(path)
+    data = read_json_gz(path)
     episodes = []
     for i, item in enumerate(data["episodes"]):
         if not isinstance(item, dict):

@@ -35,7 +35,7 @@ from sb3_davnav.common.caching import LRUCache
 from sb3_davnav.common.errors import DataError
 from sb3_davnav.common.validation import check_int, is_int
 from sb3_davnav.datasets.base import SceneSource
-from sb3_davnav.datasets.episodes import Episode, load_episodes
+from sb3_davnav.datasets.episodes import Episode, load_episodes, read_json_gz
 from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
 from sb3_davnav.datasets.soundspaces_layout import (
     DATASETS,
@@ -47,7 +47,6 @@ from sb3_davnav.datasets.soundspaces_layout import (
     habitat_to_mesh,
     heading_for_rotation,
     mesh_to_habitat,
-    read_json_gz,
     read_points,
     rir_azimuth_for_heading,
     rotation_for_heading,

@@ -53,7 +53,6 @@ and, where it can, the line or node that is broken.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from dataclasses import dataclass
@@ -65,7 +64,6 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from sb3_davnav.common.errors import DataError
-from sb3_davnav.common.files import read_gzip_bounded
 from sb3_davnav.common.validation import check_choice, is_int
 from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
 from sb3_davnav.world.floorplan import FloorPlan, Room
@@ -341,13 +339,3 @@ def episodes_dir(root: Path, dataset: str) -> Path | None:
         if candidate.is_dir():
             return candidate
     return None
-
-
-def read_json_gz(path: Path) -> dict:
-    try:
-        data = json.loads(read_gzip_bounded(path))
-    except (OSError, EOFError, json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
-        raise DataError(f"episode file {path} is not gzipped JSON: {err}") from err
-    if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
-        raise DataError(f"episode file {path} has no 'episodes' list")
-    return data
