@@ -272,7 +272,7 @@ def _clone_step(
         obs, states, th.as_tensor(starts.reshape(-1), device=device), valid_rows
     )
     target = th.as_tensor(actions.reshape(-1), device=device)
-    # An oracle action the mask closed (never the oracle's) would give -1e8: clamp it.
+    # A label the mask closed (the oracle's own actions never are) would give -1e8: clamp it.
     log_prob = distribution.log_prob(target).clamp(min=-20.0)
     loss = -log_prob[valid_rows].mean()
     with th.no_grad():

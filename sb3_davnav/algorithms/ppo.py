@@ -392,7 +392,7 @@ class DAVNavPPO(RecurrentPPO):
             known = mask & (oracle >= 0)
             if known.any():
                 weight = self._cloning_weight()
-                # A masked-out oracle action (never the oracle's) would give -1e8: clamp it.
+                # A label the mask closed (the oracle's own actions never are) would give -1e8: clamp it.
                 log_prob_oracle = distribution.log_prob(oracle.clamp(min=0)).clamp(min=-20.0)
                 losses["cloning_loss"] = -th.mean(log_prob_oracle[known])
                 loss = loss + weight * losses["cloning_loss"]
