@@ -8,7 +8,7 @@
   an episode, and keeps the best model.
 * :class:`UpdateCheckpointCallback` saves the model right after a PPO update, so a resumed
   run continues from a consistent point.
-* :class:`CloneOracleCallback` lets the policy learn from the shortest-path oracle
+* :class:`CloneOracleCallback` clones the shortest-path oracle into the policy
   before PPO (:func:`sb3_davnav.cloning.clone_oracle`: behaviour cloning, in
   DAgger rounds if asked, with validation episodes for the learning curve), the cpu
   recipe's warm start under rl-zoo.

@@ -1,4 +1,4 @@
-"""Learning from the shortest-path oracle: the cpu recipe's warm start.
+"""Cloning the shortest-path oracle: the cpu recipe's warm start.
 
 :func:`clone_oracle` records decisions in a run's own training envs (made with
 ``oracle_actions=True``, so ``info["oracle_action"]`` holds the oracle's action), clones the
@@ -38,8 +38,8 @@ def clone_oracle(
     progress: bool = True,
     close_env: bool = False,
 ) -> dict:
-    """Let ``model``'s policy learn from the shortest-path oracle of ``venv``'s envs (made
-    with ``oracle_actions=True``), in DAgger rounds: each round records ``decisions / rounds``
+    """Clone the shortest-path oracle of ``venv``'s envs (made with ``oracle_actions=True``)
+    into ``model``'s policy, in DAgger rounds: each round records ``decisions / rounds``
     decisions, the oracle acting with a share that falls from ``oracle_share`` in the first
     round to 0 in the last and the learner (in the first round: random open moves other than
     STOP) the rest, adds them to the data set and clones the oracle on all of it for
