@@ -51,7 +51,7 @@ from sb3_davnav.common.files import write_text_atomic
 from sb3_davnav.datasets.episodes import MIN_START_HOPS
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.model_files import save_model, vecnormalize_path
-from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig
+from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig, primary_metric
 
 if TYPE_CHECKING:
     from sb3_contrib import RecurrentPPO
@@ -271,7 +271,7 @@ class NavigationEvalCallback(BaseCallback):
         }
         self.configs = {s: self.env_config.for_condition(c) for s, c in self.conditions.items()}
         self.episodes = {s: fixed_episodes(cfg, self.n_eval_episodes) for s, cfg in self.configs.items()}
-        self.primary = "dspl" if self.env_config.task == "dynamic" else "spl"
+        self.primary = primary_metric(self.env_config.task)
         self._last_eval_step = self.num_timesteps
         if self.best_model_save_path is not None:
             Path(self.best_model_save_path).mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 from stable_baselines3.common.logger import Image
 
 from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
-from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig
+from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig, primary_metric
 
 if TYPE_CHECKING:
     from sb3_contrib import RecurrentPPO
@@ -70,7 +70,7 @@ def clone_oracle(
     settings = cloning_settings(dict(settings or {}))
     rounds, epochs, every = settings["rounds"], settings["epochs"], settings["eval_every"]
     per_round = -(-settings["decisions"] // rounds)
-    primary = "dspl" if eval_env is not None and eval_env.task == "dynamic" else "spl"
+    primary = primary_metric(eval_env.task) if eval_env is not None else "spl"
     evaluating = eval_env is not None and eval_episodes > 0
     started = time.perf_counter()
     demos, history, curve = None, [], []

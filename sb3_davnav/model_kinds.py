@@ -49,6 +49,7 @@ __all__ = [
     "env_config_for",
     "task_env_id",
     "task_of",
+    "primary_metric",
     "env_id_for_task",
     "known_env_ids",
     "model_env_id",
@@ -113,6 +114,12 @@ def task_of(env_id: str) -> str:
     if env_id in MODEL_ENV_IDS:
         return MODEL_ENV_IDS[env_id][1]
     raise InputError(f"unknown env id {env_id!r}; allowed: {', '.join(known_env_ids())}")
+
+
+def primary_metric(task: str) -> str:
+    """The tables' main path metric of ``task``: ``dspl`` on the dynamic task, ``spl`` on the
+    static one."""
+    return "dspl" if task == "dynamic" else "spl"
 
 
 def env_id_for_task(env_id: str, task: str) -> str:

@@ -21,7 +21,14 @@ from sb3_davnav.common.errors import InputError, first_line
 from sb3_davnav.common.threads import MAX_DUMMY_ENVS, max_processes
 from sb3_davnav.common.validation import MAX_SEED, check_choice, check_device, check_int
 from sb3_davnav.datasets.episodes import EVAL_EPISODES
-from sb3_davnav.model_kinds import MODEL_KINDS, PROFILE_MAP_SIZE, SCENE_FAMILIES, EnvConfig, env_config_for
+from sb3_davnav.model_kinds import (
+    MODEL_KINDS,
+    PROFILE_MAP_SIZE,
+    SCENE_FAMILIES,
+    EnvConfig,
+    env_config_for,
+    primary_metric,
+)
 from sb3_davnav.recipes import CLONING_DEFAULTS, cloning_settings
 from sb3_davnav.recipes import recipe as get_recipe
 from sb3_davnav.zoo import (
@@ -229,7 +236,7 @@ class TrainConfig:
     @property
     def primary(self) -> str:
         """The table's main metric: DSPL on the dynamic task, SPL on the static one."""
-        return "dspl" if self.env.task == "dynamic" else "spl"
+        return primary_metric(self.env.task)
 
     def metadata(self) -> dict:
         """What a saved model carries: its env, kind, label and profile."""

@@ -54,7 +54,16 @@ from sb3_davnav.evaluation import (
     markdown_tables,
     write_results,
 )
-from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, TASKS, Condition, EnvConfig, env_config_for
+from sb3_davnav.model_kinds import (
+    MODEL_KINDS,
+    SCENE_FAMILIES,
+    SOUNDS,
+    TASKS,
+    Condition,
+    EnvConfig,
+    env_config_for,
+    primary_metric,
+)
 from sb3_davnav.run_config import TrainConfig, train_config
 from sb3_davnav.train import env_processes, run_training
 
@@ -389,10 +398,6 @@ _THESIS_MODELS = ("DAV-Nav", "AV-WaN", "AV-Nav")
 _METRIC_NAMES = {"success": "SR", "spl": "SPL", "sna": "SNA", "dspl": "DSPL", "dsna": "DSNA"}
 
 
-def _primary(task: str) -> str:
-    return "dspl" if task == "dynamic" else "spl"
-
-
 def _thesis_model(label: str) -> str | None:
     """The thesis's model a row is (``DAV-Nav (small)``: DAV-Nav); None for the controls,
     the complex-trained models, the baselines and renamed rows."""
@@ -486,7 +491,7 @@ def _gaps(results: Sequence[EvaluationResult]) -> list[str]:
         thesis = figures[task][model]
         offset = 0 if result.condition.sounds == "heard" else 3
         summary, bounds = result.summary, result.intervals
-        primary = _primary(task)
+        primary = primary_metric(task)
         lines.append(
             f"- {result.label}, {scenes}, {task}, {result.condition.sounds}: SR "
             f"{format_interval(summary['success'], bounds['success'])} "
@@ -530,7 +535,7 @@ def _claim(results: Sequence[EvaluationResult]) -> list[str]:
     lines: list[str] = []
     order = sorted(rows.items(), key=lambda item: (item[0][0] != "replica_like", item[0][0], item[0][1] != "static"))
     for (scenes, task), models in order:
-        primary = _primary(task)
+        primary = primary_metric(task)
         dataset, figures = THESIS.get(scenes, ("", {}))
         ours = models.get("DAV-Nav", {}).get("unheard")
         lines.append(f"**{scenes}, {task} task, unheard sounds, clean audio.**")
@@ -605,7 +610,7 @@ def _choices(results: Sequence[EvaluationResult]) -> list[str]:
             for i, first in enumerate(labels):
                 for second in labels[i + 1 :]:
                     if sounds in rows[first] and sounds in rows[second]:
-                        for metric in ("success", _primary(task)):
+                        for metric in ("success", primary_metric(task)):
                             _verdict, text = _versus(rows[first][sounds], rows[second][sounds], metric, first,
                                                      second)
                             said.append(f"- {text[0].upper()}{text[1:]}.")
@@ -709,7 +714,7 @@ def _plot(curves: dict[str, list[tuple[int, float]]], path: Path, title: str, xl
 def _seed_figures(results: Sequence[EvaluationResult], task: str) -> tuple[str, str]:
     """A seed's SR and path metric, heard / unheard, on clean audio (for the Runs table)."""
     found = {r.condition.sounds: r.summary for r in results if r.condition.scenario == "clean"}
-    primary = _primary(task)
+    primary = primary_metric(task)
     return tuple(  # type: ignore[return-value]
         " / ".join(f"{100 * found[s][key]:.1f}" if s in found else "-" for s in SOUNDS)
         for key in ("success", primary)
