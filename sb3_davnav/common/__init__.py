@@ -1,3 +1,3 @@
 """What every layer uses, as Stable-Baselines3's ``common``: errors, validation, files
-(atomic writes), caching (the bounded LRU), threads, progress, and a synthetic env for
-tests and benchmarks."""
+(atomic writes, bounded reads), caching (the bounded LRU), threads, progress, statistics
+(the metrics' confidence intervals), and a synthetic env for tests and benchmarks."""
