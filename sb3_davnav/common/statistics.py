@@ -101,11 +101,15 @@ def seed_bootstrap_interval(
     per_seed: Sequence[Sequence[float]], confidence: float = CONFIDENCE, resamples: int = RESAMPLES, seed: int = 0
 ) -> tuple[float, float]:
     """The interval of the mean over seeds (see :func:`seed_bootstrap_means`)."""
-    means = seed_bootstrap_means(per_seed, resamples, seed)
-    if not np.isfinite(means).all():
+    return _percentile_interval(seed_bootstrap_means(per_seed, resamples, seed), confidence)
+
+
+def _percentile_interval(draws: np.ndarray, confidence: float) -> tuple[float, float]:
+    """The central ``confidence`` share of bootstrap ``draws``; ``(nan, nan)`` when a draw is not finite."""
+    if not np.isfinite(draws).all():
         return _NAN
     tail = 100 * (1 - confidence) / 2
-    low, high = np.percentile(means, [tail, 100 - tail])
+    low, high = np.percentile(draws, [tail, 100 - tail])
     return float(low), float(high)
 
 
@@ -147,8 +151,4 @@ def difference_interval(
     bootstrapped apart (two samples: a heard and an unheard split, say)."""
     a = seed_bootstrap_means(a_per_seed, resamples, seed)
     b = seed_bootstrap_means(b_per_seed, resamples, seed + 1)
-    if not (np.isfinite(a).all() and np.isfinite(b).all()):
-        return _NAN
-    tail = 100 * (1 - confidence) / 2
-    low, high = np.percentile(a - b, [tail, 100 - tail])
-    return float(low), float(high)
+    return _percentile_interval(a - b, confidence)
