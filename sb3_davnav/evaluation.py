@@ -347,8 +347,11 @@ class EvaluationResult:
     def intervals(self) -> dict[str, tuple[float, float]]:
         """The 95 % interval of each of INTERVAL_METRICS (fractions; see
         :func:`sb3_davnav.common.statistics.metric_interval`)."""
-        groups = self._groups()
-        return {key: metric_interval(key, [[r[key] for r in recs] for recs in groups]) for key in INTERVAL_METRICS}
+        return {key: metric_interval(key, self.per_seed(key)) for key in INTERVAL_METRICS}
+
+    def per_seed(self, key: str) -> list[list[float]]:
+        """The per-episode values of ``key``, a list per seed (one list without ``seed_records``)."""
+        return [[r[key] for r in recs] for recs in self._groups()]
 
 
 def summarize(records: Sequence[dict]) -> dict[str, float]:

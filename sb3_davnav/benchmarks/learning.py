@@ -516,11 +516,6 @@ def _versus(a: EvaluationResult, b: EvaluationResult, key: str, a_name: str, b_n
                f"({name} {first} against {second})")
 
 
-def _per_seed(result: EvaluationResult, key: str) -> list[list[float]]:
-    groups = result.seed_records.values() if result.seed_records else [result.records]
-    return [[r[key] for r in recs] for recs in groups if recs]
-
-
 def _claim(results: Sequence[EvaluationResult]) -> list[str]:
     """What the benchmark says about the thesis's central claim, per scene family and task,
     from the intervals: does DAV-Nav beat AV-WaN and AV-Nav on unheard sounds? And is each
@@ -574,7 +569,7 @@ def _claim(results: Sequence[EvaluationResult]) -> list[str]:
                 continue
             heard, unheard = pair["heard"], pair["unheard"]
             gap = heard.summary["success"] - unheard.summary["success"]
-            low, high = difference_interval(_per_seed(heard, "success"), _per_seed(unheard, "success"))
+            low, high = difference_interval(heard.per_seed("success"), unheard.per_seed("success"))
             text = (f"- {model}: heard SR {format_interval(heard.summary['success'], heard.intervals['success'])}, "
                     f"unheard {format_interval(unheard.summary['success'], unheard.intervals['success'])}: "
                     f"gap {100 * gap:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]")
