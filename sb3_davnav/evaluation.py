@@ -353,6 +353,26 @@ class EvaluationResult:
         """The per-episode values of ``key``, a list per seed (one list without ``seed_records``)."""
         return [[r[key] for r in recs] for recs in self._groups()]
 
+    def labels(self) -> dict[str, str]:
+        """What names the result in ``results.csv`` and ``episodes.json``: model, agent, task,
+        env id, scenes and condition."""
+        return {
+            "model": self.label,
+            "agent": self.agent,
+            "task": self.env.task,
+            "env_id": self.env.env_id,
+            "scenes": self.env.scenes,
+            "scene_split": self.condition.scene_split,
+            "sounds": self.condition.sounds,
+            "scenario": self.condition.scenario,
+        }
+
+    def csv_row(self) -> dict[str, Any]:
+        """Its row of ``results.csv`` (:data:`CSV_COLUMNS`): the labels, the means and the bounds
+        of the 95 % intervals (``<metric>_low``, ``<metric>_high``)."""
+        bounds = {f"{k}_{end}": v for k, pair in self.intervals.items() for end, v in zip(("low", "high"), pair)}
+        return {**self.labels(), **{k: v for k, v in {**self.summary, **bounds}.items() if k in CSV_COLUMNS}}
+
 
 def summarize(records: Sequence[dict]) -> dict[str, float]:
     """Means over episodes: ``success`` (SR), ``spl``, ``sna``, ``dspl``, ``dsna`` (0-1),
@@ -476,18 +496,8 @@ def write_results(results: Sequence[EvaluationResult], output_dir: str | os.Path
     writer.writeheader()
     episodes = []
     for r in results:
-        labels = {
-            "model": r.label,
-            "agent": r.agent,
-            "task": r.env.task,
-            "env_id": r.env.env_id,
-            "scenes": r.env.scenes,
-            "scene_split": r.condition.scene_split,
-            "sounds": r.condition.sounds,
-            "scenario": r.condition.scenario,
-        }
-        bounds = {f"{k}_{end}": v for k, pair in r.intervals.items() for end, v in zip(("low", "high"), pair)}
-        writer.writerow({**labels, **{k: v for k, v in {**r.summary, **bounds}.items() if k in CSV_COLUMNS}})
+        writer.writerow(r.csv_row())
+        labels = r.labels()
         episodes += [{**labels, **record} for record in r.records]
     write_text_atomic(paths["csv"], buffer.getvalue())
     write_text_atomic(paths["episodes"], json.dumps(episodes, indent=1))

@@ -725,14 +725,10 @@ def _results_csv(results: Sequence[EvaluationResult]) -> str:
     writer = csv.DictWriter(buffer, fieldnames=columns, extrasaction="ignore")
     writer.writeheader()
     for r in results:
-        labels = {"model": r.label, "agent": r.agent, "task": r.env.task, "env_id": r.env.env_id,
-                  "scenes": r.env.scenes, "scene_split": r.condition.scene_split, "sounds": r.condition.sounds,
-                  "scenario": r.condition.scenario}
         parts = [(str(seed), EvaluationResult(r.label, r.agent, r.env, r.condition, recs))
                  for seed, recs in sorted(r.seed_records.items())] if len(r.seed_records) > 1 else []
         for seed, part in [*parts, ("mean" if parts else "", r)]:
-            bounds = {f"{k}_{end}": v for k, pair in part.intervals.items() for end, v in zip(("low", "high"), pair)}
-            writer.writerow({"seed": seed, **labels, **part.summary, **bounds})
+            writer.writerow({"seed": seed, **part.csv_row()})
     return buffer.getvalue()
 
 
