@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import sys
 import typing
 from collections.abc import Iterable, Sequence
@@ -160,10 +159,9 @@ def _cmd_soak(args: argparse.Namespace) -> int:
     check_int("--seed", args.seed, 0, MAX_SEED)
     check_int("--workers", args.workers, 1)
     if args.cache_mb is not None:
-        from sb3_davnav.common.caching import CACHE_MB_ENV, set_cache_budget
+        from sb3_davnav.common.caching import set_cache_budget
 
-        set_cache_budget(args.cache_mb)
-        os.environ[CACHE_MB_ENV] = str(args.cache_mb)  # the worker processes' too
+        set_cache_budget(args.cache_mb)  # soak.run_workers hands this budget to its workers itself
     soak.main(args.steps, args.report_every, args.block, args.seed, workers=args.workers)
     return 0
 
