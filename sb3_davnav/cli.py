@@ -173,12 +173,22 @@ _RUN_FLAGS = ("timesteps", "n_envs", "vec_env", "device", "seed", "eval_freq", "
 # What --resume cannot change (the run's own settings).
 _CLONE_FLAGS = ("clone_decisions", "clone_epochs")
 _RESUME_FIXED = tuple(
-    name for name in (*_CHOICE_FLAGS, "config", *_RUN_FLAGS, *_CLONE_FLAGS) if name not in RESUME_OVERRIDES
+    name for name in (*_CHOICE_FLAGS, "config", *_RUN_FLAGS, *_CLONE_FLAGS, "init_policy")
+    if name not in RESUME_OVERRIDES
 )
 
 
 def _train_config_from_args(args: argparse.Namespace) -> TrainConfig:
     settings = _given(args, _RUN_FLAGS)
+    if args.init_policy is not None:
+        oracle = _given(args, _CLONE_FLAGS)
+        if oracle:
+            raise InputError(f"--init-policy starts from a policy without cloning: {_flags(list(oracle))} "
+                             "cannot be combined with it")
+        path, note = resolve_model_path(args.init_policy)
+        if note:
+            print(note, file=sys.stderr)
+        settings["init_policy"] = str(path)
     if args.config is not None:
         given = {**_given(args, _CHOICE_FLAGS), **_given(args, _CLONE_FLAGS)}
         given.pop("task", None)  # --task picks the file's entry
@@ -456,6 +466,9 @@ def _add_train(sub: Any) -> None:
     }
     for name in _RUN_FLAGS[:5]:
         add_field_option(p, TrainConfig, name, default_text=recipe_defaults.get(name))
+    p.add_argument("--init-policy", dest="init_policy", metavar="MODEL",
+                   help="start from the policy of this model file or run folder (e.g. RUN/cloned.zip of a run "
+                   "that cloned the oracle) instead of cloning: PPO fine-tuning, with --timesteps")
     p.add_argument("--log-dir", help="the run's folder (default runs/MODEL-TASK-SCENES-PROFILE)")
     p.add_argument("--resume", action="store_true", help="continue the run in --log-dir from its newest checkpoint")
     p.add_argument("--trust-model-file", action="store_true",

@@ -55,6 +55,7 @@ __all__ = [
     "save_model",
     "read_metadata",
     "load_model",
+    "load_policy_parameters",
     "read_env_config",
     "check_model_fits_env",
     "load_obs_normalizer",
@@ -481,6 +482,35 @@ def load_model(
     except (KeyError, RuntimeError, ValueError, TypeError, AttributeError, EOFError, zipfile.BadZipFile) as error:
         problem = f"{type(error).__name__}: {error}".splitlines()[0]
         raise ModelFileError(f"{path} cannot be loaded as a {algo.__name__} model ({problem})") from None
+
+
+def load_policy_parameters(model: BaseAlgorithm, path: str | os.PathLike) -> Path:
+    """Put the policy (and its optimizer's state) of the model file ``path`` into ``model``,
+    for a run that starts from another run's policy, e.g. the ``cloned.zip`` of a run that
+    cloned the oracle: only its tensors are read (``weights_only``), nothing is unpickled,
+    and the file must be an sb3-davnav model of ``model``'s policy class and network (same
+    model kind, profile and env spaces). Returns the path; raises :class:`ModelFileError`
+    naming the file otherwise."""
+    path = Path(path)
+    content = _read_file(path)
+    _module, name, data, _policy = _policy_class_of(path, content)
+    mine = type(model.policy).__name__
+    if name != mine:
+        raise ModelFileError(
+            f"{path} holds a {name}, not the {mine} this run trains; start from a model of the same kind"
+        )
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    try:
+        _data, params, _variables = load_from_zip_file(io.BytesIO(content), device=model.device, load_data=False)
+        model.set_parameters(params, exact_match=True, device=model.device)
+    except (KeyError, RuntimeError, ValueError) as error:
+        problem = f"{type(error).__name__}: {error}".splitlines()[0][:300]
+        raise ModelFileError(
+            f"{path}: its parameters do not fit this run's {mine} (another profile, map size or action space?): "
+            f"{problem}"
+        ) from None
+    return path
 
 
 def _infer_env_kwargs(observation_space: gym.spaces.Dict, action_space: gym.spaces.Space) -> dict:

@@ -120,6 +120,9 @@ class TrainConfig:
     # CLONING_DEFAULTS. Needs envs made with oracle_actions=True.
     cloning: dict = field(default_factory=dict)
     recipe: str = "custom"
+    # A model file whose policy the run starts from (e.g. another run's cloned.zip: PPO
+    # fine-tuning of a cloned policy without cloning again); its cloning is then skipped.
+    init_policy: str | None = None
 
     def __post_init__(self) -> None:
         self.check()
@@ -153,6 +156,11 @@ class TrainConfig:
         check_int("final_episodes", self.final_episodes, 0, EVAL_EPISODES["test"])
         check_device("device", self.device)
         self.cloning_settings()
+        if self.init_policy is not None and (not isinstance(self.init_policy, str) or not self.init_policy):
+            raise InputError(f"init_policy must be the path of a model file, got {self.init_policy!r}")
+        if self.init_policy and not self.timesteps:
+            raise InputError(f"timesteps=0 with init_policy={self.init_policy!r}: a run that starts from a policy "
+                             "trains it with PPO, give it timesteps >= 1")
         if not isinstance(self.policy, str) or not self.policy:
             raise InputError(f"policy must be a policy name or a dotted class name, got {self.policy!r}")
         if not isinstance(self.hyperparams, dict):

@@ -29,7 +29,13 @@ from sb3_davnav.common.files import check_writable, remove_partial_files, write_
 from sb3_davnav.common.threads import worker_count
 from sb3_davnav.common.validation import check_rollout_memory
 from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
-from sb3_davnav.model_files import load_model, read_metadata, save_model, vecnormalize_path
+from sb3_davnav.model_files import (
+    load_model,
+    load_policy_parameters,
+    read_metadata,
+    save_model,
+    vecnormalize_path,
+)
 from sb3_davnav.model_kinds import SOUNDS, Condition
 from sb3_davnav.run_config import TrainConfig
 from sb3_davnav.zoo import SCHEDULED_KEYS, class_name, normalize_kwargs, schedule
@@ -279,13 +285,16 @@ def run_training(
         env = make_training_env(cfg, seed=cfg.seed, trust=trust_model_file)
         try:
             model = build_model(cfg, env, tb_dir, trust_model_file)
+            if cfg.init_policy:  # the start, not the cloning (a resumed run has its own checkpoints)
+                start = load_policy_parameters(model, cfg.init_policy)
+                print(f"starting from the policy of {start} (no cloning)")
         except BaseException:
             env.close()
             raise
     # Everything is checked (the env, the policy, the device): only now is the folder written.
     log_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(log_dir / "run.json", json.dumps(cfg.to_json(), indent=1, default=str))
-    if checkpoint is None and cfg.cloning:
+    if checkpoint is None and cfg.cloning and not cfg.init_policy:
         _clone(cfg, model, env, log_dir, metadata, progress)
 
     metrics = next((c for c in callbacks if isinstance(c, NavigationMetricsCallback)), None)

@@ -1,11 +1,25 @@
 """Hyperparameter sweeps on Optuna: ``sb3-davnav tune``.
 
-Each trial trains one model kind (its profile and its recipe's policy options kept: only
-PPO's arguments are searched, :func:`sample_hyperparams`) for ``timesteps`` PPO steps and
-evaluates it ``evaluations`` times on the validation episodes (heard and unheard sounds,
-the fixed sets); each evaluation's primary metric (SPL on the static task, DSPL on the
-dynamic one) is reported to Optuna, whose pruner stops trials that fall behind, and the
-last one is the trial's value (its success rate is kept as a user attribute).
+Each trial fine-tunes with PPO one cloned policy (the model kind's, with its profile and
+its recipe's policy options: only PPO's arguments are searched, :func:`sample_hyperparams`)
+for ``timesteps`` PPO steps and evaluates it ``evaluations`` times on the validation
+episodes (heard and unheard sounds, the fixed sets); each evaluation's primary metric (SPL
+on the static task, DSPL on the dynamic one) is reported to Optuna, whose pruner stops
+trials that fall behind, and the last one is the trial's value (its success rate is kept
+as a user attribute). The cloned policy every trial starts from is ``--init-policy`` (a
+model file or run folder, e.g. ``runs/x/cloned.zip``), or else cloned once per study
+(``--clone-decisions``, into ``STUDY.cloned.zip`` beside the sqlite storage, or in
+``--log-dir`` for an RDB server: the first process clones it while the others wait, and
+every later process reuses it) and evaluated once, so that each trial is
+judged against its start (``start_score`` in ``trials.json``). Trials from scratch
+(``--clone-decisions 0``) score 0 on a CPU budget: PPO alone does not learn the task there.
+
+The sampler (TPE) is seeded with ``--seed``, and each trial's draws with the seed and the
+trial's number: a study run again with the same seed and the same results draws the same
+trials, in one process or several. Each trial records the PPO arguments it trained with
+(``hyperparams`` in ``trials.json``, ``batch_size`` included), to paste into a zoo file;
+``trials.json`` is rewritten after every trial with all the study's trials, every
+process's.
 
 The study lives in an Optuna RDB storage (``--storage``, any SQLAlchemy URL; a sqlite file by
 default): every process started with the same ``--storage`` and ``--study-name`` works on
@@ -26,6 +40,7 @@ import argparse
 import json
 import logging
 import os
+import socket
 import time
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
@@ -39,6 +54,7 @@ from sb3_davnav.model_kinds import MODEL_KINDS, task_env_id
 
 __all__ = [
     "TuneConfig", "sample_hyperparams", "run_study", "add_arguments", "run_from_args", "PRUNERS", "ROLLOUT_STEPS",
+    "trial_seeded_sampler",
 ]
 
 PRUNERS = ("median", "none")
@@ -73,8 +89,18 @@ class TuneConfig:
     pruner: str = field(default="median", metadata=_help("median (Optuna's MedianPruner) or none"))
     map_size: int | None = field(default=None, metadata=_help("geometric-map crop; default the profile's"))
     max_episode_steps: int | None = field(default=None, metadata=_help("decisions per training episode"))
-    seed: int = field(default=0, metadata=_help("seed of trial N's envs and model (seed + N)"))
+    seed: int = field(default=0, metadata=_help("seed of the sampler and of trial N's envs and model (seed + N)"))
     device: str = field(default="auto", metadata=_help("torch device: auto, cpu, cuda"))
+    init_policy: str | None = field(
+        default=None,
+        metadata=_help("the cloned model every trial starts from (a model file or run folder); default: cloned "
+                       "once per study into STUDY.cloned.zip beside the sqlite storage"),
+    )
+    clone_decisions: int | None = field(
+        default=None,
+        metadata=_help("decisions of the study's cloning without --init-policy (default the recipe's); 0: trials "
+                       "from scratch"),
+    )
 
     def __post_init__(self) -> None:
         check_choice("model", self.model, MODEL_KINDS)
@@ -84,6 +110,10 @@ class TuneConfig:
             check_int(name, getattr(self, name), 1)
         check_int("max_n_steps", self.max_n_steps, ROLLOUT_STEPS[0])
         check_int("seed", self.seed, 0, MAX_SEED)
+        if self.clone_decisions is not None:
+            check_int("clone_decisions", self.clone_decisions, 0)
+            if self.init_policy is not None:
+                raise InputError("clone_decisions and init_policy exclude each other: a trial starts from one policy")
         if self.storage is not None and "://" not in self.storage:
             raise InputError(
                 f"storage must be an Optuna RDB URL (sqlite:///FILE.db, postgresql://USER:PASSWORD@HOST/DB...), "
@@ -148,26 +178,41 @@ def _storage_may_race(url: str) -> bool:
     return folder.is_dir() and os.access(folder, os.W_OK)
 
 
-def _objective(cfg: TuneConfig, log_dir: Path, trial: Any) -> float:
+def _run_config(cfg: TuneConfig, seed: int, timesteps: int, init_policy: str | None, cloning: dict | None = None):
+    """The training run of a trial (or, with ``cloning``, of the study's cloning)."""
+    from sb3_davnav.run_config import train_config
+
+    return train_config(
+        cfg.model, cfg.task, profile=cfg.profile, recipe=cfg.recipe, map_size=cfg.map_size,
+        max_episode_steps=cfg.max_episode_steps, cloning=cloning or {}, timesteps=timesteps, n_envs=cfg.n_envs,
+        vec_env=cfg.vec_env, eval_freq=0, final_episodes=0, seed=seed, device=cfg.device, init_policy=init_policy,
+    )
+
+
+def _objective(cfg: TuneConfig, log_dir: Path, start: Path | None, trial: Any) -> float:
     import optuna
 
     from sb3_davnav.callbacks import NavigationMetricsCallback
-    from sb3_davnav.run_config import train_config
+    from sb3_davnav.model_files import load_policy_parameters
     from sb3_davnav.train import build_model, make_training_env
 
-    run = train_config(
-        cfg.model, cfg.task, profile=cfg.profile, recipe=cfg.recipe, map_size=cfg.map_size,
-        max_episode_steps=cfg.max_episode_steps, cloning={}, timesteps=cfg.timesteps, n_envs=cfg.n_envs,
-        vec_env=cfg.vec_env, eval_freq=0, final_episodes=0, seed=cfg.seed + trial.number, device=cfg.device,
-    )
-    # The recipe's value warm-up follows a cloning, which trials leave out; its cloning
-    # term stays (it is the recipe's PPO).
-    run.hyperparams.pop("value_warmup", None)
-    run.hyperparams.update(sample_hyperparams(trial, run.n_envs, cfg.max_n_steps))
+    run = _run_config(cfg, cfg.seed + trial.number, cfg.timesteps, None if start is None else str(start))
+    if start is None:  # from scratch: the recipe's value warm-up follows a cloning; its cloning term stays
+        run.hyperparams.pop("value_warmup", None)
+    sampled = sample_hyperparams(trial, run.n_envs, cfg.max_n_steps)
+    run.hyperparams.update(sampled)
+    trial.set_user_attr("hyperparams", dict(run.hyperparams))  # what it trained with: a zoo file's entries
+    trial.set_user_attr("process", f"{socket.gethostname()}:{os.getpid()}")
     evaluator = _pruning_callback(trial, max(1, cfg.timesteps // cfg.evaluations), cfg.eval_episodes, run.env)
     env = make_training_env(run, seed=run.seed)
-    try:
+    try:  # a user error (a bad setting, a start model that does not fit) ends the sweep, it is no pruning
         model = build_model(run, env, log_dir / "tb")
+        if start is not None:
+            load_policy_parameters(model, start)
+    except BaseException:
+        env.close()
+        raise
+    try:
         callbacks = [NavigationMetricsCallback(), evaluator]
         model.learn(cfg.timesteps, callback=callbacks, tb_log_name=f"trial_{trial.number}")
     except (AssertionError, ValueError) as error:  # e.g. NaN losses of an unlucky draw, as rl-zoo prunes them
@@ -216,10 +261,106 @@ def _pruning_callback(trial: Any, eval_freq: int, n_eval_episodes: int, env_conf
     return PruningEvalCallback()
 
 
+def trial_seeded_sampler(seed: int, n_startup_trials: int = 5) -> Any:
+    """Optuna's TPE sampler whose random draws are reseeded before each trial from ``seed``
+    and the trial's number: trial N draws the same in any process, given the same finished
+    trials before it, so that a study is repeatable without giving each process a seed of
+    its own (seed + process id, which no rerun can repeat)."""
+    import optuna
+
+    class TrialSeededTPESampler(optuna.samplers.TPESampler):
+        def before_trial(self, study: Any, trial: Any) -> None:
+            trial_seed = (seed * 1_000_003 + trial.number) % 2**32
+            for owner in (self, getattr(self, "_random_sampler", None)):
+                state = getattr(owner, "_rng", None)
+                generator: Any = getattr(state, "rng", state)  # optuna >= 3.6 keeps a LazyRandomState
+                if generator is not None and hasattr(generator, "seed"):
+                    generator.seed(trial_seed)
+            super().before_trial(study, trial)
+
+    return TrialSeededTPESampler(seed=seed, n_startup_trials=n_startup_trials)
+
+
+def _study_folder(cfg: TuneConfig, log_dir: Path) -> Path:
+    """Where a study keeps its cloned start: beside its sqlite file (so that every process
+    of the study on this machine finds it, whatever its --log-dir), else in ``log_dir``
+    (an RDB server: one cloning per machine, the same one, as the cloning is seeded)."""
+    url = cfg.storage or ""
+    if url.startswith("sqlite:///"):
+        return Path(url[len("sqlite:///"):]).parent
+    return log_dir
+
+
+def _study_start(cfg: TuneConfig, log_dir: Path) -> Path | None:
+    """The cloned model every trial starts from: ``cfg.init_policy``, or the study's own
+    ``<study>.cloned.zip`` (:func:`_study_folder`), cloned here unless another process did
+    (or does: it is waited for, under a lock); None for trials from scratch."""
+    from sb3_davnav.model_files import resolve_model_path
+
+    if cfg.init_policy is not None:
+        path, note = resolve_model_path(cfg.init_policy)
+        if note:
+            print(note)
+        return path
+    from sb3_davnav.recipes import recipe as get_recipe
+
+    cloning = dict(get_recipe(cfg.recipe).cloning)
+    if cfg.clone_decisions is not None:
+        cloning["decisions"] = cfg.clone_decisions
+    if not cloning or not cloning.get("decisions"):
+        return None
+    folder = _study_folder(cfg, log_dir)
+    target = folder / f"{cfg.name}.cloned.zip"
+    import fcntl
+
+    with open(folder / f"{cfg.name}.cloning.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # a second process waits here while the first clones
+        if not target.is_file():
+            from sb3_davnav.train import run_training
+
+            print(f"tune: cloning the oracle once for the study ({cloning['decisions']:,} decisions) into {target}")
+            cloning_dir = folder / f"{cfg.name}.cloning"
+            run = _run_config(cfg, cfg.seed, 0, None, cloning)
+            run.eval_episodes = cfg.eval_episodes
+            result = run_training(run, cloning_dir, resume=(cloning_dir / "run.json").is_file(), baselines=False)
+            import shutil
+
+            tmp = target.with_suffix(".zip.tmp")
+            shutil.copyfile(result.model_path, tmp)
+            os.replace(tmp, target)
+    return target
+
+
+def _start_score(cfg: TuneConfig, start: Path) -> dict[str, float]:
+    """The primary metric and SR of the start policy on the trials' validation episodes."""
+    from sb3_davnav.evaluation import AgentSpec, evaluate
+    from sb3_davnav.model_kinds import SOUNDS, Condition, primary_metric
+
+    env = _run_config(cfg, cfg.seed, 1, str(start)).env
+    results = evaluate([AgentSpec(str(start), env, "start", device="cpu")],
+                       [Condition(sounds, "clean", "val") for sounds in SOUNDS], cfg.eval_episodes, workers=1,
+                       progress=False)
+    primary = primary_metric(env.task)
+    return {"start_score": float(np.mean([r.summary[primary] for r in results])),
+            "start_success": float(np.mean([r.summary["success"] for r in results]))}
+
+
+def _write_trials(study: Any, path: Path) -> None:
+    from sb3_davnav.common.files import write_text_atomic
+
+    trials = [
+        {"number": t.number, "state": t.state.name, "value": t.value, "params": t.params, **t.user_attrs}
+        for t in study.get_trials(deepcopy=False)
+    ]
+    data = {"study": study.study_name, **study.user_attrs, "trials": trials}
+    write_text_atomic(path, json.dumps(data, indent=1, default=str))
+
+
 def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
     """Run ``cfg.trials`` trials of the study ``cfg.name`` in ``cfg.storage`` (created, or
     joined when another process made it first); returns the study. Writes ``tune.json``
-    (this sweep's settings) and ``trials.json`` (every trial of the study so far) in
+    (this sweep's settings) and, after every trial, ``trials.json`` (the study's start
+    policy and score, and every trial of the study so far, of every process) in
     ``log_dir``."""
     import optuna
 
@@ -236,9 +377,9 @@ def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
             log_dir.rmdir()
         raise
     write_text_atomic(log_dir / "tune.json", json.dumps(asdict(cfg), indent=1))
-    # Processes of one study with one sampler seed would draw the same configurations: the
-    # process id goes into it. (A trial's envs and model are seeded by seed + its number.)
-    sampler = optuna.samplers.TPESampler(seed=cfg.seed + os.getpid(), n_startup_trials=5)
+    start = _study_start(cfg, log_dir)
+    # Each trial's draws are seeded by the seed and its number (its envs and model by seed + number).
+    sampler = trial_seeded_sampler(cfg.seed, n_startup_trials=5)
     pruner = (
         optuna.pruners.MedianPruner(n_startup_trials=2, n_warmup_steps=0)
         if cfg.pruner == "median" else optuna.pruners.NopPruner()
@@ -246,6 +387,10 @@ def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
     study = optuna.create_study(
         study_name=cfg.name, storage=storage, sampler=sampler, pruner=pruner, direction="maximize", load_if_exists=True
     )
+    if start is not None and "start_score" not in study.user_attrs:
+        study.set_user_attr("start_policy", str(start))
+        for key, value in _start_score(cfg, start).items():
+            study.set_user_attr(key, value)
     started = time.perf_counter()
     # A trial that ends in a user error is reported in one line by the command line: optuna
     # logs it with its traceback first, which is left out.
@@ -253,20 +398,23 @@ def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
     optimize_logger = logging.getLogger("optuna.study._optimize")
     optimize_logger.addFilter(quiet)
     try:
-        study.optimize(lambda trial: _objective(cfg, log_dir, trial), n_trials=cfg.trials, gc_after_trial=True)
+        study.optimize(
+            lambda trial: _objective(cfg, log_dir, start, trial), n_trials=cfg.trials, gc_after_trial=True,
+            callbacks=[lambda done, _trial: _write_trials(done, log_dir / "trials.json")],
+        )
     finally:
         optimize_logger.removeFilter(quiet)
-    trials = [
-        {"number": t.number, "state": t.state.name, "value": t.value, "params": t.params, **t.user_attrs}
-        for t in study.get_trials(deepcopy=False)
-    ]
-    write_text_atomic(log_dir / "trials.json", json.dumps(trials, indent=1))
-    done = [t for t in trials if t["state"] == "COMPLETE"]
+    _write_trials(study, log_dir / "trials.json")
+    trials = study.get_trials(deepcopy=False)
+    done = [t for t in trials if t.state.name == "COMPLETE"]
     print(f"tune: {cfg.trials} trials in {(time.perf_counter() - started) / 60:.1f} min; "
           f"the study {cfg.name!r} holds {len(trials)} ({len(done)} complete)")
+    if "start_score" in study.user_attrs:
+        print(f"start: {study.user_attrs['start_policy']}, score {study.user_attrs['start_score']:.3f}")
     if done:
         best = study.best_trial
-        print(f"best: trial {best.number}, {best.user_attrs.get('primary', 'score')} {best.value:.3f}, {best.params}")
+        print(f"best: trial {best.number}, {best.user_attrs.get('primary', 'score')} {best.value:.3f}, "
+              f"{best.user_attrs.get('hyperparams', best.params)}")
     return study
 
 
@@ -288,12 +436,15 @@ class _DropUserErrors(logging.Filter):
         return True
 
 
+_OPTIONAL_INTS = ("map_size", "max_episode_steps", "clone_decisions")
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``sb3-davnav tune`` (one per :class:`TuneConfig` field, and --log-dir)."""
     for f in fields(TuneConfig):
         flag = f"--{f.name.replace('_', '-')}"
         default = f.default
-        kind = int if isinstance(default, int) or f.name in ("map_size", "max_episode_steps") else str
+        kind = int if isinstance(default, int) or f.name in _OPTIONAL_INTS else str
         suffix = f" (default {default})" if default is not None else ""
         parser.add_argument(flag, dest=f.name, type=kind, default=default, help=f.metadata["help"] + suffix)
     parser.add_argument("--log-dir", help="folder of tune.json, trials.json, TensorBoard and the default sqlite "

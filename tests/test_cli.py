@@ -287,3 +287,12 @@ def test_record_picks_episodes_by_id_and_by_outcome(tmp_path, capsys):
     code, stdout, _ = _cli(capsys, "record", "oracle", "--like", "davnav", "--episode-ids", "4", "1",
                            "-o", str(tmp_path / "o.gif"))
     assert code == 0 and "2 episodes, 2 successful (episode 4 success, 1 success)" in stdout
+
+
+def test_init_policy_starts_a_run_without_cloning_and_says_what_it_cannot_take(capsys, tmp_path):
+    assert main(["train", "--init-policy", str(tmp_path / "cloned.zip"), "--clone-epochs", "2"]) == 2
+    assert "--init-policy starts from a policy without cloning: --clone-epochs cannot" in capsys.readouterr().err
+    assert main(["train", "--init-policy", str(tmp_path / "missing.zip"), "--timesteps", "8"]) == 2
+    assert "missing.zip" in capsys.readouterr().err
+    assert main(["train", "--resume", "--log-dir", str(tmp_path), "--init-policy", "x.zip"]) == 2
+    assert "--init-policy cannot change them" in capsys.readouterr().err

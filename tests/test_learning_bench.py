@@ -43,6 +43,9 @@ def test_the_packaged_plan_has_the_thesis_models_tasks_and_the_audio_control():
         ("runs: {a: {model: ppo}}", "model must be one of"),
         ("runs: {a: {model: davnav, steps: 3}}", "run 'a' has unknown key(s) steps"),
         ("runs: {a: {timesteps: -1}}", "timesteps must be an integer >= 0"),
+        ("runs: {a: {model: davnav}, b: {start_from: c, timesteps: 9}}", "run 'b' start_from='c' must name another"),
+        ("runs: {a: {model: davnav}, b: {start_from: a}}", "with timesteps 0: it would only repeat that run"),
+        ("runs: {a: {model: davnav}, b: {model: avwan, start_from: a, timesteps: 9}}", "which trains another model"),
     ],
 )
 def test_a_bad_plan_is_refused_naming_the_key(tmp_path, text, message):
@@ -115,8 +118,9 @@ _SUCCESSES = {
 _LABELS = {"davnav": "DAV-Nav (small)", "avwan": "AV-WaN (small)", "avnav": "AV-Nav (small)"}
 
 
-def _fixture_summaries(root, plan, split="test", successes=_SUCCESSES):
-    """Kept summaries of finished runs, made by hand: what a run's end copies."""
+def _fixture_summaries(root, plan, split="test", successes=_SUCCESSES, path_scale=None):
+    """Kept summaries of finished runs, made by hand: what a run's end copies (SPL/DSPL 0.6
+    in each success, times ``path_scale[run]``)."""
     for run in plan.runs.values():
         for seed in run.seeds:
             folder = root / run.name / f"seed{seed}"
@@ -129,12 +133,13 @@ def _fixture_summaries(root, plan, split="test", successes=_SUCCESSES):
             (folder / "cloning.json").write_text(json.dumps(cloning))
             rows = []
             for sounds, wins in successes[run.name].items():
+                scale = (path_scale or {}).get(run.name, 1.0)
                 for i in range(plan.final_episodes):
                     won = float(i < wins)
                     rows.append({"model": run.label or _LABELS[run.model], "agent": "final.zip",
                                  "task": run.task, "env_id": "DynamicAudioGoal-v0", "scenes": run.scenes,
                                  "scene_split": split, "sounds": sounds, "scenario": "clean", "episode_id": i,
-                                 "success": won, "spl": 0.6 * won, "sna": 0.5 * won, "dspl": 0.6 * won,
+                                 "success": won, "spl": 0.6 * won * scale, "sna": 0.5 * won, "dspl": 0.6 * won * scale,
                                  "dsna": 0.5 * won, "num_actions": 20, "decisions": 8, "path_length": 5.0,
                                  "reward": 1.0, "collisions": 0})
             (folder / "evaluation" / "episodes.json").write_text(json.dumps(rows))
@@ -266,3 +271,37 @@ def test_the_validation_plan_of_the_recipe_choice_plays_no_test_episode():
     assert recipe.final_episodes == raw.final_episodes == 0  # no test table at the end of training
     assert recipe.policy_kwargs["features_extractor_kwargs"]["audio_normalization"] == "log"
     assert raw.policy_kwargs["features_extractor_kwargs"]["mask_features"] is False
+
+
+def test_the_fine_tuned_row_is_judged_against_its_cloned_start_on_the_same_episodes(tmp_path):
+    plan_file = tmp_path / "plan.yml"
+    plan_file.write_text(
+        "final_episodes: 40\nseeds: [0, 1]\nbaselines: []\nruns:\n"
+        "  davnav-dynamic: {model: davnav, task: dynamic}\n"
+        "  davnav-dynamic-ppo: {model: davnav, task: dynamic, start_from: davnav-dynamic, timesteps: 5000,\n"
+        "                       label: 'DAV-Nav (small) + PPO', hyperparams: {target_kl: 0.02, actor_warmup: 4}}\n"
+    )
+    plan = learning.load_plan(plan_file)
+    cfg = learning.run_config(plan, plan.runs["davnav-dynamic-ppo"], 1)
+    assert cfg.hyperparams["target_kl"] == 0.02 and cfg.hyperparams["actor_warmup"] == 4
+    assert cfg.hyperparams["learning_rate"] == 1e-4  # the recipe's other PPO settings stay
+    assert cfg.label == "DAV-Nav (small) + PPO" and cfg.timesteps == 5000
+    successes = {"davnav-dynamic": {"heard": 30, "unheard": 20}, "davnav-dynamic-ppo": {"heard": 30, "unheard": 20}}
+    # The same successes, each 1.25x as short a path: DSPL 45.0 -> 56.2 heard (+11.2), 30.0 -> 37.5 unheard.
+    _fixture_summaries(tmp_path / "kept", plan, successes=successes, path_scale={"davnav-dynamic-ppo": 1.25})
+    for seed in (0, 1):  # a fine-tuned run keeps no cloning of its own
+        (tmp_path / "kept" / "davnav-dynamic-ppo" / f"seed{seed}" / "cloning.json").unlink()
+    text = learning.write_report(plan, tmp_path / "kept", tmp_path / "results.md").read_text()
+    tuned = text.split("## What PPO fine-tuning bought")[1]
+    assert "**DAV-Nav (small) + PPO (davnav-dynamic-ppo) against DAV-Nav (small) (davnav-dynamic)" in tuned
+    assert "it clears the bar" in tuned
+    # Paired: the same episodes on both sides, so the interval of an exact +11.2 on every success is tight.
+    assert "- heard sounds, clean audio (80 episodes): SR +0.0 [+0.0, +0.0], DSPL +11.2 [+" in tuned
+    assert "- unheard sounds, clean audio (80 episodes): SR +0.0 [+0.0, +0.0], DSPL +7.5 [+" in tuned
+    # Its Runs row shows the cloning it starts from.
+    row = next(line for line in text.splitlines() if line.startswith("| davnav-dynamic-ppo | replica_like | 0 |"))
+    assert "| 1,000 | 2 | 0.80 |" in row
+    # One point of DSPL more is not enough.
+    _fixture_summaries(tmp_path / "small", plan, successes=successes, path_scale={"davnav-dynamic-ppo": 1.02})
+    text = learning.write_report(plan, tmp_path / "small", tmp_path / "small.md").read_text()
+    assert "it does not clear the bar" in text.split("## What PPO fine-tuning bought")[1]

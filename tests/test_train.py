@@ -155,3 +155,35 @@ def test_a_config_error_writes_nothing_so_the_same_folder_can_be_retried(tmp_pat
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and ("'size'" in err or "'tpu'" in err), err
         assert not (tmp_path / "cli" / "run.json").exists()
+
+
+def test_a_run_starts_from_another_run_s_policy_without_cloning(tmp_path, tiny_run, tiny_model, capsys):
+    import torch as th
+
+    from sb3_davnav.common.errors import ModelFileError
+    from sb3_davnav.model_files import load_model, load_policy_parameters
+    from sb3_davnav.run_config import train_config
+    from sb3_davnav.train import build_model, make_training_env
+
+    start = load_model(tiny_model).policy.state_dict()
+    cfg = tiny_run(timesteps=4, init_policy=str(tiny_model), cloning={"decisions": 50})
+    cfg.hyperparams.update(n_steps=4, batch_size=4)
+    env = make_training_env(cfg, seed=0)
+    fresh = build_model(cfg, env, tmp_path / "tb")
+    assert not all(th.equal(fresh.policy.state_dict()[k], v) for k, v in start.items())
+    load_policy_parameters(fresh, tiny_model)  # every tensor the start's
+    assert all(th.equal(fresh.policy.state_dict()[k], v) for k, v in start.items())
+    env.close()
+    result = run_training(cfg, tmp_path / "tuned", progress=False)
+    assert "starting from the policy of" in capsys.readouterr().out
+    assert not (tmp_path / "tuned" / "cloning.json").exists()  # its cloning was skipped
+    assert load_model(result.model_path).num_timesteps == 4
+    assert json.loads((tmp_path / "tuned" / "run.json").read_text())["init_policy"] == str(tiny_model)
+    # A start of another kind is refused naming the file, before the folder is written.
+    other = train_config("avnav", map_size=32, max_episode_steps=6, timesteps=4, n_envs=1, vec_env="dummy",
+                         eval_freq=0, final_episodes=0, cloning={}, init_policy=str(tiny_model))
+    with pytest.raises(ModelFileError, match="holds a DAVNavPolicy, not the AVNavPolicy"):
+        run_training(other, tmp_path / "other", progress=False)
+    assert not (tmp_path / "other").exists()
+    with pytest.raises(InputError, match="timesteps=0 with init_policy"):
+        tiny_run(timesteps=0, init_policy=str(tiny_model), cloning={"decisions": 50})

@@ -13,7 +13,8 @@ import optuna
 import pytest
 
 from sb3_davnav.cli import main
-from sb3_davnav.tune import TuneConfig, sample_hyperparams
+from sb3_davnav.common.errors import InputError
+from sb3_davnav.tune import TuneConfig, sample_hyperparams, trial_seeded_sampler
 from sb3_davnav.zoo import check_hyperparams
 
 REPO = Path(__file__).resolve().parent.parent
@@ -37,22 +38,59 @@ def test_a_bad_setting_is_one_line_naming_it(capsys):
         TuneConfig(model="ppo")
 
 
+def _draws(study_params):
+    return [{k: round(v, 12) if isinstance(v, float) else v for k, v in params.items()} for params in study_params]
+
+
+def test_the_sampler_is_repeatable_by_seed_in_one_process_or_several():
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+    def objective(trial):
+        return sample_hyperparams(trial, n_envs=4)["learning_rate"] * 1e3 + trial.suggest_float("x", 0, 1)
+
+    def one_process(seed):
+        study = optuna.create_study(sampler=trial_seeded_sampler(seed), direction="maximize")
+        study.optimize(objective, n_trials=8)  # past the 5 random startup trials: TPE's own draws too
+        return _draws([t.params for t in study.trials])
+
+    assert one_process(3) == one_process(3) and one_process(3) != one_process(4)
+    # Two processes taking turns on one storage draw what one process draws.
+    storage = optuna.storages.InMemoryStorage()
+    studies = [optuna.create_study(study_name="s", storage=storage, sampler=trial_seeded_sampler(3),
+                                   direction="maximize", load_if_exists=True) for _ in range(2)]
+    for i in range(8):
+        studies[i % 2].optimize(objective, n_trials=1)
+    assert _draws([t.params for t in studies[0].trials]) == one_process(3)
+
+
+def test_a_start_policy_and_a_cloning_exclude_each_other():
+    with pytest.raises(InputError, match="clone_decisions and init_policy exclude each other"):
+        TuneConfig(init_policy="runs/x/cloned.zip", clone_decisions=100)
+    with pytest.raises(InputError, match="clone_decisions must be an integer >= 0"):
+        TuneConfig(clone_decisions=-1)
+
+
 @pytest.mark.slow
-def test_two_processes_share_one_sqlite_study(tmp_path):
+def test_two_processes_share_one_sqlite_study_and_one_cloned_start(tmp_path):
     storage = f"sqlite:///{tmp_path / 'study.db'}"
     tiny = ["--trials", "1", "--timesteps", "32", "--max-n-steps", "32", "--evaluations", "2", "--eval-episodes", "1",
             "--n-envs", "1", "--vec-env", "dummy", "--map-size", "32", "--max-episode-steps", "6", "--storage", storage,
-            "--study-name", "shared"]
+            "--study-name", "shared", "--clone-decisions", "40"]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
     workers = [
         subprocess.Popen([sys.executable, "-m", "sb3_davnav", "tune", *tiny, "--log-dir", str(tmp_path / f"p{i}")],
                          cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         for i in range(2)
     ]
+    outs = []
     for worker in workers:
         out, err = worker.communicate(timeout=400)
         assert worker.returncode == 0, err[-2000:]
         assert "the study 'shared' holds" in out
+        outs.append(out)
+    # One cloning for the study, beside its storage; both processes' trials start from it.
+    assert sum("cloning the oracle once for the study" in out for out in outs) == 1
+    assert (tmp_path / "shared.cloned.zip").is_file()
     study = optuna.load_study(study_name="shared", storage=storage)
     trials = study.get_trials()
     assert len(trials) == 2 and all(t.state == optuna.trial.TrialState.COMPLETE for t in trials)
@@ -60,5 +98,15 @@ def test_two_processes_share_one_sqlite_study(tmp_path):
         # Two evaluations reported (the pruning points), the last one the trial's value.
         assert len(t.intermediate_values) == 2 and t.value == t.intermediate_values[max(t.intermediate_values)]
         assert t.user_attrs["primary"] == "dspl" and 0.0 <= t.user_attrs["success"] <= 1.0
+        # What it trained with, batch_size included: the entries of a zoo file.
+        hyperparams = t.user_attrs["hyperparams"]
+        assert hyperparams["batch_size"] * t.params["minibatches"] == hyperparams["n_steps"]
+        check_hyperparams(hyperparams, "test")
+    # trials.json: the start and its score, and every process's trials (the last writer's file has both).
+    files = [json.loads((tmp_path / f"p{i}" / "trials.json").read_text()) for i in range(2)]
+    full = max(files, key=lambda data: len(data["trials"]))
+    assert full["start_policy"] == str(tmp_path / "shared.cloned.zip") and 0.0 <= full["start_score"] <= 1.0
+    assert sorted(t["number"] for t in full["trials"]) == [0, 1]
+    assert len({t["process"] for t in full["trials"]}) == 2
     saved = json.loads((tmp_path / "p0" / "tune.json").read_text())
     assert saved["profile"] == "small" and saved["storage"] == storage

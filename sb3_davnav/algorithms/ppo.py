@@ -45,6 +45,8 @@ from sb3_davnav.policies.recurrent import AVNavPolicy, AVWaNPolicy, DAVNavPolicy
 SelfDAVNavPPO = TypeVar("SelfDAVNavPPO", bound="DAVNavPPO")
 
 THESIS_AUX_SPECTROGRAM_COEF = 0.01
+# The value head's parameters (SB3's names): what the actor warm-up leaves at the full step.
+_CRITIC_PREFIXES = ("value_net.", "mlp_extractor.value_net.", "lstm_critic.", "critic.")
 
 
 def linear_schedule(initial: float, final: float = 0.0) -> Schedule:
@@ -163,6 +165,12 @@ class DAVNavPPO(RecurrentPPO):
         recurrent core's output, detached): for a policy that starts from behaviour
         cloning, whose value function knows nothing yet, so that neither its large errors
         nor noisy advantages reach the cloned core and actor. 0 (the thesis) disables it.
+    :param actor_warmup: the PPO updates after ``value_warmup`` over which the step size of
+        everything but the value head (encoders, recurrent core, actor) rises linearly from
+        ``1 / (actor_warmup + 1)`` of the learning rate to all of it (PIRLNav's actor
+        learning-rate warm-up), logged as ``train/actor_lr_factor``; 0 disables it. Each
+        optimizer step of those parameters is scaled by the factor, so Adam's state is
+        the same as without it.
     The other parameters are RecurrentPPO's.
     """
 
@@ -209,6 +217,7 @@ class DAVNavPPO(RecurrentPPO):
         padding_aware: bool = True,
         cloning_coef: float | Schedule = 0.0,
         value_warmup: int = 0,
+        actor_warmup: int = 0,
         _init_setup_model: bool = True,
     ) -> None:
         if not aux_spectrogram_coef >= 0.0:
@@ -219,6 +228,9 @@ class DAVNavPPO(RecurrentPPO):
         if isinstance(value_warmup, bool) or not isinstance(value_warmup, int) or value_warmup < 0:
             raise ValueError(f"value_warmup={value_warmup!r} must be an integer >= 0 (PPO updates)")
         self.value_warmup = value_warmup
+        if isinstance(actor_warmup, bool) or not isinstance(actor_warmup, int) or actor_warmup < 0:
+            raise ValueError(f"actor_warmup={actor_warmup!r} must be an integer >= 0 (PPO updates)")
+        self.actor_warmup = actor_warmup
         self.updates_done = 0  # train() calls so far, saved with the model
         if batch_size is not None and batch_size < 2:
             raise ValueError(f"batch_size={batch_size} must be None (one minibatch) or >= 2")
@@ -407,19 +419,45 @@ class DAVNavPPO(RecurrentPPO):
             losses["clip_fraction"] = th.mean((th.abs(ratio - 1) > clip_range).float()[mask])
         return losses
 
+    def actor_lr_factor(self, update: int | None = None) -> float:
+        """The share of the learning rate the non-value parameters move with in PPO update
+        ``update`` (0-based; default the next one): 0 in the value warm-up, then rising
+        linearly over ``actor_warmup`` updates, then 1."""
+        k = self.updates_done if update is None else update
+        if k < self.value_warmup:
+            return 0.0
+        return min(1.0, (k - self.value_warmup + 1) / (self.actor_warmup + 1))
+
     def train(self) -> None:
         """One PPO update over the rollout buffer (RecurrentPPO's, via ``minibatch_losses``);
-        during the ``value_warmup`` first updates only the value head's loss."""
+        during the ``value_warmup`` first updates only the value head's loss, during the
+        ``actor_warmup`` next ones the other parameters' steps scaled down."""
         warming_up = self.updates_done < self.value_warmup
+        factor = self.actor_lr_factor()
         self.policy.detach_critic = warming_up
         try:
-            self._train(warming_up)
+            self._train(warming_up, factor)
         finally:
             self.policy.detach_critic = False
         self.updates_done += 1
         self.logger.record("train/value_warmup", float(warming_up))
+        if self.actor_warmup:
+            self.logger.record("train/actor_lr_factor", factor)
 
-    def _train(self, warming_up: bool) -> None:
+    def _scaled_step(self, factor: float) -> None:
+        """The optimizer's step, with the step of every parameter outside the value head
+        scaled by ``factor`` (1: the plain step)."""
+        if factor >= 1.0:
+            self.policy.optimizer.step()
+            return
+        actor = [p for name, p in self.policy.named_parameters() if not name.startswith(_CRITIC_PREFIXES)]
+        before = [p.detach().clone() for p in actor]
+        self.policy.optimizer.step()
+        with th.no_grad():
+            for p, old in zip(actor, before):
+                p.copy_(old + factor * (p - old))
+
+    def _train(self, warming_up: bool, actor_factor: float = 1.0) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
         clip_range = self.clip_range(self._current_progress_remaining)
@@ -444,7 +482,10 @@ class DAVNavPPO(RecurrentPPO):
                 loss = self.vf_coef * losses["value_loss"] if warming_up else losses["loss"]
                 loss.backward()
                 th.nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
-                self.policy.optimizer.step()
+                if warming_up:
+                    self.policy.optimizer.step()  # only the value head has gradients
+                else:
+                    self._scaled_step(actor_factor)
             self._n_updates += 1
             if not continue_training:
                 break

@@ -41,9 +41,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from sb3_davnav.common.errors import InputError, first_line
 from sb3_davnav.common.files import write_text_atomic
-from sb3_davnav.common.statistics import difference_interval, format_interval
+from sb3_davnav.common.statistics import difference_interval, format_interval, paired_difference_interval
 from sb3_davnav.common.threads import set_threads, worker_count
 from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.evaluation import (
@@ -65,14 +67,14 @@ from sb3_davnav.model_kinds import (
     primary_metric,
 )
 from sb3_davnav.run_config import TrainConfig, train_config
-from sb3_davnav.train import env_processes, run_training
+from sb3_davnav.train import CLONED, env_processes, run_training
 
 __all__ = ["RunPlan", "LearningPlan", "load_plan", "run_plan", "write_report", "main", "DEFAULT_PLAN"]
 
 DEFAULT_PLAN = Path(__file__).with_name("learning.yml")
 DEFAULT_SUMMARIES = "docs/results/runs"
 _RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "cloning", "eval_episodes", "seeds",
-             "scenes", "policy_kwargs", "label")
+             "scenes", "policy_kwargs", "label", "hyperparams", "start_from")
 _PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "eval_episodes", "baselines", "runs",
               "split")
 _SPLITS = ("test", "val")
@@ -94,6 +96,10 @@ class RunPlan:
     scenes: str = "replica_like"
     policy_kwargs: dict = field(default_factory=dict)  # over the recipe's (features_extractor_kwargs merged)
     label: str = ""  # the row's name in the tables; "": the model's label
+    hyperparams: dict = field(default_factory=dict)  # DAVNavPPO arguments over the recipe's
+    # A run of the plan whose cloned policy (its cloned.zip, same seed) this run starts from,
+    # instead of cloning again: PPO fine-tuning of that very policy, beside it in the tables.
+    start_from: str | None = None
 
     @property
     def scenario(self) -> str:
@@ -153,7 +159,22 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
                                     SCENE_FAMILIES)),
             policy_kwargs=dict(spec.get("policy_kwargs") or {}),
             label=str(spec.get("label") or ""),
+            hyperparams=dict(spec.get("hyperparams") or {}),
+            start_from=None if spec.get("start_from") is None else str(spec["start_from"]),
         )
+    for run in runs.values():
+        if run.start_from is not None:
+            source = runs.get(run.start_from)
+            if source is None or source.start_from is not None or run.start_from == run.name:
+                raise InputError(f"learning plan {path}: run {run.name!r} start_from={run.start_from!r} must name "
+                                 f"another run of the plan that clones the oracle itself; runs: {', '.join(runs)}")
+            if (source.model, source.task, source.scenes, source.complex) != (run.model, run.task, run.scenes,
+                                                                               run.complex):
+                raise InputError(f"learning plan {path}: run {run.name!r} starts from {run.start_from!r}, which "
+                                 "trains another model, task, scene family or audio")
+            if not run.timesteps:
+                raise InputError(f"learning plan {path}: run {run.name!r} starts from {run.start_from!r} with "
+                                 "timesteps 0: it would only repeat that run; give it PPO steps")
     return LearningPlan(
         runs=runs,
         scenes=str(data.get("scenes", "replica_like")),
@@ -187,6 +208,8 @@ def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
     )
     if run.cloning:
         cfg.cloning.update(run.cloning)
+    if run.hyperparams:
+        cfg.hyperparams.update(run.hyperparams)
     if run.policy_kwargs:
         extra = dict(run.policy_kwargs)
         extractor = {**(cfg.policy_kwargs.get("features_extractor_kwargs") or {}),
@@ -237,40 +260,58 @@ def run_plan(
     for name in names:
         run = plan.runs[name]
         for seed in run.seeds:
-            log_dir = _log_dir(log_root, run, seed)
-            bench = _read_json(_bench_file(log_dir)) or {"segments": []}
-            if bench.get("finished"):
-                print(f"{log_dir}: finished already ({bench['seconds'] / 60:.1f} min)")
-                if summaries is not None:
-                    keep_summary(log_dir, _summary_dir(Path(summaries), run, seed))
-                continue
-            cfg = run_config(plan, run, seed)
-            resume = (log_dir / "run.json").is_file()
-            print(f"{'resuming' if resume else 'starting'} {run.name} (seed {seed}) in {log_dir}", flush=True)
-            set_threads(None, env_processes(cfg))
-            started = time.time()
-            result = run_training(cfg, log_dir, resume=resume, progress=progress, baselines=False)
-            if plan.split != "test":
-                _evaluate_run(plan, run, cfg, result.model_path, log_dir, progress)
-            # The wall time of the training and of the final evaluation (on val: the benchmark's own).
-            bench["segments"].append({"started": started, "seconds": round(time.time() - started, 1)})
-            bench.update(
-                run=run.name,
-                seed=seed,
-                finished=True,
-                seconds=round(sum(s["seconds"] for s in bench["segments"]), 1),
-                timesteps=cfg.timesteps,
-                command=_command(plan, run.name),
-            )
-            write_text_atomic(_bench_file(log_dir), json.dumps(bench, indent=1))
-            if summaries is not None:
-                keep_summary(log_dir, _summary_dir(Path(summaries), run, seed))
+            _run_one(plan, run, seed, log_root, progress, summaries)
     for scenes, task, scenario in sorted({_table_key(plan.runs[n]) for n in names}):
         folder = _baselines(plan, scenes, task, scenario, log_root, progress)
         if folder is not None and summaries is not None:
             target = Path(summaries) / _baseline_name(plan, scenes, task, scenario)
             target.mkdir(parents=True, exist_ok=True)
             _copy_json(folder / "episodes.json", target / "episodes.json")
+
+
+def _run_one(plan: LearningPlan, run: RunPlan, seed: int, log_root: Path, progress: bool,
+             summaries: str | Path | None) -> None:
+    """Train and evaluate one (run, seed) unless it is finished (resuming it if it was cut
+    off); a run that starts from another's cloned policy has that one done first."""
+    log_dir = _log_dir(log_root, run, seed)
+    bench = _read_json(_bench_file(log_dir)) or {"segments": []}
+    if bench.get("finished"):
+        print(f"{log_dir}: finished already ({bench['seconds'] / 60:.1f} min)")
+        if summaries is not None:
+            keep_summary(log_dir, _summary_dir(Path(summaries), run, seed))
+        return
+    cfg = run_config(plan, run, seed)
+    if run.start_from is not None:
+        source = plan.runs[run.start_from]
+        _run_one(plan, source, seed, log_root, progress, summaries)
+        cloned = _log_dir(log_root, source, seed) / CLONED
+        if not cloned.is_file():
+            raise InputError(f"{run.name} (seed {seed}) starts from {cloned}, which its run did not save")
+        cfg.init_policy = str(cloned)
+        cfg.cloning = {}
+        cfg.check()
+    resume = (log_dir / "run.json").is_file()
+    print(f"{'resuming' if resume else 'starting'} {run.name} (seed {seed}) in {log_dir}", flush=True)
+    set_threads(None, env_processes(cfg))
+    started = time.time()
+    result = run_training(cfg, log_dir, resume=resume, progress=progress, baselines=False)
+    if plan.split != "test":
+        _evaluate_run(plan, run, cfg, result.model_path, log_dir, progress)
+    # The wall time of the training and of the final evaluation (on val: the benchmark's own).
+    bench["segments"].append({"started": started, "seconds": round(time.time() - started, 1)})
+    bench.update(
+        run=run.name,
+        seed=seed,
+        finished=True,
+        seconds=round(sum(s["seconds"] for s in bench["segments"]), 1),
+        timesteps=cfg.timesteps,
+        command=_command(plan, run.name),
+        # The cloning this run starts from is that run's, and so is its time.
+        start_from=run.start_from,
+    )
+    write_text_atomic(_bench_file(log_dir), json.dumps(bench, indent=1))
+    if summaries is not None:
+        keep_summary(log_dir, _summary_dir(Path(summaries), run, seed))
 
 
 def _evaluate_run(plan: LearningPlan, run: RunPlan, cfg: TrainConfig, model: Path, log_dir: Path,
@@ -588,6 +629,58 @@ def _claim(results: Sequence[EvaluationResult]) -> list[str]:
     return lines
 
 
+def _paired(a: EvaluationResult, b: EvaluationResult, key: str) -> tuple[float, tuple[float, float], int] | None:
+    """mean(a) - mean(b) of ``key`` on the (seed, episode) pairs both played, its paired
+    interval and the number of pairs; None when they share none."""
+    def by_pair(result: EvaluationResult) -> dict[int, dict[int, float]]:
+        groups = result.seed_records or {0: result.records}
+        return {seed: {int(r["episode_id"]): float(r[key]) for r in recs} for seed, recs in groups.items()}
+
+    first, second = by_pair(a), by_pair(b)
+    seeds = sorted(set(first) & set(second))
+    xs, ys = [], []
+    for seed in seeds:
+        episodes = sorted(set(first[seed]) & set(second[seed]))
+        if episodes:
+            xs.append([first[seed][e] for e in episodes])
+            ys.append([second[seed][e] for e in episodes])
+    if not xs:
+        return None
+    mean = float(np.mean([np.mean(x) - np.mean(y) for x, y in zip(xs, ys)]))
+    return mean, paired_difference_interval(xs, ys), sum(len(x) for x in xs)
+
+
+def _fine_tuning(plan: LearningPlan, run_results: dict[str, list[EvaluationResult]]) -> list[str]:
+    """For each run that starts from another's cloned policy: what its PPO changed, per
+    sound split, with paired intervals, and whether it clears the bar."""
+    lines: list[str] = []
+    for run in plan.runs.values():
+        if not run.start_from or run.name not in run_results or run.start_from not in run_results:
+            continue
+        primary = primary_metric(run.task)
+        mine = {(r.condition.scenario, r.condition.sounds): r for r in run_results[run.name]}
+        theirs = {(r.condition.scenario, r.condition.sounds): r for r in run_results[run.start_from]}
+        said, clears = [], []
+        for key in sorted(set(mine) & set(theirs), key=lambda k: (k[0], k[1] != "heard")):
+            parts = []
+            for metric in ("success", primary):
+                found = _paired(mine[key], theirs[key], metric)
+                if found is None:
+                    continue
+                mean, (low, high), pairs = found
+                parts.append(f"{_METRIC_NAMES[metric]} {100 * mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]")
+                if key[0] == "clean":
+                    clears.append(mean >= 0.05 if metric == primary else mean >= -0.02)
+            if parts:
+                said.append(f"- {key[1]} sounds, {key[0]} audio ({pairs} episodes): {', '.join(parts)}.")
+        if said:
+            first = run_results[run.name][0].label
+            verdict = "clears the bar" if clears and all(clears) else "does not clear the bar"
+            lines += [f"**{first} ({run.name}) against {run_results[run.start_from][0].label} "
+                      f"({run.start_from}), {run.scenes}, {run.task} task: it {verdict}.**", "", *said, ""]
+    return lines
+
+
 def _choices(results: Sequence[EvaluationResult]) -> list[str]:
     """For a plan on validation episodes: each pair of rows of a table compared on SR and
     the path metric, from the intervals (which choice wins, or that they cannot be told apart)."""
@@ -745,6 +838,7 @@ def write_report(
     ppo: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
     missing = []
     agreements: list[float] = []
+    run_results: dict[str, list[EvaluationResult]] = {}
     for run in plan.runs.values():
         by_seed: dict[int, list[EvaluationResult]] = {}
         for seed in run.seeds:
@@ -756,6 +850,9 @@ def write_report(
                 continue
             by_seed[seed] = found
             cloning = _read_json(folder / "cloning.json") or {}
+            if run.start_from and not cloning:  # it starts from that run's cloned policy: its cloning
+                cloning = {**(_read_json(_summary_dir(summaries, plan.runs[run.start_from], seed)
+                                         / "cloning.json") or {}), "seconds": 0.0, "record_seconds": 0.0}
             agreements.append(float(cloning.get("agreement", float("nan"))))
             label = (found[0].label + (f" seed {seed}" if len(run.seeds) > 1 else "")
                      + f" [{run.scenes}, {run.scenario}]")
@@ -776,7 +873,8 @@ def write_report(
                 f"| {bench['timesteps']:,} | {bench['seconds'] / 60:.1f} | {cloning.get('seconds', 0) / 60:.1f} "
                 f"| {cloning.get('decisions', 0) / max(record, 1e-9):.0f} | {speed} | `{bench['command']}` |"
             )
-        results += _over_seeds(by_seed)
+        run_results[run.name] = _over_seeds(by_seed)
+        results += run_results[run.name]
     for scenes, task, scenario in sorted({_table_key(r) for r in plan.runs.values()}):
         results += _baseline_results(summaries / _baseline_name(plan, scenes, task, scenario))
     families = sorted({r.scenes for r in plan.runs.values()}, key=lambda f: f != "replica_like")
@@ -830,6 +928,14 @@ def write_report(
             lines += ["How far each model is from the thesis's figure for the same model on the dataset its scene "
                       "family stands in for (percentage points), and what the audio bought:", "", *gaps, ""]
         lines += [_gap_text(agreements), ""]
+        tuned = _fine_tuning(plan, run_results)
+        if tuned:
+            lines += ["## What PPO fine-tuning bought", "",
+                      "Each fine-tuned run against the run whose cloned policy it starts from, on the same seeds and "
+                      "test episodes: the mean difference (fine-tuned minus cloned, percentage points) with its "
+                      "paired 95 % interval (seeds and episodes resampled together). The bar: at least +5 DSPL "
+                      "(SPL on the static task) on heard and on unheard sounds, at most 2 points of SR lost.", "",
+                      *tuned]
     else:
         choices = _choices(results)
         if choices:

@@ -31,6 +31,7 @@ __all__ = [
     "seed_bootstrap_interval",
     "seed_bootstrap_means",
     "difference_interval",
+    "paired_difference_interval",
     "metric_interval",
     "format_interval",
 ]
@@ -152,3 +153,20 @@ def difference_interval(
     a = seed_bootstrap_means(a_per_seed, resamples, seed)
     b = seed_bootstrap_means(b_per_seed, resamples, seed + 1)
     return _percentile_interval(a - b, confidence)
+
+
+def paired_difference_interval(
+    a_per_seed: Sequence[Sequence[float]],
+    b_per_seed: Sequence[Sequence[float]],
+    confidence: float = CONFIDENCE,
+    resamples: int = RESAMPLES,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """The interval of mean(a) - mean(b) where ``a`` and ``b`` are the same episodes of the
+    same seeds (a model and its fine-tuned self, say: group k of each is seed k, episode i
+    of each the same episode): the two-stage bootstrap of the per-episode differences, so
+    that what the episodes share (an easy one is easy for both) cancels."""
+    if len(a_per_seed) != len(b_per_seed) or any(len(x) != len(y) for x, y in zip(a_per_seed, b_per_seed)):
+        raise ValueError("paired_difference_interval needs the same seeds and episodes on both sides")
+    differences = [np.asarray(x, dtype=float) - np.asarray(y, dtype=float) for x, y in zip(a_per_seed, b_per_seed)]
+    return seed_bootstrap_interval(differences, confidence, resamples, seed)

@@ -167,3 +167,29 @@ def test_during_the_value_warm_up_only_the_value_head_learns():
     assert any(name.startswith("action_net") for name in changed) and any("lstm" in name for name in changed)
     with pytest.raises(ValueError, match="value_warmup"):
         DAVNavPPO("DAVNavPolicy", venv, value_warmup=-1, policy_kwargs=SMALL)
+
+
+def test_the_actor_warm_up_scales_the_actor_s_steps_and_not_the_critic_s():
+    # SGD: Adam's first step is about lr * sign(gradient), whose signs float noise can flip.
+    kwargs = dict(n_steps=16, batch_size=32, n_epochs=1, learning_rate=1e-2, clip_range=0.2, seed=0,
+                  policy_kwargs={**SMALL, "optimizer_class": th.optim.SGD})
+    warm = DAVNavPPO("DAVNavPolicy", DummyVecEnv([tagged_env for _ in range(2)]), value_warmup=1, actor_warmup=3,
+                     **kwargs)
+    assert [warm.actor_lr_factor(k) for k in range(6)] == [0.0, 0.25, 0.5, 0.75, 1.0, 1.0]
+    plain = DAVNavPPO("DAVNavPolicy", DummyVecEnv([tagged_env for _ in range(2)]), **kwargs)
+    plain.policy.load_state_dict(warm.policy.state_dict())
+    before = {name: p.detach().clone() for name, p in warm.policy.named_parameters()}
+    # One update at a quarter of the actor's step against the plain one, on the same batch.
+    warm.updates_done = 1
+    for model in (warm, plain):  # the same actions and the same minibatch split
+        th.manual_seed(0)
+        np.random.seed(0)
+        model.learn(32)
+    plain_params = dict(plain.policy.named_parameters())
+    for name, p in warm.policy.named_parameters():
+        step, full = p.detach() - before[name], plain_params[name].detach() - before[name]
+        share = 1.0 if name.startswith("value_net") else 0.25
+        ulps = 4 * th.finfo(th.float32).eps * float(before[name].abs().max())  # float32 rounding of p - before
+        assert th.allclose(step, share * full, atol=ulps, rtol=1e-4), name
+    with pytest.raises(ValueError, match="actor_warmup"):
+        DAVNavPPO("DAVNavPolicy", plain.env, actor_warmup=1.5, policy_kwargs=SMALL)

@@ -10,6 +10,7 @@ from sb3_davnav.common.statistics import (
     difference_interval,
     format_interval,
     metric_interval,
+    paired_difference_interval,
     seed_bootstrap_interval,
     wilson_interval,
 )
@@ -81,3 +82,16 @@ def test_the_interval_of_a_difference():
     low, high = difference_interval([[1] * 36 + [0] * 4] * 3, [[1] * 8 + [0] * 32] * 3)
     assert 0.5 < low < 0.7 < high < 0.9
     assert difference_interval([[1, 0]], [[0, 1]]) == difference_interval([[1, 0]], [[0, 1]])
+
+
+def test_a_paired_difference_cancels_what_the_episodes_share():
+    # Episode difficulty varies a lot, but b is a everywhere plus 0.1: the paired interval is
+    # exactly 0.1 wide at nothing, the unpaired one wide.
+    rng = np.random.default_rng(0)
+    a = [list(rng.uniform(0, 0.8, 50)) for _ in range(3)]
+    b = [[x + 0.1 for x in seed] for seed in a]
+    assert paired_difference_interval(b, a) == pytest.approx((0.1, 0.1))
+    low, high = difference_interval(b, a)
+    assert low < 0.05 and high > 0.15
+    with pytest.raises(ValueError, match="same seeds and episodes"):
+        paired_difference_interval([[1, 0]], [[1, 0, 1]])
