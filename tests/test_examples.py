@@ -31,12 +31,13 @@ def _run(script: str, cwd: Path, *args: str) -> str:
 
 
 def test_train_then_evaluate_a_saved_model(tmp_path):
-    out = _run("train_davnav.py", tmp_path, "--timesteps", "96", *TINY, "--eval-freq", "32", "--eval-episodes", "1")
+    out = _run("train_davnav.py", tmp_path, "--decisions", "100", "--epochs", "1", "--timesteps", "96", *TINY,
+               "--eval-freq", "32", "--eval-episodes", "1")
     model = tmp_path / "runs" / "example" / "davnav.zip"
-    assert model.is_file() and "last evaluation" in out
+    assert model.is_file() and "last evaluation" in out and "cloned: agreement with the oracle" in out
     from sb3_davnav.model_files import load_model
 
-    assert load_model(model).num_timesteps == 96  # --timesteps: 3 rollouts of 2 envs x 16 steps
+    assert load_model(model).num_timesteps == 128  # --timesteps 96: 2 rollouts of the recipe's 4 envs x 16 steps
     assert list((tmp_path / "runs" / "example").glob("DAVNavPPO_*/events.out.tfevents.*"))
     out = _run("evaluate_model.py", tmp_path, str(model), "--episodes", "2", "--output", str(tmp_path / "ev"))
     assert "| DAV-Nav (small) |" in out and "| Random |" in out and "| Oracle |" in out

@@ -62,6 +62,8 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
         "final_episodes: 1\neval_episodes: 1\nbaselines: [oracle]\n"
         "runs:\n  tiny:\n    model: davnav\n    task: static\n    cloning: {decisions: 30, epochs: 2, eval_every: 1}\n"
         "  later:\n    model: avnav\n    task: static\n"
+        "  tuned:\n    model: davnav\n    task: static\n    start_from: tiny\n    timesteps: 64\n"
+        "    label: DAV-Nav (small) + PPO\n    hyperparams: {n_steps: 8, batch_size: 16, value_warmup: 1}\n"
     )
     plan = learning.load_plan(plan_file)
     kept = tmp_path / "kept"
@@ -77,12 +79,22 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
     report = learning.write_report(plan, kept, tmp_path / "docs" / "results.md")
     text = report.read_text()
     assert "**Static AudioGoal, clean audio**" in text and "| DAV-Nav (small) |" in text and "| Oracle" in text
-    assert "| tiny | replica_like | 0 |" in text and "| 30 | 2 |" in text and "Not run yet: later (seed 0)." in text
+    assert "| tiny | replica_like | 0 |" in text and "| 30 | 2 |" in text and "Not run yet: later (seed 0), tuned (seed 0)." in text
     assert (tmp_path / "docs" / "results" / "curves-static.png").stat().st_size > 1000
     cloning = json.loads((tmp_path / "runs" / "tiny-seed0" / "cloning.json").read_text())
     assert [p["epoch"] for p in cloning["validation_curve"]] == [1, 2]
     # Why the figures differ from the thesis's quotes the run's own agreement with the oracle.
     assert f"clones the oracle at {100 * cloning['agreement']:.0f} % agreement" in text
+    # A run that starts from tiny's cloned policy: PPO on it, judged against it on the same episodes.
+    learning.run_plan(plan, ["tuned"], tmp_path / "runs", progress=False, summaries=kept)
+    run = json.loads((tmp_path / "runs" / "tuned-seed0" / "run.json").read_text())
+    assert run["init_policy"] == str(tmp_path / "runs" / "tiny-seed0" / "cloned.zip") and run["cloning"] == {}
+    assert not (tmp_path / "runs" / "tuned-seed0" / "cloning.json").exists()
+    curves = json.loads((kept / "tuned" / "seed0" / "curves.json").read_text())
+    # Two updates of 4 envs x 8 steps; SB3 logs an update's train/ figures with the next rollout's.
+    assert len(curves["train/explained_variance"]) == 1 and len(curves["train/value_loss"]) == 1
+    text = learning.write_report(plan, kept, tmp_path / "docs" / "results.md").read_text()
+    assert "**DAV-Nav (small) + PPO (tuned) against DAV-Nav (small) (tiny), replica_like, static task" in text
 
 
 def test_a_table_without_curves_plots_an_empty_figure_without_a_warning(tmp_path):

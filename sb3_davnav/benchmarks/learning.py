@@ -374,11 +374,18 @@ def _copy_json(source: Path, target: Path) -> None:
         write_text_atomic(target, json.dumps(data, separators=(",", ":")))
 
 
+# The PPO phase's curves a summary keeps: training success and path metrics, and what tells
+# whether the fine-tuning is sound (the value function's explained variance, the KL and
+# clipping of each update, the agreement with the oracle, the actor's warm-up factor).
+CURVE_TAGS = ("nav/success", "nav/spl", "nav/dspl", "train/explained_variance", "train/approx_kl",
+              "train/clip_fraction", "train/oracle_agreement", "train/value_loss", "train/actor_lr_factor")
+
+
 def keep_summary(log_dir: Path, target: Path) -> Path:
     """Copy a finished run's small summary (no model, no checkpoint, no TensorBoard events)
     to ``target``: ``bench.json``, ``cloning.json``, ``evaluation/episodes.json`` and
-    ``results.csv``/``results.md``, and ``curves.json`` (the PPO phase's training success);
-    everything the report reads."""
+    ``results.csv``/``results.md``, and ``curves.json`` (the PPO phase's curves of
+    :data:`CURVE_TAGS`); everything the report reads."""
     target.mkdir(parents=True, exist_ok=True)
     for name in ("bench.json", "cloning.json"):
         _copy_json(log_dir / name, target / name)
@@ -388,8 +395,8 @@ def keep_summary(log_dir: Path, target: Path) -> Path:
         if (log_dir / "evaluation" / name).is_file():
             shutil.copyfile(log_dir / "evaluation" / name, target / "evaluation" / name)
     bench = _read_json(log_dir / "bench.json") or {}
-    curve = _curve(log_dir, "nav/success") if bench.get("timesteps") else []
-    write_text_atomic(target / "curves.json", json.dumps({"nav/success": curve}))
+    curves = _curves(log_dir, CURVE_TAGS) if bench.get("timesteps") else {tag: [] for tag in CURVE_TAGS}
+    write_text_atomic(target / "curves.json", json.dumps(curves, separators=(",", ":")))
     return target
 
 
@@ -746,20 +753,21 @@ def _baseline_results(folder: Path) -> list[EvaluationResult]:
     ]
 
 
-def _curve(log_dir: Path, tag: str) -> list[tuple[int, float]]:
-    """The TensorBoard scalar ``tag`` of a run's PPO phase, as (step, value) points."""
+def _curves(log_dir: Path, tags: Sequence[str]) -> dict[str, list[tuple[int, float]]]:
+    """The TensorBoard scalars ``tags`` of a run's PPO phase, each as (step, value) points."""
     try:
         from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
     except ImportError:
-        return []
-    runs = sorted((log_dir / "tb").glob("DAVNavPPO_*"))
-    points: list[tuple[int, float]] = []
-    for folder in runs:
+        return {tag: [] for tag in tags}
+    points: dict[str, list[tuple[int, float]]] = {tag: [] for tag in tags}
+    for folder in sorted((log_dir / "tb").glob("DAVNavPPO_*")):
         accumulator = EventAccumulator(str(folder))
         accumulator.Reload()
-        if tag in accumulator.Tags().get("scalars", []):
-            points += [(e.step, e.value) for e in accumulator.Scalars(tag)]
-    return sorted(dict(points).items())
+        found = accumulator.Tags().get("scalars", [])
+        for tag in tags:
+            if tag in found:
+                points[tag] += [(e.step, e.value) for e in accumulator.Scalars(tag)]
+    return {tag: sorted(dict(values).items()) for tag, values in points.items()}
 
 
 def _validation_curve(cloning: dict, sounds: str) -> list[tuple[int, float]]:
@@ -928,14 +936,6 @@ def write_report(
             lines += ["How far each model is from the thesis's figure for the same model on the dataset its scene "
                       "family stands in for (percentage points), and what the audio bought:", "", *gaps, ""]
         lines += [_gap_text(agreements), ""]
-        tuned = _fine_tuning(plan, run_results)
-        if tuned:
-            lines += ["## What PPO fine-tuning bought", "",
-                      "Each fine-tuned run against the run whose cloned policy it starts from, on the same seeds and "
-                      "test episodes: the mean difference (fine-tuned minus cloned, percentage points) with its "
-                      "paired 95 % interval (seeds and episodes resampled together). The bar: at least +5 DSPL "
-                      "(SPL on the static task) on heard and on unheard sounds, at most 2 points of SR lost.", "",
-                      *tuned]
     else:
         choices = _choices(results)
         if choices:
@@ -943,6 +943,14 @@ def write_report(
                       "Generated from the intervals above: one choice beats another only where their 95 % "
                       "intervals do not overlap. Validation episodes only: the test episodes are kept for the "
                       "final tables.", "", *choices]
+    tuned = _fine_tuning(plan, run_results)
+    if tuned:
+        lines += ["## What PPO fine-tuning bought", "",
+                  "Each fine-tuned run against the run whose cloned policy it starts from, on the same seeds and "
+                  f"{'test' if plan.split == 'test' else 'validation'} episodes: the mean difference (fine-tuned "
+                  "minus cloned, percentage points) with its paired 95 % interval (seeds and episodes resampled "
+                  "together). The bar: at least +5 DSPL (SPL on the static task) on heard and on unheard sounds, "
+                  "at most 2 points of SR lost.", "", *tuned]
     for task in ("dynamic", "static"):
         if cloning_curves[task] and _plot(cloning_curves[task], figures / f"curves-{task}.png",
                                    f"{task.capitalize()} task: cloning the oracle",

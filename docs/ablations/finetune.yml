@@ -1,0 +1,65 @@
+# PPO fine-tuning of the cloned DAV-Nav (issue: reinforcement learning that improves on the
+# cloned agent), judged on validation episodes only: each run starts from the `clone` run's
+# cloned policy of the same seed (start_from: the same tensors, no second cloning) and
+# changes one thing against `ft-recipe` (the cpu recipe's PPO as it is), then plays 200
+# validation episodes per sound split (val scenes; heard = the training sounds, unheard =
+# the val sounds). The report pairs each run with its start on the same episodes
+# ("What PPO fine-tuning bought"). Every probe is logged in docs/probes.jsonl.
+# Run (resumable, one (run, seed) at a time per core):
+#   sb3-davnav bench learning --config docs/ablations/finetune.yml --log-root runs/finetune --runs RUN
+scenes: replica_like
+profile: small
+recipe: cpu
+split: val
+seeds: [0]
+final_episodes: 200
+eval_episodes: 0       # no learning curve during the cloning: the final table is the judge
+baselines: []
+
+runs:
+  clone:                 # the benchmark's davnav-dynamic: 40k decisions, 12 epochs, no PPO
+    model: davnav
+    task: dynamic
+    timesteps: 0
+    cloning: {decisions: 40000, epochs: 12}
+  ft-recipe:             # the cpu recipe's PPO: lr 1e-4, clip 0.1, 4 x 128 steps, 4 epochs of
+    model: davnav        # 2 minibatches, entropy 0.01, cloning term 1.0, value warm-up 5 updates
+    task: dynamic
+    start_from: clone
+    timesteps: 40000
+    label: DAV-Nav (small) + PPO, the recipe's
+  ft-critic:             # a critic-only phase of 30 updates (15k steps) before the actor moves
+    model: davnav
+    task: dynamic
+    start_from: clone
+    timesteps: 40000
+    label: DAV-Nav (small) + PPO, critic first
+    hyperparams: {value_warmup: 30}
+  ft-critic-warmup:      # ... and the actor's step rising over the next 30 updates (PIRLNav)
+    model: davnav
+    task: dynamic
+    start_from: clone
+    timesteps: 40000
+    label: DAV-Nav (small) + PPO, critic first, actor warm-up
+    hyperparams: {value_warmup: 30, actor_warmup: 30}
+  ft-no-entropy:         # no entropy bonus: it pulls the cloned policy's sharp choices apart
+    model: davnav
+    task: dynamic
+    start_from: clone
+    timesteps: 40000
+    label: DAV-Nav (small) + PPO, no entropy bonus
+    hyperparams: {ent_coef: 0.0}
+  ft-no-cloning-term:    # PPO on the task's reward alone
+    model: davnav
+    task: dynamic
+    start_from: clone
+    timesteps: 40000
+    label: DAV-Nav (small) + PPO, no cloning term
+    hyperparams: {cloning_coef: 0.0}
+  ft-target-kl:          # a KL limit per update (SB3's target_kl)
+    model: davnav
+    task: dynamic
+    start_from: clone
+    timesteps: 40000
+    label: DAV-Nav (small) + PPO, target_kl 0.01
+    hyperparams: {target_kl: 0.01}
