@@ -79,7 +79,8 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
     report = learning.write_report(plan, kept, tmp_path / "docs" / "results.md")
     text = report.read_text()
     assert "**Static AudioGoal, clean audio**" in text and "| DAV-Nav (small) |" in text and "| Oracle" in text
-    assert "| tiny | replica_like | 0 |" in text and "| 30 | 2 |" in text and "Not run yet: later (seed 0), tuned (seed 0)." in text
+    assert "| tiny | replica_like | 0 |" in text and "| 30 | 2 |" in text
+    assert "Not run yet: later (seed 0), tuned (seed 0)." in text
     assert (tmp_path / "docs" / "results" / "curves-static.png").stat().st_size > 1000
     cloning = json.loads((tmp_path / "runs" / "tiny-seed0" / "cloning.json").read_text())
     assert [p["epoch"] for p in cloning["validation_curve"]] == [1, 2]
