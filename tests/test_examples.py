@@ -66,3 +66,18 @@ def test_every_example_is_tested_and_documented(script):
                           text=True, timeout=120)
     assert done.returncode == 0 and ("--episodes" in done.stdout or "--eval-episodes" in done.stdout)
     assert script in Path(__file__).read_text()
+
+
+def test_the_readme_s_python_lines_clone_then_fine_tune(tmp_path):
+    # The block a user copies first, shrunk (fewer decisions and steps), runs as it stands.
+    readme = (EXAMPLES.parent / "README.md").read_text()
+    block = readme.split("From Python, as the cpu recipe trains")[1].split("```python\n")[1].split("```")[0]
+    shrunk = block.replace('{"decisions": 20_000, "epochs": 12}', '{"decisions": 60, "epochs": 1}')
+    shrunk = shrunk.replace("model.learn(20_000)", "model.learn(64)").replace("map_size=64", "map_size=32")
+    assert shrunk.count("60") and "learn(64)" in shrunk  # the block still has the lines this test shrinks
+    script = tmp_path / "readme.py"
+    script.write_text(shrunk + "\nprint('timesteps', model.num_timesteps)\n")
+    done = subprocess.run([sys.executable, str(script)], cwd=tmp_path, env=ENV, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "timesteps 512" in done.stdout  # one rollout of the recipe's 4 envs x 128 steps

@@ -46,6 +46,7 @@ def test_the_packaged_plan_has_the_thesis_models_tasks_and_the_audio_control():
         ("runs: {a: {model: davnav}, b: {start_from: c, timesteps: 9}}", "run 'b' start_from='c' must name another"),
         ("runs: {a: {model: davnav}, b: {start_from: a}}", "with timesteps 0: it would only repeat that run"),
         ("runs: {a: {model: davnav}, b: {model: avwan, start_from: a, timesteps: 9}}", "which trains another model"),
+        ("runs: {a: {env_kwargs: {split: val}}}", "run 'a' env_kwargs split would change the task"),
     ],
 )
 def test_a_bad_plan_is_refused_naming_the_key(tmp_path, text, message):
@@ -286,6 +287,11 @@ def test_the_validation_plan_of_the_recipe_choice_plays_no_test_episode():
     assert raw.policy_kwargs["features_extractor_kwargs"]["mask_features"] is False
 
 
+def _write(path, text):
+    path.write_text(text)
+    return path
+
+
 def test_the_fine_tuned_row_is_judged_against_its_cloned_start_on_the_same_episodes(tmp_path):
     plan_file = tmp_path / "plan.yml"
     plan_file.write_text(
@@ -299,6 +305,12 @@ def test_the_fine_tuned_row_is_judged_against_its_cloned_start_on_the_same_episo
     assert cfg.hyperparams["target_kl"] == 0.02 and cfg.hyperparams["actor_warmup"] == 4
     assert cfg.hyperparams["learning_rate"] == 1e-4  # the recipe's other PPO settings stay
     assert cfg.label == "DAV-Nav (small) + PPO" and cfg.timesteps == 5000
+    slack = learning.load_plan(_write(tmp_path / "slack.yml", "runs: {a: {env_kwargs: {slack_reward: -0.05}}}"))
+    env = learning.run_config(slack, slack.runs["a"], 0).env
+    assert env.kwargs["slack_reward"] == -0.05 and env.kwargs["oracle_actions"] is True  # over the recipe's
+    from sb3_davnav.model_kinds import Condition
+
+    assert "slack_reward" not in env.for_condition(Condition("heard", "clean", "test")).kwargs
     successes = {"davnav-dynamic": {"heard": 30, "unheard": 20}, "davnav-dynamic-ppo": {"heard": 30, "unheard": 20}}
     # The same successes, each 1.25x as short a path: DSPL 45.0 -> 56.2 heard (+11.2), 30.0 -> 37.5 unheard.
     _fixture_summaries(tmp_path / "kept", plan, successes=successes, path_scale={"davnav-dynamic-ppo": 1.25})

@@ -63,3 +63,28 @@ runs:
     timesteps: 40000
     label: DAV-Nav (small) + PPO, target_kl 0.01
     hyperparams: {target_kl: 0.01}
+  ft-slack:              # the reward's time term five times the thesis's (-0.05 per primitive step)
+    model: davnav
+    task: dynamic
+    start_from: clone
+    timesteps: 40000
+    label: DAV-Nav (small) + PPO, slack -0.05
+    env_kwargs: {slack_reward: -0.05}
+  ft-long:               # the recipe's PPO, four times as long
+    model: davnav
+    task: dynamic
+    start_from: clone
+    timesteps: 160000
+    label: DAV-Nav (small) + PPO, 160k steps
+  dagger:                # the alternative to PPO: DAgger, a second round of 40k decisions where
+    model: davnav        # the cloned learner acts and the oracle labels, then cloning on all 80k
+    task: dynamic
+    timesteps: 0
+    label: DAV-Nav (small), DAgger (2 rounds)
+    cloning: {decisions: 80000, rounds: 2, epochs: 12}
+  more-decisions:        # ... against as many decisions in one round (the oracle and random moves)
+    model: davnav
+    task: dynamic
+    timesteps: 0
+    label: DAV-Nav (small), 80k decisions
+    cloning: {decisions: 80000, epochs: 12}

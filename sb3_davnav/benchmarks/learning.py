@@ -61,6 +61,7 @@ from sb3_davnav.model_kinds import (
     SCENE_FAMILIES,
     SOUNDS,
     TASKS,
+    TRAINING_ONLY_KEYS,
     Condition,
     EnvConfig,
     env_config_for,
@@ -74,7 +75,7 @@ __all__ = ["RunPlan", "LearningPlan", "load_plan", "run_plan", "write_report", "
 DEFAULT_PLAN = Path(__file__).with_name("learning.yml")
 DEFAULT_SUMMARIES = "docs/results/runs"
 _RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "cloning", "eval_episodes", "seeds",
-             "scenes", "policy_kwargs", "label", "hyperparams", "start_from")
+             "scenes", "policy_kwargs", "label", "hyperparams", "start_from", "env_kwargs")
 _PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "eval_episodes", "baselines", "runs",
               "split")
 _SPLITS = ("test", "val")
@@ -100,6 +101,9 @@ class RunPlan:
     # A run of the plan whose cloned policy (its cloned.zip, same seed) this run starts from,
     # instead of cloning again: PPO fine-tuning of that very policy, beside it in the tables.
     start_from: str | None = None
+    # Training-only env kwargs (the reward's terms...: TRAINING_ONLY_KEYS), over the recipe's;
+    # the evaluation never sees them.
+    env_kwargs: dict = field(default_factory=dict)
 
     @property
     def scenario(self) -> str:
@@ -161,6 +165,7 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
             label=str(spec.get("label") or ""),
             hyperparams=dict(spec.get("hyperparams") or {}),
             start_from=None if spec.get("start_from") is None else str(spec["start_from"]),
+            env_kwargs=_training_env_kwargs(path, str(name), spec.get("env_kwargs")),
         )
     for run in runs.values():
         if run.start_from is not None:
@@ -188,6 +193,20 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
     )
 
 
+def _training_env_kwargs(path: Path, name: str, value: object) -> dict:
+    """A run's ``env_kwargs``: training-only ones only, so that no run changes the task it is
+    evaluated on."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise InputError(f"learning plan {path}: run {name!r} env_kwargs must be a mapping, got {value!r}")
+    other = sorted(set(value) - set(TRAINING_ONLY_KEYS))
+    if other:
+        raise InputError(f"learning plan {path}: run {name!r} env_kwargs {', '.join(other)} would change the task; "
+                         f"allowed (training only): {', '.join(TRAINING_ONLY_KEYS)}")
+    return dict(value)
+
+
 def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
     """The training run of ``run`` with ``seed``."""
     cfg = train_config(
@@ -210,6 +229,8 @@ def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
         cfg.cloning.update(run.cloning)
     if run.hyperparams:
         cfg.hyperparams.update(run.hyperparams)
+    if run.env_kwargs:
+        cfg.env = EnvConfig(cfg.env.env_id, {**cfg.env.kwargs, **run.env_kwargs}, cfg.env.max_episode_steps)
     if run.policy_kwargs:
         extra = dict(run.policy_kwargs)
         extractor = {**(cfg.policy_kwargs.get("features_extractor_kwargs") or {}),
