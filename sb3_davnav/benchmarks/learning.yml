@@ -92,6 +92,8 @@ runs:
   # 83 episodes. Hence: DAV-Nav 50k decisions about 21.2 * 1.25 * 1.11 + 2.1 * 1.4 = 32 min,
   # AV-WaN 40k about 14.6 * 1.33 * 1.11 + 1.3 * 1.4 = 24 min, AV-Nav 100k about
   # 16.4 * 1.25 * 1.11 + 1.5 * 1.4 = 25 min: under 45 with a third to spare.
+  # Measured on 2026-12-17 (one core each, the machine otherwise idle): 7.5-10.0 min per
+  # run, so seeds 1 and 2 fit the budget too; they are the next runs to add.
   davnav-dynamic-mp3d:
     model: davnav
     task: dynamic
