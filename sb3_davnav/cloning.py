@@ -163,6 +163,7 @@ def clone_oracle(
                 learning_rate=settings["learning_rate"],
                 seed=seed + index,
                 on_epoch=on_epoch,
+                stop_weight=settings["stop_weight"],
             )
             th.set_num_threads(threads)
             times["clone_seconds"] = stats["seconds"]

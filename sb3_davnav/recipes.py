@@ -24,8 +24,9 @@ from sb3_davnav.common.validation import check_choice, check_int, check_number
 
 # Cloning the oracle (sb3_davnav.cloning.clone_oracle): decisions recorded in
 # all, in how many DAgger rounds, the oracle's share of the first round's decisions, the
-# cloning's epochs per round, sequences and learning rate, and every how many epochs the
-# policy is evaluated on validation episodes (0: only at the end of each round).
+# cloning's epochs per round, sequences and learning rate, every how many epochs the
+# policy is evaluated on validation episodes (0: only at the end of each round), and the
+# weight of the STOP labels in the cross-entropy (1: as any other).
 CLONING_DEFAULTS: dict[str, Any] = {
     "decisions": 20_000,
     "rounds": 1,
@@ -35,6 +36,7 @@ CLONING_DEFAULTS: dict[str, Any] = {
     "sequence_length": 64,
     "sequences_per_batch": 16,
     "eval_every": 4,
+    "stop_weight": 1.0,
 }
 
 
@@ -51,6 +53,7 @@ def cloning_settings(settings: Mapping[str, Any]) -> dict[str, Any]:
     out["eval_every"] = check_int("eval_every", out["eval_every"], 0)
     out["oracle_share"] = check_number("oracle_share", out["oracle_share"], 0.0, 1.0)
     out["learning_rate"] = check_number("learning_rate", out["learning_rate"], 0.0, low_open=True)
+    out["stop_weight"] = check_number("stop_weight", out["stop_weight"], 0.0, low_open=True)
     return out
 
 

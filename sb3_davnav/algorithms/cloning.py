@@ -182,6 +182,7 @@ def behaviour_clone(
     logger: Any = None,
     progress: bool = False,
     on_epoch: Callable[[int, dict[str, float]], None] | None = None,
+    stop_weight: float = 1.0,
 ) -> dict[str, float]:
     """Train ``model.policy`` (a :class:`~sb3_davnav.policies.GRUPolicy`) toward the oracle's
     actions of ``demos``: cross-entropy on sequences of at most ``sequence_length``
@@ -192,12 +193,15 @@ def behaviour_clone(
     policy's most likely action is the oracle's) per epoch to ``logger`` when given, calls
     ``on_epoch(epoch, stats)`` after each epoch (``epoch`` from 1; the policy in evaluation
     mode meanwhile), and returns the last epoch's values with ``seconds`` (the time spent
-    learning, without ``on_epoch``'s).
+    learning, without ``on_epoch``'s). ``stop_weight`` weighs the decisions whose label is
+    STOP in the cross-entropy (1: every decision alike), for a policy that stands on the
+    source without calling STOP: STOP is about 5 % of the oracle's labels.
     """
     epochs = check_int("epochs", epochs, 1)
     sequences_per_batch = check_int("sequences_per_batch", sequences_per_batch, 1)
     sequence_length = check_int("sequence_length", sequence_length, 1)
     learning_rate = check_number("learning_rate", learning_rate, 0.0, low_open=True)
+    stop_weight = check_number("stop_weight", stop_weight, 0.0, low_open=True)
     policy = model.policy
     policy.set_training_mode(True)
     optimizer = policy.optimizer
@@ -218,7 +222,7 @@ def behaviour_clone(
             losses, agreements, weights = [], [], []
             for start in range(0, len(order), sequences_per_batch):
                 batch = [chunks[k] for k in order[start : start + sequences_per_batch]]
-                loss, agreement, rows = _clone_step(policy, demos, batch, hidden_shape, device)
+                loss, agreement, rows = _clone_step(policy, demos, batch, hidden_shape, device, stop_weight)
                 optimizer.zero_grad()
                 loss.backward()
                 th.nn.utils.clip_grad_norm_(policy.parameters(), max_grad_norm)
@@ -252,7 +256,8 @@ def behaviour_clone(
 
 
 def _clone_step(
-    policy: Any, demos: Demonstrations, batch: list[np.ndarray], hidden_shape: tuple[int, int], device: th.device
+    policy: Any, demos: Demonstrations, batch: list[np.ndarray], hidden_shape: tuple[int, int], device: th.device,
+    stop_weight: float = 1.0,
 ) -> tuple[th.Tensor, float, int]:
     n_seq = len(batch)
     length = max(len(c) for c in batch)
@@ -274,7 +279,11 @@ def _clone_step(
     target = th.as_tensor(actions.reshape(-1), device=device)
     # A label the mask closed (the oracle's own actions never are) would give -1e8: clamp it.
     log_prob = distribution.log_prob(target).clamp(min=-20.0)
-    loss = -log_prob[valid_rows].mean()
+    if stop_weight == 1.0:
+        loss = -log_prob[valid_rows].mean()
+    else:  # a weighted mean: the STOP labels count stop_weight times
+        weight = th.where(target == demos.stop_action, stop_weight, 1.0)[valid_rows]
+        loss = -(log_prob[valid_rows] * weight).sum() / weight.sum()
     with th.no_grad():
         chosen = distribution.distribution.probs.argmax(dim=-1)
         agreement = float((chosen == target)[valid_rows].float().mean())

@@ -154,3 +154,31 @@ def test_a_run_clones_once_and_resumes_from_the_cloned_policy(tmp_path, scene_ca
     (log_dir / "final.zip").unlink()
     run_training(cfg, log_dir, resume=True, progress=False)
     assert not (log_dir / "cloning.json").exists()  # resumed from the checkpoint: no second cloning
+
+
+def test_the_stop_weight_counts_each_stop_label_that_many_times():
+    import torch as th
+
+    from sb3_davnav.algorithms.cloning import _chunks, _clone_step
+
+    venv = vec()  # labels counter % 9: about one in nine is the centre waypoint, STOP
+    demos = collect_demonstrations(venv, 150, oracle_share=0.5)
+    model = DAVNavPPO("DAVNavPolicy", venv, policy_kwargs=SMALL, seed=0)
+    policy, core = model.policy, model.policy.lstm_actor
+    batch = _chunks(demos.episodes, 64)[:6]
+    labels = demos.oracle_actions[np.concatenate(batch)]
+    stops, others = int((labels == demos.stop_action).sum()), int((labels != demos.stop_action).sum())
+    assert stops and others
+
+    def loss(weight):
+        with th.no_grad():
+            return float(_clone_step(policy, demos, batch, (core.num_layers, core.hidden_size), policy.device,
+                                     weight)[0])
+
+    on_stops, on_others = loss(1e9), loss(1e-9)  # all the weight on one kind of label
+    for weight in (1.0, 3.0):
+        expected = (weight * stops * on_stops + others * on_others) / (weight * stops + others)
+        assert loss(weight) == pytest.approx(expected, rel=1e-4)
+    assert on_stops != pytest.approx(on_others)
+    with pytest.raises(ValueError, match="stop_weight"):
+        behaviour_clone(model, demos, epochs=1, stop_weight=0.0)

@@ -1,0 +1,29 @@
+# Why static episodes fail (issue: reinforcement learning that improves on the cloned agent,
+# item 3): davnav-static's failures are mostly agents that stand on the source without
+# calling STOP (docs/probes.jsonl, "static-failures"); STOP is about 5 % of the oracle's
+# labels. This plan clones the static task as the benchmark does and, against it, with
+# the STOP labels weighted 3 times in the cross-entropy (cloning setting stop_weight),
+# judged on 200 validation episodes per sound split.
+#   sb3-davnav bench learning --config docs/ablations/static_stop.yml --log-root runs/static_stop --runs RUN
+scenes: replica_like
+profile: small
+recipe: cpu
+split: val
+seeds: [0]
+final_episodes: 200
+eval_episodes: 0
+baselines: []
+
+runs:
+  static-clone:
+    model: davnav
+    task: static
+    timesteps: 0
+    label: DAV-Nav (small), static, as the benchmark
+    cloning: {decisions: 40000, epochs: 12}
+  static-stop-weight-3:
+    model: davnav
+    task: static
+    timesteps: 0
+    label: DAV-Nav (small), static, STOP labels x3
+    cloning: {decisions: 40000, epochs: 12, stop_weight: 3.0}
