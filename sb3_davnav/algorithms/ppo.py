@@ -165,6 +165,12 @@ class DAVNavPPO(RecurrentPPO):
         recurrent core's output, detached): for a policy that starts from behaviour
         cloning, whose value function knows nothing yet, so that neither its large errors
         nor noisy advantages reach the cloned core and actor. 0 (the thesis) disables it.
+    :param value_warmup_lr: the learning rate of the value-warm-up updates (None: the
+        schedule's). The value head of a cloned policy starts near 0 while the returns are
+        near the success reward (10), and Adam moves a weight by about the learning rate per
+        step: at 1e-4 the warm-up cannot even reach the returns' mean (its explained
+        variance stays near 0). With a warm-up, the first update also sets the value head's
+        bias to the mean return of its rollout, and this rate lets the head fit the rest.
     :param actor_warmup: the PPO updates after ``value_warmup`` over which the step size of
         everything but the value head (encoders, recurrent core, actor) rises linearly from
         ``1 / (actor_warmup + 1)`` of the learning rate to all of it (PIRLNav's actor
@@ -218,6 +224,7 @@ class DAVNavPPO(RecurrentPPO):
         cloning_coef: float | Schedule = 0.0,
         value_warmup: int = 0,
         actor_warmup: int = 0,
+        value_warmup_lr: float | None = None,
         _init_setup_model: bool = True,
     ) -> None:
         if not aux_spectrogram_coef >= 0.0:
@@ -231,6 +238,9 @@ class DAVNavPPO(RecurrentPPO):
         if isinstance(actor_warmup, bool) or not isinstance(actor_warmup, int) or actor_warmup < 0:
             raise ValueError(f"actor_warmup={actor_warmup!r} must be an integer >= 0 (PPO updates)")
         self.actor_warmup = actor_warmup
+        if value_warmup_lr is not None and not float(value_warmup_lr) > 0.0:
+            raise ValueError(f"value_warmup_lr={value_warmup_lr!r} must be None or > 0")
+        self.value_warmup_lr = None if value_warmup_lr is None else float(value_warmup_lr)
         self.updates_done = 0  # train() calls so far, saved with the model
         if batch_size is not None and batch_size < 2:
             raise ValueError(f"batch_size={batch_size} must be None (one minibatch) or >= 2")
@@ -457,9 +467,24 @@ class DAVNavPPO(RecurrentPPO):
             for p, old in zip(actor, before):
                 p.copy_(old + factor * (p - old))
 
+    def _start_value_head(self) -> None:
+        """The value head's bias set to the mean return of the rollout in the buffer (the
+        first warm-up update's), so that the warm-up fits the returns' spread, not their
+        offset from 0."""
+        head = self.policy.value_net
+        if isinstance(head, th.nn.Linear) and head.bias is not None:
+            with th.no_grad():
+                head.bias.fill_(float(np.mean(self.rollout_buffer.returns)))
+
     def _train(self, warming_up: bool, actor_factor: float = 1.0) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate(self.policy.optimizer)
+        if warming_up and self.updates_done == 0:
+            self._start_value_head()
+        if warming_up and self.value_warmup_lr is not None:
+            for group in self.policy.optimizer.param_groups:
+                group["lr"] = self.value_warmup_lr
+            self.logger.record("train/learning_rate", self.value_warmup_lr)
         clip_range = self.clip_range(self._current_progress_remaining)
         clip_range_vf = None if self.clip_range_vf is None else self.clip_range_vf(self._current_progress_remaining)
 

@@ -193,3 +193,17 @@ def test_the_actor_warm_up_scales_the_actor_s_steps_and_not_the_critic_s():
         assert th.allclose(step, share * full, atol=ulps, rtol=1e-4), name
     with pytest.raises(ValueError, match="actor_warmup"):
         DAVNavPPO("DAVNavPolicy", plain.env, actor_warmup=1.5, policy_kwargs=SMALL)
+
+
+def test_the_value_warm_up_starts_the_head_at_the_mean_return_and_runs_at_its_own_rate():
+    venv = DummyVecEnv([tagged_env for _ in range(2)])
+    model = DAVNavPPO("DAVNavPolicy", venv, n_steps=16, batch_size=32, n_epochs=1, value_warmup=2,
+                      value_warmup_lr=1e-3, learning_rate=1e-5, clip_range=0.2, policy_kwargs=SMALL, seed=0)
+    model.learn(32)  # one rollout, the first warm-up update
+    mean_return = float(np.mean(model.rollout_buffer.returns))
+    assert abs(mean_return) > 0.05  # the synthetic env's returns are not centred on 0
+    # One Adam step at 1e-3 after the bias was set: within that step of the mean return.
+    assert float(model.policy.value_net.bias.detach()) == pytest.approx(mean_return, abs=1.1e-3)
+    assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(1e-3)
+    with pytest.raises(ValueError, match="value_warmup_lr"):
+        DAVNavPPO("DAVNavPolicy", venv, value_warmup_lr=0.0, policy_kwargs=SMALL)
