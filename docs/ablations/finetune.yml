@@ -90,9 +90,10 @@ runs:
     cloning: {decisions: 80000, epochs: 12}
   # After the probes above: their value function never learned (explained variance 0.0-0.1
   # all along, ft-critic's 30 critic-only updates included): its head starts near 0 while
-  # the returns are near 10, and at 1e-4 Adam moves it about 1e-4 per step. Since commit
-  # "value warm-up starts the head at the mean return", a warm-up's first update sets the
-  # head's bias to the rollout's mean return; value_warmup_lr is the warm-up's own rate.
+  # the returns are near 10, and at 1e-4 Adam moves it about 1e-4 per step. Since then a
+  # warm-up's first update sets the
+  # head's bias to the rollout's mean return; value_warmup_lr is the warm-up's own rate
+  # (commit e501048).
   ft-value-start:        # the recipe's PPO with that start and the warm-up at 1e-3
     model: davnav
     task: dynamic
@@ -114,3 +115,10 @@ runs:
     timesteps: 40000
     label: DAV-Nav (small) + PPO, value head started, no cloning term
     hyperparams: {value_warmup_lr: 0.001, cloning_coef: 0.0}
+  ft-value-start-critic30-120k:   # ... three times as long (the benchmark's davnav-dynamic-ppo)
+    model: davnav
+    task: dynamic
+    start_from: clone
+    timesteps: 120000
+    label: DAV-Nav (small) + PPO, value head started, critic first, 120k steps
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}

@@ -76,6 +76,13 @@ runs:
     task: static
     timesteps: 0
     cloning: {decisions: 80000, epochs: 8}
+  davnav-dynamic-ppo:          # PPO fine-tuning of davnav-dynamic's cloned policy (the same tensors,
+    model: davnav                # seed by seed): the value head started at the mean return, 30
+    task: dynamic                # critic-only updates at 1e-3, then the recipe's PPO with its cloning
+    start_from: davnav-dynamic   # term; the settings that led on validation (docs/ablations/finetune.md)
+    timesteps: 120000
+    label: DAV-Nav (small) + PPO
+    hyperparams: {value_warmup: 30, value_warmup_lr: 0.001}
 
   # Matterport3D-scale scenes (the thesis's MP3D columns beside them): mp3d_like has a 1 m
   # grid, larger homes and 16 kHz audio. Sized from the replica_like runs (docs/results.md's
