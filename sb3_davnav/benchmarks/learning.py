@@ -709,12 +709,14 @@ def _fine_tuning(plan: LearningPlan, run_results: dict[str, list[EvaluationResul
     return lines
 
 
-def _choices(results: Sequence[EvaluationResult]) -> list[str]:
+def _choices(results: Sequence[EvaluationResult], paired: Sequence[str] = ()) -> list[str]:
     """For a plan on validation episodes: each pair of rows of a table compared on SR and
-    the path metric, from the intervals (which choice wins, or that they cannot be told apart)."""
+    the path metric, from the intervals (which choice wins, or that they cannot be told
+    apart); the rows ``paired`` (fine-tuned runs, judged against their start in a section of
+    their own) are left out."""
     tables: dict[tuple, dict[str, dict[str, EvaluationResult]]] = {}
     for result in results:
-        if result.agent in ("random", "oracle"):
+        if result.agent in ("random", "oracle") or result.label in paired:
             continue
         key = (result.env.scenes, result.env.task, result.condition.scenario)
         tables.setdefault(key, {}).setdefault(result.label, {})[result.condition.sounds] = result
@@ -860,7 +862,7 @@ def write_report(
     """Write the report from the runs' kept summaries in ``summaries`` (see the module
     docstring); the report never reads a run folder, so it regenerates on a fresh clone."""
     summaries, output = Path(summaries), Path(output)
-    figures = output.parent / "results"
+    figures = output.with_suffix("")  # docs/results.md: docs/results/; another plan's report: beside it, its name
     results: list[EvaluationResult] = []
     rows = []
     cloning_curves: dict[str, dict[str, list]] = {"static": {}, "dynamic": {}}
@@ -958,7 +960,8 @@ def write_report(
                       "family stands in for (percentage points), and what the audio bought:", "", *gaps, ""]
         lines += [_gap_text(agreements), ""]
     else:
-        choices = _choices(results)
+        tuned_labels = [r.label for run in plan.runs.values() if run.start_from for r in run_results.get(run.name, [])]
+        choices = _choices(results, tuned_labels)
         if choices:
             lines += ["## Which choice wins", "",
                       "Generated from the intervals above: one choice beats another only where their 95 % "
@@ -976,10 +979,10 @@ def write_report(
         if cloning_curves[task] and _plot(cloning_curves[task], figures / f"curves-{task}.png",
                                    f"{task.capitalize()} task: cloning the oracle",
                                    "cloning epoch", "validation success (%)"):
-            lines += [f"![{task} learning curves](results/curves-{task}.png)", ""]
+            lines += [f"![{task} learning curves]({figures.name}/curves-{task}.png)", ""]
         if ppo[task] and _plot(ppo[task], figures / f"ppo-{task}.png", f"{task.capitalize()} task: PPO after cloning",
                                "PPO environment steps", "training success, last 100 episodes (%)"):
-            lines += [f"![{task} PPO curves](results/ppo-{task}.png)", ""]
+            lines += [f"![{task} PPO curves]({figures.name}/ppo-{task}.png)", ""]
     output.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(output, "\n".join(lines))
     write_text_atomic(output.with_suffix(".csv"), _results_csv(results))
