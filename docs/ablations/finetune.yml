@@ -63,19 +63,6 @@ runs:
     timesteps: 40000
     label: DAV-Nav (small) + PPO, target_kl 0.01
     hyperparams: {target_kl: 0.01}
-  ft-slack:              # the reward's time term five times the thesis's (-0.05 per primitive step)
-    model: davnav
-    task: dynamic
-    start_from: clone
-    timesteps: 40000
-    label: DAV-Nav (small) + PPO, slack -0.05
-    env_kwargs: {slack_reward: -0.05}
-  ft-long:               # the recipe's PPO, four times as long
-    model: davnav
-    task: dynamic
-    start_from: clone
-    timesteps: 160000
-    label: DAV-Nav (small) + PPO, 160k steps
   dagger:                # the alternative to PPO: DAgger, a second round of 40k decisions where
     model: davnav        # the cloned learner acts and the oracle labels, then cloning on all 80k
     task: dynamic
@@ -121,4 +108,20 @@ runs:
     start_from: clone
     timesteps: 120000
     label: DAV-Nav (small) + PPO, value head started, critic first, 120k steps
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}
+  # Next (not run yet): against ft-value-start-critic30-120k, one change each.
+  ft-slack:              # the reward's time term five times the thesis's (-0.05 per primitive step)
+    model: davnav
+    task: dynamic
+    start_from: clone
+    timesteps: 120000
+    label: DAV-Nav (small) + PPO, value head started, critic first, 120k steps, slack -0.05
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}
+    env_kwargs: {slack_reward: -0.05}
+  ft-long:               # three times as long again (360k steps, about 36 min on one core)
+    model: davnav
+    task: dynamic
+    start_from: clone
+    timesteps: 360000
+    label: DAV-Nav (small) + PPO, value head started, critic first, 360k steps
     hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}
