@@ -325,7 +325,7 @@ def test_the_fine_tuned_row_is_judged_against_its_cloned_start_on_the_same_episo
     assert "- unheard sounds, clean audio (80 episodes): SR +0.0 [+0.0, +0.0], DSPL +7.5 [+" in tuned
     # Its Runs row shows the cloning it starts from.
     row = next(line for line in text.splitlines() if line.startswith("| davnav-dynamic-ppo | replica_like | 0 |"))
-    assert "| 1,000 | 2 | 0.80 |" in row
+    assert "| 1,000 | 2 | 0.80 |" in row and "| 0 (davnav-dynamic's) | - |" in row
     # One point of DSPL more is not enough.
     _fixture_summaries(tmp_path / "small", plan, successes=successes, path_scale={"davnav-dynamic-ppo": 1.02})
     text = learning.write_report(plan, tmp_path / "small", tmp_path / "small.md").read_text()

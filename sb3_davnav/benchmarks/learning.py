@@ -897,12 +897,16 @@ def write_report(
             ppo_seconds = bench["seconds"] - cloning.get("seconds", 0.0)
             speed = f"{bench['timesteps'] / max(ppo_seconds, 1e-9):.0f}" if bench["timesteps"] else "-"
             record = cloning.get("record_seconds", 0.0)
+            # A run that starts from another's cloned policy spent no time cloning: its start's run did.
+            cloned_minutes = (f"{cloning.get('seconds', 0) / 60:.1f}" if not run.start_from
+                              else f"0 ({run.start_from}'s)")
+            recorded = f"{cloning.get('decisions', 0) / record:.0f}" if record > 0 else "-"
             sr, path = _seed_figures(found, run.task)
             rows.append(
                 f"| {run.name} | {run.scenes} | {seed} | {sr} | {path} | {cloning.get('decisions', 0):,} "
                 f"| {cloning.get('epochs', 0)} | {cloning.get('agreement', float('nan')):.2f} | {last} "
-                f"| {bench['timesteps']:,} | {bench['seconds'] / 60:.1f} | {cloning.get('seconds', 0) / 60:.1f} "
-                f"| {cloning.get('decisions', 0) / max(record, 1e-9):.0f} | {speed} | `{bench['command']}` |"
+                f"| {bench['timesteps']:,} | {bench['seconds'] / 60:.1f} | {cloned_minutes} "
+                f"| {recorded} | {speed} | `{bench['command']}` |"
             )
         run_results[run.name] = _over_seeds(by_seed)
         results += run_results[run.name]
