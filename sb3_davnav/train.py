@@ -82,9 +82,9 @@ def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = No
 
 
 def build_model(cfg: TrainConfig, env: VecEnv, tb_dir: Path, trust: bool = False) -> DAVNavPPO:
-    """A new DAVNavPPO for ``cfg`` (thesis PPO defaults, then ``cfg.hyperparams``); the
-    classes the config names come from the allow-list unless ``trust``
-    (:meth:`TrainConfig.resolve`)."""
+    """A new DAVNavPPO for ``cfg`` (thesis PPO defaults, then ``cfg.hyperparams``), its
+    policy the one of ``cfg.init_policy`` when the run starts from one; the classes the
+    config names come from the allow-list unless ``trust`` (:meth:`TrainConfig.resolve`)."""
     from sb3_davnav.algorithms import DAVNavPPO
 
     resolved = cfg.resolve(trust)
@@ -103,7 +103,7 @@ def build_model(cfg: TrainConfig, env: VecEnv, tb_dir: Path, trust: bool = False
                 f"allowed: {', '.join(_init_parameters(policy_class))}"
             )
     try:
-        return DAVNavPPO(
+        model = DAVNavPPO(
             policy,
             env,
             policy_kwargs=policy_kwargs,
@@ -116,6 +116,9 @@ def build_model(cfg: TrainConfig, env: VecEnv, tb_dir: Path, trust: bool = False
     except (ValueError, TypeError) as error:  # a policy kwarg or hyperparameter of the wrong value or type
         problem = f"{type(error).__name__}: {first_line(error)}"
         raise InputError(f"{cfg.source}: the model cannot be built ({problem})") from None
+    if cfg.init_policy:
+        load_policy_parameters(model, cfg.init_policy)
+    return model
 
 
 def _init_parameters(cls: type) -> list[str]:
@@ -286,8 +289,7 @@ def run_training(
         try:
             model = build_model(cfg, env, tb_dir, trust_model_file)
             if cfg.init_policy:  # the start, not the cloning (a resumed run has its own checkpoints)
-                start = load_policy_parameters(model, cfg.init_policy)
-                print(f"starting from the policy of {start} (no cloning)")
+                print(f"starting from the policy of {cfg.init_policy} (no cloning)")
         except BaseException:
             env.close()
             raise

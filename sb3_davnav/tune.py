@@ -193,7 +193,6 @@ def _objective(cfg: TuneConfig, log_dir: Path, start: Path | None, trial: Any) -
     import optuna
 
     from sb3_davnav.callbacks import NavigationMetricsCallback
-    from sb3_davnav.model_files import load_policy_parameters
     from sb3_davnav.train import build_model, make_training_env
 
     run = _run_config(cfg, cfg.seed + trial.number, cfg.timesteps, None if start is None else str(start))
@@ -206,9 +205,7 @@ def _objective(cfg: TuneConfig, log_dir: Path, start: Path | None, trial: Any) -
     evaluator = _pruning_callback(trial, max(1, cfg.timesteps // cfg.evaluations), cfg.eval_episodes, run.env)
     env = make_training_env(run, seed=run.seed)
     try:  # a user error (a bad setting, a start model that does not fit) ends the sweep, it is no pruning
-        model = build_model(run, env, log_dir / "tb")
-        if start is not None:
-            load_policy_parameters(model, start)
+        model = build_model(run, env, log_dir / "tb")  # with the start's policy (run.init_policy)
     except BaseException:
         env.close()
         raise

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import glob
 import json
 from pathlib import Path
@@ -169,10 +170,12 @@ def test_a_run_starts_from_another_run_s_policy_without_cloning(tmp_path, tiny_r
     cfg = tiny_run(timesteps=4, init_policy=str(tiny_model), cloning={"decisions": 50})
     cfg.hyperparams.update(n_steps=4, batch_size=4)
     env = make_training_env(cfg, seed=0)
-    fresh = build_model(cfg, env, tmp_path / "tb")
+    fresh = build_model(dataclasses.replace(cfg, init_policy=None), env, tmp_path / "tb")
     assert not all(th.equal(fresh.policy.state_dict()[k], v) for k, v in start.items())
     load_policy_parameters(fresh, tiny_model)  # every tensor the start's
     assert all(th.equal(fresh.policy.state_dict()[k], v) for k, v in start.items())
+    started = build_model(cfg, env, tmp_path / "tb")  # build_model starts from cfg.init_policy itself
+    assert all(th.equal(started.policy.state_dict()[k], v) for k, v in start.items())
     env.close()
     result = run_training(cfg, tmp_path / "tuned", progress=False)
     assert "starting from the policy of" in capsys.readouterr().out
