@@ -15,6 +15,13 @@ from sb3_davnav.benchmarks import learning
 from sb3_davnav.common.errors import InputError
 
 
+def _plan(tmp_path, text, name="plan.yml"):
+    """The plan of ``text``, written to ``tmp_path / name`` and loaded from there."""
+    path = tmp_path / name
+    path.write_text(text)
+    return learning.load_plan(path)
+
+
 def test_the_packaged_plan_has_the_thesis_models_tasks_and_the_audio_control():
     plan = learning.load_plan()
     for scenes in ("replica_like", "mp3d_like"):
@@ -50,28 +57,25 @@ def test_the_packaged_plan_has_the_thesis_models_tasks_and_the_audio_control():
     ],
 )
 def test_a_bad_plan_is_refused_naming_the_key(tmp_path, text, message):
-    path = tmp_path / "plan.yml"
-    path.write_text(text)
     with pytest.raises(InputError, match=message.replace("(", r"\(").replace(")", r"\)")):
-        learning.load_plan(path)
+        _plan(tmp_path, text)
 
 
 @pytest.mark.slow
 def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys):
-    plan_file = tmp_path / "plan.yml"
-    plan_file.write_text(
+    plan = _plan(
+        tmp_path,
         "final_episodes: 1\neval_episodes: 1\nbaselines: [oracle]\n"
         "runs:\n  tiny:\n    model: davnav\n    task: static\n    cloning: {decisions: 30, epochs: 2, eval_every: 1}\n"
         "  later:\n    model: avnav\n    task: static\n"
         "  tuned:\n    model: davnav\n    task: static\n    start_from: tiny\n    timesteps: 64\n"
         "    label: DAV-Nav (small) + PPO\n    hyperparams: {n_steps: 8, batch_size: 16, value_warmup: 1}\n"
     )
-    plan = learning.load_plan(plan_file)
     kept = tmp_path / "kept"
     learning.run_plan(plan, ["tiny"], tmp_path / "runs", progress=False, summaries=kept)
     bench = json.loads((tmp_path / "runs" / "tiny-seed0" / "bench.json").read_text())
     assert bench["finished"] and bench["timesteps"] == 0
-    assert bench["command"] == f"sb3-davnav bench learning --config {plan_file} --runs tiny"
+    assert bench["command"] == f"sb3-davnav bench learning --config {tmp_path / 'plan.yml'} --runs tiny"
     learning.run_plan(plan, ["tiny"], tmp_path / "runs", progress=False, summaries=kept)
     assert "finished already" in capsys.readouterr().out
     # The summary is kept small (no model) and the report needs nothing else.
@@ -170,9 +174,7 @@ def _fixture_summaries(root, plan, split="test", successes=_SUCCESSES, path_scal
 
 
 def test_the_report_is_generated_from_kept_summaries_with_intervals(tmp_path):
-    plan_file = tmp_path / "plan.yml"
-    plan_file.write_text(_PLAN)
-    plan = learning.load_plan(plan_file)
+    plan = _plan(tmp_path, _PLAN)
     _fixture_summaries(tmp_path / "kept", plan)
     text = learning.write_report(plan, tmp_path / "kept", tmp_path / "docs" / "results.md").read_text()
     # The mean over three seeds with its interval, on replica_like; mp3d_like in a table of its own.
@@ -202,9 +204,7 @@ def test_the_report_is_generated_from_kept_summaries_with_intervals(tmp_path):
 
 
 def test_what_the_benchmark_says_follows_the_intervals(tmp_path):
-    plan_file = tmp_path / "plan.yml"
-    plan_file.write_text(_PLAN)
-    plan = learning.load_plan(plan_file)
+    plan = _plan(tmp_path, _PLAN)
     _fixture_summaries(tmp_path / "kept", plan)
     text = learning.write_report(plan, tmp_path / "kept", tmp_path / "results.md").read_text()
     said = text.split("## What the benchmark says")[1].split("## Against the thesis")[0]
@@ -249,14 +249,13 @@ def test_a_kept_summary_holds_the_per_episode_results_and_no_model(tmp_path):
 
 
 def test_a_validation_plan_judges_choices_on_validation_episodes_only(tmp_path):
-    plan_file = tmp_path / "plan.yml"
-    plan_file.write_text(
+    plan = _plan(
+        tmp_path,
         "split: val\nfinal_episodes: 40\nseeds: [0, 1]\nbaselines: []\nruns:\n"
         "  recipe: {model: davnav, task: dynamic, label: 'DAV-Nav (small), recipe'}\n"
         "  raw_no_mask:\n    model: davnav\n    task: dynamic\n    label: 'DAV-Nav (small), raw, no mask'\n"
         "    policy_kwargs: {features_extractor_kwargs: {audio_normalization: none, mask_features: false}}\n"
     )
-    plan = learning.load_plan(plan_file)
     cfg = learning.run_config(plan, plan.runs["raw_no_mask"], 1)
     extractor = cfg.policy_kwargs["features_extractor_kwargs"]
     assert extractor["audio_normalization"] == "none" and extractor["mask_features"] is False
@@ -287,25 +286,19 @@ def test_the_validation_plan_of_the_recipe_choice_plays_no_test_episode():
     assert raw.policy_kwargs["features_extractor_kwargs"]["mask_features"] is False
 
 
-def _write(path, text):
-    path.write_text(text)
-    return path
-
-
 def test_the_fine_tuned_row_is_judged_against_its_cloned_start_on_the_same_episodes(tmp_path):
-    plan_file = tmp_path / "plan.yml"
-    plan_file.write_text(
+    plan = _plan(
+        tmp_path,
         "final_episodes: 40\nseeds: [0, 1]\nbaselines: []\nruns:\n"
         "  davnav-dynamic: {model: davnav, task: dynamic}\n"
         "  davnav-dynamic-ppo: {model: davnav, task: dynamic, start_from: davnav-dynamic, timesteps: 5000,\n"
         "                       label: 'DAV-Nav (small) + PPO', hyperparams: {target_kl: 0.02, actor_warmup: 4}}\n"
     )
-    plan = learning.load_plan(plan_file)
     cfg = learning.run_config(plan, plan.runs["davnav-dynamic-ppo"], 1)
     assert cfg.hyperparams["target_kl"] == 0.02 and cfg.hyperparams["actor_warmup"] == 4
     assert cfg.hyperparams["learning_rate"] == 1e-4  # the recipe's other PPO settings stay
     assert cfg.label == "DAV-Nav (small) + PPO" and cfg.timesteps == 5000
-    slack = learning.load_plan(_write(tmp_path / "slack.yml", "runs: {a: {env_kwargs: {slack_reward: -0.05}}}"))
+    slack = _plan(tmp_path, "runs: {a: {env_kwargs: {slack_reward: -0.05}}}", "slack.yml")
     env = learning.run_config(slack, slack.runs["a"], 0).env
     assert env.kwargs["slack_reward"] == -0.05 and env.kwargs["oracle_actions"] is True  # over the recipe's
     from sb3_davnav.model_kinds import Condition
