@@ -84,6 +84,19 @@ runs:
     label: DAV-Nav (small) + PPO
     hyperparams: {value_warmup: 30, value_warmup_lr: 0.001}
 
+  davnav-dynamic-dagger:       # DAgger, the alternative to PPO that led on validation
+    model: davnav                # (docs/ablations/finetune.md: dagger against more-decisions):
+    task: dynamic                # round 1 as davnav-dynamic (40k decisions, the oracle and random
+    timesteps: 0                 # moves), round 2 40k decisions acted by the cloned learner and
+    label: DAV-Nav (small), DAgger   # labelled by the oracle, then 12 epochs on all 80k
+    cloning: {decisions: 80000, rounds: 2, epochs: 12}
+  davnav-static-dagger:        # the same on the static task, whose clones stand on the source
+    model: davnav                # without STOP: the learner's own such states get the oracle's
+    task: static                 # STOP label (docs/ablations/static_stop.md)
+    timesteps: 0
+    label: DAV-Nav (small), DAgger
+    cloning: {decisions: 80000, rounds: 2, epochs: 12}
+
   # Matterport3D-scale scenes (the thesis's MP3D columns beside them): mp3d_like has a 1 m
   # grid, larger homes and 16 kHz audio. Sized from the replica_like runs (docs/results.md's
   # Runs table, seed 0: DAV-Nav 40k decisions in 21.2 min of cloning + 2.1 min of evaluation,
