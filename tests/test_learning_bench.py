@@ -53,6 +53,8 @@ def test_the_packaged_plan_has_the_thesis_models_tasks_and_the_audio_control():
         ("runs: {a: {model: davnav}, b: {start_from: c, timesteps: 9}}", "run 'b' start_from='c' must name another"),
         ("runs: {a: {model: davnav}, b: {start_from: a}}", "with timesteps 0: it would only repeat that run"),
         ("runs: {a: {model: davnav}, b: {model: avwan, start_from: a, timesteps: 9}}", "which trains another model"),
+        ("runs: {a: {model: davnav}, b: {against: c}}", "run 'b' against='c' must name another run"),
+        ("runs: {a: {task: static}, b: {task: dynamic, against: a}}", "they share no episodes"),
         ("runs: {a: {env_kwargs: {split: val}}}", "run 'a' env_kwargs split would change the task"),
     ],
 )
@@ -293,6 +295,8 @@ def test_the_fine_tuned_row_is_judged_against_its_cloned_start_on_the_same_episo
         "  davnav-dynamic: {model: davnav, task: dynamic}\n"
         "  davnav-dynamic-ppo: {model: davnav, task: dynamic, start_from: davnav-dynamic, timesteps: 5000,\n"
         "                       label: 'DAV-Nav (small) + PPO', hyperparams: {target_kl: 0.02, actor_warmup: 4}}\n"
+        "  davnav-dynamic-dagger: {model: davnav, task: dynamic, against: davnav-dynamic, label: DAgger,\n"
+        "                          cloning: {rounds: 2}}\n"
     )
     cfg = learning.run_config(plan, plan.runs["davnav-dynamic-ppo"], 1)
     assert cfg.hyperparams["target_kl"] == 0.02 and cfg.hyperparams["actor_warmup"] == 4
@@ -304,22 +308,27 @@ def test_the_fine_tuned_row_is_judged_against_its_cloned_start_on_the_same_episo
     from sb3_davnav.model_kinds import Condition
 
     assert "slack_reward" not in env.for_condition(Condition("heard", "clean", "test")).kwargs
-    successes = {"davnav-dynamic": {"heard": 30, "unheard": 20}, "davnav-dynamic-ppo": {"heard": 30, "unheard": 20}}
+    successes = {"davnav-dynamic": {"heard": 30, "unheard": 20}, "davnav-dynamic-ppo": {"heard": 30, "unheard": 20},
+                 "davnav-dynamic-dagger": {"heard": 30, "unheard": 20}}
     # The same successes, each 1.25x as short a path: DSPL 45.0 -> 56.2 heard (+11.2), 30.0 -> 37.5 unheard.
-    _fixture_summaries(tmp_path / "kept", plan, successes=successes, path_scale={"davnav-dynamic-ppo": 1.25})
+    _fixture_summaries(tmp_path / "kept", plan, successes=successes,
+                       path_scale={"davnav-dynamic-ppo": 1.25, "davnav-dynamic-dagger": 1.02})
     for seed in (0, 1):  # a fine-tuned run keeps no cloning of its own
         (tmp_path / "kept" / "davnav-dynamic-ppo" / f"seed{seed}" / "cloning.json").unlink()
     text = learning.write_report(plan, tmp_path / "kept", tmp_path / "results.md").read_text()
-    tuned = text.split("## What PPO fine-tuning bought")[1]
+    tuned = text.split("## What improving on the cloned agent bought")[1]
     assert "**DAV-Nav (small) + PPO (davnav-dynamic-ppo) against DAV-Nav (small) (davnav-dynamic)" in tuned
     assert "it clears the bar" in tuned
     # Paired: the same episodes on both sides, so the interval of an exact +11.2 on every success is tight.
     assert "- heard sounds, clean audio (80 episodes): SR +0.0 [+0.0, +0.0], DSPL +11.2 [+" in tuned
     assert "- unheard sounds, clean audio (80 episodes): SR +0.0 [+0.0, +0.0], DSPL +7.5 [+" in tuned
+    # A run that names the one it is judged against (DAgger against plain cloning), paired the same way.
+    dagger = tuned.split("**DAgger (davnav-dynamic-dagger) against DAV-Nav (small) (davnav-dynamic)")[1]
+    assert dagger.startswith(", replica_like, dynamic task: it does not clear the bar.**")
     # Its Runs row shows the cloning it starts from.
     row = next(line for line in text.splitlines() if line.startswith("| davnav-dynamic-ppo | replica_like | 0 |"))
     assert "| 1,000 | 2 | 0.80 |" in row and "| 0 (davnav-dynamic's) | - |" in row
     # One point of DSPL more is not enough.
     _fixture_summaries(tmp_path / "small", plan, successes=successes, path_scale={"davnav-dynamic-ppo": 1.02})
     text = learning.write_report(plan, tmp_path / "small", tmp_path / "small.md").read_text()
-    assert "it does not clear the bar" in text.split("## What PPO fine-tuning bought")[1]
+    assert "it does not clear the bar" in text.split("## What improving on the cloned agent bought")[1]

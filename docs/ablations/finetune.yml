@@ -4,7 +4,7 @@
 # changes one thing against `ft-recipe` (the cpu recipe's PPO as it is), then plays 200
 # validation episodes per sound split (val scenes; heard = the training sounds, unheard =
 # the val sounds). The report pairs each run with its start on the same episodes
-# ("What PPO fine-tuning bought"). Every probe is logged in docs/probes.jsonl.
+# ("What improving on the cloned agent bought"; DAgger and its control against clone too). Every probe is logged in docs/probes.jsonl.
 # Run (resumable, one (run, seed) at a time per core):
 #   sb3-davnav bench learning --config docs/ablations/finetune.yml --log-root runs/finetune --runs RUN
 scenes: replica_like
@@ -68,12 +68,14 @@ runs:
     task: dynamic
     timesteps: 0
     label: DAV-Nav (small), DAgger (2 rounds)
+    against: clone
     cloning: {decisions: 80000, rounds: 2, epochs: 12}
   more-decisions:        # ... against as many decisions in one round (the oracle and random moves)
     model: davnav
     task: dynamic
     timesteps: 0
     label: DAV-Nav (small), 80k decisions
+    against: clone
     cloning: {decisions: 80000, epochs: 12}
   # After the probes above: their value function never learned (explained variance 0.0-0.1
   # all along, ft-critic's 30 critic-only updates included): its head starts near 0 while

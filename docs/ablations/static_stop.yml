@@ -26,10 +26,12 @@ runs:
     task: static
     timesteps: 0
     label: DAV-Nav (small), static, STOP labels x3
+    against: static-clone
     cloning: {decisions: 40000, epochs: 12, stop_weight: 3.0}
   static-dagger:         # DAgger: a second round of 40k decisions acted by the cloned learner,
     model: davnav        # labelled by the oracle (STOP where the learner stands on the source)
     task: static
     timesteps: 0
     label: DAV-Nav (small), static, DAgger (2 rounds)
+    against: static-clone
     cloning: {decisions: 80000, rounds: 2, epochs: 12}

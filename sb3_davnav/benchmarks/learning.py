@@ -75,7 +75,7 @@ __all__ = ["RunPlan", "LearningPlan", "load_plan", "run_plan", "write_report", "
 DEFAULT_PLAN = Path(__file__).with_name("learning.yml")
 DEFAULT_SUMMARIES = "docs/results/runs"
 _RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "cloning", "eval_episodes", "seeds",
-             "scenes", "policy_kwargs", "label", "hyperparams", "start_from", "env_kwargs")
+             "scenes", "policy_kwargs", "label", "hyperparams", "start_from", "env_kwargs", "against")
 _PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "eval_episodes", "baselines", "runs",
               "split")
 _SPLITS = ("test", "val")
@@ -104,6 +104,14 @@ class RunPlan:
     # Training-only env kwargs (the reward's terms...: TRAINING_ONLY_KEYS), over the recipe's;
     # the evaluation never sees them.
     env_kwargs: dict = field(default_factory=dict)
+    # A run of the plan this one is judged against, paired on the same seeds and episodes
+    # (DAgger against plain cloning...); a run with start_from is judged against its start.
+    against: str | None = None
+
+    @property
+    def baseline_run(self) -> str | None:
+        """The run it is paired with in the report: ``against``, else ``start_from``."""
+        return self.against or self.start_from
 
     @property
     def scenario(self) -> str:
@@ -166,8 +174,17 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
             hyperparams=dict(spec.get("hyperparams") or {}),
             start_from=None if spec.get("start_from") is None else str(spec["start_from"]),
             env_kwargs=_training_env_kwargs(path, str(name), spec.get("env_kwargs")),
+            against=None if spec.get("against") is None else str(spec["against"]),
         )
     for run in runs.values():
+        if run.against is not None:
+            other = runs.get(run.against)
+            if other is None or run.against == run.name:
+                raise InputError(f"learning plan {path}: run {run.name!r} against={run.against!r} must name another "
+                                 f"run of the plan; runs: {', '.join(runs)}")
+            if (other.task, other.scenes, other.complex) != (run.task, run.scenes, run.complex):
+                raise InputError(f"learning plan {path}: run {run.name!r} is judged against {run.against!r}, which "
+                                 "plays another task, scene family or audio: they share no episodes")
         if run.start_from is not None:
             source = runs.get(run.start_from)
             if source is None or source.start_from is not None or run.start_from == run.name:
@@ -679,15 +696,17 @@ def _paired(a: EvaluationResult, b: EvaluationResult, key: str) -> tuple[float, 
 
 
 def _fine_tuning(plan: LearningPlan, run_results: dict[str, list[EvaluationResult]]) -> list[str]:
-    """For each run that starts from another's cloned policy: what its PPO changed, per
-    sound split, with paired intervals, and whether it clears the bar."""
+    """For each run that starts from another's cloned policy (or names a run it is judged
+    ``against``): what it changed against that run, per sound split, with paired intervals,
+    and whether it clears the bar."""
     lines: list[str] = []
     for run in plan.runs.values():
-        if not run.start_from or run.name not in run_results or run.start_from not in run_results:
+        base = run.baseline_run
+        if not base or run.name not in run_results or base not in run_results:
             continue
         primary = primary_metric(run.task)
         mine = {(r.condition.scenario, r.condition.sounds): r for r in run_results[run.name]}
-        theirs = {(r.condition.scenario, r.condition.sounds): r for r in run_results[run.start_from]}
+        theirs = {(r.condition.scenario, r.condition.sounds): r for r in run_results[base]}
         said, clears = [], []
         for key in sorted(set(mine) & set(theirs), key=lambda k: (k[0], k[1] != "heard")):
             parts = []
@@ -704,8 +723,8 @@ def _fine_tuning(plan: LearningPlan, run_results: dict[str, list[EvaluationResul
         if said:
             first = run_results[run.name][0].label
             verdict = "clears the bar" if clears and all(clears) else "does not clear the bar"
-            lines += [f"**{first} ({run.name}) against {run_results[run.start_from][0].label} "
-                      f"({run.start_from}), {run.scenes}, {run.task} task: it {verdict}.**", "", *said, ""]
+            lines += [f"**{first} ({run.name}) against {run_results[base][0].label} "
+                      f"({base}), {run.scenes}, {run.task} task: it {verdict}.**", "", *said, ""]
     return lines
 
 
@@ -973,12 +992,13 @@ def write_report(
                       "final tables.", "", *choices]
     tuned = _fine_tuning(plan, run_results)
     if tuned:
-        lines += ["## What PPO fine-tuning bought", "",
-                  "Each fine-tuned run against the run whose cloned policy it starts from, on the same seeds and "
-                  f"{'test' if plan.split == 'test' else 'validation'} episodes: the mean difference (fine-tuned "
-                  "minus cloned, percentage points) with its paired 95 % interval (seeds and episodes resampled "
-                  "together). The bar: at least +5 DSPL (SPL on the static task) on heard and on unheard sounds, "
-                  "at most 2 points of SR lost.", "", *tuned]
+        lines += ["## What improving on the cloned agent bought", "",
+                  "Each fine-tuned run against the run whose cloned policy it starts from (`start_from`), and each "
+                  "other recipe against the run it names (`against`: DAgger against plain cloning), on the same "
+                  f"seeds and {'test' if plan.split == 'test' else 'validation'} episodes: the mean difference "
+                  "(the run minus the one it is judged against, percentage points) with its paired 95 % interval "
+                  "(seeds and episodes resampled together). The bar: at least +5 DSPL (SPL on the static task) on "
+                  "heard and on unheard sounds, at most 2 points of SR lost.", "", *tuned]
     for task in ("dynamic", "static"):
         if cloning_curves[task] and _plot(cloning_curves[task], figures / f"curves-{task}.png",
                                    f"{task.capitalize()} task: cloning the oracle",

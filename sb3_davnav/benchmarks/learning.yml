@@ -19,7 +19,10 @@
 # eval_episodes (validation episodes per split of its learning curve, over the plan's),
 # audio_ablation (bool: the spectrogram zeroed, the control), timesteps (PPO steps after
 # the cloning; 0, the cpu recipe's default: none), cloning (overrides of the recipe's
-# cloning of the oracle: decisions, epochs, eval_every, oracle_share...).
+# cloning of the oracle: decisions, rounds (DAgger), epochs, eval_every, oracle_share...),
+# hyperparams (PPO's, over the recipe's), env_kwargs (training-only: the reward's terms),
+# start_from (a run whose cloned policy this one fine-tunes, paired with it in the report),
+# against (a run of the same task this one is paired with in the report).
 #
 # DAV-Nav's and AV-WaN's decisions are waypoints (about 3 primitive steps each); AV-Nav's
 # are primitive steps, so its episodes hold about three times as many decisions.
@@ -89,12 +92,14 @@ runs:
     task: dynamic                # round 1 as davnav-dynamic (40k decisions, the oracle and random
     timesteps: 0                 # moves), round 2 40k decisions acted by the cloned learner and
     label: DAV-Nav (small), DAgger   # labelled by the oracle, then 12 epochs on all 80k
+    against: davnav-dynamic
     cloning: {decisions: 80000, rounds: 2, epochs: 12}
   davnav-static-dagger:        # the same on the static task, whose clones stand on the source
     model: davnav                # without STOP: the learner's own such states get the oracle's
     task: static                 # STOP label (docs/ablations/static_stop.md)
     timesteps: 0
     label: DAV-Nav (small), DAgger
+    against: davnav-static
     cloning: {decisions: 80000, rounds: 2, epochs: 12}
 
   # Matterport3D-scale scenes (the thesis's MP3D columns beside them): mp3d_like has a 1 m
