@@ -144,7 +144,8 @@ def clone_oracle(
                       f"({whose})", flush=True)
             clock = time.perf_counter()
             part = collect_demonstrations(venv, per_round, share, seed=seed + index,
-                                          learner=model if index > 0 else None)
+                                          learner=model if index > 0 else None,
+                                          learner_horizon=settings["learner_horizon"])
             times = {"record_seconds": time.perf_counter() - clock, "eval_seconds": 0.0}
             if close_env and index == rounds - 1:
                 venv.close()
@@ -172,6 +173,8 @@ def clone_oracle(
                 "decisions": len(demos),
                 "oracle_share": share,
                 "behaviour_success": part.success_rate,
+                "failure_share": round(part.failure_share, 4),
+                "handed_over": part.handed_over,
                 "loss": stats["loss"],
                 "agreement": stats["agreement"],
                 **last,

@@ -25,8 +25,10 @@ from sb3_davnav.common.validation import check_choice, check_int, check_number
 # Cloning the oracle (sb3_davnav.cloning.clone_oracle): decisions recorded in
 # all, in how many DAgger rounds, the oracle's share of the first round's decisions, the
 # cloning's epochs per round, sequences and learning rate, every how many epochs the
-# policy is evaluated on validation episodes (0: only at the end of each round), and the
-# weight of the STOP labels in the cross-entropy (1: as any other).
+# policy is evaluated on validation episodes (0: only at the end of each round), the
+# weight of the STOP labels in the cross-entropy (1: as any other), and in DAgger's rounds
+# after the first the most decisions of an episode the learner acts before the oracle
+# takes over (0: no horizon).
 CLONING_DEFAULTS: dict[str, Any] = {
     "decisions": 20_000,
     "rounds": 1,
@@ -37,6 +39,7 @@ CLONING_DEFAULTS: dict[str, Any] = {
     "sequences_per_batch": 16,
     "eval_every": 4,
     "stop_weight": 1.0,
+    "learner_horizon": 0,
 }
 
 
@@ -51,6 +54,7 @@ def cloning_settings(settings: Mapping[str, Any]) -> dict[str, Any]:
     for name in ("decisions", "rounds", "epochs", "sequence_length", "sequences_per_batch"):
         out[name] = check_int(name, out[name], 1)
     out["eval_every"] = check_int("eval_every", out["eval_every"], 0)
+    out["learner_horizon"] = check_int("learner_horizon", out["learner_horizon"], 0)
     out["oracle_share"] = check_number("oracle_share", out["oracle_share"], 0.0, 1.0)
     out["learning_rate"] = check_number("learning_rate", out["learning_rate"], 0.0, low_open=True)
     out["stop_weight"] = check_number("stop_weight", out["stop_weight"], 0.0, low_open=True)

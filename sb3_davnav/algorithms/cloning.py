@@ -53,6 +53,11 @@ class Demonstrations:
     stop_action: int = 0
     seconds: float = 0.0
     success_rate: float = float("nan")  # of the episodes the behaviour finished
+    # The share of the decisions that lie in finished episodes the behaviour failed (500-step
+    # walks, STOP off the source), and how many episodes were handed to the oracle at the
+    # learner's horizon (collect_demonstrations' learner_horizon), of the last round.
+    failure_share: float = 0.0
+    handed_over: int = 0
 
     def extend(self, other: Demonstrations) -> Demonstrations:
         """These demonstrations and ``other``'s, in one (DAgger's aggregated data set)."""
@@ -64,6 +69,8 @@ class Demonstrations:
             stop_action=self.stop_action,
             seconds=self.seconds + other.seconds,
             success_rate=other.success_rate,
+            failure_share=other.failure_share,
+            handed_over=other.handed_over,
         )
 
     def __len__(self) -> int:
@@ -98,6 +105,7 @@ def collect_demonstrations(
     seed: int = 0,
     stop_action: int | None = None,
     learner: Any = None,
+    learner_horizon: int = 0,
 ) -> Demonstrations:
     """Step ``venv`` for ``decisions`` decisions in all (over its envs), acting with the
     oracle's action with probability ``oracle_share`` and otherwise with ``learner``'s
@@ -112,9 +120,14 @@ def collect_demonstrations(
     :param stop_action: the STOP action (default: the centre waypoint with a mask, else 0).
     :param learner: a recurrent SB3 model whose sampled actions fill in for the oracle's
         (DAgger's rounds after the first); None for random moves.
+    :param learner_horizon: with a learner, the most decisions of an episode that are not
+        the oracle's: from then on the oracle acts until the episode ends, so a learner that
+        is lost does not fill the round with a 500-step failure of near-identical states,
+        while its states up to there keep the oracle's labels (0: no horizon).
     """
     decisions = check_int("decisions", decisions, 1)
     oracle_share = check_number("oracle_share", oracle_share, 0.0, 1.0)
+    learner_horizon = check_int("learner_horizon", learner_horizon, 0)
     n_actions = int(venv.action_space.n)  # type: ignore[attr-defined]
     if stop_action is None:
         stop_action = n_actions // 2 if _MASK_KEY in getattr(venv.observation_space, "spaces", {}) else 0
@@ -127,6 +140,8 @@ def collect_demonstrations(
     current: list[list[int]] = [[] for _ in range(venv.num_envs)]
     episodes: list[np.ndarray] = []
     successes: list[float] = []
+    failed_decisions, handed_over = 0, 0
+    handed = np.zeros(venv.num_envs, dtype=bool)  # this episode's rest is the oracle's
     state, starts = None, np.ones(venv.num_envs, dtype=bool)
     while len(labels) < decisions:
         proposed = None
@@ -138,7 +153,9 @@ def collect_demonstrations(
             for key, value in obs.items():
                 rows[key].append(np.asarray(value[i], dtype=np.float16))
             labels.append(int(oracle_actions[i]))
-            if rng.random() < oracle_share:
+            if learner is not None and learner_horizon and not handed[i] and len(current[i]) > learner_horizon:
+                handed[i], handed_over = True, handed_over + 1
+            if rng.random() < oracle_share or handed[i]:
                 actions[i] = oracle_actions[i]
             elif proposed is not None:
                 actions[i] = int(proposed[i])
@@ -153,8 +170,10 @@ def collect_demonstrations(
         oracle_actions = _oracle_actions(venv, infos, dones)
         for i in map(int, np.flatnonzero(dones)):
             episodes.append(np.asarray(current[i], dtype=np.int64))
-            successes.append(float(bool(infos[i].get("is_success", False))))
-            current[i] = []
+            success = bool(infos[i].get("is_success", False))
+            successes.append(float(success))
+            failed_decisions += 0 if success else len(current[i])
+            current[i], handed[i] = [], False
     episodes += [np.asarray(c, dtype=np.int64) for c in current if c]
     return Demonstrations(
         observations={key: np.stack(values) for key, values in rows.items()},
@@ -163,6 +182,8 @@ def collect_demonstrations(
         stop_action=stop_action,
         seconds=time.perf_counter() - started,
         success_rate=float(np.mean(successes)) if successes else float("nan"),
+        failure_share=failed_decisions / len(labels),
+        handed_over=handed_over,
     )
 
 

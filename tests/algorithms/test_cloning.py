@@ -104,6 +104,29 @@ def test_from_the_second_round_on_the_learner_acts_and_rounds_add_up():
     np.testing.assert_array_equal(both.observations["depth"][30:], second.observations["depth"])
 
 
+class _Stubborn:
+    """A learner that always proposes waypoint 0 (the oracle of vec(constant=3) never does)."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=False):
+        return np.zeros(len(obs["depth"]), dtype=np.int64), state
+
+
+def test_at_the_learners_horizon_the_oracle_acts_for_the_rest_of_the_episode():
+    venv = vec(n_envs=1, constant=3)  # episodes of 3-8 decisions
+    demos = collect_demonstrations(venv, 120, oracle_share=0.0, seed=0, learner=_Stubborn(), learner_horizon=2)
+    actions = np.array([action for _tag, action in venv.envs[0].env.taken])
+    assert len(actions) == len(demos) == 120 and len(demos.episodes) > 10
+    for episode in demos.episodes:  # the k-th decision of an episode: the learner's for k < 2
+        np.testing.assert_array_equal(actions[episode], [0 if k < 2 else 3 for k in range(len(episode))])
+    assert demos.handed_over == sum(len(ep) > 2 for ep in demos.episodes)
+    assert 0.0 <= demos.failure_share <= 1.0
+    venv = vec(n_envs=1, constant=3)  # without a horizon the learner acts all along
+    collect_demonstrations(venv, 40, oracle_share=0.0, learner=_Stubborn())
+    assert all(action == 0 for _tag, action in venv.envs[0].env.taken)
+    with pytest.raises(ValueError, match="learner_horizon"):
+        collect_demonstrations(venv, 10, learner=_Stubborn(), learner_horizon=-1)
+
+
 def test_demonstrations_need_the_oracles_action_in_info():
     with pytest.raises(ValueError, match="oracle_actions=True"):
         collect_demonstrations(vec(with_oracle=False), 10)
