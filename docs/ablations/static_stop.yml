@@ -35,3 +35,10 @@ runs:
     label: DAV-Nav (small), static, DAgger (2 rounds)
     against: static-clone
     cloning: {decisions: 80000, rounds: 2, epochs: 12}
+  static-dagger-horizon: # ... with the learner's episodes handed to the oracle after 40 decisions
+    model: davnav        # (about 3x an oracle episode): fewer near-identical on-source states
+    task: static         # of 170-decision failures, the same 80k decisions in all
+    timesteps: 0
+    label: DAV-Nav (small), static, DAgger (2 rounds), learner horizon 40
+    against: static-clone
+    cloning: {decisions: 80000, rounds: 2, epochs: 12, learner_horizon: 40}
