@@ -127,3 +127,10 @@ runs:
     timesteps: 360000
     label: DAV-Nav (small) + PPO, value head started, critic first, 360k steps
     hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}
+  ft-cloning-decay:      # the cloning term decaying linearly from 1.0 to 0 over the 120k steps
+    model: davnav        # (rl-zoo's lin_1.0): imitation early, the task's reward alone at the end
+    task: dynamic
+    start_from: clone
+    timesteps: 120000
+    label: DAV-Nav (small) + PPO, value head started, critic first, 120k steps, cloning term decaying
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30, cloning_coef: lin_1.0}
