@@ -171,7 +171,7 @@ _CHOICE_FLAGS = tuple(f.name for f in dataclasses.fields(TrainChoice))
 _RUN_FLAGS = ("timesteps", "n_envs", "vec_env", "device", "seed", "eval_freq", "eval_episodes", "save_freq",
               "final_episodes", "workers")
 # What --resume cannot change (the run's own settings).
-_CLONE_FLAGS = ("clone_decisions", "clone_epochs")
+_CLONE_FLAGS = ("clone_decisions", "clone_epochs", "clone_rounds", "clone_learner_horizon")
 _RESUME_FIXED = tuple(
     name for name in (*_CHOICE_FLAGS, "config", *_RUN_FLAGS, *_CLONE_FLAGS, "init_policy")
     if name not in RESUME_OVERRIDES
@@ -460,6 +460,12 @@ def _add_train(sub: Any) -> None:
                    f"(default the recipe's: cpu {cpu.cloning['decisions']:,}, thesis none)")
     p.add_argument("--clone-epochs", type=int, dest="clone_epochs",
                    help=f"epochs of cloning the oracle (default the recipe's: cpu {cpu.cloning['epochs']})")
+    p.add_argument("--clone-rounds", type=int, dest="clone_rounds",
+                   help="DAgger rounds over the --clone-decisions: from the second on the learner acts and the "
+                   "oracle labels its states (default 1: plain behaviour cloning)")
+    p.add_argument("--clone-learner-horizon", type=int, dest="clone_learner_horizon", metavar="DECISIONS",
+                   help="in DAgger's rounds, the oracle takes over an episode after the learner's first DECISIONS "
+                   "(default 0: never)")
     recipe_defaults = {
         "timesteps": f"the recipe's: cpu {cpu.timesteps:,}, thesis {thesis.timesteps:,}",
         "n_envs": f"the recipe's: cpu {cpu.n_envs}, thesis {thesis.n_envs}",

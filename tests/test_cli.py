@@ -266,6 +266,18 @@ def test_train_sounds_flag_names_a_folder_of_own_wav_files(wav_folder, capsys):
     assert code == 2 and "a folder of wav files or a SoundBank" in err and "(no such folder)" in err
 
 
+def test_train_clone_flags_set_the_recipes_cloning_dagger_rounds_included(capsys):
+    from sb3_davnav.cli import _train_config_from_args, build_parser
+
+    args = build_parser().parse_args(["train", "--clone-decisions", "80000", "--clone-rounds", "2",
+                                      "--clone-learner-horizon", "40"])
+    cloning = _train_config_from_args(args).cloning
+    assert (cloning["decisions"], cloning["rounds"], cloning["learner_horizon"]) == (80000, 2, 40)
+    assert cloning["epochs"] == 12 and cloning["oracle_share"] == 0.5  # the recipe's others stay
+    code, _, err = _cli(capsys, "train", "--clone-rounds", "0", "--timesteps", "0")
+    assert code == 2 and "rounds" in err
+
+
 def test_record_picks_episodes_by_id_and_by_outcome(tmp_path, capsys):
     from sb3_davnav.common.errors import InputError
     from sb3_davnav.evaluation import AgentSpec, Condition, env_config_for
