@@ -64,7 +64,7 @@ def clone_oracle(
     """
     import torch as th
 
-    from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
+    from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations, observation_buffer
     from sb3_davnav.recipes import cloning_settings
 
     settings = cloning_settings(dict(settings or {}))
@@ -74,6 +74,8 @@ def clone_oracle(
     evaluating = eval_env is not None and eval_episodes > 0
     started = time.perf_counter()
     demos, history, curve = None, [], []
+    # Every round records into one buffer, so the aggregated data set is never copied.
+    buffer = observation_buffer(venv, rounds * (per_round + venv.num_envs - 1))
     threads = th.get_num_threads()
 
     def evaluate(epoch: int) -> dict[str, float]:
@@ -143,13 +145,16 @@ def clone_oracle(
                 print(f"cloning the oracle, round {index + 1}/{rounds}: recording {per_round:,} decisions "
                       f"({whose})", flush=True)
             clock = time.perf_counter()
+            filled = 0 if demos is None else len(demos)
             part = collect_demonstrations(venv, per_round, share, seed=seed + index,
                                           learner=model if index > 0 else None,
-                                          learner_horizon=settings["learner_horizon"])
+                                          learner_horizon=settings["learner_horizon"],
+                                          out={key: rows[filled:] for key, rows in buffer.items()})
             times = {"record_seconds": time.perf_counter() - clock, "eval_seconds": 0.0}
             if close_env and index == rounds - 1:
                 venv.close()
-            demos = part if demos is None else demos.extend(part)
+            demos = part if demos is None else demos.extend(
+                part, observations={key: rows[: filled + len(part)] for key, rows in buffer.items()})
             last: dict[str, float] = {}
             now.update(first_epoch=index * epochs, times=times, last=last, decisions=len(demos), share=share,
                        behaviour_success=part.success_rate)

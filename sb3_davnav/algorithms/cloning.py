@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_davnav.common.validation import check_int, check_number
 from sb3_davnav.envs.oracle import ORACLE_KEY
 
-__all__ = ["Demonstrations", "collect_demonstrations", "behaviour_clone"]
+__all__ = ["Demonstrations", "collect_demonstrations", "behaviour_clone", "observation_buffer"]
 _MASK_KEY = "action_mask"
 
 
@@ -59,11 +59,21 @@ class Demonstrations:
     failure_share: float = 0.0
     handed_over: int = 0
 
-    def extend(self, other: Demonstrations) -> Demonstrations:
-        """These demonstrations and ``other``'s, in one (DAgger's aggregated data set)."""
+    def extend(self, other: Demonstrations, observations: dict[str, np.ndarray] | None = None) -> Demonstrations:
+        """These demonstrations and ``other``'s, in one (DAgger's aggregated data set).
+
+        :param observations: arrays that already hold these observations followed by
+            ``other``'s (both recorded into one buffer, :func:`observation_buffer`), used as
+            they are; None: the observations are concatenated (a copy of both).
+        """
         offset = len(self)
+        if observations is None:
+            observations = {k: np.concatenate([v, other.observations[k]]) for k, v in self.observations.items()}
+        elif any(len(observations[k]) != offset + len(other) for k in self.observations):
+            raise ValueError(f"extend: the observations given hold {len(next(iter(observations.values())))} rows, "
+                             f"not these {offset} and the other's {len(other)}")
         return Demonstrations(
-            observations={k: np.concatenate([v, other.observations[k]]) for k, v in self.observations.items()},
+            observations=observations,
             oracle_actions=np.concatenate([self.oracle_actions, other.oracle_actions]),
             episodes=[*self.episodes, *(ep + offset for ep in other.episodes)],
             stop_action=self.stop_action,
@@ -80,6 +90,17 @@ class Demonstrations:
     def stop_share(self) -> float:
         """The share of decisions where the oracle says STOP."""
         return float(np.mean(self.oracle_actions == self.stop_action)) if len(self) else 0.0
+
+
+def observation_buffer(venv: VecEnv, decisions: int) -> dict[str, np.ndarray]:
+    """Uninitialised float16 arrays for the observations of ``decisions`` decisions of
+    ``venv`` (and the few that a last step of all its envs may add): what
+    :func:`collect_demonstrations` records into, round after round, so that DAgger's data set
+    grows in place instead of being copied at each round (80k decisions of the small
+    DAV-Nav are 5.4 GB). The memory is taken as rows are written."""
+    spaces = venv.observation_space.spaces  # type: ignore[attr-defined]
+    rows = check_int("decisions", decisions, 1) + venv.num_envs - 1
+    return {key: np.empty((rows, *space.shape), dtype=np.float16) for key, space in spaces.items()}
 
 
 def _oracle_actions(venv: VecEnv, infos: list[dict], dones: np.ndarray | None) -> np.ndarray:
@@ -106,6 +127,7 @@ def collect_demonstrations(
     stop_action: int | None = None,
     learner: Any = None,
     learner_horizon: int = 0,
+    out: dict[str, np.ndarray] | None = None,
 ) -> Demonstrations:
     """Step ``venv`` for ``decisions`` decisions in all (over its envs), acting with the
     oracle's action with probability ``oracle_share`` and otherwise with ``learner``'s
@@ -124,6 +146,9 @@ def collect_demonstrations(
         the oracle's: from then on the oracle acts until the episode ends, so a learner that
         is lost does not fill the round with a 500-step failure of near-identical states,
         while its states up to there keep the oracle's labels (0: no horizon).
+    :param out: float16 arrays to record the observations into, from their first row (e.g.
+        views into :func:`observation_buffer`), with room for ``decisions + num_envs - 1``
+        rows; the result's observations are views of them. None: arrays of its own.
     """
     decisions = check_int("decisions", decisions, 1)
     oracle_share = check_number("oracle_share", oracle_share, 0.0, 1.0)
@@ -135,7 +160,14 @@ def collect_demonstrations(
     started = time.perf_counter()
     obs = cast(dict[str, np.ndarray], venv.reset())  # a Dict observation space
     oracle_actions = _oracle_actions(venv, list(venv.unwrapped.reset_infos), np.ones(venv.num_envs, dtype=bool))
-    rows: dict[str, list[np.ndarray]] = {key: [] for key in obs}
+    room = decisions + venv.num_envs - 1  # the last step records every env
+    if out is None:
+        out = {key: np.empty((room, *np.shape(value)[1:]), dtype=np.float16) for key, value in obs.items()}
+    for key, value in obs.items():
+        array = out.get(key)
+        if array is None or array.dtype != np.float16 or array.shape[1:] != np.shape(value)[1:] or len(array) < room:
+            raise ValueError(f"out[{key!r}] must be a float16 array of {room} rows of shape {np.shape(value)[1:]}, "
+                             f"got {None if array is None else (array.dtype, array.shape)}")
     labels: list[int] = []
     current: list[list[int]] = [[] for _ in range(venv.num_envs)]
     episodes: list[np.ndarray] = []
@@ -151,7 +183,7 @@ def collect_demonstrations(
         for i in range(venv.num_envs):
             current[i].append(len(labels))
             for key, value in obs.items():
-                rows[key].append(np.asarray(value[i], dtype=np.float16))
+                out[key][len(labels)] = value[i]
             labels.append(int(oracle_actions[i]))
             if learner is not None and learner_horizon and not handed[i] and len(current[i]) > learner_horizon:
                 handed[i], handed_over = True, handed_over + 1
@@ -176,7 +208,7 @@ def collect_demonstrations(
             current[i], handed[i] = [], False
     episodes += [np.asarray(c, dtype=np.int64) for c in current if c]
     return Demonstrations(
-        observations={key: np.stack(values) for key, values in rows.items()},
+        observations={key: out[key][: len(labels)] for key in obs},
         oracle_actions=np.asarray(labels, dtype=np.int64),
         episodes=episodes,
         stop_action=stop_action,

@@ -12,7 +12,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
+from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations, observation_buffer
 from sb3_davnav.common.synthetic import SyntheticNavEnv
 
 SMALL = {"profile": "small", "hidden_size": 16, "ortho_init": False}
@@ -125,6 +125,28 @@ def test_at_the_learners_horizon_the_oracle_acts_for_the_rest_of_the_episode():
     assert all(action == 0 for _tag, action in venv.envs[0].env.taken)
     with pytest.raises(ValueError, match="learner_horizon"):
         collect_demonstrations(venv, 10, learner=_Stubborn(), learner_horizon=-1)
+
+
+def test_rounds_recorded_into_one_buffer_are_the_concatenated_rounds_without_a_copy():
+    venv = vec(n_envs=2)
+    buffer = observation_buffer(venv, 2 * 26)
+    first = collect_demonstrations(venv, 25, oracle_share=0.5, seed=0, out=buffer)
+    second = collect_demonstrations(venv, 25, oracle_share=0.5, seed=1,
+                                    out={key: rows[len(first):] for key, rows in buffer.items()})
+    both = first.extend(second, observations={key: rows[: len(first) + len(second)] for key, rows in buffer.items()})
+    assert np.shares_memory(both.observations["depth"], buffer["depth"])
+    venv = vec(n_envs=2)  # the same rounds, each in arrays of its own, then concatenated
+    copied = collect_demonstrations(venv, 25, oracle_share=0.5, seed=0).extend(
+        collect_demonstrations(venv, 25, oracle_share=0.5, seed=1))
+    assert len(both) == len(copied) >= 50
+    for key, rows in copied.observations.items():
+        np.testing.assert_array_equal(both.observations[key], rows)
+    np.testing.assert_array_equal(both.oracle_actions, copied.oracle_actions)
+    assert [list(ep) for ep in both.episodes] == [list(ep) for ep in copied.episodes]
+    with pytest.raises(ValueError, match="the observations given hold"):
+        first.extend(second, observations={key: rows[:10] for key, rows in buffer.items()})
+    with pytest.raises(ValueError, match=r"out\['action_mask'\] must be a float16 array of 26 rows of shape \(9,\)"):
+        collect_demonstrations(venv, 25, out={key: rows[:20] for key, rows in buffer.items()})
 
 
 def test_demonstrations_need_the_oracles_action_in_info():
