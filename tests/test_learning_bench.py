@@ -105,6 +105,18 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
     assert "**DAV-Nav (small) + PPO (tuned) against DAV-Nav (small) (tiny), replica_like, static task" in text
 
 
+def test_seeds_picks_which_seeds_of_each_run_this_process_does(tmp_path, monkeypatch):
+    plan = _plan(tmp_path, "seeds: [0, 1, 2]\nbaselines: []\nruns:\n  a: {model: davnav}\n  b: {model: avwan, seeds: [0]}\n")
+    done = []
+    monkeypatch.setattr(learning, "_run_one", lambda plan, run, seed, *rest: done.append((run.name, seed)))
+    learning.run_plan(plan, None, tmp_path / "runs", progress=False, summaries=None, seeds=[1, 2])
+    assert done == [("a", 1), ("a", 2)]
+    learning.run_plan(plan, ["b"], tmp_path / "runs", progress=False, summaries=None)
+    assert done[-1] == ("b", 0)
+    with pytest.raises(InputError, match="--seeds 1: no run of b has that seed"):
+        learning.run_plan(plan, ["b"], tmp_path / "runs", progress=False, summaries=None, seeds=[1])
+
+
 def test_a_table_without_curves_plots_an_empty_figure_without_a_warning(tmp_path):
     # The audio control has no learning curve: its table's figure has nothing to label.
     pytest.importorskip("matplotlib")

@@ -287,18 +287,28 @@ def run_plan(
     log_root: str | Path = "runs/learning",
     progress: bool = True,
     summaries: str | Path | None = DEFAULT_SUMMARIES,
+    seeds: Sequence[int] | None = None,
 ) -> None:
     """Train and evaluate the runs ``names`` (all by default) that are not finished yet,
     resuming the ones that were cut off, then evaluate the baselines of their tables; each
-    finished (run, seed) and baseline is copied, small, to ``summaries`` (None: not)."""
+    finished (run, seed) and baseline is copied, small, to ``summaries`` (None: not).
+    ``seeds``: only these of each run's seeds (to spread one run's seeds over processes or
+    machines); a seed no run asked for has none of its seeds."""
     log_root = Path(log_root)
     names = list(names or plan.runs)
     for name in names:
         check_choice("run", name, plan.runs)
+    if seeds is not None:
+        wanted = {check_int("seeds", seed, 0) for seed in seeds}
+        missing = sorted(wanted - {seed for name in names for seed in plan.runs[name].seeds})
+        if missing:
+            raise InputError(f"--seeds {' '.join(map(str, missing))}: no run of {', '.join(names)} has "
+                             f"{'that seed' if len(missing) == 1 else 'those seeds'}")
     for name in names:
         run = plan.runs[name]
         for seed in run.seeds:
-            _run_one(plan, run, seed, log_root, progress, summaries)
+            if seeds is None or seed in wanted:
+                _run_one(plan, run, seed, log_root, progress, summaries)
     for scenes, task, scenario in sorted({_table_key(plan.runs[n]) for n in names}):
         folder = _baselines(plan, scenes, task, scenario, log_root, progress)
         if folder is not None and summaries is not None:
@@ -1018,6 +1028,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``sb3-davnav bench learning``."""
     parser.add_argument("--config", default=str(DEFAULT_PLAN), help="the plan (default: the packaged learning.yml)")
     parser.add_argument("--runs", nargs="+", metavar="RUN", help="runs of the plan to do (default: all)")
+    parser.add_argument("--seeds", nargs="+", type=int, metavar="SEED",
+                        help="only these seeds of each run (default: the plan's), e.g. one seed per core")
     parser.add_argument("--log-root", default="runs/learning", help="where the runs live (default runs/learning)")
     parser.add_argument("--output", help="the report (default docs/results.md; for a plan with split: val, "
                                          "PLAN.md beside the plan)")
@@ -1050,6 +1062,6 @@ def main(args: argparse.Namespace | None = None, quick: bool = False) -> None:
     summaries = args.summaries or summaries
     output = args.output or output
     if not args.report_only:
-        run_plan(plan, args.runs, args.log_root, summaries=summaries)
+        run_plan(plan, args.runs, args.log_root, summaries=summaries, seeds=getattr(args, "seeds", None))
     path = write_report(plan, summaries, output)
     print(f"report: {path}")
