@@ -134,3 +134,10 @@ runs:
     timesteps: 120000
     label: DAV-Nav (small) + PPO, value head started, critic first, 120k steps, cloning term decaying
     hyperparams: {value_warmup_lr: 0.001, value_warmup: 30, cloning_coef: lin_1.0}
+  dagger-ppo:            # PPO on top of DAgger: dagger's policy fine-tuned as the 120k probe
+    model: davnav
+    task: dynamic
+    start_from: dagger
+    timesteps: 120000
+    label: DAV-Nav (small), DAgger (2 rounds) + PPO, 120k steps
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}
