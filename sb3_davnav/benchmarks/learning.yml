@@ -87,6 +87,13 @@ runs:
     label: DAV-Nav (small) + PPO
     hyperparams: {value_warmup: 30, value_warmup_lr: 0.001}
 
+  davnav-dynamic-ppo-decay:    # the same with the cloning term decaying linearly from 1.0 to 0 over
+    model: davnav                # the 120k steps (rl-zoo's lin_1.0), which led on validation
+    task: dynamic                # (docs/ablations/finetune.md, ft-cloning-decay: DSPL +11.6 / +8.9)
+    start_from: davnav-dynamic
+    timesteps: 120000
+    label: DAV-Nav (small) + PPO, cloning term decaying
+    hyperparams: {value_warmup: 30, value_warmup_lr: 0.001, cloning_coef: lin_1.0}
   davnav-dynamic-dagger:       # DAgger, the alternative to PPO that led on validation
     model: davnav                # (docs/ablations/finetune.md: dagger against more-decisions):
     task: dynamic                # round 1 as davnav-dynamic (40k decisions, the oracle and random
