@@ -106,7 +106,8 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
 
 
 def test_seeds_picks_which_seeds_of_each_run_this_process_does(tmp_path, monkeypatch):
-    plan = _plan(tmp_path, "seeds: [0, 1, 2]\nbaselines: []\nruns:\n  a: {model: davnav}\n  b: {model: avwan, seeds: [0]}\n")
+    plan = _plan(tmp_path, "seeds: [0, 1, 2]\nbaselines: []\n"
+                 "runs:\n  a: {model: davnav}\n  b: {model: avwan, seeds: [0]}\n")
     done = []
     monkeypatch.setattr(learning, "_run_one", lambda plan, run, seed, *rest: done.append((run.name, seed)))
     learning.run_plan(plan, None, tmp_path / "runs", progress=False, summaries=None, seeds=[1, 2])
