@@ -141,3 +141,10 @@ runs:
     timesteps: 120000
     label: DAV-Nav (small), DAgger (2 rounds) + PPO, 120k steps
     hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}
+  dagger-ppo-decay:      # PPO with the decaying cloning term on top of DAgger
+    model: davnav
+    task: dynamic
+    start_from: dagger
+    timesteps: 120000
+    label: DAV-Nav (small), DAgger (2 rounds) + PPO, 120k steps, cloning term decaying
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30, cloning_coef: lin_1.0}
