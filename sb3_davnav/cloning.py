@@ -75,7 +75,7 @@ def clone_oracle(
     started = time.perf_counter()
     demos, history, curve = None, [], []
     # Every round records into one buffer, so the aggregated data set is never copied.
-    buffer = observation_buffer(venv, rounds * (per_round + venv.num_envs - 1))
+    buffer = observation_buffer(venv, per_round, rounds)
     threads = th.get_num_threads()
 
     def evaluate(epoch: int) -> dict[str, float]:

@@ -53,8 +53,8 @@ def cloning_settings(settings: Mapping[str, Any]) -> dict[str, Any]:
     out = {**CLONING_DEFAULTS, **settings}
     for name in ("decisions", "rounds", "epochs", "sequence_length", "sequences_per_batch"):
         out[name] = check_int(name, out[name], 1)
-    out["eval_every"] = check_int("eval_every", out["eval_every"], 0)
-    out["learner_horizon"] = check_int("learner_horizon", out["learner_horizon"], 0)
+    for name in ("eval_every", "learner_horizon"):  # 0: off
+        out[name] = check_int(name, out[name], 0)
     out["oracle_share"] = check_number("oracle_share", out["oracle_share"], 0.0, 1.0)
     out["learning_rate"] = check_number("learning_rate", out["learning_rate"], 0.0, low_open=True)
     out["stop_weight"] = check_number("stop_weight", out["stop_weight"], 0.0, low_open=True)

@@ -92,14 +92,19 @@ class Demonstrations:
         return float(np.mean(self.oracle_actions == self.stop_action)) if len(self) else 0.0
 
 
-def observation_buffer(venv: VecEnv, decisions: int) -> dict[str, np.ndarray]:
-    """Uninitialised float16 arrays for the observations of ``decisions`` decisions of
-    ``venv`` (and the few that a last step of all its envs may add): what
-    :func:`collect_demonstrations` records into, round after round, so that DAgger's data set
-    grows in place instead of being copied at each round (80k decisions of the small
-    DAV-Nav are 5.4 GB). The memory is taken as rows are written."""
+def _room(venv: VecEnv, decisions: int) -> int:
+    """The rows a recording of ``decisions`` decisions may fill: its last step records every env."""
+    return decisions + venv.num_envs - 1
+
+
+def observation_buffer(venv: VecEnv, decisions: int, rounds: int = 1) -> dict[str, np.ndarray]:
+    """Uninitialised float16 arrays for the observations of ``rounds`` recordings of
+    ``decisions`` decisions each of ``venv`` (with the few rows a last step of all its envs
+    may add to each): what :func:`collect_demonstrations` records into, round after round,
+    so that DAgger's data set grows in place instead of being copied at each round (80k
+    decisions of the small DAV-Nav are 5.4 GB). The memory is taken as rows are written."""
     spaces = venv.observation_space.spaces  # type: ignore[attr-defined]
-    rows = check_int("decisions", decisions, 1) + venv.num_envs - 1
+    rows = check_int("rounds", rounds, 1) * _room(venv, check_int("decisions", decisions, 1))
     return {key: np.empty((rows, *space.shape), dtype=np.float16) for key, space in spaces.items()}
 
 
@@ -160,9 +165,9 @@ def collect_demonstrations(
     started = time.perf_counter()
     obs = cast(dict[str, np.ndarray], venv.reset())  # a Dict observation space
     oracle_actions = _oracle_actions(venv, list(venv.unwrapped.reset_infos), np.ones(venv.num_envs, dtype=bool))
-    room = decisions + venv.num_envs - 1  # the last step records every env
+    room = _room(venv, decisions)
     if out is None:
-        out = {key: np.empty((room, *np.shape(value)[1:]), dtype=np.float16) for key, value in obs.items()}
+        out = observation_buffer(venv, decisions)
     for key, value in obs.items():
         array = out.get(key)
         if array is None or array.dtype != np.float16 or array.shape[1:] != np.shape(value)[1:] or len(array) < room:

@@ -1062,6 +1062,6 @@ def main(args: argparse.Namespace | None = None, quick: bool = False) -> None:
     summaries = args.summaries or summaries
     output = args.output or output
     if not args.report_only:
-        run_plan(plan, args.runs, args.log_root, summaries=summaries, seeds=getattr(args, "seeds", None))
+        run_plan(plan, args.runs, args.log_root, summaries=summaries, seeds=args.seeds)
     path = write_report(plan, summaries, output)
     print(f"report: {path}")

@@ -129,7 +129,7 @@ def test_at_the_learners_horizon_the_oracle_acts_for_the_rest_of_the_episode():
 
 def test_rounds_recorded_into_one_buffer_are_the_concatenated_rounds_without_a_copy():
     venv = vec(n_envs=2)
-    buffer = observation_buffer(venv, 2 * 26)
+    buffer = observation_buffer(venv, 25, rounds=2)  # 2 x 26 rows: a last step may record both envs
     first = collect_demonstrations(venv, 25, oracle_share=0.5, seed=0, out=buffer)
     second = collect_demonstrations(venv, 25, oracle_share=0.5, seed=1,
                                     out={key: rows[len(first):] for key, rows in buffer.items()})
