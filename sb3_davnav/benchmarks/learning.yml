@@ -108,6 +108,21 @@ runs:
     label: DAV-Nav (small), DAgger
     against: davnav-static
     cloning: {decisions: 80000, rounds: 2, epochs: 12}
+  davnav-dynamic-dagger-ppo-decay:  # PPO with the decaying cloning term on top of DAgger's policy,
+    model: davnav                # judged against plain cloning: on validation it added DSPL +5.2 / +4.7
+    task: dynamic                # to DAgger (docs/ablations/finetune.md, dagger-ppo-decay)
+    start_from: davnav-dynamic-dagger
+    against: davnav-dynamic
+    timesteps: 120000
+    label: DAV-Nav (small), DAgger + PPO, cloning term decaying
+    hyperparams: {value_warmup: 30, value_warmup_lr: 0.001, cloning_coef: lin_1.0}
+  davnav-static-dagger-horizon:  # DAgger with the learner's episodes handed to the oracle after 40
+    model: davnav                # decisions, which led on validation (docs/ablations/static_stop.md:
+    task: static                 # SPL +6.9 / +1.0 against cloning, DAgger without it +3.0 / -2.9)
+    timesteps: 0
+    label: DAV-Nav (small), DAgger, learner horizon 40
+    against: davnav-static
+    cloning: {decisions: 80000, rounds: 2, epochs: 12, learner_horizon: 40}
 
   # Matterport3D-scale scenes (the thesis's MP3D columns beside them): mp3d_like has a 1 m
   # grid, larger homes and 16 kHz audio. Sized from the replica_like runs (docs/results.md's
