@@ -66,7 +66,8 @@ _CONDITION_KEYS = (
 )
 # Env kwargs of a training recipe (reward shaping, curriculum) that evaluation leaves out:
 # the evaluated task is always the thesis's.
-TRAINING_ONLY_KEYS = ("slack_reward", "success_reward", "wrong_stop_reward", "start_hops", "oracle_actions")
+TRAINING_ONLY_KEYS = ("slack_reward", "success_reward", "wrong_stop_reward", "start_hops", "oracle_actions",
+                      "pitch_range")
 
 
 # ---------------------------------------------------------------------------- model kinds

@@ -62,6 +62,7 @@ from sb3_davnav.envs.reward import (
 )
 from sb3_davnav.envs.scenarios import spec_augment
 from sb3_davnav.world.scene import Scene
+from sb3_davnav.world.sounds import PITCH_FACTORS
 
 __all__ = ["AudioGoalEnv", "bare_env"]
 
@@ -79,6 +80,20 @@ def _check_start_hops(value: Any) -> tuple[int, int | None]:
     high = None if value[1] is None else check_int("start_hops high (None for no bound)", value[1], low)
     return low, high
 
+
+def _check_pitch_range(value: Any) -> tuple[float, float] | None:
+    """``(low, high)`` pitch factors within :data:`PITCH_FACTORS`, ``low <= high``; None off."""
+    if value is None:
+        return None
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise InputTypeError(f"pitch_range must be a pair (low, high) of pitch factors, got {value!r}")
+    low = check_number("pitch_range low", value[0], PITCH_FACTORS[0], PITCH_FACTORS[1])
+    high = check_number("pitch_range high", value[1], low, PITCH_FACTORS[1])
+    return (low, high) if (low, high) != (1.0, 1.0) else None
+
+
+# The stream of the pitch draws, apart from the episode's own (motion, scenarios).
+_PITCH_STREAM = 0x50_49_54_43_48
 
 # The bound of max_episode_steps: an episode's trajectory and metrics grow with its steps.
 MAX_EPISODE_STEPS = 100_000
@@ -112,6 +127,12 @@ class AudioGoalEnv(gym.Env):
     :param start_hops: ``(low, high)`` geodesic hops between start and source for *sampled*
         episodes (a training curriculum; ``high`` None for no bound); default
         ``(4, None)``, SoundSpaces' filter. Fixed evaluation sets never use it.
+    :param pitch_range: ``(low, high)``, a training augmentation against sounds of unheard
+        classes: each episode's target sound is played faster or slower by a factor drawn
+        log-uniformly from the range (read to two decimals), which scales every frequency in
+        it (:meth:`SoundBank.pitched`); None (the default) plays the sounds as they are. Drawn
+        from the episode's seed on a stream of its own, so episodes still replay exactly and
+        motion draws do not move. Training-only: evaluation envs never get it.
     :param episodes: None to sample episodes, ``"fixed"`` for the split's fixed evaluation set
         (val 500, test 1000, replayed in order), or a list of :class:`Episode`.
     :param episode_seed: the seed of the fixed evaluation set.
@@ -139,6 +160,7 @@ class AudioGoalEnv(gym.Env):
         success_reward: float = SUCCESS_REWARD,
         wrong_stop_reward: float = WRONG_STOP_REWARD,
         start_hops: Sequence[int | None] | None = None,
+        pitch_range: Sequence[float] | None = None,
         episodes: str | Sequence[Episode] | None = None,
         episode_seed: int = 0,
         sound_split: str = "heard",
@@ -224,6 +246,8 @@ class AudioGoalEnv(gym.Env):
         self.success_reward = check_number("success_reward", success_reward)
         self.wrong_stop_reward = check_number("wrong_stop_reward", wrong_stop_reward)
         self.start_hops = _check_start_hops(start_hops)
+        self.pitch_range = _check_pitch_range(pitch_range)
+        self.pitch = 1.0  # the current episode's pitch factor
         self.render_mode = render_mode
         self._frame_shape: tuple[int, int] | None = None  # of render(), found on first use
 
@@ -379,10 +403,18 @@ class AudioGoalEnv(gym.Env):
         """The target's sound key and clip; a second sound at the target is mixed in."""
         ep = self.episode
         assert ep is not None
-        clip = self.bank.get(ep.sound, self.sample_rate)
+        self.pitch = 1.0
+        if self.pitch_range is not None:
+            low, high = np.log(self.pitch_range)
+            draw = np.random.default_rng([ep.seed, _PITCH_STREAM]).uniform(low, high)
+            self.pitch = round(float(np.exp(draw)), 2)
+        if self.pitch == 1.0:
+            key, clip = ep.sound, self.bank.get(ep.sound, self.sample_rate)
+        else:
+            key, clip = f"{ep.sound}@x{self.pitch:.2f}", self.bank.pitched(ep.sound, self.sample_rate, self.pitch)
         if second is None:
-            return ep.sound, clip
-        return f"{ep.sound}+{second}", clip + self.bank.get(second, self.sample_rate)
+            return key, clip
+        return f"{key}+{second}", clip + self.bank.get(second, self.sample_rate)
 
     def _draw_step_audio(self) -> None:
         """Per-step draws of the complex scenarios: distractor audibility, SpecAugment."""

@@ -68,6 +68,7 @@ __all__ = [
     "SPLIT_PROPORTIONS",
     "SPLIT_RULES",
     "TARGET_RMS",
+    "PITCH_FACTORS",
     "SYNTH_RATE",
     "SOUND_CLASSES",
 ]
@@ -77,6 +78,7 @@ SPLIT_ALIASES = {"train": "heard", "test": "unheard"}
 SPLIT_PROPORTIONS = (73, 11, 18)  # heard, val, unheard, out of 102 (SoundSpaces)
 SPLIT_RULES = ("classes", "variants")  # the default first; see the module docstring
 TARGET_RMS = 0.1
+PITCH_FACTORS = (0.25, 4.0)  # the bounds of SoundBank.pitched's factor
 _CACHE_ENTRIES = 1024  # resampled clips kept in memory (about 180 kB each at 44.1 kHz)
 
 
@@ -385,6 +387,36 @@ class SoundBank:
         clip.setflags(write=False)
         self._cache.put(key, clip, clip.nbytes)
         return clip
+
+    def pitched(self, name: str, sample_rate: int, factor: float) -> np.ndarray:
+        """:meth:`get`'s clip played ``factor`` times faster: every frequency scaled by
+        ``factor`` (and every duration by ``1 / factor``), a second at ``sample_rate`` Hz, the
+        clip looped when it got shorter, at the RMS of the clip it comes from. ``factor`` is
+        read to two decimals (0.25 to 4.0); 1.0 is :meth:`get`'s clip. A training
+        augmentation: the env's ``pitch_range`` draws one factor per episode."""
+        if isinstance(factor, bool) or not isinstance(factor, (int, float, np.integer, np.floating)) \
+                or not PITCH_FACTORS[0] <= float(factor) <= PITCH_FACTORS[1]:
+            raise ValueError(f"pitch factor must be a number from {PITCH_FACTORS[0]} to {PITCH_FACTORS[1]}, "
+                             f"got {factor!r}")
+        ratio = Fraction(round(float(factor) * 100), 100)
+        clip = self.get(name, sample_rate)
+        if ratio == 1:
+            return clip
+        key = (name, int(sample_rate), ratio)
+        out = self._cache.get(key)
+        if out is not None:
+            return out
+        # Resampled to 1 / factor of its samples, then read at the same rate: faster and higher.
+        faster = scipy.signal.resample_poly(clip.astype(np.float64), ratio.denominator, ratio.numerator)
+        if len(faster) < len(clip):
+            faster = np.tile(faster, -(-len(clip) // len(faster)))
+        faster = faster[: len(clip)]
+        rms = float(np.sqrt(np.mean(np.square(clip, dtype=np.float64))))
+        out = _normalise(faster, f"{name} at pitch x{float(ratio):.2f}") * (rms / TARGET_RMS)
+        out = out.astype(np.float32)
+        out.setflags(write=False)
+        self._cache.put(key, out, out.nbytes)
+        return out
 
     def _native_clip(self, name: str) -> tuple[np.ndarray, int]:
         render, rate = self._native[name]

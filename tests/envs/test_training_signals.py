@@ -1,6 +1,7 @@
 """The training-only signals of an AudioGoal env: the reward's terms (progress to where the
 source stood when the agent moved, slack, success, wrong STOP), the start-distance range of
-sampled episodes and its curriculum, and the oracle's action in ``info``."""
+sampled episodes and its curriculum, the oracle's action in ``info``, and the pitch
+augmentation of the target's sound."""
 
 import pytest
 
@@ -130,9 +131,39 @@ def test_evaluation_envs_drop_the_training_only_kwargs():
             "wrong_stop_reward": -1.0,
             "start_hops": [1, 3],
             "oracle_actions": True,
+            "pitch_range": [0.7, 1.4],
             "reward_scale": 1.0,
         },
     )
     evaluated = cfg.for_condition(Condition("heard", "clean", "test")).kwargs
-    assert not {"slack_reward", "wrong_stop_reward", "start_hops", "oracle_actions"} & set(evaluated)
+    assert not {"slack_reward", "wrong_stop_reward", "start_hops", "oracle_actions", "pitch_range"} & set(evaluated)
     assert evaluated["reward_scale"] == 1.0
+
+
+def test_the_pitch_augmentation_draws_per_episode_from_its_seed_and_changes_only_the_sound():
+    plain = AudioGoalEnv("replica_like", dynamic=True)
+    pitched = AudioGoalEnv("replica_like", dynamic=True, pitch_range=(0.6, 1.6))
+    again = AudioGoalEnv("replica_like", dynamic=True, pitch_range=(0.6, 1.6))
+    factors = []
+    for seed in range(6):
+        obs_plain, _ = plain.reset(seed=seed)
+        obs, _ = pitched.reset(seed=seed)
+        obs_again, _ = again.reset(seed=seed)
+        assert pitched.episode == plain.episode  # the same episode: start, source, sound
+        assert 0.6 <= pitched.pitch <= 1.6 and pitched.pitch == round(pitched.pitch, 2)
+        assert again.pitch == pitched.pitch and (obs["spectrogram"] == obs_again["spectrogram"]).all()
+        assert (obs["depth"] == obs_plain["depth"]).all()
+        assert pitched.pitch == 1.0 or (obs["spectrogram"] != obs_plain["spectrogram"]).any()
+        factors.append(pitched.pitch)
+        for _ in range(8):  # the source moves as it does without the augmentation
+            plain.primitive_step(MOVE_FORWARD)
+            pitched.primitive_step(MOVE_FORWARD)
+            assert pitched.source.node == plain.source.node
+    assert len(set(factors)) > 3
+    assert plain.pitch == 1.0
+
+
+@pytest.mark.parametrize("value", [0.5, (0.1, 1.0), (1.5, 1.2), (1.0, 5.0), ("a", 1.0)])
+def test_a_bad_pitch_range_names_the_field(value):
+    with pytest.raises((ValueError, TypeError), match="pitch_range"):
+        AudioGoalEnv("replica_like", pitch_range=value)

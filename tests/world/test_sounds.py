@@ -327,3 +327,19 @@ def test_from_path_reads_a_folder_once_per_process(wav_folder):
     assert SoundBank.from_path(str(wav_folder)) is a and len(a) == 9
     with pytest.raises(ValueError, match="is not a folder of wav files"):
         SoundBank.from_path(wav_folder / "missing")
+
+
+def test_a_pitched_clip_scales_every_frequency_and_keeps_length_and_level():
+    bank = SoundBank.default()
+    clip = bank.get("piano_01", 16000)
+    spectrum_peak = lambda x: np.argmax(np.abs(np.fft.rfft(x)))  # noqa: E731 (bins of 1 Hz)
+    for factor in (0.5, 1.5, 2.0):
+        pitched = bank.pitched("piano_01", 16000, factor)
+        assert pitched.shape == clip.shape and pitched.dtype == np.float32 and not pitched.flags.writeable
+        assert np.sqrt(np.mean(np.square(pitched))) == pytest.approx(np.sqrt(np.mean(np.square(clip))), rel=1e-3)
+        assert spectrum_peak(pitched) == pytest.approx(factor * spectrum_peak(clip), abs=2)
+    assert bank.pitched("piano_01", 16000, 1.0) is clip
+    assert bank.pitched("piano_01", 16000, 1.499) is bank.pitched("piano_01", 16000, 1.5)  # two decimals
+    for bad in (0.1, 5.0, True, "2"):
+        with pytest.raises(ValueError, match="pitch factor"):
+            bank.pitched("piano_01", 16000, bad)
