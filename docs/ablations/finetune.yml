@@ -134,6 +134,22 @@ runs:
     timesteps: 120000
     label: DAV-Nav (small) + PPO, value head started, critic first, 120k steps, cloning term decaying
     hyperparams: {value_warmup_lr: 0.001, value_warmup: 30, cloning_coef: lin_1.0}
+  ft-cloning-decay-pitch:  # ft-cloning-decay with each training episode's sound played 0.6x to
+    model: davnav        # 1.6x as fast (env pitch_range: every frequency scaled), against the
+    task: dynamic        # unheard classes' limit (probe unheard-limit); evaluated as it is
+    start_from: clone
+    timesteps: 120000
+    label: DAV-Nav (small) + PPO, cloning term decaying, sounds pitched 0.6-1.6x
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30, cloning_coef: lin_1.0}
+    env_kwargs: {pitch_range: [0.6, 1.6]}
+  clone-pitch:           # the clone with the oracle's demonstrations heard at 0.6x to 1.6x pitch
+    model: davnav
+    task: dynamic
+    timesteps: 0
+    label: DAV-Nav (small), sounds pitched 0.6-1.6x
+    against: clone
+    cloning: {decisions: 40000, epochs: 12}
+    env_kwargs: {pitch_range: [0.6, 1.6]}
   dagger-ppo:            # PPO on top of DAgger: dagger's policy fine-tuned as the 120k probe
     model: davnav
     task: dynamic
