@@ -345,3 +345,36 @@ def test_the_fine_tuned_row_is_judged_against_its_cloned_start_on_the_same_episo
     _fixture_summaries(tmp_path / "small", plan, successes=successes, path_scale={"davnav-dynamic-ppo": 1.02})
     text = learning.write_report(plan, tmp_path / "small", tmp_path / "small.md").read_text()
     assert "it does not clear the bar" in text.split("## What improving on the cloned agent bought")[1]
+
+
+def test_the_unheard_classes_are_reported_one_by_one_and_the_static_sr_in_the_dynamic_class_shares(tmp_path):
+    plan = _plan(tmp_path, """\
+final_episodes: 40
+seeds: [0]
+runs:
+  davnav-dynamic: {model: davnav, task: dynamic}
+  davnav-static: {model: davnav, task: static}
+""")
+    _fixture_summaries(tmp_path / "kept", plan, successes={
+        "davnav-dynamic": {"heard": 40, "unheard": 30}, "davnav-static": {"heard": 40, "unheard": 10}})
+    # Unheard: every bell episode succeeds, no bird episode does; the dynamic set holds 30 bells
+    # and 10 birds, the static set 10 and 30: SR 75 and 25 as tested, the same agent in both.
+    for name, bells in (("davnav-dynamic", 30), ("davnav-static", 10)):
+        path = tmp_path / "kept" / name / "seed0" / "evaluation" / "episodes.json"
+        rows = json.loads(path.read_text())
+        for row in rows:
+            row["env_id"] = "DynamicAudioGoal-v0" if name.endswith("dynamic") else "AudioGoal-v0"
+            row["sound"] = "speech_01" if row["sounds"] == "heard" else (
+                "bell_02" if row["episode_id"] < bells else "bird_03")
+        path.write_text(json.dumps(rows))
+    text = learning.write_report(plan, tmp_path / "kept", tmp_path / "results.md").read_text()
+    section = text.split("## Unheard sounds, class by class")[1]
+    assert "dynamic task, unheard sounds, clean audio, by class** (episodes per seed: bell 30, bird 10)" in section
+    assert "static task, unheard sounds, clean audio, by class** (episodes per seed: bell 10, bird 30)" in section
+    rows = [line for line in section.splitlines() if line.startswith("| DAV-Nav (small) |")]
+    assert len(rows) == 2 and all(row.startswith("| DAV-Nav (small) | 100.0 [") for row in rows)
+    assert all(row.endswith("| 0.0 [0.0, 0.0] |") and "| 0.0 [0.0, " in row for row in rows)  # bird: SR, path
+    matched = next(line for line in section.splitlines() if line.startswith("- DAV-Nav (small): static SR"))
+    assert "static SR 25.0 as tested, 75.0 [75.0, 75.0] with the dynamic set's class shares (bell 75 %, bird 25 %)" \
+        in matched
+    assert "dynamic SR 75.0 [" in matched and "the gap +0.0 [" in matched

@@ -45,7 +45,13 @@ import numpy as np
 
 from sb3_davnav.common.errors import InputError, first_line
 from sb3_davnav.common.files import write_text_atomic
-from sb3_davnav.common.statistics import difference_interval, format_interval, paired_difference_interval
+from sb3_davnav.common.statistics import (
+    difference_interval,
+    format_interval,
+    metric_interval,
+    paired_difference_interval,
+    seed_bootstrap_means,
+)
 from sb3_davnav.common.threads import set_threads, worker_count
 from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.evaluation import (
@@ -598,6 +604,80 @@ def _gaps(results: Sequence[EvaluationResult]) -> list[str]:
     return lines
 
 
+def _class_groups(result: EvaluationResult, sound_class_of) -> dict[str, list[list[dict]]]:
+    """A result's episodes by the class of their sound: class -> per-seed lists of records."""
+    seeds = result.seed_records or {0: result.records}
+    classes = sorted({sound_class_of(r["sound"]) for r in result.records})
+    return {c: [[r for r in recs if sound_class_of(r["sound"]) == c] for _, recs in sorted(seeds.items())]
+            for c in classes}
+
+
+def _by_class(results: Sequence[EvaluationResult]) -> list[str]:
+    """The unheard sounds class by class (clean audio): each model's SR and SPL/DSPL per class
+    with their intervals and episode counts; and, for a model on both tasks of a scene family,
+    its static SR with the static episodes' classes weighted as the dynamic set's (the two
+    fixed sets draw the unheard classes in different shares), against its dynamic SR."""
+    from sb3_davnav.world.sound_synthesis import sound_class
+
+    chosen = [r for r in results if r.condition.sounds == "unheard" and r.condition.scenario == "clean"
+              and r.agent not in ("random", "oracle") and r.records and all("sound" in x for x in r.records)]
+    lines: list[str] = []
+    for scenes in sorted({r.env.scenes for r in chosen}, key=lambda f: f != "replica_like"):
+        for task in ("dynamic", "static"):
+            rows = [r for r in chosen if (r.env.scenes, r.env.task) == (scenes, task)]
+            if not rows:
+                continue
+            primary = primary_metric(task)
+            groups = {r.label: _class_groups(r, sound_class) for r in rows}
+            classes = sorted({c for g in groups.values() for c in g})
+            counts = {c: len(next(g[c] for g in groups.values() if c in g)[0]) for c in classes}
+            head = " | ".join(f"{c} SR | {c} {primary.upper()}" for c in classes)
+            lines += [f"**{scenes}, {task} task, unheard sounds, clean audio, by class** (episodes per seed: "
+                      + ", ".join(f"{c} {counts[c]}" for c in classes) + ")", "",
+                      f"| Model | {head} |", "|:--|" + "--:|" * (2 * len(classes))]
+            for r in rows:
+                cells = []
+                for c in classes:
+                    per_seed = groups[r.label].get(c)
+                    if not per_seed:
+                        cells += ["-", "-"]
+                        continue
+                    for key in ("success", primary):
+                        values = [[float(x[key]) for x in recs] for recs in per_seed]
+                        mean = float(np.mean([np.mean(v) for v in values if v]))
+                        cells.append(format_interval(mean, metric_interval(key, values)))
+                lines.append(f"| {r.label} | " + " | ".join(cells) + " |")
+            lines.append("")
+        static = {r.label: r for r in chosen if (r.env.scenes, r.env.task) == (scenes, "static")}
+        dynamic = {r.label: r for r in chosen if (r.env.scenes, r.env.task) == (scenes, "dynamic")}
+        matched = []
+        for label in [name for name in dynamic if name in static]:
+            dyn, sta = _class_groups(dynamic[label], sound_class), _class_groups(static[label], sound_class)
+            if set(dyn) != set(sta):
+                continue
+            total = sum(len(recs) for per_seed in dyn.values() for recs in per_seed)
+            weights = {c: sum(len(recs) for recs in dyn[c]) / total for c in dyn}
+            draws = sum(weights[c] * seed_bootstrap_means([[float(x["success"]) for x in recs] for recs in sta[c]],
+                                                          seed=k) for k, c in enumerate(sorted(sta)))
+            weighted = sum(weights[c] * float(np.mean([np.mean([x["success"] for x in recs]) for recs in sta[c]]))
+                           for c in sta)
+            dyn_draws = seed_bootstrap_means(dynamic[label].per_seed("success"), seed=99)
+            gap = dynamic[label].summary["success"] - weighted
+            gap_bounds = np.percentile(dyn_draws - draws, [2.5, 97.5])
+            matched.append(
+                f"- {label}: static SR {format_interval(static[label].summary['success'])} as tested, "
+                f"{format_interval(weighted, tuple(np.percentile(draws, [2.5, 97.5])))} with the dynamic set's "
+                f"class shares ({', '.join(f'{c} {100 * w:.0f} %' for c, w in sorted(weights.items()))}); dynamic "
+                f"SR {format_interval(dynamic[label].summary['success'], dynamic[label].intervals['success'])}; the "
+                f"gap {100 * gap:+.1f} [{100 * gap_bounds[0]:+.1f}, {100 * gap_bounds[1]:+.1f}] points")
+        if matched:
+            lines += [f"**{scenes}: the static task's unheard SR with the dynamic set's class shares** "
+                      "(each class's SR over the seeds, the static set's episodes of a class weighted by that "
+                      "class's share of the dynamic set; intervals: seeds and episodes resampled within each "
+                      "class)", "", *matched, ""]
+    return lines
+
+
 def _versus(a: EvaluationResult, b: EvaluationResult, key: str, a_name: str, b_name: str) -> tuple[int, str]:
     """+1 when ``a``'s interval of ``key`` lies above ``b``'s, -1 below, 0 when they overlap;
     and a sentence that says which, with the figures."""
@@ -992,6 +1072,11 @@ def write_report(
             lines += ["How far each model is from the thesis's figure for the same model on the dataset its scene "
                       "family stands in for (percentage points), and what the audio bought:", "", *gaps, ""]
         lines += [_gap_text(agreements), ""]
+        by_class = _by_class(results)
+        if by_class:
+            lines += ["## Unheard sounds, class by class", "",
+                      "Which unheard classes the models miss: the test set's unheard episodes split by the class "
+                      "of their sound (clean audio; the mean over seeds, [95 % interval]).", "", *by_class]
     else:
         tuned_labels = [r.label for run in plan.runs.values() if run.start_from for r in run_results.get(run.name, [])]
         choices = _choices(results, tuned_labels)
