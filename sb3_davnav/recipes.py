@@ -100,8 +100,12 @@ RECIPES: dict[str, Recipe] = {
             "batch_size": 256,
             "n_epochs": 4,
             "ent_coef": 0.01,
-            "cloning_coef": 1.0,
-            "value_warmup": 5,
+            # The fine-tuning that led on validation (docs/ablations/finetune.md): the value
+            # head learns alone for 30 updates at 1e-3, and the cloning term decays from 1.0
+            # to 0 over the run (imitation early, the task's reward alone at the end).
+            "cloning_coef": "lin_1.0",
+            "value_warmup": 30,
+            "value_warmup_lr": 1e-3,
         },
         env_kwargs={"oracle_actions": True},
         extractor_kwargs={"audio_normalization": "none", "audio_encoder": "spectrum", "mask_features": False},

@@ -198,6 +198,7 @@ def _objective(cfg: TuneConfig, log_dir: Path, start: Path | None, trial: Any) -
     run = _run_config(cfg, cfg.seed + trial.number, cfg.timesteps, None if start is None else str(start))
     if start is None:  # from scratch: the recipe's value warm-up follows a cloning; its cloning term stays
         run.hyperparams.pop("value_warmup", None)
+        run.hyperparams.pop("value_warmup_lr", None)
     sampled = sample_hyperparams(trial, run.n_envs, cfg.max_n_steps)
     run.hyperparams.update(sampled)
     trial.set_user_attr("hyperparams", dict(run.hyperparams))  # what it trained with: a zoo file's entries

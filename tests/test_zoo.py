@@ -78,7 +78,7 @@ def test_zoo_files_hold_the_thesis_settings_or_the_cpu_recipe(path):
             assert len(names) == 2
             continue
         cpu = RECIPES["cpu"]  # the small files follow the recipe (less DAVNavPPO's own terms)
-        ppo = {k: v for k, v in cpu.hyperparams.items() if k not in ("cloning_coef", "value_warmup")}
+        ppo = {k: v for k, v in cpu.hyperparams.items() if k not in ("cloning_coef", "value_warmup", "value_warmup_lr")}
         # Floats must be floats (PyYAML reads a bare 1e-4 as a string).
         assert isinstance(hp["learning_rate"], float) and {k: hp[k] for k in ppo} == ppo and hp["n_envs"] == cpu.n_envs
         assert hp["n_timesteps"] == cpu.timesteps and hp["env_kwargs"]["oracle_actions"] is True

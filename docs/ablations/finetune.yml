@@ -27,6 +27,7 @@ runs:
     task: dynamic
     start_from: clone
     timesteps: 40000
+    hyperparams: {cloning_coef: 1.0, value_warmup: 5, value_warmup_lr: null}
     label: DAV-Nav (small) + PPO, the recipe's
   ft-critic:             # a critic-only phase of 30 updates (15k steps) before the actor moves
     model: davnav
@@ -34,35 +35,35 @@ runs:
     start_from: clone
     timesteps: 40000
     label: DAV-Nav (small) + PPO, critic first
-    hyperparams: {value_warmup: 30}
+    hyperparams: {value_warmup: 30, cloning_coef: 1.0, value_warmup_lr: null}
   ft-critic-warmup:      # ... and the actor's step rising over the next 30 updates (PIRLNav)
     model: davnav
     task: dynamic
     start_from: clone
     timesteps: 40000
     label: DAV-Nav (small) + PPO, critic first, actor warm-up
-    hyperparams: {value_warmup: 30, actor_warmup: 30}
+    hyperparams: {value_warmup: 30, actor_warmup: 30, cloning_coef: 1.0, value_warmup_lr: null}
   ft-no-entropy:         # no entropy bonus: it pulls the cloned policy's sharp choices apart
     model: davnav
     task: dynamic
     start_from: clone
     timesteps: 40000
     label: DAV-Nav (small) + PPO, no entropy bonus
-    hyperparams: {ent_coef: 0.0}
+    hyperparams: {ent_coef: 0.0, cloning_coef: 1.0, value_warmup: 5, value_warmup_lr: null}
   ft-no-cloning-term:    # PPO on the task's reward alone
     model: davnav
     task: dynamic
     start_from: clone
     timesteps: 40000
     label: DAV-Nav (small) + PPO, no cloning term
-    hyperparams: {cloning_coef: 0.0}
+    hyperparams: {cloning_coef: 0.0, value_warmup: 5, value_warmup_lr: null}
   ft-target-kl:          # a KL limit per update (SB3's target_kl)
     model: davnav
     task: dynamic
     start_from: clone
     timesteps: 40000
     label: DAV-Nav (small) + PPO, target_kl 0.01
-    hyperparams: {target_kl: 0.01}
+    hyperparams: {target_kl: 0.01, cloning_coef: 1.0, value_warmup: 5, value_warmup_lr: null}
   dagger:                # the alternative to PPO: DAgger, a second round of 40k decisions where
     model: davnav        # the cloned learner acts and the oracle labels, then cloning on all 80k
     task: dynamic
@@ -89,28 +90,28 @@ runs:
     start_from: clone
     timesteps: 40000
     label: DAV-Nav (small) + PPO, value head started
-    hyperparams: {value_warmup_lr: 0.001}
+    hyperparams: {value_warmup_lr: 0.001, cloning_coef: 1.0, value_warmup: 5}
   ft-value-start-critic30:   # ... and 30 critic-only updates
     model: davnav
     task: dynamic
     start_from: clone
     timesteps: 40000
     label: DAV-Nav (small) + PPO, value head started, critic first
-    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30, cloning_coef: 1.0}
   ft-value-start-no-cloning-term:   # ... PPO on the reward alone, with that critic
     model: davnav
     task: dynamic
     start_from: clone
     timesteps: 40000
     label: DAV-Nav (small) + PPO, value head started, no cloning term
-    hyperparams: {value_warmup_lr: 0.001, cloning_coef: 0.0}
+    hyperparams: {value_warmup_lr: 0.001, cloning_coef: 0.0, value_warmup: 5}
   ft-value-start-critic30-120k:   # ... three times as long (the benchmark's davnav-dynamic-ppo)
     model: davnav
     task: dynamic
     start_from: clone
     timesteps: 120000
     label: DAV-Nav (small) + PPO, value head started, critic first, 120k steps
-    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30, cloning_coef: 1.0}
   # Next (not run yet): against ft-value-start-critic30-120k, one change each.
   ft-slack:              # the reward's time term five times the thesis's (-0.05 per primitive step)
     model: davnav
@@ -118,7 +119,7 @@ runs:
     start_from: clone
     timesteps: 120000
     label: DAV-Nav (small) + PPO, value head started, critic first, 120k steps, slack -0.05
-    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30, cloning_coef: 1.0}
     env_kwargs: {slack_reward: -0.05}
   ft-long:               # three times as long again (360k steps, about 36 min on one core)
     model: davnav
@@ -126,7 +127,7 @@ runs:
     start_from: clone
     timesteps: 360000
     label: DAV-Nav (small) + PPO, value head started, critic first, 360k steps
-    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30, cloning_coef: 1.0}
   ft-cloning-decay:      # the cloning term decaying linearly from 1.0 to 0 over the 120k steps
     model: davnav        # (rl-zoo's lin_1.0): imitation early, the task's reward alone at the end
     task: dynamic
@@ -156,7 +157,7 @@ runs:
     start_from: dagger
     timesteps: 120000
     label: DAV-Nav (small), DAgger (2 rounds) + PPO, 120k steps
-    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30}
+    hyperparams: {value_warmup_lr: 0.001, value_warmup: 30, cloning_coef: 1.0}
   dagger-ppo-decay:      # PPO with the decaying cloning term on top of DAgger
     model: davnav
     task: dynamic

@@ -85,7 +85,7 @@ runs:
     start_from: davnav-dynamic   # term; the settings that led on validation (docs/ablations/finetune.md)
     timesteps: 120000
     label: DAV-Nav (small) + PPO
-    hyperparams: {value_warmup: 30, value_warmup_lr: 0.001}
+    hyperparams: {value_warmup: 30, value_warmup_lr: 0.001, cloning_coef: 1.0}
 
   davnav-dynamic-ppo-decay:    # the same with the cloning term decaying linearly from 1.0 to 0 over
     model: davnav                # the 120k steps (rl-zoo's lin_1.0), which led on validation
