@@ -19,6 +19,26 @@ def test_the_cpu_recipe_is_the_default():
     assert quick.recipe == "cpu" and quick.timesteps == 0 and quick.eval_freq == 0
 
 
+def test_the_cpu_recipes_ppo_is_the_validated_fine_tuning_and_builds_as_given():
+    from sb3_davnav.algorithms import DAVNavPPO
+    from sb3_davnav.model_kinds import env_config_for
+
+    cpu = recipe("cpu")
+    assert cpu.hyperparams["cloning_coef"] == "lin_1.0"  # as a zoo file writes it
+    assert cpu.hyperparams["value_warmup"] == 30 and cpu.hyperparams["value_warmup_lr"] == 1e-3
+    kwargs = cpu.ppo_kwargs()
+    assert callable(kwargs["cloning_coef"]) and kwargs["cloning_coef"](1.0) == 1.0
+    assert kwargs["cloning_coef"](0.25) == pytest.approx(0.25)  # decaying to 0 at the end of the run
+    assert {k: v for k, v in kwargs.items() if k != "cloning_coef"} == {
+        k: v for k, v in cpu.hyperparams.items() if k != "cloning_coef"}
+    venv = env_config_for("davnav", "dynamic", map_size=32, **cpu.env_kwargs).make_vec(2, seed=0)
+    try:
+        model = DAVNavPPO("DAVNavPolicy", venv, policy_kwargs={"profile": "small"}, **kwargs)
+        assert model.clones_oracle and model.value_warmup == 30
+    finally:
+        venv.close()
+
+
 @pytest.mark.parametrize("model, entropy", [("davnav", 0.02), ("avwan", 0.02), ("avnav", 0.2)])
 def test_the_thesis_recipe_is_the_thesis_settings(model, entropy):
     cfg = train_config(model, recipe="thesis")
