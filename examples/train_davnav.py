@@ -3,7 +3,7 @@ shortest-path oracle, then (optionally) fine-tune with PPO; watch it with
 ``tensorboard --logdir runs/example`` (cloning/ curves, then nav/ and eval/ of the PPO phase).
 
     python examples/train_davnav.py                     # 20,000 decisions, no PPO: ~6 min on 2 cores
-    python examples/train_davnav.py --timesteps 20000   # then 20,000 PPO steps (~7 min more)
+    python examples/train_davnav.py --timesteps 120000  # then 120,000 PPO steps (~14 min more)
     python examples/train_davnav.py --decisions 200 --epochs 1 --timesteps 64 --n-steps 16 --map-size 32 \\
         --max-episode-steps 8 --eval-freq 32 --eval-episodes 1   # a try in seconds (the test suite's run)
 
@@ -52,7 +52,7 @@ if __name__ == "__main__":
                            eval_episodes=args.eval_episodes, close_env=args.timesteps == 0)
     print(f"cloned: agreement with the oracle {summary['agreement']:.2f} in {summary['seconds'] / 60:.1f} min")
 
-    # 2. Optionally fine-tune with PPO (the recipe's: a cloning term keeps it near the oracle).
+    # 2. Optionally fine-tune with PPO (the recipe's: the critic first, then a cloning term that decays to 0).
     evaluator = None
     if args.timesteps:
         evaluator = NavigationEvalCallback(eval_freq=args.eval_freq, n_eval_episodes=args.eval_episodes, env_config=env)
