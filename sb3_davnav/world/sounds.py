@@ -391,7 +391,9 @@ class SoundBank:
     def pitched(self, name: str, sample_rate: int, factor: float) -> np.ndarray:
         """:meth:`get`'s clip played ``factor`` times faster: every frequency scaled by
         ``factor`` (and every duration by ``1 / factor``), a second at ``sample_rate`` Hz, the
-        clip looped when it got shorter, at the RMS of the clip it comes from. ``factor`` is
+        clip looped when it got shorter; when it got longer, the loudest second of it (as a
+        loop: a slowed clip whose sound all lay late in it is never silent), at the RMS of
+        the clip it comes from. ``factor`` is
         read to two decimals (0.25 to 4.0); 1.0 is :meth:`get`'s clip. A training
         augmentation: the env's ``pitch_range`` draws one factor per episode."""
         if isinstance(factor, bool) or not isinstance(factor, (int, float, np.integer, np.floating)) \
@@ -408,9 +410,14 @@ class SoundBank:
             return out
         # Resampled to 1 / factor of its samples, then read at the same rate: faster and higher.
         faster = scipy.signal.resample_poly(clip.astype(np.float64), ratio.denominator, ratio.numerator)
-        if len(faster) < len(clip):
-            faster = np.tile(faster, -(-len(clip) // len(faster)))
-        faster = faster[: len(clip)]
+        n = len(clip)
+        if len(faster) < n:
+            faster = np.tile(faster, -(-n // len(faster)))[:n]
+        elif len(faster) > n:  # the second of the loop with the most energy
+            looped = np.concatenate([faster, faster[:n]])
+            energy = np.concatenate([[0.0], np.cumsum(np.square(looped))])
+            start = int(np.argmax(energy[n: n + len(faster)] - energy[: len(faster)]))
+            faster = looped[start: start + n]
         rms = float(np.sqrt(np.mean(np.square(clip, dtype=np.float64))))
         out = _normalise(faster, f"{name} at pitch x{float(ratio):.2f}") * (rms / TARGET_RMS)
         out = out.astype(np.float32)

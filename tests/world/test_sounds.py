@@ -343,3 +343,14 @@ def test_a_pitched_clip_scales_every_frequency_and_keeps_length_and_level():
     for bad in (0.1, 5.0, True, "2"):
         with pytest.raises(ValueError, match="pitch factor"):
             bank.pitched("piano_01", 16000, bad)
+
+
+def test_a_slowed_clip_whose_sound_lies_late_is_its_loudest_second_not_silence(tmp_path):
+    rate = 16000
+    late = np.zeros(rate)
+    late[-rate // 5:] = np.sin(2 * np.pi * 440 * np.arange(rate // 5) / rate)  # sound in the last 0.2 s only
+    scipy.io.wavfile.write(tmp_path / "late.wav", rate, late.astype(np.float32))
+    bank = SoundBank.from_folder(tmp_path, split_file=None)
+    slowed = bank.pitched("late", rate, 0.5)  # two seconds long: its first second would be silent
+    assert np.sqrt(np.mean(np.square(slowed))) == pytest.approx(TARGET_RMS, rel=1e-3)
+    assert np.count_nonzero(np.abs(slowed) > 0.01) > rate // 4  # the slowed tone, 0.4 s of it
