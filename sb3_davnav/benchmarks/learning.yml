@@ -116,6 +116,14 @@ runs:
     timesteps: 120000
     label: DAV-Nav (small), DAgger + PPO, cloning term decaying
     hyperparams: {value_warmup: 30, value_warmup_lr: 0.001, cloning_coef: lin_1.0}
+  davnav-static-dagger-ppo-decay:  # the dynamic task's best recipe on the static task, to compare
+    model: davnav                # the two tasks' SR under one recipe (static DAgger's policy
+    task: static                 # fine-tuned as davnav-dynamic-dagger-ppo-decay)
+    start_from: davnav-static-dagger
+    against: davnav-static
+    timesteps: 120000
+    label: DAV-Nav (small), DAgger + PPO, cloning term decaying
+    hyperparams: {value_warmup: 30, value_warmup_lr: 0.001, cloning_coef: lin_1.0}
   davnav-static-dagger-horizon:  # DAgger with the learner's episodes handed to the oracle after 40
     model: davnav                # decisions, which led on validation (docs/ablations/static_stop.md:
     task: static                 # SPL +6.9 / +1.0 against cloning, DAgger without it +3.0 / -2.9)
