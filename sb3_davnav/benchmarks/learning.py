@@ -25,7 +25,11 @@ episodes), the audio-ablated DAV-Nav and the baselines beside them; a table of t
 seed's figures, behaviour-cloning decisions, PPO steps, wall time, steps per second, the
 command); the thesis's tables for each scene family; what the benchmark says (does DAV-Nav
 beat AV-WaN and AV-Nav on unheard sounds, is the heard/unheard gap the thesis's), from the
-intervals; and the learning curves as PNG beside it (``results/``).
+intervals; the unheard sounds class by class (which classes each model misses, and each
+model's static SR with the dynamic test set's class shares, the two sets drawing the classes
+in different shares); what improving on the cloned agent bought (each fine-tuned or DAgger
+run paired with the run it is judged against); and the learning curves as PNG beside it
+(``results/``).
 """
 
 from __future__ import annotations
