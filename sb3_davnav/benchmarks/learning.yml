@@ -153,14 +153,14 @@ runs:
     model: davnav
     task: dynamic
     scenes: mp3d_like
-    seeds: [0]
+    seeds: [0, 1, 2]
     timesteps: 0
     cloning: {decisions: 50000, epochs: 12}
   davnav-static-mp3d:
     model: davnav
     task: static
     scenes: mp3d_like
-    seeds: [0]
+    seeds: [0, 1, 2]
     timesteps: 0
     cloning: {decisions: 50000, epochs: 12}
   avwan-dynamic-mp3d:
