@@ -87,9 +87,14 @@ class Recipe:
     def ppo_kwargs(self) -> dict[str, Any]:
         """``hyperparams`` as :class:`~sb3_davnav.algorithms.DAVNavPPO`'s arguments: rl-zoo's
         ``lin_<x>`` strings turned into linear schedules (``DAVNavPPO(..., **r.ppo_kwargs())``)."""
-        from sb3_davnav.zoo import SCHEDULED_KEYS, schedule
+        from sb3_davnav.algorithms import linear_schedule
 
-        return {k: (schedule(v, k) if k in SCHEDULED_KEYS else v) for k, v in self.hyperparams.items()}
+        def made(value: Any) -> Any:
+            if isinstance(value, str) and value.startswith("lin_"):
+                return linear_schedule(float(value[len("lin_"):]))
+            return value
+
+        return {k: made(v) for k, v in self.hyperparams.items()}
 
 
 RECIPES: dict[str, Recipe] = {

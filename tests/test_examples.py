@@ -73,7 +73,7 @@ def test_the_readme_s_python_lines_clone_then_fine_tune(tmp_path):
     readme = (EXAMPLES.parent / "README.md").read_text()
     block = readme.split("From Python, as the cpu recipe trains")[1].split("```python\n")[1].split("```")[0]
     shrunk = block.replace('{"decisions": 20_000, "epochs": 12}', '{"decisions": 60, "epochs": 1}')
-    shrunk = shrunk.replace("model.learn(20_000)", "model.learn(64)").replace("map_size=64", "map_size=32")
+    shrunk = shrunk.replace("model.learn(120_000)", "model.learn(64)").replace("map_size=64", "map_size=32")
     assert shrunk.count("60") and "learn(64)" in shrunk  # the block still has the lines this test shrinks
     script = tmp_path / "readme.py"
     script.write_text(shrunk + "\nprint('timesteps', model.num_timesteps)\n")
