@@ -41,7 +41,7 @@ import json
 import shlex
 import shutil
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,6 +50,7 @@ import numpy as np
 from sb3_davnav.common.errors import InputError, first_line
 from sb3_davnav.common.files import write_text_atomic
 from sb3_davnav.common.statistics import (
+    CONFIDENCE,
     difference_interval,
     format_interval,
     metric_interval,
@@ -608,7 +609,7 @@ def _gaps(results: Sequence[EvaluationResult]) -> list[str]:
     return lines
 
 
-def _class_groups(result: EvaluationResult, sound_class_of) -> dict[str, list[list[dict]]]:
+def _class_groups(result: EvaluationResult, sound_class_of: Callable[[str], str]) -> dict[str, list[list[dict]]]:
     """A result's episodes by the class of their sound: class -> per-seed lists of records."""
     seeds = result.seed_records or {0: result.records}
     classes = sorted({sound_class_of(r["sound"]) for r in result.records})
@@ -667,10 +668,11 @@ def _by_class(results: Sequence[EvaluationResult]) -> list[str]:
                            for c in sta)
             dyn_draws = seed_bootstrap_means(dynamic[label].per_seed("success"), seed=99)
             gap = dynamic[label].summary["success"] - weighted
-            gap_bounds = np.percentile(dyn_draws - draws, [2.5, 97.5])
+            tails = [100 * (1 - CONFIDENCE) / 2, 100 * (1 + CONFIDENCE) / 2]
+            gap_bounds = np.percentile(dyn_draws - draws, tails)
             matched.append(
                 f"- {label}: static SR {format_interval(static[label].summary['success'])} as tested, "
-                f"{format_interval(weighted, tuple(np.percentile(draws, [2.5, 97.5])))} with the dynamic set's "
+                f"{format_interval(weighted, tuple(np.percentile(draws, tails)))} with the dynamic set's "
                 f"class shares ({', '.join(f'{c} {100 * w:.0f} %' for c, w in sorted(weights.items()))}); dynamic "
                 f"SR {format_interval(dynamic[label].summary['success'], dynamic[label].intervals['success'])}; the "
                 f"gap {100 * gap:+.1f} [{100 * gap_bounds[0]:+.1f}, {100 * gap_bounds[1]:+.1f}] points")
