@@ -167,14 +167,14 @@ runs:
     model: avwan
     task: dynamic
     scenes: mp3d_like
-    seeds: [0]
+    seeds: [0, 1, 2]
     timesteps: 0
     cloning: {decisions: 40000, epochs: 12}
   avwan-static-mp3d:
     model: avwan
     task: static
     scenes: mp3d_like
-    seeds: [0]
+    seeds: [0, 1, 2]
     timesteps: 0
     cloning: {decisions: 40000, epochs: 12}
   avnav-dynamic-mp3d:
