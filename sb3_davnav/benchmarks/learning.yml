@@ -181,13 +181,13 @@ runs:
     model: avnav
     task: dynamic
     scenes: mp3d_like
-    seeds: [0]
+    seeds: [0, 1]
     timesteps: 0
     cloning: {decisions: 100000, epochs: 8}
   avnav-static-mp3d:
     model: avnav
     task: static
     scenes: mp3d_like
-    seeds: [0]
+    seeds: [0, 1]
     timesteps: 0
     cloning: {decisions: 100000, epochs: 8}
