@@ -22,6 +22,7 @@ from sb3_davnav.cloning import clone_oracle
 from sb3_davnav.model_files import save_model
 from sb3_davnav.model_kinds import EnvConfig
 from sb3_davnav.recipes import recipe
+from sb3_davnav.zoo import scheduled
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -43,7 +44,7 @@ if __name__ == "__main__":
     torch.set_num_threads(1)  # small models on few cores: one thread is fastest
     venv = env.make_vec(n_envs=cpu.n_envs, seed=0, subprocess=True)
     policy_kwargs = {"profile": "small", "features_extractor_kwargs": dict(cpu.extractor_kwargs), **cpu.policy_kwargs}
-    hyperparams = {**cpu.ppo_kwargs(), "n_steps": args.n_steps, "batch_size": args.n_steps * cpu.n_envs // 2}
+    hyperparams = {**scheduled(cpu.hyperparams), "n_steps": args.n_steps, "batch_size": args.n_steps * cpu.n_envs // 2}
     model = DAVNavPPO("DAVNavPolicy", venv, policy_kwargs=policy_kwargs, tensorboard_log=args.output, seed=0,
                       **hyperparams)
 

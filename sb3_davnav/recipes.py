@@ -10,8 +10,8 @@ two CPU cores). What each piece of ``cpu`` is, and what it bought in the ablatio
 ``docs/learning.md``.
 
     from sb3_davnav.recipes import recipe
-    recipe("cpu").hyperparams["learning_rate"]       # as a zoo file has it ("lin_1.0"...)
-    DAVNavPPO("DAVNavPolicy", venv, **recipe("cpu").ppo_kwargs())  # schedules made
+    recipe("cpu").hyperparams["learning_rate"]  # as a zoo file has them ("lin_1.0"...):
+    DAVNavPPO("DAVNavPolicy", venv, **sb3_davnav.zoo.scheduled(recipe("cpu").hyperparams))
 """
 
 from __future__ import annotations
@@ -83,18 +83,6 @@ class Recipe:
     n_envs: int = 5
     thesis_entropy: bool = True  # take each model kind's own entropy coefficient (0.2 AV-Nav)
     timesteps: int = 7_500_000  # PPO steps when the run does not say (the thesis: 10k updates x 150 x 5)
-
-    def ppo_kwargs(self) -> dict[str, Any]:
-        """``hyperparams`` as :class:`~sb3_davnav.algorithms.DAVNavPPO`'s arguments: rl-zoo's
-        ``lin_<x>`` strings turned into linear schedules (``DAVNavPPO(..., **r.ppo_kwargs())``)."""
-        from sb3_davnav.algorithms import linear_schedule
-
-        def made(value: Any) -> Any:
-            if isinstance(value, str) and value.startswith("lin_"):
-                return linear_schedule(float(value[len("lin_"):]))
-            return value
-
-        return {k: made(v) for k, v in self.hyperparams.items()}
 
 
 RECIPES: dict[str, Recipe] = {

@@ -38,7 +38,7 @@ from sb3_davnav.model_files import (
 )
 from sb3_davnav.model_kinds import SOUNDS, Condition
 from sb3_davnav.run_config import TrainConfig
-from sb3_davnav.zoo import SCHEDULED_KEYS, class_name, normalize_kwargs, schedule
+from sb3_davnav.zoo import class_name, normalize_kwargs, scheduled
 
 if TYPE_CHECKING:
     from sb3_contrib import RecurrentPPO
@@ -89,7 +89,7 @@ def build_model(cfg: TrainConfig, env: VecEnv, tb_dir: Path, trust: bool = False
 
     resolved = cfg.resolve(trust)
     policy, policy_kwargs = resolved.policy, resolved.policy_kwargs
-    hyperparams = {k: (schedule(v, k) if k in SCHEDULED_KEYS else v) for k, v in cfg.hyperparams.items()}
+    hyperparams = scheduled(cfg.hyperparams)
     import inspect
 
     default_steps = inspect.signature(DAVNavPPO.__init__).parameters["n_steps"].default

@@ -28,6 +28,7 @@ import numbers
 import os
 import sys
 from collections import OrderedDict
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -54,6 +55,7 @@ __all__ = [
     "import_dotted",
     "check_hyperparams",
     "schedule",
+    "scheduled",
     "SCHEDULED_KEYS",
     "wrapper_from_spec",
     "read_run_config",
@@ -545,6 +547,13 @@ def check_hyperparams(hyperparams: dict, where: str) -> None:
         raise InputError(
             f"{where}: unknown hyperparameter(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}"
         )
+
+
+def scheduled(hyperparams: Mapping[str, Any]) -> dict[str, Any]:
+    """``hyperparams`` as DAVNavPPO's arguments: each of :data:`SCHEDULED_KEYS` given as
+    rl-zoo's ``lin_<x>`` made a schedule (:func:`schedule`), the rest as they are; e.g.
+    ``DAVNavPPO("DAVNavPolicy", venv, **scheduled(recipe("cpu").hyperparams))``."""
+    return {k: (schedule(v, k) if k in SCHEDULED_KEYS else v) for k, v in hyperparams.items()}
 
 
 def schedule(value: Any, key: str) -> Any:

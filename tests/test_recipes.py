@@ -22,11 +22,12 @@ def test_the_cpu_recipe_is_the_default():
 def test_the_cpu_recipes_ppo_is_the_validated_fine_tuning_and_builds_as_given():
     from sb3_davnav.algorithms import DAVNavPPO
     from sb3_davnav.model_kinds import env_config_for
+    from sb3_davnav.zoo import scheduled
 
     cpu = recipe("cpu")
     assert cpu.hyperparams["cloning_coef"] == "lin_1.0"  # as a zoo file writes it
     assert cpu.hyperparams["value_warmup"] == 30 and cpu.hyperparams["value_warmup_lr"] == 1e-3
-    kwargs = cpu.ppo_kwargs()
+    kwargs = scheduled(cpu.hyperparams)
     assert callable(kwargs["cloning_coef"]) and kwargs["cloning_coef"](1.0) == 1.0
     assert kwargs["cloning_coef"](0.25) == pytest.approx(0.25)  # decaying to 0 at the end of the run
     assert {k: v for k, v in kwargs.items() if k != "cloning_coef"} == {

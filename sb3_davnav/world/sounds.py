@@ -393,9 +393,9 @@ class SoundBank:
         ``factor`` (and every duration by ``1 / factor``), a second at ``sample_rate`` Hz, the
         clip looped when it got shorter; when it got longer, the loudest second of it (as a
         loop: a slowed clip whose sound all lay late in it is never silent), at the RMS of
-        the clip it comes from. ``factor`` is
-        read to two decimals (0.25 to 4.0); 1.0 is :meth:`get`'s clip. A training
-        augmentation: the env's ``pitch_range`` draws one factor per episode."""
+        the clip it comes from. ``factor`` is read to two decimals (0.25 to 4.0); 1.0 is
+        :meth:`get`'s clip. A training augmentation: the env's ``pitch_range`` draws one
+        factor per episode."""
         if isinstance(factor, bool) or not isinstance(factor, (int, float, np.integer, np.floating)) \
                 or not PITCH_FACTORS[0] <= float(factor) <= PITCH_FACTORS[1]:
             raise ValueError(f"pitch factor must be a number from {PITCH_FACTORS[0]} to {PITCH_FACTORS[1]}, "
