@@ -628,12 +628,15 @@ def _by_class(results: Sequence[EvaluationResult]) -> list[str]:
               and r.agent not in ("random", "oracle") and r.records and all("sound" in x for x in r.records)]
     lines: list[str] = []
     for scenes in sorted({r.env.scenes for r in chosen}, key=lambda f: f != "replica_like"):
+        by_task: dict[str, dict[str, EvaluationResult]] = {}
+        class_groups: dict[str, dict[str, dict[str, list[list[dict]]]]] = {}
         for task in ("dynamic", "static"):
             rows = [r for r in chosen if (r.env.scenes, r.env.task) == (scenes, task)]
             if not rows:
                 continue
             primary = primary_metric(task)
-            groups = {r.label: _class_groups(r, sound_class) for r in rows}
+            by_task[task] = {r.label: r for r in rows}
+            groups = class_groups[task] = {r.label: _class_groups(r, sound_class) for r in rows}
             classes = sorted({c for g in groups.values() for c in g})
             counts = {c: len(next(g[c] for g in groups.values() if c in g)[0]) for c in classes}
             head = " | ".join(f"{c} SR | {c} {primary.upper()}" for c in classes)
@@ -653,11 +656,10 @@ def _by_class(results: Sequence[EvaluationResult]) -> list[str]:
                         cells.append(format_interval(mean, metric_interval(key, values)))
                 lines.append(f"| {r.label} | " + " | ".join(cells) + " |")
             lines.append("")
-        static = {r.label: r for r in chosen if (r.env.scenes, r.env.task) == (scenes, "static")}
-        dynamic = {r.label: r for r in chosen if (r.env.scenes, r.env.task) == (scenes, "dynamic")}
+        static, dynamic = by_task.get("static", {}), by_task.get("dynamic", {})
         matched = []
         for label in [name for name in dynamic if name in static]:
-            dyn, sta = _class_groups(dynamic[label], sound_class), _class_groups(static[label], sound_class)
+            dyn, sta = class_groups["dynamic"][label], class_groups["static"][label]
             if set(dyn) != set(sta):
                 continue
             total = sum(len(recs) for per_seed in dyn.values() for recs in per_seed)

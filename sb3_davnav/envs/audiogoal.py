@@ -70,12 +70,17 @@ SOUND_SPLITS = ("heard", "val", "unheard")
 SPECTROGRAM_HIGH = 30.0  # log1p magnitudes stay far below this
 
 
+def _check_pair(name: str, value: Any, what: str = "") -> None:
+    """Raise :class:`InputTypeError` unless ``value`` is a pair (not a string)."""
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
+        raise InputTypeError(f"{name} must be a pair (low, high){what}, got {value!r}")
+
+
 def _check_start_hops(value: Any) -> tuple[int, int | None]:
     """``(low, high)`` with ``MIN_START_HOPS <= low``, high None or ``>= low``."""
     if value is None:
         return (MIN_START_HOPS, None)
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
-        raise InputTypeError(f"start_hops must be a pair (low, high), got {value!r}")
+    _check_pair("start_hops", value)
     low = check_int("start_hops low", value[0], 1)
     high = None if value[1] is None else check_int("start_hops high (None for no bound)", value[1], low)
     return low, high
@@ -85,8 +90,7 @@ def _check_pitch_range(value: Any) -> tuple[float, float] | None:
     """``(low, high)`` pitch factors within :data:`PITCH_FACTORS`, ``low <= high``; None off."""
     if value is None:
         return None
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
-        raise InputTypeError(f"pitch_range must be a pair (low, high) of pitch factors, got {value!r}")
+    _check_pair("pitch_range", value, " of pitch factors")
     low = check_number("pitch_range low", value[0], PITCH_FACTORS[0], PITCH_FACTORS[1])
     high = check_number("pitch_range high", value[1], low, PITCH_FACTORS[1])
     return (low, high) if (low, high) != (1.0, 1.0) else None
