@@ -14,8 +14,8 @@ from torch import nn
 
 import sb3_davnav  # noqa: F401
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
-from sb3_davnav.model_kinds import Condition, EnvConfig
+from sb3_davnav.envs.kinds import Condition, EnvConfig
+from sb3_davnav.evaluation.evaluate import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.policies import DAVNavExtractor, GRUPolicy
 
 

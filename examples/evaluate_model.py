@@ -9,9 +9,9 @@ train``'s): its final model, as rl-zoo's enjoy loads.
 import argparse
 from pathlib import Path
 
-from sb3_davnav.evaluation import AgentSpec, evaluate, markdown_tables, write_results
-from sb3_davnav.model_files import read_env_config, resolve_model_path
-from sb3_davnav.model_kinds import Condition
+from sb3_davnav.envs.kinds import Condition
+from sb3_davnav.evaluation.evaluate import AgentSpec, evaluate, markdown_tables, write_results
+from sb3_davnav.formats.model_files import read_env_config, resolve_model_path
 
 if __name__ == "__main__":  # evaluate() starts worker processes: keep the guard
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

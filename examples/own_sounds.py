@@ -18,9 +18,9 @@ import torch
 
 import sb3_davnav  # noqa: F401
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.evaluation import AgentSpec, evaluate, markdown_tables
-from sb3_davnav.model_files import save_model
-from sb3_davnav.model_kinds import Condition, EnvConfig
+from sb3_davnav.envs.kinds import Condition, EnvConfig
+from sb3_davnav.evaluation.evaluate import AgentSpec, evaluate, markdown_tables
+from sb3_davnav.formats.model_files import save_model
 from sb3_davnav.world.sounds import SoundBank
 
 

@@ -17,12 +17,12 @@ import torch
 
 import sb3_davnav  # noqa: F401  (registers AudioGoal-v0 and DynamicAudioGoal-v0)
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.callbacks import NavigationEvalCallback, NavigationMetricsCallback
-from sb3_davnav.cloning import clone_oracle
-from sb3_davnav.model_files import save_model
-from sb3_davnav.model_kinds import EnvConfig
-from sb3_davnav.recipes import recipe
-from sb3_davnav.zoo import scheduled
+from sb3_davnav.envs.kinds import EnvConfig
+from sb3_davnav.evaluation.callbacks import NavigationEvalCallback, NavigationMetricsCallback
+from sb3_davnav.formats.model_files import save_model
+from sb3_davnav.formats.zoo import scheduled
+from sb3_davnav.training.dagger import clone_oracle
+from sb3_davnav.training.recipes import recipe
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

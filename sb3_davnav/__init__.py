@@ -8,12 +8,11 @@ Importing the package registers the Gymnasium ids ``AudioGoal-v0`` and
 
 from typing import TYPE_CHECKING, Any
 
+from sb3_davnav.common.versions import __version__
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource, load_scene
 from sb3_davnav.envs import AudioGoalEnv, make_audiogoal, register_envs
 from sb3_davnav.world.scene import Scene
-
-__version__ = "0.1.0"
 
 register_envs()
 
@@ -28,30 +27,30 @@ _LAZY = {
     "AVWaNExtractor": "sb3_davnav.policies",
     "DAVNavExtractor": "sb3_davnav.policies",
     "DAVNavPPO": "sb3_davnav.algorithms",
-    "NavigationMetricsCallback": "sb3_davnav.callbacks",
-    "NavigationEvalCallback": "sb3_davnav.callbacks",
-    "UpdateCheckpointCallback": "sb3_davnav.callbacks",
-    "NavigationProgressCallback": "sb3_davnav.callbacks",
-    "StartDistanceCurriculum": "sb3_davnav.callbacks",
-    "CloneOracleCallback": "sb3_davnav.callbacks",
-    "HParamsCallback": "sb3_davnav.callbacks",
-    "EnvConfig": "sb3_davnav.model_kinds",
-    "Condition": "sb3_davnav.model_kinds",
-    "env_config_for": "sb3_davnav.model_kinds",
-    "AgentSpec": "sb3_davnav.evaluation",
-    "evaluate": "sb3_davnav.evaluation",
-    "markdown_tables": "sb3_davnav.evaluation",
-    "write_results": "sb3_davnav.evaluation",
-    "save_model": "sb3_davnav.model_files",
-    "load_model": "sb3_davnav.model_files",
-    "read_env_config": "sb3_davnav.model_files",
+    "NavigationMetricsCallback": "sb3_davnav.evaluation.callbacks",
+    "NavigationEvalCallback": "sb3_davnav.evaluation.callbacks",
+    "UpdateCheckpointCallback": "sb3_davnav.evaluation.callbacks",
+    "NavigationProgressCallback": "sb3_davnav.evaluation.callbacks",
+    "StartDistanceCurriculum": "sb3_davnav.evaluation.callbacks",
+    "CloneOracleCallback": "sb3_davnav.training.dagger",
+    "HParamsCallback": "sb3_davnav.evaluation.callbacks",
+    "EnvConfig": "sb3_davnav.envs.kinds",
+    "Condition": "sb3_davnav.envs.kinds",
+    "env_config_for": "sb3_davnav.envs.kinds",
+    "AgentSpec": "sb3_davnav.evaluation.evaluate",
+    "evaluate": "sb3_davnav.evaluation.evaluate",
+    "markdown_tables": "sb3_davnav.evaluation.evaluate",
+    "write_results": "sb3_davnav.evaluation.evaluate",
+    "save_model": "sb3_davnav.formats.model_files",
+    "load_model": "sb3_davnav.formats.model_files",
+    "read_env_config": "sb3_davnav.formats.model_files",
     "SoundBank": "sb3_davnav.world.sounds",
 }
 
 if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs (not run)
     from sb3_davnav.algorithms import DAVNavPPO
-    from sb3_davnav.callbacks import (
-        CloneOracleCallback,
+    from sb3_davnav.envs.kinds import Condition, EnvConfig, env_config_for
+    from sb3_davnav.evaluation.callbacks import (
         HParamsCallback,
         NavigationEvalCallback,
         NavigationMetricsCallback,
@@ -59,9 +58,8 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs (not ru
         StartDistanceCurriculum,
         UpdateCheckpointCallback,
     )
-    from sb3_davnav.evaluation import AgentSpec, evaluate, markdown_tables, write_results
-    from sb3_davnav.model_files import load_model, read_env_config, save_model
-    from sb3_davnav.model_kinds import Condition, EnvConfig, env_config_for
+    from sb3_davnav.evaluation.evaluate import AgentSpec, evaluate, markdown_tables, write_results
+    from sb3_davnav.formats.model_files import load_model, read_env_config, save_model
     from sb3_davnav.policies import (
         AVNavExtractor,
         AVNavPolicy,
@@ -71,6 +69,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs (not ru
         DAVNavPolicy,
         GRUPolicy,
     )
+    from sb3_davnav.training.dagger import CloneOracleCallback
     from sb3_davnav.world.sounds import SoundBank
 
 

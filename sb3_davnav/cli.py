@@ -4,8 +4,8 @@ Subcommands, each defined the same way (``_add_<name>`` adds its parser, ``_cmd_
 runs it): ``scenes`` (list families and splits, draw a scene), ``bench`` (speed figures,
 the learning benchmark), ``soak`` (a leak check), ``train``, ``evaluate``, ``record``,
 ``quickstart`` (the README's main job) and ``tune`` (an Optuna sweep). Each one turns its
-flags into the library's own calls (:mod:`sb3_davnav.train`, :mod:`sb3_davnav.evaluation`,
-:mod:`sb3_davnav.record`, :mod:`sb3_davnav.tune`). The flags take their help and
+flags into the library's own calls (:mod:`sb3_davnav.training.run`, :mod:`sb3_davnav.evaluation.evaluate`,
+:mod:`sb3_davnav.evaluation.videos`, :mod:`sb3_davnav.training.tune`). The flags take their help and
 defaults from the config dataclasses' fields (:func:`add_field_option`): every default is
 written once, in the library; an option left out passes None on, and the dataclass fills
 its own default in.
@@ -29,12 +29,9 @@ from sb3_davnav.common.errors import DAVNavError, InputError
 from sb3_davnav.common.files import check_writable
 from sb3_davnav.common.threads import set_threads, worker_count
 from sb3_davnav.common.validation import MAX_SEED, check_choice, check_device, check_int
-from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
-from sb3_davnav.model_files import check_model_fits_env, load_model, read_env_config, resolve_model_path
-from sb3_davnav.model_kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
-from sb3_davnav.recipes import RECIPES
-from sb3_davnav.recipes import recipe as get_recipe
-from sb3_davnav.record import (
+from sb3_davnav.envs.kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
+from sb3_davnav.evaluation.evaluate import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
+from sb3_davnav.evaluation.videos import (
     DEFAULT_EPISODES,
     DEFAULT_FPS,
     OUTCOMES,
@@ -42,8 +39,11 @@ from sb3_davnav.record import (
     default_output,
     record_episodes,
 )
-from sb3_davnav.run_config import QuickstartConfig, TrainChoice, TrainConfig, train_config, train_config_from_zoo
-from sb3_davnav.train import (
+from sb3_davnav.formats.model_files import check_model_fits_env, load_model, read_env_config, resolve_model_path
+from sb3_davnav.training.config import QuickstartConfig, TrainChoice, TrainConfig, train_config, train_config_from_zoo
+from sb3_davnav.training.recipes import RECIPES
+from sb3_davnav.training.recipes import recipe as get_recipe
+from sb3_davnav.training.run import (
     RESUME_OVERRIDES,
     default_log_dir,
     env_processes,
@@ -549,13 +549,13 @@ def _add_quickstart(sub: Any) -> None:
 
 
 def _cmd_tune(args: argparse.Namespace) -> int:
-    from sb3_davnav import tune
+    from sb3_davnav.training import tune
 
     return tune.run_from_args(args)
 
 
 def _add_tune(sub: Any) -> None:
-    from sb3_davnav import tune
+    from sb3_davnav.training import tune
 
     p = sub.add_parser(
         "tune",

@@ -107,7 +107,7 @@ def scene_cache(tmp_path, monkeypatch):
 
 # ---------------------------------------------------------------------------- training
 def _tiny_run(**settings: Any):
-    from sb3_davnav.run_config import train_config
+    from sb3_davnav.training.config import train_config
 
     base = dict(
         map_size=32, max_episode_steps=6, timesteps=150, n_envs=1, vec_env="dummy", eval_freq=0,
@@ -128,7 +128,7 @@ def tiny_run() -> Callable[..., Any]:
 @pytest.fixture(scope="session")
 def tiny_model(tmp_path_factory):
     """A DAV-Nav model file trained for one rollout (with its env in the file)."""
-    from sb3_davnav.train import run_training
+    from sb3_davnav.training.run import run_training
 
     log_dir = tmp_path_factory.mktemp("tiny_run")
     result = run_training(_tiny_run(), log_dir, progress=False)
@@ -147,7 +147,7 @@ def tiny_zoo_run(tmp_path_factory):
     import yaml
 
     from sb3_davnav.algorithms import DAVNavPPO
-    from sb3_davnav.model_kinds import env_config_for
+    from sb3_davnav.envs.kinds import env_config_for
 
     logs = tmp_path_factory.mktemp("logs")
     env_kwargs = {"action_space": "waypoints", "maps": ["geometric"], "map_size": 24, "scenes": "replica_like"}

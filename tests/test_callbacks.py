@@ -13,14 +13,14 @@ import torch
 
 import sb3_davnav  # noqa: F401
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.callbacks import (
+from sb3_davnav.evaluation.callbacks import (
     NAV_METRICS,
     NavigationEvalCallback,
     NavigationMetricsCallback,
     UpdateCheckpointCallback,
     latest_checkpoint,
 )
-from sb3_davnav.evaluation import (
+from sb3_davnav.evaluation.evaluate import (
     Condition,
     EnvConfig,
     ModelAgent,
@@ -239,7 +239,7 @@ def _events(run_dir):
 
 @pytest.mark.slow
 def test_a_run_writes_its_hparams_and_gives_every_tag_one_step_unit(tmp_path, tiny_run):
-    from sb3_davnav.train import run_training
+    from sb3_davnav.training.run import run_training
 
     cfg = tiny_run(timesteps=32, eval_freq=16, eval_episodes=1,
                    cloning={"decisions": 24, "epochs": 2, "eval_every": 1})

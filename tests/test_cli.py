@@ -16,7 +16,7 @@ from PIL import Image
 from sb3_davnav import cli
 from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.cli import main
-from sb3_davnav.model_files import read_metadata
+from sb3_davnav.formats.model_files import read_metadata
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -210,7 +210,7 @@ def test_the_installed_command_exits_2_without_a_traceback(tmp_path):
 
 def test_options_take_their_defaults_from_the_config_dataclasses_and_a_given_zero_counts(capsys):
     from sb3_davnav.cli import _RUN_FLAGS, _given, build_parser
-    from sb3_davnav.run_config import TrainConfig
+    from sb3_davnav.training.config import TrainConfig
 
     args = build_parser().parse_args(["train", "--final-episodes", "0", "--eval-freq", "0", "--timesteps", "5"])
     assert _given(args, _RUN_FLAGS) == {"timesteps": 5, "eval_freq": 0, "final_episodes": 0}
@@ -240,8 +240,8 @@ def test_a_failed_video_write_is_an_error_and_leaves_no_file(tmp_path, monkeypat
 
     from sb3_davnav.common.errors import InputError
     from sb3_davnav.common.files import partial_files
-    from sb3_davnav.evaluation import AgentSpec, Condition, env_config_for
-    from sb3_davnav.record import record_episodes
+    from sb3_davnav.evaluation.evaluate import AgentSpec, Condition, env_config_for
+    from sb3_davnav.evaluation.videos import record_episodes
 
     def disk_full(*args, **kwargs):
         raise OSError(28, "No space left on device")
@@ -280,8 +280,8 @@ def test_train_clone_flags_set_the_recipes_cloning_dagger_rounds_included(capsys
 
 def test_record_picks_episodes_by_id_and_by_outcome(tmp_path, capsys):
     from sb3_davnav.common.errors import InputError
-    from sb3_davnav.evaluation import AgentSpec, Condition, env_config_for
-    from sb3_davnav.record import record_episodes
+    from sb3_davnav.evaluation.evaluate import AgentSpec, Condition, env_config_for
+    from sb3_davnav.evaluation.videos import record_episodes
 
     short = env_config_for("davnav", map_size=32, max_episode_steps=2)  # random fails in two decisions
     _, records = record_episodes(AgentSpec("random", short), Condition(), 2, tmp_path / "a.gif", progress=False,

@@ -9,7 +9,7 @@ import json
 import pytest
 
 import sb3_davnav  # noqa: F401
-from sb3_davnav.evaluation import (
+from sb3_davnav.evaluation.evaluate import (
     AgentSpec,
     Condition,
     EnvConfig,

@@ -35,7 +35,7 @@ def test_train_then_evaluate_a_saved_model(tmp_path):
                "--eval-freq", "32", "--eval-episodes", "1")
     model = tmp_path / "runs" / "example" / "davnav.zip"
     assert model.is_file() and "last evaluation" in out and "cloned: agreement with the oracle" in out
-    from sb3_davnav.model_files import load_model
+    from sb3_davnav.formats.model_files import load_model
 
     assert load_model(model).num_timesteps == 128  # --timesteps 96: 2 rollouts of the recipe's 4 envs x 16 steps
     assert list((tmp_path / "runs" / "example").glob("DAVNavPPO_*/events.out.tfevents.*"))

@@ -13,9 +13,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_davnav.cli import main
 from sb3_davnav.common.errors import InputError
-from sb3_davnav.run_config import TrainConfig, train_config_from_zoo
-from sb3_davnav.train import resumed_config
-from sb3_davnav.zoo import parse_zoo_value, resolve_policy_kwargs
+from sb3_davnav.formats.zoo import parse_zoo_value, resolve_policy_kwargs
+from sb3_davnav.training.config import TrainConfig, train_config_from_zoo
+from sb3_davnav.training.run import resumed_config
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -178,7 +178,7 @@ def _model_data(path: Path) -> dict:
 def test_a_model_zip_whose_entry_inflates_past_the_cap_is_refused_unread(tmp_path, tiny_model):
     import tracemalloc
 
-    from sb3_davnav.model_files import MAX_JSON_ENTRY_BYTES, load_model, read_metadata
+    from sb3_davnav.formats.model_files import MAX_JSON_ENTRY_BYTES, load_model, read_metadata
 
     bomb = b" " * (MAX_JSON_ENTRY_BYTES + 1024)  # 64 MiB of JSON whitespace deflate to about 64 kB
     path = _rewrite_zip(tiny_model, tmp_path / "bomb.zip", {"data": bomb}, compress=True)
@@ -197,7 +197,7 @@ def test_a_model_zip_whose_entry_inflates_past_the_cap_is_refused_unread(tmp_pat
 
 
 def test_a_model_file_whose_policy_kwargs_build_gigabytes_is_refused_before_building(tmp_path, tiny_model):
-    from sb3_davnav.model_files import load_model
+    from sb3_davnav.formats.model_files import load_model
 
     data = _model_data(tiny_model)
     assert isinstance(data["policy_kwargs"], dict)  # plain JSON: SB3 builds what it says
@@ -209,7 +209,7 @@ def test_a_model_file_whose_policy_kwargs_build_gigabytes_is_refused_before_buil
 
 
 def test_a_model_file_whose_n_steps_the_memory_cannot_hold_is_refused_for_training(tmp_path, tiny_model):
-    from sb3_davnav.model_files import load_model
+    from sb3_davnav.formats.model_files import load_model
 
     data = _model_data(tiny_model)
     data["n_steps"] = 10**12
@@ -220,7 +220,7 @@ def test_a_model_file_whose_n_steps_the_memory_cannot_hold_is_refused_for_traini
 
 
 def test_a_run_whose_n_steps_the_memory_cannot_hold_is_one_line(tmp_path, tiny_run):
-    from sb3_davnav.train import run_training
+    from sb3_davnav.training.run import run_training
 
     cfg = tiny_run()
     cfg.hyperparams["n_steps"] = 10**12
@@ -243,7 +243,7 @@ def test_a_run_whose_n_steps_the_memory_cannot_hold_is_one_line(tmp_path, tiny_r
      r"array state of shape \(1073741824,\) and dtype float64 \(8,589,934,592 bytes\) from 0 bytes"),
 ])
 def test_a_small_pickle_cannot_make_a_large_array(tmp_path, payload, match):
-    from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
+    from sb3_davnav.safety.unpickler import load_pickle_restricted
 
     path = tmp_path / "graph.pkl"
     path.write_bytes(payload)
@@ -256,7 +256,7 @@ def test_numpy_s_own_pickles_still_load(tmp_path):
 
     import numpy as np
 
-    from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
+    from sb3_davnav.safety.unpickler import load_pickle_restricted
 
     data = {"objects": np.array([1, "a", None], dtype=object), "empty": np.zeros((0, 3)),
             "record": np.zeros(2, dtype=[("x", "f4"), ("y", "i8", (2,))]), "scalar": np.int16(-3),
@@ -370,9 +370,9 @@ def test_a_crafted_cache_file_with_a_recomputed_checksum_is_checked_and_rebuilt(
 # ---------------------------------------------------------------------------- 23.3: counts
 def test_counts_the_machine_cannot_hold_are_refused_in_one_line(tmp_path, tiny_run, capsys):
     from sb3_davnav.common.threads import max_processes, set_threads, worker_count
-    from sb3_davnav.evaluation import AgentSpec
-    from sb3_davnav.model_kinds import Condition, env_config_for
-    from sb3_davnav.record import record_episodes
+    from sb3_davnav.envs.kinds import Condition, env_config_for
+    from sb3_davnav.evaluation.evaluate import AgentSpec
+    from sb3_davnav.evaluation.videos import record_episodes
 
     limit = max_processes()
     with pytest.raises(InputError, match=rf"n_envs must be an integer in \[1, {limit}\], got 10000"):
@@ -410,7 +410,7 @@ def _one_line(capsys, argv: list[str], message: str) -> None:
 def test_a_log_dir_that_cannot_be_written_is_refused_before_the_setup(tmp_path, tiny_run, capsys):
     import time
 
-    from sb3_davnav.train import run_training
+    from sb3_davnav.training.run import run_training
 
     a_file = tmp_path / "file"
     a_file.write_text("x")
@@ -480,7 +480,7 @@ def test_a_pth_payload_weights_only_refuses_is_one_line(tmp_path, tiny_model, ca
     buffer = io.BytesIO()
     th.save({"weights": th.zeros(1_000_000), "other": _NotATensor()}, buffer)  # as large as the network
     path = _rewrite_zip(tiny_model, tmp_path / "pth.zip", {"policy.pth": buffer.getvalue()})
-    from sb3_davnav.model_files import load_model
+    from sb3_davnav.formats.model_files import load_model
 
     with pytest.raises(InputError, match=r"pth\.zip: its tensors hold objects torch's weights_only loader refuses"):
         load_model(path)
@@ -489,7 +489,7 @@ def test_a_pth_payload_weights_only_refuses_is_one_line(tmp_path, tiny_model, ca
 
 def test_an_rl_zoo_run_config_that_is_a_yaml_list_is_named(tmp_path):
     from sb3_davnav.common.errors import ModelFileError
-    from sb3_davnav.zoo import read_run_config
+    from sb3_davnav.formats.zoo import read_run_config
 
     (tmp_path / "DAVNav-Dynamic-v0").mkdir()
     (tmp_path / "DAVNav-Dynamic-v0" / "config.yml").write_text("- policy\n- env_kwargs\n")
@@ -500,7 +500,7 @@ def test_an_rl_zoo_run_config_that_is_a_yaml_list_is_named(tmp_path):
 def test_a_checkpoint_whose_n_envs_differs_from_run_json_is_one_line(tmp_path, tiny_model):
     import shutil
 
-    from sb3_davnav.train import run_training
+    from sb3_davnav.training.run import run_training
 
     folder = tmp_path / "run"
     shutil.copytree(tiny_model.parent, folder)
@@ -556,7 +556,7 @@ def test_what_would_be_ignored_is_refused_naming_the_field(capsys):
 
 
 def test_a_time_limit_that_is_not_positive_is_refused_before_training(tmp_path, capsys):
-    from sb3_davnav.model_kinds import EnvConfig
+    from sb3_davnav.envs.kinds import EnvConfig
 
     with pytest.raises(InputError, match=r"max_episode_steps must be an integer >= 1, got -1"):
         EnvConfig("DAVNav-Dynamic-v0", {"max_episode_steps": -1})
@@ -592,7 +592,7 @@ def test_a_plan_file_that_is_not_utf8_is_one_line(tmp_path, capsys):
 
 def test_evaluate_from_python_refuses_more_workers_than_the_machine_can_hold():
     from sb3_davnav.common.threads import max_processes
-    from sb3_davnav.evaluation import evaluate
+    from sb3_davnav.evaluation.evaluate import evaluate
 
     with pytest.raises(InputError, match="workers"):
         evaluate([], [], workers=max_processes() + 1)

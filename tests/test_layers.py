@@ -16,7 +16,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "sb3_davnav"
 # Lowest first. A module belongs to the last (longest) prefix that names it.
 LAYERS: list[tuple[str, ...]] = [
     ("sb3_davnav.common", "sb3_davnav.common.errors"),
-    ("sb3_davnav.common.validation",),
+    ("sb3_davnav.common.validation", "sb3_davnav.common.versions"),
     (
         "sb3_davnav.common.files",
         "sb3_davnav.common.caching",
@@ -26,6 +26,7 @@ LAYERS: list[tuple[str, ...]] = [
         "sb3_davnav.common.synthetic",
     ),
     ("sb3_davnav.world",),
+    ("sb3_davnav.safety",),
     ("sb3_davnav.datasets",),
     ("sb3_davnav.envs",),
     # The package itself: it registers the envs and exports the names above it lazily
@@ -33,11 +34,9 @@ LAYERS: list[tuple[str, ...]] = [
     ("sb3_davnav",),
     ("sb3_davnav.policies",),
     ("sb3_davnav.algorithms",),
-    ("sb3_davnav.model_kinds", "sb3_davnav.recipes"),
-    ("sb3_davnav.zoo",),
-    ("sb3_davnav.model_files", "sb3_davnav.run_config"),
-    ("sb3_davnav.evaluation", "sb3_davnav.callbacks", "sb3_davnav.cloning"),
-    ("sb3_davnav.train", "sb3_davnav.record", "sb3_davnav.tune"),
+    ("sb3_davnav.formats",),
+    ("sb3_davnav.evaluation",),
+    ("sb3_davnav.training",),
     ("sb3_davnav.benchmarks",),
     ("sb3_davnav.cli", "sb3_davnav.__main__"),
 ]
@@ -136,7 +135,7 @@ def test_there_are_no_import_cycles():
 
 def test_the_layer_test_sees_function_level_imports():
     # evaluation imports model files at module level, the planner only inside functions.
-    assert "sb3_davnav.model_files" in GRAPH["sb3_davnav.evaluation"]
+    assert "sb3_davnav.formats.model_files" in GRAPH["sb3_davnav.evaluation.evaluate"]
     assert "sb3_davnav.envs.wrappers" in GRAPH["sb3_davnav.envs"]
 
 
@@ -174,3 +173,15 @@ def test_type_checkers_see_every_lazily_exported_name():
     for name in sb3_davnav._LAZY:
         module = __import__(sb3_davnav._LAZY[name], fromlist=[name])
         assert getattr(module, name) is getattr(sb3_davnav, name), name
+
+
+def test_the_top_level_is_a_table_of_contents():
+    # The package's face, its command line and subpackages: no loose modules stacked up.
+    loose = sorted(p.name for p in PACKAGE.glob("*.py"))
+    assert loose == ["__init__.py", "__main__.py", "cli.py"], loose
+
+
+def test_no_module_imports_the_package_face():
+    # The face exports lazily from the subpackages; importing it from inside would loop back.
+    importers = sorted(m for m, targets in GRAPH.items() if "sb3_davnav" in targets and m != "sb3_davnav.__main__")
+    assert not importers, importers

@@ -318,7 +318,7 @@ def test_the_fine_tuned_row_is_judged_against_its_cloned_start_on_the_same_episo
     slack = _plan(tmp_path, "runs: {a: {env_kwargs: {slack_reward: -0.05}}}", "slack.yml")
     env = learning.run_config(slack, slack.runs["a"], 0).env
     assert env.kwargs["slack_reward"] == -0.05 and env.kwargs["oracle_actions"] is True  # over the recipe's
-    from sb3_davnav.model_kinds import Condition
+    from sb3_davnav.envs.kinds import Condition
 
     assert "slack_reward" not in env.for_condition(Condition("heard", "clean", "test")).kwargs
     successes = {"davnav-dynamic": {"heard": 30, "unheard": 20}, "davnav-dynamic-ppo": {"heard": 30, "unheard": 20},

@@ -16,7 +16,7 @@ import yaml
 
 import sb3_davnav  # noqa: F401
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.evaluation import (
+from sb3_davnav.evaluation.evaluate import (
     ModelFileError,
     check_model_fits_env,
     env_config_for,
@@ -157,7 +157,7 @@ def test_a_hostile_model_file_is_refused_with_exit_code_2_and_runs_nothing(tmp_p
 
 # ---------------------------------------------------------------------------- run folders
 def test_a_run_folder_gives_the_model_rl_zoo_s_enjoy_loads(tiny_zoo_run):
-    from sb3_davnav.model_files import resolve_model_path
+    from sb3_davnav.formats.model_files import resolve_model_path
 
     path, note = resolve_model_path(tiny_zoo_run)
     assert path == tiny_zoo_run / "AudioGoal-v0.zip" and "as rl-zoo's enjoy loads by default" in note
@@ -171,7 +171,7 @@ def test_a_run_folder_gives_the_model_rl_zoo_s_enjoy_loads(tiny_zoo_run):
 
 
 def test_a_folder_without_a_model_is_not_said_not_to_exist(tmp_path, tiny_zoo_run):
-    from sb3_davnav.model_files import resolve_model_path
+    from sb3_davnav.formats.model_files import resolve_model_path
 
     with pytest.raises(ModelFileError, match="is a folder without a model: expected an rl-zoo run") as error:
         resolve_model_path(tmp_path)

@@ -3,9 +3,9 @@ thesis recipe is the thesis's settings exactly, and neither changes what is eval
 
 import pytest
 
-from sb3_davnav.model_kinds import Condition
-from sb3_davnav.recipes import CLONING_DEFAULTS, RECIPES, recipe
-from sb3_davnav.run_config import QuickstartConfig, TrainChoice, TrainConfig, train_config
+from sb3_davnav.envs.kinds import Condition
+from sb3_davnav.training.config import QuickstartConfig, TrainChoice, TrainConfig, train_config
+from sb3_davnav.training.recipes import CLONING_DEFAULTS, RECIPES, recipe
 
 
 def test_the_cpu_recipe_is_the_default():
@@ -21,8 +21,8 @@ def test_the_cpu_recipe_is_the_default():
 
 def test_the_cpu_recipes_ppo_is_the_validated_fine_tuning_and_builds_as_given():
     from sb3_davnav.algorithms import DAVNavPPO
-    from sb3_davnav.model_kinds import env_config_for
-    from sb3_davnav.zoo import scheduled
+    from sb3_davnav.envs.kinds import env_config_for
+    from sb3_davnav.formats.zoo import scheduled
 
     cpu = recipe("cpu")
     assert cpu.hyperparams["cloning_coef"] == "lin_1.0"  # as a zoo file writes it

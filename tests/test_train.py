@@ -13,9 +13,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 import sb3_davnav  # noqa: F401
 from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.common.errors import InputError
-from sb3_davnav.model_files import read_metadata
-from sb3_davnav.run_config import train_config_from_zoo
-from sb3_davnav.train import run_training
+from sb3_davnav.formats.model_files import read_metadata
+from sb3_davnav.training.config import train_config_from_zoo
+from sb3_davnav.training.run import run_training
 
 pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parent.parent
@@ -162,9 +162,9 @@ def test_a_run_starts_from_another_run_s_policy_without_cloning(tmp_path, tiny_r
     import torch as th
 
     from sb3_davnav.common.errors import ModelFileError
-    from sb3_davnav.model_files import load_model, load_policy_parameters
-    from sb3_davnav.run_config import train_config
-    from sb3_davnav.train import build_model, make_training_env
+    from sb3_davnav.formats.model_files import load_model, load_policy_parameters
+    from sb3_davnav.training.config import train_config
+    from sb3_davnav.training.run import build_model, make_training_env
 
     start = load_model(tiny_model).policy.state_dict()
     cfg = tiny_run(timesteps=4, init_policy=str(tiny_model), cloning={"decisions": 50})

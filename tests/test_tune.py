@@ -14,8 +14,8 @@ import pytest
 
 from sb3_davnav.cli import main
 from sb3_davnav.common.errors import InputError
-from sb3_davnav.tune import TuneConfig, sample_hyperparams, trial_seeded_sampler
-from sb3_davnav.zoo import check_hyperparams
+from sb3_davnav.formats.zoo import check_hyperparams
+from sb3_davnav.training.tune import TuneConfig, sample_hyperparams, trial_seeded_sampler
 
 REPO = Path(__file__).resolve().parent.parent
 

@@ -14,8 +14,8 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_davnav.algorithms import DAVNavPPO
 from sb3_davnav.common.errors import InputError, ModelFileError
+from sb3_davnav.formats.zoo import normalize_kwargs
 from sb3_davnav.policies import DAVNavPolicy
-from sb3_davnav.zoo import normalize_kwargs
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -61,7 +61,7 @@ def test_rl_zoo_s_normalize_entry_is_read_as_rl_zoo_reads_it(tiny):
 
 def _zoo_run(tiny_model: Path, folder: Path) -> Path:
     """``tiny_model`` in an rl-zoo run folder, with VecNormalize statistics of its env."""
-    from sb3_davnav.model_files import read_env_config
+    from sb3_davnav.formats.model_files import read_env_config
 
     env_id = "DAVNav-Small-Dynamic-v0"
     run = folder / "ppo_lstm" / f"{env_id}_1"
@@ -81,8 +81,8 @@ def _zoo_run(tiny_model: Path, folder: Path) -> Path:
 
 @pytest.mark.slow
 def test_evaluation_uses_the_vecnormalize_of_an_rl_zoo_run(tiny_model, tmp_path, monkeypatch):
-    from sb3_davnav.evaluation import AgentSpec, make_agent
-    from sb3_davnav.model_files import read_env_config
+    from sb3_davnav.evaluation.evaluate import AgentSpec, make_agent
+    from sb3_davnav.formats.model_files import read_env_config
 
     model_path = _zoo_run(tiny_model, tmp_path)
     env_cfg, _ = read_env_config(model_path)
@@ -107,7 +107,7 @@ def test_evaluation_uses_the_vecnormalize_of_an_rl_zoo_run(tiny_model, tmp_path,
 
 
 def test_a_vecnormalize_pickle_that_names_other_code_is_refused(tmp_path):
-    from sb3_davnav.model_files import load_obs_normalizer
+    from sb3_davnav.formats.model_files import load_obs_normalizer
 
     env_id = "DAVNav-Small-Dynamic-v0"
     (tmp_path / env_id).mkdir()
@@ -128,16 +128,16 @@ def test_a_vecnormalize_pickle_that_names_other_code_is_refused(tmp_path):
 def test_sb3_davnav_train_accepts_rl_zoo_s_normalize(tmp_path):
     """``normalize: true`` in a zoo file: VecNormalize over every key but the mask; the
     statistics are saved beside each model and read back for its evaluation."""
-    from sb3_davnav.evaluation import AgentSpec, make_agent
-    from sb3_davnav.model_files import read_env_config
-    from sb3_davnav.run_config import train_config_from_zoo
-    from sb3_davnav.train import run_training
+    from sb3_davnav.evaluation.evaluate import AgentSpec, make_agent
+    from sb3_davnav.formats.model_files import read_env_config
+    from sb3_davnav.training.config import train_config_from_zoo
+    from sb3_davnav.training.run import run_training
 
     content = yaml.safe_load((REPO / "zoo_configs" / "davnav_small.yml").read_text())
     hp = content["DAVNav-Small-Dynamic-v0"]
     hp.update(n_timesteps=32, n_steps=16, batch_size=16, normalize=True)
     hp["env_kwargs"].update(map_size=32, max_episode_steps=6)
-    hp["callback"] = [{"sb3_davnav.callbacks.CloneOracleCallback": {"decisions": 20, "epochs": 1}}]
+    hp["callback"] = [{"sb3_davnav.training.dagger.CloneOracleCallback": {"decisions": 20, "epochs": 1}}]
     config = tmp_path / "davnav.yml"
     config.write_text(yaml.safe_dump({"DAVNav-Small-Dynamic-v0": hp}))
     cfg = train_config_from_zoo(config, n_envs=1, vec_env="dummy", eval_freq=0, eval_episodes=1, final_episodes=0,

@@ -49,7 +49,7 @@ def test_there_is_a_file_for_every_model_audio_and_profile():
 
 @pytest.mark.parametrize("path", ZOO_FILES, ids=[p.stem for p in ZOO_FILES])
 def test_zoo_files_hold_the_thesis_settings_or_the_cpu_recipe(path):
-    from sb3_davnav.recipes import RECIPES
+    from sb3_davnav.training.recipes import RECIPES
 
     content = yaml.safe_load(path.read_text())
     assert set(content) == set(_env_ids(path).values())
@@ -67,8 +67,8 @@ def test_zoo_files_hold_the_thesis_settings_or_the_cpu_recipe(path):
         assert hp["vf_coef"] == 0.5 and hp["max_grad_norm"] == 0.5
         assert hp["gamma"] == 0.99 and hp["gae_lambda"] == 0.95
         names = [c if isinstance(c, str) else next(iter(c)) for c in hp["callback"]]
-        assert names[-2] == "sb3_davnav.callbacks.NavigationMetricsCallback"
-        assert names[-1] == "sb3_davnav.callbacks.NavigationEvalCallback"
+        assert names[-2] == "sb3_davnav.evaluation.callbacks.NavigationMetricsCallback"
+        assert names[-1] == "sb3_davnav.evaluation.callbacks.NavigationEvalCallback"
         if not small:  # FACTS section 2
             assert hp["policy_kwargs"] == "dict(profile='full')"
             assert hp["n_steps"] == 150 and hp["n_envs"] == 5 and hp["batch_size"] == 150 * 5
@@ -85,7 +85,7 @@ def test_zoo_files_hold_the_thesis_settings_or_the_cpu_recipe(path):
         extractor = ", ".join(f"{k}={v!r}" for k, v in cpu.extractor_kwargs.items())
         expected = f"dict(profile='small', ortho_init=False, features_extractor_kwargs=dict({extractor}))"
         assert hp["policy_kwargs"] == expected
-        assert names[0] == "sb3_davnav.callbacks.CloneOracleCallback"
+        assert names[0] == "sb3_davnav.training.dagger.CloneOracleCallback"
         oracle = hp["callback"][0][names[0]]
         assert {k: oracle[k] for k in ("decisions", "epochs", "eval_every")} == {
             k: cpu.cloning[k] for k in ("decisions", "epochs", "eval_every")
@@ -116,7 +116,7 @@ def test_each_entry_s_env_id_alone_builds_its_model_s_env(path):
 def test_a_model_env_id_builds_the_spaces_of_its_kwargs():
     import gymnasium as gym
 
-    from sb3_davnav.model_kinds import EnvConfig, env_config_for
+    from sb3_davnav.envs.kinds import EnvConfig, env_config_for
 
     by_id = gym.make("AVWaN-Small-Dynamic-v0")
     by_kwargs = env_config_for("avwan", "dynamic", map_size=64).make()
@@ -141,10 +141,10 @@ def _tiny_copy(path: Path, folder: Path) -> Path:
         if "map_size" in hp["env_kwargs"]:
             hp["env_kwargs"]["map_size"] = 32
         evaluation = {"eval_freq": 16, "n_eval_episodes": 1, "verbose": 0}
-        hp["callback"][-1] = {"sb3_davnav.callbacks.NavigationEvalCallback": evaluation}
+        hp["callback"][-1] = {"sb3_davnav.evaluation.callbacks.NavigationEvalCallback": evaluation}
         first = hp["callback"][0]
-        if isinstance(first, dict) and "sb3_davnav.callbacks.CloneOracleCallback" in first:
-            first["sb3_davnav.callbacks.CloneOracleCallback"] = {
+        if isinstance(first, dict) and "sb3_davnav.training.dagger.CloneOracleCallback" in first:
+            first["sb3_davnav.training.dagger.CloneOracleCallback"] = {
                 "decisions": 20, "epochs": 1, "eval_episodes": 1, "verbose": 0,
             }
     out = folder / path.name
@@ -276,8 +276,8 @@ def _with_own_sounds(config: Path, wav_folder: Path) -> Path:
 
 
 def test_a_zoo_file_names_a_folder_of_own_sounds(tmp_path, wav_folder):
-    from sb3_davnav.model_kinds import Condition
-    from sb3_davnav.run_config import train_config_from_zoo
+    from sb3_davnav.envs.kinds import Condition
+    from sb3_davnav.training.config import train_config_from_zoo
 
     config = _with_own_sounds(_tiny_copy(REPO / "zoo_configs" / "davnav_small.yml", tmp_path), wav_folder)
     run = train_config_from_zoo(config, "dynamic")

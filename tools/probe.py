@@ -71,14 +71,14 @@ def main() -> None:
     parser.add_argument("--tag", default="")
     args = parser.parse_args()
     from sb3_davnav.common.threads import set_threads
-    from sb3_davnav.run_config import train_config
-    from sb3_davnav.train import run_training
+    from sb3_davnav.training.config import train_config
+    from sb3_davnav.training.run import run_training
 
     spec = PROBES[args.name]
     callbacks = []
     if "curriculum" in spec:
         c = spec["curriculum"]
-        callbacks.append({"sb3_davnav.callbacks.StartDistanceCurriculum": {
+        callbacks.append({"sb3_davnav.evaluation.callbacks.StartDistanceCurriculum": {
             "full_at_step": int(c["full_fraction"] * args.timesteps), "start_max_hops": c["start_max_hops"],
             "min_hops": c.get("min_hops", 4)}})
     cfg = train_config("davnav", args.task, "replica_like", profile="small", timesteps=args.timesteps,

@@ -28,8 +28,8 @@ AVNav-Dynamic-v0: &avnav
   gae_lambda: 0.95
   normalize_advantage: true
   callback:
-    - sb3_davnav.callbacks.NavigationMetricsCallback
-    - sb3_davnav.callbacks.NavigationEvalCallback:
+    - sb3_davnav.evaluation.callbacks.NavigationMetricsCallback
+    - sb3_davnav.evaluation.callbacks.NavigationEvalCallback:
         eval_freq: 50000
         n_eval_episodes: 20
 

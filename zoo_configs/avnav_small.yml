@@ -32,13 +32,13 @@ AVNav-Small-Dynamic-v0: &avnav
   gae_lambda: 0.95
   normalize_advantage: true
   callback:
-    - sb3_davnav.callbacks.CloneOracleCallback:
+    - sb3_davnav.training.dagger.CloneOracleCallback:
         decisions: 20000
         epochs: 12
         eval_every: 4
         eval_episodes: 10
-    - sb3_davnav.callbacks.NavigationMetricsCallback
-    - sb3_davnav.callbacks.NavigationEvalCallback:
+    - sb3_davnav.evaluation.callbacks.NavigationMetricsCallback
+    - sb3_davnav.evaluation.callbacks.NavigationEvalCallback:
         eval_freq: 25000
         n_eval_episodes: 20
 

@@ -28,12 +28,12 @@ DynamicAudioGoal-v0:
   gae_lambda: 0.95
   normalize_advantage: true
   callback:
-  - sb3_davnav.callbacks.CloneOracleCallback:
+  - sb3_davnav.training.dagger.CloneOracleCallback:
       decisions: 20000
       epochs: 12
       eval_every: 0
       eval_episodes: 10
-  - sb3_davnav.callbacks.NavigationMetricsCallback
-  - sb3_davnav.callbacks.NavigationEvalCallback:
+  - sb3_davnav.evaluation.callbacks.NavigationMetricsCallback
+  - sb3_davnav.evaluation.callbacks.NavigationEvalCallback:
       eval_freq: 25000
       n_eval_episodes: 20

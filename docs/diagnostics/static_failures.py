@@ -31,8 +31,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sb3_davnav.evaluation import AgentSpec, evaluate, fixed_episodes, make_agent
-from sb3_davnav.model_kinds import Condition, EnvConfig
+from sb3_davnav.evaluation.evaluate import AgentSpec, evaluate, fixed_episodes, make_agent
+from sb3_davnav.envs.kinds import Condition, EnvConfig
 
 
 def _run(root: Path, run: str, seed: int) -> tuple[Path, EnvConfig]:

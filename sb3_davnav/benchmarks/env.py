@@ -70,8 +70,10 @@ def run(
     import gymnasium as gym
     import torch
 
-    import sb3_davnav  # noqa: F401
+    from sb3_davnav.envs import register_envs
     from sb3_davnav.world.scene import spectrogram_cache_stats
+
+    register_envs()
 
     torch.set_num_threads(1)
     os.environ.setdefault("OMP_NUM_THREADS", "1")

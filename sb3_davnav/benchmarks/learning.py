@@ -59,15 +59,7 @@ from sb3_davnav.common.statistics import (
 )
 from sb3_davnav.common.threads import set_threads, worker_count
 from sb3_davnav.common.validation import check_choice, check_int
-from sb3_davnav.evaluation import (
-    CSV_COLUMNS,
-    AgentSpec,
-    EvaluationResult,
-    evaluate,
-    markdown_tables,
-    write_results,
-)
-from sb3_davnav.model_kinds import (
+from sb3_davnav.envs.kinds import (
     MODEL_KINDS,
     SCENE_FAMILIES,
     SOUNDS,
@@ -78,8 +70,16 @@ from sb3_davnav.model_kinds import (
     env_config_for,
     primary_metric,
 )
-from sb3_davnav.run_config import TrainConfig, train_config
-from sb3_davnav.train import CLONED, env_processes, run_training
+from sb3_davnav.evaluation.evaluate import (
+    CSV_COLUMNS,
+    AgentSpec,
+    EvaluationResult,
+    evaluate,
+    markdown_tables,
+    write_results,
+)
+from sb3_davnav.training.config import TrainConfig, train_config
+from sb3_davnav.training.run import CLONED, env_processes, run_training
 
 __all__ = ["RunPlan", "LearningPlan", "load_plan", "run_plan", "write_report", "main", "DEFAULT_PLAN"]
 

@@ -101,7 +101,9 @@ def _steps(
     ended) after every step."""
     import gymnasium as gym
 
-    import sb3_davnav  # noqa: F401  (registers the env ids)
+    from sb3_davnav.envs import register_envs
+
+    register_envs()
 
     rng = np.random.default_rng(seed)
     for name, (env_id, kwargs) in itertools.cycle(configs.items()):

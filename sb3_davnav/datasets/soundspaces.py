@@ -5,7 +5,7 @@ folder in SoundSpaces' layout, for ``dataset`` ``"replica"`` (0.5 m grid, 44.1 k
 ``"mp3d"`` (1.0 m grid, 16 kHz); each scene is a :class:`SoundSpacesScene`. The layout, its
 frames and heading conventions and the graph reader are in
 :mod:`sb3_davnav.datasets.soundspaces_layout`; ``graph.pkl`` and the observation pickles are
-read with the restricted unpickler of :mod:`sb3_davnav.datasets.safe_pickle`, so a malicious
+read with the restricted unpickler of :mod:`sb3_davnav.safety.unpickler`, so a malicious
 pickle cannot run code. Their public names are importable from here too.
 
 Missing data. A missing, empty or unreadable RIR file is heard as silence, zeros of shape
@@ -36,7 +36,6 @@ from sb3_davnav.common.errors import DataError
 from sb3_davnav.common.validation import check_int, is_int
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.episodes import Episode, load_episodes, read_json_gz
-from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
 from sb3_davnav.datasets.soundspaces_layout import (
     DATASETS,
     DatasetSpec,
@@ -51,6 +50,7 @@ from sb3_davnav.datasets.soundspaces_layout import (
     rir_azimuth_for_heading,
     rotation_for_heading,
 )
+from sb3_davnav.safety.unpickler import load_pickle_restricted
 from sb3_davnav.world.headings import HEADINGS, heading_index
 from sb3_davnav.world.scene import RIR_CACHE_MB_PER_SCENE, Scene
 

@@ -65,7 +65,7 @@ from scipy.sparse.csgraph import connected_components
 
 from sb3_davnav.common.errors import DataError
 from sb3_davnav.common.validation import check_choice, is_int
-from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
+from sb3_davnav.safety.unpickler import load_pickle_restricted
 from sb3_davnav.world.floorplan import FloorPlan, Room
 from sb3_davnav.world.headings import GRID_STEPS, HEADINGS, heading_index
 

@@ -48,7 +48,7 @@ ACTION_SPACES = ("raw", "waypoints", "continuous")
 MAP_KINDS = ("geometric", "acoustic")
 
 # The env kwargs of each thesis model (action space and maps), keyed by the model kind's name
-# (sb3_davnav.model_kinds.MODEL_KINDS reads them from here, so that the registered ids and
+# (sb3_davnav.envs.kinds.MODEL_KINDS reads them from here, so that the registered ids and
 # the model kinds cannot disagree).
 MODEL_ENV_KWARGS: dict[str, dict[str, Any]] = {
     "avnav": {"action_space": "raw"},

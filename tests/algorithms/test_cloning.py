@@ -169,8 +169,8 @@ def test_cloning_lowers_the_cross_entropy_toward_the_oracle_and_restores_the_lea
 
 @pytest.mark.slow
 def test_a_run_clones_once_and_resumes_from_the_cloned_policy(tmp_path, scene_cache):
-    from sb3_davnav.run_config import train_config
-    from sb3_davnav.train import run_training
+    from sb3_davnav.training.config import train_config
+    from sb3_davnav.training.run import run_training
 
     cfg = train_config(
         "davnav",

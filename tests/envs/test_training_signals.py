@@ -6,8 +6,8 @@ augmentation of the target's sound."""
 import pytest
 
 import sb3_davnav  # noqa: F401
-from sb3_davnav.callbacks import StartDistanceCurriculum
 from sb3_davnav.envs import MOVE_FORWARD, STOP, TURN_LEFT, AudioGoalEnv
+from sb3_davnav.evaluation.callbacks import StartDistanceCurriculum
 
 
 def moving_env(**kwargs):
@@ -102,7 +102,7 @@ def test_the_curriculum_widens_the_start_range_with_the_step_count():
 
 
 def test_the_curriculum_sets_the_range_on_every_training_env():
-    from sb3_davnav.model_kinds import env_config_for
+    from sb3_davnav.envs.kinds import env_config_for
 
     venv = env_config_for("davnav", "static", map_size=32).make_vec(2, seed=0)
     curriculum = StartDistanceCurriculum(full_at_step=100, start_max_hops=5)
@@ -122,7 +122,7 @@ def test_the_curriculum_sets_the_range_on_every_training_env():
 
 
 def test_evaluation_envs_drop_the_training_only_kwargs():
-    from sb3_davnav.model_kinds import Condition, EnvConfig
+    from sb3_davnav.envs.kinds import Condition, EnvConfig
 
     cfg = EnvConfig(
         "DynamicAudioGoal-v0",

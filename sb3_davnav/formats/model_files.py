@@ -1,11 +1,11 @@
 """Model files: saving a model with the env it acts in, and reading one back safely.
 
 A model file is Stable-Baselines3's ``.zip`` (``model.save``) with one more entry,
-``sb3_davnav.json``: the env (:class:`~sb3_davnav.model_kinds.EnvConfig` as JSON) and the
+``sb3_davnav.json``: the env (:class:`~sb3_davnav.envs.kinds.EnvConfig` as JSON) and the
 model kind, label and profile (:func:`save_model`; written to a temporary file and renamed).
 :func:`read_env_config` rebuilds the env of any model file: from that entry; for files
 without it (rl-zoo runs, a plain ``model.save``) from the rl-zoo run folder
-(:func:`sb3_davnav.zoo.read_run_config`) or (trusted files only) from the model's own spaces.
+(:func:`sb3_davnav.formats.zoo.read_run_config`) or (trusted files only) from the model's own spaces.
 :func:`load_obs_normalizer` reads the run's VecNormalize statistics (``vecnormalize.pkl``),
 when it has them, for the observations of an evaluation.
 
@@ -42,8 +42,8 @@ import gymnasium as gym
 
 from sb3_davnav.common.errors import ModelFileError, UntrustedModelFileError
 from sb3_davnav.common.files import atomic_path, zip_size_problem
-from sb3_davnav.model_kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig, known_env_ids, task_of
-from sb3_davnav.zoo import read_run_config, run_vecnormalize
+from sb3_davnav.envs.kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig, known_env_ids, task_of
+from sb3_davnav.formats.zoo import read_run_config, run_vecnormalize
 
 if TYPE_CHECKING:
     from sb3_contrib import RecurrentPPO
@@ -370,7 +370,7 @@ def _custom_objects(
 ) -> dict[str, Any]:
     """A value for every pickled entry of ``data``, from plain data only (see the module's
     docstring); raises :class:`ModelFileError` for an entry it cannot rebuild."""
-    from sb3_davnav.zoo import schedule
+    from sb3_davnav.formats.zoo import schedule
 
     custom: dict[str, Any] = {"policy_class": policy}
     pickled = [key for key, value in data.items() if _is_pickled(value) and key != "policy_class"]
@@ -614,11 +614,11 @@ _VECNORMALIZE_GLOBALS = frozenset(
 
 def load_obs_normalizer(model_path: str | os.PathLike) -> VecNormalize | None:
     """The VecNormalize statistics of a model: :func:`save_model`'s beside it, or its rl-zoo
-    run's (:func:`sb3_davnav.zoo.run_vecnormalize`), frozen
+    run's (:func:`sb3_davnav.formats.zoo.run_vecnormalize`), frozen
     (``training=False``, no reward normalisation), whose ``normalize_obs`` gives the
     observations the model was trained on; None when the run has no statistics. The pickle
     is read with a restricted unpickler that admits only what VecNormalize holds."""
-    from sb3_davnav.datasets.safe_pickle import load_pickle_restricted
+    from sb3_davnav.safety.unpickler import load_pickle_restricted
 
     beside = vecnormalize_path(model_path)
     path = beside if beside.is_file() else run_vecnormalize(model_path)

@@ -1,9 +1,9 @@
 """Evaluation: agents, deterministic episodes on the fixed episode sets, results tables.
 
-An *agent* acts in an env built from an :class:`~sb3_davnav.model_kinds.EnvConfig`: a trained
+An *agent* acts in an env built from an :class:`~sb3_davnav.envs.kinds.EnvConfig`: a trained
 model (a ``.zip`` of RecurrentPPO or DAVNavPPO, its recurrent state carried through the
 episode) or one of the baselines ``random`` (uniform over the valid actions) and ``oracle``
-(the env's shortest-path action, a ceiling). A :class:`~sb3_davnav.model_kinds.Condition`
+(the env's shortest-path action, a ceiling). A :class:`~sb3_davnav.envs.kinds.Condition`
 says which episodes it is evaluated on: the scene split (``val``/``test``), the sounds
 (``heard`` = training sounds, ``unheard`` = sounds never trained on) and the audio (``clean``
 or ``complex`` scenarios). Each condition has a fixed episode set (val 500, test 1000
@@ -16,8 +16,8 @@ Wilson for SR, a bootstrap for the path metrics, over seeds and episodes for a r
 several seeds); :func:`write_results` adds a CSV (means and interval bounds) and the
 per-episode JSON (to recompute them).
 
-The env configs and conditions are in :mod:`sb3_davnav.model_kinds`, model files in
-:mod:`sb3_davnav.model_files`; their names are importable from here as well, as they were
+The env configs and conditions are in :mod:`sb3_davnav.envs.kinds`, model files in
+:mod:`sb3_davnav.formats.model_files`; their names are importable from here as well, as they were
 before those modules existed.
 """
 
@@ -45,16 +45,7 @@ from sb3_davnav.common.threads import max_processes, one_thread_in_workers
 from sb3_davnav.common.validation import check_int
 from sb3_davnav.datasets.episodes import EVAL_EPISODES
 from sb3_davnav.envs.audiogoal import bare_env
-from sb3_davnav.model_files import (
-    check_model_fits_env,
-    load_model,
-    load_obs_normalizer,
-    read_env_config,
-    read_metadata,
-    resolve_model_path,
-    save_model,
-)
-from sb3_davnav.model_kinds import (
+from sb3_davnav.envs.kinds import (
     MODEL_KINDS,
     SCENARIOS,
     SCENE_SPLITS,
@@ -66,6 +57,15 @@ from sb3_davnav.model_kinds import (
     ModelKind,
     env_config_for,
     task_env_id,
+)
+from sb3_davnav.formats.model_files import (
+    check_model_fits_env,
+    load_model,
+    load_obs_normalizer,
+    read_env_config,
+    read_metadata,
+    resolve_model_path,
+    save_model,
 )
 
 if TYPE_CHECKING:
@@ -89,7 +89,7 @@ __all__ = [
     "INTERVAL_METRICS",
     "markdown_tables",
     "write_results",
-    # Defined in sb3_davnav.model_kinds and sb3_davnav.model_files; importable from here too.
+    # Defined in sb3_davnav.envs.kinds and sb3_davnav.formats.model_files; importable from here too.
     "MODEL_KINDS",
     "TASKS",
     "SOUNDS",

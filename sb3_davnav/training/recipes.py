@@ -9,9 +9,9 @@ train``, the quickstart and ``zoo_configs/*_small.yml``: it learns the task in m
 two CPU cores). What each piece of ``cpu`` is, and what it bought in the ablations:
 ``docs/learning.md``.
 
-    from sb3_davnav.recipes import recipe
+    from sb3_davnav.training.recipes import recipe
     recipe("cpu").hyperparams["learning_rate"]  # as a zoo file has them ("lin_1.0"...):
-    DAVNavPPO("DAVNavPolicy", venv, **sb3_davnav.zoo.scheduled(recipe("cpu").hyperparams))
+    DAVNavPPO("DAVNavPolicy", venv, **sb3_davnav.formats.zoo.scheduled(recipe("cpu").hyperparams))
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from typing import Any
 from sb3_davnav.common.errors import InputError
 from sb3_davnav.common.validation import check_choice, check_int, check_number
 
-# Cloning the oracle (sb3_davnav.cloning.clone_oracle): decisions recorded in
+# Cloning the oracle (sb3_davnav.training.dagger.clone_oracle): decisions recorded in
 # all, in how many DAgger rounds, the oracle's share of the first round's decisions, the
 # cloning's epochs per round, sequences and learning rate, every how many epochs the
 # policy is evaluated on validation episodes (0: only at the end of each round), the
@@ -70,7 +70,7 @@ class Recipe:
     """One way to train: PPO's arguments over the thesis's defaults (``hyperparams``, with
     rl-zoo's ``lin_<x>`` schedules), training-only env kwargs, features-extractor and other
     policy options, a behaviour-cloning warm start (``cloning``, keys of
-    ``sb3_davnav.recipes.CLONING_DEFAULTS``; empty: none), the number of envs, and the entropy
+    ``sb3_davnav.training.recipes.CLONING_DEFAULTS``; empty: none), the number of envs, and the entropy
     coefficient of each model kind when it differs from ``hyperparams``."""
 
     name: str

@@ -20,8 +20,8 @@ import numpy as np
 from sb3_davnav.common.errors import InputError
 from sb3_davnav.common.files import atomic_path, check_writable
 from sb3_davnav.common.validation import check_choice, check_number
-from sb3_davnav.evaluation import BASELINES, AgentSpec, ModelAgent, fixed_episodes, make_agent
-from sb3_davnav.model_kinds import Condition
+from sb3_davnav.envs.kinds import Condition
+from sb3_davnav.evaluation.evaluate import BASELINES, AgentSpec, ModelAgent, fixed_episodes, make_agent
 
 __all__ = [
     "record_episodes", "default_output", "ffmpeg_available", "DEFAULT_FPS", "DEFAULT_EPISODES", "OUTCOMES",

@@ -3,12 +3,12 @@ folders ``rl_zoo3.train`` writes.
 
 * :func:`read_zoo_entry` reads one env id's entry of a hyperparameter file into a
   :class:`ZooEntry` (policy, its kwargs, env kwargs, algorithm arguments, callbacks...);
-  :func:`sb3_davnav.run_config.train_config_from_zoo` turns it into a training run.
+  :func:`sb3_davnav.training.config.train_config_from_zoo` turns it into a training run.
 * rl-zoo's conventions: ``policy_kwargs`` is a string rl-zoo evaluates; here it is parsed
   without eval (:func:`parse_zoo_value`: literals, ``dict(...)``, allow-listed class names),
   ``lin_<x>`` a linear schedule (:func:`schedule`), ``callback`` and ``env_wrapper`` dotted
   paths or ``{path: {kwargs}}`` (:func:`callback_specs`, :func:`wrapper_spec`; the classes
-  resolved by :meth:`sb3_davnav.run_config.TrainConfig.resolve`, the wrapper's with
+  resolved by :meth:`sb3_davnav.training.config.TrainConfig.resolve`, the wrapper's with
   :func:`wrapper_from_spec`). Every class a config names is
   resolved by :func:`resolve_class` from an allow-list (this package's, SB3's,
   sb3-contrib's, torch.nn's, Gymnasium's wrappers) unless the config is trusted.
@@ -36,7 +36,7 @@ from typing import Any, cast
 import numpy as np
 
 from sb3_davnav.common.errors import InputError, ModelFileError, first_line
-from sb3_davnav.model_kinds import TASKS, known_env_ids, task_env_id, task_of
+from sb3_davnav.envs.kinds import TASKS, known_env_ids, task_env_id, task_of
 
 __all__ = [
     "ZooEntry",

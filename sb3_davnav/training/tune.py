@@ -50,7 +50,7 @@ import numpy as np
 
 from sb3_davnav.common.errors import DAVNavError, InputError, first_line
 from sb3_davnav.common.validation import MAX_SEED, check_choice, check_int
-from sb3_davnav.model_kinds import MODEL_KINDS, task_env_id
+from sb3_davnav.envs.kinds import MODEL_KINDS, task_env_id
 
 __all__ = [
     "TuneConfig", "sample_hyperparams", "run_study", "add_arguments", "run_from_args", "PRUNERS", "ROLLOUT_STEPS",
@@ -180,7 +180,7 @@ def _storage_may_race(url: str) -> bool:
 
 def _run_config(cfg: TuneConfig, seed: int, timesteps: int, init_policy: str | None, cloning: dict | None = None):
     """The training run of a trial (or, with ``cloning``, of the study's cloning)."""
-    from sb3_davnav.run_config import train_config
+    from sb3_davnav.training.config import train_config
 
     return train_config(
         cfg.model, cfg.task, profile=cfg.profile, recipe=cfg.recipe, map_size=cfg.map_size,
@@ -192,8 +192,8 @@ def _run_config(cfg: TuneConfig, seed: int, timesteps: int, init_policy: str | N
 def _objective(cfg: TuneConfig, log_dir: Path, start: Path | None, trial: Any) -> float:
     import optuna
 
-    from sb3_davnav.callbacks import NavigationMetricsCallback
-    from sb3_davnav.train import build_model, make_training_env
+    from sb3_davnav.evaluation.callbacks import NavigationMetricsCallback
+    from sb3_davnav.training.run import build_model, make_training_env
 
     run = _run_config(cfg, cfg.seed + trial.number, cfg.timesteps, None if start is None else str(start))
     if start is None:  # from scratch: the recipe's value warm-up follows a cloning; its cloning term stays
@@ -229,7 +229,7 @@ def _objective(cfg: TuneConfig, log_dir: Path, start: Path | None, trial: Any) -
 def _pruning_callback(trial: Any, eval_freq: int, n_eval_episodes: int, env_config: Any) -> Any:
     """The navigation evaluation of a trial (validation episodes, heard and unheard), its
     score reported to Optuna after each one; it stops the training when Optuna prunes."""
-    from sb3_davnav.callbacks import NavigationEvalCallback
+    from sb3_davnav.evaluation.callbacks import NavigationEvalCallback
 
     class PruningEvalCallback(NavigationEvalCallback):
         def __init__(self) -> None:
@@ -293,14 +293,14 @@ def _study_start(cfg: TuneConfig, log_dir: Path) -> Path | None:
     """The cloned model every trial starts from: ``cfg.init_policy``, or the study's own
     ``<study>.cloned.zip`` (:func:`_study_folder`), cloned here unless another process did
     (or does: it is waited for, under a lock); None for trials from scratch."""
-    from sb3_davnav.model_files import resolve_model_path
+    from sb3_davnav.formats.model_files import resolve_model_path
 
     if cfg.init_policy is not None:
         path, note = resolve_model_path(cfg.init_policy)
         if note:
             print(note)
         return path
-    from sb3_davnav.recipes import recipe as get_recipe
+    from sb3_davnav.training.recipes import recipe as get_recipe
 
     cloning = dict(get_recipe(cfg.recipe).cloning)
     if cfg.clone_decisions is not None:
@@ -314,7 +314,7 @@ def _study_start(cfg: TuneConfig, log_dir: Path) -> Path | None:
     with open(folder / f"{cfg.name}.cloning.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # a second process waits here while the first clones
         if not target.is_file():
-            from sb3_davnav.train import run_training
+            from sb3_davnav.training.run import run_training
 
             print(f"tune: cloning the oracle once for the study ({cloning['decisions']:,} decisions) into {target}")
             cloning_dir = folder / f"{cfg.name}.cloning"
@@ -331,8 +331,8 @@ def _study_start(cfg: TuneConfig, log_dir: Path) -> Path | None:
 
 def _start_score(cfg: TuneConfig, start: Path) -> dict[str, float]:
     """The primary metric and SR of the start policy on the trials' validation episodes."""
-    from sb3_davnav.evaluation import AgentSpec, evaluate
-    from sb3_davnav.model_kinds import SOUNDS, Condition, primary_metric
+    from sb3_davnav.envs.kinds import SOUNDS, Condition, primary_metric
+    from sb3_davnav.evaluation.evaluate import AgentSpec, evaluate
 
     env = _run_config(cfg, cfg.seed, 1, str(start)).env
     results = evaluate([AgentSpec(str(start), env, "start", device="cpu")],

@@ -1,13 +1,13 @@
 """What decides a training run: :class:`TrainConfig` (saved as a run's ``run.json``), and
 the ways to make one: :func:`train_config` (a thesis agent trained by a recipe of
-:mod:`sb3_davnav.recipes`, chosen by a :class:`TrainChoice`), :func:`train_config_from_zoo`
+:mod:`sb3_davnav.training.recipes`, chosen by a :class:`TrainChoice`), :func:`train_config_from_zoo`
 (an rl-zoo hyperparameter file) and :class:`QuickstartConfig` (the README's short
 demonstration run).
 
 A :class:`TrainConfig` checks its fields when it is made, and
-:func:`sb3_davnav.train.run_training` checks it again (and builds one env) before it starts,
+:func:`sb3_davnav.training.run.run_training` checks it again (and builds one env) before it starts,
 so a run from Python gets the checks of the command line, whose defaults and help are these
-classes' fields. Running, interrupting and resuming a run are :mod:`sb3_davnav.train`'s.
+classes' fields. Running, interrupting and resuming a run are :mod:`sb3_davnav.training.run`'s.
 """
 
 from __future__ import annotations
@@ -20,8 +20,9 @@ from typing import Any
 from sb3_davnav.common.errors import InputError, first_line
 from sb3_davnav.common.threads import MAX_DUMMY_ENVS, max_processes
 from sb3_davnav.common.validation import MAX_SEED, check_choice, check_device, check_int
+from sb3_davnav.common.versions import __version__
 from sb3_davnav.datasets.episodes import EVAL_EPISODES
-from sb3_davnav.model_kinds import (
+from sb3_davnav.envs.kinds import (
     MODEL_KINDS,
     PROFILE_MAP_SIZE,
     SCENE_FAMILIES,
@@ -29,9 +30,7 @@ from sb3_davnav.model_kinds import (
     env_config_for,
     primary_metric,
 )
-from sb3_davnav.recipes import CLONING_DEFAULTS, cloning_settings
-from sb3_davnav.recipes import recipe as get_recipe
-from sb3_davnav.zoo import (
+from sb3_davnav.formats.zoo import (
     SCHEDULED_KEYS,
     callback_specs,
     check_hyperparams,
@@ -45,6 +44,8 @@ from sb3_davnav.zoo import (
     wrapper_from_spec,
     wrapper_spec,
 )
+from sb3_davnav.training.recipes import CLONING_DEFAULTS, cloning_settings
+from sb3_davnav.training.recipes import recipe as get_recipe
 
 __all__ = [
     "THESIS_TIMESTEPS",
@@ -84,7 +85,7 @@ class TrainConfig:
     Every field is plain data, parsed once when the config is made (rl-zoo's text included):
     ``policy`` is a name of :mod:`sb3_davnav.policies` or a dotted path; ``policy_kwargs``
     a dict of literals, each class (at a ``*_class`` / ``*_fn`` key) as its dotted name (an
-    rl-zoo string is parsed without eval, :func:`sb3_davnav.zoo.parse_zoo_value`);
+    rl-zoo string is parsed without eval, :func:`sb3_davnav.formats.zoo.parse_zoo_value`);
     ``hyperparams`` are DAVNavPPO arguments over the thesis defaults, with rl-zoo's
     ``lin_<x>`` schedules; ``callbacks`` ``[{dotted name: {kwargs}}]``, ``env_wrapper``
     ``{dotted name: {kwargs}}`` or None, ``normalize`` VecNormalize's kwargs or None. The
@@ -113,7 +114,7 @@ class TrainConfig:
     env_wrapper: dict | None = None
     # VecNormalize's kwargs (rl-zoo's normalize entry: true, a mapping or a dict(...) string,
     # parsed): the envs are wrapped in VecNormalize, the action mask left out
-    # (sb3_davnav.zoo.normalize_kwargs); None: no VecNormalize.
+    # (sb3_davnav.formats.zoo.normalize_kwargs); None: no VecNormalize.
     normalize: dict | None = None
     source: str = "command line"
     # Behaviour cloning of the oracle before PPO (a warm start; empty: none): keys of
@@ -172,7 +173,7 @@ class TrainConfig:
 
     def resolve(self, trust: bool = False, where: str | None = None) -> ResolvedConfig:
         """The classes the config names (policy, policy_kwargs classes, callbacks, env
-        wrapper), resolved from the allow-list of :func:`sb3_davnav.zoo.resolve_class`
+        wrapper), resolved from the allow-list of :func:`sb3_davnav.formats.zoo.resolve_class`
         (anything else refused naming --trust-model-file) unless ``trust``. Nothing is
         called."""
         where = where or self.source
@@ -248,8 +249,6 @@ class TrainConfig:
 
     def metadata(self) -> dict:
         """What a saved model carries: its env, kind, label and profile."""
-        from sb3_davnav import __version__
-
         return {
             **self.env.to_json(),
             "model": self.model,
@@ -323,7 +322,7 @@ def train_config(
     **settings: Any,
 ) -> TrainConfig:
     """The run of a thesis agent (``davnav``, ``avwan``, ``avnav``) trained by ``recipe``
-    (:mod:`sb3_davnav.recipes`: ``cpu`` by default, ``thesis`` for the thesis's settings);
+    (:mod:`sb3_davnav.training.recipes`: ``cpu`` by default, ``thesis`` for the thesis's settings);
     ``map_size`` defaults to the profile's (200 full, 64 small); ``settings`` are further
     :class:`TrainConfig` fields (timesteps, n_envs, seed, ``cloning``...), over the
     recipe's (``cloning={}``: no cloning the oracle); ``sounds``: a folder of wav
@@ -377,7 +376,7 @@ def train_config_from_zoo(
     """The run an rl-zoo hyperparameter file describes (``settings`` override its
     ``n_timesteps`` as ``timesteps`` and ``n_envs``, and set the other run fields), parsed
     into plain data once; ``trust`` admits classes outside the allow-list
-    (:func:`sb3_davnav.zoo.read_zoo_entry`)."""
+    (:func:`sb3_davnav.formats.zoo.read_zoo_entry`)."""
     entry = read_zoo_entry(path, task, trust)
     profile = entry.policy_kwargs.get("profile", "full")
     name = _policy_name(entry.policy)

@@ -6,25 +6,28 @@ oracle's actions into the policy (:mod:`sb3_davnav.algorithms.cloning`) and, eve
 epochs, lets the policy play validation episodes: the learning curve of this phase, in
 TensorBoard and in the summary it returns. It sits beside the callbacks (it evaluates, as
 they do) and is run by ``sb3-davnav train`` (``TrainConfig.cloning``) and by
-:class:`sb3_davnav.callbacks.CloneOracleCallback` (rl-zoo, plain SB3 scripts).
+:class:`sb3_davnav.training.dagger.CloneOracleCallback` (rl-zoo, plain SB3 scripts).
 """
 
 from __future__ import annotations
 
 import os
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
 
-from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
-from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig, primary_metric
+from sb3_davnav.envs.kinds import SOUNDS, Condition, EnvConfig, primary_metric
+from sb3_davnav.evaluation.evaluate import ModelAgent, evaluate_in_process, fixed_episodes, summarize
+from sb3_davnav.training.recipes import cloning_settings
 
 if TYPE_CHECKING:
     from sb3_contrib import RecurrentPPO
     from stable_baselines3.common.vec_env import VecEnv
 
-__all__ = ["clone_oracle"]
+__all__ = ["CloneOracleCallback", "clone_oracle"]
 
 
 def clone_oracle(
@@ -46,7 +49,7 @@ def clone_oracle(
     ``epochs`` epochs (:mod:`sb3_davnav.algorithms.cloning`). One round (the default) is
     plain behaviour cloning.
 
-    :param settings: keys of :data:`sb3_davnav.recipes.CLONING_DEFAULTS` over those defaults.
+    :param settings: keys of :data:`sb3_davnav.training.recipes.CLONING_DEFAULTS` over those defaults.
     :param eval_env: when given (with ``eval_episodes`` > 0), the policy plays that many
         deterministic episodes per sound split of the validation set, in this env, every
         ``eval_every`` epochs and at the end of each round: the learning curve.
@@ -65,7 +68,6 @@ def clone_oracle(
     import torch as th
 
     from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations, observation_buffer
-    from sb3_davnav.recipes import cloning_settings
 
     settings = cloning_settings(dict(settings or {}))
     rounds, epochs, every = settings["rounds"], settings["epochs"], settings["eval_every"]
@@ -206,3 +208,44 @@ def clone_oracle(
     if progress:
         print(f"cloning the oracle done in {summary['seconds'] / 60:.1f} min", flush=True)
     return summary
+
+
+class CloneOracleCallback(BaseCallback):
+    """Runs :func:`~sb3_davnav.training.dagger.clone_oracle` once, when training starts
+    from step 0, then lets the algorithm (PPO) go on from the policy it gave: the cpu
+    recipe's warm start where the run is not ``sb3-davnav train``'s own, e.g. under rl-zoo::
+
+        callback:
+          - sb3_davnav.training.dagger.CloneOracleCallback:
+              decisions: 20000
+              epochs: 12
+
+    The training envs must be made with ``oracle_actions=True``. The keyword arguments are
+    those of :data:`sb3_davnav.training.recipes.CLONING_DEFAULTS`, plus ``eval_episodes`` (validation
+    episodes per sound split after each round, in an env like the training env's; 0: none).
+    Its figures are logged under ``cloning/`` and kept in :attr:`summary`.
+    """
+
+    def __init__(self, eval_episodes: int = 10, verbose: int = 1, **settings: Any) -> None:
+        super().__init__(verbose)
+        self.settings = cloning_settings(settings)
+        self.eval_episodes = int(eval_episodes)
+        self.summary: dict | None = None
+
+    def _on_training_start(self) -> None:
+        if self.summary is not None or self.model.num_timesteps > 0:
+            return
+        eval_env = None
+        if self.eval_episodes > 0:
+            spec = self.training_env.get_attr("spec", [0])[0]
+            eval_env = EnvConfig.from_spec(spec) if spec is not None else None
+        self.summary = clone_oracle(
+            cast("RecurrentPPO", self.model), self.training_env, self.settings, eval_env, self.eval_episodes,
+            seed=int(self.model.seed or 0), logger=self.logger, progress=self.verbose > 0,
+        )
+        # The recording stepped the envs: PPO starts from fresh episodes.
+        self.model._last_obs = self.training_env.reset()  # type: ignore[assignment]
+        self.model._last_episode_starts = np.ones((self.training_env.num_envs,), dtype=bool)
+
+    def _on_step(self) -> bool:
+        return True

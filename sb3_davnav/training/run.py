@@ -1,6 +1,6 @@
 """Training runs: running, interrupting and resuming one, in its folder (what decides a
-run, :class:`~sb3_davnav.run_config.TrainConfig` and the recipes that make one, is
-:mod:`sb3_davnav.run_config`'s).
+run, :class:`~sb3_davnav.training.config.TrainConfig` and the recipes that make one, is
+:mod:`sb3_davnav.training.config`'s).
 
 A training run lives in one folder (``log_dir``)::
 
@@ -28,17 +28,17 @@ from sb3_davnav.common.errors import InputError, ModelFileError, UntrustedModelF
 from sb3_davnav.common.files import check_writable, remove_partial_files, write_text_atomic
 from sb3_davnav.common.threads import worker_count
 from sb3_davnav.common.validation import check_rollout_memory
-from sb3_davnav.evaluation import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
-from sb3_davnav.model_files import (
+from sb3_davnav.envs.kinds import SOUNDS, Condition
+from sb3_davnav.evaluation.evaluate import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
+from sb3_davnav.formats.model_files import (
     load_model,
     load_policy_parameters,
     read_metadata,
     save_model,
     vecnormalize_path,
 )
-from sb3_davnav.model_kinds import SOUNDS, Condition
-from sb3_davnav.run_config import TrainConfig
-from sb3_davnav.zoo import class_name, normalize_kwargs, scheduled
+from sb3_davnav.formats.zoo import class_name, normalize_kwargs, scheduled
+from sb3_davnav.training.config import TrainConfig
 
 if TYPE_CHECKING:
     from sb3_contrib import RecurrentPPO
@@ -166,7 +166,7 @@ def _resume_points(log_dir: Path) -> list[Path]:
     ``cloned.zip`` (no PPO update saved yet). A file whose step count cannot be read
     goes by its name (``final.zip``: newest), so that a damaged newest file is tried, and
     reported, first."""
-    from sb3_davnav.callbacks import checkpoints
+    from sb3_davnav.evaluation.callbacks import checkpoints
 
     def steps(path: Path, default: float) -> float:
         try:
@@ -248,8 +248,8 @@ def run_training(
     ``final.zip`` and evaluate it with the baselines on the test scenes (``final_episodes``
     per split; 0 skips the evaluation). ``cfg`` is checked first, an env of it built, before
     anything is written. A resumed checkpoint is loaded without unpickling
-    (:func:`~sb3_davnav.model_files.load_model`) unless ``trust_model_file``."""
-    from sb3_davnav.callbacks import (
+    (:func:`~sb3_davnav.formats.model_files.load_model`) unless ``trust_model_file``."""
+    from sb3_davnav.evaluation.callbacks import (
         HParamsCallback,
         NavigationEvalCallback,
         NavigationMetricsCallback,
@@ -377,15 +377,15 @@ def run_hparams(cfg: TrainConfig) -> dict[str, Any]:
 
 
 def _clone(cfg: TrainConfig, model: RecurrentPPO, env: VecEnv, log_dir: Path, metadata: dict, progress: bool) -> Path:
-    """Cloning the oracle before PPO (:func:`sb3_davnav.cloning.clone_oracle`,
+    """Cloning the oracle before PPO (:func:`sb3_davnav.training.dagger.clone_oracle`,
     in ``cfg.cloning``'s rounds; each round evaluated on ``eval_episodes`` validation
     episodes per sound split, TensorBoard in ``tb/cloning``). The result is saved as
     ``cloned.zip`` (a resumed run starts from it instead of learning again; it stays, for
     comparing the phases) and its figures in ``cloning.json``."""
     from stable_baselines3.common.logger import configure
 
-    from sb3_davnav.callbacks import CLONING_HPARAM_METRICS, log_hparams, model_hparams
-    from sb3_davnav.cloning import clone_oracle
+    from sb3_davnav.evaluation.callbacks import CLONING_HPARAM_METRICS, log_hparams, model_hparams
+    from sb3_davnav.training.dagger import clone_oracle
 
     logger = configure(str(log_dir / "tb" / "cloning"), ["tensorboard"])
     log_hparams(logger, {**model_hparams(model), **run_hparams(cfg)}, CLONING_HPARAM_METRICS)

@@ -12,7 +12,7 @@
 * :class:`Condition`: which episodes an agent is evaluated on (scene split, heard or unheard
   sounds, clean or complex audio); :meth:`EnvConfig.for_condition` applies one.
 
-A model kind is what is trained; :mod:`sb3_davnav.evaluation`'s agents are what acts in an
+A model kind is what is trained; :mod:`sb3_davnav.evaluation.evaluate`'s agents are what acts in an
 episode (a loaded model or a baseline).
 """
 

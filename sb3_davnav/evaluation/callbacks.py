@@ -8,10 +8,6 @@
   an episode, and keeps the best model.
 * :class:`UpdateCheckpointCallback` saves the model right after a PPO update, so a resumed
   run continues from a consistent point.
-* :class:`CloneOracleCallback` clones the shortest-path oracle into the policy
-  before PPO (:func:`sb3_davnav.cloning.clone_oracle`: behaviour cloning, in
-  DAgger rounds if asked, with validation episodes for the learning curve), the cpu
-  recipe's warm start under rl-zoo.
 * :class:`StartDistanceCurriculum` widens the start-to-source distance of the training
   episodes as training goes on (a training recipe; evaluation episodes never change).
 * :class:`NavigationProgressCallback` is a plain tqdm bar (no rich needed) with the latest
@@ -26,8 +22,8 @@ Every tag has one step unit: PPO's environment steps for ``nav/``, ``eval/``, ``
 The first two need no arguments, so rl-zoo's ``callback:`` key can name them::
 
     callback:
-      - sb3_davnav.callbacks.NavigationMetricsCallback
-      - sb3_davnav.callbacks.NavigationEvalCallback:
+      - sb3_davnav.evaluation.callbacks.NavigationMetricsCallback
+      - sb3_davnav.evaluation.callbacks.NavigationEvalCallback:
           eval_freq: 50000
           n_eval_episodes: 20
 """
@@ -41,7 +37,7 @@ import warnings
 from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
@@ -49,12 +45,12 @@ from stable_baselines3.common.logger import HParam, Image
 
 from sb3_davnav.common.files import write_text_atomic
 from sb3_davnav.datasets.episodes import MIN_START_HOPS
-from sb3_davnav.evaluation import ModelAgent, evaluate_in_process, fixed_episodes, summarize
-from sb3_davnav.model_files import save_model, vecnormalize_path
-from sb3_davnav.model_kinds import SOUNDS, Condition, EnvConfig, primary_metric
+from sb3_davnav.envs.kinds import SOUNDS, Condition, EnvConfig, primary_metric
+from sb3_davnav.evaluation.evaluate import ModelAgent, evaluate_in_process, fixed_episodes, summarize
+from sb3_davnav.formats.model_files import save_model, vecnormalize_path
 
 if TYPE_CHECKING:
-    from sb3_contrib import RecurrentPPO
+    pass
 
 __all__ = [
     "NAV_METRICS",
@@ -63,7 +59,6 @@ __all__ = [
     "UpdateCheckpointCallback",
     "NavigationProgressCallback",
     "StartDistanceCurriculum",
-    "CloneOracleCallback",
     "HParamsCallback",
     "log_hparams",
     "model_hparams",
@@ -216,7 +211,7 @@ class NavigationEvalCallback(BaseCallback):
     :param env_config: the evaluation env before the condition is applied; by default that
         of the training env (its ``spec``), so rl-zoo configs need not repeat it.
     :param complex_scenarios: evaluate with complex audio; by default as the training env.
-    :param metadata: stored in the best model file (see :func:`~sb3_davnav.model_files.save_model`).
+    :param metadata: stored in the best model file (see :func:`~sb3_davnav.formats.model_files.save_model`).
     """
 
     def __init__(
@@ -486,51 +481,6 @@ class StartDistanceCurriculum(BaseCallback):
 
     def _on_rollout_start(self) -> None:
         self._apply()
-
-    def _on_step(self) -> bool:
-        return True
-
-
-class CloneOracleCallback(BaseCallback):
-    """Runs :func:`~sb3_davnav.cloning.clone_oracle` once, when training starts
-    from step 0, then lets the algorithm (PPO) go on from the policy it gave: the cpu
-    recipe's warm start where the run is not ``sb3-davnav train``'s own, e.g. under rl-zoo::
-
-        callback:
-          - sb3_davnav.callbacks.CloneOracleCallback:
-              decisions: 20000
-              epochs: 12
-
-    The training envs must be made with ``oracle_actions=True``. The keyword arguments are
-    those of :data:`sb3_davnav.recipes.CLONING_DEFAULTS`, plus ``eval_episodes`` (validation
-    episodes per sound split after each round, in an env like the training env's; 0: none).
-    Its figures are logged under ``cloning/`` and kept in :attr:`summary`.
-    """
-
-    def __init__(self, eval_episodes: int = 10, verbose: int = 1, **settings: Any) -> None:
-        super().__init__(verbose)
-        from sb3_davnav.recipes import cloning_settings
-
-        self.settings = cloning_settings(settings)
-        self.eval_episodes = int(eval_episodes)
-        self.summary: dict | None = None
-
-    def _on_training_start(self) -> None:
-        if self.summary is not None or self.model.num_timesteps > 0:
-            return
-        eval_env = None
-        if self.eval_episodes > 0:
-            spec = self.training_env.get_attr("spec", [0])[0]
-            eval_env = EnvConfig.from_spec(spec) if spec is not None else None
-        from sb3_davnav.cloning import clone_oracle
-
-        self.summary = clone_oracle(
-            cast("RecurrentPPO", self.model), self.training_env, self.settings, eval_env, self.eval_episodes,
-            seed=int(self.model.seed or 0), logger=self.logger, progress=self.verbose > 0,
-        )
-        # The recording stepped the envs: PPO starts from fresh episodes.
-        self.model._last_obs = self.training_env.reset()  # type: ignore[assignment]
-        self.model._last_episode_starts = np.ones((self.training_env.num_envs,), dtype=bool)
 
     def _on_step(self) -> bool:
         return True

@@ -1,0 +1,3 @@
+"""Evaluating agents: agents, fixed episode sets, `evaluate` and its tables (`evaluate`);
+TensorBoard callbacks (`callbacks`); videos of episodes (`videos`).
+"""
