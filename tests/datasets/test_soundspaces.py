@@ -350,7 +350,7 @@ def test_pickles_that_would_make_more_than_they_hold_are_refused_naming_the_file
 
 
 def test_plain_data_still_unpickles_and_big_files_are_refused_unread(tmp_path, monkeypatch) -> None:
-    from sb3_davnav.datasets import safe_pickle
+    from sb3_davnav.safety import unpickler as safe_pickle
 
     data = {"nodes": list(range(5)), "names": {"a", "b"}, "frozen": frozenset([1]), "blob": b"\x00\xff" * 3,
             "array": np.arange(6, dtype=np.float32).reshape(2, 3), "scalar": np.float64(2.5), "t": (1, 2.0)}
