@@ -185,3 +185,19 @@ def test_no_module_imports_the_package_face():
     # The face exports lazily from the subpackages; importing it from inside would loop back.
     importers = sorted(m for m, targets in GRAPH.items() if "sb3_davnav" in targets and m != "sb3_davnav.__main__")
     assert not importers, importers
+
+
+def test_importing_the_package_loads_neither_scipy_signal_nor_the_soundspaces_reader():
+    code = (
+        "import sys, sb3_davnav\n"
+        "heavy = sorted(m for m in sys.modules if m == 'scipy.signal' or m == 'sb3_davnav.datasets.export'"
+        " or m.startswith('sb3_davnav.datasets.soundspaces') or m.split('.')[0] == 'networkx')\n"
+        "print(heavy)"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == "[]"
+    # ...and they are there when used.
+    lazy = "import sb3_davnav.datasets as d; print(d.SoundSpacesSource.__module__, d.export_soundspaces.__module__)"
+    done = subprocess.run([sys.executable, "-c", lazy], capture_output=True, text=True, timeout=120)
+    assert done.stdout.split() == ["sb3_davnav.datasets.soundspaces", "sb3_davnav.datasets.export"], done.stderr

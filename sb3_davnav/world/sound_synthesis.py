@@ -13,9 +13,9 @@ import math
 import re
 import zlib
 from collections.abc import Callable
+from types import ModuleType
 
 import numpy as np
-import scipy.signal
 
 __all__ = ["SOUND_CLASSES", "SYNTH_RATE", "VARIANTS_PER_CLASS", "sound_class", "synthesise"]
 
@@ -30,6 +30,13 @@ _BAND_LIMIT = 7500.0  # Hz: partials above this are left out so 16 kHz keeps the
 
 _N = SYNTH_RATE
 _T = np.arange(_N) / SYNTH_RATE
+
+
+def _signal() -> ModuleType:
+    """scipy.signal, imported when a sound is first made (about 0.2 s), not with the package."""
+    import scipy.signal
+
+    return scipy.signal
 
 
 def _phase(freq: np.ndarray | float) -> np.ndarray:
@@ -71,25 +78,25 @@ def _decay(onsets: np.ndarray, tau: float) -> np.ndarray:
     impulses = np.zeros(_N)
     np.add.at(impulses, np.clip(np.round(np.asarray(onsets) * SYNTH_RATE).astype(int), 0, _N - 1), 1.0)
     # A one-pole filter rings down as exp(-t / tau) after each impulse.
-    return scipy.signal.lfilter([1.0], [1.0, -math.exp(-1.0 / (tau * SYNTH_RATE))], impulses)
+    return _signal().lfilter([1.0], [1.0, -math.exp(-1.0 / (tau * SYNTH_RATE))], impulses)
 
 
 def _bandpass(x: np.ndarray, low: float, high: float, order: int = 2) -> np.ndarray:
-    sos = scipy.signal.butter(order, [low, min(high, 0.45 * SYNTH_RATE)], "bandpass", fs=SYNTH_RATE, output="sos")
-    return scipy.signal.sosfilt(sos, x)
+    sos = _signal().butter(order, [low, min(high, 0.45 * SYNTH_RATE)], "bandpass", fs=SYNTH_RATE, output="sos")
+    return _signal().sosfilt(sos, x)
 
 
 def _lowpass(x: np.ndarray, cutoff: float, order: int = 2) -> np.ndarray:
-    sos = scipy.signal.butter(order, cutoff, "lowpass", fs=SYNTH_RATE, output="sos")
-    return scipy.signal.sosfilt(sos, x)
+    sos = _signal().butter(order, cutoff, "lowpass", fs=SYNTH_RATE, output="sos")
+    return _signal().sosfilt(sos, x)
 
 
 def _formants(x: np.ndarray, freqs: list[float], q: float = 6.0) -> np.ndarray:
     """Parallel resonators at ``freqs`` Hz, higher formants a little weaker."""
     out = np.zeros_like(x)
     for i, f in enumerate(freqs):
-        b, a = scipy.signal.iirpeak(f, q, fs=SYNTH_RATE)
-        out += scipy.signal.lfilter(b, a, x) / (1 + i)
+        b, a = _signal().iirpeak(f, q, fs=SYNTH_RATE)
+        out += _signal().lfilter(b, a, x) / (1 + i)
     return out
 
 
@@ -270,8 +277,8 @@ def _rain(rng: np.random.Generator) -> np.ndarray:
     positions = rng.integers(0, _N, size=rng.poisson(rate))
     np.add.at(drops, positions, rng.uniform(0.2, 1.0, size=len(positions)))
     centre = rng.uniform(1500, 4000)
-    b, a = scipy.signal.iirpeak(centre, 3.0, fs=SYNTH_RATE)
-    patter = scipy.signal.lfilter(b, a, drops)
+    b, a = _signal().iirpeak(centre, 3.0, fs=SYNTH_RATE)
+    patter = _signal().lfilter(b, a, drops)
     hiss = _bandpass(rng.standard_normal(_N), 400, 6000)
     return patter + rng.uniform(0.02, 0.08) * hiss
 

@@ -9,9 +9,11 @@ for example) with :meth:`SoundBank.from_folder`.
 Splits follow SoundSpaces': its 102 sounds are distinct sources split 73 / 11 / 18, so an
 ``unheard`` sound is a sound of a kind never heard in training:
 
-* ``heard``: the training sounds (alias ``train``);
+* ``heard``: the training sounds;
 * ``val``: validation sounds never heard in training;
-* ``unheard``: test sounds never heard in training (alias ``test``).
+* ``unheard``: test sounds never heard in training.
+
+(``train`` and ``test`` name *scene* splits; a sound split is heard, val or unheard.)
 
 Without a split file, the default rule (``split_rule="classes"``) splits by *class*: the class
 of ``phone_ring_03`` is ``phone_ring`` (the name without a trailing number; a name without one
@@ -24,6 +26,15 @@ sounds:
 * ``heard``: beep, buzzer, cat, chirp, clock, dog, engine, phone_ring, piano, rain, speech, wind;
 * ``val``: alarm, organ;
 * ``unheard``: bell, bird, knock.
+
+Sound-class folds (``fold``, the env kwarg ``sound_fold``) deal the classes another way, so
+that a verdict does not rest on one draw of unheard classes: the sorted classes in a seeded
+order (:data:`FOLD_SEED`) are cut into :data:`SOUND_FOLDS` (5) near-equal groups; fold ``k``'s
+``unheard`` classes are group ``k``, its ``val`` classes the first ``round(11 / 102 * classes)``
+(at least one) of group ``k + 1`` (cyclically), held out from training the same way, and
+``heard`` the rest. Every class is unheard in exactly one fold. For the default bank that is
+3-4 unheard, 2 val and 11-12 heard classes per fold (:func:`fold_classes` gives them;
+docs/guide/folds.md has the table). ``fold="classic"`` (or None) is the split above.
 
 ``split_rule="variants"`` keeps the earlier within-class rule for a different question (unseen
 *variants* of heard classes): sounds are split 73 / 11 / 18 by count and dealt round-robin
@@ -56,7 +67,6 @@ from typing import Any
 
 import numpy as np
 import scipy.io.wavfile
-import scipy.signal
 
 from sb3_davnav.common.caching import LRUCache
 from sb3_davnav.world.sound_synthesis import SOUND_CLASSES, SYNTH_RATE, VARIANTS_PER_CLASS, sound_class, synthesise
@@ -64,7 +74,12 @@ from sb3_davnav.world.sound_synthesis import SOUND_CLASSES, SYNTH_RATE, VARIANTS
 __all__ = [
     "SoundBank",
     "SPLITS",
-    "SPLIT_ALIASES",
+    "SOUND_FOLDS",
+    "FOLD_SEED",
+    "CLASSIC_FOLD",
+    "check_fold",
+    "fold_classes",
+    "fold_name",
     "SPLIT_PROPORTIONS",
     "SPLIT_RULES",
     "TARGET_RMS",
@@ -73,8 +88,10 @@ __all__ = [
     "SOUND_CLASSES",
 ]
 
-SPLITS = ("heard", "val", "unheard")
-SPLIT_ALIASES = {"train": "heard", "test": "unheard"}
+SPLITS = ("heard", "val", "unheard")  # the sound splits; the scene splits are train / val / test
+SOUND_FOLDS = 5  # sound-class folds: fold k in 0..SOUND_FOLDS-1 (see the module docstring)
+FOLD_SEED = 29  # the seed of the folds' class order
+CLASSIC_FOLD = "classic"  # the split of seed 0 (12 / 2 / 3 classes), the benchmark's first one
 SPLIT_PROPORTIONS = (73, 11, 18)  # heard, val, unheard, out of 102 (SoundSpaces)
 SPLIT_RULES = ("classes", "variants")  # the default first; see the module docstring
 TARGET_RMS = 0.1
@@ -171,18 +188,84 @@ def _variant_split(names: list[str], seed: int) -> dict[str, list[str]]:
 def _class_split(names: list[str], seed: int) -> dict[str, list[str]]:
     """Seeded split of whole classes, 73/11/18 of the number of classes: no class is shared."""
     classes = _classes(names)
-    order = sorted(classes)
-    order = [order[i] for i in np.random.default_rng(seed).permutation(len(order))]
-    total = len(order)
-    n_val = round(total * SPLIT_PROPORTIONS[1] / sum(SPLIT_PROPORTIONS))
-    n_unheard = round(total * SPLIT_PROPORTIONS[2] / sum(SPLIT_PROPORTIONS))
-    if total >= 3:  # every split gets a class when there are enough
-        n_val, n_unheard = max(n_val, 1), max(n_unheard, 1)
+    order = _class_order(sorted(classes), seed)
+    n_val, n_unheard = _class_counts(len(order))
     parts = {
         "unheard": order[:n_unheard],
         "val": order[n_unheard : n_unheard + n_val],
         "heard": order[n_unheard + n_val :],
     }
+    return {split: sorted(n for c in cs for n in classes[c]) for split, cs in parts.items()}
+
+
+def check_fold(value: object, name: str = "sound_fold") -> int | str:
+    """A fold as the code keeps it: an int ``0 .. SOUND_FOLDS - 1`` (a string of digits is
+    read as one, as a command line gives it), or ``"classic"`` for None or ``"classic"``;
+    anything else is an :class:`~sb3_davnav.common.errors.InputError` naming ``name``."""
+    from sb3_davnav.common.errors import InputError
+
+    if value is None or value == CLASSIC_FOLD:
+        return CLASSIC_FOLD
+    if isinstance(value, str) and value.strip().isascii() and value.strip().isdigit():
+        value = int(value.strip())
+    if isinstance(value, (int, np.integer)) and not isinstance(value, bool) and 0 <= value < SOUND_FOLDS:
+        return int(value)
+    raise InputError(f"{name} must be a sound fold 0-{SOUND_FOLDS - 1} or {CLASSIC_FOLD!r} (None: {CLASSIC_FOLD}), "
+                     f"got {value!r}")
+
+
+def fold_name(fold: int | str | None) -> str:
+    """``fold3``, or ``classic``: how folders and tables name a fold."""
+    fold = check_fold(fold)
+    return fold if isinstance(fold, str) else f"fold{fold}"
+
+
+def fold_classes(
+    classes: list[str] | tuple[str, ...], fold: int | str | None, folds: int = SOUND_FOLDS, seed: int = FOLD_SEED
+) -> dict[str, list[str]]:
+    """The classes of each split (``heard``, ``val``, ``unheard``; each sorted) in ``fold``
+    of ``classes``: see the module docstring. ``"classic"`` (or None) is the split of seed 0.
+    Needs at least ``folds`` classes (each fold has an unheard one)."""
+    order = sorted(set(classes))
+    fold = check_fold(fold)
+    if fold == CLASSIC_FOLD:
+        picked = _class_order(order, 0)
+        n_val, n_unheard = _class_counts(len(picked))
+        return {"heard": sorted(picked[n_unheard + n_val:]), "val": sorted(picked[n_unheard: n_unheard + n_val]),
+                "unheard": sorted(picked[:n_unheard])}
+    assert isinstance(fold, int)
+    if len(order) < max(folds, 2):
+        raise ValueError(f"sound folds need at least {max(folds, 2)} classes, the bank has {len(order)}")
+    shuffled = _class_order(order, seed)
+    bounds = [round(i * len(shuffled) / folds) for i in range(folds + 1)]
+    groups = [shuffled[bounds[i]: bounds[i + 1]] for i in range(folds)]
+    unheard = groups[fold % folds]
+    following = groups[(fold + 1) % folds]
+    n_val = max(1, min(len(following), round(len(order) * SPLIT_PROPORTIONS[1] / sum(SPLIT_PROPORTIONS))))
+    val = following[:n_val]
+    heard = [c for c in order if c not in unheard and c not in val]
+    return {"heard": sorted(heard), "val": sorted(val), "unheard": sorted(unheard)}
+
+
+def _class_order(classes: list[str], seed: int) -> list[str]:
+    """The sorted ``classes`` in the seeded order the splits deal them in."""
+    return [classes[i] for i in np.random.default_rng(seed).permutation(len(classes))]
+
+
+def _class_counts(total: int) -> tuple[int, int]:
+    """(val, unheard) classes of the classic split of ``total`` classes: 11 / 102 and 18 / 102
+    of them, at least one each when there are three or more."""
+    n_val = round(total * SPLIT_PROPORTIONS[1] / sum(SPLIT_PROPORTIONS))
+    n_unheard = round(total * SPLIT_PROPORTIONS[2] / sum(SPLIT_PROPORTIONS))
+    if total >= 3:
+        n_val, n_unheard = max(n_val, 1), max(n_unheard, 1)
+    return n_val, n_unheard
+
+
+def _fold_split(names: list[str], fold: int | str) -> dict[str, list[str]]:
+    """The sounds of each split of ``fold``: those of the split's classes."""
+    classes = _classes(names)
+    parts = fold_classes(list(classes), fold)
     return {split: sorted(n for c in cs for n in classes[c]) for split, cs in parts.items()}
 
 
@@ -193,7 +276,12 @@ def _classes(names: list[str]) -> dict[str, list[str]]:
     return classes
 
 
-def _split(names: list[str], seed: int, split_rule: str) -> dict[str, list[str]]:
+def _split(names: list[str], seed: int, split_rule: str, fold: int | str = CLASSIC_FOLD) -> dict[str, list[str]]:
+    if fold != CLASSIC_FOLD:
+        if split_rule != "classes":
+            raise ValueError(f"sound folds split by classes: split_rule must be 'classes' with fold {fold!r}, "
+                             f"got {split_rule!r}")
+        return _fold_split(names, fold)
     if split_rule == "classes":
         return _class_split(names, seed)
     if split_rule == "variants":
@@ -257,12 +345,13 @@ class SoundBank:
         self._splits = {s: list(splits.get(s, [])) for s in SPLITS}
         self._cache = LRUCache(_CACHE_ENTRIES, group="clips")  # (name, rate) -> clip
         self.description = description
+        self.fold: int | str = CLASSIC_FOLD  # the sound-class fold of the splits (see the module docstring)
         self._default_rule: str | None = None  # set on the shared default banks
 
     def __reduce__(self) -> tuple:
         if self._default_rule is not None:  # the receiving process's own shared bank
-            return (_default_bank, (self._default_rule,))
-        return (_rebuild_bank, (self._native, self._splits, self.description))
+            return (_default_bank, (self._default_rule, self.fold))
+        return (_rebuild_bank, (self._native, self._splits, self.description, self.fold))
 
     def __repr__(self) -> str:
         sizes = ", ".join(f"{s} {len(self._splits[s])}" for s in SPLITS)
@@ -275,22 +364,28 @@ class SoundBank:
         return name in self._native
 
     @classmethod
-    def procedural(cls, split_rule: str = "classes") -> SoundBank:
+    def procedural(cls, split_rule: str = "classes", fold: int | str | None = None) -> SoundBank:
         """A new bank of the 102 procedural sounds, each synthesised on first use, split by
         ``split_rule`` (``"classes"``: 12 / 2 / 3 whole classes; ``"variants"``: 73 / 11 / 18
-        sounds, every class in every split) with seed 0."""
+        sounds, every class in every split) with seed 0, or by the sound-class ``fold``
+        (0-4; None or ``"classic"``: the split of seed 0)."""
+        fold = check_fold(fold)
         names = [f"{c}_{i:02d}" for c in SOUND_CLASSES for i in range(1, VARIANTS_PER_CLASS + 1)]
         native = {name: (partial(_procedural_clip, name), SYNTH_RATE) for name in names}
         description = "procedural" if split_rule == "classes" else f"procedural, split by {split_rule}"
-        return cls(native, _split(names, 0, split_rule), description)
+        if fold != CLASSIC_FOLD:
+            description += f", {fold_name(fold)}"
+        bank = cls(native, _split(names, 0, split_rule, fold), description)
+        bank.fold = fold
+        return bank
 
     @staticmethod
-    def default(split_rule: str = "classes") -> SoundBank:
-        """The shared procedural bank: one instance per process (and split rule), so its
-        caches are reused."""
+    def default(split_rule: str = "classes", fold: int | str | None = None) -> SoundBank:
+        """The shared procedural bank: one instance per process (and split rule and fold), so
+        its caches are reused."""
         if split_rule not in SPLIT_RULES:
             raise ValueError(f"split_rule must be one of {list(SPLIT_RULES)}, got {split_rule!r}")
-        return _default_bank(split_rule)
+        return _default_bank(split_rule, check_fold(fold))
 
     @classmethod
     def from_folder(
@@ -300,6 +395,7 @@ class SoundBank:
         seed: int = 0,
         normalize: bool = True,
         split_rule: str = "classes",
+        fold: int | str | None = None,
     ) -> SoundBank:
         """Every ``*.wav`` in ``path`` (not recursive), named by file stem.
 
@@ -308,9 +404,11 @@ class SoundBank:
         ``normalize``, scaled to RMS ``TARGET_RMS``. ``split_file``: JSON as in the module
         docstring; without it a seeded split by ``split_rule`` is made: ``"classes"`` (whole
         classes under the ``<class>_<NN>`` rule, so plain names are split by file) or
-        ``"variants"`` (every class in every split).
+        ``"variants"`` (every class in every split); ``fold`` (0-4) splits by sound-class fold
+        instead (not with a split file).
         Raises ValueError naming the file for unreadable, empty or silent files.
         """
+        fold = check_fold(fold)
         if split_rule not in SPLIT_RULES:
             raise ValueError(f"split_rule must be one of {list(SPLIT_RULES)}, got {split_rule!r}")
         folder = Path(path)
@@ -322,12 +420,14 @@ class SoundBank:
         stems = [p.stem for p in files]
         if len(set(stems)) != len(stems):
             raise ValueError(f"{folder}: two wav files share a name (differing only in suffix case)")
+        if split_file is not None and fold != CLASSIC_FOLD:
+            raise ValueError(f"sound_fold={fold!r} splits by class folds: it cannot be combined with a split file")
         if split_file is not None:
             splits = _read_split_file(Path(split_file), set(stems))
             kept = set().union(*map(set, splits.values()))
             files = [p for p in files if p.stem in kept]
         else:
-            splits = _split(stems, seed, split_rule)
+            splits = _split(stems, seed, split_rule, fold)
 
         native = {}
         for file in files:
@@ -339,11 +439,16 @@ class SoundBank:
                 raise ValueError(f"{file} is silent (all samples are zero)")
             clip = clip.astype(np.float32)
             native[file.stem] = (partial(_stored_clip, clip), rate)
-        return cls(native, splits, f"folder {folder}")
+        bank = cls(native, splits, f"folder {folder}" + ("" if fold == CLASSIC_FOLD else f", {fold_name(fold)}"))
+        bank.fold = fold
+        return bank
 
     @staticmethod
     def from_path(
-        path: str | os.PathLike, split_file: str | os.PathLike | None = None, split_rule: str = "classes"
+        path: str | os.PathLike,
+        split_file: str | os.PathLike | None = None,
+        split_rule: str = "classes",
+        fold: int | str | None = None,
     ) -> SoundBank:
         """:meth:`from_folder`'s bank of ``path``, read once per process and folder (the
         env kwarg ``sounds=FOLDER`` uses it, so envs of one process share the clips)."""
@@ -351,14 +456,19 @@ class SoundBank:
         if not folder.is_dir():
             raise ValueError(f"sounds: {str(path)!r} is not a folder of wav files (nor heard, val or unheard)")
         split = None if split_file is None else str(Path(split_file).expanduser().resolve())
-        return _folder_bank(str(folder.resolve()), split, split_rule)
+        return _folder_bank(str(folder.resolve()), split, split_rule, check_fold(fold))
 
     def names(self, split: str | None = None) -> list[str]:
-        """Sorted names in ``split`` (``heard``, ``val``, ``unheard``, or the aliases
-        ``train`` and ``test``); every name in the bank when ``split`` is None."""
+        """Sorted names in ``split`` (``heard``, ``val``, ``unheard``); every name in the bank
+        when ``split`` is None."""
         if split is None:
             return sorted(self._native)
         return list(self._splits[self._split_key(split)])
+
+    def classes(self, split: str | None = None) -> list[str]:
+        """The sorted sound classes of ``split`` (every class when None): ``bell_03``'s class is
+        ``bell`` (see :func:`~sb3_davnav.world.sound_synthesis.sound_class`)."""
+        return sorted({sound_class(name) for name in self.names(split)})
 
     def split_of(self, name: str) -> str:
         """Which split holds ``name`` (``heard``, ``val`` or ``unheard``)."""
@@ -382,6 +492,8 @@ class SoundBank:
             clip = native.astype(np.float32)
         else:
             ratio = Fraction(int(sample_rate), rate)
+            import scipy.signal  # on first resampling, not with the package
+
             resampled = scipy.signal.resample_poly(native.astype(np.float64), ratio.numerator, ratio.denominator)
             clip = _fit_length(resampled, int(sample_rate)).astype(np.float32)
         clip.setflags(write=False)
@@ -433,11 +545,11 @@ class SoundBank:
         return clip, rate
 
     def _split_key(self, split: str) -> str:
-        key = SPLIT_ALIASES.get(split, split)
-        if key not in SPLITS:
-            allowed = list(SPLITS) + list(SPLIT_ALIASES)
-            raise ValueError(f"split must be one of {allowed}, got {split!r}")
-        return key
+        if split not in SPLITS:
+            hint = {"train": " ('train' is a scene split: the training sounds are 'heard')",
+                    "test": " ('test' is a scene split: the test sounds are 'unheard')"}.get(split, "")
+            raise ValueError(f"sound split must be one of {', '.join(SPLITS)}, got {split!r}{hint}")
+        return split
 
     def _check_name(self, name: str) -> None:
         if name not in self._native:
@@ -447,17 +559,21 @@ class SoundBank:
             raise ValueError(f"unknown sound {name!r}; this bank has {len(known)} sounds: {shown}")
 
 
-@lru_cache(maxsize=len(SPLIT_RULES))
-def _default_bank(split_rule: str = "classes") -> SoundBank:
-    bank = SoundBank.procedural(split_rule)
+@lru_cache(maxsize=len(SPLIT_RULES) * (SOUND_FOLDS + 1))
+def _default_bank(split_rule: str = "classes", fold: int | str = CLASSIC_FOLD) -> SoundBank:
+    bank = SoundBank.procedural(split_rule, fold)
     bank._default_rule = split_rule
     return bank
 
 
 @lru_cache(maxsize=8)
-def _folder_bank(folder: str, split_file: str | None, split_rule: str) -> SoundBank:
-    return SoundBank.from_folder(folder, split_file=split_file, split_rule=split_rule)
+def _folder_bank(folder: str, split_file: str | None, split_rule: str, fold: int | str = CLASSIC_FOLD) -> SoundBank:
+    return SoundBank.from_folder(folder, split_file=split_file, split_rule=split_rule, fold=fold)
 
 
-def _rebuild_bank(native: dict[str, Any], splits: dict[str, list[str]], description: str) -> SoundBank:
-    return SoundBank(native, splits, description)
+def _rebuild_bank(
+    native: dict[str, Any], splits: dict[str, list[str]], description: str, fold: int | str = CLASSIC_FOLD
+) -> SoundBank:
+    bank = SoundBank(native, splits, description)
+    bank.fold = fold
+    return bank
