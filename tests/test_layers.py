@@ -5,6 +5,7 @@ stays light (no torch, no Stable-Baselines3)."""
 from __future__ import annotations
 
 import ast
+import importlib
 import subprocess
 import sys
 from pathlib import Path
@@ -156,23 +157,21 @@ def test_every_lazily_exported_name_resolves():
     for name in sb3_davnav._LAZY:
         assert getattr(sb3_davnav, name) is not None, name
     assert sb3_davnav.DAVNavPPO.__module__ == "sb3_davnav.algorithms.ppo"
-    assert set(sb3_davnav.__all__) >= set(sb3_davnav._LAZY)
+    assert sb3_davnav.__all__ == sorted(sb3_davnav._LAZY)
+    assert "SoundBank" in dir(sb3_davnav) and "AudioGoalEnv" in sb3_davnav.__all__
+    with pytest.raises(AttributeError, match="no attribute 'Nope'"):
+        _ = sb3_davnav.Nope
 
 
-def test_type_checkers_see_every_lazily_exported_name():
-    tree = ast.parse(MODULES["sb3_davnav"].read_text())
-    seen = {
-        alias.asname or alias.name
-        for block in ast.walk(tree) if _is_type_checking(block)
-        for node in ast.walk(block) if isinstance(node, ast.ImportFrom)
-        for alias in node.names
-    }
+def test_the_public_names_are_written_once_in_the_stub():
+    # Type checkers read __init__.pyi; the package reads the same file at import, so the two
+    # cannot disagree. The module itself names no public class.
+    face = MODULES["sb3_davnav"].read_text()
+    assert "SoundBank" not in face and "DAVNavPPO" not in face
     import sb3_davnav
 
-    assert seen == set(sb3_davnav._LAZY)
-    for name in sb3_davnav._LAZY:
-        module = __import__(sb3_davnav._LAZY[name], fromlist=[name])
-        assert getattr(module, name) is getattr(sb3_davnav, name), name
+    for name, (module, attr) in sb3_davnav._LAZY.items():
+        assert getattr(importlib.import_module(module), attr) is getattr(sb3_davnav, name), name
 
 
 def test_the_top_level_is_a_table_of_contents():
