@@ -51,6 +51,7 @@ from sb3_davnav.training.run import (
     resumed_config,
     run_training,
 )
+from sb3_davnav.world.sounds import check_fold
 
 __all__ = ["main", "build_parser", "add_field_option"]
 
@@ -192,9 +193,14 @@ def _train_config_from_args(args: argparse.Namespace) -> TrainConfig:
     if args.config is not None:
         given = {**_given(args, _CHOICE_FLAGS), **_given(args, _CLONE_FLAGS)}
         given.pop("task", None)  # --task picks the file's entry
+        fold = given.pop("sound_fold", None)  # over the file's env_kwargs
         if given:
             raise InputError(f"{_flags(given)} cannot be combined with --config (the config file sets them)")
-        return train_config_from_zoo(args.config, args.task, trust=args.trust_model_file, **settings)
+        cfg = train_config_from_zoo(args.config, args.task, trust=args.trust_model_file, **settings)
+        if fold is not None:
+            cfg.env.kwargs["sound_fold"] = check_fold(fold, "--sound-fold")
+            cfg.check()
+        return cfg
     choice = _given(args, _CHOICE_FLAGS)
     oracle = _given(args, _CLONE_FLAGS)
     if oracle:
@@ -305,6 +311,8 @@ def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSp
             env_cfg = env_cfg.with_task(args.task)
         if args.scenes:
             env_cfg.kwargs["scenes"] = check_choice("scenes", args.scenes, SCENE_FAMILIES)
+        if args.sound_fold is not None:
+            env_cfg.kwargs["sound_fold"] = check_fold(args.sound_fold, "--sound-fold")
         try:
             env = env_cfg.make()
         except ValueError as error:
@@ -319,6 +327,8 @@ def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSp
     if args.like is not None or not model_envs:
         like = check_choice("model", args.like or "avnav", MODEL_KINDS)
         baseline_env = env_config_for(like, **_given(args, ("task", "scenes")))
+        if args.sound_fold is not None:
+            baseline_env.kwargs["sound_fold"] = check_fold(args.sound_fold, "--sound-fold")
     else:
         baseline_env = model_envs[0]
     labels = [s.label for s in specs]
@@ -386,6 +396,9 @@ def _add_agent_env_options(p: argparse.ArgumentParser) -> None:
         help="env of the baselines: avnav (raw actions), avwan or davnav; default: the first model's, else avnav",
     )
     add_field_option(p, Condition, "scene_split")
+    p.add_argument("--sound-fold", dest="sound_fold", metavar="FOLD",
+                   help="the sound-class fold of the heard / unheard sounds: 0-4 or classic (default: the model's; "
+                   "docs/guide/folds.md)")
     add_field_option(p, AgentSpec, "device")
     add_field_option(p, AgentSpec, "seed")
     add_field_option(p, AgentSpec, "trust_model_file")

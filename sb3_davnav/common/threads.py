@@ -12,10 +12,13 @@ import os
 
 from sb3_davnav.common.validation import check_int
 
-__all__ = ["set_threads", "one_thread_in_workers", "worker_count", "max_processes", "max_threads", "MAX_DUMMY_ENVS"]
+__all__ = ["set_threads", "learner_threads", "one_thread_in_workers", "worker_count", "max_processes", "max_threads",
+           "MAX_DUMMY_ENVS"]
 
 # Envs one process steps in turn (DummyVecEnv): each keeps its scene, maps and audio buffers.
 MAX_DUMMY_ENVS = 256
+# The threads a user asked for (--threads) in this process; None: none asked for.
+_asked: int | None = None
 
 
 def _cores() -> int:
@@ -47,13 +50,22 @@ def set_threads(threads: int | None, other_processes: int = 0) -> int:
     ``other_processes`` busy workers (at least one, at most torch's default). Returns it."""
     import torch
 
+    global _asked
     if threads is None:
         threads = max(1, _cores() - other_processes)
         threads = min(threads, torch.get_num_threads())
+        _asked = None
     else:
-        threads = check_int("threads", threads, 1, max_threads())
+        threads = _asked = check_int("threads", threads, 1, max_threads())
     torch.set_num_threads(threads)
     return threads
+
+
+def learner_threads(current: int) -> int:
+    """The torch threads of a phase in which the env workers wait (the cloning's epochs): the
+    threads asked for with :func:`set_threads` (``--threads``) when some were, else every
+    core (at least ``current``)."""
+    return _asked if _asked is not None else max(current, _cores())
 
 
 def one_thread_in_workers() -> None:

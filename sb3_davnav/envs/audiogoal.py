@@ -62,11 +62,10 @@ from sb3_davnav.envs.reward import (
 )
 from sb3_davnav.envs.scenarios import spec_augment
 from sb3_davnav.world.scene import Scene
-from sb3_davnav.world.sounds import PITCH_FACTORS
+from sb3_davnav.world.sounds import PITCH_FACTORS, SPLITS, check_fold
 
 __all__ = ["AudioGoalEnv", "bare_env"]
 
-SOUND_SPLITS = ("heard", "val", "unheard")
 SPECTROGRAM_HIGH = 30.0  # log1p magnitudes stay far below this
 
 
@@ -112,6 +111,9 @@ class AudioGoalEnv(gym.Env):
         folder of ``.wav`` files (a path; read once per process, with ``sound_split_file``
         when given) or a :class:`~sb3_davnav.world.sounds.SoundBank`; for a folder or a bank
         ``sound_split`` picks the split.
+    :param sound_fold: which sound-class fold the splits are (0-4; each class is unheard in
+        exactly one fold, :func:`~sb3_davnav.world.sounds.fold_classes`), or ``"classic"``
+        (None, the default: the split of seed 0). Not with a SoundBank (a bank has its own).
     :param dynamic: whether sources move (the ``DynamicAudioGoal-v0`` id sets it).
     :param dynamic_fraction: share of episodes with a moving source when ``dynamic``; default
         0.5 on the train split (the thesis trains on a 50/50 mix) and 1.0 otherwise.
@@ -170,6 +172,7 @@ class AudioGoalEnv(gym.Env):
         sound_split: str = "heard",
         sound_split_file: str | None = None,
         sound_split_rule: str = "classes",
+        sound_fold: int | str | None = None,
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
@@ -189,22 +192,29 @@ class AudioGoalEnv(gym.Env):
         from sb3_davnav.world.sounds import SPLIT_RULES, SoundBank
 
         check_choice("sound_split_rule", sound_split_rule, SPLIT_RULES)
+        fold = check_fold(sound_fold)
         if isinstance(sounds, SoundBank):
+            if sound_fold is not None and fold != sounds.fold:
+                raise InputError(f"sound_fold={sound_fold!r}: a SoundBank has its own fold ({sounds.fold!r}); "
+                                 "make the bank with that fold or leave sound_fold out")
             self.bank = sounds
-            self.sound_split = check_choice("sound_split", sound_split, SOUND_SPLITS)
-        elif isinstance(sounds, str) and sounds in SOUND_SPLITS:
+            self.sound_split = check_choice("sound_split", sound_split, SPLITS)
+        elif isinstance(sounds, str) and sounds in SPLITS:
             if sound_split_file is not None:
                 raise ValueError("sound_split_file needs sounds=<a folder of wav files>")
-            self.bank = SoundBank.default(sound_split_rule)
+            self.bank = SoundBank.default(sound_split_rule, fold)
             self.sound_split = sounds
         elif isinstance(sounds, (str, os.PathLike)) and Path(sounds).expanduser().is_dir():
-            self.bank = SoundBank.from_path(sounds, sound_split_file, sound_split_rule)
-            self.sound_split = check_choice("sound_split", sound_split, SOUND_SPLITS)
+            self.bank = SoundBank.from_path(sounds, sound_split_file, sound_split_rule, fold)
+            self.sound_split = check_choice("sound_split", sound_split, SPLITS)
         else:
+            hint = {"train": " ('train' is a scene split: the training sounds are 'heard')",
+                    "test": " ('test' is a scene split: the test sounds are 'unheard')"}.get(str(sounds), "")
             raise ValueError(
-                f"sounds must be one of {list(SOUND_SPLITS)}, a folder of wav files or a SoundBank, got {sounds!r}"
-                + (" (no such folder)" if isinstance(sounds, (str, os.PathLike)) else "")
+                f"sounds must be one of {list(SPLITS)}, a folder of wav files or a SoundBank, got {sounds!r}"
+                + (hint or (" (no such folder)" if isinstance(sounds, (str, os.PathLike)) else ""))
             )
+        self.sound_fold: int | str = self.bank.fold
         self.sound_names: list[str] = list(self.bank.names(self.sound_split))
         if not self.sound_names:
             raise ValueError(f"sound split {self.sound_split!r} of the sound bank is empty")

@@ -31,7 +31,8 @@ from sb3_davnav.common.threads import one_thread_in_workers
 from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.datasets.embedded import FAMILIES
 from sb3_davnav.envs import MODEL_ENV_IDS, MODEL_ENV_KWARGS, PROFILE_MAP_SIZE, model_env_id, register_envs
-from sb3_davnav.envs.audiogoal import SOUND_SPLITS
+from sb3_davnav.world.sounds import SPLITS as SOUND_SPLITS
+from sb3_davnav.world.sounds import check_fold
 
 __all__ = [
     "TASKS",
@@ -159,6 +160,31 @@ class EnvConfig:
     def task(self) -> str:
         """``static`` or ``dynamic``."""
         return task_of(self.env_id)
+
+    @property
+    def sound_fold(self) -> int | str:
+        """The sound-class fold of the env's sounds (0-4, or ``"classic"``): its kwarg
+        ``sound_fold``, checked, or the fold of a SoundBank given as ``sounds``."""
+        bank = self.kwargs.get("sounds")
+        if bank is not None and hasattr(bank, "fold") and self.kwargs.get("sound_fold") is None:
+            return bank.fold
+        return check_fold(self.kwargs.get("sound_fold"))
+
+    def sound_classes(self) -> dict:
+        """What a run's files record of its sounds: ``{"fold": ..., "classes": {split: [class,
+        ...]}}``, the classes of the heard, val and unheard splits (for a folder of own
+        sounds, read from it)."""
+        from sb3_davnav.world.sounds import SoundBank
+
+        bank = self.kwargs.get("sounds")
+        rule = self.kwargs.get("sound_split_rule", "classes")
+        if isinstance(bank, SoundBank):
+            found = bank
+        elif bank is None or bank in SOUND_SPLITS:
+            found = SoundBank.default(rule, self.sound_fold)
+        else:
+            found = SoundBank.from_path(bank, self.kwargs.get("sound_split_file"), rule, self.sound_fold)
+        return {"fold": self.sound_fold, "classes": {split: found.classes(split) for split in SOUND_SPLITS}}
 
     @property
     def scenes(self) -> str:

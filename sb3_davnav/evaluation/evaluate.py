@@ -353,15 +353,19 @@ class EvaluationResult:
         """The per-episode values of ``key``, a list per seed (one list without ``seed_records``)."""
         return [[r[key] for r in recs] for recs in self._groups()]
 
-    def labels(self) -> dict[str, str]:
+    def labels(self) -> dict[str, Any]:
         """What names the result in ``results.csv`` and ``episodes.json``: model, agent, task,
-        env id, scenes and condition."""
+        env id, scenes, the sound-class fold and its unheard classes (joined by ``+``) and the
+        condition."""
+        sounds = self.env.sound_classes()
         return {
             "model": self.label,
             "agent": self.agent,
             "task": self.env.task,
             "env_id": self.env.env_id,
             "scenes": self.env.scenes,
+            "fold": sounds["fold"],
+            "unheard_classes": "+".join(sounds["classes"]["unheard"]),
             "scene_split": self.condition.scene_split,
             "sounds": self.condition.sounds,
             "scenario": self.condition.scenario,
@@ -476,7 +480,8 @@ def markdown_tables(results: Sequence[EvaluationResult], intervals: bool = True)
 
 
 CSV_COLUMNS = (
-    "model", "agent", "task", "env_id", "scenes", "scene_split", "sounds", "scenario", "episodes",
+    "model", "agent", "task", "env_id", "scenes", "fold", "unheard_classes", "scene_split", "sounds", "scenario",
+    "episodes",
     "success", "spl", "sna", "dspl", "dsna", "num_actions", "decisions", "path_length", "reward", "collisions",
     *(f"{key}_{end}" for key in INTERVAL_METRICS for end in ("low", "high")),
 )

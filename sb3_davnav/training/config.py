@@ -20,7 +20,7 @@ from typing import Any
 from sb3_davnav.common.errors import InputError, first_line
 from sb3_davnav.common.threads import MAX_DUMMY_ENVS, max_processes
 from sb3_davnav.common.validation import MAX_SEED, check_choice, check_device, check_int
-from sb3_davnav.common.versions import __version__
+from sb3_davnav.common.versions import __version__, environment
 from sb3_davnav.datasets.episodes import EVAL_EPISODES
 from sb3_davnav.envs.kinds import (
     MODEL_KINDS,
@@ -46,6 +46,7 @@ from sb3_davnav.formats.zoo import (
 )
 from sb3_davnav.training.recipes import CLONING_DEFAULTS, cloning_settings
 from sb3_davnav.training.recipes import recipe as get_recipe
+from sb3_davnav.world.sounds import CLASSIC_FOLD, check_fold
 
 __all__ = [
     "THESIS_TIMESTEPS",
@@ -214,9 +215,13 @@ class TrainConfig:
             raise InputError(f"{self.source}: env_kwargs: {first_line(error)}") from None
 
     def to_json(self) -> dict:
-        """The config as ``run.json`` holds it."""
+        """The config as ``run.json`` holds it, with what it does not decide but the figures
+        depend on: the sounds' fold and classes and the :func:`~sb3_davnav.common.versions.environment`
+        (read back, both are left out: they are no field)."""
         data = asdict(self)
         data["env"] = self.env.to_json()
+        data["sounds"] = self.env.sound_classes()
+        data["environment"] = environment()
         return data
 
     @classmethod
@@ -256,6 +261,8 @@ class TrainConfig:
             "profile": self.profile,
             "algo": "DAVNavPPO",
             "sb3_davnav_version": __version__,
+            "sounds": self.env.sound_classes(),
+            "environment": environment(),
         }
 
 
@@ -302,6 +309,11 @@ class TrainChoice:
         metadata=_help("a folder of your own wav files: train on its heard split (evaluation takes its unheard "
                        "one); default: the procedural bank"),
     )
+    sound_fold: str | None = field(
+        default=None,
+        metadata=_help("the sound-class fold of the heard / val / unheard splits: 0-4 (each class unheard in one "
+                       "fold; docs/guide/folds.md) or classic (the default: the split of seed 0)"),
+    )
 
 
 def _label(model: str, profile: str, complex_scenarios: bool) -> str:
@@ -319,6 +331,7 @@ def train_config(
     max_episode_steps: int | None = TrainChoice.max_episode_steps,
     recipe: str = TrainChoice.recipe,
     sounds: str | None = TrainChoice.sounds,
+    sound_fold: int | str | None = TrainChoice.sound_fold,
     **settings: Any,
 ) -> TrainConfig:
     """The run of a thesis agent (``davnav``, ``avwan``, ``avnav``) trained by ``recipe``
@@ -326,7 +339,8 @@ def train_config(
     ``map_size`` defaults to the profile's (200 full, 64 small); ``settings`` are further
     :class:`TrainConfig` fields (timesteps, n_envs, seed, ``cloning``...), over the
     recipe's (``cloning={}``: no cloning the oracle); ``sounds``: a folder of wav
-    files to use instead of the procedural bank."""
+    files to use instead of the procedural bank; ``sound_fold``: the sound-class fold (0-4,
+    ``"classic"`` or None: the split of seed 0), kept in the env kwargs where it is a fold."""
     from sb3_davnav.policies.extractors import PROFILES
 
     check_choice("model", model, MODEL_KINDS)
@@ -342,6 +356,7 @@ def train_config(
         max_episode_steps=max_episode_steps,
         **how.env_kwargs,
         **({"sounds": str(sounds)} if sounds else {}),
+        **({"sound_fold": fold} if (fold := check_fold(sound_fold)) != CLASSIC_FOLD else {}),
     )
     kind = MODEL_KINDS[model]
     hyperparams = dict(how.hyperparams)

@@ -11,7 +11,6 @@ they do) and is run by ``sb3-davnav train`` (``TrainConfig.cloning``) and by
 
 from __future__ import annotations
 
-import os
 import time
 from typing import TYPE_CHECKING, Any, cast
 
@@ -19,6 +18,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
 
+from sb3_davnav.common.threads import learner_threads
 from sb3_davnav.envs.kinds import SOUNDS, Condition, EnvConfig, primary_metric
 from sb3_davnav.evaluation.evaluate import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.training.recipes import cloning_settings
@@ -115,7 +115,7 @@ def clone_oracle(
             clock = time.perf_counter()
             figures = evaluate(step)
             now["times"]["eval_seconds"] += time.perf_counter() - clock
-            th.set_num_threads(max(threads, os.cpu_count() or 1))
+            th.set_num_threads(learner_threads(threads))
             now["last"].update(figures)
         if logger is not None:
             logger.record("cloning/loss", stats["loss"])
@@ -160,8 +160,8 @@ def clone_oracle(
             last: dict[str, float] = {}
             now.update(first_epoch=index * epochs, times=times, last=last, decisions=len(demos), share=share,
                        behaviour_success=part.success_rate)
-            # The env workers wait while the policy learns: let torch have every core meanwhile.
-            th.set_num_threads(max(threads, os.cpu_count() or 1))
+            # The env workers wait while the policy learns: every core meanwhile, or the --threads asked for.
+            th.set_num_threads(learner_threads(threads))
             stats = behaviour_clone(
                 model,
                 demos,

@@ -39,8 +39,11 @@ def test_default_bank_size_names_and_splits(bank):
     assert sizes == {"heard": 72, "val": 12, "unheard": 18}  # 12 / 2 / 3 classes of 6 variants
     splits = [set(bank.names(s)) for s in ("heard", "val", "unheard")]
     assert set.union(*splits) == set(names) and sum(map(len, splits)) == 102  # disjoint
-    assert bank.names("train") == bank.names("heard")
-    assert bank.names("test") == bank.names("unheard")
+    # train / test are scene splits: no alias among the sound splits, a one-line pointer instead.
+    with pytest.raises(ValueError, match="'train' is a scene split: the training sounds are 'heard'"):
+        bank.names("train")
+    with pytest.raises(ValueError, match="'test' is a scene split: the test sounds are 'unheard'"):
+        bank.names("test")
     assert bank.split_of(bank.names("val")[0]) == "val"
 
 
@@ -153,7 +156,7 @@ def test_resampled_to_16k(bank):
 
 
 def test_unknown_split_and_name(bank):
-    with pytest.raises(ValueError, match=r"split must be one of \['heard', 'val', 'unheard'"):
+    with pytest.raises(ValueError, match=r"sound split must be one of heard, val, unheard, got 'training'$"):
         bank.names("training")
     with pytest.raises(ValueError, match="unknown sound 'telephone'.*phone_ring_01"):
         bank.get("telephone", 16000)
