@@ -109,7 +109,7 @@ def scene_cache(tmp_path, monkeypatch):
 def _tiny_run(**settings: Any):
     from sb3_davnav.training.config import train_config
 
-    base = dict(
+    base: dict[str, Any] = dict(
         map_size=32, max_episode_steps=6, timesteps=150, n_envs=1, vec_env="dummy", eval_freq=0,
         eval_episodes=1, save_freq=150, final_episodes=0, workers=1, cloning={},
     )

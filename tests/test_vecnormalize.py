@@ -74,7 +74,7 @@ def _zoo_run(tiny_model: Path, folder: Path) -> Path:
     normalizer.reset()
     for _ in range(3):
         normalizer.step(np.array([4]))
-    normalizer.save(run / env_id / "vecnormalize.pkl")
+    normalizer.save(str(run / env_id / "vecnormalize.pkl"))
     vec.close()
     return model_path
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import numpy.typing as npt
 
 from sb3_davnav.common.validation import check_positive
 from sb3_davnav.world.floorplan import FloorPlan
@@ -140,7 +141,7 @@ class DepthRenderer:
         self._render_into(float(x), float(y), float(heading_deg), out[..., 0])
         return out
 
-    def render_many(self, xs: np.ndarray, ys: np.ndarray, headings: np.ndarray) -> np.ndarray:
+    def render_many(self, xs: npt.ArrayLike, ys: npt.ArrayLike, headings: npt.ArrayLike) -> np.ndarray:
         """Depth images for a batch of poses (metres, metres, degrees CCW from east).
 
         Each image is rendered on its own (after culling, one pose's work is small, and

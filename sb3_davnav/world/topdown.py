@@ -15,6 +15,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 from PIL import Image, ImageDraw
 
 from sb3_davnav.common.files import atomic_open
@@ -72,7 +73,7 @@ def topdown_margin(pixels_per_metre: float) -> int:
     return max(4, int(round(0.25 * pixels_per_metre)))
 
 
-def plan_to_pixel(floorplan: FloorPlan, xy: np.ndarray, pixels_per_metre: float = 40) -> np.ndarray:
+def plan_to_pixel(floorplan: FloorPlan, xy: npt.ArrayLike, pixels_per_metre: float = 40) -> np.ndarray:
     """Image coordinates ``(column, row)`` (float pixels) of plan points ``xy`` (metres).
 
     ``xy`` has shape (K, 2) or (2,); the result has the same shape. North is up.
@@ -146,67 +147,85 @@ def render_topdown(
             f"more than {_MAX_PIXELS} pixels; use a smaller scale"
         )
     image = Image.new("RGB", (width_px, height_px), BACKGROUND_COLOUR)
-    draw = ImageDraw.Draw(image)
-
-    def px(points: np.ndarray) -> list[tuple[float, float]]:
-        return [tuple(p) for p in plan_to_pixel(floorplan, np.asarray(points).reshape(-1, 2), ppm)]
-
-    for room in floorplan.rooms:
-        (c0, r0), (c1, r1) = px([[room.x0, room.y1], [room.x1, room.y0]])
-        colour = CORRIDOR_COLOUR if room.kind == "corridor" else ROOM_COLOUR
-        draw.rectangle([c0, r0, c1, r1], fill=colour)
-    for piece in floorplan.furniture:
-        (c0, r0), (c1, r1) = px([[piece.x0, piece.y1], [piece.x1, piece.y0]])
-        draw.rectangle([c0, r0, c1, r1], fill=furniture_colour(piece.height))
-    wall_px = max(2, int(round(0.1 * ppm)))  # 10 cm: thin enough to keep doorways open
-    for x0, y0, x1, y1 in np.asarray(floorplan.walls, dtype=np.float64).reshape(-1, 4):
-        draw.line(px([[x0, y0], [x1, y1]]), fill=WALL_COLOUR, width=wall_px)
-        # Square caps, so corners close without gaps (PIL lines have butt ends).
-        for c, r in px([[x0, y0], [x1, y1]]):
-            h = wall_px / 2
-            draw.rectangle([c - h, r - h, c + h - 1, r + h - 1], fill=WALL_COLOUR)
-
+    canvas = _Canvas(ImageDraw.Draw(image), floorplan, ppm)
+    canvas.plan()
     if nodes_xy is not None:
+        canvas.nodes(nodes_xy)
+    for i, path in enumerate(paths):
+        canvas.path(i, path)
+    for i, marker in enumerate(markers):
+        canvas.marker(i, marker)
+    return np.asarray(image, dtype=np.uint8).copy()
+
+
+class _Canvas:
+    """What :func:`render_topdown` draws, layer by layer, in plan metres."""
+
+    def __init__(self, draw: ImageDraw.ImageDraw, floorplan: FloorPlan, ppm: float) -> None:
+        self.draw, self.floorplan, self.ppm = draw, floorplan, ppm
+
+    def px(self, points: npt.ArrayLike) -> list[tuple[float, float]]:
+        """Pixel (column, row) of each plan point."""
+        pixels = plan_to_pixel(self.floorplan, np.asarray(points, dtype=np.float64).reshape(-1, 2), self.ppm)
+        return [(float(c), float(r)) for c, r in pixels]
+
+    def plan(self) -> None:
+        """Rooms, furniture (shaded by height) and walls with square caps."""
+        for room in self.floorplan.rooms:
+            (c0, r0), (c1, r1) = self.px([[room.x0, room.y1], [room.x1, room.y0]])
+            colour = CORRIDOR_COLOUR if room.kind == "corridor" else ROOM_COLOUR
+            self.draw.rectangle([c0, r0, c1, r1], fill=colour)
+        for piece in self.floorplan.furniture:
+            (c0, r0), (c1, r1) = self.px([[piece.x0, piece.y1], [piece.x1, piece.y0]])
+            self.draw.rectangle([c0, r0, c1, r1], fill=furniture_colour(piece.height))
+        wall_px = max(2, int(round(0.1 * self.ppm)))  # 10 cm: thin enough to keep doorways open
+        for x0, y0, x1, y1 in np.asarray(self.floorplan.walls, dtype=np.float64).reshape(-1, 4):
+            ends = self.px([[x0, y0], [x1, y1]])
+            self.draw.line(ends, fill=WALL_COLOUR, width=wall_px)
+            # Square caps, so corners close without gaps (PIL lines have butt ends).
+            h = wall_px / 2
+            for c, r in ends:
+                self.draw.rectangle([c - h, r - h, c + h - 1, r + h - 1], fill=WALL_COLOUR)
+
+    def nodes(self, nodes_xy: npt.ArrayLike) -> None:
         nodes = np.asarray(nodes_xy, dtype=np.float64)
         if nodes.ndim != 2 or nodes.shape[1] != 2:
             raise ValueError(f"render_topdown: nodes_xy must have shape (K, 2), got {nodes.shape}")
-        radius = max(1.0, ppm / 25.0)
-        for c, r in px(nodes):
-            draw.ellipse([c - radius, r - radius, c + radius, r + radius], fill=NODE_COLOUR)
+        radius = max(1.0, self.ppm / 25.0)
+        for c, r in self.px(nodes):
+            self.draw.ellipse([c - radius, r - radius, c + radius, r + radius], fill=NODE_COLOUR)
 
-    line_px = max(2, int(round(ppm / 13.0)))
-    for i, item in enumerate(paths):
+    def path(self, i: int, item: tuple[np.ndarray, Sequence[int]]) -> None:
         try:
-            xy, colour = item
+            xy_in, colour = item
         except (TypeError, ValueError):
             raise ValueError(f"render_topdown: paths[{i}] must be an (xy, rgb) pair, got {item!r}") from None
-        xy = np.asarray(xy, dtype=np.float64)
+        xy = np.asarray(xy_in, dtype=np.float64)
         if xy.ndim != 2 or xy.shape[1] != 2 or len(xy) == 0:
             raise ValueError(f"render_topdown: paths[{i}] xy must have shape (K>=1, 2), got {xy.shape}")
         rgb = _check_rgb(colour, f"paths[{i}] colour")
-        points = px(xy)
+        line_px = max(2, int(round(self.ppm / 13.0)))
+        points = self.px(xy)
         if len(points) > 1:
-            draw.line(points, fill=rgb, width=line_px, joint="curve")
+            self.draw.line(points, fill=rgb, width=line_px, joint="curve")
         h = line_px / 2
         for c, r in (points[0], points[-1]):  # round the ends; a single point is a dot
-            draw.ellipse([c - h, r - h, c + h, r + h], fill=rgb)
+            self.draw.ellipse([c - h, r - h, c + h, r + h], fill=rgb)
 
-    for i, item in enumerate(markers):
+    def marker(self, i: int, item: tuple[float, float, Sequence[int], float]) -> None:
         try:
-            x, y, colour, radius = item
+            x, y, colour, radius_in = item
         except (TypeError, ValueError):
             raise ValueError(
                 f"render_topdown: markers[{i}] must be (x, y, rgb, radius_px), got {item!r}"
             ) from None
         rgb = _check_rgb(colour, f"markers[{i}] colour")
-        radius = float(radius)
+        radius = float(radius_in)
         if not (math.isfinite(radius) and radius > 0):
             raise ValueError(f"render_topdown: markers[{i}] radius_px must be > 0, got {radius!r}")
-        ((c, r),) = px([[x, y]])
+        ((c, r),) = self.px([[x, y]])
         outline = (0, 0, 0) if radius >= 3 else None  # keeps a marker visible on its own colour
-        draw.ellipse([c - radius, r - radius, c + radius, r + radius], fill=rgb, outline=outline)
-
-    return np.asarray(image, dtype=np.uint8).copy()
+        self.draw.ellipse([c - radius, r - radius, c + radius, r + radius], fill=rgb, outline=outline)
 
 
 def save_png(image: np.ndarray, path: str | os.PathLike) -> Path:

@@ -11,6 +11,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 from sb3_davnav.algorithms import DAVNavPPO, linear_schedule
+from sb3_davnav.algorithms.ppo import PaddingAwareDictRolloutBuffer
 from sb3_davnav.common.synthetic import SyntheticNavEnv
 
 SMALL = {"profile": "small", "hidden_size": 16}
@@ -55,6 +56,7 @@ def tagged_env(oracle_every: int = 1, constant: int | None = None) -> gym.Env:
 
 def stored_pairs(model: DAVNavPPO) -> tuple[np.ndarray, np.ndarray]:
     buffer = model.rollout_buffer
+    assert isinstance(buffer, PaddingAwareDictRolloutBuffer) and buffer.oracle_actions is not None
     if not buffer.generator_ready:  # the arrays are (n_steps, n_envs) until the update
         tags = buffer.observations["spectrogram"][:, :, 0, 0, 0]
         return np.rint(tags).astype(int).ravel(), buffer.oracle_actions.ravel()

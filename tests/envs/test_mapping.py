@@ -159,7 +159,7 @@ CENTRE = (5.05, 5.05)  # the centre of cell (50, 50) of a 100-cell map at the or
 def wall_cells(heading: float) -> set[tuple[int, int]]:
     mapper = GeometricMapper(100, 0.1)
     mapper.update(synthetic_depth(wall=2.0), CENTRE, heading)
-    return {tuple(c) for c in np.argwhere(mapper.occupancy()).tolist()}
+    return {(int(i), int(j)) for i, j in np.argwhere(mapper.occupancy()).tolist()}
 
 
 def test_wall_lands_in_the_right_allocentric_cells():

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Set
 from fractions import Fraction
 
 import numpy as np
@@ -22,7 +23,7 @@ from sb3_davnav.envs.metrics import (
 GRID = 0.5
 
 
-def grid_graph(nx: int, ny: int, blocked: set[tuple[int, int]] = frozenset()):
+def grid_graph(nx: int, ny: int, blocked: Set[tuple[int, int]] = frozenset()):
     """Open nx x ny grid of 0.5 m cells: positions (N, 2), neighbours (N, 4) E/N/W/S,
     all-pairs hops by BFS, and node ids by (i, j)."""
     cells = [(i, j) for j in range(ny) for i in range(nx) if (i, j) not in blocked]
@@ -86,9 +87,9 @@ def test_sna_values():
     [
         (lambda: spl(True, -1.0, 1.0), "geodesic_start"),
         (lambda: spl(True, 1.0, float("nan")), "path_length"),
-        (lambda: spl(1, 1.0, 1.0), "success"),
+        (lambda: spl(1, 1.0, 1.0), "success"),  # type: ignore[arg-type]  # the wrong type on purpose
         (lambda: sna(True, -2, 3), "num_actions"),
-        (lambda: sna(True, 2, 3.5), "optimal_actions"),
+        (lambda: sna(True, 2, 3.5), "optimal_actions"),  # type: ignore[arg-type]  # the wrong type on purpose
         (lambda: dspl(True, -0.5, 1.0), "d_star"),
     ],
 )

@@ -12,7 +12,7 @@ from sb3_davnav.policies.layers import SpectrogramNormalization, SpectrumEncoder
 
 
 def space(mask: bool = True) -> spaces.Dict:
-    boxes = {
+    boxes: dict[str, spaces.Space] = {
         "depth": spaces.Box(0.0, 1.0, (128, 128, 1), np.float32),
         "spectrogram": spaces.Box(0.0, 30.0, (65, 69, 2), np.float32),
         "geometric_map": spaces.Box(0.0, 1.0, (32, 32, 2), np.float32),
@@ -27,7 +27,7 @@ def batch(n: int = 3, seed: int = 0) -> dict[str, th.Tensor]:
     rng = np.random.default_rng(seed)
     return {
         k: th.as_tensor(v.sample() if k != "spectrogram" else rng.random((65, 69, 2), np.float32) * 0.5)
-        .expand(n, *v.shape)
+        .expand(n, *(v.shape or ()))
         .clone()
         for k, v in space().spaces.items()
     }

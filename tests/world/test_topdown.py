@@ -54,7 +54,8 @@ def _two_rooms() -> FloorPlan:
 
 def _pixel(image: np.ndarray, plan: FloorPlan, x: float, y: float) -> tuple[int, int, int]:
     col, row = np.round(plan_to_pixel(plan, [x, y], PPM)).astype(int)
-    return tuple(int(v) for v in image[row, col])
+    red, green, blue = (int(v) for v in image[row, col][:3])
+    return red, green, blue
 
 
 def test_shape_dtype_and_north_up_orientation() -> None:
