@@ -6,12 +6,13 @@ STAMP := $(VENV)/.installed
 
 .PHONY: install train test bench clean
 
-$(STAMP): setup.cfg pyproject.toml
+$(STAMP): setup.cfg pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	# torch first: the CPU wheel; a bare `torch` requirement would pull a CUDA build.
-	$(PY) -m pip install -q "torch==2.13.0"
-	$(PY) -m pip install -q -e ".[test,zoo,video,soundspaces,bench,tune]"
+	# torch first: the CPU wheel; a bare `torch` requirement would pull a CUDA build. constraints.txt
+	# pins the versions the published figures were made with (docs/guide/reproducibility.md).
+	$(PY) -m pip install -q -c constraints.txt "torch==2.13.0"
+	$(PY) -m pip install -q -c constraints.txt -e ".[test,zoo,video,soundspaces,bench,tune]"
 	touch $(STAMP)
 
 install: $(STAMP)
