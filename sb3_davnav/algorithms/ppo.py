@@ -2,8 +2,8 @@
 training and the optional spectrogram-reconstruction auxiliary loss.
 
 Padding-aware training: RecurrentPPO cuts each minibatch into sequences at episode starts
-and pads them all to the longest one; with short episodes the CNNs then run on 2.6x to
-5.7x as many rows as there are transitions. Here the buffer hands over the observations
+and pads them all to the longest one; with short episodes the CNNs then run on several times
+as many rows as there are transitions (docs/design.md). Here the buffer hands over the observations
 unpadded, the encoders run only on the real rows, and their features are scattered back
 into the padded layout before the recurrent core. Padded rows are masked out of every
 loss, so the losses (and gradients) equal the padded computation's; a test checks it.
@@ -177,6 +177,7 @@ class DAVNavPPO(RecurrentPPO):
         learning-rate warm-up), logged as ``train/actor_lr_factor``; 0 disables it. Each
         optimizer step of those parameters is scaled by the factor, so Adam's state is
         the same as without it.
+
     The other parameters are RecurrentPPO's.
     """
 

@@ -288,7 +288,7 @@ _WIDE = {1: np.uint8, 2: np.uint16, 4: np.uint32, 8: np.uint64}
 
 def _cells_view(grid: np.ndarray) -> np.ndarray:
     """(M, M, C) as (M, M) with one wide unsigned element per cell (all channels' bytes),
-    so transposes and gathers move whole cells: about 6x faster than moving (.., C) rows."""
+    so transposes and gathers move whole cells rather than (.., C) rows (docs/design.md)."""
     wide = _WIDE.get(grid.dtype.itemsize * grid.shape[2])
     if wide is None or not grid.flags.c_contiguous:
         raise ValueError(f"map layout {grid.shape} {grid.dtype} cannot be viewed per cell")
