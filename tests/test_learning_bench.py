@@ -12,6 +12,9 @@ from pathlib import Path
 import pytest
 
 from sb3_davnav.benchmarks import learning
+from sb3_davnav.benchmarks.learning import plan as plan_module
+from sb3_davnav.benchmarks.learning import runner
+from sb3_davnav.benchmarks.learning.plots import plot_curves
 from sb3_davnav.common.errors import InputError
 
 
@@ -91,8 +94,8 @@ def test_a_run_trains_once_and_the_report_shows_it(tmp_path, scene_cache, capsys
     assert (tmp_path / "docs" / "results" / "curves-static.png").stat().st_size > 1000
     cloning = json.loads((tmp_path / "runs" / "tiny-seed0" / "cloning.json").read_text())
     assert [p["epoch"] for p in cloning["validation_curve"]] == [1, 2]
-    # Why the figures differ from the thesis's quotes the run's own agreement with the oracle.
-    assert f"clones the oracle at {100 * cloning['agreement']:.0f} % agreement" in text
+    # Beside the thesis's figures: the run's own agreement with the oracle (the why: docs/learning.md).
+    assert f"agree with the oracle on {100 * cloning['agreement']:.0f} % of their recorded decisions" in text
     # A run that starts from tiny's cloned policy: PPO on it, judged against it on the same episodes.
     learning.run_plan(plan, ["tuned"], tmp_path / "runs", progress=False, summaries=kept)
     run = json.loads((tmp_path / "runs" / "tuned-seed0" / "run.json").read_text())
@@ -109,7 +112,7 @@ def test_seeds_picks_which_seeds_of_each_run_this_process_does(tmp_path, monkeyp
     plan = _plan(tmp_path, "seeds: [0, 1, 2]\nbaselines: []\n"
                  "runs:\n  a: {model: davnav}\n  b: {model: avwan, seeds: [0]}\n")
     done = []
-    monkeypatch.setattr(learning, "_run_one", lambda plan, run, seed, *rest: done.append((run.name, seed)))
+    monkeypatch.setattr(runner, "_run_one", lambda plan, run, seed, *rest: done.append((run.name, seed)))
     learning.run_plan(plan, None, tmp_path / "runs", progress=False, summaries=None, seeds=[1, 2])
     assert done == [("a", 1), ("a", 2)]
     learning.run_plan(plan, ["b"], tmp_path / "runs", progress=False, summaries=None)
@@ -124,7 +127,7 @@ def test_a_table_without_curves_plots_an_empty_figure_without_a_warning(tmp_path
     path = tmp_path / "curves.png"
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        assert learning._plot({"control": []}, path, "dynamic", "epoch", "SR (%)")
+        assert plot_curves({"control": []}, path, "dynamic", "epoch", "SR (%)")
     assert path.stat().st_size > 1000 and not list(tmp_path.glob(".*.tmp.png"))
 
 
@@ -183,7 +186,7 @@ def _fixture_summaries(root, plan, split="test", successes=_SUCCESSES, path_scal
                             "num_actions": 10, "decisions": 4, "path_length": 5.0, "reward": 1.0, "collisions": 0}
                            for i in range(plan.final_episodes)]}
               for sounds in ("heard", "unheard")]
-    name = learning._baseline_name(plan, "replica_like", "dynamic", "clean")
+    name = plan_module.baseline_name(plan, "replica_like", "dynamic", "clean")
     (root / name).mkdir(parents=True, exist_ok=True)
     (root / name / "episodes.json").write_text(json.dumps(oracle))
 
@@ -277,7 +280,7 @@ def test_a_validation_plan_judges_choices_on_validation_episodes_only(tmp_path):
     assert extractor["audio_encoder"] == "spectrum"  # the recipe's other settings stay
     assert cfg.label == "DAV-Nav (small), raw, no mask" and cfg.seed == 1
     assert cfg.final_episodes == 0  # run_training's table is the test set's: the benchmark evaluates on val
-    assert learning._baseline_name(plan, "replica_like", "dynamic", "clean") == "baselines-dynamic-clean-val"
+    assert plan_module.baseline_name(plan, "replica_like", "dynamic", "clean") == "baselines-dynamic-clean-val"
     _fixture_summaries(tmp_path / "kept", plan, split="val",
                        successes={"recipe": {"heard": 20, "unheard": 20}, "raw_no_mask": {"heard": 38, "unheard": 22}})
     text = learning.write_report(plan, tmp_path / "kept", tmp_path / "results.md").read_text()
@@ -378,3 +381,28 @@ runs:
     assert "static SR 25.0 as tested, 75.0 [75.0, 75.0] with the dynamic set's class shares (bell 75 %, bird 25 %)" \
         in matched
     assert "dynamic SR 75.0 [" in matched and "the gap +0.0 [" in matched
+
+
+def test_the_thesis_figures_are_data_beside_the_plan_and_a_bad_file_is_refused(tmp_path):
+    from sb3_davnav.benchmarks.learning.thesis import THESIS_FILE, load_thesis
+
+    assert THESIS_FILE.parent == learning.DEFAULT_PLAN.parent and THESIS_FILE.suffix == ".yml"
+    thesis = load_thesis()
+    dataset, figures = thesis.families["mp3d_like"]
+    assert dataset == "Matterport3D" and figures["dynamic"]["DAV-Nav"] == (63.9, 95.0, 36.7, 29.9, 46.3, 17.6)
+    assert set(thesis.families) == {"replica_like", "mp3d_like"} and "7.5M PPO steps" in thesis.setting
+    bad = tmp_path / "thesis.yml"
+    bad.write_text("setting: x\nfamilies:\n  replica_like:\n    dataset: Replica\n    static:\n      DAV-Nav: [1, 2]\n")
+    with pytest.raises(InputError, match="replica_like static DAV-Nav: six figures"):
+        load_thesis(bad)
+
+
+def test_the_learning_package_keeps_its_modules_and_functions_short():
+    import ast
+
+    for path in Path(learning.__file__).parent.glob("*.py"):
+        text = path.read_text()
+        assert len(text.splitlines()) <= 600, path.name
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.FunctionDef):
+                assert node.end_lineno - node.lineno + 1 <= 80, f"{path.name}: {node.name}"

@@ -1,14 +1,12 @@
-# The learning benchmark: `sb3-davnav bench learning` (see sb3_davnav/benchmarks/learning.py).
+# The learning benchmark: `sb3-davnav bench learning` (the package sb3_davnav/benchmarks/learning).
 #
 # Each run trains one small model with the named recipe on its scene family (replica_like
 # unless it says scenes: mp3d_like) for each of its seeds, then evaluates it on the fixed test
 # episodes with heard and unheard sounds (clean audio; complex audio too where the run trains
-# on it). Every replica_like run has the seeds 0, 1, 2 (the tables give the mean over seeds
-# with its 95 % interval, the Runs table each seed); the mp3d_like runs seed 0 (add seeds
-# where the budget allows). The budgets are sized so that each (run, seed) takes at most 45
-# minutes on a 2-core CPU (behaviour cloning, PPO and the final evaluation together; the
-# complex-audio DAV-Nav took 47.1); each (run, seed) has its own folder, checkpoints and
-# resumes, so the benchmark can be spread over several sittings.
+# on it). The tables give the mean over a run's seeds with its 95 % interval, the Runs table
+# each seed. Each (run, seed) has its own folder, checkpoints and resumes, so the benchmark
+# can be spread over several sittings or machines (docs/guide/cluster.md). How the budgets
+# were sized: docs/learning.md, "The learning benchmark's budgets".
 #
 # Keys of the plan: scenes, profile, recipe, seeds (of every run that names none), split
 # (test, the default; val: the final tables on validation episodes, for choosing a recipe,
@@ -133,22 +131,8 @@ runs:
     cloning: {decisions: 80000, rounds: 2, epochs: 12, learner_horizon: 40}
 
   # Matterport3D-scale scenes (the thesis's MP3D columns beside them): mp3d_like has a 1 m
-  # grid, larger homes and 16 kHz audio. Sized from the replica_like runs (docs/results.md's
-  # Runs table, seed 0: DAV-Nav 40k decisions in 21.2 min of cloning + 2.1 min of evaluation,
-  # AV-WaN 30k in 14.6 + 1.3, AV-Nav 80k in 16.4 + 1.5) and a measurement of the oracle in
-  # both families (40 test episodes each, DAV-Nav env): mp3d_like's decisions cost no more
-  # than replica_like's (268 against 191 decisions/s; the spectrogram is 65x26, not 65x69),
-  # but an episode holds about 1.35x as many (16.0 against 12.2 waypoints, 20.7 against 15.2
-  # primitive steps; 16.4 against 5.9 m). The cloning budgets are raised by about that much,
-  # so the runs see as many episodes as on replica_like, and the final evaluation is counted
-  # 1.4x longer. The cloning itself, measured back to back on the same (loaded) machine,
-  # small DAV-Nav, dynamic task, 3,000 decisions and 2 epochs: mp3d_like 85.3 s (record
-  # 51.6, clone 33) against replica_like 76.8 s (47.3, 29), 1.11x per decision, 54 against
-  # 83 episodes. Hence: DAV-Nav 50k decisions about 21.2 * 1.25 * 1.11 + 2.1 * 1.4 = 32 min,
-  # AV-WaN 40k about 14.6 * 1.33 * 1.11 + 1.3 * 1.4 = 24 min, AV-Nav 100k about
-  # 16.4 * 1.25 * 1.11 + 1.5 * 1.4 = 25 min: under 45 with a third to spare.
-  # Measured on 2026-12-17 (one core each, the machine otherwise idle): 7.5-10.0 min per
-  # run, so seeds 1 and 2 fit the budget too; they are the next runs to add.
+  # grid, larger homes and 16 kHz audio; the cloning budgets are raised so that the runs see
+  # about as many episodes as on replica_like.
   davnav-dynamic-mp3d:
     model: davnav
     task: dynamic
