@@ -69,9 +69,11 @@ def test_every_example_is_tested_and_documented(script):
 
 
 def test_the_readme_s_python_lines_clone_then_fine_tune(tmp_path):
-    # The block a user copies first, shrunk (fewer decisions and steps), runs as it stands.
-    readme = (EXAMPLES.parent / "README.md").read_text()
-    block = readme.split("From Python, as the cpu recipe trains")[1].split("```python\n")[1].split("```")[0]
+    # The block a user copies first, shrunk (fewer decisions and steps), runs as it stands. It
+    # lives in the training guide's "From Python"; the README shows the same lines.
+    guide = (EXAMPLES.parent / "docs" / "guide" / "training.md").read_text()
+    block = guide.split("## From Python")[1].split("```python\n")[1].split("```")[0]
+    assert block in (EXAMPLES.parent / "README.md").read_text(), "the README's block is not the guide's"
     shrunk = block.replace('{"decisions": 20_000, "epochs": 12}', '{"decisions": 60, "epochs": 1}')
     shrunk = shrunk.replace("model.learn(120_000)", "model.learn(64)").replace("map_size=64", "map_size=32")
     assert shrunk.count("60") and "learn(64)" in shrunk  # the block still has the lines this test shrinks

@@ -76,6 +76,8 @@ class SceneFamily:
         return self.params.grid_size
 
 
+#: The embedded scene families by name (``replica_like``, ``mp3d_like``): each one's plan
+#: parameters, audio rate, scene splits and the dataset it stands in for.
 FAMILIES: dict[str, SceneFamily] = {
     "replica_like": SceneFamily(
         name="replica_like",

@@ -80,6 +80,7 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
     :param spectrogram_decoder: also build an audio decoder for the auxiliary spectrogram
         reconstruction loss (``DAVNavPPO(aux_spectrogram_coef > 0)`` sets it); the extractor
         must provide ``build_spectrogram_decoder()`` and ``feature_slices["audio"]``.
+
     The other parameters are those of sb3-contrib's ``RecurrentActorCriticPolicy``.
     """
 

@@ -85,6 +85,8 @@ class Recipe:
     timesteps: int = 7_500_000  # PPO steps when the run does not say (the thesis: 10k updates x 150 x 5)
 
 
+#: The training recipes by name: ``thesis`` (the thesis's PPO exactly) and ``cpu`` (cloning
+#: the oracle first; the default of ``sb3-davnav train`` and of the quickstart).
 RECIPES: dict[str, Recipe] = {
     "thesis": Recipe(
         name="thesis",
