@@ -11,9 +11,13 @@ only this interface.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from typing import TYPE_CHECKING
 
 from sb3_davnav.common.validation import check_choice
 from sb3_davnav.world.scene import Scene
+
+if TYPE_CHECKING:  # pragma: no cover
+    from sb3_davnav.datasets.episodes import Episode
 
 __all__ = ["SceneSource"]
 
@@ -52,6 +56,12 @@ class SceneSource(ABC):
             for index in range(count)
         ]
         return max(w for w, _ in sizes), max(length for _, length in sizes)
+
+    def fixed_episodes(self, split: str) -> list[Episode] | None:
+        """The evaluation episodes this source ships for ``split`` (a dataset's own episode
+        files), which an env's ``episodes="fixed"`` replays; None (this default) when it ships
+        none, and the env draws its seeded fixed set instead."""
+        return None
 
     def locate(self, scene_id: str) -> tuple[str, int]:
         """``(split, index)`` of a scene name as written in episode files."""

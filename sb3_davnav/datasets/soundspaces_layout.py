@@ -8,8 +8,15 @@ A SoundSpaces data folder (``root``) holds, for ``dataset`` ``"replica"`` (0.5 m
     metadata/<dataset>/<scene>/graph.pkl         networkx.Graph, node = row of points.txt
     binaural_rirs/<dataset>/<scene>/<azimuth>/<receiver>_<source>.wav   2-channel RIRs
     scene_observations/<dataset>/<scene>.pkl     {(node, rotation): {"depth": metres, ...}}
-    datasets/<dataset>/v1/<split>/<split>.json.gz    episodes (also datasets/audionav/...;
-                                                     per-scene files in <split>/content/)
+    datasets/audionav/<dataset>/v1/<split>/<split>.json.gz   episodes (per-scene files in
+                                                 <split>/content/<scene>.json.gz; the older
+                                                 datasets/<dataset>/v1/ of this package's
+                                                 earlier exports is read too)
+
+An episode's ``scene_id`` is ``<scene>/habitat/mesh_semantic.ply`` (Replica) or
+``<scene>/<scene>.glb`` (MP3D), relative to SoundSpaces' ``scene_datasets/<dataset>``:
+:func:`scene_id_for` writes it, and the reader takes the scene folder name out of any path
+that holds it.
 
 Frames. Mesh points ``(x, y, z)`` are Habitat points ``(x, z - h, -y)`` (``h`` = 1.5528907 m
 for Replica, 1.5 m for MP3D). The plan frame of this package has x east, y north; it is
@@ -78,6 +85,7 @@ __all__ = [
     "rir_azimuth_for_heading",
     "mesh_to_habitat",
     "habitat_to_mesh",
+    "scene_id_for",
 ]
 
 # How far data may stray from an ideal grid before it is called broken.
@@ -214,6 +222,10 @@ class _SceneGraph:
     cells: np.ndarray
     positions: np.ndarray
     neighbors: np.ndarray
+    # Every node of graph.pkl, the dropped ones included: where episode positions are placed.
+    anchor_rows: np.ndarray  # (M,) points.txt rows
+    anchor_points: np.ndarray  # (M, 3) Habitat points: graph.pkl's 'point', else points.txt's
+    anchor_local: np.ndarray  # (M,) our node of each, -1 where the reader dropped it
 
 
 def _lattice_axis(u: np.ndarray) -> tuple[float, np.ndarray]:
@@ -308,7 +320,14 @@ def build_scene_graph(folder: Path, dataset: DatasetSpec) -> _SceneGraph:
                     f"{graph_file}: node {int(keep[u])} has two neighbours at heading {HEADINGS[hu]}"
                 )
             neighbors[u, hu] = v
-    return _SceneGraph(keep, habitat[keep], origin, cells, positions.astype(np.float64), neighbors)
+    anchors = habitat[nodes].copy()
+    for k, node in enumerate(nodes.tolist()):
+        if node in graph_points:
+            anchors[k] = np.asarray(graph_points[node], dtype=np.float64).reshape(3)
+    return _SceneGraph(
+        keep, habitat[keep], origin, cells, positions.astype(np.float64), neighbors,
+        anchor_rows=nodes, anchor_points=anchors, anchor_local=index_of[nodes],
+    )
 
 
 def footprint(cells: np.ndarray, grid: float) -> FloorPlan:
@@ -335,7 +354,16 @@ def footprint(cells: np.ndarray, grid: float) -> FloorPlan:
 
 # ---------------------------------------------------------------------- episode files
 def episodes_dir(root: Path, dataset: str) -> Path | None:
-    for candidate in (root / "datasets" / dataset / "v1", root / "datasets" / "audionav" / dataset / "v1"):
+    """The folder of a dataset's episode splits: SoundSpaces' ``datasets/audionav/<dataset>/v1``,
+    else ``datasets/<dataset>/v1`` (earlier exports of this package); None when neither exists."""
+    for candidate in (root / "datasets" / "audionav" / dataset / "v1", root / "datasets" / dataset / "v1"):
         if candidate.is_dir():
             return candidate
     return None
+
+
+def scene_id_for(dataset: str, scene: str) -> str:
+    """The ``scene_id`` SoundSpaces' episode files give a scene: ``<scene>/habitat/mesh_semantic.ply``
+    for Replica, ``<scene>/<scene>.glb`` for MP3D (joined with ``scene_datasets/<dataset>`` on load)."""
+    spec = dataset_spec(dataset)
+    return f"{scene}/habitat/mesh_semantic.ply" if spec.name == "replica" else f"{scene}/{scene}.glb"

@@ -47,6 +47,7 @@ from sb3_davnav.datasets.episodes import (
     ScenarioConfig,
     make_episode_set,
     sample_episode,
+    split_role,
 )
 from sb3_davnav.envs.actions import ACTION_NAMES, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
 from sb3_davnav.envs.metrics import EpisodeRecorder, least_action_count
@@ -116,7 +117,9 @@ class AudioGoalEnv(gym.Env):
         (None, the default: the split of seed 0). Not with a SoundBank (a bank has its own).
     :param dynamic: whether sources move (the ``DynamicAudioGoal-v0`` id sets it).
     :param dynamic_fraction: share of episodes with a moving source when ``dynamic``; default
-        0.5 on the train split (the thesis trains on a 50/50 mix) and 1.0 otherwise.
+        0.5 on a training split (the thesis trains on a 50/50 mix) and 1.0 on any other. A
+        split is a training split by its name's first word (:func:`~sb3_davnav.datasets.episodes.split_role`):
+        ``train`` and SoundSpaces' ``train_telephone``, ``train_multiple`` alike.
     :param move_probability: chance that a moving source advances after an agent step (0.3).
     :param complex_scenarios: second sound, distractor and SpecAugment (thesis 5.3); True or a
         :class:`ScenarioConfig`.
@@ -140,7 +143,7 @@ class AudioGoalEnv(gym.Env):
         from the episode's seed on a stream of its own, so episodes still replay exactly and
         motion draws do not move. Training-only: evaluation envs never get it.
     :param episodes: None to sample episodes, ``"fixed"`` for the split's fixed evaluation set
-        (val 500, test 1000, replayed in order), or a list of :class:`Episode`.
+        (replayed in order: see :meth:`fixed_episode_set`), or a list of :class:`Episode`.
     :param episode_seed: the seed of the fixed evaluation set.
     :param render_mode: None or ``"rgb_array"`` (top-down view with paths).
     """
@@ -229,7 +232,7 @@ class AudioGoalEnv(gym.Env):
         if not 0.0 <= move_probability <= 1.0:
             raise ValueError(f"move_probability must be in [0, 1], got {move_probability!r}")
         if dynamic_fraction is None:
-            dynamic_fraction = (0.5 if split == "train" else 1.0) if dynamic else 0.0
+            dynamic_fraction = (0.5 if split_role(split) == "train" else 1.0) if dynamic else 0.0
         if not 0.0 <= dynamic_fraction <= 1.0:
             raise ValueError(f"dynamic_fraction must be in [0, 1], got {dynamic_fraction!r}")
         if not dynamic and dynamic_fraction > 0:
@@ -304,8 +307,26 @@ class AudioGoalEnv(gym.Env):
 
     def fixed_episode_set(self, num_episodes: int | None = None) -> list[Episode]:
         """The first ``num_episodes`` of this env's fixed evaluation set (all of it by
-        default: val 500, test 1000 episodes): what ``episodes="fixed"`` replays, decided by
-        the split, the sounds, the task, the scenarios and ``episode_seed`` alone."""
+        default): what ``episodes="fixed"`` replays.
+
+        Where the scene source ships the split's episodes (SoundSpaces' episode files:
+        :meth:`SceneSource.fixed_episodes`, on any split name, ``test_telephone``,
+        ``test_multiple_unheard``...) and they are of this env's task (moving sources and
+        complex scenarios or not), they are the set, with the sounds they name. Otherwise the
+        set is drawn: 500 episodes on a val split, 1000 on a test split (by the name's first
+        word), decided by the split, the sounds, the task, the scenarios and ``episode_seed``
+        alone."""
+        shipped = self.scene_source.fixed_episodes(self.split)
+        if shipped and any(ep.dynamic for ep in shipped) == (self.dynamic_fraction > 0) and \
+                any(ep.scenario is not None for ep in shipped) == (self.scenario_config is not None):
+            missing = next((ep for ep in shipped if ep.sound not in self.bank), None)
+            if missing is not None:
+                raise InputError(
+                    f"episode {missing.episode_id} of {self.scene_source.name}/{self.split} plays sound "
+                    f"{missing.sound!r}, which the sound bank ({self.bank.description}) lacks: pass "
+                    "sounds=<the folder of the dataset's sounds> (SoundSpaces' sounds/1s_all)"
+                )
+            return list(shipped if num_episodes is None else shipped[: check_int("num_episodes", num_episodes, 1)])
         return make_episode_set(
             self.scene_source,
             self.split,
@@ -387,7 +408,7 @@ class AudioGoalEnv(gym.Env):
         self.num_steps = 0
         self.collision = False
         self.agent_trajectory = [self.agent_node]
-        self.recorder = self._recorder(self._scene)
+        self.recorder = self._recorder(self._scene, ep)
         self.recorder.reset(self.agent_node, self.agent_heading, self.source.node)
         self._done = False
         for hook in self.step_hooks:
@@ -395,10 +416,15 @@ class AudioGoalEnv(gym.Env):
         return self.observation(), self._info()
 
     @staticmethod
-    def _recorder(scene: Scene) -> EpisodeRecorder:
-        """An episode recorder whose n* counts are computed once per (start, goal)."""
+    def _recorder(scene: Scene, episode: Episode | None = None) -> EpisodeRecorder:
+        """An episode recorder whose n* counts are computed once per (start, goal); the
+        episode's own n* (``episode.optimal_actions``, a dataset's ``num_action``) is SNA's
+        from its start pose to its source."""
         table, neighbors = scene.hops, scene.neighbors
         memo: dict[tuple[int, float, int], int] = {}
+        if episode is not None and episode.optimal_actions is not None:
+            pose = (int(episode.start_node), float(int(episode.start_heading) % 360), int(episode.source_node))
+            memo[pose] = int(episode.optimal_actions)
 
         def optimal_actions(start: int, heading: float, goal: int) -> int:
             key = (start, heading, goal)

@@ -6,7 +6,10 @@ Definitions (``S`` = 1 for a successful episode, else 0):
   source (metres), ``p`` the length of the agent's path (sum of its Euclidean moves, m).
 * SNA  = S * n* / max(n*, n): ``n`` the number of actions the agent took (STOP included),
   ``n*`` the fewest primitive actions that reach the source and stop (turns + forwards +
-  one STOP).
+  one STOP). On a dataset that states it (SoundSpaces' ``info.num_action``, counted along one
+  shortest path, which may take a turn more than the fewest) ``n*`` is the episode's number
+  instead: :attr:`~sb3_davnav.datasets.episodes.Episode.optimal_actions`, which the env gives
+  its recorder.
 * DSPL = S * d* / max(p, d*) and DSNA = S * n*_d / max(n*_d, n): the same ratios measured
   to the earliest point where the agent could have caught a moving source (see
   :func:`dynamic_target`); ``n*_d`` counts turns, forwards and STOP to that node.

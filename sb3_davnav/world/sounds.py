@@ -6,12 +6,22 @@ The synthesis (one generator per class) is in :mod:`sb3_davnav.world.sound_synth
 bank can also be read from any folder of ``.wav`` files (SoundSpaces' ``sounds/1s_all``,
 for example) with :meth:`SoundBank.from_folder`.
 
-Splits follow SoundSpaces': its 102 sounds are distinct sources split 73 / 11 / 18, so an
-``unheard`` sound is a sound of a kind never heard in training:
+The splits take SoundSpaces' names and sizes (its 102 sounds are split 73 / 11 / 18), not
+its rule: SoundSpaces holds out sound *files*, and some of its categories sit on both sides
+(``fan_4``, ``fan_6`` are val sounds and ``fan``, ``fan_7`` unheard ones; ``person_7``,
+``person_8`` against ``person_9`` to ``person_11``; ``birds5`` against ``birds6``). This
+package's default splits hold out whole *classes*, a stricter test of generalisation: an
+``unheard`` sound is a sound of a kind never heard in training.
 
 * ``heard``: the training sounds;
 * ``val``: validation sounds never heard in training;
 * ``unheard``: test sounds never heard in training.
+
+SoundSpaces' own split ships as the named split file ``"soundspaces"``
+(``sb3_davnav/data/soundspaces_sounds.json``, its 11 val and 18 unheard file names as the
+DAV-Nav code lists them; the other files of the folder are heard):
+``SoundBank.from_folder("sounds/1s_all", split_file="soundspaces")``, or the env kwargs
+``sounds="sounds/1s_all", sound_split_file="soundspaces"``.
 
 (``train`` and ``test`` name *scene* splits; a sound split is heard, val or unheard.)
 
@@ -47,7 +57,9 @@ A split file is JSON::
 
 naming files by stem (``dog`` for ``dog.wav``; a ``.wav`` suffix is accepted too); every
 listed name must have a file, no name may appear twice, and files it does not list are left
-out of the bank. Missing keys mean empty splits.
+out of the bank. Missing keys mean empty splits. One split may be ``"*"`` instead of a list:
+every file the other splits do not list (``{"val": [...], "unheard": [...], "heard": "*"}``).
+A named split file (:data:`NAMED_SPLIT_FILES`: ``"soundspaces"``) is one this package ships.
 
 Levels: every clip is trimmed or zero-padded to one second at its own rate, then scaled to
 an RMS of ``TARGET_RMS`` (0.1, i.e. -20 dBFS) so loudness is comparable across sounds
@@ -82,6 +94,8 @@ __all__ = [
     "fold_name",
     "SPLIT_PROPORTIONS",
     "SPLIT_RULES",
+    "NAMED_SPLIT_FILES",
+    "split_file_path",
     "TARGET_RMS",
     "PITCH_FACTORS",
     "SYNTH_RATE",
@@ -94,6 +108,10 @@ FOLD_SEED = 29  # the seed of the folds' class order
 CLASSIC_FOLD = "classic"  # the split of seed 0 (12 / 2 / 3 classes), the benchmark's first one
 SPLIT_PROPORTIONS = (73, 11, 18)  # heard, val, unheard, out of 102 (SoundSpaces)
 SPLIT_RULES = ("classes", "variants")  # the default first; see the module docstring
+#: Split files shipped with the package, by name: SoundSpaces' own split of its 1s_all sounds.
+NAMED_SPLIT_FILES = {"soundspaces": "soundspaces_sounds.json"}
+_DATA_DIR = Path(__file__).resolve().parents[1] / "data"
+_REST = "*"  # a split file's "every other file" entry
 TARGET_RMS = 0.1
 PITCH_FACTORS = (0.25, 4.0)  # the bounds of SoundBank.pitched's factor
 _CACHE_ENTRIES = 1024  # resampled clips kept in memory (about 180 kB each at 44.1 kHz)
@@ -289,6 +307,14 @@ def _split(names: list[str], seed: int, split_rule: str, fold: int | str = CLASS
     raise ValueError(f"split_rule must be one of {list(SPLIT_RULES)}, got {split_rule!r}")
 
 
+def split_file_path(split_file: str | os.PathLike) -> Path:
+    """The path of a split file: a name of :data:`NAMED_SPLIT_FILES` (``"soundspaces"``) is the
+    file this package ships; anything else is a path."""
+    if isinstance(split_file, str) and split_file in NAMED_SPLIT_FILES:
+        return _DATA_DIR / NAMED_SPLIT_FILES[split_file]
+    return Path(split_file).expanduser()
+
+
 def _read_split_file(path: Path, available: set[str]) -> dict[str, list[str]]:
     try:
         spec = json.loads(Path(path).read_text())
@@ -297,12 +323,17 @@ def _read_split_file(path: Path, available: set[str]) -> dict[str, list[str]]:
     if not isinstance(spec, dict) or set(spec) - set(SPLITS):
         keys = sorted(spec) if isinstance(spec, dict) else type(spec).__name__
         raise ValueError(f"split_file {path}: expected an object with keys among {SPLITS}, got {keys}")
+    rest = [split for split in SPLITS if spec.get(split) == _REST]
+    if len(rest) > 1:
+        raise ValueError(f"split_file {path}: only one split may be {_REST!r} (every other file), got {rest}")
     splits: dict[str, list[str]] = {}
     seen: dict[str, str] = {}
     for split in SPLITS:
         entries = spec.get(split, [])
+        if entries == _REST:
+            continue
         if not isinstance(entries, list) or not all(isinstance(e, str) for e in entries):
-            raise ValueError(f"split_file {path}: '{split}' must be a list of names")
+            raise ValueError(f"split_file {path}: '{split}' must be a list of names or {_REST!r}")
         names = [e[:-4] if e.lower().endswith(".wav") else e for e in entries]
         for name in names:
             if name in seen:
@@ -312,7 +343,9 @@ def _read_split_file(path: Path, available: set[str]) -> dict[str, list[str]]:
         if missing:
             raise ValueError(f"split_file {path}: no wav file for {missing} in '{split}'")
         splits[split] = sorted(names)
-    return splits
+    if rest:
+        splits[rest[0]] = sorted(available - set(seen))
+    return {split: splits[split] for split in SPLITS}
 
 
 def _procedural_clip(name: str) -> np.ndarray:
@@ -423,7 +456,7 @@ class SoundBank:
         if split_file is not None and fold != CLASSIC_FOLD:
             raise ValueError(f"sound_fold={fold!r} splits by class folds: it cannot be combined with a split file")
         if split_file is not None:
-            splits = _read_split_file(Path(split_file), set(stems))
+            splits = _read_split_file(split_file_path(split_file), set(stems))
             kept = set().union(*map(set, splits.values()))
             files = [p for p in files if p.stem in kept]
         else:
@@ -455,7 +488,7 @@ class SoundBank:
         folder = Path(path).expanduser()
         if not folder.is_dir():
             raise ValueError(f"sounds: {str(path)!r} is not a folder of wav files (nor heard, val or unheard)")
-        split = None if split_file is None else str(Path(split_file).expanduser().resolve())
+        split = None if split_file is None else str(split_file_path(split_file).resolve())
         return _folder_bank(str(folder.resolve()), split, split_rule, check_fold(fold))
 
     def names(self, split: str | None = None) -> list[str]:

@@ -35,6 +35,7 @@ from sb3_davnav.world.spectrogram import binaural_spectrogram  # noqa: E402
 
 MAX_PAIRS = 3
 HEADINGS = (0, 90, 180, 270)
+TRAIN, VAL = "train_multiple", "val_multiple_unheard"  # the SoundSpaces names of the exported splits
 
 
 def _two_rooms() -> FloorPlan:
@@ -106,8 +107,8 @@ def test_heading_mapping_follows_habitat_rotation_math() -> None:
 def test_graph_round_trip(exported) -> None:
     source, root = exported
     reader = SoundSpacesSource(root, "replica")  # splits from the episode files
-    assert reader.splits() == {"train": 1, "val": 1}
-    scene, original = reader.scene("train", 0), source.scene("train", 0)
+    assert reader.splits() == {TRAIN: 1, VAL: 1}
+    scene, original = reader.scene(TRAIN, 0), source.scene("train", 0)
     assert scene.name == "replica/" + export_folder_name(original)
     assert scene.num_nodes == original.num_nodes == 20  # 12 + 9 cells, one under the shelf
     np.testing.assert_array_equal(scene.origin, [0.0, 0.0])
@@ -127,7 +128,7 @@ def test_forward_moves_follow_soundspaces_rule(exported) -> None:
     """SoundSpaces moves a rotation-r agent to the neighbour whose direction atan2(dz, dx)
     in Habitat's X-Z plane is (270 - r) mod 360; our forward neighbour must be that node."""
     source, root = exported
-    scene = SoundSpacesSource(root, "replica").scene("train", 0)
+    scene = SoundSpacesSource(root, "replica").scene(TRAIN, 0)
     with open(root / "metadata" / "replica" / scene.scene_name / "graph.pkl", "rb") as f:
         graph = pickle.load(f)  # our own file: a plain load is fine here
     for node in graph.nodes:
@@ -144,7 +145,7 @@ def test_forward_moves_follow_soundspaces_rule(exported) -> None:
 
 def test_depth_round_trip_per_heading(exported) -> None:
     source, root = exported
-    scene, original = SoundSpacesSource(root, "replica").scene("train", 0), source.scene("train", 0)
+    scene, original = SoundSpacesSource(root, "replica").scene(TRAIN, 0), source.scene("train", 0)
     views = np.zeros((scene.num_nodes, 4, 128, 128, 1), np.float32)
     for node in range(scene.num_nodes):
         for k, h in enumerate(HEADINGS):
@@ -163,7 +164,7 @@ def test_depth_round_trip_per_heading(exported) -> None:
 
 def test_rir_round_trip_and_missing_pairs(exported, caplog: pytest.LogCaptureFixture) -> None:
     source, root = exported
-    scene = SoundSpacesSource(root, "replica").scene("train", 0)
+    scene = SoundSpacesSource(root, "replica").scene(TRAIN, 0)
     original = source.scene("train", 0)
     n = scene.num_nodes
     pairs = [(r, s) for r in range(n) for s in range(n)][:MAX_PAIRS]
@@ -201,7 +202,7 @@ def test_env_runs_on_exported_data(exported) -> None:
     source, root = exported
     reader = SoundSpacesSource(root, "replica")
     original = source.scene("train", 0)
-    env = AudioGoalEnv(scenes=reader, split="train")
+    env = AudioGoalEnv(scenes=reader, split=TRAIN)
     obs, info = env.reset(seed=3)
     assert obs["spectrogram"].shape == (65, 69, 2) and obs["spectrogram"].dtype == np.float32
     seen = original.depth(info["agent_node"], info["agent_heading"])
@@ -213,7 +214,7 @@ def test_env_runs_on_exported_data(exported) -> None:
     # On an exported pair the observation is the embedded scene's own spectrogram.
     n = original.num_nodes
     ep = Episode(episode_id=0, scene_index=0, start_node=0, start_heading=90, source_node=MAX_PAIRS - 1,
-                 sound=env.sound_names[0], dynamic=False, seed=0, split="train")
+                 sound=env.sound_names[0], dynamic=False, seed=0, split=TRAIN)
     obs, _ = env.reset(options={"episode": ep})
     clip = env.bank.get(ep.sound, 44100)
     expected = binaural_spectrogram(original.hear_audio(ep.sound, clip, ep.source_node, 0, 90))
@@ -224,14 +225,14 @@ def test_env_runs_on_exported_data(exported) -> None:
 def test_exported_episodes_read_back(exported) -> None:
     source, root = exported
     reader = SoundSpacesSource(root, "replica")
-    episodes = reader.episodes("val")
-    assert len(episodes) == 2 and all(ep.split == "val" and ep.scene_index == 0 for ep in episodes)
-    scene = reader.scene("val", 0)
+    episodes = reader.episodes(VAL)
+    assert len(episodes) == 2 and all(ep.split == VAL and ep.scene_index == 0 for ep in episodes)
+    scene = reader.scene(VAL, 0)
     assert all(scene.hops[ep.start_node, ep.source_node] > 0 for ep in episodes)
-    assert reader.locate("replica/tiny_val_000") == ("val", 0)
-    assert reader.locate("replica/tiny_val_000/habitat/mesh_semantic.ply") == ("val", 0)
+    assert reader.locate("replica/tiny_val_000") == (VAL, 0)
+    assert reader.locate("replica/tiny_val_000/habitat/mesh_semantic.ply") == (VAL, 0)
     clone = pickle.loads(pickle.dumps(reader))  # subprocess envs pickle the source
-    np.testing.assert_array_equal(clone.scene("val", 0).neighbors, scene.neighbors)
+    np.testing.assert_array_equal(clone.scene(VAL, 0).neighbors, scene.neighbors)
 
 
 # ---------------------------------------------------------------------- real-looking data
@@ -291,6 +292,10 @@ def test_offset_grid_islands_and_plain_soundspaces_episodes(tmp_path: Path) -> N
     (ep,) = reader.episodes("val")
     assert (ep.start_node, ep.source_node, ep.start_heading, ep.sound) == (0, 5, 180, "telephone")
     assert ep.episode_id == 7 and scene.geodesic_distance(0, 5) == 1.5
+    # The file's num_action is n*; 4 is no shortest path's count (facing west, 6 or 7): reported.
+    assert ep.optimal_actions == 4
+    check = reader.episode_checks["val"]
+    assert (check.episodes, check.num_action_off_paths, check.geodesic_mismatches) == (1, 1, 0)
     # Missing rendered observations and RIR folders are named.
     with pytest.raises(ValueError, match=r"scene_observations/replica/flat_0\.pkl"):
         scene.depth(0, 90)
