@@ -304,6 +304,8 @@ def _heading(quaternion: Sequence[float]) -> int:
 
 
 # ---------------------------------------------------------------------------- action counts
+# _TURNS[q][m]: the 90-degree turns from heading index q to m.
+_TURNS = tuple(tuple(turns_between(q, m) for m in range(4)) for q in range(4))
 def _move_heading(scene: Scene, a: int, b: int) -> int:
     row = scene.neighbors[int(a)]
     for q in range(4):
@@ -360,21 +362,21 @@ def shortest_path_action_range(
         return (1, 1)
     from_start = hops[int(start)]
     on_path = np.flatnonzero((from_start >= 0) & (to_goal >= 0) & (from_start + to_goal == total))
-    neighbors = scene.neighbors
-    # best[node] = 4 (min, max) pairs: the actions from standing on node facing q to the STOP.
-    best: dict[int, list[tuple[int, int]]] = {int(goal): [(1, 1)] * 4}
-    for node in sorted(on_path.tolist(), key=lambda n: int(to_goal[n])):
-        d = int(to_goal[node])
+    on_path = on_path[np.argsort(to_goal[on_path], kind="stable")]
+    rows = scene.neighbors[on_path].tolist()
+    depth = to_goal.tolist()
+    # low[node][q], high[node][q]: the fewest / most actions from standing on node facing q to
+    # the STOP on goal, over the moves that bring it one hop nearer.
+    low: dict[int, list[int]] = {int(goal): [1, 1, 1, 1]}
+    high: dict[int, list[int]] = {int(goal): [1, 1, 1, 1]}
+    for node, row in zip(on_path.tolist(), rows):
+        d = depth[node]
         if d == 0:
             continue
-        moves = [(q, int(v)) for q, v in enumerate(neighbors[node].tolist()) if v >= 0 and to_goal[v] == d - 1]
-        row = []
-        for q in range(4):
-            options = [(turns_between(q, m) + 1 + best[v][m][0], turns_between(q, m) + 1 + best[v][m][1])
-                       for m, v in moves if v in best]
-            row.append((min(o[0] for o in options), max(o[1] for o in options)))
-        best[int(node)] = row
-    return best[int(start)][q0]
+        moves = [(m, low[v], high[v]) for m, v in enumerate(row) if v >= 0 and depth[v] == d - 1]
+        low[node] = [1 + min(t[m] + lo[m] for m, lo, _ in moves) for t in _TURNS]
+        high[node] = [1 + max(t[m] + hi[m] for m, _, hi in moves) for t in _TURNS]
+    return low[int(start)][q0], high[int(start)][q0]
 
 
 # ---------------------------------------------------------------------------- files

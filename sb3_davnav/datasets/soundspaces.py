@@ -33,7 +33,8 @@ SoundSpaces does:
   least action count).
 
 A split's episodes are what ``AudioGoalEnv(scenes=source, split=..., episodes="fixed")``
-replays (:meth:`SoundSpacesSource.fixed_episodes`), on any split name (``test_telephone``,
+replays on the task they hold (static sources for SoundSpaces' files;
+:meth:`SoundSpacesSource.fixed_episodes`), on any split name (``test_telephone``,
 ``test_multiple_unheard``...).
 
 Memory. A scene's depth images are held as float16 (N, 4, 128, 128), 128 KiB per node; the
