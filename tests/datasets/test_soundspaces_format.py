@@ -375,7 +375,7 @@ def test_shipped_episodes_need_their_sounds(tmp_path: Path) -> None:
 def _wav_folder(folder: Path, names: list[str]) -> Path:
     from scipy.io import wavfile
 
-    folder.mkdir()
+    folder.mkdir(parents=True)
     rng = np.random.default_rng(0)
     for name in names:
         wavfile.write(folder / f"{name}.wav", 16000, (0.1 * rng.standard_normal(1600)).astype(np.float32))
@@ -469,3 +469,34 @@ def test_round_trip_of_an_embedded_family(tmp_path: Path) -> None:
         assert info_b["dsna"] == pytest.approx(same_n_star["dsna"])
     assert sum(len(frames) for frames, _, _ in runs) > 15
     assert reader.scene(VAL, 0).missing_rirs == 0  # every step heard its exported RIR
+
+
+# ---------------------------------------------------------------------- the guide's code
+GUIDE = Path(__file__).resolve().parents[2] / "docs" / "guide" / "soundspaces.md"
+
+
+def _guide_blocks() -> list[str]:
+    import re
+
+    return re.findall(r"^```python\n(.*?)^```", GUIDE.read_text(), re.S | re.M)
+
+
+@pytest.mark.slow
+def test_the_guide_s_python_blocks_run_on_a_data_folder(tmp_path: Path) -> None:
+    """docs/guide/soundspaces.md's blocks, with its data folder a small export holding a
+    test_multiple_unheard split of SoundSpaces sounds and a sounds/1s_all folder."""
+    blocks = _guide_blocks()
+    assert len(blocks) == 3
+    root = tmp_path / "soundspaces"
+    export_soundspaces(_Small(), root, splits=("val",), max_pairs=0, episodes_per_scene=2,
+                       sounds=["telephone", "fan"], split_names={"val": "test_multiple_unheard"})
+    spec = json.loads(split_file_path("soundspaces").read_text())
+    _wav_folder(root / "sounds" / "1s_all", spec["val"] + spec["unheard"] + ["dog"])
+    for block in blocks:
+        code = block.replace("/data/soundspaces", str(root)).replace('"/tmp/ss"', repr(str(tmp_path / "ss")))
+        namespace: dict = {}
+        exec(compile(code, str(GUIDE), "exec"), namespace)  # noqa: S102 - the guide's own code
+        env = namespace.get("env")
+        if env is not None:
+            env.close()
+    assert (tmp_path / "ss" / "datasets" / "audionav" / "replica" / "v1" / "val_multiple_unheard").is_dir()
