@@ -16,6 +16,12 @@ louder side and stopping where the sound is loudest - in a few minutes, and PPO 
 * :func:`behaviour_clone` trains the policy's cross-entropy toward the oracle on those
   episodes, cut into sequences that start from a zero recurrent state, as PPO's recurrent
   minibatches do; padded rows never reach the encoders.
+* :class:`BehaviourCloning` is the two as an algorithm in SB3's shape:
+  ``BehaviourCloning(model, env, ...).learn(total_decisions, callback=...)`` records and
+  clones, logs per epoch, and calls a :class:`CloningCallback` after every epoch (the
+  validation episodes of :mod:`sb3_davnav.training.dagger` are one). Calling ``learn`` again
+  records more with the learner acting and clones on all of it: DAgger's rounds
+  (:func:`sb3_davnav.training.dagger.dagger_rounds`).
 
 Nothing here changes what is evaluated: the oracle is a training signal only, and the
 cloned policy acts on its own observations.
@@ -24,6 +30,7 @@ cloned policy acts on its own observations.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -38,7 +45,14 @@ from stable_baselines3.common.vec_env import VecEnv
 from sb3_davnav.common.validation import check_int, check_number
 from sb3_davnav.envs.oracle import ORACLE_KEY
 
-__all__ = ["Demonstrations", "collect_demonstrations", "behaviour_clone", "observation_buffer"]
+__all__ = [
+    "BehaviourCloning",
+    "CloningCallback",
+    "Demonstrations",
+    "behaviour_clone",
+    "collect_demonstrations",
+    "observation_buffer",
+]
 _MASK_KEY = "action_mask"
 
 
@@ -103,8 +117,12 @@ def observation_buffer(venv: VecEnv, decisions: int, rounds: int = 1) -> dict[st
     may add to each): what :func:`collect_demonstrations` records into, round after round,
     so that DAgger's data set grows in place instead of being copied at each round (80k
     decisions of the small DAV-Nav are 5.4 GB). The memory is taken as rows are written."""
-    spaces = venv.observation_space.spaces  # type: ignore[attr-defined]
     rows = check_int("rounds", rounds, 1) * _room(venv, check_int("decisions", decisions, 1))
+    return _observation_arrays(venv, rows)
+
+
+def _observation_arrays(venv: VecEnv, rows: int) -> dict[str, np.ndarray]:
+    spaces = venv.observation_space.spaces  # type: ignore[attr-defined]
     return {key: np.empty((rows, *space.shape), dtype=np.float16) for key, space in spaces.items()}
 
 
@@ -239,7 +257,7 @@ def behaviour_clone(
     seed: int = 0,
     logger: Any = None,
     progress: bool = False,
-    on_epoch: Callable[[int, dict[str, float]], None] | None = None,
+    on_epoch: Callable[[int, dict[str, float]], bool | None] | None = None,
     stop_weight: float = 1.0,
 ) -> dict[str, float]:
     """Train ``model.policy`` (a :class:`~sb3_davnav.policies.GRUPolicy`) toward the oracle's
@@ -250,10 +268,11 @@ def behaviour_clone(
     Logs ``cloning/loss`` and ``cloning/agreement`` (the share of decisions where the
     policy's most likely action is the oracle's) per epoch to ``logger`` when given, calls
     ``on_epoch(epoch, stats)`` after each epoch (``epoch`` from 1; the policy in evaluation
-    mode meanwhile), and returns the last epoch's values with ``seconds`` (the time spent
-    learning, without ``on_epoch``'s). ``stop_weight`` weighs the decisions whose label is
-    STOP in the cross-entropy (1: every decision alike), for a policy that stands on the
-    source without calling STOP: STOP is about 5 % of the oracle's labels.
+    mode meanwhile; returning False ends the cloning there), and returns the last epoch's
+    values with ``seconds`` (the time spent learning, without ``on_epoch``'s).
+    ``stop_weight`` weighs the decisions whose label is STOP in the cross-entropy (1: every
+    decision alike), for a policy that stands on the source without calling STOP: STOP is
+    about 5 % of the oracle's labels.
     """
     epochs = check_int("epochs", epochs, 1)
     sequences_per_batch = check_int("sequences_per_batch", sequences_per_batch, 1)
@@ -302,9 +321,11 @@ def behaviour_clone(
             if on_epoch is not None:
                 clock = time.perf_counter()
                 policy.set_training_mode(False)
-                on_epoch(epoch + 1, dict(stats))
+                go_on = on_epoch(epoch + 1, dict(stats))
                 policy.set_training_mode(True)
                 elsewhere += time.perf_counter() - clock
+                if go_on is False:
+                    break
     finally:
         for group, rate in zip(optimizer.param_groups, saved_rates):
             group["lr"] = rate
@@ -352,3 +373,176 @@ def demonstrations_memory(decisions: int, observation_space: Any) -> int:
     """Bytes that ``decisions`` recorded observations take (float16)."""
     per = sum(2 * math.prod(space.shape) for space in observation_space.spaces.values())
     return int(decisions) * per
+
+
+class CloningCallback:
+    """What :meth:`BehaviourCloning.learn` calls as it goes: SB3's callback idea at the scale
+    of cloning epochs. Override what you need; :meth:`on_epoch_end` returning False ends the
+    cloning of that ``learn`` call after the epoch (as ``_on_step`` does in SB3)."""
+
+    def on_learn_start(self, cloner: BehaviourCloning) -> None:
+        """After the recording of a ``learn`` call, before its first epoch."""
+
+    def on_epoch_end(self, cloner: BehaviourCloning, epoch: int, stats: dict[str, float]) -> bool:
+        """After each epoch (``epoch`` from 1 within the ``learn`` call; ``cloner.epochs_done``
+        counts them over all calls) with its ``loss`` and ``agreement``: the policy in
+        evaluation mode, torch on the threads of the caller of ``learn``. What it records to
+        ``cloner.logger`` is dumped with the epoch's figures."""
+        return True
+
+    def on_learn_end(self, cloner: BehaviourCloning) -> None:
+        """After the last epoch of a ``learn`` call (``cloner.round`` holds its figures)."""
+
+
+class BehaviourCloning:
+    """Behaviour cloning of the shortest-path oracle, shaped like an SB3 algorithm:
+    ``learn(total_decisions, callback)`` records decisions in ``env``
+    (:func:`collect_demonstrations`), adds them to the data set and clones the oracle into
+    ``model``'s policy on all of it for ``epochs`` epochs (:func:`behaviour_clone`).
+
+    The behaviour acts as the oracle with probability ``oracle_share`` and otherwise, in the
+    first ``learn`` call, with random open moves other than STOP, in later calls with the
+    policy being learned: calling ``learn`` again with a falling share is DAgger
+    (:func:`sb3_davnav.training.dagger.dagger_rounds`). Call ``k`` (from 0) draws from
+    ``seed + k``, for the recording and the cloning alike.
+
+    While the policy learns torch runs on every core (the env workers wait meanwhile), the
+    callbacks on the caller's threads.
+
+    :param model: a recurrent SB3 model with a :class:`~sb3_davnav.policies.GRUPolicy`
+        (``DAVNavPPO``); its policy learns, with its own optimizer.
+    :param env: its training envs, made with ``oracle_actions=True``.
+    :param epochs: cloning epochs per ``learn`` call.
+    :param oracle_share: the oracle's share of the decisions (``learn`` may give another).
+    :param learning_rate: Adam's rate while cloning (the optimizer's own is restored after).
+    :param sequence_length: decisions per sequence (each from a zero recurrent state).
+    :param sequences_per_batch: sequences per gradient step.
+    :param stop_weight: the weight of the STOP labels in the cross-entropy (1: as any other).
+    :param learner_horizon: in calls after the first, the most decisions of an episode the
+        learner acts before the oracle takes over (0: no horizon).
+    :param seed: the seed of the first call's draws.
+    :param buffer_size: rows to hold every observation ``learn`` will record, in all calls
+        (``decisions + env.num_envs - 1`` per call): the data set grows in place. None:
+        each call's recording is concatenated to the data set (a copy).
+    :param logger: an SB3 logger; x axis the cloning epoch (:attr:`epochs_done`): per epoch
+        ``cloning/loss`` and ``cloning/agreement``, after each call's last epoch
+        ``cloning/decisions``, ``cloning/oracle_share`` and ``cloning/behaviour_success``.
+    :param verbose: 1 for a line per epoch.
+    """
+
+    def __init__(
+        self,
+        model: RecurrentPPO,
+        env: VecEnv,
+        epochs: int = 12,
+        oracle_share: float = 0.5,
+        learning_rate: float = 1e-3,
+        sequence_length: int = 64,
+        sequences_per_batch: int = 16,
+        stop_weight: float = 1.0,
+        learner_horizon: int = 0,
+        seed: int = 0,
+        buffer_size: int | None = None,
+        logger: Any = None,
+        verbose: int = 0,
+    ) -> None:
+        self.model, self.env = model, env
+        self.epochs = check_int("epochs", epochs, 1)
+        self.oracle_share = check_number("oracle_share", oracle_share, 0.0, 1.0)
+        self.learning_rate = check_number("learning_rate", learning_rate, 0.0, low_open=True)
+        self.sequence_length = check_int("sequence_length", sequence_length, 1)
+        self.sequences_per_batch = check_int("sequences_per_batch", sequences_per_batch, 1)
+        self.stop_weight = check_number("stop_weight", stop_weight, 0.0, low_open=True)
+        self.learner_horizon = check_int("learner_horizon", learner_horizon, 0)
+        self.seed = check_int("seed", seed, 0)
+        self.logger, self.verbose = logger, verbose
+        self._buffer = None
+        if buffer_size is not None:
+            self._buffer = _observation_arrays(env, check_int("buffer_size", buffer_size, 1))
+        self.demonstrations: Demonstrations | None = None  # the data set, all calls aggregated
+        self.rounds_done = 0  # learn calls finished
+        self.epochs_done = 0  # cloning epochs over all calls: the logger's x axis
+        self.round: dict[str, float] = {}  # the figures of the last learn call
+
+    def learn(
+        self, total_decisions: int, callback: CloningCallback | None = None, oracle_share: float | None = None,
+        close_env: bool = False,
+    ) -> BehaviourCloning:
+        """Record ``total_decisions`` decisions, add them to the data set and clone on all of
+        it for ``epochs`` epochs, calling ``callback`` after each; ``close_env`` closes the env
+        once recorded (nothing else steps it: its workers' memory is freed meanwhile)."""
+        share = self.oracle_share if oracle_share is None else check_number("oracle_share", oracle_share, 0.0, 1.0)
+        callback = callback or CloningCallback()
+        part = self._record(total_decisions, share)
+        if close_env:
+            self.env.close()
+        callback.on_learn_start(self)
+        threads = th.get_num_threads()
+        learning_threads = max(threads, os.cpu_count() or 1)
+
+        def on_epoch(epoch: int, stats: dict[str, float]) -> bool:
+            th.set_num_threads(threads)
+            try:
+                return self._on_epoch(callback, epoch, stats, last=(part, share))
+            finally:
+                th.set_num_threads(learning_threads)
+
+        assert self.demonstrations is not None
+        th.set_num_threads(learning_threads)
+        try:
+            stats = behaviour_clone(
+                self.model, self.demonstrations, epochs=self.epochs, sequences_per_batch=self.sequences_per_batch,
+                sequence_length=self.sequence_length, learning_rate=self.learning_rate,
+                seed=self.seed + self.rounds_done, on_epoch=on_epoch, stop_weight=self.stop_weight,
+            )
+        finally:
+            th.set_num_threads(threads)
+        self.rounds_done += 1
+        self.round = {
+            "decisions": len(self.demonstrations), "oracle_share": share, "behaviour_success": part.success_rate,
+            "failure_share": round(part.failure_share, 4), "handed_over": part.handed_over,
+            "loss": stats["loss"], "agreement": stats["agreement"],
+            "record_seconds": part.seconds, "clone_seconds": stats["seconds"],
+        }
+        callback.on_learn_end(self)
+        return self
+
+    def _record(self, decisions: int, share: float) -> Demonstrations:
+        """One recording, added to the data set (in the buffer when there is one)."""
+        filled = 0 if self.demonstrations is None else len(self.demonstrations)
+        out = None
+        if self._buffer is not None:
+            room = filled + _room(self.env, decisions)
+            if room > len(next(iter(self._buffer.values()))):
+                raise ValueError(f"learn({decisions}): the buffer_size leaves no room for {decisions} more decisions "
+                                 f"after {filled} (it needs {room} rows)")
+            out = {key: rows[filled:] for key, rows in self._buffer.items()}
+        part = collect_demonstrations(
+            self.env, decisions, share, seed=self.seed + self.rounds_done,
+            learner=self.model if self.rounds_done > 0 else None, learner_horizon=self.learner_horizon, out=out,
+        )
+        if self.demonstrations is None:
+            self.demonstrations = part
+        else:
+            rows = None if self._buffer is None else {k: v[: filled + len(part)] for k, v in self._buffer.items()}
+            self.demonstrations = self.demonstrations.extend(part, observations=rows)
+        return part
+
+    def _on_epoch(
+        self, callback: CloningCallback, epoch: int, stats: dict[str, float], last: tuple[Demonstrations, float]
+    ) -> bool:
+        self.epochs_done += 1
+        if self.verbose:
+            print(f"  cloning epoch {epoch}/{self.epochs}: agreement with the oracle {stats['agreement']:.2f}, "
+                  f"loss {stats['loss']:.3f}", flush=True)
+        go_on = callback.on_epoch_end(self, epoch, stats) is not False
+        if self.logger is not None:
+            self.logger.record("cloning/loss", stats["loss"])
+            self.logger.record("cloning/agreement", stats["agreement"])
+            if epoch == self.epochs or not go_on:  # the call's last epoch
+                assert self.demonstrations is not None
+                self.logger.record("cloning/decisions", len(self.demonstrations))
+                self.logger.record("cloning/oracle_share", last[1])
+                self.logger.record("cloning/behaviour_success", last[0].success_rate)
+            self.logger.dump(self.epochs_done)
+        return go_on

@@ -1,16 +1,21 @@
-"""Cloning the shortest-path oracle: the cpu recipe's warm start.
+"""DAgger: cloning the shortest-path oracle in rounds, with validation episodes, the cpu
+recipe's warm start.
 
-:func:`clone_oracle` records decisions in a run's own training envs (made with
-``oracle_actions=True``, so ``info["oracle_action"]`` holds the oracle's action), clones the
-oracle's actions into the policy (:mod:`sb3_davnav.algorithms.cloning`) and, every few
-epochs, lets the policy play validation episodes: the learning curve of this phase, in
-TensorBoard and in the summary it returns. It sits beside the callbacks (it evaluates, as
-they do) and is run by ``sb3-davnav train`` (``TrainConfig.cloning``) and by
-:class:`sb3_davnav.training.dagger.CloneOracleCallback` (rl-zoo, plain SB3 scripts).
+* :func:`dagger_rounds` runs the rounds over a
+  :class:`~sb3_davnav.algorithms.cloning.BehaviourCloning`: each round records decisions
+  with the oracle's share falling from ``oracle_share`` in the first round to 0 in the last,
+  the learner acting for the rest, and clones on everything recorded so far (Ross et al.
+  2011). One round is plain behaviour cloning.
+* :class:`ValidationCallback` lets the policy play validation episodes every few epochs
+  and at the end of each round: the learning curve of this phase.
+* :func:`clone_oracle` is the driver that ``sb3-davnav train`` (``TrainConfig.cloning``) and
+  :class:`CloneOracleCallback` (rl-zoo, plain SB3 scripts) run: the settings of a recipe in,
+  the summary that ``cloning.json`` keeps out.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from typing import TYPE_CHECKING, Any, cast
 
@@ -18,7 +23,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import Image
 
-from sb3_davnav.common.threads import learner_threads
+from sb3_davnav.algorithms.cloning import BehaviourCloning, CloningCallback
 from sb3_davnav.envs.kinds import SOUNDS, Condition, EnvConfig, primary_metric
 from sb3_davnav.evaluation.evaluate import ModelAgent, evaluate_in_process, fixed_episodes, summarize
 from sb3_davnav.training.recipes import cloning_settings
@@ -27,7 +32,115 @@ if TYPE_CHECKING:
     from sb3_contrib import RecurrentPPO
     from stable_baselines3.common.vec_env import VecEnv
 
-__all__ = ["CloneOracleCallback", "clone_oracle"]
+__all__ = ["CloneOracleCallback", "ValidationCallback", "clone_oracle", "dagger_rounds", "dagger_share"]
+
+
+class ValidationCallback(CloningCallback):
+    """Deterministic validation episodes during cloning: ``episodes`` per sound split of the
+    validation set, in ``eval_env``, every ``every`` epochs (0: never between) and after
+    each round's last epoch.
+
+    Figures go to the cloner's logger under ``cloning/<sounds>/success`` and ``spl``
+    (``dspl`` on the dynamic task), with the top-down image ``cloning/heard/topdown``
+    (``eval/`` tags are PPO's, in environment steps). :attr:`curve` keeps every evaluation
+    (``epoch`` over the rounds, ``eval/<sounds>/<metric>``), :attr:`last` and
+    :attr:`seconds` the round's last figures and its evaluation time.
+    """
+
+    def __init__(self, eval_env: EnvConfig, episodes: int, every: int = 0, verbose: int = 1) -> None:
+        self.eval_env, self.episodes, self.every, self.verbose = eval_env, int(episodes), int(every), verbose
+        self.primary = primary_metric(eval_env.task)
+        self.curve: list[dict[str, float]] = []
+        self.last: dict[str, float] = {}
+        self.seconds = 0.0
+
+    def on_learn_start(self, cloner: BehaviourCloning) -> None:
+        self.last, self.seconds = {}, 0.0
+
+    def on_epoch_end(self, cloner: BehaviourCloning, epoch: int, stats: dict[str, float]) -> bool:
+        if (self.every and epoch % self.every == 0) or epoch == cloner.epochs:
+            if self.verbose:  # the episodes take a while: say so before, not only after
+                print(f"    validation: playing {self.episodes} episodes per sound split ({', '.join(SOUNDS)})...",
+                      flush=True)
+            clock = time.perf_counter()
+            figures, frame = self.evaluate(cloner.model, render=cloner.logger is not None)
+            self.seconds += time.perf_counter() - clock
+            self.curve.append({"epoch": cloner.epochs_done, **figures})
+            self.last.update(figures)
+            if cloner.logger is not None:  # under cloning/, in cloning epochs
+                for key, value in figures.items():
+                    cloner.logger.record(key.replace("eval/", "cloning/", 1), value)
+                if frame is not None:
+                    cloner.logger.record(f"cloning/{SOUNDS[0]}/topdown", Image(frame, "HWC"),
+                                         exclude=("stdout", "log", "json", "csv"))
+        return True
+
+    def evaluate(self, model: RecurrentPPO, render: bool = False) -> tuple[dict[str, float], np.ndarray | None]:
+        """``eval/<sounds>/success`` and the primary metric per sound split, and (``render``)
+        the final top-down frame of the first heard episode."""
+        # Behind VecNormalize (rl-zoo's normalize) the model sees normalised observations.
+        agent, figures, image = ModelAgent(model, obs_normalizer=model.get_vec_normalize_env()), {}, None
+        for sounds in SOUNDS:
+            config = self.eval_env.for_condition(Condition(sounds, "clean", "val"))
+            records, frame = evaluate_in_process(agent, config, fixed_episodes(config, self.episodes),
+                                                 render_first=render and sounds == SOUNDS[0])
+            image = frame if frame is not None else image
+            means = summarize(records)
+            for key in ("success", self.primary):
+                figures[f"eval/{sounds}/{key}"] = means[key]
+        if self.verbose:
+            shown = ", ".join(f"{k.split('/')[1]} SR {100 * v:.0f} %" for k, v in figures.items()
+                              if k.endswith("/success"))
+            print(f"    validation ({self.episodes} episodes per split): {shown}", flush=True)
+        return figures, image
+
+
+def dagger_share(oracle_share: float, index: int, rounds: int) -> float:
+    """The oracle's share of round ``index`` (from 0) of ``rounds``: from ``oracle_share``
+    in the first round linearly down to 0 in the last (one round: ``oracle_share``)."""
+    return oracle_share * ((rounds - 1 - index) / (rounds - 1) if rounds > 1 else 1.0)
+
+
+def _round_header(index: int, rounds: int, decisions: int, share: float) -> str:
+    others = "the learner's" if index else "random moves"
+    if share >= 1.0:
+        whose = "all of them the oracle's"
+    elif share <= 0.0:
+        whose = f"all of them {others}"
+    else:
+        whose = f"{share:.0%} of them the oracle's, the rest {others}"
+    return f"cloning the oracle, round {index + 1}/{rounds}: recording {decisions:,} decisions ({whose})"
+
+
+def dagger_rounds(
+    cloner: BehaviourCloning,
+    decisions: int,
+    rounds: int,
+    oracle_share: float,
+    validation: ValidationCallback | None = None,
+    progress: bool = True,
+    close_env: bool = False,
+) -> list[dict[str, float]]:
+    """DAgger's ``rounds`` rounds of ``decisions`` decisions each over ``cloner``, the
+    oracle's share by :func:`dagger_share`, ``validation`` called after every epoch;
+    ``close_env`` closes the envs once the last round is recorded. Returns each round's
+    figures (with the round's last validation figures and its seconds)."""
+    history = []
+    for index in range(rounds):
+        share = dagger_share(oracle_share, index, rounds)
+        if progress:
+            print(_round_header(index, rounds, decisions, share), flush=True)
+        cloner.learn(decisions, callback=validation, oracle_share=share, close_env=close_env and index == rounds - 1)
+        figures = dict(cloner.round)
+        times = {"record_seconds": figures.pop("record_seconds"),
+                 "eval_seconds": validation.seconds if validation is not None else 0.0,
+                 "clone_seconds": figures.pop("clone_seconds")}
+        last = validation.last if validation is not None else {}
+        history.append({"round": index + 1, **figures, **last, **{k: round(v, 1) for k, v in times.items()}})
+        if progress:
+            spent = ", ".join(f"{k.split('_')[0]} {v:.0f} s" for k, v in times.items())
+            print(f"  round {index + 1}: agreement with the oracle {figures['agreement']:.2f} ({spent})", flush=True)
+    return history
 
 
 def clone_oracle(
@@ -42,157 +155,36 @@ def clone_oracle(
     close_env: bool = False,
 ) -> dict:
     """Clone the shortest-path oracle of ``venv``'s envs (made with ``oracle_actions=True``)
-    into ``model``'s policy, in DAgger rounds: each round records ``decisions / rounds``
-    decisions, the oracle acting with a share that falls from ``oracle_share`` in the first
-    round to 0 in the last and the learner (in the first round: random open moves other than
-    STOP) the rest, adds them to the data set and clones the oracle on all of it for
-    ``epochs`` epochs (:mod:`sb3_davnav.algorithms.cloning`). One round (the default) is
-    plain behaviour cloning.
+    into ``model``'s policy in DAgger rounds (:func:`dagger_rounds`): ``decisions / rounds``
+    decisions a round, ``epochs`` epochs of cloning after each.
 
     :param settings: keys of :data:`sb3_davnav.training.recipes.CLONING_DEFAULTS` over those defaults.
     :param eval_env: when given (with ``eval_episodes`` > 0), the policy plays that many
         deterministic episodes per sound split of the validation set, in this env, every
-        ``eval_every`` epochs and at the end of each round: the learning curve.
-    :param logger: an SB3 logger. Its x axis is the cloning epoch (counted over the rounds):
-        per epoch ``cloning/loss`` and ``cloning/agreement`` (the share of decisions where
-        the policy's most likely action is the oracle's); per evaluation
-        ``cloning/<sounds>/success`` and ``spl`` (``dspl`` on the dynamic task) and the
-        top-down image ``cloning/heard/topdown`` (``eval/`` tags are PPO's, in environment
-        steps: one step unit per tag); per round
-        ``cloning/decisions``, ``cloning/oracle_share`` and ``cloning/behaviour_success``
-        (the success of the recorded behaviour).
+        ``eval_every`` epochs and at the end of each round (:class:`ValidationCallback`).
+    :param logger: an SB3 logger, x axis the cloning epoch counted over the rounds
+        (:class:`~sb3_davnav.algorithms.cloning.BehaviourCloning` and
+        :class:`ValidationCallback` say what they log).
     :param close_env: close ``venv`` once the last round is recorded (when no PPO follows:
         its worker processes hold gigabytes of audio caches while the policy learns).
     :return: the settings and figures of the rounds (``rounds_done``), for ``cloning.json``.
     """
-    import torch as th
-
-    from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations, observation_buffer
-
     settings = cloning_settings(dict(settings or {}))
-    rounds, epochs, every = settings["rounds"], settings["epochs"], settings["eval_every"]
+    rounds = settings["rounds"]
     per_round = -(-settings["decisions"] // rounds)
-    primary = primary_metric(eval_env.task) if eval_env is not None else "spl"
-    evaluating = eval_env is not None and eval_episodes > 0
     started = time.perf_counter()
-    demos, history, curve = None, [], []
-    # Every round records into one buffer, so the aggregated data set is never copied.
-    buffer = observation_buffer(venv, per_round, rounds)
-    threads = th.get_num_threads()
-
-    def evaluate(epoch: int) -> dict[str, float]:
-        assert eval_env is not None
-        # Behind VecNormalize (rl-zoo's normalize) the model sees normalised observations.
-        agent, figures = ModelAgent(model, obs_normalizer=model.get_vec_normalize_env()), {}
-        for sounds in SOUNDS:
-            config = eval_env.for_condition(Condition(sounds, "clean", "val"))
-            render = logger is not None and sounds == SOUNDS[0]  # the top-down image, as train's evaluations
-            records, frame = evaluate_in_process(agent, config, fixed_episodes(config, eval_episodes),
-                                                 render_first=render)
-            if frame is not None:
-                now["frame"] = frame
-            means = summarize(records)
-            for key in ("success", primary):
-                figures[f"eval/{sounds}/{key}"] = means[key]
-        curve.append({"epoch": epoch, **figures})
-        if progress:
-            shown = ", ".join(f"{k.split('/')[1]} SR {100 * v:.0f} %" for k, v in figures.items()
-                              if k.endswith("/success"))
-            print(f"    validation ({eval_episodes} episodes per split): {shown}", flush=True)
-        return figures
-
-    # The round being learned, for on_epoch.
-    now: dict[str, Any] = {}
-
-    def on_epoch(epoch: int, stats: dict[str, float]) -> None:
-        step = now["first_epoch"] + epoch
-        if progress:
-            print(f"  cloning epoch {epoch}/{epochs}: agreement with the oracle {stats['agreement']:.2f}, "
-                  f"loss {stats['loss']:.3f}", flush=True)
-        figures: dict[str, float] = {}
-        if evaluating and ((every and epoch % every == 0) or epoch == epochs):
-            th.set_num_threads(threads)
-            clock = time.perf_counter()
-            figures = evaluate(step)
-            now["times"]["eval_seconds"] += time.perf_counter() - clock
-            th.set_num_threads(learner_threads(threads))
-            now["last"].update(figures)
-        if logger is not None:
-            logger.record("cloning/loss", stats["loss"])
-            logger.record("cloning/agreement", stats["agreement"])
-            # Under cloning/, in cloning epochs: eval/ tags count PPO's environment steps.
-            for key, value in figures.items():
-                logger.record(key.replace("eval/", "cloning/", 1), value)
-            frame = now.pop("frame", None)
-            if frame is not None:
-                logger.record(f"cloning/{SOUNDS[0]}/topdown", Image(frame, "HWC"),
-                              exclude=("stdout", "log", "json", "csv"))
-            if epoch == epochs:
-                logger.record("cloning/decisions", now["decisions"])
-                logger.record("cloning/oracle_share", now["share"])
-                logger.record("cloning/behaviour_success", now["behaviour_success"])
-            logger.dump(step)
-
-    try:
-        for index in range(rounds):
-            share = settings["oracle_share"] * ((rounds - 1 - index) / (rounds - 1) if rounds > 1 else 1.0)
-            if progress:
-                others = "the learner's" if index else "random moves"
-                if share >= 1.0:
-                    whose = "all of them the oracle's"
-                elif share <= 0.0:
-                    whose = f"all of them {others}"
-                else:
-                    whose = f"{share:.0%} of them the oracle's, the rest {others}"
-                print(f"cloning the oracle, round {index + 1}/{rounds}: recording {per_round:,} decisions "
-                      f"({whose})", flush=True)
-            clock = time.perf_counter()
-            filled = 0 if demos is None else len(demos)
-            part = collect_demonstrations(venv, per_round, share, seed=seed + index,
-                                          learner=model if index > 0 else None,
-                                          learner_horizon=settings["learner_horizon"],
-                                          out={key: rows[filled:] for key, rows in buffer.items()})
-            times = {"record_seconds": time.perf_counter() - clock, "eval_seconds": 0.0}
-            if close_env and index == rounds - 1:
-                venv.close()
-            demos = part if demos is None else demos.extend(
-                part, observations={key: rows[: filled + len(part)] for key, rows in buffer.items()})
-            last: dict[str, float] = {}
-            now.update(first_epoch=index * epochs, times=times, last=last, decisions=len(demos), share=share,
-                       behaviour_success=part.success_rate)
-            # The env workers wait while the policy learns: every core meanwhile, or the --threads asked for.
-            th.set_num_threads(learner_threads(threads))
-            stats = behaviour_clone(
-                model,
-                demos,
-                epochs=epochs,
-                sequences_per_batch=settings["sequences_per_batch"],
-                sequence_length=settings["sequence_length"],
-                learning_rate=settings["learning_rate"],
-                seed=seed + index,
-                on_epoch=on_epoch,
-                stop_weight=settings["stop_weight"],
-            )
-            th.set_num_threads(threads)
-            times["clone_seconds"] = stats["seconds"]
-            record: dict[str, float] = {
-                "round": index + 1,
-                "decisions": len(demos),
-                "oracle_share": share,
-                "behaviour_success": part.success_rate,
-                "failure_share": round(part.failure_share, 4),
-                "handed_over": part.handed_over,
-                "loss": stats["loss"],
-                "agreement": stats["agreement"],
-                **last,
-                **{key: round(value, 1) for key, value in times.items()},
-            }
-            history.append(record)
-            if progress:
-                spent = ", ".join(f"{k.split('_')[0]} {v:.0f} s" for k, v in times.items())
-                print(f"  round {index + 1}: agreement with the oracle {stats['agreement']:.2f} ({spent})", flush=True)
-    finally:
-        th.set_num_threads(threads)
+    cloner = BehaviourCloning(
+        model, venv, epochs=settings["epochs"], learning_rate=settings["learning_rate"],
+        sequence_length=settings["sequence_length"], sequences_per_batch=settings["sequences_per_batch"],
+        stop_weight=settings["stop_weight"], learner_horizon=settings["learner_horizon"], seed=seed,
+        # Every round records into one buffer, so the aggregated data set is never copied.
+        buffer_size=rounds * (per_round + venv.num_envs - 1), logger=logger, verbose=int(progress),
+    )
+    validation = None
+    if eval_env is not None and eval_episodes > 0:
+        validation = ValidationCallback(eval_env, eval_episodes, settings["eval_every"], verbose=int(progress))
+    history = dagger_rounds(cloner, per_round, rounds, settings["oracle_share"], validation, progress, close_env)
+    demos = cloner.demonstrations
     assert demos is not None
     summary = {
         **settings,
@@ -202,7 +194,7 @@ def clone_oracle(
         "loss": history[-1]["loss"],
         "agreement": history[-1]["agreement"],
         "rounds_done": history,
-        "validation_curve": curve,
+        "validation_curve": validation.curve if validation is not None else [],
         "seconds": round(time.perf_counter() - started, 1),
     }
     if progress:
@@ -223,7 +215,9 @@ class CloneOracleCallback(BaseCallback):
     The training envs must be made with ``oracle_actions=True``. The keyword arguments are
     those of :data:`sb3_davnav.training.recipes.CLONING_DEFAULTS`, plus ``eval_episodes`` (validation
     episodes per sound split after each round, in an env like the training env's; 0: none).
-    Its figures are logged under ``cloning/`` and kept in :attr:`summary`.
+    Its figures are logged under ``cloning/``, in cloning epochs, to event files of their own
+    (the ``cloning`` folder in PPO's TensorBoard folder, beside PPO's, which count environment
+    steps), and kept in :attr:`summary`.
     """
 
     def __init__(self, eval_episodes: int = 10, verbose: int = 1, **settings: Any) -> None:
@@ -239,10 +233,20 @@ class CloneOracleCallback(BaseCallback):
         if self.eval_episodes > 0:
             spec = self.training_env.get_attr("spec", [0])[0]
             eval_env = EnvConfig.from_spec(spec) if spec is not None else None
-        self.summary = clone_oracle(
-            cast("RecurrentPPO", self.model), self.training_env, self.settings, eval_env, self.eval_episodes,
-            seed=int(self.model.seed or 0), logger=self.logger, progress=self.verbose > 0,
-        )
+        # cloning/ counts cloning epochs: its own event files (<PPO's folder>/cloning), not PPO's, which count steps.
+        from stable_baselines3.common.logger import TensorBoardOutputFormat, configure
+
+        folder, logger = self.logger.get_dir(), None
+        if folder and any(isinstance(f, TensorBoardOutputFormat) for f in self.logger.output_formats):
+            logger = configure(os.path.join(folder, "cloning"), ["tensorboard"])
+        try:
+            self.summary = clone_oracle(
+                cast("RecurrentPPO", self.model), self.training_env, self.settings, eval_env, self.eval_episodes,
+                seed=int(self.model.seed or 0), logger=logger, progress=self.verbose > 0,
+            )
+        finally:
+            if logger is not None:
+                logger.close()
         # The recording stepped the envs: PPO starts from fresh episodes.
         self.model._last_obs = self.training_env.reset()  # type: ignore[assignment]
         self.model._last_episode_starts = np.ones((self.training_env.num_envs,), dtype=bool)

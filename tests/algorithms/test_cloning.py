@@ -1,18 +1,30 @@
 """Behaviour cloning from the oracle: demonstrations record every observation with the
 oracle's action for it, the behaviour mixes the oracle with random open moves (never a
 random STOP), cloning lowers the cross-entropy toward the oracle, and a run with a cloning
-warm start saves the cloned policy and does not clone again when resumed."""
+warm start saves the cloned policy and does not clone again when resumed. BehaviourCloning's
+learn() is collect_demonstrations + behaviour_clone composed by hand, to the bit, round
+after round; its callback runs after every epoch (False ends the call there), it logs on the
+epoch axis and refuses a recording its buffer has no room for."""
 
 import json
+import os
 
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations, observation_buffer
+from sb3_davnav.algorithms.cloning import (
+    BehaviourCloning,
+    CloningCallback,
+    behaviour_clone,
+    collect_demonstrations,
+    observation_buffer,
+)
 from sb3_davnav.common.synthetic import SyntheticNavEnv
 
 SMALL = {"profile": "small", "hidden_size": 16, "ortho_init": False}
@@ -227,3 +239,94 @@ def test_the_stop_weight_counts_each_stop_label_that_many_times():
     assert on_stops != pytest.approx(on_others)
     with pytest.raises(ValueError, match="stop_weight"):
         behaviour_clone(model, demos, epochs=1, stop_weight=0.0)
+
+
+# ---------------------------------------------------------------- BehaviourCloning
+def _parameters(model) -> list[np.ndarray]:
+    return [p.detach().numpy().copy() for p in model.policy.parameters()]
+
+
+class _Recording(CloningCallback):
+    def __init__(self, stop_after: int | None = None) -> None:
+        self.calls: list[tuple[str, int]] = []
+        self.stop_after = stop_after
+
+    def on_learn_start(self, cloner):
+        self.calls.append(("start", cloner.epochs_done))
+
+    def on_epoch_end(self, cloner, epoch, stats):
+        assert not cloner.model.policy.training and set(stats) == {"loss", "agreement"}
+        self.calls.append(("epoch", epoch))
+        return self.stop_after is None or epoch < self.stop_after
+
+    def on_learn_end(self, cloner):
+        self.calls.append(("end", cloner.epochs_done))
+
+
+class _Records(Logger):
+    def __init__(self) -> None:
+        super().__init__(None, [])
+        self.dumps: list[tuple[int, dict]] = []
+
+    def dump(self, step: int = 0) -> None:
+        self.dumps.append((step, dict(self.name_to_value)))
+        super().dump(step)
+
+
+@pytest.mark.slow
+def test_two_learn_calls_are_the_dagger_rounds_composed_by_hand_to_the_bit():
+    # The cloner learns on every core; by hand too (the thread count moves float rounding).
+    threads = th.get_num_threads()
+    th.set_num_threads(max(threads, os.cpu_count() or 1))
+    try:
+        _learn_calls_against_by_hand()
+    finally:
+        th.set_num_threads(threads)
+
+
+def _learn_calls_against_by_hand():
+    th.manual_seed(0)
+    by_hand = DAVNavPPO("DAVNavPolicy", vec(n_envs=2), policy_kwargs=SMALL, seed=0)
+    venv = by_hand.get_env()
+    buffer = observation_buffer(venv, 40, rounds=2)
+    first = collect_demonstrations(venv, 40, 0.5, seed=7, out=buffer)
+    behaviour_clone(by_hand, first, epochs=2, learning_rate=3e-3, seed=7)
+    second = collect_demonstrations(venv, 40, 0.0, seed=8, learner=by_hand,
+                                    out={k: v[len(first):] for k, v in buffer.items()})
+    both = first.extend(second, observations={k: v[: len(first) + len(second)] for k, v in buffer.items()})
+    behaviour_clone(by_hand, both, epochs=2, learning_rate=3e-3, seed=8)
+
+    th.manual_seed(0)
+    model = DAVNavPPO("DAVNavPolicy", vec(n_envs=2), policy_kwargs=SMALL, seed=0)
+    logger = _Records()
+    cloner = BehaviourCloning(model, model.get_env(), epochs=2, learning_rate=3e-3, seed=7,
+                              buffer_size=len(buffer["depth"]), logger=logger)
+    callback = _Recording()
+    cloner.learn(40, callback=callback, oracle_share=0.5)
+    assert cloner.round["decisions"] == len(first) and cloner.round["oracle_share"] == 0.5
+    cloner.learn(40, callback=callback, oracle_share=0.0)
+
+    for mine, theirs in zip(_parameters(model), _parameters(by_hand)):
+        np.testing.assert_array_equal(mine, theirs)
+    np.testing.assert_array_equal(cloner.demonstrations.oracle_actions, both.oracle_actions)
+    assert np.shares_memory(cloner.demonstrations.observations["depth"], cloner._buffer["depth"])
+    assert callback.calls == [("start", 0), ("epoch", 1), ("epoch", 2), ("end", 2),
+                              ("start", 2), ("epoch", 1), ("epoch", 2), ("end", 4)]
+    assert cloner.rounds_done == 2 and cloner.epochs_done == 4
+    assert [step for step, _ in logger.dumps] == [1, 2, 3, 4]
+    assert "cloning/decisions" not in logger.dumps[0][1]  # a round's figures at its last epoch
+    assert logger.dumps[3][1]["cloning/decisions"] == len(both) and logger.dumps[3][1]["cloning/oracle_share"] == 0.0
+    assert {"cloning/loss", "cloning/agreement"} <= set(logger.dumps[0][1])
+
+
+def test_a_callback_that_returns_false_ends_the_call_after_that_epoch_and_the_buffer_bounds_recordings():
+    model = DAVNavPPO("DAVNavPolicy", vec(n_envs=1), policy_kwargs=SMALL, seed=0)
+    cloner = BehaviourCloning(model, model.get_env(), epochs=5, seed=0, buffer_size=30)
+    callback = _Recording(stop_after=2)
+    cloner.learn(20, callback=callback)
+    assert callback.calls == [("start", 0), ("epoch", 1), ("epoch", 2), ("end", 2)]
+    assert cloner.epochs_done == 2 and len(cloner.demonstrations) == 20
+    with pytest.raises(ValueError, match="buffer_size"):
+        cloner.learn(20)
+    with pytest.raises(ValueError, match="oracle_share"):
+        BehaviourCloning(model, model.get_env(), oracle_share=1.5)
