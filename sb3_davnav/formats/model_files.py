@@ -13,27 +13,27 @@ when it has them, for the observations of an evaluation.
 cloudpickle, and unpickling one can run any code; every such entry is given to SB3's
 ``load(custom_objects=...)`` instead (which then skips it), rebuilt from what the file and
 the run hold as plain data: the policy class from an allowlist of this package's and
-sb3-contrib's recurrent policies (its name read from the pickle's opcodes, nothing
-imported), the observation and action spaces from an env built from the stored env config,
-the schedules from the run's hyperparameters (constants for evaluation), the rollout state
-left for ``learn`` to reset. The tensors are read by torch with ``weights_only=True``. A
-file that would need unpickling anything else (no env config, a policy or policy kwargs
-outside the allowlist, an unknown pickled entry) is refused unless the caller passes
-``trust=True`` (``--trust-model-file`` on the command line): then SB3 loads it as it is.
+sb3-contrib's recurrent policies (its name read from the pickle's opcodes, nothing imported:
+:mod:`sb3_davnav.safety.model_zip`, which also bounds every entry before it is read), the
+observation and action spaces from an env built from the stored env config, the schedules
+from the run's hyperparameters (constants for evaluation), the rollout state left for
+``learn`` to reset; the saved counts (``n_steps``, ``n_envs``...) are bounded as the
+command line's are (:func:`check_saved_counts`). The tensors are read by torch with
+``weights_only=True``. A file that would need unpickling anything else (no env config, a
+policy or policy kwargs outside the allowlist, an unknown pickled entry) is refused unless
+the caller passes ``trust=True`` (``--trust-model-file`` on the command line): then SB3
+loads it as it is.
 Problems raise :class:`~sb3_davnav.common.errors.ModelFileError` (an InputError).
 """
 
 from __future__ import annotations
 
-import base64
-import importlib
 import inspect
 import io
 import json
 import math
 import os
 import pickle
-import pickletools
 import zipfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -41,9 +41,23 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 
 from sb3_davnav.common.errors import ModelFileError, UntrustedModelFileError
-from sb3_davnav.common.files import atomic_path, zip_size_problem
+from sb3_davnav.common.files import atomic_path
 from sb3_davnav.envs.kinds import KIND_OF_POLICY, MODEL_KINDS, TASKS, EnvConfig, known_env_ids, task_of
 from sb3_davnav.formats.zoo import read_run_config, run_vecnormalize
+from sb3_davnav.safety.classes import VECNORMALIZE_GLOBALS
+from sb3_davnav.safety.model_zip import (
+    MAX_JSON_ENTRY_BYTES,
+    MAX_MODEL_ENTRY_BYTES,
+    MAX_MODEL_FILE_BYTES,
+    MAX_MODEL_TOTAL_BYTES,
+    METADATA_ENTRY,
+    TRUST_HINT,
+    is_pickled,
+    open_model_zip,
+    policy_class_of,
+    read_file,
+    read_metadata,
+)
 
 if TYPE_CHECKING:
     from sb3_contrib import RecurrentPPO
@@ -62,24 +76,21 @@ __all__ = [
     "vecnormalize_path",
     "resolve_model_path",
     "MODEL_CHOICES",
+    "check_saved_counts",
+    # The model-zip checks, defined in sb3_davnav.safety.model_zip; importable from here too.
+    "TRUST_HINT",
+    "MAX_MODEL_FILE_BYTES",
+    "MAX_MODEL_ENTRY_BYTES",
+    "MAX_MODEL_TOTAL_BYTES",
+    "MAX_JSON_ENTRY_BYTES",
 ]
 
-METADATA_ENTRY = "sb3_davnav.json"
 METADATA_FORMAT = 1
-TRUST_HINT = "pass --trust-model-file (trust=True) only if you trust the file: unpickling it can run any code"
 # Pickled entries of SB3's data that learn() resets (a resumed run starts new episodes).
 _ROLLOUT_STATE = ("_last_obs", "_last_original_obs", "_last_episode_starts", "ep_info_buffer", "ep_success_buffer")
 # Pickled entries that are schedules (or a constant SB3 wraps into one).
 _SCHEDULES = ("learning_rate", "lr_schedule", "clip_range", "clip_range_vf", "cloning_coef")
 VECNORMALIZE_FILE = "vecnormalize.pkl"
-# Bounds on what reading a model file may allocate, checked before reading: the file (read
-# whole, once), each entry as its zip declares it (the JSON ones smaller), all of them.
-# The full-profile DAV-Nav (13.2M parameters) with its optimizer state is about 160 MB.
-MAX_MODEL_FILE_BYTES = 2 * 1024**3
-MAX_MODEL_ENTRY_BYTES = 2 * 1024**3
-MAX_MODEL_TOTAL_BYTES = 4 * 1024**3
-MAX_JSON_ENTRY_BYTES = 64 * 1024**2
-_JSON_ENTRIES = ("data", METADATA_ENTRY, "_stable_baselines3_version", "system_info.txt")
 
 
 def save_model(model: BaseAlgorithm, path: str | os.PathLike, metadata: dict | None = None) -> Path:
@@ -193,141 +204,6 @@ def resolve_model_path(path: str | os.PathLike, choice: str | None = None) -> tu
     return models[picked], note
 
 
-def _read_file(path: Path) -> bytes:
-    if not path.is_file():
-        raise ModelFileError(f"model file {str(path)!r} does not exist")
-    try:
-        size = path.stat().st_size
-        if size > MAX_MODEL_FILE_BYTES:
-            raise ModelFileError(f"{path} is {size:,} bytes, over the {MAX_MODEL_FILE_BYTES:,} a model file may be")
-        return path.read_bytes()
-    except OSError as error:
-        raise ModelFileError(f"{path} cannot be read ({error.strerror or error})") from None
-
-
-def _open_model_zip(path: Path, content: bytes | None = None) -> zipfile.ZipFile:
-    """The zip of a model file (of ``content``, the file's bytes, when given)."""
-    source: Any = io.BytesIO(_read_file(path) if content is None else content)
-    try:
-        archive = zipfile.ZipFile(source)
-        names = archive.namelist()
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as error:
-        problem = f"not a readable zip archive: {error}"
-        raise ModelFileError(f"{path} is not a Stable-Baselines3 model file ({problem})") from None
-    if "data" not in names:
-        archive.close()
-        raise ModelFileError(f"{path} is not a Stable-Baselines3 model file (it has no 'data' entry)")
-    size_problem = zip_size_problem(
-        archive, MAX_MODEL_ENTRY_BYTES, MAX_MODEL_TOTAL_BYTES, dict.fromkeys(_JSON_ENTRIES, MAX_JSON_ENTRY_BYTES)
-    )
-    if size_problem is not None:
-        archive.close()
-        raise ModelFileError(f"{path} is refused unread: {size_problem}")
-    return archive
-
-
-def _read_entry(archive: zipfile.ZipFile, name: str, path: Path) -> bytes:
-    try:
-        return archive.read(name)
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, RuntimeError) as error:  # truncated, bad CRC
-        raise ModelFileError(f"{path}: its {name!r} entry cannot be read ({error}); the file is damaged") from None
-
-
-def read_metadata(path: str | os.PathLike, content: bytes | None = None) -> dict | None:
-    """The ``sb3_davnav.json`` entry of a model file, or None when it has none."""
-    with _open_model_zip(Path(path), content) as archive:
-        if METADATA_ENTRY not in archive.namelist():
-            return None
-        try:
-            metadata = json.loads(_read_entry(archive, METADATA_ENTRY, Path(path)))
-        except (json.JSONDecodeError, UnicodeDecodeError) as error:
-            raise ModelFileError(f"{path}: its {METADATA_ENTRY} is not valid JSON ({error})") from None
-    if not isinstance(metadata, dict):
-        raise ModelFileError(f"{path}: its {METADATA_ENTRY} must hold a JSON object, got {type(metadata).__name__}")
-    return metadata
-
-
-def _pickled_class(b64: str) -> tuple[str, str] | None:
-    """(module, name) of a class pickled by reference, read without unpickling."""
-    try:
-        data = base64.b64decode(b64)
-        strings: list[str] = []
-        for op, arg, _ in pickletools.genops(data):
-            if op.name == "GLOBAL":
-                module, name = str(arg).split(" ", 1)
-                return module, name
-            if op.name in ("SHORT_BINUNICODE", "BINUNICODE", "UNICODE", "BINUNICODE8"):
-                strings.append(str(arg))
-            elif op.name == "STACK_GLOBAL" and len(strings) >= 2:
-                return strings[-2], strings[-1]
-    except Exception:  # a corrupt or unusual pickle: the caller reports it
-        return None
-    return None
-
-
-def _known_policies() -> dict[tuple[str, str], type]:
-    """The recurrent actor-critic policies of this package and of sb3-contrib, by the
-    (module, qualified name) a pickle names them with."""
-    from sb3_contrib.common.recurrent import policies as contrib
-    from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
-
-    from sb3_davnav import policies as ours
-    from sb3_davnav.policies import recurrent
-
-    found = {}
-    for module in (contrib, ours, recurrent):
-        for value in vars(module).values():
-            if isinstance(value, type) and issubclass(value, RecurrentActorCriticPolicy):
-                found[(value.__module__, value.__qualname__)] = value
-    return found
-
-
-def _read_data(path: Path, content: bytes) -> dict:
-    with _open_model_zip(path, content) as archive:
-        raw = _read_entry(archive, "data", path)
-    try:
-        data = json.loads(raw)
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise ModelFileError(f"{path}: its 'data' entry is not valid JSON ({error})") from None
-    if not isinstance(data, dict):
-        raise ModelFileError(f"{path}: its 'data' entry must hold a JSON object, got {type(data).__name__}")
-    return data
-
-
-def _is_pickled(value: Any) -> bool:
-    return isinstance(value, dict) and ":serialized:" in value
-
-
-def _policy_class_of(path: Path, content: bytes | None = None, trust: bool = False) -> tuple[str, str, dict, type]:
-    """(module, class name, data dict, class) of the policy in a model file; checks that it
-    is a recurrent actor-critic policy. Untrusted, the class must be one of
-    :func:`_known_policies` (compared by name: nothing the file names is imported)."""
-    content = _read_file(path) if content is None else content
-    data = _read_data(path, content)
-    entry: Any = data.get("policy_class")
-    found = _pickled_class(entry.get(":serialized:", "")) if _is_pickled(entry) else None
-    if found is None:
-        raise ModelFileError(f"{path}: cannot tell which policy class it holds (no importable policy_class)")
-    module, name = found
-    wrong_kind = (
-        f"{path} holds a {module}.{name} policy, not a recurrent navigation policy: sb3-davnav needs a "
-        "RecurrentPPO / DAVNavPPO model with a recurrent policy (e.g. DAVNavPolicy)"
-    )
-    cls = _known_policies().get((module, name))
-    if cls is None and not trust:
-        raise UntrustedModelFileError(f"{wrong_kind}; if it is a recurrent policy of another package, {TRUST_HINT}")
-    if cls is None:
-        try:
-            cls = getattr(importlib.import_module(module), name)
-        except (ImportError, AttributeError) as error:
-            raise ModelFileError(f"{path} holds a policy {module}.{name} that cannot be imported ({error})") from None
-        from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
-
-        if not (isinstance(cls, type) and issubclass(cls, RecurrentActorCriticPolicy)):
-            raise ModelFileError(wrong_kind)
-    return module, name, data, cls
-
-
 _SPACES: dict[str, tuple[gym.spaces.Space, gym.spaces.Space]] = {}
 
 
@@ -373,7 +249,7 @@ def _custom_objects(
     from sb3_davnav.formats.zoo import schedule
 
     custom: dict[str, Any] = {"policy_class": policy}
-    pickled = [key for key, value in data.items() if _is_pickled(value) and key != "policy_class"]
+    pickled = [key for key, value in data.items() if is_pickled(value) and key != "policy_class"]
     if "observation_space" in pickled or "action_space" in pickled:
         config = _stored_env_config(path, read_metadata(path, content))
         if config is None:
@@ -412,7 +288,7 @@ def _check_network_size(path: Path, content: bytes, policy: type, custom: dict, 
     on torch's meta device first, which allocates nothing."""
     import torch as th
 
-    with _open_model_zip(path, content) as archive:
+    with open_model_zip(path, content) as archive:
         stored = next((i.file_size for i in archive.infolist() if i.filename == "policy.pth"), None)
     if stored is None or not isinstance(policy_kwargs, dict):
         return  # SB3's load reports it
@@ -429,6 +305,26 @@ def _check_network_size(path: Path, content: bytes, policy: type, custom: dict, 
             f"{path}: its policy_kwargs build a network of {needed:,} bytes, but its policy.pth holds {stored:,}: "
             "refused before allocating it"
         )
+
+
+def check_saved_counts(path: Path, data: dict, observation_space: Any) -> None:
+    """Bound the counts a model file's ``data`` entry saves as the command line bounds its
+    own: ``n_envs`` within what a run may have, and ``n_steps`` x ``n_envs`` a rollout
+    buffer this machine can hold (SB3's load allocates it, also for an evaluation); raise
+    :class:`ModelFileError` naming the file, before anything is allocated."""
+    from sb3_davnav.common.threads import MAX_DUMMY_ENVS
+    from sb3_davnav.common.validation import check_int, check_rollout_memory
+
+    try:
+        for key, high in (("n_envs", MAX_DUMMY_ENVS), ("n_steps", None)):
+            if data.get(key) is not None:
+                check_int(key, data[key], 1, high)
+        check_rollout_memory(data.get("n_steps"), data.get("n_envs"), observation_space, str(path))
+    except (ValueError, TypeError) as error:
+        message = str(error)
+        if not message.startswith(str(path)):
+            message = f"{path}: its data entry's {message}"
+        raise ModelFileError(message) from None
 
 
 def load_model(
@@ -453,8 +349,8 @@ def load_model(
     that needs unpickling without ``trust``.
     """
     path = Path(path)
-    content = _read_file(path)  # read once: what is checked is what SB3 loads
-    _module, _name, data, policy = _policy_class_of(path, content, trust)
+    content = read_file(path)  # read once: what is checked is what SB3 loads
+    _module, _name, data, policy = policy_class_of(path, content, trust)
     from sb3_contrib import RecurrentPPO
 
     from sb3_davnav.algorithms import DAVNavPPO
@@ -466,17 +362,15 @@ def load_model(
         custom = {} if for_training else constants
     else:
         custom = _custom_objects(path, content, data, policy, algo, for_training, hyperparams)
-        if "observation_space" in custom and not _is_pickled(data.get("policy_kwargs")):
+        if "observation_space" in custom and not is_pickled(data.get("policy_kwargs")):
             _check_network_size(path, content, policy, custom, data.get("policy_kwargs") or {})
-        if for_training and "observation_space" in custom:
-            from sb3_davnav.common.validation import check_rollout_memory
-
-            check_rollout_memory(data.get("n_steps"), data.get("n_envs"), custom["observation_space"], str(path))
+        if "observation_space" in custom:  # SB3's load makes the rollout buffer, also for an evaluation
+            check_saved_counts(path, data, custom["observation_space"])
     try:
         return algo.load(io.BytesIO(content), env=env, device=device, custom_objects=custom or None, **kwargs)
     except pickle.UnpicklingError as error:  # torch's weights_only refused an object in a .pth entry
         problem = f"{error}".strip().splitlines()[0] if str(error).strip() else "UnpicklingError"
-        raise ModelFileError(
+        raise UntrustedModelFileError(
             f"{path}: its tensors hold objects torch's weights_only loader refuses ({problem[:200]}); {TRUST_HINT}"
         ) from None
     except (KeyError, RuntimeError, ValueError, TypeError, AttributeError, EOFError, zipfile.BadZipFile) as error:
@@ -492,8 +386,8 @@ def load_policy_parameters(model: BaseAlgorithm, path: str | os.PathLike) -> Pat
     model kind, profile and env spaces). Returns the path; raises :class:`ModelFileError`
     naming the file otherwise."""
     path = Path(path)
-    content = _read_file(path)
-    _module, name, data, _policy = _policy_class_of(path, content)
+    content = read_file(path)
+    _module, name, data, _policy = policy_class_of(path, content)
     mine = type(model.policy).__name__
     if name != mine:
         raise ModelFileError(
@@ -554,7 +448,7 @@ def read_env_config(path: str | os.PathLike, model: Any = None, trust: bool = Fa
     metadata = read_metadata(path)
     if metadata is not None and "env_id" in metadata:
         return _stored_env_config(path, metadata), metadata  # type: ignore[return-value]
-    _module, policy_name, _data, _cls = _policy_class_of(path, trust=trust)
+    _module, policy_name, _data, _cls = policy_class_of(path, trust=trust)
     kind = KIND_OF_POLICY.get(policy_name)
     if model is None:
         model = load_model(path, trust=trust)
@@ -593,25 +487,6 @@ def check_model_fits_env(model: BaseAlgorithm, env: gym.Env, name: str = "the mo
         raise ModelFileError(f"{name} acts in {model.action_space} but the env's actions are {env.action_space}")
 
 
-# The globals a VecNormalize pickle names (SB3 2.x, numpy 2): its class, its running
-# statistics, the spaces it keeps and the random generator of its spaces.
-_VECNORMALIZE_GLOBALS = frozenset(
-    {
-        ("stable_baselines3.common.vec_env.vec_normalize", "VecNormalize"),
-        ("stable_baselines3.common.running_mean_std", "RunningMeanStd"),
-        ("collections", "OrderedDict"),
-        ("gymnasium.spaces.box", "Box"),
-        ("gymnasium.spaces.dict", "Dict"),
-        ("gymnasium.spaces.discrete", "Discrete"),
-        ("numpy.random._pcg64", "PCG64"),
-        ("numpy.random._pickle", "__bit_generator_ctor"),
-        ("numpy.random._pickle", "__generator_ctor"),
-        ("numpy.random.bit_generator", "SeedSequence"),
-        ("numpy.random.bit_generator", "__pyx_unpickle_SeedSequence"),
-    }
-)
-
-
 def load_obs_normalizer(model_path: str | os.PathLike) -> VecNormalize | None:
     """The VecNormalize statistics of a model: :func:`save_model`'s beside it, or its rl-zoo
     run's (:func:`sb3_davnav.formats.zoo.run_vecnormalize`), frozen
@@ -625,7 +500,7 @@ def load_obs_normalizer(model_path: str | os.PathLike) -> VecNormalize | None:
     if path is None:
         return None
     try:
-        normalizer = load_pickle_restricted(path, allow=_VECNORMALIZE_GLOBALS)
+        normalizer = load_pickle_restricted(path, allow=VECNORMALIZE_GLOBALS)
     except ValueError as error:
         raise ModelFileError(str(error)) from None
     from stable_baselines3.common.vec_env import VecNormalize

@@ -11,7 +11,9 @@ folders ``rl_zoo3.train`` writes.
   resolved by :meth:`sb3_davnav.training.config.TrainConfig.resolve`, the wrapper's with
   :func:`wrapper_from_spec`). Every class a config names is
   resolved by :func:`resolve_class` from an allow-list (this package's, SB3's,
-  sb3-contrib's, torch.nn's, Gymnasium's wrappers) unless the config is trusted.
+  sb3-contrib's, torch.nn's, Gymnasium's wrappers) unless the config is trusted. The parser
+  and the allow-list belong to the trust boundary (:mod:`sb3_davnav.safety.literals`,
+  :mod:`sb3_davnav.safety.classes`); their names are importable from here as well.
 * :func:`read_run_config` reads the env of a model saved by rl-zoo from its run folder, with
   a safe YAML loader that reads the OrderedDicts rl-zoo writes and runs no code.
 
@@ -21,22 +23,28 @@ User errors (a missing or malformed file, an unknown env id or hyperparameter) r
 
 from __future__ import annotations
 
-import ast
 import importlib
 import inspect
-import numbers
 import os
 import sys
 from collections import OrderedDict
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
 from sb3_davnav.common.errors import InputError, ModelFileError, first_line
 from sb3_davnav.envs.kinds import TASKS, known_env_ids, task_env_id, task_of
+from sb3_davnav.safety.classes import (
+    TRUST_CONFIG_HINT,
+    class_name,
+    import_dotted,
+    resolve_class,
+    resolve_policy_kwargs,
+)
+from sb3_davnav.safety.literals import NotPlain, parse_literal, plain_data, plain_policy_kwargs
 
 __all__ = [
     "ZooEntry",
@@ -265,140 +273,16 @@ def _count(values: dict, key: str, where: str, default: int | None = None) -> in
 
 
 # ---------------------------------------------------------------------------- names a config may hold
-# A config (an rl-zoo file, a run folder's run.json) names classes by dotted paths. Untrusted,
-# a name is resolved only to a class of these packages that is of the kind its entry needs:
-# nothing else is imported, nothing the name points to is called. --trust-model-file
-# (trust=True) lifts the package limit, as rl-zoo itself imports any name.
-_POLICY_PACKAGES = ("sb3_davnav", "sb3_contrib")
-_SB3_PACKAGES = ("sb3_davnav", "stable_baselines3", "sb3_contrib")
-_NAME_KINDS: dict[str, tuple[tuple[str, ...], str]] = {
-    # what: (packages whose classes are allowed, the base class, as module:name)
-    "policy": (_POLICY_PACKAGES, "sb3_contrib.common.recurrent.policies:RecurrentActorCriticPolicy"),
-    "callback": (_SB3_PACKAGES, "stable_baselines3.common.callbacks:BaseCallback"),
-    "env_wrapper": (("gymnasium.wrappers", *_SB3_PACKAGES), "gymnasium:Wrapper"),
-    "policy_kwargs class": (("torch.nn", "torch.optim", *_SB3_PACKAGES), "torch.nn:Module|torch.optim:Optimizer"),
-}
-TRUST_CONFIG_HINT = "pass --trust-model-file (trust=True) only if you trust it: that imports and runs the named code"
-# How rl-zoo's policy_kwargs strings name modules (the names it puts in scope).
-_ALIASES = {"nn": "torch.nn", "th": "torch", "torch": "torch"}
-_CLASS_KEY_SUFFIXES = ("_class", "_fn")
-
-
-def _bases(kind: str) -> tuple[type, ...]:
-    out = []
-    for item in _NAME_KINDS[kind][1].split("|"):
-        module, _, name = item.partition(":")
-        out.append(getattr(importlib.import_module(module), name))
-    return tuple(out)
-
-
-def _within(name: str, packages: tuple[str, ...]) -> bool:
-    return any(name == p or name.startswith(p + ".") for p in packages)
-
-
-def resolve_class(name: Any, what: str, where: str, trust: bool = False) -> type:
-    """The class a config's dotted ``name`` gives its ``what`` entry (``policy``,
-    ``callback``, ``env_wrapper``, ``policy_kwargs class``). Untrusted, only a class of the
-    packages :data:`_NAME_KINDS` lists for ``what``, of its base class, defined there (not one
-    they import), by a path with no private part; anything else is refused with an
-    :class:`InputError` naming --trust-model-file, before anything is imported."""
-    packages, base_text = _NAME_KINDS[what]
-    bases = _bases(what)
-    allowed = f"a {base_text.replace('|', ' or ').replace(':', '.')} subclass of {', '.join(packages)}"
-    if not isinstance(name, str) or not name:
-        raise InputError(f"{where}: {what} must be a dotted class name ({allowed}), got {name!r}")
-    parts = name.split(".")
-    plain = len(parts) >= 2 and all(p.isidentifier() and not p.startswith("_") for p in parts)
-    if not trust and not (plain and _within(name, packages)):
-        raise InputError(f"{where}: {what} {name!r} is not {allowed}; {TRUST_CONFIG_HINT}")
-    obj = import_dotted(name, what, where)
-    if not (isinstance(obj, type) and issubclass(obj, bases)):
-        raise InputError(f"{where}: {what} {name!r} is not {allowed}")
-    if not trust and not _within(obj.__module__, packages):
-        raise InputError(f"{where}: {what} {name!r} is defined in {obj.__module__}, not in {', '.join(packages)}; "
-                         f"{TRUST_CONFIG_HINT}")
-    return obj
-
-
-def class_name(cls: type) -> str:
-    """The dotted name a config stores for a class."""
-    return f"{cls.__module__}.{cls.__qualname__}"
-
-
-def is_class_key(key: Any) -> bool:
-    """Whether a policy_kwargs key takes a class (``activation_fn``, ``*_class``): its value
-    is stored as a dotted name."""
-    return isinstance(key, str) and key.endswith(_CLASS_KEY_SUFFIXES)
-
-
-def plain_policy_kwargs(value: Any, where: str, what: str = "policy_kwargs") -> dict:
-    """``value`` (a mapping) as plain data: literals, lists and string-keyed dicts, each class
-    (at a ``*_class`` / ``*_fn`` key) as its dotted name; anything else is refused."""
-    if not isinstance(value, dict):
-        raise InputError(f"{where}: {what} must be a mapping, got {type(value).__name__}")
-    return _plain(value, where, what)
-
-
-def _plain(value: Any, where: str, what: str, key: Any = None) -> Any:
-    if isinstance(value, type) or (isinstance(value, str) and is_class_key(key)):
-        if not is_class_key(key):
-            shown = class_name(value) if isinstance(value, type) else value
-            raise InputError(f"{where}: {what}: a class ({shown}) may only be the value of a "
-                             f"*_class or *_fn key, not of {key!r}")
-        return class_name(value) if isinstance(value, type) else value
-    if value is None or isinstance(value, (bool, str)):
-        return value
-    if isinstance(value, numbers.Integral):
-        return int(value)
-    if isinstance(value, numbers.Real):
-        return float(value)
-    if isinstance(value, (list, tuple)):
-        return [_plain(v, where, what, key) for v in value]
-    if isinstance(value, dict):
-        for k in value:
-            if not isinstance(k, str):
-                raise InputError(f"{where}: {what}: keys must be strings, got {k!r}")
-        return {k: _plain(v, where, what, k) for k, v in value.items()}
-    raise InputError(f"{where}: {what}[{key!r}] must be a literal or a class, got a {type(value).__name__}")
-
-
-def resolve_policy_kwargs(kwargs: dict, where: str, trust: bool = False) -> dict:
-    """Plain policy_kwargs (:func:`plain_policy_kwargs`) with each dotted name at a class
-    key resolved (:func:`resolve_class`)."""
-
-    def resolve(value: Any, key: Any) -> Any:
-        if isinstance(value, str) and is_class_key(key):
-            return resolve_class(value, "policy_kwargs class", f"{where}: policy_kwargs {key}", trust)
-        if isinstance(value, list):
-            return [resolve(v, key) for v in value]
-        if isinstance(value, dict):
-            return {k: resolve(v, k) for k, v in value.items()}
-        return value
-
-    return resolve(dict(kwargs), None)
-
-
 def parse_zoo_value(text: str, where: str, what: str = "policy_kwargs", trust: bool = False) -> dict:
     """rl-zoo's ``policy_kwargs`` string (or another ``what`` it evaluates, e.g. normalize) as
-    plain data, without eval: literals, ``dict(key=...)`` calls, and class names (``nn.ReLU``,
-    ``th.nn.Tanh``, ``sb3_davnav.policies.DAVNavExtractor``,
-    ``importlib.import_module('sb3_davnav.policies').DAVNavExtractor``) of the allow-list of
-    :func:`resolve_class`, kept as dotted names. Anything else is refused naming
-    --trust-model-file; with ``trust`` the string is evaluated as rl-zoo does."""
+    plain data, without eval (:func:`sb3_davnav.safety.literals.parse_literal`: literals,
+    ``dict(key=...)`` calls, allow-listed class names kept as dotted names). Anything else
+    is refused naming --trust-model-file; with ``trust`` the string is evaluated as rl-zoo does."""
     if not isinstance(text, str):
         raise InputError(f"{where}: {what} must be a dict(...) string or a mapping, got {type(text).__name__}")
     try:
-        tree = ast.parse(text.strip(), mode="eval")
-        value = _parse_node(tree.body, where, what, None)
-    except SyntaxError as error:
-        raise InputError(f"{where}: {what} is not a Python expression ({error.msg}): {text[:200]!r}") from None
-    except InputError:
-        raise
-    except (RecursionError, MemoryError, ValueError):  # nested too deep, a number too long
-        raise InputError(
-            f"{where}: {what} is too deeply nested or too long to read ({len(text):,} characters)"
-        ) from None
-    except _NotPlain as refusal:
+        value = parse_literal(text, where, what)
+    except NotPlain as refusal:
         if not trust:
             raise InputError(f"{where}: {what} holds {refusal}, which is not a literal, dict(...) or an allowed class "
                              f"name; {TRUST_CONFIG_HINT}") from None
@@ -406,70 +290,6 @@ def parse_zoo_value(text: str, where: str, what: str = "policy_kwargs", trust: b
     if not isinstance(value, dict):
         raise InputError(f"{where}: {what} must give a dict, got {type(value).__name__}")
     return plain_policy_kwargs(value, where, what)
-
-
-class _NotPlain(Exception):
-    """A part of a zoo expression the restricted parser does not admit (its text)."""
-
-
-def _dotted(node: ast.AST) -> str | None:
-    """``a.b.c`` of a Name/Attribute chain, with ``importlib.import_module('m').X`` as
-    ``m.X``; None for anything else."""
-    if isinstance(node, ast.Name):
-        return node.id
-    if isinstance(node, ast.Attribute):
-        inner = node.value
-        if (
-            isinstance(inner, ast.Call)
-            and _dotted(inner.func) == "importlib.import_module"
-            and len(inner.args) == 1
-            and not inner.keywords
-            and isinstance(inner.args[0], ast.Constant)
-            and isinstance(inner.args[0].value, str)
-        ):
-            return f"{inner.args[0].value}.{node.attr}"
-        base = _dotted(inner)
-        return None if base is None else f"{base}.{node.attr}"
-    return None
-
-
-def _parse_node(node: ast.AST, where: str, what: str, key: Any) -> Any:
-    if isinstance(node, ast.Constant) and (node.value is None or isinstance(node.value, (bool, int, float, str))):
-        return node.value
-    if (
-        isinstance(node, ast.UnaryOp)
-        and isinstance(node.op, (ast.USub, ast.UAdd))
-        and isinstance(node.operand, ast.Constant)
-        and type(node.operand.value) in (int, float)
-    ):
-        number = cast(float, node.operand.value)
-        return -number if isinstance(node.op, ast.USub) else number
-    if isinstance(node, (ast.List, ast.Tuple)):
-        return [_parse_node(e, where, what, key) for e in node.elts]
-    if isinstance(node, ast.Dict):
-        out = {}
-        for k, v in zip(node.keys, node.values):
-            if not (isinstance(k, ast.Constant) and isinstance(k.value, str)):
-                raise _NotPlain(ast.unparse(node))
-            out[k.value] = _parse_node(v, where, what, k.value)
-        return out
-    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
-        if node.args or any(kw.arg is None for kw in node.keywords):
-            raise _NotPlain(ast.unparse(node))
-        return {kw.arg: _parse_node(kw.value, where, what, kw.arg) for kw in node.keywords}
-    name = _dotted(node)
-    if name is not None and name not in ("True", "False", "None"):
-        root, _, rest = name.partition(".")
-        full = f"{_ALIASES[root]}.{rest}" if root in _ALIASES and rest else name
-        try:
-            resolve_class(full, "policy_kwargs class", where)
-        except InputError:
-            raise _NotPlain(repr(ast.unparse(node))) from None
-        if not is_class_key(key):
-            raise InputError(f"{where}: {what}: a class ({full}) may only be the value of a *_class or *_fn key, "
-                             f"not of {key!r}")
-        return full
-    raise _NotPlain(repr(ast.unparse(node)))
 
 
 def callback_specs(value: Any, where: str) -> list[dict]:
@@ -495,7 +315,7 @@ def _name_and_kwargs(spec: Any, what: str, where: str) -> dict:
     if isinstance(spec, dict) and len(spec) == 1:
         name, kwargs = next(iter(spec.items()))
         if isinstance(name, str) and (kwargs is None or isinstance(kwargs, dict)):
-            return {name: _plain(dict(kwargs or {}), where, f"{what} {name}")}
+            return {name: plain_data(dict(kwargs or {}), where, f"{what} {name}")}
     raise InputError(f"{where}: a {what} entry must be a dotted name or {{name: {{kwargs}}}}, got {spec!r}")
 
 
@@ -518,16 +338,6 @@ def eval_policy_kwargs(text: str, where: str, what: str = "policy_kwargs") -> di
     if not isinstance(value, dict):
         raise InputError(f"{where}: {what} must give a dict, got {type(value).__name__}")
     return value
-
-
-def import_dotted(name: str, what: str, where: str) -> Any:
-    """The object a dotted path names (``package.module.Name``); ``what`` and ``where``
-    name it in the error when it cannot be imported."""
-    module, _, attr = name.rpartition(".")
-    try:
-        return getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError, ValueError) as error:
-        raise InputError(f"{where}: {what} {name!r} cannot be imported ({error})") from None
 
 
 def _algo_parameters() -> set[str]:

@@ -112,12 +112,50 @@ def _never_called(kind: type, args: tuple, kwargs: dict) -> None:
     raise _Refused(f"calling {kind.__name__}() (numpy pickles never do; it would allocate an array of any shape)")
 
 
+def _no_arguments(kind: type, args: tuple, kwargs: dict) -> None:
+    if args or kwargs:
+        raise _Refused(
+            f"{kind.__module__}.{kind.__qualname__}() with arguments (an allowed class is rebuilt from its state, "
+            "never built from arguments: a shape alone would allocate memory the file does not hold)"
+        )
+
+
+def _plain_arguments(function: Any, args: tuple, kwargs: dict) -> None:
+    """An allow-listed function (numpy's bit-generator constructors) gets data, not callables:
+    ``__generator_ctor(name, ctor)`` would call any allowed class with the pickle's arguments.
+    Two take an allowed class and make it without arguments: ``__bit_generator_ctor(cls)``
+    and Cython's ``__pyx_unpickle_<Class>(cls, checksum, state)``."""
+    name = getattr(function, "__name__", "")
+    for index, value in enumerate((*args, *kwargs.values())):
+        allowed_class = isinstance(value, _Guarded) and value.check is _no_arguments
+        makes_it = name == "__bit_generator_ctor" or (
+            name.startswith("__pyx_unpickle_") and value.kind.__name__ == name[len("__pyx_unpickle_"):]
+        ) if allowed_class else False
+        if callable(value) and not (index == 0 and makes_it):
+            raise _Refused(f"{name}() with a callable argument ({getattr(_real(value), '__name__', value)!r})")
+
+
+class _GuardedFunction:
+    """An allow-listed function that pickles call (REDUCE), with its arguments checked and
+    the guarded classes among them unwrapped."""
+
+    def __init__(self, function: Any) -> None:
+        self.function = function
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        _plain_arguments(self.function, args, kwargs)
+        return self.function(*(_real(a) for a in args), **{k: _real(v) for k, v in kwargs.items()})
+
+
 def _real(value: Any) -> Any:
     return value.kind if isinstance(value, _Guarded) else value
 
 
 def _reconstructor(cls: Any, base: Any, state: Any) -> Any:
     cls, base = _real(cls), _real(base)
+    if base is not object and base not in _CONTAINERS.values():  # copyreg calls base.__init__(obj, state)
+        raise _Refused(f"copyreg._reconstructor with the base {getattr(base, '__name__', base)!r} "
+                       "(only object or a builtin container)")
     if state is not None and base is not object:
         _check_container(base, (state,), {})
     return copyreg._reconstructor(cls, base, state)  # type: ignore[attr-defined]
@@ -196,9 +234,11 @@ def _codecs_encode(obj: Any, encoding: str = "utf-8", errors: str = "strict") ->
     return codecs.encode(obj, "latin-1", errors)
 
 
-def _guarded_global(module: str, name: str, obj: Any) -> Any:
+def _guarded_global(module: str, name: str, obj: Any, allowed: bool = False) -> Any:
     """The object a pickle gets for an allowed global: guarded where calling it could make
-    something far larger than the file."""
+    something far larger than the file. A class of ``allow`` (``allowed``) or of networkx is
+    only rebuilt from its state (``cls.__new__(cls)``, then its state set), never called with
+    arguments; a function of ``allow`` gets plain data."""
     if module == "builtins" and name in _CONTAINERS:
         return _Guarded(obj, _check_container)
     if module == "builtins" and name in ("bytes", "bytearray"):
@@ -213,6 +253,10 @@ def _guarded_global(module: str, name: str, obj: Any) -> Any:
         return _codecs_encode
     if (module, name) == ("numpy._core.multiarray", "scalar"):
         return _numpy_scalar
+    if allowed and isinstance(obj, type):
+        return _Guarded(obj, _no_arguments)
+    if allowed and callable(obj):
+        return _GuardedFunction(obj)
     return obj
 
 
@@ -235,14 +279,40 @@ class _RestrictedUnpickler(pickle._Unpickler):
 
     dispatch[pickle.BUILD[0]] = load_build  # type: ignore[assignment]
 
+    def _new_object(self, cls: Any, args: Any, kwargs: Any) -> None:
+        """NEWOBJ / NEWOBJ_EX: ``cls.__new__(cls, *args, **kwargs)``, for the classes that
+        are rebuilt from their state only, without arguments (``ndarray.__new__(ndarray,
+        shape)`` would allocate any shape)."""
+        if not (isinstance(cls, _Guarded) and cls.check is _no_arguments):
+            raise _Refused(f"{getattr(_real(cls), '__name__', cls)}.__new__ (only allowed classes are made so)")
+        _no_arguments(cls.kind, tuple(args), dict(kwargs))
+        kind: Any = cls.kind
+        self.append(kind.__new__(kind))  # type: ignore[attr-defined]  # pickle's Python unpickler
+
+    def load_newobj(self) -> None:
+        stack = self.stack  # type: ignore[attr-defined]
+        args = stack.pop()
+        self._new_object(stack.pop(), args, {})
+
+    def load_newobj_ex(self) -> None:
+        stack = self.stack  # type: ignore[attr-defined]
+        kwargs = stack.pop()
+        args = stack.pop()
+        self._new_object(stack.pop(), args, kwargs)
+
+    dispatch[pickle.NEWOBJ[0]] = load_newobj  # type: ignore[assignment]
+    dispatch[pickle.NEWOBJ_EX[0]] = load_newobj_ex  # type: ignore[assignment]
+
     def find_class(self, module: str, name: str) -> Any:
         module = {"__builtin__": "builtins", "copy_reg": "copyreg"}.get(module, module)
         if module.startswith("numpy.core."):  # numpy 1.x module paths, renamed in numpy 2
             module = "numpy._core." + module[len("numpy.core."):]
         if module == "builtins" and name in _BUILTIN_TYPES:
             return _guarded_global(module, name, super().find_class(module, name))
-        if (module, name) in _OTHER_GLOBALS or (module, name) in self.allowed:
+        if (module, name) in _OTHER_GLOBALS:
             return _guarded_global(module, name, super().find_class(module, name))
+        if (module, name) in self.allowed:
+            return _guarded_global(module, name, super().find_class(module, name), allowed=True)
         if module in _NETWORKX_MODULES:
             try:
                 obj = getattr(importlib.import_module(module), name)
@@ -253,7 +323,7 @@ class _RestrictedUnpickler(pickle._Unpickler):
             except AttributeError:
                 obj = None
             if isinstance(obj, type):  # classes only: their functions stay out
-                return obj
+                return _Guarded(obj, _no_arguments)
         raise _ForbiddenGlobal(f"{module}.{name}")
 
 
