@@ -32,7 +32,7 @@ def test_the_packaged_plan_has_the_thesis_models_tasks_and_the_audio_control():
             (m, t) for m in ("avnav", "avwan", "davnav") for t in ("static", "dynamic")
         }
     # Three seeds for every replica_like run, at least seed 0 on mp3d_like.
-    assert all(r.seeds == (0, 1, 2) for r in plan.runs.values() if r.scenes == "replica_like")
+    assert all(r.seeds == (0, 1, 2) for r in plan.runs.values() if r.scenes == "replica_like" and r.fold == "classic")
     assert all(0 in r.seeds for r in plan.runs.values() if r.scenes == "mp3d_like")
     mp3d = plan.runs["davnav-dynamic-mp3d"]
     assert learning.run_config(plan, mp3d, 0).env.kwargs["scenes"] == "mp3d_like"
@@ -228,17 +228,19 @@ def test_what_the_benchmark_says_follows_the_intervals(tmp_path):
     said = text.split("## What the benchmark says")[1].split("## Against the thesis")[0]
     replica, mp3d = said.split("**mp3d_like, dynamic task")
     # replica_like: 90 % against AV-WaN's 20 % separates; against AV-Nav's 85 % it does not.
-    assert "DAV-Nav beats AV-WaN (SR 90.0 [" in replica and "the intervals do not overlap" in replica
-    assert "The intervals overlap: the benchmark cannot tell DAV-Nav and AV-Nav apart (SR 90.0 [" in replica
-    assert "In part:" in replica
-    assert "(The thesis on Replica, unheard SR: DAV-Nav 36.0, AV-WaN 38.7, AV-Nav 35.0.)" in replica
-    # The heard/unheard gap: none for DAV-Nav, against the thesis's +57.1; AV-WaN's +70 is beyond the thesis's +50.1.
+    # Verdicts from paired differences on the same episodes: the interval of the difference against 0.
+    assert "DAV-Nav beats AV-WaN (SR 90.0 [" in replica and "paired difference +70.0 [+" in replica
+    assert "The paired interval holds 0: the benchmark cannot tell DAV-Nav and AV-Nav apart (SR 90.0 [" in replica
+    assert "In part:" in replica and "the intervals do not overlap" not in text
+    assert ("(For context, the thesis on Replica, another dataset, unheard SR: DAV-Nav 36.0, AV-WaN 38.7, "
+            "AV-Nav 35.0.)") in replica
+    # The heard/unheard gap, the thesis's beside it as context only: no "like" or "beyond the thesis's".
     assert "- DAV-Nav: heard SR 90.0 [" in replica and "gap +0.0 [" in replica
-    assert "Replica +57.1, smaller than the thesis's" in replica
-    assert "gap +70.0 [" in replica and "Replica +50.1, larger than the thesis's" in replica
-    assert "Matterport3D +47.4, like the thesis's: its gap lies inside this interval" in mp3d
-    # mp3d_like, one seed: 50 % against 47.5 % overlap; AV-Nav has no result.
-    assert "The intervals overlap: the benchmark cannot tell DAV-Nav and AV-WaN apart" in mp3d
+    assert "(for context, the thesis's gap on Replica: +57.1)" in replica
+    assert "gap +70.0 [" in replica and "(for context, the thesis's gap on Replica: +50.1)" in replica
+    assert "like the thesis's" not in text and "than the thesis's" not in text
+    # mp3d_like, one seed: 50 % against 47.5 %, paired, cannot be told apart; AV-Nav has no result.
+    assert "The paired interval holds 0: the benchmark cannot tell DAV-Nav and AV-WaN apart" in mp3d
     assert "- AV-Nav: no result yet." in mp3d and "Not shown:" in mp3d
     assert "DAV-Nav beats" not in mp3d
     # The figures are the data's, not written in: swap the models' results and the verdict turns.
@@ -336,8 +338,10 @@ def test_the_fine_tuned_row_is_judged_against_its_cloned_start_on_the_same_episo
     assert "**DAV-Nav (small) + PPO (davnav-dynamic-ppo) against DAV-Nav (small) (davnav-dynamic)" in tuned
     assert "it clears the bar" in tuned
     # Paired: the same episodes on both sides, so the interval of an exact +11.2 on every success is tight.
-    assert "- heard sounds, clean audio (80 episodes): SR +0.0 [+0.0, +0.0], DSPL +11.2 [+" in tuned
-    assert "- unheard sounds, clean audio (80 episodes): SR +0.0 [+0.0, +0.0], DSPL +7.5 [+" in tuned
+    assert "- heard sounds, clean audio (2 seeds, 40 scenes, 80 (seed, episode) pairs): SR +0.0 [+0.0, +0.0], " \
+        "DSPL +11.2 [+" in tuned
+    assert "- unheard sounds, clean audio (2 seeds, 40 scenes, 80 (seed, episode) pairs): SR +0.0 [+0.0, +0.0], " \
+        "DSPL +7.5 [+" in tuned
     # A run that names the one it is judged against (DAgger against plain cloning), paired the same way.
     dagger = tuned.split("**DAgger (davnav-dynamic-dagger) against DAV-Nav (small) (davnav-dynamic)")[1]
     assert dagger.startswith(", replica_like, dynamic task: it does not clear the bar.**")

@@ -77,3 +77,14 @@ def test_fold_values_are_checked_in_one_line():
 def test_a_fold_needs_the_class_rule():
     with pytest.raises(ValueError, match="split_rule must be 'classes'"):
         SoundBank.procedural("variants", fold=1)
+
+
+def test_the_docs_table_of_the_folds_is_the_codes():
+    from pathlib import Path
+
+    page = (Path(__file__).parents[2] / "docs" / "guide" / "folds.md").read_text()
+    for fold in [CLASSIC_FOLD, *FOLDS]:
+        parts = fold_classes(SOUND_CLASSES, fold)
+        row = (f"| `{fold}` | " + " | ".join(", ".join(parts[s]) for s in ("unheard", "val", "heard"))
+               + f" | {len(parts['unheard'])} / {len(parts['val'])} / {len(parts['heard'])} |")
+        assert row in page

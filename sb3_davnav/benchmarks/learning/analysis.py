@@ -170,17 +170,25 @@ def _in_dynamic_shares(by_task: dict[str, dict[str, EvaluationResult]],
 
 
 def versus(a: EvaluationResult, b: EvaluationResult, key: str, a_name: str, b_name: str) -> tuple[int, str]:
-    """+1 when ``a``'s interval of ``key`` lies above ``b``'s, -1 below, 0 when they overlap;
-    and a sentence that says which, with the figures."""
-    ia, ib = a.intervals[key], b.intervals[key]
-    first, second = format_interval(a.summary[key], ia), format_interval(b.summary[key], ib)
+    """From the paired difference of ``key`` on the episodes both played
+    (:func:`~sb3_davnav.benchmarks.learning.pairing.paired_difference`): +1 when its 95 %
+    interval lies above 0, -1 below, 0 when it holds 0; and a sentence that says which, with
+    the figures, the difference and what it is made of."""
+    first = format_interval(a.summary[key], a.intervals[key])
+    second = format_interval(b.summary[key], b.intervals[key])
     name = METRIC_NAMES[key]
-    if ia[0] > ib[1]:
-        return 1, f"{a_name} beats {b_name} ({name} {first} against {second}; the intervals do not overlap)"
-    if ia[1] < ib[0]:
-        return -1, f"{b_name} beats {a_name} ({name} {second} against {first}; the intervals do not overlap)"
-    return 0, (f"the intervals overlap: the benchmark cannot tell {a_name} and {b_name} apart "
-               f"({name} {first} against {second})")
+    found = paired_difference(a, b, key)
+    if found is None:
+        return 0, f"{a_name} and {b_name} share no episodes: no verdict ({name} {first} against {second})"
+    low, high = found.interval
+    units = f"{found.seeds} and {len(b.seed_records) or 1} seeds, {found.scenes} scenes, {found.episodes} episodes"
+    difference = f"paired difference {100 * found.mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]; {units}"
+    if found.sign > 0:
+        return 1, f"{a_name} beats {b_name} ({name} {first} against {second}; {difference})"
+    if found.sign < 0:
+        return -1, f"{b_name} beats {a_name} ({name} {second} against {first}; {difference})"
+    return 0, (f"the paired interval holds 0: the benchmark cannot tell {a_name} and {b_name} apart "
+               f"({name} {first} against {second}; {difference})")
 
 
 def claim(results: Sequence[EvaluationResult]) -> list[str]:
@@ -229,14 +237,14 @@ def _unheard_answer(task: str, models: dict[str, dict[str, EvaluationResult]], d
     elif all(v == 1 for v in verdicts) and len(verdicts) == 4:
         answer = f"Yes: DAV-Nav beats AV-WaN and AV-Nav on SR and {primary.upper()}."
     elif all(v == 0 for v in verdicts):
-        answer = "Not shown: every interval overlaps its rival's, so the benchmark cannot tell them apart."
+        answer = "Not shown: every paired interval holds 0, so the benchmark cannot tell them apart."
     elif any(v == -1 for v in verdicts) and not any(v == 1 for v in verdicts):
-        answer = "No: a baseline model beats DAV-Nav where the intervals separate, and it wins nowhere."
+        answer = "No: a baseline model beats DAV-Nav where a paired interval excludes 0, and it wins nowhere."
     else:
-        answer = "In part: DAV-Nav wins some comparisons; where the intervals overlap it is not shown."
+        answer = "In part: DAV-Nav wins some comparisons; where the paired interval holds 0 it is not shown."
     if figures:
         quoted = ", ".join(f"{m} {figures[task][m][4]:.1f}" for m in THESIS_MODELS)
-        answer += f" (The thesis on {dataset}, unheard SR: {quoted}.)"
+        answer += f" (For context, the thesis on {dataset}, another dataset, unheard SR: {quoted}.)"
     return [answer, "", *said, ""]
 
 
@@ -254,15 +262,9 @@ def _heard_unheard_gaps(task: str, models: dict[str, dict[str, EvaluationResult]
         text = (f"- {model}: heard SR {format_interval(heard.summary['success'], heard.intervals['success'])}, "
                 f"unheard {format_interval(unheard.summary['success'], unheard.intervals['success'])}: "
                 f"gap {100 * gap:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]")
-        if figures:
+        if figures:  # context only: a point on another dataset, not a test of this interval
             thesis_gap = (figures[task][model][1] - figures[task][model][4]) / 100
-            if low <= thesis_gap <= high:
-                how = "like the thesis's: its gap lies inside this interval"
-            elif high < thesis_gap:
-                how = "smaller than the thesis's: its gap lies above this interval"
-            else:
-                how = "larger than the thesis's: its gap lies below this interval"
-            text += f"; {dataset} {100 * thesis_gap:+.1f}, {how}"
+            text += f" (for context, the thesis's gap on {dataset}: {100 * thesis_gap:+.1f})"
         gaps.append(text + ".")
     return gaps
 
@@ -286,12 +288,13 @@ def fine_tuning(plan: LearningPlan, run_results: dict[str, list[EvaluationResult
                 found = paired_difference(mine[key], theirs[key], metric)
                 if found is None:
                     continue
-                mean, (low, high), pairs = found
-                parts.append(f"{METRIC_NAMES[metric]} {100 * mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]")
+                low, high = found.interval
+                parts.append(f"{METRIC_NAMES[metric]} {100 * found.mean:+.1f} [{100 * low:+.1f}, {100 * high:+.1f}]")
+                units = f"{found.seeds} seeds, {found.scenes} scenes, {found.pairs} (seed, episode) pairs"
                 if key[0] == "clean":
-                    clears.append(mean >= 0.05 if metric == primary else mean >= -0.02)
+                    clears.append(found.mean >= 0.05 if metric == primary else found.mean >= -0.02)
             if parts:
-                said.append(f"- {key[1]} sounds, {key[0]} audio ({pairs} episodes): {', '.join(parts)}.")
+                said.append(f"- {key[1]} sounds, {key[0]} audio ({units}): {', '.join(parts)}.")
         if said:
             first = run_results[run.name][0].label
             verdict = "clears the bar" if clears and all(clears) else "does not clear the bar"

@@ -20,7 +20,10 @@
 # cloning of the oracle: decisions, rounds (DAgger), epochs, eval_every, oracle_share...),
 # hyperparams (PPO's, over the recipe's), env_kwargs (training-only: the reward's terms),
 # start_from (a run whose cloned policy this one fine-tunes, paired with it in the report),
-# against (a run of the same task this one is paired with in the report).
+# against (a run of the same task this one is paired with in the report), fold (the sound-class
+# fold it trains and is tested on: 0-4, or classic, the default), folds (a list of folds: one
+# run per fold, named <run>-fold<k>; docs/guide/folds.md), exploratory (true: chosen after its
+# test figures were seen; its rows say so).
 #
 # DAV-Nav's and AV-WaN's decisions are waypoints (about 3 primitive steps each); AV-Nav's
 # are primitive steps, so its episodes hold about three times as many decisions.
@@ -111,6 +114,7 @@ runs:
     task: dynamic                # to DAgger (docs/ablations/finetune.md, dagger-ppo-decay)
     start_from: davnav-dynamic-dagger
     against: davnav-dynamic
+    exploratory: true            # composed after both parts' test results
     timesteps: 120000
     label: DAV-Nav (small), DAgger + PPO, cloning term decaying
     hyperparams: {value_warmup: 30, value_warmup_lr: 0.001, cloning_coef: lin_1.0}
@@ -119,6 +123,7 @@ runs:
     task: static                 # fine-tuned as davnav-dynamic-dagger-ppo-decay)
     start_from: davnav-static-dagger
     against: davnav-static
+    exploratory: true            # never run on validation
     timesteps: 120000
     label: DAV-Nav (small), DAgger + PPO, cloning term decaying
     hyperparams: {value_warmup: 30, value_warmup_lr: 0.001, cloning_coef: lin_1.0}
@@ -173,5 +178,76 @@ runs:
     task: static
     scenes: mp3d_like
     seeds: [0, 1]
+    timesteps: 0
+    cloning: {decisions: 100000, epochs: 8}
+
+  # Over the sound-class folds (docs/guide/folds.md): every model x task on replica_like and
+  # every model on the dynamic task on mp3d_like, trained and tested once per fold with one
+  # seed (the intervals' unit is the (fold, seed) pair), each with the budget of its run above.
+  # A fold's test episodes are its fixed set, the same for every model.
+  davnav-dynamic-folds:
+    model: davnav
+    task: dynamic
+    folds: [0, 1, 2, 3, 4]
+    seeds: [0]
+    timesteps: 0
+    cloning: {decisions: 40000, epochs: 12}
+  avwan-dynamic-folds:
+    model: avwan
+    task: dynamic
+    folds: [0, 1, 2, 3, 4]
+    seeds: [0]
+    timesteps: 0
+    cloning: {decisions: 30000, epochs: 12}
+  avnav-dynamic-folds:
+    model: avnav
+    task: dynamic
+    folds: [0, 1, 2, 3, 4]
+    seeds: [0]
+    timesteps: 0
+    cloning: {decisions: 80000, epochs: 8}
+  davnav-static-folds:
+    model: davnav
+    task: static
+    folds: [0, 1, 2, 3, 4]
+    seeds: [0]
+    timesteps: 0
+    cloning: {decisions: 40000, epochs: 12}
+  avwan-static-folds:
+    model: avwan
+    task: static
+    folds: [0, 1, 2, 3, 4]
+    seeds: [0]
+    timesteps: 0
+    cloning: {decisions: 30000, epochs: 12}
+  avnav-static-folds:
+    model: avnav
+    task: static
+    folds: [0, 1, 2, 3, 4]
+    seeds: [0]
+    timesteps: 0
+    cloning: {decisions: 80000, epochs: 8}
+  davnav-dynamic-mp3d-folds:
+    model: davnav
+    task: dynamic
+    scenes: mp3d_like
+    folds: [0, 1, 2, 3, 4]
+    seeds: [0]
+    timesteps: 0
+    cloning: {decisions: 50000, epochs: 12}
+  avwan-dynamic-mp3d-folds:
+    model: avwan
+    task: dynamic
+    scenes: mp3d_like
+    folds: [0, 1, 2, 3, 4]
+    seeds: [0]
+    timesteps: 0
+    cloning: {decisions: 40000, epochs: 12}
+  avnav-dynamic-mp3d-folds:
+    model: avnav
+    task: dynamic
+    scenes: mp3d_like
+    folds: [0, 1, 2, 3, 4]
+    seeds: [0]
     timesteps: 0
     cloning: {decisions: 100000, epochs: 8}

@@ -4,7 +4,8 @@ this module by default) into its runs, and the training config of each (run, see
 from __future__ import annotations
 
 import shlex
-from dataclasses import dataclass, field
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from sb3_davnav.common.errors import InputError, first_line
@@ -12,22 +13,24 @@ from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.envs.kinds import (
     MODEL_KINDS,
     SCENE_FAMILIES,
+    SCENE_SPLITS,
     TASKS,
     TRAINING_ONLY_KEYS,
     EnvConfig,
     env_config_for,
 )
 from sb3_davnav.training.config import TrainConfig, train_config
+from sb3_davnav.world.sounds import CLASSIC_FOLD, SOUND_FOLDS, check_fold, fold_name
 
 __all__ = ["DEFAULT_PLAN", "DEFAULT_SUMMARIES", "LearningPlan", "RunPlan", "default_paths", "load_plan", "run_config"]
 
 DEFAULT_PLAN = Path(__file__).with_name("learning.yml")
 DEFAULT_SUMMARIES = "docs/results/runs"
 _RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "cloning", "eval_episodes", "seeds",
-             "scenes", "policy_kwargs", "label", "hyperparams", "start_from", "env_kwargs", "against")
+             "scenes", "policy_kwargs", "label", "hyperparams", "start_from", "env_kwargs", "against", "fold",
+             "folds", "exploratory")
 _PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "eval_episodes", "baselines", "runs",
               "split")
-_SPLITS = ("test", "val")
 
 
 @dataclass(frozen=True)
@@ -56,6 +59,13 @@ class RunPlan:
     # A run of the plan this one is judged against, paired on the same seeds and episodes
     # (DAgger against plain cloning...); a run with start_from is judged against its start.
     against: str | None = None
+    # The sound-class fold it trains and is tested on (sb3_davnav.world.sounds; "classic": the
+    # split of seed 0); a plan entry with ``folds: [...]`` is one run per fold, each named
+    # ``<entry>-fold<k>`` with the entry's name as its ``group``.
+    fold: int | str = CLASSIC_FOLD
+    group: str = ""
+    # Chosen after its test figures were seen: its rows say so ("[exploratory]").
+    exploratory: bool = False
 
     @property
     def baseline_run(self) -> str | None:
@@ -81,6 +91,26 @@ class LearningPlan:
     source: str = str(DEFAULT_PLAN)
     split: str = "test"  # the scenes and sounds of the final evaluation: test, or val (choosing a recipe)
 
+    def expand(self, names: Sequence[str] | None) -> list[str]:
+        """The runs ``names`` stand for (all by default): a run's own name, or a fold entry's
+        (``<model>-<task>-folds``), which stands for its runs of every fold; an unknown name is
+        an InputError naming the runs and entries."""
+        if not names:
+            return list(self.runs)
+        groups: dict[str, list[str]] = {}
+        for run in self.runs.values():
+            if run.group:
+                groups.setdefault(run.group, []).append(run.name)
+        out: list[str] = []
+        for name in names:
+            if name in self.runs:
+                out.append(name)
+            elif name in groups:
+                out += groups[name]
+            else:
+                check_choice("run", name, [*self.runs, *groups])
+        return list(dict.fromkeys(out))
+
 
 def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
     """The plan of a YAML file (see ``learning.yml``); raises InputError naming the key."""
@@ -97,7 +127,10 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
     if unknown:
         raise InputError(f"learning plan {path}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(_PLAN_KEYS)}")
     seeds = tuple(check_int("seeds", s, 0) for s in data.get("seeds", [0]))
-    runs = {str(name): _run_of(path, str(name), spec, data, seeds) for name, spec in data["runs"].items()}
+    runs: dict[str, RunPlan] = {}
+    for name, spec in data["runs"].items():
+        for run in _runs_of(path, str(name), spec, data, seeds):
+            runs[run.name] = run
     for run in runs.values():
         _check_links(path, run, runs)
     return LearningPlan(
@@ -109,8 +142,36 @@ def load_plan(path: str | Path = DEFAULT_PLAN) -> LearningPlan:
         eval_episodes=check_int("eval_episodes", data.get("eval_episodes", 20), 0, 500),
         baselines=tuple(data.get("baselines", ("random", "oracle"))),
         source=str(path),
-        split=check_choice("split", data.get("split", "test"), _SPLITS),
+        split=check_choice("split", data.get("split", "test"), SCENE_SPLITS),
     )
+
+
+def _runs_of(path: Path, name: str, spec: object, data: dict, seeds: tuple[int, ...]) -> list[RunPlan]:
+    """The runs of the plan entry ``name``: itself, or with ``folds`` one run per fold
+    (``<name>-fold<k>``; its ``against`` and ``start_from`` name the same fold's run of a
+    fold entry)."""
+    run = _run_of(path, name, spec, data, seeds)
+    assert isinstance(spec, dict)  # _run_of checked it
+    folds = spec.get("folds")
+    if folds is None:
+        return [run]
+    if "fold" in spec:
+        raise InputError(f"learning plan {path}: run {name!r} has both fold and folds; give one")
+    if not isinstance(folds, list) or not folds:
+        raise InputError(f"learning plan {path}: run {name!r} folds must be a list of sound folds "
+                         f"(0-{SOUND_FOLDS - 1}), got {folds!r}")
+    checked = [check_fold(f, f"run {name} folds") for f in folds]
+    if CLASSIC_FOLD in checked or len(set(checked)) != len(checked):
+        raise InputError(f"learning plan {path}: run {name!r} folds must be distinct folds "
+                         f"0-{SOUND_FOLDS - 1}, got {folds!r}")
+    linked = {key: getattr(run, key) for key in ("against", "start_from")}
+    entries = data["runs"]
+    return [
+        replace(run, name=f"{name}-{fold_name(fold)}", fold=fold, group=name,
+                **{key: (f"{other}-{fold_name(fold)}" if other is not None and isinstance(entries.get(other), dict)
+                         and "folds" in entries[other] else other) for key, other in linked.items()})
+        for fold in checked
+    ]
 
 
 def _run_of(path: Path, name: str, spec: object, data: dict, seeds: tuple[int, ...]) -> RunPlan:
@@ -140,6 +201,8 @@ def _run_of(path: Path, name: str, spec: object, data: dict, seeds: tuple[int, .
         start_from=None if spec.get("start_from") is None else str(spec["start_from"]),
         env_kwargs=_training_env_kwargs(path, name, spec.get("env_kwargs")),
         against=None if spec.get("against") is None else str(spec["against"]),
+        fold=check_fold(spec.get("fold"), f"run {name} fold"),
+        exploratory=bool(spec.get("exploratory", False)),
     )
 
 
@@ -150,18 +213,18 @@ def _check_links(path: Path, run: RunPlan, runs: dict[str, RunPlan]) -> None:
         if other is None or run.against == run.name:
             raise InputError(f"learning plan {path}: run {run.name!r} against={run.against!r} must name another "
                              f"run of the plan; runs: {', '.join(runs)}")
-        if (other.task, other.scenes, other.complex) != (run.task, run.scenes, run.complex):
+        if (other.task, other.scenes, other.complex, other.fold) != (run.task, run.scenes, run.complex, run.fold):
             raise InputError(f"learning plan {path}: run {run.name!r} is judged against {run.against!r}, which "
-                             "plays another task, scene family or audio: they share no episodes")
+                             "plays another task, scene family, audio or sound fold: they share no episodes")
     if run.start_from is not None:
         source = runs.get(run.start_from)
         if source is None or source.start_from is not None or run.start_from == run.name:
             raise InputError(f"learning plan {path}: run {run.name!r} start_from={run.start_from!r} must name "
                              f"another run of the plan that clones the oracle itself; runs: {', '.join(runs)}")
-        if (source.model, source.task, source.scenes, source.complex) != (run.model, run.task, run.scenes,
-                                                                           run.complex):
+        if (source.model, source.task, source.scenes, source.complex, source.fold) != (
+                run.model, run.task, run.scenes, run.complex, run.fold):
             raise InputError(f"learning plan {path}: run {run.name!r} starts from {run.start_from!r}, which "
-                             "trains another model, task, scene family or audio")
+                             "trains another model, task, scene family, audio or sound fold")
         if not run.timesteps:
             raise InputError(f"learning plan {path}: run {run.name!r} starts from {run.start_from!r} with "
                              "timesteps 0: it would only repeat that run; give it PPO steps")
@@ -198,6 +261,7 @@ def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
         save_freq=max(1, run.timesteps // 10) if run.timesteps else 25_000,
         # On validation the benchmark evaluates the model itself (run_training's table is the test set's).
         final_episodes=plan.final_episodes if plan.split == "test" else 0,
+        sound_fold=run.fold,
     )
     if run.cloning:
         cfg.cloning.update(run.cloning)
@@ -236,18 +300,22 @@ def command_of(plan: LearningPlan, name: str) -> str:
     return f"sb3-davnav bench learning{config} --runs {shlex.quote(name)}"
 
 
-def table_key(run: RunPlan) -> tuple[str, str, str]:
-    return run.scenes, run.task, run.scenario
+def table_key(run: RunPlan) -> tuple[str, str, str, int | str]:
+    """The episodes a run plays: its scene family, task, audio and sound fold (one table of
+    baselines each)."""
+    return run.scenes, run.task, run.scenario, run.fold
 
 
-def baseline_name(plan: LearningPlan, scenes: str, task: str, scenario: str) -> str:
+def baseline_name(plan: LearningPlan, scenes: str, task: str, scenario: str, fold: int | str = CLASSIC_FOLD) -> str:
     # replica_like's test baselines keep the folder name they had before scene families and splits.
     name = f"baselines-{task}-{scenario}" if scenes == "replica_like" else f"baselines-{scenes}-{task}-{scenario}"
+    name = name if fold == CLASSIC_FOLD else f"{name}-{fold_name(fold)}"
     return name if plan.split == "test" else f"{name}-{plan.split}"
 
 
-def baseline_env(scenes: str, task: str, scenario: str) -> EnvConfig:
-    return env_config_for("davnav", task=task, scenes=scenes, complex_scenarios=scenario == "complex", map_size=64)
+def baseline_env(scenes: str, task: str, scenario: str, fold: int | str = CLASSIC_FOLD) -> EnvConfig:
+    return env_config_for("davnav", task=task, scenes=scenes, complex_scenarios=scenario == "complex", map_size=64,
+                          **({} if fold == CLASSIC_FOLD else {"sound_fold": fold}))
 
 
 def default_paths(plan: LearningPlan) -> tuple[Path, Path]:

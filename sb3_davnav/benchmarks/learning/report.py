@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sb3_davnav.benchmarks.learning import analysis
+from sb3_davnav.benchmarks.learning import analysis, folds
 from sb3_davnav.benchmarks.learning.plan import (
     DEFAULT_SUMMARIES,
     LearningPlan,
@@ -32,6 +32,7 @@ from sb3_davnav.benchmarks.learning.thesis import thesis_tables
 from sb3_davnav.common.files import write_text_atomic
 from sb3_davnav.envs.kinds import SOUNDS, primary_metric
 from sb3_davnav.evaluation.evaluate import CSV_COLUMNS, EvaluationResult, markdown_tables
+from sb3_davnav.world.sounds import CLASSIC_FOLD
 
 __all__ = ["write_report"]
 
@@ -44,6 +45,9 @@ class _Kept:
     run_results: dict[str, list[EvaluationResult]] = field(default_factory=dict)
     rows: list[str] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)
+    # The fold runs' results (kept out of the classic tables, whose rows are by label) and baselines.
+    fold_results: list[EvaluationResult] = field(default_factory=list)
+    fold_missing: list[str] = field(default_factory=list)
     agreements: list[float] = field(default_factory=list)
     cloning_curves: dict[str, dict[str, list]] = field(default_factory=lambda: {"static": {}, "dynamic": {}})
     ppo: dict[str, dict[str, list]] = field(default_factory=lambda: {"static": {}, "dynamic": {}})
@@ -96,8 +100,10 @@ def _read_seed(plan: LearningPlan, summaries: Path, run: RunPlan, seed: int, kep
     bench = read_json(bench_file(folder))
     found = results_of(folder) if bench and bench.get("finished") else []
     if not found:
-        kept.missing.append(f"{run.name} (seed {seed})")
+        (kept.missing if run.fold == CLASSIC_FOLD else kept.fold_missing).append(f"{run.name} (seed {seed})")
         return []
+    for result in found:
+        result.label = folds.exploratory_label(run, result.label)
     cloning = read_json(folder / "cloning.json") or {}
     if run.start_from and not cloning:  # it starts from that run's cloned policy: its cloning
         cloning = {**(read_json(summary_dir(summaries, plan.runs[run.start_from], seed)
@@ -106,11 +112,12 @@ def _read_seed(plan: LearningPlan, summaries: Path, run: RunPlan, seed: int, kep
     label = (found[0].label + (f" seed {seed}" if len(run.seeds) > 1 else "")
              + f" [{run.scenes}, {run.scenario}]")
     validation = {sounds: validation_curve(cloning, sounds) for sounds in SOUNDS}
-    for sounds, points in validation.items():
-        kept.cloning_curves[run.task][f"{label}, {sounds}"] = points
     success = (read_json(folder / "curves.json") or {}).get("nav/success", []) if bench["timesteps"] else []
-    if success:
-        kept.ppo[run.task][label] = [tuple(point) for point in success]
+    if run.fold == CLASSIC_FOLD:  # the fold runs' curves would crowd the plots
+        for sounds, points in validation.items():
+            kept.cloning_curves[run.task][f"{label}, {sounds}"] = points
+        if success:
+            kept.ppo[run.task][label] = [tuple(point) for point in success]
     last = " / ".join(f"{100 * points[-1][1]:.0f}" if points else "-" for points in validation.values())
     ppo_seconds = bench["seconds"] - cloning.get("seconds", 0.0)
     speed = f"{bench['timesteps'] / max(ppo_seconds, 1e-9):.0f}" if bench["timesteps"] else "-"
@@ -121,7 +128,8 @@ def _read_seed(plan: LearningPlan, summaries: Path, run: RunPlan, seed: int, kep
     recorded = f"{cloning.get('decisions', 0) / record:.0f}" if record > 0 else "-"
     sr, path = _seed_figures(found, run.task)
     kept.rows.append(
-        f"| {run.name} | {run.scenes} | {seed} | {sr} | {path} | {cloning.get('decisions', 0):,} "
+        f"| {run.name}{' (exploratory)' if run.exploratory else ''} | {run.scenes} | {seed} | {sr} | {path} "
+        f"| {cloning.get('decisions', 0):,} "
         f"| {cloning.get('epochs', 0)} | {cloning.get('agreement', float('nan')):.2f} | {last} "
         f"| {bench['timesteps']:,} | {bench['seconds'] / 60:.1f} | {cloned_minutes} "
         f"| {recorded} | {speed} | `{bench['command']}` |"
@@ -139,16 +147,23 @@ def _read_kept(plan: LearningPlan, summaries: Path) -> _Kept:
             if found:
                 by_seed[seed] = found
         kept.run_results[run.name] = over_seeds(by_seed)
-        kept.results += kept.run_results[run.name]
-    for scenes, task, scenario in sorted({table_key(r) for r in plan.runs.values()}):
-        kept.results += baseline_results(summaries / baseline_name(plan, scenes, task, scenario))
+        if run.fold == CLASSIC_FOLD:
+            kept.results += kept.run_results[run.name]
+        else:
+            kept.fold_results += kept.run_results[run.name]
+    for scenes, task, scenario, fold in sorted({table_key(r) for r in plan.runs.values()}, key=str):
+        found = baseline_results(summaries / baseline_name(plan, scenes, task, scenario, fold))
+        if fold == CLASSIC_FOLD:
+            kept.results += found
+        else:
+            kept.fold_results += found
     return kept
 
 
 def _head(plan: LearningPlan, summaries: Path, output: Path, results: Sequence[EvaluationResult]) -> list[str]:
     """The title, what the report is made of, the tables and the link to the CSV."""
     families = sorted({r.scenes for r in plan.runs.values()}, key=lambda f: f != "replica_like")
-    seeds = sorted({len(r.seeds) for r in plan.runs.values()})
+    seeds = sorted({len(r.seeds) for r in plan.runs.values() if r.fold == CLASSIC_FOLD} or {1})
     episodes = "test" if plan.split == "test" else "validation (val scenes; unheard: the val sounds)"
     csv_name = output.with_suffix(".csv").name
     return [
@@ -194,14 +209,17 @@ def _runs_table(plan: LearningPlan, kept: _Kept) -> list[str]:
     return lines
 
 
-def _test_sections(plan: LearningPlan, kept: _Kept) -> list[str]:
+def _test_sections(plan: LearningPlan, summaries: Path, kept: _Kept) -> list[str]:
     """A plan on test episodes: what the benchmark says, the thesis's tables, the classes."""
     lines: list[str] = []
     said = analysis.claim(kept.results)
     if said:
         lines += ["## What the benchmark says", "",
-                  "Generated from the intervals above: a model beats another only where their 95 % intervals "
-                  "do not overlap.", "", *said]
+                  "Generated from paired differences: both models play the same episodes, and a model beats "
+                  "another only where the 95 % interval of their difference (scenes, episodes within a scene "
+                  "and seeds resampled) excludes 0; where it holds 0 the benchmark cannot tell them apart. The "
+                  "classic sound split only: one draw of unheard classes (the sound folds below give every "
+                  "class its turn).", "", *said]
     families = sorted({r.scenes for r in plan.runs.values()}, key=lambda f: f != "replica_like")
     tasks = sorted({r.task for r in plan.runs.values()}, reverse=True)
     lines += ["## Against the thesis", "", *thesis_tables(families, tasks)]
@@ -215,6 +233,8 @@ def _test_sections(plan: LearningPlan, kept: _Kept) -> list[str]:
         lines += ["## Unheard sounds, class by class", "",
                   "Which unheard classes the models miss: the test set's unheard episodes split by the class "
                   "of their sound (clean audio; the mean over seeds, [95 % interval]).", "", *classes]
+    lines += folds.fold_sections(plan, kept.run_results, kept.fold_results, kept.fold_missing)
+    lines += folds.validation_sections(plan, summaries, kept.run_results)
     return lines
 
 
@@ -241,7 +261,8 @@ def _improvements(plan: LearningPlan, kept: _Kept) -> list[str]:
             "other recipe against the run it names (`against`: DAgger against plain cloning), on the same "
             f"seeds and {'test' if plan.split == 'test' else 'validation'} episodes: the mean difference "
             "(the run minus the one it is judged against, percentage points) with its paired 95 % interval "
-            "(seeds and episodes resampled together). The bar: at least +5 DSPL (SPL on the static task) on "
+            "(scenes, episodes within a scene and seeds resampled, one episode draw for both runs; seed k of the "
+            "two is one training, resampled together). The bar: at least +5 DSPL (SPL on the static task) on "
             "heard and on unheard sounds, at most 2 points of SR lost.", "", *tuned]
 
 
@@ -275,10 +296,10 @@ def write_report(
     summaries, output = Path(summaries), Path(output)
     kept = _read_kept(plan, summaries)
     lines = _head(plan, summaries, output, kept.results) + _runs_table(plan, kept)
-    lines += _test_sections(plan, kept) if plan.split == "test" else _validation_sections(plan, kept)
+    lines += _test_sections(plan, summaries, kept) if plan.split == "test" else _validation_sections(plan, kept)
     lines += _improvements(plan, kept)
     lines += _figures(kept, output.with_suffix(""))
     output.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(output, "\n".join(lines))
-    write_text_atomic(output.with_suffix(".csv"), _results_csv(kept.results))
+    write_text_atomic(output.with_suffix(".csv"), _results_csv(kept.results + kept.fold_results))
     return output

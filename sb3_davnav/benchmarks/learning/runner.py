@@ -31,7 +31,8 @@ from sb3_davnav.benchmarks.learning.summaries import (
 from sb3_davnav.common.errors import InputError
 from sb3_davnav.common.files import write_text_atomic
 from sb3_davnav.common.threads import set_threads, worker_count
-from sb3_davnav.common.validation import check_choice, check_int
+from sb3_davnav.common.validation import check_int
+from sb3_davnav.common.versions import environment
 from sb3_davnav.envs.kinds import SOUNDS, Condition
 from sb3_davnav.evaluation.evaluate import AgentSpec, evaluate, markdown_tables, write_results
 from sb3_davnav.training.config import TrainConfig
@@ -54,9 +55,7 @@ def run_plan(
     ``seeds``: only these of each run's seeds (to spread one run's seeds over processes or
     machines); a seed no run asked for has none of its seeds."""
     log_root = Path(log_root)
-    names = list(names or plan.runs)
-    for name in names:
-        check_choice("run", name, plan.runs)
+    names = plan.expand(names)
     if seeds is not None:
         wanted = {check_int("seeds", seed, 0) for seed in seeds}
         missing = sorted(wanted - {seed for name in names for seed in plan.runs[name].seeds})
@@ -68,10 +67,10 @@ def run_plan(
         for seed in run.seeds:
             if seeds is None or seed in wanted:
                 _run_one(plan, run, seed, log_root, progress, summaries)
-    for scenes, task, scenario in sorted({table_key(plan.runs[n]) for n in names}):
-        folder = _baselines(plan, scenes, task, scenario, log_root, progress)
+    for scenes, task, scenario, fold in sorted({table_key(plan.runs[n]) for n in names}, key=str):
+        folder = _baselines(plan, scenes, task, scenario, fold, log_root, progress)
         if folder is not None and summaries is not None:
-            target = Path(summaries) / baseline_name(plan, scenes, task, scenario)
+            target = Path(summaries) / baseline_name(plan, scenes, task, scenario, fold)
             target.mkdir(parents=True, exist_ok=True)
             copy_json(folder / "episodes.json", target / "episodes.json")
 
@@ -115,6 +114,9 @@ def _run_one(plan: LearningPlan, run: RunPlan, seed: int, log_root: Path, progre
         command=command_of(plan, run.name),
         # The cloning this run starts from is that run's, and so is its time.
         start_from=run.start_from,
+        # What the figures depend on besides the plan: the sounds' fold and classes, the machine.
+        sounds=cfg.env.sound_classes(),
+        environment=environment(),
     )
     write_text_atomic(bench_file(log_dir), json.dumps(bench, indent=1))
     if summaries is not None:
@@ -133,15 +135,16 @@ def _evaluate_run(plan: LearningPlan, run: RunPlan, cfg: TrainConfig, model: Pat
     print("\n" + markdown_tables(results))
 
 
-def _baselines(plan: LearningPlan, scenes: str, task: str, scenario: str, log_root: Path,
+def _baselines(plan: LearningPlan, scenes: str, task: str, scenario: str, fold: int | str, log_root: Path,
                progress: bool) -> Path | None:
-    """Evaluate the baselines of a table once; their folder (None: the plan has none)."""
+    """Evaluate the baselines of a table (and sound fold) once; their folder (None: the plan
+    has none)."""
     if not plan.baselines:
         return None
-    folder = log_root / baseline_name(plan, scenes, task, scenario)
+    folder = log_root / baseline_name(plan, scenes, task, scenario, fold)
     if (folder / "episodes.json").is_file():
         return folder
-    env = baseline_env(scenes, task, scenario)
+    env = baseline_env(scenes, task, scenario, fold)
     agents = [AgentSpec(name, env, f"{name.capitalize()} (3x3 waypoints)") for name in plan.baselines]
     conditions = [Condition(sounds, scenario, plan.split) for sounds in SOUNDS]
     results = evaluate(agents, conditions, plan.final_episodes, workers=worker_count(0), progress=progress)

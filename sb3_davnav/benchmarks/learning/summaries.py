@@ -14,6 +14,7 @@ from sb3_davnav.benchmarks.learning.plan import RunPlan
 from sb3_davnav.common.files import write_text_atomic
 from sb3_davnav.envs.kinds import Condition, EnvConfig
 from sb3_davnav.evaluation.evaluate import EvaluationResult
+from sb3_davnav.world.sounds import CLASSIC_FOLD
 
 __all__ = ["CURVE_TAGS", "baseline_results", "keep_summary", "over_seeds", "read_json", "results_of"]
 
@@ -68,6 +69,7 @@ def baseline_records(results: Sequence[EvaluationResult]) -> list[dict]:
     """The baselines' results as kept (``episodes.json`` of a baselines folder)."""
     return [
         {"label": r.label, "agent": r.agent, "env_id": r.env.env_id, "scenes": r.env.scenes,
+         **({} if r.env.sound_fold == CLASSIC_FOLD else {"fold": r.env.sound_fold}),
          "sounds": r.condition.sounds, "scenario": r.condition.scenario, "scene_split": r.condition.scene_split,
          "records": r.records}
         for r in results
@@ -82,13 +84,18 @@ def results_of(log_dir: Path) -> list[EvaluationResult]:
         return []
     groups: dict[tuple, list[dict]] = {}
     for row in data:
-        key = (row["model"], row["agent"], row["env_id"], row["scenes"], row["sounds"], row["scenario"],
-               row["scene_split"])
+        key = (row["model"], row["agent"], row["env_id"], row["scenes"], row.get("fold", CLASSIC_FOLD),
+               row["sounds"], row["scenario"], row["scene_split"])
         groups.setdefault(key, []).append(row)
     return [
-        EvaluationResult(label, agent, EnvConfig(env_id, {"scenes": scenes}), Condition(sounds, scenario, split), rows)
-        for (label, agent, env_id, scenes, sounds, scenario, split), rows in groups.items()
+        EvaluationResult(label, agent, _kept_env(env_id, scenes, fold), Condition(sounds, scenario, split), rows)
+        for (label, agent, env_id, scenes, fold, sounds, scenario, split), rows in groups.items()
     ]
+
+
+def _kept_env(env_id: str, scenes: str, fold: int | str) -> EnvConfig:
+    """The env a kept result names: its id, scene family and sound fold."""
+    return EnvConfig(env_id, {"scenes": scenes, **({} if fold == CLASSIC_FOLD else {"sound_fold": fold})})
 
 
 def over_seeds(by_seed: dict[int, list[EvaluationResult]]) -> list[EvaluationResult]:
@@ -109,7 +116,8 @@ def baseline_results(folder: Path) -> list[EvaluationResult]:
     """The baselines' results kept in ``folder`` (see :func:`baseline_records`)."""
     data = read_json(folder / "episodes.json") or []
     return [
-        EvaluationResult(row["label"], row["agent"], EnvConfig(row["env_id"], {"scenes": row["scenes"]}),
+        EvaluationResult(row["label"], row["agent"],
+                         _kept_env(row["env_id"], row["scenes"], row.get("fold", CLASSIC_FOLD)),
                          Condition(row["sounds"], row["scenario"], row["scene_split"]), row["records"])
         for row in data
     ]
