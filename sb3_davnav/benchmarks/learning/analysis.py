@@ -51,7 +51,9 @@ def audio_control(results: Sequence[EvaluationResult]) -> list[str]:
 
 def thesis_gaps(results: Sequence[EvaluationResult]) -> list[str]:
     """One line per model result on clean audio: its SR and SPL/DSPL (with their intervals)
-    against the thesis's on the dataset its scene family stands in for."""
+    and, beside them as context, the thesis's for the same model on the dataset its scene
+    family stands in for (no difference: another dataset, training and model size, which no
+    interval here compares)."""
     thesis = load_thesis()
     lines = []
     for result in results:
@@ -71,9 +73,9 @@ def thesis_gaps(results: Sequence[EvaluationResult]) -> list[str]:
         lines.append(
             f"- {result.label}, {scenes}, {task}, {result.condition.sounds}: SR "
             f"{format_interval(summary['success'], bounds['success'])} "
-            f"({dataset} {quoted[offset + 1]:.1f}, {100 * summary['success'] - quoted[offset + 1]:+.1f}), "
-            f"{primary.upper()} {format_interval(summary[primary], bounds[primary])} ({dataset} {quoted[offset]:.1f}, "
-            f"{100 * summary[primary] - quoted[offset]:+.1f})"
+            f"(the thesis on {dataset}: {quoted[offset + 1]:.1f}), "
+            f"{primary.upper()} {format_interval(summary[primary], bounds[primary])} "
+            f"(the thesis on {dataset}: {quoted[offset]:.1f})"
         )
     return lines
 

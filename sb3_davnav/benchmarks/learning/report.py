@@ -160,6 +160,20 @@ def _read_kept(plan: LearningPlan, summaries: Path) -> _Kept:
     return kept
 
 
+def _split_text(results: Sequence[EvaluationResult]) -> str:
+    """Which sounds and scenes the tables hold: the classic split's unheard classes and each
+    family's test scenes (the fold runs have their own section)."""
+    scenes: dict[str, set] = {}
+    for r in results:
+        scenes.setdefault(r.env.scenes, set()).update(x["scene_index"] for x in r.records if "scene_index" in x)
+    if not results:
+        return ""
+    unheard = "+".join(results[0].env.sound_classes()["classes"]["unheard"])
+    counted = ", ".join(f"{family} {len(found)}" for family, found in sorted(scenes.items()) if found)
+    return (f" The tables: the classic sound split (unheard {unheard}; the sound folds have a section of their "
+            f"own)" + (f", test scenes per family: {counted}" if counted else "") + ".")
+
+
 def _head(plan: LearningPlan, summaries: Path, output: Path, results: Sequence[EvaluationResult]) -> list[str]:
     """The title, what the report is made of, the tables and the link to the CSV."""
     families = sorted({r.scenes for r in plan.runs.values()}, key=lambda f: f != "replica_like")
@@ -176,7 +190,7 @@ def _head(plan: LearningPlan, summaries: Path, output: Path, results: Sequence[E
         "run, each model's row "
         "the mean over its seeds with its 95 % interval in brackets (seeds and episodes resampled; with one "
         "seed: Wilson for SR, the bootstrap over episodes for the rest). Heard: the training sounds in unseen "
-        "scenes; unheard: sounds never trained on.",
+        "scenes; unheard: sounds never trained on." + _split_text(results),
         "",
         markdown_tables(results) if results else "_No run has finished yet._",
         "",
@@ -225,8 +239,9 @@ def _test_sections(plan: LearningPlan, summaries: Path, kept: _Kept) -> list[str
     lines += ["## Against the thesis", "", *thesis_tables(families, tasks)]
     gaps = analysis.thesis_gaps(kept.results) + analysis.audio_control(kept.results)
     if gaps:
-        lines += ["How far each model is from the thesis's figure for the same model on the dataset its scene "
-                  "family stands in for (percentage points), and what the audio bought:", "", *gaps, ""]
+        lines += ["Each model's figures with, for context only, the thesis's for the same model on the dataset "
+                  "its scene family stands in for (other scenes, sounds, training and model size: no interval "
+                  "here compares the two), and what the audio bought:", "", *gaps, ""]
     lines += [_agreement_text(kept.agreements), ""]
     classes = analysis.by_class(kept.results)
     if classes:
