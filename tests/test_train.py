@@ -54,7 +54,7 @@ def test_an_interrupted_run_resumes_from_its_last_update_and_extends(tmp_path, t
         run_training(cfg, tmp_path, progress=False, trust_model_file=True)  # a callback of this test module
     checkpoint = tmp_path / "checkpoints" / "step_0000000150.zip"
     assert read_metadata(checkpoint)["num_timesteps"] == 150  # 50 unfinished steps are not counted
-    cfg.callbacks, cfg.final_episodes = [], 1
+    cfg = dataclasses.replace(cfg, callbacks=[], final_episodes=1)
     result = run_training(cfg, tmp_path, resume=True, progress=False)
     assert DAVNavPPO.load(result.model_path).num_timesteps == 300
     assert read_metadata(result.model_path)["model"] == "davnav"
@@ -64,7 +64,7 @@ def test_an_interrupted_run_resumes_from_its_last_update_and_extends(tmp_path, t
     assert {r.label for r in result.results} == {"DAV-Nav (small)", "Random", "Oracle"}
     assert "| DAV-Nav (small) |" in (tmp_path / "evaluation" / "results.md").read_text()
     # A finished run extends from final.zip with a larger step count.
-    cfg.timesteps, cfg.final_episodes = 450, 0
+    cfg = dataclasses.replace(cfg, timesteps=450, final_episodes=0)
     assert DAVNavPPO.load(run_training(cfg, tmp_path, resume=True, progress=False).model_path).num_timesteps == 450
 
 
@@ -80,7 +80,7 @@ def test_train_reads_an_rl_zoo_config(tmp_path):
     assert cfg.label == "AV-WaN (small) + complex"
 
 
-def test_a_config_checks_its_fields_when_made_and_before_it_runs(tmp_path, tiny_run):
+def test_a_config_is_checked_once_when_made_and_an_env_built_before_it_runs(tmp_path, tiny_run):
     with pytest.raises(ValueError, match="timesteps must be an integer >= 1, got 0"):
         tiny_run(timesteps=0)
     with pytest.raises(ValueError, match=r"final_episodes must be an integer in \[0, 1000\], got 1001"):
@@ -88,10 +88,10 @@ def test_a_config_checks_its_fields_when_made_and_before_it_runs(tmp_path, tiny_
     with pytest.raises(TypeError, match=r"n_envs must be an integer in \[1, \d+\], got 1.5"):
         tiny_run(n_envs=1.5)
     cfg = tiny_run()
-    cfg.vec_env = "threads"  # a config is mutable: run_training checks it again, before writing anything
+    with pytest.raises(dataclasses.FrozenInstanceError):  # a changed run is a new config, checked as it is made
+        cfg.vec_env = "threads"  # type: ignore[misc]
     with pytest.raises(ValueError, match="vec_env must be one of"):
-        run_training(cfg, tmp_path / "run", progress=False)
-    cfg.vec_env = "dummy"
+        dataclasses.replace(cfg, vec_env="threads")
     cfg.env.kwargs["move_probability"] = 2.0  # a bad env kwarg, found by building one env first
     with pytest.raises(ValueError, match="move_probability"):
         run_training(cfg, tmp_path / "run", progress=False)
@@ -121,7 +121,7 @@ def test_a_killed_run_resumes_past_damaged_files_and_logs_no_step_twice(tmp_path
     partial.write_bytes(good[:100])
     (tmp_path / "best").mkdir(exist_ok=True)
     (tmp_path / "best" / "best_model.json").write_text('{"score": 0.')  # torn by an older version
-    cfg.callbacks, cfg.timesteps = [], 600
+    cfg = dataclasses.replace(cfg, callbacks=[], timesteps=600)
     capsys.readouterr()
     with pytest.warns(UserWarning, match="best_model.json cannot be read .*JSONDecodeError.*counts as the best so far"):
         result = run_training(cfg, tmp_path, resume=True, progress=False)
@@ -140,13 +140,14 @@ def test_a_config_error_writes_nothing_so_the_same_folder_can_be_retried(tmp_pat
         (lambda c: c.env.kwargs.update(bogus=1), "unknown env kwarg(s) 'bogus'; allowed: "),
         (lambda c: c.policy_kwargs.update(bogus=1), "unknown policy_kwargs 'bogus' for DAVNavPolicy; allowed: "),
         (lambda c: c.policy_kwargs.update(hidden_size="big"), "the model cannot be built"),
-        (lambda c: setattr(c, "device", "tpu"), "device must be a torch device"),
     ):
         cfg = tiny_run()
         change(cfg)
         with pytest.raises(InputError, match=message.replace("(", r"\(").replace(")", r"\)")):
             run_training(cfg, tmp_path / "run", progress=False)
         assert not (tmp_path / "run" / "run.json").exists()
+    with pytest.raises(InputError, match="device must be a torch device"):  # refused as the config is made
+        tiny_run(device="tpu")
     config = tmp_path / "bad.yml"
     config.write_text(json.dumps({"DynamicAudioGoal-v0": {
         "policy": "DAVNavPolicy", "n_timesteps": 10, "env_kwargs": {"action_space": "waypoints", "size": 3},
@@ -169,12 +170,12 @@ def test_a_run_starts_from_another_run_s_policy_without_cloning(tmp_path, tiny_r
     start = load_model(tiny_model).policy.state_dict()
     cfg = tiny_run(timesteps=4, init_policy=str(tiny_model), cloning={"decisions": 50})
     cfg.hyperparams.update(n_steps=4, batch_size=4)
-    env = make_training_env(cfg, seed=0)
-    fresh = build_model(dataclasses.replace(cfg, init_policy=None), env, tmp_path / "tb")
+    env = make_training_env(cfg.resolve(), seed=0)
+    fresh = build_model(dataclasses.replace(cfg, init_policy=None).resolve(), env, tmp_path / "tb")
     assert not all(th.equal(fresh.policy.state_dict()[k], v) for k, v in start.items())
     load_policy_parameters(fresh, tiny_model)  # every tensor the start's
     assert all(th.equal(fresh.policy.state_dict()[k], v) for k, v in start.items())
-    started = build_model(cfg, env, tmp_path / "tb")  # build_model starts from cfg.init_policy itself
+    started = build_model(cfg.resolve(), env, tmp_path / "tb")  # build_model starts from cfg.init_policy itself
     assert all(th.equal(started.policy.state_dict()[k], v) for k, v in start.items())
     env.close()
     result = run_training(cfg, tmp_path / "tuned", progress=False)

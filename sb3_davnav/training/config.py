@@ -4,10 +4,13 @@ the ways to make one: :func:`train_config` (a thesis agent trained by a recipe o
 (an rl-zoo hyperparameter file) and :class:`QuickstartConfig` (the README's short
 demonstration run).
 
-A :class:`TrainConfig` checks its fields when it is made, and
-:func:`sb3_davnav.training.run.run_training` checks it again (and builds one env) before it starts,
-so a run from Python gets the checks of the command line, whose defaults and help are these
-classes' fields. Running, interrupting and resuming a run are :mod:`sb3_davnav.training.run`'s.
+The config flows one way. A :class:`TrainConfig` is frozen: it is parsed (rl-zoo's forms
+included) and checked once, when it is made, so a run from Python gets the checks of the
+command line, whose defaults and help are these classes' fields; a changed run is a new config
+(:func:`dataclasses.replace`, checked again as it is made). :meth:`TrainConfig.resolve` turns it,
+once per run, into a :class:`ResolvedConfig` (its classes, schedules and cloning settings), which
+the env factory, the model builder and the cloning of :mod:`sb3_davnav.training.run` receive;
+nothing downstream parses, checks or resolves it again.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ from sb3_davnav.formats.zoo import (
     resolve_class,
     resolve_policy_kwargs,
     schedule,
+    scheduled,
     wrapper_from_spec,
     wrapper_spec,
 )
@@ -56,6 +60,7 @@ __all__ = [
     "VEC_ENVS",
     "TrainConfig",
     "ResolvedConfig",
+    "parsed_fields",
     "TrainChoice",
     "QuickstartConfig",
     "train_config",
@@ -79,7 +84,7 @@ def _help(text: str) -> dict:
 
 
 # ---------------------------------------------------------------------------- the config
-@dataclass
+@dataclass(frozen=True)
 class TrainConfig:
     """Everything that decides a training run; saved as ``run.json`` in its folder.
 
@@ -90,8 +95,9 @@ class TrainConfig:
     ``hyperparams`` are DAVNavPPO arguments over the thesis defaults, with rl-zoo's
     ``lin_<x>`` schedules; ``callbacks`` ``[{dotted name: {kwargs}}]``, ``env_wrapper``
     ``{dotted name: {kwargs}}`` or None, ``normalize`` VecNormalize's kwargs or None. The
-    fields are checked when the config is made (:meth:`check`); :meth:`resolve` turns the
-    names into classes, from an allow-list unless trusted.
+    fields are checked once, when the config is made; :meth:`resolve` turns the names into
+    classes, from an allow-list unless trusted. The config is frozen: make a changed one with
+    :func:`dataclasses.replace` (mutable field values are copied when they are parsed).
     """
 
     model: str
@@ -127,24 +133,13 @@ class TrainConfig:
     init_policy: str | None = None
 
     def __post_init__(self) -> None:
-        self.check()
+        for name, value in parsed_fields(self, self.source).items():
+            object.__setattr__(self, name, value)  # the one write of a frozen config's fields
+        self._check()
 
-    def _parse(self, where: str, trust: bool = False) -> None:
-        """rl-zoo's forms of the fields (a policy_kwargs or normalize string, a callback or
-        wrapper given as a bare name) as the plain data the config keeps."""
-        if isinstance(self.policy_kwargs, str):
-            self.policy_kwargs = parse_zoo_value(self.policy_kwargs, where, "policy_kwargs", trust)
-        else:
-            self.policy_kwargs = plain_policy_kwargs(self.policy_kwargs, where)
-        self.callbacks = callback_specs(self.callbacks, where)
-        self.env_wrapper = wrapper_spec(self.env_wrapper, where)
-        self.normalize = normalize_spec(self.normalize, where, trust)
-
-    def check(self) -> None:
-        """Check the run's numbers and choices (a config is mutable: :func:`run_training`
-        checks it again); raise :class:`~sb3_davnav.common.errors.InputError` naming the field.
-        rl-zoo's forms and classes put in since are turned into plain data first."""
-        self._parse(self.source)
+    def _check(self) -> None:
+        """Check the run's numbers and choices; raise
+        :class:`~sb3_davnav.common.errors.InputError` naming the field."""
         # With cloning the oracle first, PPO may be left out (timesteps 0).
         check_int("timesteps", self.timesteps, 0 if self.cloning else 1)
         check_int("seed", self.seed, 0, MAX_SEED)
@@ -155,6 +150,9 @@ class TrainConfig:
         # One process per env with subproc: as many as the machine's cores and open files allow.
         check_int("n_envs", self.n_envs, 1, max_processes() if self.vec_env == "subproc" else MAX_DUMMY_ENVS)
         check_int("eval_episodes", self.eval_episodes, 0, EVAL_EPISODES["val"])
+        if self.eval_freq and not self.eval_episodes:
+            raise InputError(f"eval_episodes=0 with eval_freq={self.eval_freq}: the evaluations during training need "
+                             "eval_episodes >= 1 (eval_freq 0 turns them off)")
         check_int("final_episodes", self.final_episodes, 0, EVAL_EPISODES["test"])
         check_device("device", self.device)
         self.cloning_settings()
@@ -173,10 +171,11 @@ class TrainConfig:
                 schedule(self.hyperparams[key], key)
 
     def resolve(self, trust: bool = False, where: str | None = None) -> ResolvedConfig:
-        """The classes the config names (policy, policy_kwargs classes, callbacks, env
-        wrapper), resolved from the allow-list of :func:`sb3_davnav.formats.zoo.resolve_class`
-        (anything else refused naming --trust-model-file) unless ``trust``. Nothing is
-        called."""
+        """The run as its code needs it, resolved once: the classes the config names (policy,
+        policy_kwargs classes, callbacks, env wrapper) from the allow-list of
+        :func:`sb3_davnav.formats.zoo.resolve_class` (anything else refused naming
+        --trust-model-file) unless ``trust``, the hyperparameters with their schedules made,
+        and the cloning's settings. Nothing is called."""
         where = where or self.source
         policy: Any = self.policy
         if "." in policy:
@@ -191,7 +190,8 @@ class TrainConfig:
             callbacks.append((resolve_class(name, "callback", where, trust), dict(kwargs)))
         wrapper, wrapper_kwargs = wrapper_from_spec(self.env_wrapper, where, trust)
         return ResolvedConfig(
-            policy, resolve_policy_kwargs(self.policy_kwargs, where, trust), callbacks, wrapper, wrapper_kwargs
+            self, trust, policy, resolve_policy_kwargs(self.policy_kwargs, where, trust), callbacks, wrapper,
+            wrapper_kwargs, scheduled(self.hyperparams), self.cloning_settings(),
         )
 
     def cloning_settings(self) -> dict:
@@ -231,21 +231,19 @@ class TrainConfig:
         policy_kwargs string the restricted parser refuses is evaluated."""
         if not isinstance(data, dict):
             raise InputError(f"{where or 'run.json'} must hold a JSON object, got {type(data).__name__}")
-        data = dict(data)
-        data["env"] = EnvConfig.from_json(data["env"], trust)
-        cfg = cls.__new__(cls)
-        for f in fields(cls):  # the defaults, then the file's values, parsed before checking
-            if f.name in data:
-                setattr(cfg, f.name, data[f.name])
-            elif f.default is not MISSING:
-                setattr(cfg, f.name, f.default)
-            elif f.default_factory is not MISSING:
-                setattr(cfg, f.name, f.default_factory())
-            else:
-                raise InputError(f"{where or 'run.json'} has no {f.name!r}")
-        cfg._parse(where or cfg.source, trust)
-        cfg.check()
-        return cfg
+        given = {f.name: data[f.name] for f in fields(cls) if f.name in data}
+        missing = [f.name for f in fields(cls) if f.name not in given and f.default is MISSING
+                   and f.default_factory is MISSING]
+        if missing:
+            raise InputError(f"{where or 'run.json'} has no {missing[0]!r}")
+        given["env"] = EnvConfig.from_json(given["env"], trust)
+        # Trust reaches the parsing here only (a policy_kwargs or normalize string the
+        # restricted parser refuses); the config then parses the plain data it is given.
+        where = where or given.get("source", cls.source)
+        if isinstance(given.get("policy_kwargs"), str):
+            given["policy_kwargs"] = parse_zoo_value(given["policy_kwargs"], where, "policy_kwargs", trust)
+        given["normalize"] = normalize_spec(given.get("normalize"), where, trust)
+        return cls(**given)
 
     @property
     def primary(self) -> str:
@@ -266,17 +264,42 @@ class TrainConfig:
         }
 
 
-@dataclass
-class ResolvedConfig:
-    """The classes a :class:`TrainConfig` names (:meth:`TrainConfig.resolve`): the policy (a
-    class, or a name of DAVNavPPO's policy aliases), the policy kwargs with their classes,
-    the callbacks as (class, kwargs) and the env wrapper and its kwargs (None: none)."""
+def parsed_fields(cfg: TrainConfig, where: str) -> dict[str, Any]:
+    """rl-zoo's forms of a config's fields (a policy_kwargs or normalize string, a callback
+    or wrapper given as a bare name, classes as objects) as the plain data the config keeps,
+    copied so that the caller's dicts and the config's are not one."""
+    if isinstance(cfg.policy_kwargs, str):
+        policy_kwargs = parse_zoo_value(cfg.policy_kwargs, where, "policy_kwargs")
+    else:
+        policy_kwargs = plain_policy_kwargs(cfg.policy_kwargs, where)
+    return {
+        "policy_kwargs": policy_kwargs,
+        "callbacks": callback_specs(cfg.callbacks, where),
+        "env_wrapper": wrapper_spec(cfg.env_wrapper, where),
+        "normalize": normalize_spec(cfg.normalize, where),
+        "hyperparams": dict(cfg.hyperparams) if isinstance(cfg.hyperparams, dict) else cfg.hyperparams,
+        "cloning": dict(cfg.cloning) if isinstance(cfg.cloning, dict) else cfg.cloning,
+    }
 
+
+@dataclass(frozen=True)
+class ResolvedConfig:
+    """A run resolved once (:meth:`TrainConfig.resolve`), what the env factory, the model
+    builder and the cloning receive: the config itself and ``trust`` (whether classes outside
+    the allow-list were admitted); the policy (a class, or a name of DAVNavPPO's policy aliases), the policy
+    kwargs with their classes, the callbacks as (class, kwargs), the env wrapper and its
+    kwargs (None: none); the hyperparameters with rl-zoo's ``lin_<x>`` made schedules; the
+    cloning's settings over :data:`CLONING_DEFAULTS` (empty: no cloning)."""
+
+    config: TrainConfig
+    trust: bool
     policy: Any
     policy_kwargs: dict
     callbacks: list
     wrapper_class: Any
     wrapper_kwargs: dict | None
+    hyperparams: dict
+    cloning: dict
 
 
 # ---------------------------------------------------------------------------- recipes

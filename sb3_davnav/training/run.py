@@ -37,8 +37,8 @@ from sb3_davnav.formats.model_files import (
     save_model,
     vecnormalize_path,
 )
-from sb3_davnav.formats.zoo import class_name, normalize_kwargs, scheduled
-from sb3_davnav.training.config import TrainConfig
+from sb3_davnav.formats.zoo import class_name, normalize_kwargs
+from sb3_davnav.training.config import ResolvedConfig, TrainConfig
 
 if TYPE_CHECKING:
     from sb3_contrib import RecurrentPPO
@@ -62,12 +62,11 @@ CLONED = "cloned.zip"  # the policy behaviour cloning gave, in the run's folder
 
 
 # ---------------------------------------------------------------------------- building a run
-def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = None, trust: bool = False) -> VecEnv:
-    """The VecEnv of a run (``cfg.n_envs`` envs, SubprocVecEnv or DummyVecEnv), behind
-    VecNormalize when ``cfg.normalize`` asks for it (with the statistics saved beside the
-    model ``resume_from``, when it has them); the env wrapper from the allow-list unless
-    ``trust`` (:meth:`TrainConfig.resolve`)."""
-    resolved = cfg.resolve(trust)
+def make_training_env(run: ResolvedConfig, seed: int, resume_from: Path | None = None) -> VecEnv:
+    """The VecEnv of a run (``n_envs`` envs, SubprocVecEnv or DummyVecEnv) with its env
+    wrapper, behind VecNormalize when the config's ``normalize`` asks for it (with the
+    statistics saved beside the model ``resume_from``, when it has them)."""
+    cfg, resolved = run.config, run
     subprocess = cfg.vec_env == "subproc" and cfg.n_envs > 1
     env = cfg.env.make_vec(cfg.n_envs, seed, subprocess, resolved.wrapper_class, resolved.wrapper_kwargs)
     if cfg.normalize is None:
@@ -81,15 +80,12 @@ def make_training_env(cfg: TrainConfig, seed: int, resume_from: Path | None = No
     return VecNormalize(env, **normalize_kwargs(cfg.normalize, env.observation_space, cfg.source, gamma))
 
 
-def build_model(cfg: TrainConfig, env: VecEnv, tb_dir: Path, trust: bool = False) -> DAVNavPPO:
-    """A new DAVNavPPO for ``cfg`` (thesis PPO defaults, then ``cfg.hyperparams``), its
-    policy the one of ``cfg.init_policy`` when the run starts from one; the classes the
-    config names come from the allow-list unless ``trust`` (:meth:`TrainConfig.resolve`)."""
+def build_model(run: ResolvedConfig, env: VecEnv, tb_dir: Path) -> DAVNavPPO:
+    """A new DAVNavPPO for the run (thesis PPO defaults, then its hyperparameters), its
+    policy the one of the config's ``init_policy`` when the run starts from one."""
     from sb3_davnav.algorithms import DAVNavPPO
 
-    resolved = cfg.resolve(trust)
-    policy, policy_kwargs = resolved.policy, resolved.policy_kwargs
-    hyperparams = scheduled(cfg.hyperparams)
+    cfg, policy, policy_kwargs, hyperparams = run.config, run.policy, run.policy_kwargs, run.hyperparams
     import inspect
 
     default_steps = inspect.signature(DAVNavPPO.__init__).parameters["n_steps"].default
@@ -181,9 +177,10 @@ def _resume_points(log_dir: Path) -> list[Path]:
     return [path for _, path in sorted(found, key=lambda item: item[0], reverse=True)]
 
 
-def _resume(cfg: TrainConfig, log_dir: Path, tb_dir: Path, trust: bool) -> tuple[RecurrentPPO, VecEnv, Path] | None:
+def _resume(run: ResolvedConfig, log_dir: Path, tb_dir: Path) -> tuple[RecurrentPPO, VecEnv, Path] | None:
     """(model, training env, file) of the newest saved state of the run that can be loaded;
     a damaged newer file is skipped, and said so. None when the run saved nothing yet."""
+    cfg, trust = run.config, run.trust
     points = _resume_points(log_dir)
     problems = []
     for path in points:
@@ -196,17 +193,18 @@ def _resume(cfg: TrainConfig, log_dir: Path, tb_dir: Path, trust: bool) -> tuple
             raise
         except ModelFileError as error:  # a damaged or truncated file: try the next older one
             problems.append(f"{path.name} ({error})")
-            print(f"resume: cannot read {path}: {error}", file=sys.stderr)
             continue
         if int(model.n_envs) != cfg.n_envs:
             raise InputError(
                 f"resume: {path} was saved with n_envs={model.n_envs}, but {log_dir / 'run.json'} has "
                 f"n_envs={cfg.n_envs}; a run continues with the envs it was saved with"
             )
-        if problems:
+        if problems:  # said only now: a run with nothing readable fails in one line
+            for problem in problems:
+                print(f"resume: cannot read {problem}", file=sys.stderr)
             print(f"resume: continuing from {path.name}, the newest saved state that can be read", file=sys.stderr)
         # New episodes after the resume, still decided by the seed and the step count.
-        env = make_training_env(cfg, seed=cfg.seed + int(model.num_timesteps), resume_from=path, trust=trust)
+        env = make_training_env(run, seed=cfg.seed + int(model.num_timesteps), resume_from=path)
         model.set_env(env, force_reset=True)
         return model, env, path
     if problems:
@@ -248,7 +246,42 @@ def run_training(
     ``final.zip`` and evaluate it with the baselines on the test scenes (``final_episodes``
     per split; 0 skips the evaluation). ``cfg`` is checked first, an env of it built, before
     anything is written. A resumed checkpoint is loaded without unpickling
-    (:func:`~sb3_davnav.formats.model_files.load_model`) unless ``trust_model_file``."""
+    (:func:`~sb3_davnav.formats.model_files.load_model`) unless ``trust_model_file``.
+
+    A new run that fails (an error, not an interrupt) before its first PPO checkpoint
+    removes what it wrote (``run.json``, ``cloned.zip``, its logs), so that its corrected
+    rerun is not refused as a run to resume; an interrupted one stays, to ``--resume``."""
+    folder = Path(log_dir)
+    before = set(folder.iterdir()) if folder.is_dir() else set()
+    made = not folder.exists()
+    try:
+        return _train(cfg, log_dir, resume, progress, baselines, trust_model_file)
+    except Exception:
+        if not resume:
+            _discard_failed_start(folder, before, made)
+        raise
+
+
+def _discard_failed_start(folder: Path, before: set[Path], made: bool) -> None:
+    """Remove what a new run wrote into ``folder`` (all but the entries of ``before``; the
+    folder too when the run ``made`` it), unless it saved a PPO checkpoint or its final model."""
+    import shutil
+
+    if not folder.is_dir() or (folder / "final.zip").exists() or any((folder / "checkpoints").glob("*.zip")):
+        return
+    for entry in set(folder.iterdir()) - before:
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry, ignore_errors=True)
+        else:
+            entry.unlink(missing_ok=True)
+    if made and not any(folder.iterdir()):
+        folder.rmdir()
+
+
+def _train(
+    cfg: TrainConfig, log_dir: str | os.PathLike, resume: bool, progress: bool, baselines: bool, trust_model_file: bool
+) -> TrainResult:
+    """:func:`run_training`'s work."""
     from sb3_davnav.evaluation.callbacks import (
         HParamsCallback,
         NavigationEvalCallback,
@@ -258,12 +291,11 @@ def run_training(
     )
 
     started = time.perf_counter()
-    cfg.check()
     log_dir = check_writable(log_dir, "log_dir", folder=True)  # before the setup, not after it
     cfg.check_env()
     tb_dir, ckpt_dir, best_dir = log_dir / "tb", log_dir / "checkpoints", log_dir / "best"
     metadata = cfg.metadata()
-    resolved = cfg.resolve(trust_model_file)  # the allow-list, before anything is made
+    resolved = cfg.resolve(trust_model_file)  # once: the allow-list, before anything is made
     callbacks: list = []
     for cls, kwargs in resolved.callbacks:
         try:
@@ -277,7 +309,7 @@ def run_training(
         if removed:
             print(f"resume: removed {len(removed)} partial file(s) of writes a kill interrupted: "
                   f"{', '.join(p.name for p in removed)}", file=sys.stderr)
-        resumed = _resume(cfg, log_dir, tb_dir, trust_model_file)
+        resumed = _resume(resolved, log_dir, tb_dir)
         if resumed is None:
             print(f"{log_dir} has no checkpoint yet: starting the run over")
     if resumed is not None:
@@ -285,9 +317,9 @@ def run_training(
         print(f"resuming {log_dir} from {checkpoint.name} ({model.num_timesteps} of {cfg.timesteps} steps)")
     else:
         checkpoint = None
-        env = make_training_env(cfg, seed=cfg.seed, trust=trust_model_file)
+        env = make_training_env(resolved, seed=cfg.seed)
         try:
-            model = build_model(cfg, env, tb_dir, trust_model_file)
+            model = build_model(resolved, env, tb_dir)
             if cfg.init_policy:  # the start, not the cloning (a resumed run has its own checkpoints)
                 print(f"starting from the policy of {cfg.init_policy} (no cloning)")
         except BaseException:
@@ -297,7 +329,7 @@ def run_training(
     log_dir.mkdir(parents=True, exist_ok=True)
     write_text_atomic(log_dir / "run.json", json.dumps(cfg.to_json(), indent=1, default=str))
     if checkpoint is None and cfg.cloning and not cfg.init_policy:
-        _clone(cfg, model, env, log_dir, metadata, progress)
+        _clone(resolved, model, env, log_dir, metadata, progress)
 
     metrics = next((c for c in callbacks if isinstance(c, NavigationMetricsCallback)), None)
     if metrics is None:
@@ -341,7 +373,8 @@ def run_training(
 
     results, tables = [], ""
     if cfg.final_episodes > 0:
-        agents = [AgentSpec(str(model_path), cfg.env, cfg.label, device="cpu")]
+        # A model whose classes need unpickling is read back as trusted as its config was.
+        agents = [AgentSpec(str(model_path), cfg.env, cfg.label, device="cpu", trust_model_file=trust_model_file)]
         if baselines:
             agents += [AgentSpec(name, cfg.env) for name in BASELINES]
         scenarios = ["clean", "complex"] if cfg.env.kwargs.get("complex_scenarios") else ["clean"]
@@ -376,9 +409,11 @@ def run_hparams(cfg: TrainConfig) -> dict[str, Any]:
     return out
 
 
-def _clone(cfg: TrainConfig, model: RecurrentPPO, env: VecEnv, log_dir: Path, metadata: dict, progress: bool) -> Path:
+def _clone(
+    run: ResolvedConfig, model: RecurrentPPO, env: VecEnv, log_dir: Path, metadata: dict, progress: bool
+) -> Path:
     """Cloning the oracle before PPO (:func:`sb3_davnav.training.dagger.clone_oracle`,
-    in ``cfg.cloning``'s rounds; each round evaluated on ``eval_episodes`` validation
+    in the run's cloning rounds; each round evaluated on ``eval_episodes`` validation
     episodes per sound split, TensorBoard in ``tb/cloning``). The result is saved as
     ``cloned.zip`` (a resumed run starts from it instead of learning again; it stays, for
     comparing the phases) and its figures in ``cloning.json``."""
@@ -387,12 +422,13 @@ def _clone(cfg: TrainConfig, model: RecurrentPPO, env: VecEnv, log_dir: Path, me
     from sb3_davnav.evaluation.callbacks import CLONING_HPARAM_METRICS, log_hparams, model_hparams
     from sb3_davnav.training.dagger import clone_oracle
 
+    cfg = run.config
     logger = configure(str(log_dir / "tb" / "cloning"), ["tensorboard"])
     log_hparams(logger, {**model_hparams(model), **run_hparams(cfg)}, CLONING_HPARAM_METRICS)
     logger.dump(0)
     try:
         summary = clone_oracle(
-            model, env, cfg.cloning_settings(), eval_env=cfg.env, eval_episodes=cfg.eval_episodes,
+            model, env, run.cloning, eval_env=cfg.env, eval_episodes=cfg.eval_episodes,
             seed=cfg.seed, logger=logger, progress=progress, close_env=cfg.timesteps == 0,
         )
     finally:

@@ -37,11 +37,13 @@ is made without the file's env kwargs) and the ``zoo`` extra (pandas, for its re
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import os
 import socket
 import time
+import warnings
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -119,6 +121,9 @@ class TuneConfig:
                 f"storage must be an Optuna RDB URL (sqlite:///FILE.db, postgresql://USER:PASSWORD@HOST/DB...), "
                 f"got {self.storage!r}"
             )
+        # The trials' run settings (profile, recipe, map size, envs, device...), checked as a
+        # training run checks them, before the sweep makes its folder.
+        _run_config(self, self.seed, self.timesteps, None)
 
     @property
     def name(self) -> str:
@@ -196,17 +201,23 @@ def _objective(cfg: TuneConfig, log_dir: Path, start: Path | None, trial: Any) -
     from sb3_davnav.training.run import build_model, make_training_env
 
     run = _run_config(cfg, cfg.seed + trial.number, cfg.timesteps, None if start is None else str(start))
+    hyperparams = dict(run.hyperparams)
     if start is None:  # from scratch: the recipe's value warm-up follows a cloning; its cloning term stays
-        run.hyperparams.pop("value_warmup", None)
-        run.hyperparams.pop("value_warmup_lr", None)
-    sampled = sample_hyperparams(trial, run.n_envs, cfg.max_n_steps)
-    run.hyperparams.update(sampled)
+        hyperparams.pop("value_warmup", None)
+        hyperparams.pop("value_warmup_lr", None)
+    hyperparams.update(sample_hyperparams(trial, run.n_envs, cfg.max_n_steps))
+    problem = _warmup_problem(cfg, int(hyperparams.get("value_warmup", 0)), hyperparams["n_steps"], run.n_envs)
+    if problem:  # it would score the start policy itself: pruned, said
+        warnings.warn(f"tune: trial {trial.number}: {problem}; pruned", UserWarning, stacklevel=2)
+        raise optuna.TrialPruned(f"trial {trial.number}: {problem}")
+    run = dataclasses.replace(run, hyperparams=hyperparams)  # the trial's config, checked as it is made
     trial.set_user_attr("hyperparams", dict(run.hyperparams))  # what it trained with: a zoo file's entries
     trial.set_user_attr("process", f"{socket.gethostname()}:{os.getpid()}")
     evaluator = _pruning_callback(trial, max(1, cfg.timesteps // cfg.evaluations), cfg.eval_episodes, run.env)
-    env = make_training_env(run, seed=run.seed)
+    resolved = run.resolve()
+    env = make_training_env(resolved, seed=run.seed)
     try:  # a user error (a bad setting, a start model that does not fit) ends the sweep, it is no pruning
-        model = build_model(run, env, log_dir / "tb")  # with the start's policy (run.init_policy)
+        model = build_model(resolved, env, log_dir / "tb")  # with the start's policy (run.init_policy)
     except BaseException:
         env.close()
         raise
@@ -289,6 +300,33 @@ def _study_folder(cfg: TuneConfig, log_dir: Path) -> Path:
     return log_dir
 
 
+def ppo_updates(timesteps: int, n_steps: int, n_envs: int) -> int:
+    """The PPO updates of ``timesteps`` steps in rollouts of ``n_steps`` x ``n_envs`` (SB3 learns
+    whole rollouts until it has the steps)."""
+    return -(-timesteps // (n_steps * n_envs))
+
+
+def _warmup_problem(cfg: TuneConfig, value_warmup: int, n_steps: int, n_envs: int) -> str | None:
+    """Why a trial of ``n_steps`` cannot change the policy it starts from: its PPO updates are
+    no more than the value warm-up's (critic-only) updates; None when they are more."""
+    updates = ppo_updates(cfg.timesteps, n_steps, n_envs)
+    if not value_warmup or updates > value_warmup:
+        return None
+    return (f"{cfg.timesteps:,} PPO steps in rollouts of n_steps={n_steps} x {n_envs} envs make {updates} PPO "
+            f"update(s), no more than the recipe's value_warmup={value_warmup} critic-only updates: the policy "
+            "cannot change")
+
+
+def _check_warmup(cfg: TuneConfig) -> None:
+    """Refuse a sweep from a cloned policy in which no trial's draw of n_steps (the shortest is
+    ROLLOUT_STEPS[0]) makes more PPO updates than the value warm-up (naming both numbers)."""
+    run = _run_config(cfg, cfg.seed, cfg.timesteps, None)
+    problem = _warmup_problem(cfg, int(run.hyperparams.get("value_warmup", 0)), ROLLOUT_STEPS[0], run.n_envs)
+    if problem:
+        raise InputError(f"tune: every trial starts from the cloned policy and {problem}; give --timesteps more "
+                         f"than {ROLLOUT_STEPS[0] * run.n_envs * int(run.hyperparams['value_warmup']):,}")
+
+
 def _study_start(cfg: TuneConfig, log_dir: Path) -> Path | None:
     """The cloned model every trial starts from: ``cfg.init_policy``, or the study's own
     ``<study>.cloned.zip`` (:func:`_study_folder`), cloned here unless another process did
@@ -296,6 +334,7 @@ def _study_start(cfg: TuneConfig, log_dir: Path) -> Path | None:
     from sb3_davnav.formats.model_files import resolve_model_path
 
     if cfg.init_policy is not None:
+        _check_warmup(cfg)
         path, note = resolve_model_path(cfg.init_policy)
         if note:
             print(note)
@@ -307,19 +346,24 @@ def _study_start(cfg: TuneConfig, log_dir: Path) -> Path | None:
         cloning["decisions"] = cfg.clone_decisions
     if not cloning or not cloning.get("decisions"):
         return None
+    _check_warmup(cfg)  # before the cloning: a sweep whose trials cannot change its policy is refused
     folder = _study_folder(cfg, log_dir)
     target = folder / f"{cfg.name}.cloned.zip"
     import fcntl
 
     with open(folder / f"{cfg.name}.cloning.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # a second process waits here while the first clones
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:  # a second process waits here while the first clones
+            print(f"tune: waiting for another process of the study to finish cloning the oracle into {target} "
+                  f"(lock {lock.name})", flush=True)
+            fcntl.flock(lock, fcntl.LOCK_EX)
         if not target.is_file():
             from sb3_davnav.training.run import run_training
 
             print(f"tune: cloning the oracle once for the study ({cloning['decisions']:,} decisions) into {target}")
             cloning_dir = folder / f"{cfg.name}.cloning"
-            run = _run_config(cfg, cfg.seed, 0, None, cloning)
-            run.eval_episodes = cfg.eval_episodes
+            run = dataclasses.replace(_run_config(cfg, cfg.seed, 0, None, cloning), eval_episodes=cfg.eval_episodes)
             result = run_training(run, cloning_dir, resume=(cloning_dir / "run.json").is_file(), baselines=False)
             import shutil
 
