@@ -12,7 +12,7 @@ $(STAMP): setup.cfg pyproject.toml constraints.txt
 	# torch first: the CPU wheel; a bare `torch` requirement would pull a CUDA build. constraints.txt
 	# pins the versions the published figures were made with (docs/guide/reproducibility.md).
 	$(PY) -m pip install -q -c constraints.txt "torch==2.13.0"
-	$(PY) -m pip install -q -c constraints.txt -e ".[test,zoo,video,soundspaces,bench,tune,docs]"
+	$(PY) -m pip install -q -c constraints.txt -e ".[test,zoo,video,soundspaces,bench,tune,docs,cluster]"
 	touch $(STAMP)
 
 install: $(STAMP)
