@@ -16,6 +16,7 @@ rollout's log-probabilities and values.
 
 from __future__ import annotations
 
+import inspect
 import os
 import warnings
 from typing import Any
@@ -369,6 +370,11 @@ def _warn_full_profile_on_cpu(policy: nn.Module, given: bool) -> None:
     )
 
 
+def _takes_profile(extractor: type) -> bool:
+    """Whether an extractor class takes ``profile`` (the project's do)."""
+    return "profile" in inspect.signature(extractor.__init__).parameters
+
+
 class _NamedGRUPolicy(GRUPolicy):
     """A GRUPolicy with a default extractor and a ``profile`` that sizes both the extractor
     and the core (full: 512, small: 128 hidden units). Without ``profile``, that of
@@ -393,7 +399,10 @@ class _NamedGRUPolicy(GRUPolicy):
         if profile is None:
             profile = str(extractor_kwargs.get("profile", os.environ.get(PROFILE_ENV) or "full"))
         spec = profile_spec(profile)
-        if extractor_kwargs.setdefault("profile", profile) != profile:
+        extractor = features_extractor_class or self.default_extractor
+        # The project's extractors are sized by the profile; another (a plain SB3 one, a
+        # user's own) gets only the kwargs it is given.
+        if _takes_profile(extractor) and extractor_kwargs.setdefault("profile", profile) != profile:
             raise ValueError(
                 f"profile={profile!r} disagrees with features_extractor_kwargs profile={extractor_kwargs['profile']!r}"
             )
@@ -401,7 +410,7 @@ class _NamedGRUPolicy(GRUPolicy):
             observation_space,
             action_space,
             lr_schedule,
-            features_extractor_class=features_extractor_class or self.default_extractor,
+            features_extractor_class=extractor,
             features_extractor_kwargs=extractor_kwargs,
             hidden_size=spec.hidden_size if hidden_size is None else hidden_size,
             **kwargs,
