@@ -42,9 +42,11 @@ from sb3_davnav.training.config import ResolvedConfig, TrainConfig
 
 if TYPE_CHECKING:
     from sb3_contrib import RecurrentPPO
+    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import VecEnv
 
     from sb3_davnav.algorithms.ppo import DAVNavPPO
+    from sb3_davnav.evaluation.callbacks import UpdateCheckpointCallback
 
 __all__ = [
     "TrainResult",
@@ -281,86 +283,138 @@ def _discard_failed_start(folder: Path, before: set[Path], made: bool) -> None:
 def _train(
     cfg: TrainConfig, log_dir: str | os.PathLike, resume: bool, progress: bool, baselines: bool, trust_model_file: bool
 ) -> TrainResult:
-    """:func:`run_training`'s work."""
+    """:func:`run_training`'s work: check, start or resume, clone, learn, save, evaluate."""
+    from sb3_davnav.evaluation.callbacks import UpdateCheckpointCallback  # SB3 and torch: on use
+
+    started = time.perf_counter()
+    log_dir = check_writable(log_dir, "log_dir", folder=True)  # before the setup, not after it
+    cfg.check_env()
+    run = cfg.resolve(trust_model_file)  # once: the allow-list, before anything is made
+    folders = _RunFolders(log_dir)
+    metadata = cfg.metadata()
+    callbacks = _config_callbacks(run)
+    model, env, checkpoint = _start(run, folders, resume)
+    # Everything is checked (the env, the policy, the device): only now is the folder written.
+    log_dir.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(log_dir / "run.json", json.dumps(cfg.to_json(), indent=1, default=str))
+    if checkpoint is None and cfg.cloning and not cfg.init_policy:
+        _clone(run, model, env, log_dir, metadata, progress)
+    checkpoints = UpdateCheckpointCallback(cfg.save_freq, folders.checkpoints, metadata)
+    callbacks = _run_callbacks(cfg, callbacks, checkpoints, folders, metadata, progress)
+    _learn(model, env, callbacks, checkpoints, checkpoint is None, cfg.timesteps, folders)
+    model_path = save_model(model, log_dir / "final.zip", {**metadata, "num_timesteps": int(model.num_timesteps)})
+    print(f"saved {model_path} after {model.num_timesteps} steps")
+    results, tables = _final_evaluation(run, model_path, log_dir, baselines, progress)
+    tb_runs = sorted(folders.tb.glob("DAVNavPPO_*"))
+    seconds = time.perf_counter() - started
+    return TrainResult(log_dir, model_path, tb_runs[-1] if tb_runs else folders.tb, results, tables, seconds)
+
+
+@dataclass(frozen=True)
+class _RunFolders:
+    """A run's folder and what it keeps: TensorBoard logs, checkpoints, the best model."""
+
+    root: Path
+
+    @property
+    def tb(self) -> Path:
+        return self.root / "tb"
+
+    @property
+    def checkpoints(self) -> Path:
+        return self.root / "checkpoints"
+
+    @property
+    def best(self) -> Path:
+        return self.root / "best"
+
+
+def _config_callbacks(run: ResolvedConfig) -> list:
+    """The callbacks the config names, made (a bad keyword argument refused in one line)."""
+    callbacks: list = []
+    for cls, kwargs in run.callbacks:
+        try:
+            callbacks.append(cls(**kwargs))
+        except (TypeError, ValueError) as error:
+            raise InputError(
+                f"{run.config.source}: callback {class_name(cls)} cannot be made ({first_line(error)})"
+            ) from None
+    return callbacks
+
+
+def _start(run: ResolvedConfig, folders: _RunFolders, resume: bool) -> tuple[RecurrentPPO, VecEnv, Path | None]:
+    """(model, training env, the checkpoint resumed from or None): the newest saved state with
+    ``resume``, else a new model (from the config's ``init_policy`` when it names one)."""
+    cfg = run.config
+    if resume:
+        removed = remove_partial_files(folders.root, folders.checkpoints, folders.best)
+        if removed:
+            print(f"resume: removed {len(removed)} partial file(s) of writes a kill interrupted: "
+                  f"{', '.join(p.name for p in removed)}", file=sys.stderr)
+        resumed = _resume(run, folders.root, folders.tb)
+        if resumed is not None:
+            model, env, checkpoint = resumed
+            print(f"resuming {folders.root} from {checkpoint.name} ({model.num_timesteps} of {cfg.timesteps} steps)")
+            return model, env, checkpoint
+        print(f"{folders.root} has no checkpoint yet: starting the run over")
+    env = make_training_env(run, seed=cfg.seed)
+    try:
+        model = build_model(run, env, folders.tb)
+    except BaseException:
+        env.close()
+        raise
+    if cfg.init_policy:  # the start, not the cloning (a resumed run has its own checkpoints)
+        print(f"starting from the policy of {cfg.init_policy} (no cloning)")
+    return model, env, None
+
+
+def _run_callbacks(
+    cfg: TrainConfig, callbacks: list, checkpoints: BaseCallback, folders: _RunFolders,
+    metadata: dict, progress: bool,
+) -> list:
+    """The config's callbacks with what every run has: navigation metrics, the evaluations
+    during training (``eval_freq``), checkpoints, HParams and, with ``progress``, a bar."""
     from sb3_davnav.evaluation.callbacks import (
         HParamsCallback,
         NavigationEvalCallback,
         NavigationMetricsCallback,
         NavigationProgressCallback,
-        UpdateCheckpointCallback,
     )
-
-    started = time.perf_counter()
-    log_dir = check_writable(log_dir, "log_dir", folder=True)  # before the setup, not after it
-    cfg.check_env()
-    tb_dir, ckpt_dir, best_dir = log_dir / "tb", log_dir / "checkpoints", log_dir / "best"
-    metadata = cfg.metadata()
-    resolved = cfg.resolve(trust_model_file)  # once: the allow-list, before anything is made
-    callbacks: list = []
-    for cls, kwargs in resolved.callbacks:
-        try:
-            callbacks.append(cls(**kwargs))
-        except (TypeError, ValueError) as error:
-            raise InputError(f"{cfg.source}: callback {class_name(cls)} cannot be made ({first_line(error)})") from None
-
-    resumed = None
-    if resume:
-        removed = remove_partial_files(log_dir, ckpt_dir, best_dir)
-        if removed:
-            print(f"resume: removed {len(removed)} partial file(s) of writes a kill interrupted: "
-                  f"{', '.join(p.name for p in removed)}", file=sys.stderr)
-        resumed = _resume(resolved, log_dir, tb_dir)
-        if resumed is None:
-            print(f"{log_dir} has no checkpoint yet: starting the run over")
-    if resumed is not None:
-        model, env, checkpoint = resumed
-        print(f"resuming {log_dir} from {checkpoint.name} ({model.num_timesteps} of {cfg.timesteps} steps)")
-    else:
-        checkpoint = None
-        env = make_training_env(resolved, seed=cfg.seed)
-        try:
-            model = build_model(resolved, env, tb_dir)
-            if cfg.init_policy:  # the start, not the cloning (a resumed run has its own checkpoints)
-                print(f"starting from the policy of {cfg.init_policy} (no cloning)")
-        except BaseException:
-            env.close()
-            raise
-    # Everything is checked (the env, the policy, the device): only now is the folder written.
-    log_dir.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(log_dir / "run.json", json.dumps(cfg.to_json(), indent=1, default=str))
-    if checkpoint is None and cfg.cloning and not cfg.init_policy:
-        _clone(resolved, model, env, log_dir, metadata, progress)
 
     metrics = next((c for c in callbacks if isinstance(c, NavigationMetricsCallback)), None)
     if metrics is None:
         metrics = NavigationMetricsCallback()
-        callbacks.append(metrics)
+        callbacks = [*callbacks, metrics]
     evaluator = next((c for c in callbacks if isinstance(c, NavigationEvalCallback)), None)
     if evaluator is None and cfg.eval_freq > 0:
         evaluator = NavigationEvalCallback(cfg.eval_freq, cfg.eval_episodes, verbose=1)
-        callbacks.append(evaluator)
+        callbacks = [*callbacks, evaluator]
     if evaluator is not None:
-        evaluator.best_model_save_path = evaluator.best_model_save_path or str(best_dir)
+        evaluator.best_model_save_path = evaluator.best_model_save_path or str(folders.best)
         evaluator.env_config = evaluator.env_config or cfg.env
         evaluator.metadata = evaluator.metadata or metadata
-    checkpoints = UpdateCheckpointCallback(cfg.save_freq, ckpt_dir, metadata)
-    callbacks.append(checkpoints)
-    callbacks.append(HParamsCallback(run_hparams(cfg)))
-    if progress:
-        callbacks.append(NavigationProgressCallback(metrics, cfg.primary))
+    callbacks = [*callbacks, checkpoints, HParamsCallback(run_hparams(cfg))]
+    return [*callbacks, NavigationProgressCallback(metrics, cfg.primary)] if progress else callbacks
 
-    remaining = cfg.timesteps - model.num_timesteps
+
+def _learn(
+    model: RecurrentPPO, env: VecEnv, callbacks: list, checkpoints: UpdateCheckpointCallback, new: bool,
+    timesteps: int, folders: _RunFolders,
+) -> None:
+    """PPO up to ``timesteps`` in all; an interrupt saves a checkpoint first; the envs are
+    closed either way."""
+    remaining = timesteps - model.num_timesteps
     try:
         if remaining > 0:
             # A run resumed from its step-0 checkpoint (behaviour cloning done, no PPO update
             # yet) starts its PPO logs afresh.
-            fresh = checkpoint is None or model.num_timesteps == 0
+            fresh = new or model.num_timesteps == 0
             if not fresh:
-                model.set_logger(_continued_logger(tb_dir, "DAVNavPPO", model.num_timesteps))
+                model.set_logger(_continued_logger(folders.tb, "DAVNavPPO", model.num_timesteps))
             model.learn(remaining, callback=callbacks, reset_num_timesteps=fresh, tb_log_name="DAVNavPPO")
     except KeyboardInterrupt:
         saved = checkpoints.save_now()
-        hint = f"continue with: sb3-davnav train --resume --log-dir {log_dir}"
+        hint = f"continue with: sb3-davnav train --resume --log-dir {folders.root}"
         print(f"\ninterrupted: saved {saved}; {hint}", file=sys.stderr)
         raise
     finally:
@@ -368,25 +422,28 @@ def _train(
             env.close()
         except (EOFError, BrokenPipeError, ConnectionResetError):
             pass  # Ctrl-C reached the env workers too: they are gone already
-    model_path = save_model(model, log_dir / "final.zip", {**metadata, "num_timesteps": int(model.num_timesteps)})
-    print(f"saved {model_path} after {model.num_timesteps} steps")
 
-    results, tables = [], ""
-    if cfg.final_episodes > 0:
-        # A model whose classes need unpickling is read back as trusted as its config was.
-        agents = [AgentSpec(str(model_path), cfg.env, cfg.label, device="cpu", trust_model_file=trust_model_file)]
-        if baselines:
-            agents += [AgentSpec(name, cfg.env) for name in BASELINES]
-        scenarios = ["clean", "complex"] if cfg.env.kwargs.get("complex_scenarios") else ["clean"]
-        conditions = [Condition(s, sc, "test") for sc in scenarios for s in SOUNDS]
-        results = evaluate(agents, conditions, cfg.final_episodes, workers=worker_count(cfg.workers), progress=progress)
-        paths = write_results(results, log_dir / "evaluation")
-        tables = markdown_tables(results)
-        print("\n" + tables)
-        print(f"results: {paths['markdown']}, {paths['csv']}, {paths['episodes']}")
-    tb_runs = sorted(tb_dir.glob("DAVNavPPO_*"))
-    seconds = time.perf_counter() - started
-    return TrainResult(log_dir, model_path, tb_runs[-1] if tb_runs else tb_dir, results, tables, seconds)
+
+def _final_evaluation(
+    run: ResolvedConfig, model_path: Path, log_dir: Path, baselines: bool, progress: bool
+) -> tuple[list, str]:
+    """(results, their tables) of the saved model, with the baselines, on ``final_episodes``
+    test episodes per sound split (and scenario); nothing when ``final_episodes`` is 0."""
+    cfg = run.config
+    if cfg.final_episodes <= 0:
+        return [], ""
+    # A model whose classes need unpickling is read back as trusted as its config was.
+    agents = [AgentSpec(str(model_path), cfg.env, cfg.label, device="cpu", trust_model_file=run.trust)]
+    if baselines:
+        agents += [AgentSpec(name, cfg.env) for name in BASELINES]
+    scenarios = ["clean", "complex"] if cfg.env.kwargs.get("complex_scenarios") else ["clean"]
+    conditions = [Condition(s, sc, "test") for sc in scenarios for s in SOUNDS]
+    results = evaluate(agents, conditions, cfg.final_episodes, workers=worker_count(cfg.workers), progress=progress)
+    paths = write_results(results, log_dir / "evaluation")
+    tables = markdown_tables(results)
+    print("\n" + tables)
+    print(f"results: {paths['markdown']}, {paths['csv']}, {paths['episodes']}")
+    return results, tables
 
 
 def run_hparams(cfg: TrainConfig) -> dict[str, Any]:
