@@ -164,3 +164,25 @@ def test_a_lead_that_lives_in_one_fold_cannot_be_told_apart(tmp_path):
     text = learning.write_report(plan, tmp_path / "kept", tmp_path / "results.md").read_text()
     line = next(x for x in text.splitlines() if x.startswith("- unheard SR, DAV-Nav (small) minus AV-WaN"))
     assert "+" in line.split(": ")[1][:2] and "cannot tell DAV-Nav (small) and AV-WaN (small) apart" in line
+
+
+@pytest.mark.slow
+def test_a_fold_run_trains_on_its_fold_and_its_files_record_it(tmp_path, scene_cache):
+    plan = _plan(tmp_path, "final_episodes: 1\neval_episodes: 1\nbaselines: [oracle]\nruns:\n"
+                           "  tiny: {model: davnav, task: static, folds: [2], cloning: {decisions: 30, epochs: 1}}\n")
+    kept = tmp_path / "kept"
+    learning.run_plan(plan, ["tiny"], tmp_path / "runs", progress=False, summaries=kept)
+    classes = fold_classes(SOUND_CLASSES, 2)
+    run = json.loads((tmp_path / "runs" / "tiny-fold2-seed0" / "run.json").read_text())
+    assert run["env"]["env_kwargs"]["sound_fold"] == 2 and run["sounds"] == {"fold": 2, "classes": classes}
+    assert run["environment"]["packages"]["torch"] and run["environment"]["cpu_capability"]
+    bench = json.loads((kept / "tiny-fold2" / "seed0" / "bench.json").read_text())
+    assert bench["sounds"]["fold"] == 2 and "threads" in bench["environment"]
+    rows = json.loads((kept / "tiny-fold2" / "seed0" / "evaluation" / "episodes.json").read_text())
+    assert {(r["fold"], r["unheard_classes"]) for r in rows} == {(2, "+".join(classes["unheard"]))}
+    unheard = [r["sound"] for r in rows if r["sounds"] == "unheard"]
+    assert unheard and all(n.rsplit("_", 1)[0] in classes["unheard"] for n in unheard)
+    oracle = json.loads((kept / "baselines-static-clean-fold2" / "episodes.json").read_text())
+    assert {row["fold"] for row in oracle} == {2}
+    text = learning.write_report(plan, kept, tmp_path / "results.md").read_text()
+    assert "Finished: 1 of the plan's 1 (run, fold, seed)s." in text and "| DAV-Nav (small) | 2 |" in text
