@@ -2,7 +2,8 @@
 
 Subcommands, each defined the same way (``_add_<name>`` adds its parser, ``_cmd_<name>``
 runs it): ``scenes`` (list families and splits, draw a scene), ``bench`` (speed figures,
-the learning benchmark), ``soak`` (a leak check), ``train``, ``evaluate``, ``record``,
+the learning benchmark), ``soak`` (a leak check), ``train``, ``evaluate``, ``compare`` (an
+agent against a kept benchmark run, paired), ``record``,
 ``quickstart`` (the README's main job) and ``tune`` (an Optuna sweep). Each one turns its
 flags into the library's own calls (:mod:`sb3_davnav.training.run`, :mod:`sb3_davnav.evaluation.evaluate`,
 :mod:`sb3_davnav.evaluation.videos`, :mod:`sb3_davnav.training.tune`). The flags take their help and
@@ -421,7 +422,8 @@ def _add_bench(sub: Any) -> None:
         "bench",
         help="speed figures (depth, audio, env, train; all of them by default) or the learning benchmark",
         description="Speed benchmarks, or 'learning': train the three models by the plan in "
-        "sb3_davnav/benchmarks/learning.yml (about 45 minutes a run), evaluate them and write docs/results.md.",
+        "sb3_davnav/benchmarks/learning/learning.yml (about 45 minutes a run), evaluate them and write "
+        "docs/results.md.",
     )
     p.add_argument("what", nargs="?", default="all", choices=["all", "depth", "audio", "env", "train", "learning"])
     p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run of the speed benchmarks)")
@@ -521,6 +523,27 @@ def _add_evaluate(sub: Any) -> None:
     p.set_defaults(func=_cmd_evaluate)
 
 
+def _add_compare(sub: Any) -> None:
+    from sb3_davnav.benchmarks.compare import add_arguments
+
+    p = sub.add_parser(
+        "compare",
+        help="an evaluated agent against a kept run of the learning benchmark, paired on the same episodes",
+        description="The agent (a run folder, an episodes.json, or a model zip evaluated on the kept run's "
+        "episodes) minus the kept run (--against), per condition both played: SR and SPL/DSPL with the "
+        "report's paired 95 % intervals.",
+    )
+    add_arguments(p)
+    p.set_defaults(func=_cmd_compare)
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from sb3_davnav.benchmarks import compare
+
+    compare.main(args)
+    return 0
+
+
 def _add_record(sub: Any) -> None:
     p = sub.add_parser("record", help="write an mp4 (or GIF) of episodes from the top-down view")
     p.add_argument("agent", metavar="AGENT", help="MODEL.zip, a run folder (as for evaluate), random or oracle")
@@ -588,7 +611,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Audio-visual navigation toward static and moving sound sources (SB3).",
     )
     sub = parser.add_subparsers(dest="command", required=True)
-    for add in (_add_scenes, _add_bench, _add_soak, _add_train, _add_evaluate, _add_record, _add_quickstart, _add_tune):
+    for add in (_add_scenes, _add_bench, _add_soak, _add_train, _add_evaluate, _add_compare, _add_record,
+                _add_quickstart, _add_tune):
         add(sub)
     return parser
 

@@ -112,7 +112,7 @@ def test_seeds_picks_which_seeds_of_each_run_this_process_does(tmp_path, monkeyp
     plan = _plan(tmp_path, "seeds: [0, 1, 2]\nbaselines: []\n"
                  "runs:\n  a: {model: davnav}\n  b: {model: avwan, seeds: [0]}\n")
     done = []
-    monkeypatch.setattr(runner, "_run_one", lambda plan, run, seed, *rest: done.append((run.name, seed)))
+    monkeypatch.setattr(runner, "_run_one", lambda plan, run, seed, *rest, **kw: done.append((run.name, seed)))
     learning.run_plan(plan, None, tmp_path / "runs", progress=False, summaries=None, seeds=[1, 2])
     assert done == [("a", 1), ("a", 2)]
     learning.run_plan(plan, ["b"], tmp_path / "runs", progress=False, summaries=None)
@@ -249,6 +249,27 @@ def test_what_the_benchmark_says_follows_the_intervals(tmp_path):
     _fixture_summaries(tmp_path / "swapped", plan, successes=swapped)
     text = learning.write_report(plan, tmp_path / "swapped", tmp_path / "swapped.md").read_text()
     assert "AV-WaN beats DAV-Nav (SR 90.0 [" in text and "AV-Nav beats DAV-Nav" in text and "No: " in text
+
+
+def test_the_summaries_of_several_machines_merge_by_copying_them_into_one_folder(tmp_path):
+    import shutil
+
+    plan = _plan(tmp_path, _PLAN)
+    _fixture_summaries(tmp_path / "one", plan)
+    whole = learning.write_report(plan, tmp_path / "one", tmp_path / "a" / "results.md").read_text()
+    # Two machines, each with its own --summaries: one kept the DAV-Nav runs, the other the rest.
+    for machine, keep in (("node1", lambda name: name.startswith("davnav")),
+                          ("node2", lambda name: not name.startswith("davnav"))):
+        for folder in (tmp_path / "one").iterdir():
+            if keep(folder.name):
+                shutil.copytree(folder, tmp_path / machine / folder.name)
+    alone = learning.write_report(plan, tmp_path / "node1", tmp_path / "alone.md").read_text()
+    assert "Not run yet: avwan-dynamic (seed 0)" in alone
+    for machine in ("node1", "node2"):  # rsync -a node:kept/ merged/
+        shutil.copytree(tmp_path / machine, tmp_path / "merged", dirs_exist_ok=True)
+    merged = learning.write_report(plan, tmp_path / "merged", tmp_path / "b" / "results.md").read_text()
+    assert "Not run yet" not in merged
+    assert merged.replace(str(tmp_path / "merged"), "KEPT") == whole.replace(str(tmp_path / "one"), "KEPT")
 
 
 def test_a_kept_summary_holds_the_per_episode_results_and_no_model(tmp_path):

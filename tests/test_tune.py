@@ -70,6 +70,21 @@ def test_a_start_policy_and_a_cloning_exclude_each_other():
         TuneConfig(clone_decisions=-1)
 
 
+def test_a_trial_whose_updates_are_all_value_warmup_is_refused_or_pruned_naming_both(tmp_path):
+    from sb3_davnav.training import tune
+
+    # The cpu recipe warms the value head up for 30 updates: 4 envs x 32 steps x 30 = 3,840 steps.
+    short = TuneConfig(timesteps=3840, init_policy="runs/x/cloned.zip", storage=f"sqlite:///{tmp_path / 's.db'}")
+    with pytest.raises(InputError, match=r"30 PPO update\(s\), no more than the recipe's value_warmup=30") as refused:
+        tune._study_start(short, tmp_path)
+    assert "give --timesteps more than 3,840" in str(refused.value)
+    enough = TuneConfig(timesteps=3841, init_policy="runs/x/cloned.zip")
+    assert tune._warmup_problem(enough, 30, 32, 4) is None
+    # A longer rollout drawn for a trial makes fewer updates: that trial is pruned, and says why.
+    assert "8 PPO update(s), no more than the recipe's value_warmup=30" in tune._warmup_problem(enough, 30, 128, 4)
+    assert tune.ppo_updates(3841, 32, 4) == 31
+
+
 @pytest.mark.slow
 def test_two_processes_share_one_sqlite_study_and_one_cloned_start(tmp_path):
     storage = f"sqlite:///{tmp_path / 'study.db'}"

@@ -3,6 +3,7 @@ this module by default) into its runs, and the training config of each (run, see
 
 from __future__ import annotations
 
+import dataclasses
 import shlex
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -28,7 +29,7 @@ DEFAULT_PLAN = Path(__file__).with_name("learning.yml")
 DEFAULT_SUMMARIES = "docs/results/runs"
 _RUN_KEYS = ("model", "task", "complex", "audio_ablation", "timesteps", "cloning", "eval_episodes", "seeds",
              "scenes", "policy_kwargs", "label", "hyperparams", "start_from", "env_kwargs", "against", "fold",
-             "folds", "exploratory")
+             "folds", "exploratory", "policy")
 _PLAN_KEYS = ("scenes", "profile", "recipe", "seeds", "final_episodes", "eval_episodes", "baselines", "runs",
               "split")
 
@@ -48,7 +49,9 @@ class RunPlan:
     eval_episodes: int | None = None  # validation episodes of the learning curve; None: the plan's
     scenes: str = "replica_like"
     policy_kwargs: dict = field(default_factory=dict)  # over the recipe's (features_extractor_kwargs merged)
-    label: str = ""  # the row's name in the tables; "": the model's label
+    label: str = ""  # the row's name in the tables; "": the model's label (own classes: the class's name)
+    # A policy class by dotted path (one's own: bench learning --trust-model-file); "": the model's.
+    policy: str = ""
     hyperparams: dict = field(default_factory=dict)  # DAVNavPPO arguments over the recipe's
     # A run of the plan whose cloned policy (its cloned.zip, same seed) this run starts from,
     # instead of cloning again: PPO fine-tuning of that very policy, beside it in the tables.
@@ -197,6 +200,7 @@ def _run_of(path: Path, name: str, spec: object, data: dict, seeds: tuple[int, .
                                 SCENE_FAMILIES)),
         policy_kwargs=dict(spec.get("policy_kwargs") or {}),
         label=str(spec.get("label") or ""),
+        policy=str(spec.get("policy") or ""),
         hyperparams=dict(spec.get("hyperparams") or {}),
         start_from=None if spec.get("start_from") is None else str(spec["start_from"]),
         env_kwargs=_training_env_kwargs(path, name, spec.get("env_kwargs")),
@@ -263,28 +267,27 @@ def run_config(plan: LearningPlan, run: RunPlan, seed: int) -> TrainConfig:
         final_episodes=plan.final_episodes if plan.split == "test" else 0,
         sound_fold=run.fold,
     )
-    if run.cloning:
-        cfg.cloning.update(run.cloning)
-    if run.hyperparams:
-        cfg.hyperparams.update(run.hyperparams)
-    if run.env_kwargs:
-        cfg.env = EnvConfig(cfg.env.env_id, {**cfg.env.kwargs, **run.env_kwargs}, cfg.env.max_episode_steps)
-    if run.policy_kwargs:
-        extra = dict(run.policy_kwargs)
-        extractor = {**(cfg.policy_kwargs.get("features_extractor_kwargs") or {}),
-                     **(extra.pop("features_extractor_kwargs", None) or {})}
-        cfg.policy_kwargs.update(extra)
-        if extractor:
-            cfg.policy_kwargs["features_extractor_kwargs"] = extractor
+    # The plan's changes make a new config, checked as it is made.
+    env = EnvConfig(cfg.env.env_id, {**cfg.env.kwargs, **run.env_kwargs}, cfg.env.max_episode_steps)
+    policy_kwargs = dict(cfg.policy_kwargs)
+    extra = dict(run.policy_kwargs)
+    own = str(extra.get("features_extractor_class") or run.policy)  # a class of the user's own
+    # The recipe's extractor options are its extractors'; a run's own extractor gets only its own.
+    recipe_extractor = {} if extra.get("features_extractor_class") else policy_kwargs.get("features_extractor_kwargs")
+    extractor = {**(recipe_extractor or {}), **(extra.pop("features_extractor_kwargs", None) or {})}
+    policy_kwargs.pop("features_extractor_kwargs", None)
+    policy_kwargs.update(extra)
+    label = run.label or (own.rpartition(".")[2] if own else cfg.label)
     if run.audio_ablation:
-        extractor = dict(cfg.policy_kwargs.get("features_extractor_kwargs") or {})
-        cfg.policy_kwargs["features_extractor_kwargs"] = {**extractor, "audio_ablation": True}
-        cfg.label = cfg.label.replace(")", ", no audio)", 1)
-    if run.label:
-        cfg.label = run.label
-    cfg.source = f"learning plan {plan.source}, run {run.name}"
-    cfg.check()
-    return cfg
+        extractor["audio_ablation"] = True
+        label = run.label or label.replace(")", ", no audio)", 1)
+    if extractor:
+        policy_kwargs["features_extractor_kwargs"] = extractor
+    return dataclasses.replace(
+        cfg, env=env, policy_kwargs=policy_kwargs, label=label, policy=run.policy or cfg.policy,
+        cloning={**cfg.cloning, **run.cloning}, hyperparams={**cfg.hyperparams, **run.hyperparams},
+        source=f"learning plan {plan.source}, run {run.name}",
+    )
 
 
 def run_folder(log_root: Path, run: RunPlan, seed: int) -> Path:
