@@ -40,7 +40,13 @@ from sb3_davnav.evaluation.videos import (
     default_output,
     record_episodes,
 )
-from sb3_davnav.formats.model_files import check_model_fits_env, load_model, read_env_config, resolve_model_path
+from sb3_davnav.formats.model_files import (
+    check_model_fits_env,
+    load_model,
+    load_obs_normalizer,
+    read_env_config,
+    resolve_model_path,
+)
 from sb3_davnav.training.config import QuickstartConfig, TrainChoice, TrainConfig, train_config, train_config_from_zoo
 from sb3_davnav.training.recipes import RECIPES
 from sb3_davnav.training.recipes import recipe as get_recipe
@@ -307,6 +313,7 @@ def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSp
             continue
         trust = bool(getattr(args, "trust_model_file", False))
         model = load_model(name, device=device, trust=trust)
+        load_obs_normalizer(name)  # its VecNormalize statistics too: refused now, not in the evaluation's workers
         env_cfg, meta = read_env_config(name, model, trust=trust)
         if args.task:
             env_cfg = env_cfg.with_task(args.task)
@@ -350,6 +357,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     set_threads(args.threads, 1)
     scene_split = args.scene_split or Condition.scene_split
     conditions = [Condition(s, sc, scene_split) for sc in args.scenarios for s in args.splits]
+    if args.max_episode_steps is not None:
+        check_int("--max-episode-steps", args.max_episode_steps, 1)
     args.agents = _resolve_agents(args.agents, args)
     first_model = next((name for name in args.agents if name not in BASELINES), None)
     if args.output:
@@ -358,7 +367,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         output = Path(first_model).parent / "evaluation" if first_model else Path("evaluation")
     check_writable(output, "--output", folder=True)  # before the evaluation, not after it
     agents = _agent_specs(args.agents, args)
-    results = evaluate(agents, conditions, args.episodes, workers=worker_count(args.workers or 0))
+    results = evaluate(agents, conditions, args.episodes, workers=worker_count(args.workers or 0),
+                       max_episode_steps=args.max_episode_steps)
     try:
         paths = write_results(results, output)
     except OSError as error:
@@ -519,6 +529,9 @@ def _add_evaluate(sub: Any) -> None:
     p.add_argument("--episodes", type=int,
                    help="the first N episodes of each fixed set (default all: val 500, test 1000)")
     p.add_argument("--workers", type=int, help="parallel processes (default: one per core)")
+    p.add_argument("--max-episode-steps", type=int, metavar="N",
+                   help="truncate every episode at N decisions (default: none, the task's 500 primitive steps, "
+                   "whatever the model trained with); the tables say so")
     p.add_argument("--output", "-o", help="folder of results.md/csv and episodes.json (default: MODEL_DIR/evaluation)")
     p.set_defaults(func=_cmd_evaluate)
 

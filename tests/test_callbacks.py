@@ -158,7 +158,8 @@ def test_eval_callback_logs_splits_keeps_best_and_matches_a_direct_evaluation(tm
     for sounds in ("heard", "unheard"):
         for key in ("spl", "dspl", "success", "sna", "dsna", "episode_length"):
             assert f"eval/{sounds}/{key}" in tags["scalars"]
-    assert "eval/dspl" in tags["scalars"]  # the dynamic task's primary metric
+    assert "eval/mean/dspl" in tags["scalars"]  # the dynamic task's primary metric, the mean over splits
+    assert "eval/dspl" not in tags["scalars"]  # no unprefixed tag beside eval/heard/dspl
     assert tags["images"] == ["eval/heard/topdown"]
     assert (best / "best_model.zip").is_file()
     score = json.loads((best / "best_model.json").read_text())

@@ -160,3 +160,23 @@ def test_parallel_evaluation_on_own_sounds_from_a_folder(wav_folder):
         bank = SoundBank.from_path(wav_folder)
         assert {r["sound"] for r in results[0].records} <= set(bank.names("heard"))
         assert {r["sound"] for r in results[1].records} <= set(bank.names("val"))
+
+
+def test_the_test_task_is_the_thesis_s_whatever_truncation_the_model_trained_with(tmp_path, capsys):
+    from sb3_davnav.cli import main
+    from sb3_davnav.envs.kinds import Condition, env_config_for
+    from sb3_davnav.evaluation.evaluate import AgentSpec, evaluate, markdown_tables
+
+    trained = env_config_for("davnav", map_size=32, max_episode_steps=2)  # a training shortcut, stored in a model
+    conditions = [Condition("heard", "clean", "test")]
+    (full,) = evaluate([AgentSpec("oracle", trained)], conditions, 2, workers=1, progress=False)
+    assert full.env.max_episode_steps is None and full.summary["success"] == 1.0
+    assert "truncated" not in markdown_tables([full])
+    (cut,) = evaluate([AgentSpec("oracle", trained)], conditions, 2, workers=1, progress=False, max_episode_steps=2)
+    assert cut.summary["decisions"] <= 2 and cut.summary["success"] < 1.0
+    assert "episodes truncated at 2 decisions" in markdown_tables([cut]).splitlines()[0]
+    # Both in one call: two tables, each saying what it measured.
+    assert markdown_tables([full, cut]).count("**Dynamic AudioGoal") == 2
+    assert main(["evaluate", "oracle", "--like", "davnav", "--episodes", "1", "--workers", "1", "--max-episode-steps",
+                 "2", "-o", str(tmp_path / "e")]) == 0
+    assert "episodes truncated at 2 decisions" in capsys.readouterr().out

@@ -6,6 +6,7 @@ sb3_davnav``, logging the nav/ scalars; ``rl_zoo3.enjoy`` plays the result and
 from __future__ import annotations
 
 import glob
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -319,7 +320,19 @@ def test_the_quick_try_params_line_shrinks_the_cloning(tmp_path, monkeypatch):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     (run,) = glob.glob(str(tmp_path / "tb" / env_id / "RecurrentPPO_*"))
+    # The cloning counts epochs, PPO steps: each in event files of its own.
+    cloning = EventAccumulator(os.path.join(run, "cloning"))
+    cloning.Reload()
+    assert [e.value for e in cloning.Scalars("cloning/decisions")] == [20]
     acc = EventAccumulator(run)
     acc.Reload()
-    assert [e.value for e in acc.Scalars("cloning/decisions")] == [20]
+    assert not [tag for tag in acc.Tags()["scalars"] if tag.startswith("cloning/")]
     assert acc.PluginTagToContent("hparams")  # HParamsCallback wrote the HParams tab
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    metrics = set()
+    for content in acc.PluginTagToContent("hparams").values():
+        data = plugin_data_pb2.HParamsPluginData.FromString(content)
+        metrics |= {info.name.tag for info in data.experiment.metric_infos}
+    logged = set(acc.Tags()["scalars"])
+    assert metrics and metrics <= logged, metrics - logged  # HParams name only figures the run logs

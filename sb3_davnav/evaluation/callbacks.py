@@ -17,7 +17,11 @@
 
 Every tag has one step unit: PPO's environment steps for ``nav/``, ``eval/``, ``train/``,
 ``rollout/``; cloning epochs for ``cloning/`` (the cloning's validation episodes are
-``cloning/heard/success``..., never ``eval/``).
+``cloning/heard/success``..., never ``eval/``), written to event files of their own (a
+``cloning`` folder beside PPO's: ``tb/cloning`` of ``sb3-davnav train``, ``<PPO's
+TensorBoard folder>/cloning`` under rl-zoo's
+:class:`~sb3_davnav.training.dagger.CloneOracleCallback`), so that no event file holds two
+step units. HParams name only the metrics the run's callbacks log (:func:`ppo_hparam_metrics`).
 
 The first two need no arguments, so rl-zoo's ``callback:`` key can name them::
 
@@ -44,6 +48,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import HParam, Image
 
 from sb3_davnav.common.files import write_text_atomic
+from sb3_davnav.common.validation import check_int, check_subset
 from sb3_davnav.datasets.episodes import MIN_START_HOPS
 from sb3_davnav.envs.kinds import SOUNDS, Condition, EnvConfig, primary_metric
 from sb3_davnav.evaluation.evaluate import ModelAgent, evaluate_in_process, fixed_episodes, summarize
@@ -62,6 +67,8 @@ __all__ = [
     "HParamsCallback",
     "log_hparams",
     "model_hparams",
+    "ppo_hparam_metrics",
+    "describe_ppo_phases",
     "checkpoints",
     "latest_checkpoint",
 ]
@@ -73,10 +80,49 @@ _PPO_HPARAMS = (
     "learning_rate", "n_steps", "batch_size", "n_epochs", "gamma", "gae_lambda", "clip_range", "clip_range_vf",
     "normalize_advantage", "ent_coef", "vf_coef", "max_grad_norm", "target_kl", "seed",
 )
-# What the HParams tab compares runs by: PPO's logged figures, and the cloning's.
+# What the HParams tab compares runs by: PPO's logged figures (those the run's callbacks log:
+# ppo_hparam_metrics), and the cloning's.
 PPO_HPARAM_METRICS = ("eval/heard/success", "eval/unheard/success", "eval/heard/dspl", "eval/unheard/dspl",
                       "eval/heard/spl", "eval/unheard/spl", "nav/success")
 CLONING_HPARAM_METRICS = ("cloning/heard/success", "cloning/unheard/success", "cloning/agreement")
+
+
+def ppo_hparam_metrics(callbacks: Sequence[Any]) -> tuple[str, ...]:
+    """The tags of PPO's figures that ``callbacks`` (a run's, CallbackLists opened) log, for
+    the HParams tab: ``nav/success`` and the primary metric with a
+    :class:`NavigationMetricsCallback`, ``eval/<sounds>/success`` and the primary metric
+    per sound split with a :class:`NavigationEvalCallback`; nothing for a metric no callback
+    logs."""
+    found: list[str] = []
+    pending = list(callbacks)
+    while pending:
+        callback = pending.pop(0)
+        pending.extend(getattr(callback, "callbacks", []))  # a CallbackList
+        if isinstance(callback, NavigationEvalCallback):
+            primary = getattr(callback, "primary", "spl")  # set when the callback is initialised
+            found += [f"eval/{sounds}/{key}" for sounds in callback.sounds for key in ("success", primary)]
+        elif isinstance(callback, NavigationMetricsCallback):
+            found += ["nav/success", *(f"nav/{key}" for key in ("spl", "dspl"))]
+    return tuple(dict.fromkeys(found))
+
+
+def describe_ppo_phases(model: Any) -> str | None:
+    """The console line of the recipe's PPO phases that a plain run would not show: the
+    value warm-up (updates in which only the value head learns) and the cloning term toward
+    the oracle's actions (its weight at the start and end); None when the model has neither."""
+    parts = []
+    warmup = int(getattr(model, "value_warmup", 0) or 0)
+    if warmup:
+        lr = getattr(model, "value_warmup_lr", None)
+        parts.append(f"the value head learns alone for the first {warmup} updates"
+                     + (f" at learning rate {lr:g}" if lr else ""))
+    coef = getattr(model, "cloning_coef", 0.0)
+    if callable(coef):
+        parts.append(f"a cloning term toward the oracle's actions, weight {coef(1.0):g} at the start, "
+                     f"{coef(0.0):g} at the end")
+    elif coef and float(coef) > 0:
+        parts.append(f"a cloning term toward the oracle's actions, weight {float(coef):g}")
+    return "PPO: " + "; ".join(parts) if parts else None
 
 
 def _hparam_value(value: Any) -> bool | int | float | str:
@@ -123,14 +169,18 @@ class HParamsCallback(BaseCallback):
     :func:`model_hparams` of the model, then ``hparams`` (recipe, task, decisions...) over
     them. Works in an rl-zoo file's ``callback:`` list too."""
 
-    def __init__(self, hparams: dict[str, Any] | None = None, metrics: Sequence[str] = PPO_HPARAM_METRICS,
+    def __init__(self, hparams: dict[str, Any] | None = None, metrics: Sequence[str] | None = None,
                  verbose: int = 0) -> None:
         super().__init__(verbose)
         self.hparams = dict(hparams or {})
-        self.metrics = tuple(metrics)
+        self.metrics = None if metrics is None else tuple(metrics)
 
     def _on_training_start(self) -> None:
-        log_hparams(self.logger, {**model_hparams(self.model), **self.hparams}, self.metrics)
+        # By default, the figures the run's callbacks log (learn()'s CallbackList), no others.
+        metrics = self.metrics
+        if metrics is None:
+            metrics = ppo_hparam_metrics([self.locals.get("callback")] if self.locals.get("callback") else [])
+        log_hparams(self.logger, {**model_hparams(self.model), **self.hparams}, metrics)
         self.logger.dump(self.num_timesteps)
 
     def _on_step(self) -> bool:
@@ -156,6 +206,12 @@ class NavigationMetricsCallback(BaseCallback):
         self.window = int(window)
         self.buffers: dict[str, deque] = {}
         self.episodes = 0
+
+    def _on_training_start(self) -> None:
+        # The recipe's phases, said once (rl-zoo's console too): a warm-up and a decaying term change the curves.
+        phases = describe_ppo_phases(self.model)
+        if phases is not None and self.model.num_timesteps == 0:
+            print(phases, flush=True)
 
     def _init_callback(self) -> None:
         n = self.training_env.num_envs
@@ -197,8 +253,8 @@ class NavigationEvalCallback(BaseCallback):
     """Every ``eval_freq`` environment steps, plays ``n_eval_episodes`` deterministic
     episodes per sound split (``heard``: the training sounds; ``unheard``: sounds never
     trained on) in unseen scenes, and logs ``eval/<split>/<metric>`` for success, spl, sna,
-    dspl, dsna, episode_length and reward, plus ``eval/<primary>`` (the mean over splits of
-    ``dspl`` on the dynamic task, ``spl`` on the static one).
+    dspl, dsna, episode_length and reward, plus ``eval/mean/<primary>`` (the mean over splits
+    of ``dspl`` on the dynamic task, ``spl`` on the static one: what the best model is kept by).
 
     The episodes are the first ``n_eval_episodes`` of the fixed ``scene_split`` sets, so
     every evaluation meets the same ones; the model's recurrent state is reset at each
@@ -229,15 +285,12 @@ class NavigationEvalCallback(BaseCallback):
         verbose: int = 1,
     ) -> None:
         super().__init__(verbose)
-        if int(eval_freq) < 1:
-            raise ValueError(f"eval_freq must be >= 1 step, got {eval_freq!r}")
-        if int(n_eval_episodes) < 1:
-            raise ValueError(f"n_eval_episodes must be >= 1, got {n_eval_episodes!r}")
-        if int(image_freq) < 0:
-            raise ValueError(f"image_freq must be >= 0 (0: no images), got {image_freq!r}")
-        for s in sounds:
-            if s not in SOUNDS:
-                raise ValueError(f"sounds must be a subset of {list(SOUNDS)}, got {list(sounds)!r}")
+        # rl-zoo's YAML may give 5e4: whole floats count as the integers they are
+        whole: list[Any] = [int(v) if isinstance(v, float) and float(v).is_integer() else v
+                            for v in (eval_freq, n_eval_episodes)]
+        eval_freq, n_eval_episodes = check_int("eval_freq", whole[0], 1), check_int("n_eval_episodes", whole[1], 1)
+        check_int("image_freq (0: no images)", image_freq, 0)
+        check_subset("sounds", sounds, SOUNDS)
         Condition(scene_split=scene_split)  # validates the split name
         self.eval_freq = int(eval_freq)
         self.n_eval_episodes = int(n_eval_episodes)
@@ -305,7 +358,7 @@ class NavigationEvalCallback(BaseCallback):
                 self.logger.record(f"eval/{sounds}/topdown", Image(frame, "HWC"), exclude=_ONLY_TENSORBOARD)
         self.evaluations += 1
         score = float(np.mean([r[self.primary] for r in results.values()]))
-        self.logger.record(f"eval/{self.primary}", score)
+        self.logger.record(f"eval/mean/{self.primary}", score)
         self.last_results = results
         if self.verbose >= 1:
             from tqdm.auto import tqdm

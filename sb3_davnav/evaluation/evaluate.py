@@ -30,7 +30,7 @@ import math
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from multiprocessing import get_context
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol
@@ -394,8 +394,15 @@ def evaluate(
     num_episodes: int | None = None,
     workers: int = 1,
     progress: bool = True,
+    max_episode_steps: int | None = None,
 ) -> list[EvaluationResult]:
     """Every agent on every condition's fixed episode set (its first ``num_episodes``).
+
+    The task is the thesis's whatever the agents were trained with: an episode ends on STOP
+    or after 500 primitive steps, the truncation a run may train with (its env's
+    ``max_episode_steps``, a training shortcut stored in the model) left out.
+    ``max_episode_steps`` truncates every episode at that many decisions instead, and the
+    tables say so (:func:`markdown_tables`).
 
     With ``workers`` > 1 the episodes are spread over that many processes (each loads the
     model once); results do not depend on ``workers``. Returns one result per (agent,
@@ -407,7 +414,7 @@ def evaluate(
     jobs = []  # (agent spec, env config of the condition, condition, episodes)
     for spec in agents:
         for condition in conditions:
-            config = spec.env.for_condition(condition)
+            config = replace(spec.env.for_condition(condition), max_episode_steps=max_episode_steps)
             jobs.append((spec, config, condition, fixed_episodes(config, num_episodes)))
     total = sum(len(job[3]) for job in jobs)
     records: list[list[dict]] = [[] for _ in jobs]
@@ -443,13 +450,15 @@ def markdown_tables(results: Sequence[EvaluationResult], intervals: bool = True)
     """Markdown tables in the thesis's layout: one per (task, scenes, scene split, audio),
     a row per agent, and per sound split the columns SPL, SR, SNA (static) or DSPL, SR,
     DSNA (dynamic), in percent, each with its 95 % interval (``74.0 [61.9, 84.0]``;
-    ``intervals=False``: the means alone)."""
+    ``intervals=False``: the means alone). Results of truncated episodes (an env with
+    ``max_episode_steps``) get their own table, whose title says at how many decisions."""
     groups: dict[tuple, list[EvaluationResult]] = {}
     for result in results:
-        key = (result.env.task, result.env.scenes, result.condition.scene_split, result.condition.scenario)
+        key = (result.env.task, result.env.scenes, result.condition.scene_split, result.condition.scenario,
+               result.env.max_episode_steps)
         groups.setdefault(key, []).append(result)
     blocks = []
-    for (task, scenes, scene_split, scenario), group in groups.items():
+    for (task, scenes, scene_split, scenario, truncated), group in groups.items():
         sounds = [s for s in SOUNDS if any(r.condition.sounds == s for r in group)]
         metrics = TABLE_METRICS[task]
         counts = sorted({len(r._groups()[0]) for r in group})
@@ -461,6 +470,8 @@ def markdown_tables(results: Sequence[EvaluationResult], intervals: bool = True)
         title = (
             f"**{task.capitalize()} AudioGoal, {scenario} audio** - {scenes}, {scene_split} scenes, "
             f"{'/'.join(map(str, counts))} episodes per split{over}, deterministic actions"
+            + (f", episodes truncated at {truncated} decisions (not the task's 500 primitive steps)" if truncated
+               else "")
             + (f"; [95 % interval]{how}" if intervals else "")
         )
         header = ["Model"] + [f"{s.capitalize()} {name}" for s in sounds for _key, name in metrics]

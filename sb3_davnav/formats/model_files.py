@@ -368,8 +368,11 @@ def load_model(
             check_saved_counts(path, data, custom["observation_space"])
     try:
         return algo.load(io.BytesIO(content), env=env, device=device, custom_objects=custom or None, **kwargs)
-    except pickle.UnpicklingError as error:  # torch's weights_only refused an object in a .pth entry
+    except pickle.UnpicklingError as error:  # torch's weights_only refused an object in a .pth entry, or damage
         problem = f"{error}".strip().splitlines()[0] if str(error).strip() else "UnpicklingError"
+        if "Unsupported global" not in str(error):  # no object refused: bytes that are no torch file
+            raise ModelFileError(f"{path}: a tensor entry is not a torch file ({problem[:200]}); the file is damaged"
+                                 ) from None
         raise UntrustedModelFileError(
             f"{path}: its tensors hold objects torch's weights_only loader refuses ({problem[:200]}); {TRUST_HINT}"
         ) from None
