@@ -30,7 +30,6 @@ cloned policy acts on its own observations.
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -42,6 +41,7 @@ from sb3_contrib import RecurrentPPO
 from sb3_contrib.common.recurrent.type_aliases import RNNStates
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_davnav.common.threads import learner_threads
 from sb3_davnav.common.validation import check_int, check_number
 from sb3_davnav.envs.oracle import ORACLE_KEY
 
@@ -203,10 +203,11 @@ def collect_demonstrations(
         if learner is not None:  # every env steps the learner's state, whoever acts
             proposed, state = learner.predict(obs, state=state, episode_start=starts, deterministic=False)
         actions = np.empty(venv.num_envs, dtype=np.int64)
+        first = len(labels)  # env i's observation is row first + i: one copy per key for all envs
+        for key, value in obs.items():
+            out[key][first : first + venv.num_envs] = value
         for i in range(venv.num_envs):
-            current[i].append(len(labels))
-            for key, value in obs.items():
-                out[key][len(labels)] = value[i]
+            current[i].append(first + i)
             labels.append(int(oracle_actions[i]))
             if learner is not None and learner_horizon and not handed[i] and len(current[i]) > learner_horizon:
                 handed[i], handed_over = True, handed_over + 1
@@ -215,10 +216,7 @@ def collect_demonstrations(
             elif proposed is not None:
                 actions[i] = int(proposed[i])
             else:
-                mask = obs[_MASK_KEY][i] > 0.5 if _MASK_KEY in obs else np.ones(n_actions, dtype=bool)
-                mask[stop_action] = False
-                choices = np.flatnonzero(mask)
-                actions[i] = int(rng.choice(choices)) if len(choices) else stop_action
+                actions[i] = _random_open_action(obs, i, n_actions, stop_action, rng)
         step_obs, _rewards, dones, infos = venv.step(actions)
         obs = cast(dict[str, np.ndarray], step_obs)
         starts = np.asarray(dones, dtype=bool)
@@ -240,6 +238,16 @@ def collect_demonstrations(
         failure_share=failed_decisions / len(labels),
         handed_over=handed_over,
     )
+
+
+def _random_open_action(
+    obs: dict[str, np.ndarray], i: int, n_actions: int, stop_action: int, rng: np.random.Generator
+) -> int:
+    """A uniform draw among env ``i``'s open actions other than STOP (STOP if none is open)."""
+    mask = obs[_MASK_KEY][i] > 0.5 if _MASK_KEY in obs else np.ones(n_actions, dtype=bool)
+    mask[stop_action] = False
+    choices = np.flatnonzero(mask)
+    return int(rng.choice(choices)) if len(choices) else stop_action
 
 
 def _chunks(episodes: list[np.ndarray], length: int) -> list[np.ndarray]:
@@ -478,7 +486,7 @@ class BehaviourCloning:
             self.env.close()
         callback.on_learn_start(self)
         threads = th.get_num_threads()
-        learning_threads = max(threads, os.cpu_count() or 1)
+        learning_threads = learner_threads(threads)  # every core, or the --threads asked for
 
         def on_epoch(epoch: int, stats: dict[str, float]) -> bool:
             th.set_num_threads(threads)

@@ -1,5 +1,6 @@
 """What a run records of its machine, and the threads the cloning takes."""
 
+import pytest
 import torch
 
 from sb3_davnav.common.threads import learner_threads, set_threads
@@ -24,3 +25,28 @@ def test_the_cloning_takes_the_threads_asked_for_else_every_core():
         assert learner_threads(1) >= 1 and learner_threads(64) == 64
     finally:
         torch.set_num_threads(before)
+
+
+@pytest.mark.slow
+def test_threads_asked_for_reach_the_cloning(tmp_path, monkeypatch):
+    from sb3_davnav.algorithms import cloning
+    from sb3_davnav.training.config import train_config
+    from sb3_davnav.training.run import run_training
+
+    seen = []
+    real = cloning.behaviour_clone
+
+    def spy(*args, **kwargs):
+        seen.append(torch.get_num_threads())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cloning, "behaviour_clone", spy)
+    before = torch.get_num_threads()
+    try:
+        set_threads(1)  # what `train --threads 1` does
+        cfg = train_config("davnav", "static", cloning={"decisions": 20, "epochs": 1}, timesteps=0, n_envs=1,
+                           vec_env="dummy", final_episodes=0, eval_episodes=0, eval_freq=0)
+        run_training(cfg, tmp_path / "run", progress=False, baselines=False)
+    finally:
+        torch.set_num_threads(before)
+    assert seen == [1]  # was max(threads, cores): --threads could not lower it
