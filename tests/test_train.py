@@ -89,7 +89,7 @@ def test_a_config_is_checked_once_when_made_and_an_env_built_before_it_runs(tmp_
         tiny_run(n_envs=1.5)
     cfg = tiny_run()
     with pytest.raises(dataclasses.FrozenInstanceError):  # a changed run is a new config, checked as it is made
-        cfg.vec_env = "threads"  # type: ignore[misc]
+        cfg.vec_env = "threads"
     with pytest.raises(ValueError, match="vec_env must be one of"):
         dataclasses.replace(cfg, vec_env="threads")
     cfg.env.kwargs["move_probability"] = 2.0  # a bad env kwarg, found by building one env first

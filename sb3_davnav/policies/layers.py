@@ -199,6 +199,8 @@ class PatchConvTranspose2d(nn.ConvTranspose2d):
     than PyTorch's general transposed convolution; the result is the same.
     """
 
+    bias: th.Tensor  # always built with one (ConvTranspose2d's default)
+
     def __init__(self, in_channels: int, out_channels: int, in_hw: tuple[int, int], size: int) -> None:
         stride = (math.ceil(size / in_hw[0]), math.ceil(size / in_hw[1]))
         super().__init__(in_channels, out_channels, kernel_size=stride, stride=stride)
@@ -245,6 +247,9 @@ class PhaseUpsampler(nn.Module):
     observation already has; the output is a (B, O, H, W) view of the uncropped result.
     """
 
+    _column: th.Tensor  # registered buffers
+    _column_valid: th.Tensor
+
     def __init__(self, in_channels: int, channels: int, out_channels: int, kernel: int, stride: int, width_kernel: int):
         super().__init__()
         self.transposed = nn.ConvTranspose2d(in_channels, channels, kernel_size=kernel, stride=stride)
@@ -270,6 +275,7 @@ class PhaseUpsampler(nn.Module):
         c_in, c = w.shape[:2]
         w = F.pad(w, (0, a * s - k, 0, a * s - k)).reshape(c_in, c, a, s, a, s).flip(2).flip(4)
         first = w.permute(3, 1, 5, 0, 2, 4).reshape(s * c * s, c_in, a, a)  # out channels (p, c, q)
+        assert self.transposed.bias is not None and self.conv.bias is not None  # both built with one
         first_bias = self.transposed.bias[None, :, None].expand(s, c, s).reshape(-1)
         w2 = self.conv.weight[:, :, 0, :]  # (O, C, t)
         o = w2.shape[0]

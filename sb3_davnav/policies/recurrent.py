@@ -19,7 +19,7 @@ from __future__ import annotations
 import inspect
 import os
 import warnings
-from typing import Any
+from typing import Any, cast
 
 import torch as th
 from gymnasium import spaces
@@ -41,6 +41,11 @@ ACTION_MASK_KEY = "action_mask"
 MASKED_LOGIT = -1e8
 
 RecurrentState = tuple[th.Tensor, th.Tensor]
+
+
+def _state(states: RNNStates) -> RecurrentState:
+    """The core's (hidden, cell) of sb3-contrib's state pair (actor and critic share one)."""
+    return states.pi[0], states.pi[1]
 
 
 def masked_logits(logits: th.Tensor, action_mask: th.Tensor) -> th.Tensor:
@@ -152,7 +157,10 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
         self.has_action_mask = ACTION_MASK_KEY in spaces_
         if recurrent_type == "gru":
             # The name stays `lstm_actor`: RecurrentPPO reads the state shape from it.
-            self.lstm_actor = nn.GRU(self.features_dim, hidden_size, num_layers=n_layers, **recurrent_kwargs)
+            # sb3-contrib types the slot as an LSTM; its buffer and predict only read the state's shape.
+            self.lstm_actor = nn.GRU(  # type: ignore[assignment]
+                self.features_dim, hidden_size, num_layers=n_layers, **recurrent_kwargs
+            )
         self.spectrogram_decoder: nn.Module | None = None
         if spectrogram_decoder:
             build = getattr(self.features_extractor, "build_spectrogram_decoder", None)
@@ -163,7 +171,10 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
                 )
             self.spectrogram_decoder = build()
         # The parent built its optimizer before the core and decoder were replaced/added.
-        self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+        # As SB3 builds it: every torch optimizer takes lr, which Optimizer's own signature does not say.
+        self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
+            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
 
     @staticmethod
     def _check_action_mask(observation_space: spaces.Space, action_space: spaces.Space) -> None:
@@ -195,7 +206,7 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
         return data
 
     @staticmethod
-    def _process_sequence(
+    def _process_sequence(  # type: ignore[override]  # sb3-contrib's annotation: its state is a tuple too
         features: th.Tensor,
         lstm_states: RecurrentState,
         episode_starts: th.Tensor,
@@ -251,12 +262,18 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
         values = self.value_net(self.mlp_extractor.forward_critic(critic_input))
         return distribution, values, states
 
+    def _features(self, obs: dict[str, th.Tensor]) -> th.Tensor:
+        """The extractor's features (one extractor serves actor and critic here)."""
+        features = self.extract_features(obs)
+        assert isinstance(features, th.Tensor), "GRUPolicy shares one features extractor"
+        return features
+
     def _action_mask(self, obs: dict[str, th.Tensor] | th.Tensor) -> th.Tensor | None:
         if self.has_action_mask and isinstance(obs, dict):
             return check_action_mask(obs[ACTION_MASK_KEY].float())
         return None
 
-    def forward(
+    def forward(  # type: ignore[override]  # the recurrent signature, as sb3-contrib's own override
         self,
         obs: dict[str, th.Tensor],
         lstm_states: RNNStates,
@@ -265,37 +282,35 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor, RNNStates]:
         """Rollout step: actions, values, log-probabilities and the new state (the same
         state tuple serves actor and critic)."""
-        features = self.extract_features(obs)
-        distribution, values, states = self._heads(features, lstm_states.pi, episode_starts, self._action_mask(obs))
+        features, mask = self._features(obs), self._action_mask(obs)
+        distribution, values, states = self._heads(features, _state(lstm_states), episode_starts, mask)
         actions = distribution.get_actions(deterministic=deterministic)
         log_prob = distribution.log_prob(actions)
         actions = actions.reshape((-1, *self.action_space.shape))  # type: ignore[misc]
         return actions, values, log_prob, RNNStates(states, states)
 
-    def get_distribution(
+    def get_distribution(  # type: ignore[override]  # the recurrent signature, as sb3-contrib's own
         self,
         obs: dict[str, th.Tensor],
         lstm_states: RecurrentState,
         episode_starts: th.Tensor,
     ) -> tuple[Distribution, RecurrentState]:
         """The (masked) action distribution and the new state; used by ``predict``."""
-        features = self.extract_features(obs)
-        latent, states = self._process_sequence(features, lstm_states, episode_starts, self.lstm_actor)
+        latent, states = self._process_sequence(self._features(obs), lstm_states, episode_starts, self.lstm_actor)
         latent_pi = self.mlp_extractor.forward_actor(latent)
         return self._distribution(latent_pi, self._action_mask(obs)), states
 
-    def predict_values(
+    def predict_values(  # type: ignore[override]  # the recurrent signature, as sb3-contrib's own
         self,
         obs: dict[str, th.Tensor],
         lstm_states: RecurrentState,
         episode_starts: th.Tensor,
     ) -> th.Tensor:
         """Values (B, 1) of the observations; used for bootstrapping."""
-        features = self.extract_features(obs)
-        latent, _ = self._process_sequence(features, lstm_states, episode_starts, self.lstm_actor)
+        latent, _ = self._process_sequence(self._features(obs), lstm_states, episode_starts, self.lstm_actor)
         return self.value_net(self.mlp_extractor.forward_critic(latent))
 
-    def evaluate_actions(
+    def evaluate_actions(  # type: ignore[override]  # dict observations and the padding mask
         self,
         obs: dict[str, th.Tensor],
         actions: th.Tensor,
@@ -311,7 +326,9 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
             on them alone, their features scattered back before the core.
         """
         values, distribution, _ = self.evaluate_distribution_and_features(obs, lstm_states, episode_starts, valid_rows)
-        return values, distribution.log_prob(actions), distribution.entropy()
+        entropy = distribution.entropy()
+        assert entropy is not None  # categorical and Gaussian distributions have one
+        return values, distribution.log_prob(actions), entropy
 
     def evaluate_distribution_and_features(
         self,
@@ -323,7 +340,7 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
         """Values and the (masked) action distribution for a (padded) batch of sequences,
         and the extractor's features, one row per row of ``obs``; ``valid_rows`` as in
         :meth:`evaluate_actions`."""
-        features = self.extract_features(obs)
+        features = self._features(obs)
         action_mask = self._action_mask(obs)
         core_input = features
         if valid_rows is not None:
@@ -333,14 +350,14 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
                 padded_mask = action_mask.new_zeros((valid_rows.shape[0], action_mask.shape[1]))
                 padded_mask[valid_rows] = action_mask
                 action_mask = padded_mask
-        distribution, values, _ = self._heads(core_input, lstm_states.pi, episode_starts, action_mask)
+        distribution, values, _ = self._heads(core_input, _state(lstm_states), episode_starts, action_mask)
         return values, distribution, features
 
     def reconstruct_spectrogram(self, features: th.Tensor) -> th.Tensor:
         """The auxiliary decoder's spectrogram (B, F, T, C) from extractor features (B, D)."""
         if self.spectrogram_decoder is None:
             raise ValueError("this policy was built with spectrogram_decoder=False")
-        audio = features[:, self.features_extractor.feature_slices["audio"]]
+        audio = features[:, cast(Any, self.features_extractor).feature_slices["audio"]]
         return self.spectrogram_decoder(audio)
 
 
@@ -372,7 +389,7 @@ def _warn_full_profile_on_cpu(policy: nn.Module, given: bool) -> None:
 
 def _takes_profile(extractor: type) -> bool:
     """Whether an extractor class takes ``profile`` (the project's do)."""
-    return "profile" in inspect.signature(extractor.__init__).parameters
+    return "profile" in inspect.signature(extractor).parameters
 
 
 class _NamedGRUPolicy(GRUPolicy):

@@ -160,7 +160,7 @@ def test_export_loads_in_soundspaces_format(small_export: Path) -> None:
             meta = root / "metadata" / "replica" / scene
             assert (meta / "points.txt").is_file()
             assert (root / "scene_observations" / "replica" / f"{scene}.pkl").is_file()
-            assert set(ep.info) == {"geodesic_distance", "num_action", "sound", "sb3_davnav"}
+            assert ep.info is not None and set(ep.info) == {"geodesic_distance", "num_action", "sound", "sb3_davnav"}
             wav = ep.info["sound"] + ".wav"  # SoundSpaces appends the extension
             assert not ep.info["sound"].endswith(".wav") and wav[:-4] in bank.names(sound_split)
             assert isinstance(ep.info["num_action"], int) and not isinstance(ep.info["num_action"], bool)
@@ -184,7 +184,8 @@ def _globals(path: Path) -> tuple[int, set[str]]:
     protocol, modules = 0, set()
     for op, arg, _ in pickletools.genops(path.read_bytes()):
         if op.name == "PROTO":
-            protocol = int(arg)
+            assert isinstance(arg, int)
+            protocol = arg
         assert op.name not in ("STACK_GLOBAL", "INST", "OBJ"), f"{path.name}: {op.name}"
         if op.name == "GLOBAL":
             modules.add(str(arg).split(" ")[0])
@@ -463,6 +464,7 @@ def test_round_trip_of_an_embedded_family(tmp_path: Path) -> None:
             assert info_b[key] == pytest.approx(info[key]), key
         # SNA with the file's n*: what the original scores with the same n*.
         n, n_star = info_b["num_actions"], read.optimal_actions
+        assert n_star is not None  # the file's num_action
         assert info_b["sna"] == pytest.approx(n_star / max(n_star, n))
         same_n_star = _play_oracle(before, dataclasses.replace(original, optimal_actions=n_star))[2]
         assert info_b["sna"] == pytest.approx(same_n_star["sna"])
