@@ -17,6 +17,7 @@ from sb3_davnav.benchmarks.learning.plan import (
     RunPlan,
     baseline_name,
     bench_file,
+    run_folder,
     table_key,
 )
 from sb3_davnav.benchmarks.learning.plots import plot_curves
@@ -31,7 +32,7 @@ from sb3_davnav.benchmarks.learning.summaries import (
 from sb3_davnav.benchmarks.learning.thesis import thesis_tables
 from sb3_davnav.common.files import write_text_atomic
 from sb3_davnav.envs.kinds import SOUNDS, primary_metric
-from sb3_davnav.evaluation.evaluate import CSV_COLUMNS, EvaluationResult, markdown_tables
+from sb3_davnav.evaluation.evaluate import BASELINES, CSV_COLUMNS, EvaluationResult, markdown_tables
 from sb3_davnav.world.sounds import CLASSIC_FOLD
 
 __all__ = ["write_report"]
@@ -80,13 +81,14 @@ def _seed_figures(results: Sequence[EvaluationResult], task: str) -> tuple[str, 
 def _results_csv(results: Sequence[EvaluationResult]) -> str:
     """The report's figures as CSV: per row of a table and sound split, one line per seed
     (its mean and its interval over its episodes) and one ``mean`` line (the mean over seeds
-    and the interval over seeds and episodes); metrics as fractions."""
+    and the interval over seeds and episodes); metrics as fractions. ``agent`` names the
+    run relative to the log root: ``<run>-seed<k>`` on a seed's line, ``<run>`` on the mean's."""
     columns = ["seed", *CSV_COLUMNS]
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=columns, extrasaction="ignore")
     writer.writeheader()
     for r in results:
-        parts = [(str(seed), EvaluationResult(r.label, r.agent, r.env, r.condition, recs))
+        parts = [(str(seed), EvaluationResult(r.label, f"{r.agent}-seed{seed}", r.env, r.condition, recs))
                  for seed, recs in sorted(r.seed_records.items())] if len(r.seed_records) > 1 else []
         for seed, part in [*parts, ("mean" if parts else "", r)]:
             writer.writerow({"seed": seed, **part.csv_row()})
@@ -104,6 +106,8 @@ def _read_seed(plan: LearningPlan, summaries: Path, run: RunPlan, seed: int, kep
         return []
     for result in found:
         result.label = folds.exploratory_label(run, result.label)
+        if result.agent not in BASELINES:  # the run, relative to the log root: not a path of the machine that ran it
+            result.agent = run_folder(Path(), run, seed).as_posix()
     cloning = read_json(folder / "cloning.json") or {}
     if run.start_from and not cloning:  # it starts from that run's cloned policy: its cloning
         cloning = {**(read_json(summary_dir(summaries, plan.runs[run.start_from], seed)
@@ -147,6 +151,9 @@ def _read_kept(plan: LearningPlan, summaries: Path) -> _Kept:
             if found:
                 by_seed[seed] = found
         kept.run_results[run.name] = over_seeds(by_seed)
+        if len(by_seed) > 1:  # the mean over seeds is the run's, not its first seed's
+            for result in kept.run_results[run.name]:
+                result.agent = run.name if result.agent not in BASELINES else result.agent
         if run.fold == CLASSIC_FOLD:
             kept.results += kept.run_results[run.name]
         else:
