@@ -211,6 +211,8 @@ class EnvConfig:
         from stable_baselines3.common.env_util import make_vec_env
         from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+        if subprocess:
+            preload_worker_modules()
         return make_vec_env(
             functools.partial(_make_env, self.env_id, self.max_episode_steps),
             n_envs=n_envs,
@@ -279,6 +281,27 @@ class EnvConfig:
             raise InputError("the env has no spec (it was not made by gymnasium.make): pass env_id and env_kwargs")
         kwargs = {k: v for k, v in dict(spec.kwargs).items() if k != "render_mode"}
         return cls(spec.id, kwargs, spec.max_episode_steps)
+
+
+# What every env worker imports before its first step: SB3's worker loop and Monitor (and
+# with them torch), the envs, the HRIR model (and with it scipy.signal, which imports
+# scipy.stats). Seconds of CPU per worker on a 2-core machine.
+WORKER_MODULES = (
+    "stable_baselines3.common.vec_env.subproc_vec_env",
+    "stable_baselines3.common.monitor",
+    "sb3_davnav.envs.kinds",
+    "sb3_davnav.world.hrir",
+)
+
+
+def preload_worker_modules() -> None:
+    """Let the forkserver that SubprocVecEnv's workers are forked from import
+    :data:`WORKER_MODULES` once, so that each worker starts with them instead of importing
+    them again (it takes effect when this process starts its forkserver, on the first
+    SubprocVecEnv). The workers compute what they did: only the imports move."""
+    import multiprocessing
+
+    multiprocessing.set_forkserver_preload(list(WORKER_MODULES))
 
 
 def _make_env(env_id: str, max_episode_steps: int | None, **kwargs: Any) -> gym.Env:

@@ -439,6 +439,14 @@ class GeometricMapper(_AllocentricMap):
         free[inside] = self._map[iy[inside], ix[inside], 0] == 0
         return bool(free) if free.ndim == 0 else free
 
+    def is_free_point(self, x: float, y: float) -> bool:
+        """:meth:`is_free` of the one point ``(x, y)`` metres, in plain floats: the same
+        arithmetic as :meth:`cell_of` (IEEE doubles), without its arrays."""
+        ix = math.floor((x - self.origin_xy[0]) / self.cell_size + _CELL_EPS)
+        iy = math.floor((y - self.origin_xy[1]) / self.cell_size + _CELL_EPS)
+        n = self.map_size
+        return 0 <= iy < n and 0 <= ix < n and not self._map[iy, ix, 0]
+
 
 # ====================================================================== acoustic map
 def audio_intensity(audio: np.ndarray, window: int = 150, threshold: float = 0.1) -> float:

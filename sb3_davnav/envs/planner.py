@@ -40,8 +40,9 @@ class AgentMap:
     def __init__(self, base: AudioGoalEnv) -> None:
         self.base = base
         self.mapper: GeometricMapper | None = None
-        self.version = 0  # bumped on every map update: planners cache per version
+        self.version = 0  # bumped whenever the map changes: planners cache per version
         self._scene_name: str | None = None
+        self._poses: set[tuple[int, int]] = set()  # (node, heading) pasted into the map this episode
         base.step_hooks.insert(0, self._on_step)
 
     def _origin(self, grid: float) -> float:
@@ -56,8 +57,17 @@ class AgentMap:
             side = max(scene.plan.width, scene.plan.length) - ox + _MAP_MARGIN
             self.mapper = GeometricMapper(int(math.ceil(side / MAP_CELL)) + 1, MAP_CELL, (ox, ox))
             self._scene_name = scene.name
+            self._poses.clear()
         elif env.num_steps == 0:  # a new episode in the same scene
             self.mapper.reset()
+            self._poses.clear()
+        # Cells only ever turn on, and a pose always pastes the same ego map: a pose already
+        # seen this episode (a turn back, STOP, an idle step, a collision) changes nothing,
+        # so the map, its version and what planners cached on it stay as they are.
+        pose = (env.agent_node, env.agent_heading)
+        if pose in self._poses:
+            return
+        self._poses.add(pose)
         x, y = scene.positions[env.agent_node]
         # The ego map depends on the pose only: project each (node, heading) once.
         key = (scene.name, env.agent_node, env.agent_heading)
@@ -157,28 +167,34 @@ class LatticePlanner:
         if key == self._bfs_key and self._bfs is not None:
             return self._bfs
         i0, i1, j0, j1 = self._window(ci, cj)
-        east, north = self._blocked(i0, i1, j0, j1)
+        blocked_east, blocked_north = self._blocked(i0, i1, j0, j1)
+        # Python lists: indexing them is several times cheaper than numpy scalars.
+        east, north, collisions = blocked_east.tolist(), blocked_north.tolist(), self.collisions
         dist = {(ci, cj): 0}
         parent: dict[tuple[int, int], tuple[int, int]] = {}
         queue = deque([(ci, cj)])
         while queue:
-            i, j = queue.popleft()
+            here = queue.popleft()
+            i, j = here
+            hops = dist[here] + 1
             for h, (di, dj) in enumerate(GRID_STEPS):
                 ni, nj = i + di, j + dj
                 if not (i0 <= ni <= i1 and j0 <= nj <= j1) or (ni, nj) in dist:
                     continue
-                if (i, j, h) in self.collisions:
+                if (i, j, h) in collisions:
                     continue
-                if h == 0 and east[i - i0, j - j0]:
+                if h == 0:
+                    closed = east[i - i0][j - j0]
+                elif h == 2:
+                    closed = east[ni - i0][nj - j0]
+                elif h == 1:
+                    closed = north[i - i0][j - j0]
+                else:
+                    closed = north[ni - i0][nj - j0]
+                if closed:
                     continue
-                if h == 2 and east[ni - i0, nj - j0]:
-                    continue
-                if h == 1 and north[i - i0, j - j0]:
-                    continue
-                if h == 3 and north[ni - i0, nj - j0]:
-                    continue
-                dist[(ni, nj)] = dist[(i, j)] + 1
-                parent[(ni, nj)] = (i, j)
+                dist[(ni, nj)] = hops
+                parent[(ni, nj)] = here
                 queue.append((ni, nj))
         self._bfs_key, self._bfs = key, (dist, parent, (i0, i1, j0, j1))
         return self._bfs

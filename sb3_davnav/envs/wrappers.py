@@ -167,6 +167,8 @@ class WaypointActions(gym.Wrapper):
         self._maps = geometric_mapper(env)
         self._base_env = bare_env(env)
         self._planner = LatticePlanner(self._base_env, self._maps, radius=grid // 2 + 4)
+        self._mask_key: tuple | None = None
+        self._mask = np.zeros(grid * grid, dtype=np.float32)
         self.action_space = spaces.Discrete(grid * grid)
         self.observation_space = spaces.Dict(
             {**_dict_space(env).spaces, "action_mask": spaces.Box(0.0, 1.0, (grid * grid,), np.float32)}
@@ -191,19 +193,31 @@ class WaypointActions(gym.Wrapper):
         return ci + ahead * fx + right * fy, cj + ahead * fy - right * fx
 
     def action_mask(self) -> np.ndarray:
-        """1.0 for the waypoints the agent may choose now, 0.0 for the others."""
+        """1.0 for the waypoints the agent may choose now, 0.0 for the others (computed once
+        per pose and map state: the observation and the oracle both ask for it)."""
+        base = self._base_env
         ci, cj = self._cell()
+        heading = heading_index(base.agent_heading)
+        key = (ci, cj, heading, self._maps.version, len(self._planner.collisions), base.scene.name)
+        if key != self._mask_key:
+            self._mask, self._mask_key = self._compute_mask(ci, cj, heading), key
+        return self._mask.copy()
+
+    def _compute_mask(self, ci: int, cj: int, heading: int) -> np.ndarray:
         dist, _, _ = self._planner.distances(ci, cj)
         mapper = self._maps.mapper
         assert mapper is not None
         g = self._base_env.scene.grid_size
+        fx, fy = GRID_STEPS[heading]
+        half = self.grid // 2
         mask = np.zeros(self.grid * self.grid, dtype=np.float32)
         for a in range(self.grid * self.grid):
-            cell = self.waypoint_cell(a)
+            row, col = divmod(a, self.grid)
+            ahead, right = half - row, col - half  # waypoint_cell, inlined
+            cell = (ci + ahead * fx + right * fy, cj + ahead * fy - right * fx)
             if cell not in dist:
                 continue
-            centre = np.array([(cell[0] + 0.5) * g, (cell[1] + 0.5) * g])
-            if a == self.stop_index or mapper.is_free(centre):
+            if a == self.stop_index or mapper.is_free_point((cell[0] + 0.5) * g, (cell[1] + 0.5) * g):
                 mask[a] = 1.0
         mask[self.stop_index] = 1.0
         return mask
