@@ -1,6 +1,7 @@
 """Train the small DAV-Nav on the dynamic AudioGoal task as the cpu recipe does: clone the
 shortest-path oracle, then (optionally) fine-tune with PPO; watch it with
-``tensorboard --logdir runs/example`` (cloning/ curves, then nav/ and eval/ of the PPO phase).
+``tensorboard --logdir runs/example`` (cloning/ curves, then nav/ and eval/ of the PPO phase);
+it ends with the validation table of the model beside the oracle's and random moves'.
 
     python examples/train_davnav.py                     # 20,000 decisions, no PPO: ~6 min on 2 cores
     python examples/train_davnav.py --timesteps 120000  # then 120,000 PPO steps (~14 min more)
@@ -17,14 +18,15 @@ import torch
 
 import sb3_davnav  # noqa: F401  (registers AudioGoal-v0 and DynamicAudioGoal-v0)
 from sb3_davnav.algorithms import DAVNavPPO
-from sb3_davnav.envs.kinds import EnvConfig
+from sb3_davnav.envs.kinds import Condition, EnvConfig
 from sb3_davnav.evaluation.callbacks import NavigationEvalCallback, NavigationMetricsCallback
+from sb3_davnav.evaluation.evaluate import AgentSpec, evaluate, markdown_tables
 from sb3_davnav.formats.model_files import save_model
 from sb3_davnav.formats.zoo import scheduled
 from sb3_davnav.training.dagger import clone_oracle
 from sb3_davnav.training.recipes import recipe
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # evaluate() starts worker processes: keep the guard
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--decisions", type=int, default=20_000, help="decisions recorded for cloning (default 20,000)")
     parser.add_argument("--epochs", type=int, default=12, help="cloning epochs (default 12)")
@@ -62,3 +64,8 @@ if __name__ == "__main__":
     path = save_model(model, Path(args.output) / "davnav.zip", {**env.to_json(), "label": "DAV-Nav (small)"})
     last = evaluator.last_results if evaluator is not None else summary.get("validation_curve", [{}])[-1]
     print(f"saved {path}; last evaluation: {last}")
+
+    # 3. The validation table, beside the oracle (a ceiling) and random moves: the full task, untruncated.
+    agents = [AgentSpec(str(path), env, "DAV-Nav (small)"), AgentSpec("random", env), AgentSpec("oracle", env)]
+    conditions = [Condition(sounds, "clean", "val") for sounds in ("heard", "unheard")]
+    print(markdown_tables(evaluate(agents, conditions, num_episodes=args.eval_episodes, workers=2)))

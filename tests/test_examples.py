@@ -39,22 +39,48 @@ def test_train_then_evaluate_a_saved_model(tmp_path):
 
     assert load_model(model).num_timesteps == 128  # --timesteps 96: 2 rollouts of the recipe's 4 envs x 16 steps
     assert list((tmp_path / "runs" / "example").glob("DAVNavPPO_*/events.out.tfevents.*"))
+    assert "| DAV-Nav (small) |" in out and _oracle_succeeds(out)  # the validation table, at full length
     out = _run("evaluate_model.py", tmp_path, str(model), "--episodes", "2", "--output", str(tmp_path / "ev"))
-    assert "| DAV-Nav (small) |" in out and "| Random |" in out and "| Oracle |" in out
+    assert "| DAV-Nav (small) |" in out and "| Random |" in out and _oracle_succeeds(out)
+    assert "truncated" not in out  # the model's --max-episode-steps 8 trained it; the test task is the thesis's
     episodes = json.loads((tmp_path / "ev" / "episodes.json").read_text())
     assert len(episodes) == 3 * 2 * 2  # agents x sound splits x 2 episodes
 
 
+def _oracle_succeeds(out: str) -> bool:
+    """The table's oracle row reaches every goal (heard SR and unheard SR 100 %): its episodes
+    were not cut short by a training shortcut."""
+    row = next(line for line in out.splitlines() if line.startswith("| Oracle |"))
+    cells = [cell.strip().split(" ")[0] for cell in row.strip("|").split("|")]
+    return cells[2] == "100.0" and cells[5] == "100.0"
+
+
+CLONE = ["--decisions", "100", "--epochs", "1"]
+
+
 def test_custom_policy_from_the_extractors(tmp_path):
-    out = _run("custom_policy.py", tmp_path, "--timesteps", "32", *TINY, "--episodes", "2")
-    assert "DAVNavWithAcousticMap" in out and "validation, heard sounds" in out
+    out = _run("custom_policy.py", tmp_path, *CLONE, "--timesteps", "32", *TINY, "--episodes", "2")
+    assert "DAVNavWithAcousticMap" in out and "cloned: agreement with the oracle" in out
+    assert "| custom policy |" in out and "| Random |" in out and _oracle_succeeds(out)
 
 
 def test_a_folder_of_own_wav_sounds(tmp_path):
-    out = _run("own_sounds.py", tmp_path, "--timesteps", "32", *TINY, "--episodes", "2")
-    assert "SoundBank(folder" in out and "oracle: success 1.0" in out
-    assert "| DAV-Nav (own sounds) |" in out
+    out = _run("own_sounds.py", tmp_path, *CLONE, "--timesteps", "32", *TINY, "--episodes", "2")
+    assert "SoundBank(folder" in out and "oracle: success 1.0" in out and "cloned: agreement with the oracle" in out
+    assert "| DAV-Nav (own sounds) |" in out and _oracle_succeeds(out)
     assert len(list((tmp_path / "runs" / "own_sounds" / "wav").glob("*.wav"))) == 12
+
+
+def test_an_own_extractor_in_the_benchmark_then_compared_with_davnav(tmp_path):
+    # own_agent.py: its TinyAV through bench learning --trust-model-file, then compare against the kept
+    # davnav-dynamic, on the first 2 test episodes per split.
+    out = _run("own_agent.py", tmp_path, "--decisions", "60", "--epochs", "1", "--episodes", "2")
+    assert "| TinyAV (mine) |" in out
+    assert "TinyAV (mine) (runs/own_agent/kept/tinyav-dynamic) minus DAV-Nav (small) (davnav-dynamic)" in out
+    assert "heard sounds, clean audio (2 paired episodes): SR " in out  # its 2 episodes, against 3 seeds
+    rows = json.loads((tmp_path / "runs" / "own_agent" / "compare.json").read_text())
+    assert {r["sounds"] for r in rows} == {"heard", "unheard"} and all(len(r["metrics"]["success"]["interval"]) == 2
+                                                                       for r in rows)
 
 
 @pytest.mark.parametrize("script", sorted(p.name for p in EXAMPLES.glob("*.py")))
@@ -83,3 +109,7 @@ def test_the_readme_s_python_lines_clone_then_fine_tune(tmp_path):
                           timeout=300)
     assert done.returncode == 0, done.stderr[-3000:]
     assert "timesteps 512" in done.stdout  # one rollout of the recipe's 4 envs x 128 steps
+    from sb3_davnav.formats.model_files import read_env_config
+
+    env, _metadata = read_env_config(tmp_path / "runs" / "readme" / "davnav.zip")  # what `evaluate` needs
+    assert env.env_id == "DynamicAudioGoal-v0" and env.kwargs["map_size"] == 32
