@@ -145,6 +145,65 @@ def _median_ms(fn: Callable[[object], object], items: Sequence) -> float:
     return float(np.median(times) * 1e3)
 
 
+def _triples(rng: np.random.Generator, positions: np.ndarray, count: int) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """``count`` random (source position, receiver position, heading) triples on the graph's nodes."""
+    nodes = rng.integers(len(positions), size=(count, 2))
+    heads = 90.0 * rng.integers(4, size=count)
+    return [(positions[i], positions[j], float(h)) for (i, j), h in zip(nodes, heads)]
+
+
+def _warm(model: BinauralRIRModel, hearing: BinauralHearing, plan: FloorPlan, positions: np.ndarray,
+          clip: np.ndarray) -> None:
+    """Build what a running env has built already: the door paths of every pair of rooms (once
+    per model), the FFT plans and the clip's spectrum."""
+    rooms = plan.room_of(positions[:, 0], positions[:, 1])
+    one_per_room = [positions[np.argmax(rooms == k)] for k in np.unique(rooms)]
+    for s in one_per_room:
+        for r in one_per_room:
+            model.arrivals(s, r)
+    hearing.hear(clip, positions[0], positions[-1], 0.0, "clip")
+
+
+def _time_hearing(
+    model: BinauralRIRModel, hearing: BinauralHearing, clip: np.ndarray, calls: list
+) -> tuple[float, float, float]:
+    """Per ``calls`` (fresh caches): uncached and cached spectrograms per second and the median
+    ms of the RIR alone."""
+    model.clear_cache()
+    hearing._rir_spectra.clear()
+    hearing._spectrograms.clear()
+    ms = _median_ms(lambda t: hearing.spectrogram(clip, t[0], t[1], t[2], "clip"), calls)
+    uncached = 1e3 / ms
+    ms = _median_ms(lambda t: hearing.spectrogram(clip, t[0], t[1], t[2], "clip"), calls)
+    cached = 1e3 / ms
+    model.clear_cache()
+    return uncached, cached, _median_ms(lambda t: model.rir(t[0], t[1], t[2]), calls)
+
+
+def _time_pyroomacoustics(model: BinauralRIRModel, plan: FloorPlan, rate: int, pairs: list) -> dict | None:
+    """:func:`pyroomacoustics_ms_per_rir` on ``pairs`` beside this model's ms per RIR on the same
+    pairs; None without pyroomacoustics."""
+    try:
+        result = pyroomacoustics_ms_per_rir(plan, rate, pairs, model.max_order, model.absorption)
+        model.clear_cache()
+        result["max_order"] = model.max_order
+        result["ours_ms_per_rir_same_pairs"] = _median_ms(lambda p: model.rir(p[0], p[1], 0.0), pairs)
+    except ImportError:
+        return None
+    return result
+
+
+def _plan_figures(plan: FloorPlan, positions: np.ndarray) -> dict:
+    return {
+        "plan_seed": plan.seed,
+        "plan_area_m2": plan.area,
+        "plan_rooms": len(plan.rooms),
+        "plan_walls": int(len(plan.walls)),
+        "plan_doorways": len(plan.doorways),
+        "graph_nodes": int(len(positions)),
+    }
+
+
 def run(
     family: str = "replica_like",
     num_calls: int = 300,
@@ -177,49 +236,23 @@ def run(
     model = BinauralRIRModel(plan, rate)
     setup_ms = (time.perf_counter() - start) * 1e3
     hearing = BinauralHearing(model)
-    # Door paths are per pair of rooms, built once per model: warm them, as a running env has.
-    rooms = plan.room_of(positions[:, 0], positions[:, 1])
-    one_per_room = [positions[np.argmax(rooms == k)] for k in np.unique(rooms)]
-    for s in one_per_room:
-        for r in one_per_room:
-            model.arrivals(s, r)
-    hearing.hear(clip, positions[0], positions[-1], 0.0, "clip")  # FFT plans, clip spectrum
-
-    def triples(count: int) -> list[tuple[np.ndarray, np.ndarray, float]]:
-        nodes = rng.integers(len(positions), size=(count, 2))
-        heads = 90.0 * rng.integers(4, size=count)
-        return [(positions[i], positions[j], float(h)) for (i, j), h in zip(nodes, heads)]
-
+    _warm(model, hearing, plan, positions, clip)
     uncached, cached, rir_ms = [], [], []
     for _ in range(repeats):
-        calls = triples(num_calls)
-        model.clear_cache()
-        hearing._rir_spectra.clear()
-        hearing._spectrograms.clear()
-        ms = _median_ms(lambda t: hearing.spectrogram(clip, t[0], t[1], t[2], "clip"), calls)
-        uncached.append(1e3 / ms)
-        ms = _median_ms(lambda t: hearing.spectrogram(clip, t[0], t[1], t[2], "clip"), calls)
-        cached.append(1e3 / ms)
-        model.clear_cache()
-        rir_ms.append(_median_ms(lambda t: model.rir(t[0], t[1], t[2]), calls))
+        u, c, r = _time_hearing(model, hearing, clip, _triples(rng, positions, num_calls))
+        uncached.append(u)
+        cached.append(c)
+        rir_ms.append(r)
 
-    sample = triples(min(num_calls, 100))
-    rirs = [model.rir(s, r, h) for s, r, h in sample]
+    rirs = [model.rir(s, r, h) for s, r, h in _triples(rng, positions, min(num_calls, 100))]
     ours, reference = [], []
     for _ in range(repeats):
         ours.append(_median_ms(lambda h: binaural_spectrogram(convolve_binaural(clip, h)), rirs))
         reference.append(_median_ms(lambda h: reference_spectrogram(clip, h), rirs))
-
     pra_result = None
     if compare_pyroomacoustics:
-        try:
-            pairs = [(s, r) for s, r, _ in triples(pyroomacoustics_pairs)]
-            pra_result = pyroomacoustics_ms_per_rir(plan, rate, pairs, model.max_order, model.absorption)
-            model.clear_cache()
-            pra_result["max_order"] = model.max_order
-            pra_result["ours_ms_per_rir_same_pairs"] = _median_ms(lambda p: model.rir(p[0], p[1], 0.0), pairs)
-        except ImportError:
-            pra_result = None
+        pairs = [(s, r) for s, r, _ in _triples(rng, positions, pyroomacoustics_pairs)]
+        pra_result = _time_pyroomacoustics(model, plan, rate, pairs)
 
     per_s = float(np.median(uncached))
     return {
@@ -238,12 +271,7 @@ def run(
         "repeats_cached_per_s": cached,
         "num_calls": num_calls,
         "repeats": repeats,
-        "plan_seed": plan.seed,
-        "plan_area_m2": plan.area,
-        "plan_rooms": len(plan.rooms),
-        "plan_walls": int(len(plan.walls)),
-        "plan_doorways": len(plan.doorways),
-        "graph_nodes": int(len(positions)),
+        **_plan_figures(plan, positions),
     }
 
 

@@ -72,8 +72,9 @@ from sb3_davnav.datasets.episodes import (
     shortest_path_action_count,
     split_role,
 )
-from sb3_davnav.datasets.soundspaces import MAX_DEPTH, SoundSpacesSource
+from sb3_davnav.datasets.soundspaces import SoundSpacesSource
 from sb3_davnav.datasets.soundspaces_layout import DATASETS, habitat_to_mesh, heading_for_rotation
+from sb3_davnav.datasets.soundspaces_scene import MAX_DEPTH
 from sb3_davnav.world.scene import Scene
 
 __all__ = ["export_soundspaces", "export_folder_name", "SOUNDSPACES_SPLIT_NAMES", "PICKLE_PROTOCOL", "dumps_compatible"]
@@ -201,6 +202,140 @@ def _scene_indices(
     return sorted(set(out))
 
 
+def _source_of(source_or_family: SceneSource | str) -> SceneSource:
+    if isinstance(source_or_family, str):
+        return EmbeddedSceneSource(source_or_family)
+    if isinstance(source_or_family, SceneSource):
+        return source_or_family
+    raise ValueError(
+        f"source_or_family must be a SceneSource or a family name, got {source_or_family!r}"
+    )
+
+
+def _check_export(
+    source: SceneSource, dataset_name: str, splits: Sequence[str], max_pairs: int | None, episodes_per_scene: int
+) -> None:
+    """The source's grid and rate are ``dataset_name``'s, its ``splits`` exist, the counts are integers >= 0."""
+    if dataset_name not in DATASETS:
+        raise ValueError(f"dataset_name must be one of {sorted(DATASETS)}, got {dataset_name!r}")
+    spec = DATASETS[dataset_name]
+    if abs(source.grid_size - spec.grid_size) > 1e-9 or int(source.sample_rate) != spec.sample_rate:
+        raise ValueError(
+            f"dataset_name {dataset_name!r} means a {spec.grid_size} m grid at {spec.sample_rate} Hz; "
+            f"{source.name} has {source.grid_size} m at {source.sample_rate} Hz"
+        )
+    if isinstance(splits, str):
+        raise ValueError(f"splits must be a sequence of split names, got the string {splits!r}")
+    for split in splits:
+        source.count(split)  # raises naming the allowed splits
+    if max_pairs is not None and (not is_int(max_pairs) or max_pairs < 0):
+        raise ValueError(f"max_pairs must be None or an integer >= 0, got {max_pairs!r}")
+    if not is_int(episodes_per_scene) or episodes_per_scene < 0:
+        raise ValueError(f"episodes_per_scene must be an integer >= 0, got {episodes_per_scene!r}")
+
+
+def _file_splits(splits: Sequence[str], split_names: Mapping[str, str] | None) -> dict[str, str]:
+    """The SoundSpaces split name (a folder name, one per split) each exported split is written under."""
+    names_of = dict(SOUNDSPACES_SPLIT_NAMES if split_names is None else split_names)
+    file_split = {split: str(names_of.get(split, split)) for split in splits}
+    for split, name in file_split.items():
+        if not name or "/" in name or name in (".", ".."):
+            raise ValueError(f"split_names: {name!r} (for split {split!r}) is not a folder name")
+    if len(set(file_split.values())) != len(file_split):
+        raise ValueError(f"split_names must give each exported split its own name, got {file_split}")
+    return file_split
+
+
+def _rir_pair_list(
+    scene: Scene, max_pairs: int | None, rir_pairs: Callable[[Scene], Iterable[tuple[int, int]]] | None
+) -> list[tuple[int, int]]:
+    """The (receiver, source) pairs whose RIRs to write for ``scene``: ``rir_pairs``' (checked)
+    or the first ``max_pairs`` in receiver-major order (all without a limit)."""
+    n = scene.num_nodes
+    if rir_pairs is not None:
+        pairs = sorted({(int(r), int(s)) for r, s in rir_pairs(scene)})
+        bad = next(((r, s) for r, s in pairs if not (0 <= r < n and 0 <= s < n)), None)
+        if bad is not None:
+            raise ValueError(f"rir_pairs: {bad} of {scene.name} is not a pair of nodes in [0, {n - 1}]")
+        return pairs
+    pairs = [(r, s) for r in range(n) for s in range(n)]
+    if max_pairs is not None:
+        pairs = pairs[: int(max_pairs)]
+    return pairs
+
+
+def _write_scene(scene: Scene, out: Path, dataset_name: str, pairs: list[tuple[int, int]]) -> str:
+    """Write one scene's metadata, depth and RIRs; its folder name."""
+    name = export_folder_name(scene)
+    logger.info("exporting %s as %s: %d nodes, %d RIR pairs", scene.name, name, scene.num_nodes, len(pairs))
+    _write_metadata(scene, out / "metadata" / dataset_name / name, dataset_name)
+    _write_observations(scene, out / "scene_observations" / dataset_name / f"{name}.pkl")
+    _write_rirs(scene, out / "binaural_rirs" / dataset_name / name, pairs)
+    return name
+
+
+def _given_episodes(
+    episodes: Sequence[Episode], split: str, name: str, index_of: dict[int, int]
+) -> list[Episode]:
+    """The given episodes of source split ``split`` on the exported split ``name`` and its scene indices."""
+    chosen = []
+    for k, ep in enumerate(episodes):
+        if not isinstance(ep, Episode):
+            raise ValueError(f"episodes[{split!r}][{k}] must be an Episode, got {type(ep).__name__}")
+        if ep.split != split or ep.scene_index not in index_of:
+            raise ValueError(
+                f"episodes[{split!r}][{k}] is on scene {ep.split}/{ep.scene_index}, which this export "
+                f"does not write (exported: {split} {sorted(index_of)})"
+            )
+        chosen.append(dataclasses.replace(ep, split=name, scene_index=index_of[ep.scene_index]))
+    return chosen
+
+
+def _sampled_episodes(
+    reader: SoundSpacesSource, split: str, name: str, sounds: Sequence[str] | None, seed: int, per_scene: int
+) -> list[Episode]:
+    """``per_scene`` episodes drawn on each scene of the exported split ``name`` (source split
+    ``split``), with ``sounds`` or the default bank's sounds of the split's role."""
+    if sounds is not None:
+        names_for_split = list(sounds)
+    else:
+        from sb3_davnav.world.sounds import SoundBank
+
+        bank = SoundBank.default()
+        names_for_split = bank.names(_SOUND_SPLIT.get(split_role(split) or "train", "heard"))
+    if not names_for_split:
+        raise ValueError(f"sounds must not be empty (split {split!r})")
+    rng = np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(split.encode())]))
+    chosen: list[Episode] = []
+    for index in range(reader.count(name)):
+        for _ in range(int(per_scene)):
+            chosen.append(
+                sample_episode(
+                    rng, reader.scene(name, index), index, names_for_split, dynamic=False,
+                    complex_scenarios=None, episode_id=len(chosen), split=name,
+                )
+            )
+    return chosen
+
+
+def _write_split_episodes(
+    reader: SoundSpacesSource, out: Path, dataset_name: str, name: str, chosen: list[Episode]
+) -> None:
+    """Write an exported split's episode file, each episode's n* counted as SoundSpaces counts
+    it, along one shortest path: the ``num_action`` the file carries."""
+    chosen = [
+        dataclasses.replace(
+            ep,
+            optimal_actions=shortest_path_action_count(
+                reader.scene(name, ep.scene_index), ep.start_node, ep.start_heading, ep.source_node
+            ),
+        )
+        for ep in chosen
+    ]
+    path = out / "datasets" / "audionav" / dataset_name / "v1" / name / f"{name}.json.gz"
+    save_episodes(chosen, path, reader, scene_id=lambda scene: reader.scene_id(scene))  # type: ignore[arg-type]
+
+
 def export_soundspaces(
     source_or_family: SceneSource | str,
     out_dir: str | os.PathLike,
@@ -246,37 +381,9 @@ def export_soundspaces(
         with each scene index and split of the export, and n* (``optimal_actions``) the written
         ``num_action``.
     """
-    if isinstance(source_or_family, str):
-        source: SceneSource = EmbeddedSceneSource(source_or_family)
-    elif isinstance(source_or_family, SceneSource):
-        source = source_or_family
-    else:
-        raise ValueError(
-            f"source_or_family must be a SceneSource or a family name, got {source_or_family!r}"
-        )
-    if dataset_name not in DATASETS:
-        raise ValueError(f"dataset_name must be one of {sorted(DATASETS)}, got {dataset_name!r}")
-    spec = DATASETS[dataset_name]
-    if abs(source.grid_size - spec.grid_size) > 1e-9 or int(source.sample_rate) != spec.sample_rate:
-        raise ValueError(
-            f"dataset_name {dataset_name!r} means a {spec.grid_size} m grid at {spec.sample_rate} Hz; "
-            f"{source.name} has {source.grid_size} m at {source.sample_rate} Hz"
-        )
-    if isinstance(splits, str):
-        raise ValueError(f"splits must be a sequence of split names, got the string {splits!r}")
-    for split in splits:
-        source.count(split)  # raises naming the allowed splits
-    if max_pairs is not None and (not is_int(max_pairs) or max_pairs < 0):
-        raise ValueError(f"max_pairs must be None or an integer >= 0, got {max_pairs!r}")
-    if not is_int(episodes_per_scene) or episodes_per_scene < 0:
-        raise ValueError(f"episodes_per_scene must be an integer >= 0, got {episodes_per_scene!r}")
-    names_of = dict(SOUNDSPACES_SPLIT_NAMES if split_names is None else split_names)
-    file_split = {split: str(names_of.get(split, split)) for split in splits}
-    for split, name in file_split.items():
-        if not name or "/" in name or name in (".", ".."):
-            raise ValueError(f"split_names: {name!r} (for split {split!r}) is not a folder name")
-    if len(set(file_split.values())) != len(file_split):
-        raise ValueError(f"split_names must give each exported split its own name, got {file_split}")
+    source = _source_of(source_or_family)
+    _check_export(source, dataset_name, splits, max_pairs, episodes_per_scene)
+    file_split = _file_splits(splits, split_names)
     given = dict(episodes or {})
     unknown = sorted(set(given) - set(splits))
     if unknown:
@@ -290,75 +397,18 @@ def export_soundspaces(
         index_of[split] = {}
         for index in _scene_indices(scenes, source, split):
             scene = source.scene(split, index)
-            name = export_folder_name(scene)
-            n = scene.num_nodes
-            if rir_pairs is not None:
-                pairs = sorted({(int(r), int(s)) for r, s in rir_pairs(scene)})
-                bad = next(((r, s) for r, s in pairs if not (0 <= r < n and 0 <= s < n)), None)
-                if bad is not None:
-                    raise ValueError(f"rir_pairs: {bad} of {scene.name} is not a pair of nodes in [0, {n - 1}]")
-            else:
-                pairs = [(r, s) for r in range(n) for s in range(n)]
-                if max_pairs is not None:
-                    pairs = pairs[: int(max_pairs)]
-            logger.info("exporting %s as %s: %d nodes, %d RIR pairs", scene.name, name, n, len(pairs))
-            _write_metadata(scene, out / "metadata" / dataset_name / name, dataset_name)
-            _write_observations(scene, out / "scene_observations" / dataset_name / f"{name}.pkl")
-            _write_rirs(scene, out / "binaural_rirs" / dataset_name / name, pairs)
-            index_of[split][index] = len(names)
-            names.append(name)
+            names.append(_write_scene(scene, out, dataset_name, _rir_pair_list(scene, max_pairs, rir_pairs)))
+            index_of[split][index] = len(names) - 1
         exported[file_split[split]] = names
 
     reader = SoundSpacesSource(out, dataset_name, splits=exported)
-    if episodes_per_scene == 0 and not given:
-        return reader
-    bank = None
     for split in splits:
         name = file_split[split]
         if split in given:
-            chosen = []
-            for k, ep in enumerate(given[split]):
-                if not isinstance(ep, Episode):
-                    raise ValueError(f"episodes[{split!r}][{k}] must be an Episode, got {type(ep).__name__}")
-                if ep.split != split or ep.scene_index not in index_of[split]:
-                    raise ValueError(
-                        f"episodes[{split!r}][{k}] is on scene {ep.split}/{ep.scene_index}, which this export "
-                        f"does not write (exported: {split} {sorted(index_of[split])})"
-                    )
-                chosen.append(dataclasses.replace(ep, split=name, scene_index=index_of[split][ep.scene_index]))
+            chosen = _given_episodes(given[split], split, name, index_of[split])
         elif episodes_per_scene > 0:
-            if sounds is not None:
-                names_for_split = list(sounds)
-            else:
-                if bank is None:
-                    from sb3_davnav.world.sounds import SoundBank
-
-                    bank = SoundBank.default()
-                names_for_split = bank.names(_SOUND_SPLIT.get(split_role(split) or "train", "heard"))
-            if not names_for_split:
-                raise ValueError(f"sounds must not be empty (split {split!r})")
-            rng = np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(split.encode())]))
-            chosen = []
-            for index in range(reader.count(name)):
-                for _ in range(int(episodes_per_scene)):
-                    chosen.append(
-                        sample_episode(
-                            rng, reader.scene(name, index), index, names_for_split, dynamic=False,
-                            complex_scenarios=None, episode_id=len(chosen), split=name,
-                        )
-                    )
+            chosen = _sampled_episodes(reader, split, name, sounds, seed, episodes_per_scene)
         else:
             continue
-        # n* as SoundSpaces counts it, along one shortest path: the number the file carries.
-        chosen = [
-            dataclasses.replace(
-                ep,
-                optimal_actions=shortest_path_action_count(
-                    reader.scene(name, ep.scene_index), ep.start_node, ep.start_heading, ep.source_node
-                ),
-            )
-            for ep in chosen
-        ]
-        path = out / "datasets" / "audionav" / dataset_name / "v1" / name / f"{name}.json.gz"
-        save_episodes(chosen, path, reader, scene_id=lambda scene: reader.scene_id(scene))  # type: ignore[arg-type]
+        _write_split_episodes(reader, out, dataset_name, name, chosen)
     return reader

@@ -236,12 +236,8 @@ def _lattice_axis(u: np.ndarray) -> tuple[float, np.ndarray]:
     return phase, np.round(u - 0.5 - phase).astype(np.int64)
 
 
-def build_scene_graph(folder: Path, dataset: DatasetSpec) -> _SceneGraph:
-    points_file, graph_file = folder / "points.txt", folder / "graph.pkl"
-    mesh = read_points(points_file)
-    habitat = mesh_to_habitat(mesh, dataset.name)
-    plan = np.stack([habitat[:, 0], -habitat[:, 2]], axis=1)  # = the mesh's (x, y)
-    nodes, edges, graph_points = _read_graph(graph_file, len(mesh))
+def _check_graph_points(graph_points: dict[int, Any], habitat: np.ndarray, graph_file: Path, points_file: Path) -> None:
+    """Every 'point' of graph.pkl is well formed and on its points.txt row (in the floor plane)."""
     for node, point in graph_points.items():
         try:
             p = np.asarray(point, dtype=np.float64).reshape(3)
@@ -253,9 +249,13 @@ def build_scene_graph(folder: Path, dataset: DatasetSpec) -> _SceneGraph:
                 f"{points_file} (Habitat {habitat[node].tolist()})"
             )
 
-    # Largest connected component, in points.txt order.
-    g = dataset.grid_size
-    local = -np.ones(len(mesh), dtype=np.int64)
+
+def _largest_component(
+    nodes: np.ndarray, edges: list[tuple[int, int]], num_points: int, graph_file: Path
+) -> tuple[list[tuple[int, int]], np.ndarray, np.ndarray]:
+    """The graph's edges (no self-loops), the points.txt rows of its largest connected
+    component in points.txt order, and each row's index among them (-1 outside)."""
+    local = -np.ones(num_points, dtype=np.int64)
     local[nodes] = np.arange(len(nodes))
     pairs = []
     for a, b in edges:
@@ -269,11 +269,16 @@ def build_scene_graph(folder: Path, dataset: DatasetSpec) -> _SceneGraph:
     adj = csr_matrix((np.ones(len(pairs)), (src, dst)), shape=(len(nodes), len(nodes)))
     _, labels = connected_components(adj, directed=False)
     keep = nodes[labels == np.bincount(labels).argmax()]
-    index_of = -np.ones(len(mesh), dtype=np.int64)
+    index_of = -np.ones(num_points, dtype=np.int64)
     index_of[keep] = np.arange(len(keep))
+    return pairs, keep, index_of
 
-    # Grid cells of the plan frame (see the module docstring).
-    xy = plan[keep]
+
+def _grid_cells(
+    xy: np.ndarray, g: float, keep: np.ndarray, points_file: Path
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The grid cells (see the module docstring) of the kept nodes' plan points ``xy``, the plan
+    frame's origin and the cell centres; a point off the grid or two on one cell is refused."""
     phase_x, cx = _lattice_axis(xy[:, 0] / g)
     phase_y, cy = _lattice_axis(xy[:, 1] / g)
     cells = np.stack([cx, cy], axis=1)
@@ -296,7 +301,15 @@ def build_scene_graph(folder: Path, dataset: DatasetSpec) -> _SceneGraph:
                 f"graph component fall on the same {g} m grid cell"
             )
         seen[cell] = k
+    return cells, origin, positions
 
+
+def _neighbour_table(
+    pairs: list[tuple[int, int]], plan: np.ndarray, cells: np.ndarray, index_of: np.ndarray, keep: np.ndarray,
+    g: float, graph_file: Path,
+) -> np.ndarray:
+    """(N, 4) neighbour of each kept node per heading index from the graph's edges, each checked
+    to join grid neighbours along an axis; -1 where there is none."""
     neighbors = -np.ones((len(keep), 4), dtype=np.int64)
     for a, b in pairs:
         ia, ib = index_of[a], index_of[b]
@@ -320,6 +333,22 @@ def build_scene_graph(folder: Path, dataset: DatasetSpec) -> _SceneGraph:
                     f"{graph_file}: node {int(keep[u])} has two neighbours at heading {HEADINGS[hu]}"
                 )
             neighbors[u, hu] = v
+    return neighbors
+
+
+def build_scene_graph(folder: Path, dataset: DatasetSpec) -> _SceneGraph:
+    """The navigation graph of a scene's metadata ``folder`` (points.txt and graph.pkl) on
+    ``dataset``'s grid: its largest connected component, in points.txt order."""
+    points_file, graph_file = folder / "points.txt", folder / "graph.pkl"
+    mesh = read_points(points_file)
+    habitat = mesh_to_habitat(mesh, dataset.name)
+    plan = np.stack([habitat[:, 0], -habitat[:, 2]], axis=1)  # = the mesh's (x, y)
+    nodes, edges, graph_points = _read_graph(graph_file, len(mesh))
+    _check_graph_points(graph_points, habitat, graph_file, points_file)
+    g = dataset.grid_size
+    pairs, keep, index_of = _largest_component(nodes, edges, len(mesh), graph_file)
+    cells, origin, positions = _grid_cells(plan[keep], g, keep, points_file)
+    neighbors = _neighbour_table(pairs, plan, cells, index_of, keep, g, graph_file)
     anchors = habitat[nodes].copy()
     for k, node in enumerate(nodes.tolist()):
         if node in graph_points:

@@ -33,6 +33,30 @@ _MIN_DEPTH = 1e-9
 _TINY = 1e-12
 
 
+def _check_camera(
+    floorplan: FloorPlan, resolution: int, hfov_deg: float, sensor_height: float, max_depth: float
+) -> tuple[float, float, float]:
+    """:class:`DepthRenderer`'s arguments checked: ``(hfov_deg, sensor_height, max_depth)`` as floats."""
+    if not isinstance(floorplan, FloorPlan):
+        raise ValueError(
+            f"DepthRenderer.floorplan must be a FloorPlan, got {type(floorplan).__name__}"
+        )
+    if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or resolution < 1:
+        raise ValueError(f"DepthRenderer.resolution must be an integer >= 1, got {resolution!r}")
+    hfov_deg = float(hfov_deg)
+    if not (0.0 < hfov_deg < 180.0):
+        raise ValueError(f"DepthRenderer.hfov_deg must be in (0, 180) degrees, got {hfov_deg!r}")
+    sensor_height = check_positive("DepthRenderer.sensor_height", sensor_height)
+    max_depth = check_positive("DepthRenderer.max_depth", max_depth)
+    ceiling = float(floorplan.ceiling_height)
+    if not sensor_height < ceiling:
+        raise ValueError(
+            f"DepthRenderer.sensor_height must be below the plan's ceiling_height "
+            f"({ceiling} m), got {sensor_height}"
+        )
+    return hfov_deg, sensor_height, max_depth
+
+
 class DepthRenderer:
     """Renders SoundSpaces-style depth images of one floor plan.
 
@@ -51,26 +75,7 @@ class DepthRenderer:
         sensor_height: float = 1.25,
         max_depth: float = 10.0,
     ) -> None:
-        if not isinstance(floorplan, FloorPlan):
-            raise ValueError(
-                f"DepthRenderer.floorplan must be a FloorPlan, got {type(floorplan).__name__}"
-            )
-        if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or resolution < 1:
-            raise ValueError(f"DepthRenderer.resolution must be an integer >= 1, got {resolution!r}")
-        hfov_deg = float(hfov_deg)
-        if not (0.0 < hfov_deg < 180.0):
-            raise ValueError(f"DepthRenderer.hfov_deg must be in (0, 180) degrees, got {hfov_deg!r}")
-        sensor_height = check_positive("DepthRenderer.sensor_height", sensor_height)
-        max_depth = check_positive("DepthRenderer.max_depth", max_depth)
-        ceiling = float(floorplan.ceiling_height)
-        if not sensor_height < ceiling:
-            raise ValueError(
-                f"DepthRenderer.sensor_height must be below the plan's ceiling_height "
-                f"({ceiling} m), got {sensor_height}"
-            )
-        walls = np.asarray(floorplan.walls, dtype=np.float64).reshape(-1, 4)
-        furniture = floorplan.furniture_array().reshape(-1, 5)
-
+        hfov_deg, sensor_height, max_depth = _check_camera(floorplan, resolution, hfov_deg, sensor_height, max_depth)
         self.floorplan = floorplan
         self.resolution = int(resolution)
         self.hfov_deg = hfov_deg
@@ -84,7 +89,18 @@ class DepthRenderer:
         # of row r (upwards); square pixels give both the same focal length.
         self._u = (2.0 * centres - 1.0) * half_width
         self._s = (1.0 - 2.0 * centres) * half_width
+        self._floor_ceiling = self._floor_ceiling_depth(float(floorplan.ceiling_height))
+        self._set_walls(np.asarray(floorplan.walls, dtype=np.float64).reshape(-1, 4))
+        self._set_furniture(floorplan.furniture_array().reshape(-1, 5))
+        # The view wedge for culling: a hair wider than the outermost column rays.
+        self._cull_slope = half_width * (1.0 + 1e-6)
+        # Culling points, four per shape: walls (end points, repeated) then box corners.
+        wall_points = np.stack([self._wall_a, self._wall_b, self._wall_b, self._wall_b], axis=1)
+        self._cull_points = np.concatenate([wall_points, self._box_corners]).reshape(-1, 2)
 
+    def _floor_ceiling_depth(self, ceiling: float) -> np.ndarray:
+        """Per row, the forward depth at which its ray meets the floor or the ceiling, clipped."""
+        sensor_height, max_depth = self.sensor_height, self.max_depth
         with np.errstate(divide="ignore", invalid="ignore"):
             s = self._s
             floor = np.where(s < 0, -sensor_height / s, np.inf)
@@ -92,16 +108,19 @@ class DepthRenderer:
         # Per-pixel arrays are kept in output units (depth / max_depth, float32), so the
         # image needs no final rescaling; the clip is applied to the walls, floor and
         # ceiling, which bound every pixel from above.
-        self._floor_ceiling = (np.minimum(np.minimum(floor, ceil), max_depth) / max_depth).astype(np.float32)
+        return (np.minimum(np.minimum(floor, ceil), max_depth) / max_depth).astype(np.float32)
 
-        # Walls: end points (for culling) and direction vectors (for intersection).
+    def _set_walls(self, walls: np.ndarray) -> None:
+        """Walls (W, 4): end points (for culling) and direction vectors (for intersection)."""
         self._wall_a = walls[:, :2].copy()
         self._wall_b = walls[:, 2:].copy()
         self._wall_e = walls[:, 2:] - walls[:, :2]
+        self._num_walls = len(walls)
 
-        # Furniture: footprint bounds and corners (for culling), and per (box, row) the
-        # forward-depth interval in which the row's ray is at or below the box top (the
-        # floor bounds it from below anyway).
+    def _set_furniture(self, furniture: np.ndarray) -> None:
+        """Furniture (F, 5): footprint bounds and corners (for culling), and per (box, row) the
+        forward-depth interval in which the row's ray is at or below the box top (the floor
+        bounds it from below anyway)."""
         self._box_lo_xy = furniture[:, 0:2].copy()
         self._box_hi_xy = furniture[:, 2:4].copy()
         x0, y0, x1, y1 = furniture[:, 0], furniture[:, 1], furniture[:, 2], furniture[:, 3]
@@ -110,22 +129,16 @@ class DepthRenderer:
             axis=1,
         )
         heights = furniture[:, 4]
-        rise = (heights - sensor_height)[:, None]  # (F, 1): top relative to the sensor
-        s_row = s[None, :]
+        rise = (heights - self.sensor_height)[:, None]  # (F, 1): top relative to the sensor
+        s_row = self._s[None, :]
         with np.errstate(divide="ignore", invalid="ignore"):
             top_depth = rise / s_row  # forward depth at which the ray crosses the top plane
         lo = np.where((s_row < 0) & (rise < 0), top_depth, 0.0)
         hi = np.where(s_row > 0, np.where(rise >= 0, top_depth, -np.inf), np.inf)
         hi = np.where((s_row == 0) & (rise < 0), -np.inf, hi)  # a level ray over a low box
         # Rows stored (F, R) in float32: they are gathered per visible box in every frame.
-        self._box_row_lo = (lo / max_depth).astype(np.float32)
-        self._box_row_hi = (hi / max_depth).astype(np.float32)
-        # The view wedge for culling: a hair wider than the outermost column rays.
-        self._cull_slope = half_width * (1.0 + 1e-6)
-        # Culling points, four per shape: walls (end points, repeated) then box corners.
-        wall_points = np.stack([self._wall_a, self._wall_b, self._wall_b, self._wall_b], axis=1)
-        self._cull_points = np.concatenate([wall_points, self._box_corners]).reshape(-1, 2)
-        self._num_walls = len(walls)
+        self._box_row_lo = (lo / self.max_depth).astype(np.float32)
+        self._box_row_hi = (hi / self.max_depth).astype(np.float32)
 
     # ------------------------------------------------------------------------------------
 

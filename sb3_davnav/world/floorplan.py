@@ -399,16 +399,9 @@ def largest_plan_side(params: PlanParameters) -> float:
     return float(math.ceil((math.sqrt(2.0 * params.max_area) + g) / g) * g)
 
 
-def generate_floorplan(params: PlanParameters, seed: int) -> FloorPlan:
-    """A deterministic procedural home for ``params`` and ``seed``.
-
-    The outline is a rectangle of a random area in ``[min_area, max_area]`` (log-uniform)
-    and aspect ratio in [1, 2], cut into rooms by binary space partition; plans of at least
-    ``corridor_min_area`` get a corridor along the first cut. Adjacent rooms are joined by
-    doorways along a random spanning tree (so every room is reachable) plus extra doorways
-    with ``extra_door_probability``; the corridor opens onto every room it touches.
-    """
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, 0x5B3DA7]))
+def _outline(params: PlanParameters, rng: np.random.Generator) -> tuple[float, float]:
+    """The plan's (width, length) (m): a random area in ``[min_area, max_area]`` (log-uniform)
+    and aspect ratio in [1, 2], snapped to the grid, the longer side along x or y at random."""
     g = params.grid_size
     area = float(np.exp(rng.uniform(np.log(params.min_area), np.log(params.max_area))))
     aspect = rng.uniform(1.0, 2.0)
@@ -422,32 +415,36 @@ def generate_floorplan(params: PlanParameters, seed: int) -> FloorPlan:
         length += g
     if rng.random() < 0.5:
         width, length = length, width
+    return width, length
 
-    outline = (0.0, 0.0, width, length)
-    rects: list[tuple[float, float, float, float]]
-    corridor: tuple[float, float, float, float] | None = None
-    if width * length >= params.corridor_min_area:
-        cw = params.corridor_width
-        if width >= length:
-            cut = _snap(rng.uniform(0.35, 0.65) * length, g)
-            cut = min(max(cut, params.min_room_side), length - params.min_room_side - cw)
-            corridor = (0.0, cut, width, cut + cw)
-            halves = [(0.0, 0.0, width, cut), (0.0, cut + cw, width, length)]
-        else:
-            cut = _snap(rng.uniform(0.35, 0.65) * width, g)
-            cut = min(max(cut, params.min_room_side), width - params.min_room_side - cw)
-            corridor = (cut, 0.0, cut + cw, length)
-            halves = [(0.0, 0.0, cut, length), (cut + cw, 0.0, width, length)]
-        rects = []
-        for half in halves:
-            rects.extend(_split_rooms(half, params, rng))
+
+def _rooms(width: float, length: float, params: PlanParameters, rng: np.random.Generator) -> list[Room]:
+    """The rooms of a ``width`` x ``length`` outline by binary space partition; an outline of at
+    least ``corridor_min_area`` gets a corridor along the first cut (the last room)."""
+    g = params.grid_size
+    if width * length < params.corridor_min_area:
+        return [Room(*r) for r in _split_rooms((0.0, 0.0, width, length), params, rng)]
+    cw = params.corridor_width
+    if width >= length:
+        cut = _snap(rng.uniform(0.35, 0.65) * length, g)
+        cut = min(max(cut, params.min_room_side), length - params.min_room_side - cw)
+        corridor = (0.0, cut, width, cut + cw)
+        halves = [(0.0, 0.0, width, cut), (0.0, cut + cw, width, length)]
     else:
-        rects = _split_rooms(outline, params, rng)
-    rooms = [Room(*r) for r in rects]
-    if corridor is not None:
-        rooms.append(Room(*corridor, kind="corridor"))
+        cut = _snap(rng.uniform(0.35, 0.65) * width, g)
+        cut = min(max(cut, params.min_room_side), width - params.min_room_side - cw)
+        corridor = (cut, 0.0, cut + cw, length)
+        halves = [(0.0, 0.0, cut, length), (cut + cw, 0.0, width, length)]
+    rects: list[tuple[float, float, float, float]] = []
+    for half in halves:
+        rects.extend(_split_rooms(half, params, rng))
+    return [Room(*r) for r in rects] + [Room(*corridor, kind="corridor")]
 
-    # Doorways: a random spanning tree over the adjacency, extra doors, corridor doors.
+
+def _doorways(rooms: list[Room], params: PlanParameters, rng: np.random.Generator) -> list[Doorway]:
+    """Doorways along a random spanning tree over the rooms' adjacency (every room reachable),
+    extra doors with ``extra_door_probability``, and a door wherever the corridor touches a room."""
+    g = params.grid_size
     n = len(rooms)
     edges: list[tuple[int, int, tuple[float, float, float, float]]] = []
     for i in range(n):
@@ -458,7 +455,6 @@ def generate_floorplan(params: PlanParameters, seed: int) -> FloorPlan:
     order = rng.permutation(len(edges))
     # Which rooms the doors placed so far connect (a random spanning tree, Kruskal-style).
     connected = DisjointSet(range(n))
-
     doors: list[Doorway] = []
     for k in order:
         i, j, e = edges[k]
@@ -470,8 +466,23 @@ def generate_floorplan(params: PlanParameters, seed: int) -> FloorPlan:
                 continue
             doors.append(Doorway(*d, rooms=(i, j)))
             connected.merge(i, j)
+    return doors
 
-    walls = _wall_segments(rooms, doors, g)
+
+def generate_floorplan(params: PlanParameters, seed: int) -> FloorPlan:
+    """A deterministic procedural home for ``params`` and ``seed``.
+
+    The outline is a rectangle of a random area in ``[min_area, max_area]`` (log-uniform)
+    and aspect ratio in [1, 2], cut into rooms by binary space partition; plans of at least
+    ``corridor_min_area`` get a corridor along the first cut. Adjacent rooms are joined by
+    doorways along a random spanning tree (so every room is reachable) plus extra doorways
+    with ``extra_door_probability``; the corridor opens onto every room it touches.
+    """
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, 0x5B3DA7]))
+    width, length = _outline(params, rng)
+    rooms = _rooms(width, length, params, rng)
+    doors = _doorways(rooms, params, rng)
+    walls = _wall_segments(rooms, doors, params.grid_size)
     furniture = _place_furniture(rooms, doors, params, rng)
     ceiling = float(round(rng.uniform(*params.ceiling_range), 3))
     plan = FloorPlan(

@@ -40,6 +40,125 @@ SPECTROGRAM_CACHE_ENTRIES = 4096
 RIR_CACHE_MB_PER_SCENE = 32.0
 
 
+def _free_cells(plan: FloorPlan, cx: np.ndarray, cy: np.ndarray, r: float) -> np.ndarray:
+    """Which cell centres are free: the agent's disc touches no furniture and lies in a room."""
+    free = plan.room_of(cx, cy) >= 0
+    for box in plan.furniture:
+        dx = np.maximum(np.maximum(box.x0 - cx, cx - box.x1), 0.0)
+        dy = np.maximum(np.maximum(box.y0 - cy, cy - box.y1), 0.0)
+        free &= np.hypot(dx, dy) > r
+    return free
+
+
+def _blocked_east(
+    x: np.ndarray, y: np.ndarray, grid_size: float, vwalls: np.ndarray, furn: np.ndarray, r: float
+) -> np.ndarray:
+    """Is the move from (x, y) to (x + grid, y) blocked by a wall (``vwalls``: x = const) or
+    furniture?"""
+    xb = x + grid_size
+    out = np.zeros(x.shape, dtype=bool)
+    if len(vwalls):
+        wx = vwalls[:, 0][None, :]
+        ylo = np.minimum(vwalls[:, 1], vwalls[:, 3])[None, :] - r
+        yhi = np.maximum(vwalls[:, 1], vwalls[:, 3])[None, :] + r
+        cross = (wx > x[:, None]) & (wx < xb[:, None]) & (y[:, None] > ylo) & (y[:, None] < yhi)
+        out |= cross.any(axis=1)
+    if len(furn):
+        hit = (
+            (y[:, None] > furn[None, :, 1] - r)
+            & (y[:, None] < furn[None, :, 3] + r)
+            & (xb[:, None] > furn[None, :, 0] - r)
+            & (x[:, None] < furn[None, :, 2] + r)
+        )
+        out |= hit.any(axis=1)
+    return out
+
+
+def _blocked_north(
+    x: np.ndarray, y: np.ndarray, grid_size: float, hwalls: np.ndarray, furn: np.ndarray, r: float
+) -> np.ndarray:
+    """Is the move from (x, y) to (x, y + grid) blocked by a wall (``hwalls``: y = const) or
+    furniture?"""
+    yb = y + grid_size
+    out = np.zeros(x.shape, dtype=bool)
+    if len(hwalls):
+        wy = hwalls[:, 1][None, :]
+        xlo = np.minimum(hwalls[:, 0], hwalls[:, 2])[None, :] - r
+        xhi = np.maximum(hwalls[:, 0], hwalls[:, 2])[None, :] + r
+        cross = (wy > y[:, None]) & (wy < yb[:, None]) & (x[:, None] > xlo) & (x[:, None] < xhi)
+        out |= cross.any(axis=1)
+    if len(furn):
+        hit = (
+            (x[:, None] > furn[None, :, 0] - r)
+            & (x[:, None] < furn[None, :, 2] + r)
+            & (yb[:, None] > furn[None, :, 1] - r)
+            & (y[:, None] < furn[None, :, 3] + r)
+        )
+        out |= hit.any(axis=1)
+    return out
+
+
+def _open_edges(
+    plan: FloorPlan, free: np.ndarray, index: np.ndarray, grid_size: float, r: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The east then north edges between free cells that no wall or furniture blocks, as
+    (source, destination) indices of the free cells (``index``: cell -> free-cell index)."""
+    nx_cells, ny_cells = free.shape
+    fi, fj = np.nonzero(free)
+    x, y = (fi + 0.5) * grid_size, (fj + 0.5) * grid_size
+    walls = plan.walls
+    vert = np.abs(walls[:, 0] - walls[:, 2]) < 1e-9
+    furn = plan.furniture_array()
+    rows, cols = [], []
+    # East edges (past vertical walls, x = const).
+    cand = np.nonzero(fi + 1 < nx_cells)[0]
+    cand = cand[free[fi[cand] + 1, fj[cand]]]
+    cand = cand[~_blocked_east(x[cand], y[cand], grid_size, walls[vert], furn, r)]
+    rows.append(cand)
+    cols.append(index[fi[cand] + 1, fj[cand]])
+    # North edges (past horizontal walls, y = const).
+    cand = np.nonzero(fj + 1 < ny_cells)[0]
+    cand = cand[free[fi[cand], fj[cand] + 1]]
+    cand = cand[~_blocked_north(x[cand], y[cand], grid_size, walls[~vert], furn, r)]
+    rows.append(cand)
+    cols.append(index[fi[cand], fj[cand] + 1])
+    return np.concatenate(rows), np.concatenate(cols)
+
+
+def _largest_component(src: np.ndarray, dst: np.ndarray, n: int) -> np.ndarray:
+    """The indices (sorted) of the nodes of the largest connected component of ``n`` nodes."""
+    adj = csr_matrix((np.ones(len(src)), (src, dst)), shape=(n, n))
+    _, labels = connected_components(adj, directed=False)
+    keep_label = np.bincount(labels).argmax()
+    return np.nonzero(labels == keep_label)[0]
+
+
+def _neighbour_table(
+    cells: np.ndarray, keep: np.ndarray, index: np.ndarray, edges: set[tuple[int, int]]
+) -> np.ndarray:
+    """(N, 4) neighbour of each kept node per heading index, -1 where no edge joins them.
+    ``cells``: the kept nodes' cells; ``keep``: their free-cell indices; ``index``: cell ->
+    free-cell index; ``edges``: (west or south, east or north) free-cell index pairs."""
+    nx_cells, ny_cells = index.shape
+    new_index = -np.ones((nx_cells, ny_cells), dtype=np.int64)
+    new_index[cells[:, 0], cells[:, 1]] = np.arange(len(keep))
+    neighbors = -np.ones((len(keep), 4), dtype=np.int64)
+    for k, old in enumerate(keep.tolist()):
+        ci, cj = cells[k]
+        for h, (di, dj) in enumerate(GRID_STEPS):
+            ni, nj = ci + di, cj + dj
+            if not (0 <= ni < nx_cells and 0 <= nj < ny_cells):
+                continue
+            nb_new = new_index[ni, nj]
+            if nb_new < 0:
+                continue
+            nb_old = index[ni, nj]
+            a, b = (old, nb_old) if h in (0, 1) else (nb_old, old)
+            if (a, b) in edges:
+                neighbors[k, h] = nb_new
+    return neighbors
+
+
 def build_graph(
     plan: FloorPlan, grid_size: float, agent_radius: float = 0.1
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -52,110 +171,16 @@ def build_graph(
     nx_cells = int(round(plan.width / grid_size))
     ny_cells = int(round(plan.length / grid_size))
     ii, jj = np.meshgrid(np.arange(nx_cells), np.arange(ny_cells), indexing="ij")
-    cx = (ii + 0.5) * grid_size
-    cy = (jj + 0.5) * grid_size
-    r = agent_radius
-
-    # A node is free when the agent's disc touches no furniture and lies in a room.
-    free = plan.room_of(cx, cy) >= 0
-    for box in plan.furniture:
-        dx = np.maximum(np.maximum(box.x0 - cx, cx - box.x1), 0.0)
-        dy = np.maximum(np.maximum(box.y0 - cy, cy - box.y1), 0.0)
-        free &= np.hypot(dx, dy) > r
-
-    walls = plan.walls
-    vert = np.abs(walls[:, 0] - walls[:, 2]) < 1e-9
-    vwalls = walls[vert]  # x = const
-    hwalls = walls[~vert]  # y = const
-    furn = plan.furniture_array()
-
-    def blocked_east(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Is the move from (x, y) to (x + grid, y) blocked by a wall or furniture?"""
-        xb = x + grid_size
-        out = np.zeros(x.shape, dtype=bool)
-        if len(vwalls):
-            wx = vwalls[:, 0][None, :]
-            ylo = np.minimum(vwalls[:, 1], vwalls[:, 3])[None, :] - r
-            yhi = np.maximum(vwalls[:, 1], vwalls[:, 3])[None, :] + r
-            cross = (wx > x[:, None]) & (wx < xb[:, None]) & (y[:, None] > ylo) & (y[:, None] < yhi)
-            out |= cross.any(axis=1)
-        if len(furn):
-            hit = (
-                (y[:, None] > furn[None, :, 1] - r)
-                & (y[:, None] < furn[None, :, 3] + r)
-                & (xb[:, None] > furn[None, :, 0] - r)
-                & (x[:, None] < furn[None, :, 2] + r)
-            )
-            out |= hit.any(axis=1)
-        return out
-
-    def blocked_north(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        yb = y + grid_size
-        out = np.zeros(x.shape, dtype=bool)
-        if len(hwalls):
-            wy = hwalls[:, 1][None, :]
-            xlo = np.minimum(hwalls[:, 0], hwalls[:, 2])[None, :] - r
-            xhi = np.maximum(hwalls[:, 0], hwalls[:, 2])[None, :] + r
-            cross = (wy > y[:, None]) & (wy < yb[:, None]) & (x[:, None] > xlo) & (x[:, None] < xhi)
-            out |= cross.any(axis=1)
-        if len(furn):
-            hit = (
-                (x[:, None] > furn[None, :, 0] - r)
-                & (x[:, None] < furn[None, :, 2] + r)
-                & (yb[:, None] > furn[None, :, 1] - r)
-                & (y[:, None] < furn[None, :, 3] + r)
-            )
-            out |= hit.any(axis=1)
-        return out
-
+    free = _free_cells(plan, (ii + 0.5) * grid_size, (jj + 0.5) * grid_size, agent_radius)
     fi, fj = np.nonzero(free)
     index = -np.ones((nx_cells, ny_cells), dtype=np.int64)
     index[fi, fj] = np.arange(len(fi))
-    x, y = (fi + 0.5) * grid_size, (fj + 0.5) * grid_size
-    rows, cols = [], []
-    # East edges.
-    ok = fi + 1 < nx_cells
-    cand = np.nonzero(ok)[0]
-    cand = cand[free[fi[cand] + 1, fj[cand]]]
-    cand = cand[~blocked_east(x[cand], y[cand])]
-    rows.append(cand)
-    cols.append(index[fi[cand] + 1, fj[cand]])
-    # North edges.
-    ok = fj + 1 < ny_cells
-    cand = np.nonzero(ok)[0]
-    cand = cand[free[fi[cand], fj[cand] + 1]]
-    cand = cand[~blocked_north(x[cand], y[cand])]
-    rows.append(cand)
-    cols.append(index[fi[cand], fj[cand] + 1])
-    src = np.concatenate(rows)
-    dst = np.concatenate(cols)
-    n = len(fi)
-    if n == 0:
+    src, dst = _open_edges(plan, free, index, grid_size, agent_radius)
+    if len(fi) == 0:
         raise ValueError(f"floor plan (seed {plan.seed}) has no navigable node at grid {grid_size}")
-    adj = csr_matrix((np.ones(len(src)), (src, dst)), shape=(n, n))
-    _, labels = connected_components(adj, directed=False)
-    keep_label = np.bincount(labels).argmax()
-    keep = np.nonzero(labels == keep_label)[0]
-
+    keep = _largest_component(src, dst, len(fi))
     cells = np.stack([fi[keep], fj[keep]], axis=1).astype(np.int64)
-    new_index = -np.ones((nx_cells, ny_cells), dtype=np.int64)
-    new_index[cells[:, 0], cells[:, 1]] = np.arange(len(keep))
-    neighbors = -np.ones((len(keep), 4), dtype=np.int64)
-    edge_set = set(zip(src.tolist(), dst.tolist()))
-    old_of_new = keep
-    for k, old in enumerate(old_of_new.tolist()):
-        ci, cj = cells[k]
-        for h, (di, dj) in enumerate(GRID_STEPS):
-            ni, nj = ci + di, cj + dj
-            if not (0 <= ni < nx_cells and 0 <= nj < ny_cells):
-                continue
-            nb_new = new_index[ni, nj]
-            if nb_new < 0:
-                continue
-            nb_old = index[ni, nj]
-            a, b = (old, nb_old) if h in (0, 1) else (nb_old, old)
-            if (a, b) in edge_set:
-                neighbors[k, h] = nb_new
+    neighbors = _neighbour_table(cells, keep, index, set(zip(src.tolist(), dst.tolist())))
     positions = (cells.astype(np.float64) + 0.5) * grid_size
     return cells, positions, neighbors
 

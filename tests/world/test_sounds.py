@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import scipy.io.wavfile
 
+from sb3_davnav.world import sound_splits
 from sb3_davnav.world.sounds import SOUND_CLASSES, TARGET_RMS, SoundBank
 
 
@@ -55,8 +56,8 @@ HEARD_CLASSES = {
 def test_default_splits_share_no_class(bank):
     classes = {s: {class_of(n) for n in bank.names(s)} for s in ("heard", "val", "unheard")}
     assert classes == {"heard": HEARD_CLASSES, "val": {"alarm", "organ"}, "unheard": {"bell", "bird", "knock"}}
-    assert set.union(*classes.values()) == set(SOUND_CLASSES)  # the module docstring's lists
-    assert "bell, bird, knock" in sys.modules[SoundBank.__module__].__doc__
+    assert set.union(*classes.values()) == set(SOUND_CLASSES)  # the splits module docstring's lists
+    assert "bell, bird, knock" in (sound_splits.__doc__ or "")
 
 
 def test_variant_split_is_a_named_option():
