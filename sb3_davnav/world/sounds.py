@@ -23,7 +23,6 @@ from collections.abc import Callable
 from fractions import Fraction
 from functools import lru_cache, partial
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import scipy.io.wavfile
@@ -68,6 +67,8 @@ __all__ = [
 TARGET_RMS = 0.1
 PITCH_FACTORS = (0.25, 4.0)  # the bounds of SoundBank.pitched's factor
 _CACHE_ENTRIES = 1024  # resampled clips kept in memory (about 180 kB each at 44.1 kHz)
+#: A bank's clips: name -> (a function giving the normalised one-second clip, its rate in Hz).
+NativeClips = dict[str, tuple[Callable[[], np.ndarray], int]]
 
 
 # --------------------------------------------------------------------------------------
@@ -157,7 +158,7 @@ class SoundBank:
 
     def __init__(
         self,
-        native: dict[str, tuple[Callable[[], np.ndarray], int]],
+        native: NativeClips,
         splits: dict[str, list[str]],
         description: str,
     ) -> None:
@@ -193,7 +194,7 @@ class SoundBank:
         (0-4; None or ``"classic"``: the split of seed 0)."""
         fold = check_fold(fold)
         names = [f"{c}_{i:02d}" for c in SOUND_CLASSES for i in range(1, VARIANTS_PER_CLASS + 1)]
-        native = {name: (partial(_procedural_clip, name), SYNTH_RATE) for name in names}
+        native: NativeClips = {name: (partial(_procedural_clip, name), SYNTH_RATE) for name in names}
         description = "procedural" if split_rule == "classes" else f"procedural, split by {split_rule}"
         if fold != CLASSIC_FOLD:
             description += f", {fold_name(fold)}"
@@ -251,7 +252,7 @@ class SoundBank:
         else:
             splits = split_sounds(stems, seed, split_rule, fold)
 
-        native = {}
+        native: NativeClips = {}
         for file in files:
             samples, rate = _read_wav(file, seconds=1.0)
             clip = _fit_length(samples, rate)  # one second at the file's own rate
@@ -394,7 +395,7 @@ def _folder_bank(folder: str, split_file: str | None, split_rule: str, fold: int
 
 
 def _rebuild_bank(
-    native: dict[str, Any], splits: dict[str, list[str]], description: str, fold: int | str = CLASSIC_FOLD
+    native: NativeClips, splits: dict[str, list[str]], description: str, fold: int | str = CLASSIC_FOLD
 ) -> SoundBank:
     bank = SoundBank(native, splits, description)
     bank.fold = fold
