@@ -242,11 +242,16 @@ def test_a_run_that_fails_before_its_first_checkpoint_leaves_nothing_to_block_it
         assert sorted(p.name for p in log_dir.iterdir()) == kept if kept else not log_dir.exists()
 
 
-def test_tune_with_a_bad_profile_is_one_line_and_leaves_no_folder(tmp_path):
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--profile", "bogus"], "profile must be one of ['full', 'small'], got 'bogus'"),
+    (["--map-size", "3"], "map_size (cells of 0.1 m) must be an integer in [8, 512], got 3"),
+    (["--init-policy", "/no/such/model.zip"], "model file '/no/such/model.zip' does not exist"),
+])
+def test_tune_with_a_bad_setting_is_one_line_and_leaves_no_folder(tmp_path, flags, message):
     log_dir = tmp_path / "tune"
-    code, err = _cli_process("tune", "--profile", "bogus", "--log-dir", str(log_dir), "--trials", "1")
-    assert code == 2 and err.count("\n") == 0 and "profile must be one of ['full', 'small'], got 'bogus'" in err, err
-    assert not log_dir.exists()
+    code, err = _cli_process("tune", *flags, "--log-dir", str(log_dir), "--trials", "1")
+    assert code == 2 and err.count("\n") == 0 and message in err, err
+    assert not log_dir.exists()  # no optuna.db, tune.json or lock file of a sweep that never started
 
 
 def test_a_benchmark_report_that_cannot_be_written_is_refused_before_the_runs(tmp_path, capsys):

@@ -398,6 +398,16 @@ def _write_trials(study: Any, path: Path) -> None:
     write_text_atomic(path, json.dumps(data, indent=1, default=str))
 
 
+def _check_start(cfg: TuneConfig) -> None:
+    """What a sweep needs before it starts, checked in one line each: an env of its trials
+    builds (map size, sounds...), and the ``init_policy`` its trials start from is a model file."""
+    _run_config(cfg, cfg.seed, cfg.timesteps, None).check_env()
+    if cfg.init_policy is not None:
+        from sb3_davnav.formats.model_files import read_metadata, resolve_model_path
+
+        read_metadata(resolve_model_path(cfg.init_policy)[0])  # a missing or damaged file: ModelFileError
+
+
 def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
     """Run ``cfg.trials`` trials of the study ``cfg.name`` in ``cfg.storage`` (created, or
     joined when another process made it first); returns the study. Writes ``tune.json``
@@ -410,6 +420,7 @@ def run_study(cfg: TuneConfig, log_dir: str | os.PathLike) -> Any:
     from sb3_davnav.common.files import check_writable, write_text_atomic
 
     check_writable(log_dir, "--log-dir", folder=True)
+    _check_start(cfg)  # before the study's folder and storage are made
     made = not log_dir.exists()
     log_dir.mkdir(parents=True, exist_ok=True)
     try:  # the storage first: a sweep that cannot start leaves no tune.json behind
