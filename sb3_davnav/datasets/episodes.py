@@ -187,7 +187,7 @@ class Episode:
     split: str = "train"
     extra: dict = field(default_factory=dict, compare=False)
     #: n*, the dataset's action count for SNA (SoundSpaces' ``info.num_action``); None: the
-    #: env counts the fewest actions itself (:func:`~sb3_davnav.envs.metrics.least_action_count`).
+    #: env counts the fewest actions itself (:func:`~sb3_davnav.envs.metrics.count_optimal_actions`).
     optimal_actions: int | None = None
 
 
@@ -496,7 +496,7 @@ def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) ->
             own = own_record(item)
             if own is not None:
                 scenario = own.get("scenario")
-                n_star = own.get("optimal_actions")
+                optimal_actions = own.get("optimal_actions")
                 episodes.append(
                     Episode(
                         episode_id=int(item["episode_id"]),
@@ -509,7 +509,7 @@ def load_episodes(path: str | os.PathLike, source: SceneSource | None = None) ->
                         seed=int(own["seed"]),
                         scenario=None if scenario is None else EpisodeScenario.from_dict(scenario),
                         split=str(own["split"]),
-                        optimal_actions=None if n_star is None else int(n_star),
+                        optimal_actions=None if optimal_actions is None else int(optimal_actions),
                     )
                 )
                 continue

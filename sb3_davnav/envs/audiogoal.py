@@ -50,7 +50,7 @@ from sb3_davnav.datasets.episodes import (
     split_role,
 )
 from sb3_davnav.envs.actions import ACTION_NAMES, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
-from sb3_davnav.envs.metrics import EpisodeRecorder, least_action_count
+from sb3_davnav.envs.metrics import EpisodeRecorder, count_optimal_actions
 from sb3_davnav.envs.motion import MovingSource
 from sb3_davnav.envs.oracle import raw_oracle_action
 from sb3_davnav.envs.reward import (
@@ -426,17 +426,17 @@ class AudioGoalEnv(gym.Env):
             pose = (int(episode.start_node), float(int(episode.start_heading) % 360), int(episode.source_node))
             memo[pose] = int(episode.optimal_actions)
 
-        def optimal_actions(start: int, heading: float, goal: int) -> int:
+        def count_once(start: int, heading: float, goal: int) -> int:
             key = (start, heading, goal)
             if key not in memo:
-                memo[key] = least_action_count(neighbors, start, heading, goal)
+                memo[key] = count_optimal_actions(neighbors, start, heading, goal)
             return memo[key]
 
         return EpisodeRecorder(
             hops=lambda a, b: int(table[a, b]),
             positions=scene.positions,
             grid_size=scene.grid_size,
-            optimal_actions=optimal_actions,
+            count_optimal_actions=count_once,
         )
 
     def _clip_for(self, second: str | None) -> tuple[str, np.ndarray]:

@@ -37,8 +37,8 @@ __all__ = [
     "sna",
     "dspl",
     "dsna",
-    "optimal_action_count",
-    "least_action_count",
+    "path_action_count",
+    "count_optimal_actions",
     "DynamicTarget",
     "dynamic_target",
     "EpisodeRecorder",
@@ -97,13 +97,13 @@ def sna(success: bool, num_actions: int, optimal_actions: int) -> float:
     """
     success = _check_success(success)
     n = check_int("num_actions", num_actions, 0)
-    n_star = check_int("optimal_actions", optimal_actions, 0)
+    optimal_actions = check_int("optimal_actions", optimal_actions, 0)
     if not success:
         return 0.0
-    denom = max(n, n_star)
+    denom = max(n, optimal_actions)
     if denom == 0:
         return 1.0
-    return n_star / denom
+    return optimal_actions / denom
 
 
 def dspl(success: bool, d_star: float, path_length: float) -> float:
@@ -130,10 +130,12 @@ def dsna(success: bool, num_actions: int, optimal_actions_to_dstar_node: int) ->
 
 
 # ------------------------------------------------------------------ optimal action counts
-def optimal_action_count(
+def path_action_count(
     path_nodes: Sequence[int], start_heading_deg: float, positions: np.ndarray
 ) -> int:
-    """Primitive actions needed to follow ``path_nodes`` on a 4-connected grid and stop.
+    """Primitive actions needed to follow ``path_nodes`` on a 4-connected grid and stop (from node
+    positions; :func:`~sb3_davnav.datasets.episodes.path_action_count` counts the same on a
+    scene's neighbour table).
 
     Each move first turns to face the next node (one TURN per 90 degrees, so 180 degrees
     costs 2), then takes one MOVE_FORWARD; the final STOP adds 1. A one-node path costs 1.
@@ -175,13 +177,14 @@ def optimal_action_count(
     return actions
 
 
-def least_action_count(
+def count_optimal_actions(
     neighbors: np.ndarray, start_node: int, start_heading_deg: float, goal_node: int
 ) -> int:
-    """The fewest primitive actions (turns + forwards + STOP) from a start pose to stand on
-    ``goal_node`` and stop, by breadth-first search over (node, heading) states.
+    """n* (``optimal_actions``): the fewest primitive actions (turns + forwards + STOP) from a
+    start pose to stand on ``goal_node`` and stop, by breadth-first search over (node, heading)
+    states.
 
-    Unlike :func:`optimal_action_count` on one given shortest path, this minimises over all
+    Unlike :func:`path_action_count` on one given shortest path, this minimises over all
     paths, so ties between shortest paths are broken by fewer turns.
 
     :param neighbors: (N, 4) int array, the neighbour of each node facing 0/90/180/270 degrees
@@ -290,11 +293,11 @@ class EpisodeRecorder:
     :param hops: ``hops(a, b)`` graph hops between nodes (negative = unreachable).
     :param positions: (N, 2) node positions in metres.
     :param grid_size: metres per hop.
-    :param optimal_actions: ``optimal_actions(start_node, start_heading_deg, goal_node)``, the
-        fewest primitive actions (turns + forwards + STOP) for n*; defaults to following
-        ``shortest_path`` with :func:`optimal_action_count`.
-    :param shortest_path: ``shortest_path(a, b) -> node list``; needed when ``optimal_actions``
-        is not given.
+    :param count_optimal_actions: ``count_optimal_actions(start_node, start_heading_deg,
+        goal_node)``, n* (``optimal_actions``): the fewest primitive actions (turns + forwards +
+        STOP); defaults to following ``shortest_path`` with :func:`path_action_count`.
+    :param shortest_path: ``shortest_path(a, b) -> node list``; needed when
+        ``count_optimal_actions`` is not given.
 
     For a static source DSPL == SPL and DSNA == SNA: the dynamic target of a fixed source
     is the source itself.
@@ -305,7 +308,7 @@ class EpisodeRecorder:
         hops: Callable[[int, int], int],
         positions: np.ndarray,
         grid_size: float,
-        optimal_actions: Callable[[int, float, int], int] | None = None,
+        count_optimal_actions: Callable[[int, float, int], int] | None = None,
         shortest_path: Callable[[int, int], Sequence[int]] | None = None,
     ) -> None:
         pos = np.asarray(positions, dtype=np.float64)
@@ -314,35 +317,35 @@ class EpisodeRecorder:
         grid = float(grid_size)
         if not math.isfinite(grid) or grid <= 0:
             raise ValueError(f"EpisodeRecorder.grid_size must be > 0 metres, got {grid_size!r}")
-        if optimal_actions is None:
+        if count_optimal_actions is None:
             if shortest_path is None:
                 raise ValueError(
-                    "EpisodeRecorder needs optimal_actions or shortest_path to count n*, got neither"
+                    "EpisodeRecorder needs count_optimal_actions or shortest_path to count n*, got neither"
                 )
 
             def via_shortest_path(start: int, heading: float, goal: int) -> int:
                 path = list(shortest_path(start, goal))
-                return optimal_action_count(path, heading, pos) if path else -1
+                return path_action_count(path, heading, pos) if path else -1
 
-            optimal_actions = via_shortest_path
+            count_optimal_actions = via_shortest_path
 
         self._hops = hops
         self._positions = pos
         self._grid = grid
-        self._optimal_actions = optimal_actions
+        self._count_optimal_actions = count_optimal_actions
         self._started = False
 
     @classmethod
     def for_scene(cls, scene) -> EpisodeRecorder:
         """A recorder for a :class:`~sb3_davnav.world.scene.Scene`: hops from its all-pairs
-        table, n* by :func:`least_action_count` on its neighbour table."""
+        table, n* by :func:`count_optimal_actions` on its neighbour table."""
         table = scene.hops
         neighbors = scene.neighbors
         return cls(
             hops=lambda a, b: int(table[a, b]),
             positions=scene.positions,
             grid_size=scene.grid_size,
-            optimal_actions=lambda s, h, g: least_action_count(neighbors, s, h, g),
+            count_optimal_actions=lambda s, h, g: count_optimal_actions(neighbors, s, h, g),
         )
 
     def _check_node(self, node: int, field: str) -> int:
@@ -418,23 +421,23 @@ class EpisodeRecorder:
         h0 = float(self._hops(self._start, self._source_start))
         geodesic_start = math.inf if h0 < 0 else h0 * self._grid
         d_star = target.hops * self._grid
-        n_star = int(self._optimal_actions(self._start, self._start_heading, self._source_start))
+        optimal_actions = int(self._count_optimal_actions(self._start, self._start_heading, self._source_start))
         if target.node == self._source_start:
-            n_star_d = n_star
+            optimal_actions_dstar = optimal_actions
         else:
-            n_star_d = int(self._optimal_actions(self._start, self._start_heading, target.node))
+            optimal_actions_dstar = int(self._count_optimal_actions(self._start, self._start_heading, target.node))
         success = self._success
         return {
             "success": float(success),
             "spl": spl(success, geodesic_start, self._path_length),
             # n* < 0 means unreachable, which cannot come with a success (score 0).
-            "sna": sna(success, self._num_actions, n_star) if n_star >= 0 else 0.0,
+            "sna": sna(success, self._num_actions, optimal_actions) if optimal_actions >= 0 else 0.0,
             "dspl": dspl(success, d_star, self._path_length),
-            "dsna": dsna(success, self._num_actions, n_star_d) if n_star_d >= 0 else 0.0,
+            "dsna": dsna(success, self._num_actions, optimal_actions_dstar) if optimal_actions_dstar >= 0 else 0.0,
             "num_actions": float(self._num_actions),
             "path_length": self._path_length,
             "geodesic_start": geodesic_start,
             "d_star": d_star,
-            "optimal_actions": float(n_star),
-            "optimal_actions_dstar": float(n_star_d),
+            "optimal_actions": float(optimal_actions),
+            "optimal_actions_dstar": float(optimal_actions_dstar),
         }

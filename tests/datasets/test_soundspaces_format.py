@@ -34,7 +34,7 @@ from sb3_davnav.datasets.export import SOUNDSPACES_SPLIT_NAMES, export_soundspac
 from sb3_davnav.datasets.soundspaces import SoundSpacesSource  # noqa: E402
 from sb3_davnav.datasets.soundspaces_layout import DATASETS  # noqa: E402
 from sb3_davnav.envs.audiogoal import AudioGoalEnv  # noqa: E402
-from sb3_davnav.envs.metrics import least_action_count  # noqa: E402
+from sb3_davnav.envs.metrics import count_optimal_actions  # noqa: E402
 from sb3_davnav.world.floorplan import FloorPlan, Room  # noqa: E402
 from sb3_davnav.world.scene import Scene  # noqa: E402
 from sb3_davnav.world.sounds import NAMED_SPLIT_FILES, SoundBank, split_file_path  # noqa: E402
@@ -282,7 +282,7 @@ def test_rotations_off_the_four_headings_are_refused(tmp_path: Path) -> None:
         SoundSpacesSource(tmp_path, "replica").episodes("val_telephone")
 
 
-def test_num_action_is_n_star_and_mismatches_are_reported_once(tmp_path: Path, caplog) -> None:
+def test_num_action_is_optimal_actions_and_mismatches_are_reported_once(tmp_path: Path, caplog) -> None:
     _write_two_floor_scene(tmp_path)
     # Facing north from node 0 to node 5 (2 east, 1 north of it): the shortest paths take
     # 5 (north, turn, east, east), 6 (east, east, north) or 7 (east, north, east) actions.
@@ -299,7 +299,7 @@ def test_num_action_is_n_star_and_mismatches_are_reported_once(tmp_path: Path, c
         reader.episodes("test_telephone")  # read once: no second report
     assert [ep.optimal_actions for ep in episodes] == [6, 9, 6, None]
     scene = reader.scene("test_telephone", 0)
-    assert least_action_count(scene.neighbors, 0, 90, 5) == 5
+    assert count_optimal_actions(scene.neighbors, 0, 90, 5) == 5
     check = reader.episode_checks["test_telephone"]
     assert (check.num_action_off_paths, check.geodesic_mismatches, check.num_action_above_least,
             check.no_num_action) == (1, 1, 2, 1)
@@ -312,16 +312,16 @@ def test_num_action_is_n_star_and_mismatches_are_reported_once(tmp_path: Path, c
     assert "geodesic_distance differs from the graph's in 1 (by up to 1.000 m" in text
 
 
-def test_an_episode_n_star_is_sna_s_denominator() -> None:
+def test_an_episode_s_optimal_actions_is_sna_s_denominator() -> None:
     """A hand-made episode's optimal_actions is the n* of SNA (and DSNA, the source static)."""
     env = AudioGoalEnv("replica_like", split="val", sounds="val")
     scene = env.scene_source.scene("val", 0)
     start, goal = 0, int(np.flatnonzero(scene.hops[0] == 6)[0])
-    least = least_action_count(scene.neighbors, start, 90, goal)
+    least = count_optimal_actions(scene.neighbors, start, 90, goal)
 
-    def detour(n_star: int | None) -> dict:
+    def detour(optimal_actions: int | None) -> dict:
         ep = Episode(episode_id=1, scene_index=0, start_node=start, start_heading=90, source_node=goal,
-                     sound=env.sound_names[0], dynamic=False, seed=0, split="val", optimal_actions=n_star)
+                     sound=env.sound_names[0], dynamic=False, seed=0, split="val", optimal_actions=optimal_actions)
         env.reset(options={"episode": ep})
         info: dict = {}
         for action in (2, 3):  # a left turn and back: two actions no shortest path needs
@@ -450,7 +450,7 @@ def test_round_trip_of_an_embedded_family(tmp_path: Path) -> None:
     for ep in back:
         pose = (ep.start_node, ep.start_heading, ep.source_node)
         assert ep.optimal_actions == shortest_path_action_count(scene, *pose)
-        assert ep.optimal_actions >= least_action_count(scene.neighbors, *pose)
+        assert ep.optimal_actions >= count_optimal_actions(scene.neighbors, *pose)
 
     after = AudioGoalEnv(scenes=reader, split=VAL, sounds="val", episodes="fixed")
     for original, read, (frames, poses, info) in zip(originals, back, runs):
@@ -463,12 +463,12 @@ def test_round_trip_of_an_embedded_family(tmp_path: Path) -> None:
         for key in ("spl", "dspl", "path_length", "geodesic_start"):
             assert info_b[key] == pytest.approx(info[key]), key
         # SNA with the file's n*: what the original scores with the same n*.
-        n, n_star = info_b["num_actions"], read.optimal_actions
-        assert n_star is not None  # the file's num_action
-        assert info_b["sna"] == pytest.approx(n_star / max(n_star, n))
-        same_n_star = _play_oracle(before, dataclasses.replace(original, optimal_actions=n_star))[2]
-        assert info_b["sna"] == pytest.approx(same_n_star["sna"])
-        assert info_b["dsna"] == pytest.approx(same_n_star["dsna"])
+        n, optimal_actions = info_b["num_actions"], read.optimal_actions
+        assert optimal_actions is not None  # the file's num_action
+        assert info_b["sna"] == pytest.approx(optimal_actions / max(optimal_actions, n))
+        same_optimal_actions = _play_oracle(before, dataclasses.replace(original, optimal_actions=optimal_actions))[2]
+        assert info_b["sna"] == pytest.approx(same_optimal_actions["sna"])
+        assert info_b["dsna"] == pytest.approx(same_optimal_actions["dsna"])
     assert sum(len(frames) for frames, _, _ in runs) > 15
     assert reader.scene(VAL, 0).missing_rirs == 0  # every step heard its exported RIR
 

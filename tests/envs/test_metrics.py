@@ -11,11 +11,11 @@ import pytest
 from sb3_davnav.envs.actions import MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
 from sb3_davnav.envs.metrics import (
     EpisodeRecorder,
+    count_optimal_actions,
     dsna,
     dspl,
     dynamic_target,
-    least_action_count,
-    optimal_action_count,
+    path_action_count,
     sna,
     spl,
 )
@@ -106,32 +106,32 @@ def test_dynamic_metrics_are_the_static_ratios():
 
 
 # ---------------------------------------------------------------- action counts
-def test_optimal_action_count_straight_and_turns():
+def test_path_action_count_straight_and_turns():
     positions, _, _, idx = grid_graph(4, 3)
     straight = [idx[(0, 0)], idx[(1, 0)], idx[(2, 0)], idx[(3, 0)]]
-    assert optimal_action_count(straight, 0.0, positions) == 4  # 3 forwards + STOP
-    assert optimal_action_count(straight, 90.0, positions) == 5  # + 1 turn right
-    assert optimal_action_count(straight, -90.0, positions) == 5  # south: + 1 turn left
-    assert optimal_action_count(straight, 180.0, positions) == 6  # facing away: 2 turns
-    assert optimal_action_count(straight, 540.0, positions) == 6
+    assert path_action_count(straight, 0.0, positions) == 4  # 3 forwards + STOP
+    assert path_action_count(straight, 90.0, positions) == 5  # + 1 turn right
+    assert path_action_count(straight, -90.0, positions) == 5  # south: + 1 turn left
+    assert path_action_count(straight, 180.0, positions) == 6  # facing away: 2 turns
+    assert path_action_count(straight, 540.0, positions) == 6
     ell = [idx[(0, 0)], idx[(1, 0)], idx[(2, 0)], idx[(2, 1)], idx[(2, 2)]]
-    assert optimal_action_count(ell, 0.0, positions) == 2 + 1 + 2 + 1
+    assert path_action_count(ell, 0.0, positions) == 2 + 1 + 2 + 1
     zigzag = [idx[(0, 0)], idx[(1, 0)], idx[(1, 1)], idx[(2, 1)], idx[(2, 2)]]
-    assert optimal_action_count(zigzag, 0.0, positions) == 4 + 3 + 1
-    assert optimal_action_count([idx[(1, 1)]], 90.0, positions) == 1  # only STOP
+    assert path_action_count(zigzag, 0.0, positions) == 4 + 3 + 1
+    assert path_action_count([idx[(1, 1)]], 90.0, positions) == 1  # only STOP
 
 
-def test_optimal_action_count_rejects_bad_paths():
+def test_path_action_count_rejects_bad_paths():
     positions, _, _, idx = grid_graph(3, 3)
     with pytest.raises(ValueError, match="not along x or y"):
-        optimal_action_count([idx[(0, 0)], idx[(1, 1)]], 0.0, positions)
+        path_action_count([idx[(0, 0)], idx[(1, 1)]], 0.0, positions)
     with pytest.raises(ValueError, match="empty"):
-        optimal_action_count([], 0.0, positions)
+        path_action_count([], 0.0, positions)
     with pytest.raises(ValueError, match="multiple of 90"):
-        optimal_action_count([idx[(0, 0)]], 45.0, positions)
+        path_action_count([idx[(0, 0)]], 45.0, positions)
 
 
-def test_least_action_count_minimises_over_shortest_paths():
+def test_count_optimal_actions_minimises_over_shortest_paths():
     positions, neighbors, hops, idx = grid_graph(4, 4, blocked={(1, 1), (2, 2)})
     rng = np.random.default_rng(0)
     n = len(positions)
@@ -139,22 +139,22 @@ def test_least_action_count_minimises_over_shortest_paths():
         a, b = (int(v) for v in rng.integers(0, n, size=2))
         heading = float(rng.integers(0, 4) * 90)
         brute = min(
-            optimal_action_count(p, heading, positions) for p in all_shortest_paths(neighbors, hops, a, b)
+            path_action_count(p, heading, positions) for p in all_shortest_paths(neighbors, hops, a, b)
         )
-        least = least_action_count(neighbors, a, heading, b)
+        least = count_optimal_actions(neighbors, a, heading, b)
         # Optimal over all paths: never worse than the best shortest path, and at least
         # the forwards any path needs plus STOP.
         assert hops[a, b] + 1 <= least <= brute
     # Open 3x3 grid: a corner to the opposite corner facing east: F F L F F STOP.
     _, nb3, _, i3 = grid_graph(3, 3)
-    assert least_action_count(nb3, i3[(0, 0)], 0.0, i3[(2, 2)]) == 6
-    assert least_action_count(nb3, i3[(0, 0)], 180.0, i3[(2, 2)]) == 7  # one more turn
-    assert least_action_count(nb3, i3[(1, 1)], 0.0, i3[(1, 1)]) == 1
+    assert count_optimal_actions(nb3, i3[(0, 0)], 0.0, i3[(2, 2)]) == 6
+    assert count_optimal_actions(nb3, i3[(0, 0)], 180.0, i3[(2, 2)]) == 7  # one more turn
+    assert count_optimal_actions(nb3, i3[(1, 1)], 0.0, i3[(1, 1)]) == 1
 
 
-def test_least_action_count_unreachable():
+def test_count_optimal_actions_unreachable():
     _, neighbors, _, idx = grid_graph(3, 3, blocked={(1, 0), (1, 1), (1, 2)})
-    assert least_action_count(neighbors, idx[(0, 0)], 0.0, idx[(2, 2)]) == -1
+    assert count_optimal_actions(neighbors, idx[(0, 0)], 0.0, idx[(2, 2)]) == -1
 
 
 # ---------------------------------------------------------------- dynamic target
@@ -188,7 +188,7 @@ def line_recorder():
         hops=lambda a, b: int(hops[a, b]),
         positions=positions,
         grid_size=GRID,
-        optimal_actions=lambda s, h, g: least_action_count(neighbors, s, h, g),
+        count_optimal_actions=lambda s, h, g: count_optimal_actions(neighbors, s, h, g),
     )
     return rec, hops
 
@@ -251,7 +251,7 @@ def test_recorder_static_episode_dynamic_equals_static():
     assert out["dsna"] == out["sna"]
     # n* follows the path the callable gives (north first: F R F F STOP = 5).
     path = all_shortest_paths(neighbors, hops, start, goal)[-1]
-    assert out["optimal_actions"] == optimal_action_count(path, 90.0, positions) == 5
+    assert out["optimal_actions"] == path_action_count(path, 90.0, positions) == 5
     assert out["sna"] == pytest.approx(5 / 6)
 
 
@@ -318,7 +318,7 @@ def test_recorder_static_identity_random_walks(heading):
     rng = np.random.default_rng(int(heading))
     rec = EpisodeRecorder(
         hops=lambda a, b: int(hops[a, b]), positions=positions, grid_size=GRID,
-        optimal_actions=lambda s, h, g: least_action_count(neighbors, s, h, g),
+        count_optimal_actions=lambda s, h, g: count_optimal_actions(neighbors, s, h, g),
     )
     for _ in range(10):
         start, goal = (int(v) for v in rng.integers(0, len(positions), size=2))
