@@ -151,6 +151,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         learning.main(args)
         return 0
+    if args.what == "speed":  # minutes of quickstarts: never part of "all" either
+        from sb3_davnav.benchmarks import speed
+
+        speed.main(args, quick=args.quick)
+        return 0
     names = ["depth", "audio", "env", "train"] if args.what == "all" else [args.what]
     for name in names:
         module = importlib.import_module(f"sb3_davnav.benchmarks.{name}")
@@ -430,17 +435,22 @@ def _add_scenes(sub: Any) -> None:
 def _add_bench(sub: Any) -> None:
     p = sub.add_parser(
         "bench",
-        help="speed figures (depth, audio, env, train; all of them by default) or the learning benchmark",
-        description="Speed benchmarks, or 'learning': train the three models by the plan in "
+        help="speed figures (depth, audio, env, train; all of them by default), 'speed' (the small quickstart, "
+        "old code against new) or the learning benchmark",
+        description="Speed benchmarks ('speed': docs/speed.md), or 'learning': train the three models by the plan in "
         "sb3_davnav/benchmarks/learning/learning.yml (about 45 minutes a run), evaluate them and write "
         "docs/results.md.",
     )
-    p.add_argument("what", nargs="?", default="all", choices=["all", "depth", "audio", "env", "train", "learning"])
+    p.add_argument("what", nargs="?", default="all",
+                   choices=["all", "depth", "audio", "env", "train", "speed", "learning"])
     p.add_argument("--quick", action="store_true", help="fewer repeats (a smoke run of the speed benchmarks)")
     from sb3_davnav.benchmarks.learning import add_arguments
 
     group = p.add_argument_group("learning", "options of 'bench learning'")
     add_arguments(group)
+    from sb3_davnav.benchmarks import speed
+
+    speed.add_arguments(p.add_argument_group("speed", "options of 'bench speed': the small quickstart, old and new"))
     p.set_defaults(func=_cmd_bench)
 
 
