@@ -1,3 +1,3 @@
-"""The trust boundary: reading what others wrote without running it: pickles (`unpickler`), rl-zoo's
-Python-literal strings (`literals`), the classes a config or file may name (`classes`), model zips (`model_zip`).
+"""The trust boundary, reading what others wrote without running it: pickles (`unpickler`),
+rl-zoo's literal strings (`literals`), the class allow-lists (`classes`), model zips (`model_zip`).
 """
