@@ -7,9 +7,10 @@ thread, 2 envs, one evaluation worker) as a child process, pinned to the cores `
 names (``taskset``), for this tree and, with ``--old PATH``, for the source tree at PATH (a
 ``git worktree`` of an older commit, run with ``PYTHONPATH=PATH``). The two alternate
 (old, new, new, old, ...), so that a machine that gets busier or quieter meanwhile weighs on
-both alike. Per run: wall seconds, CPU seconds (the children's user + system time, env
-workers included), the phases the cloning reports (recording, cloning, validation) and its
-final agreement with the oracle and validation success; the table gives the medians and the
+both alike. Per run: wall seconds, the main process's CPU seconds (its user + system time
+and that of the processes it waits for; the env workers are children of the forkserver and
+not counted), the phases the cloning reports (recording, cloning, validation) and its final
+agreement with the oracle and validation success; the table gives the medians and the
 ratio new / old of the medians. See ``docs/speed.md``.
 
     sb3-davnav bench speed --old /tmp/old --repeats 3 --cpus 1
@@ -104,7 +105,7 @@ def run(old: Path | None, repeats: int = 3, cpus: str | None = "1", work_dir: Pa
     return runs
 
 
-_COLUMNS = (("wall_s", "wall s"), ("cpu_s", "CPU s"), ("record_s", "recording s"), ("clone_s", "cloning s"),
+_COLUMNS = (("wall_s", "wall s"), ("cpu_s", "main CPU s"), ("record_s", "recording s"), ("clone_s", "cloning s"),
             ("validation_s", "validation s"), ("agreement", "agreement"),
             ("validation_heard_success", "val. heard SR"))
 
