@@ -78,10 +78,12 @@ def _ray_init(ray: Any, address: str) -> bool:
     """Connect to (or start) Ray unless this process already did; whether it did it here."""
     if ray.is_initialized():
         return False
-    # The user's own classes (bench learning --trust-model-file) import in the workers as here.
+    if address or os.environ.get("RAY_ADDRESS"):  # a cluster's workers keep their own environment
+        ray.init(address=address or None)
+        return True
+    # A local Ray: the user's own classes (bench learning --trust-model-file) import in its workers as here.
     path = os.pathsep.join(p for p in [os.getcwd(), os.environ.get("PYTHONPATH", "")] if p)
-    ray.init(address=address or None, include_dashboard=False,
-             runtime_env={"env_vars": {"PYTHONPATH": path}})
+    ray.init(include_dashboard=False, runtime_env={"env_vars": {"PYTHONPATH": path}})
     return True
 
 

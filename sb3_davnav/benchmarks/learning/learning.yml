@@ -13,7 +13,9 @@
 # see docs/learning.md), final_episodes, eval_episodes, baselines, runs.
 # Keys of a run: model (avnav, avwan, davnav), task (static, dynamic), complex (bool),
 # scenes (replica_like, mp3d_like), seeds, label (its row's name), policy_kwargs (over the
-# recipe's; features_extractor_kwargs merged key by key),
+# recipe's; features_extractor_kwargs merged key by key; a features_extractor_class of one's
+# own by dotted path gets only its own kwargs, and needs bench learning --trust-model-file),
+# policy (a policy class of one's own by dotted path, --trust-model-file too),
 # eval_episodes (validation episodes per split of its learning curve, over the plan's),
 # audio_ablation (bool: the spectrogram zeroed, the control), timesteps (PPO steps after
 # the cloning; 0, the cpu recipe's default: none), cloning (overrides of the recipe's
