@@ -127,12 +127,12 @@ def _plain_arguments(function: Any, args: tuple, kwargs: dict) -> None:
     and Cython's ``__pyx_unpickle_<Class>(cls, checksum, state)``."""
     name = getattr(function, "__name__", "")
     for index, value in enumerate((*args, *kwargs.values())):
-        allowed_class = isinstance(value, _Guarded) and value.check is _no_arguments
-        makes_it = name == "__bit_generator_ctor" or (
-            name.startswith("__pyx_unpickle_") and value.kind.__name__ == name[len("__pyx_unpickle_"):]
-        ) if allowed_class else False
-        if callable(value) and not (index == 0 and makes_it):
-            raise _Refused(f"{name}() with a callable argument ({getattr(_real(value), '__name__', value)!r})")
+        if not callable(value):
+            continue
+        allowed_class = index == 0 and isinstance(value, _Guarded) and value.check is _no_arguments
+        if allowed_class and (name == "__bit_generator_ctor" or name == f"__pyx_unpickle_{value.kind.__name__}"):
+            continue
+        raise _Refused(f"{name}() with a callable argument ({getattr(_real(value), '__name__', value)!r})")
 
 
 class _GuardedFunction:
