@@ -255,3 +255,29 @@ def test_a_run_writes_its_hparams_and_gives_every_tag_one_step_unit(tmp_path, ti
     ppo, images, names = _events(ppo_run)
     assert {"recipe", "profile", "timesteps", "n_steps", "clip_range", "ent_coef"} <= names
     assert ppo["eval/heard/success"] == [16, 32] and "eval/heard/topdown" in images
+
+
+def test_the_hparams_metrics_are_what_the_run_s_callbacks_log_and_the_recipe_s_phases_are_said():
+    from types import SimpleNamespace
+
+    from stable_baselines3.common.callbacks import CallbackList
+
+    from sb3_davnav.evaluation.callbacks import (
+        HParamsCallback,
+        NavigationEvalCallback,
+        NavigationMetricsCallback,
+        describe_ppo_phases,
+        ppo_hparam_metrics,
+    )
+
+    evaluator = NavigationEvalCallback(eval_freq=10, n_eval_episodes=1, sounds=("heard",))
+    evaluator.primary = "dspl"  # set when the callback is initialised, from its env
+    assert ppo_hparam_metrics([CallbackList([HParamsCallback(), evaluator])]) == (
+        "eval/heard/success", "eval/heard/dspl")
+    assert ppo_hparam_metrics([NavigationMetricsCallback()]) == ("nav/success", "nav/spl", "nav/dspl")
+    assert ppo_hparam_metrics([HParamsCallback()]) == ()  # nothing logged, nothing named
+    cpu = SimpleNamespace(value_warmup=30, value_warmup_lr=1e-3, cloning_coef=lambda progress: 1.0 * progress)
+    assert describe_ppo_phases(cpu) == ("PPO: the value head learns alone for the first 30 updates at learning rate "
+                                        "0.001; a cloning term toward the oracle's actions, weight 1 at the start, "
+                                        "0 at the end")
+    assert describe_ppo_phases(SimpleNamespace(value_warmup=0, cloning_coef=0.0)) is None
