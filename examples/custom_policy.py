@@ -2,7 +2,7 @@
 encoders, plus a small encoder of AV-WaN's acoustic map, on a GRU (or LSTM) core, trained as
 the cpu recipe trains: clone the shortest-path oracle first, then (optionally) PPO.
 
-    python examples/custom_policy.py                      # 20,000 cloned decisions: ~8 min on 2 cores
+    python examples/custom_policy.py                      # 20,000 cloned decisions, as train_davnav.py
     python examples/custom_policy.py --timesteps 20000    # then 20,000 PPO steps
     python examples/custom_policy.py --decisions 100 --epochs 1 --timesteps 32 --n-steps 16 --map-size 32 \\
         --episodes 2                                      # a try in seconds (the test suite's run)

@@ -3,7 +3,7 @@ trimmed or padded to one second) becomes a SoundBank with heard / val / unheard 
 small DAV-Nav learns on the heard ones as the cpu recipe trains (it clones the shortest-path
 oracle, then optionally PPO) and is evaluated on heard and unheard ones.
 
-    python examples/own_sounds.py FOLDER      # without FOLDER a few demo sounds are written first; ~8 min
+    python examples/own_sounds.py FOLDER      # without FOLDER a few demo sounds are written first
     python examples/own_sounds.py --decisions 100 --epochs 1 --timesteps 32 --n-steps 16 --map-size 32 \
         --episodes 2                          # a try in seconds (the test suite's run)
 
