@@ -5,7 +5,7 @@ the cpu recipe trains: clone the shortest-path oracle first, then (optionally) P
     python examples/custom_policy.py                      # 20,000 cloned decisions, as train_davnav.py
     python examples/custom_policy.py --timesteps 20000    # then 20,000 PPO steps
     python examples/custom_policy.py --decisions 100 --epochs 1 --timesteps 32 --n-steps 16 --map-size 32 \\
-        --episodes 2                                      # a try in seconds (the test suite's run)
+        --episodes 2                                      # a quick try (the test suite's run)
 
 It prints the validation table of the policy beside the oracle's (a ceiling) and the random
 baseline's. PPO alone, from scratch, stays near 0 % success in the steps a CPU affords;

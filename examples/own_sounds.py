@@ -4,8 +4,8 @@ small DAV-Nav learns on the heard ones as the cpu recipe trains (it clones the s
 oracle, then optionally PPO) and is evaluated on heard and unheard ones.
 
     python examples/own_sounds.py FOLDER      # without FOLDER a few demo sounds are written first
-    python examples/own_sounds.py --decisions 100 --epochs 1 --timesteps 32 --n-steps 16 --map-size 32 \
-        --episodes 2                          # a try in seconds (the test suite's run)
+    python examples/own_sounds.py --decisions 100 --epochs 1 --timesteps 32 --n-steps 16 --map-size 32 \\
+        --episodes 2                          # a quick try (the test suite's run)
 
 The folder is named by path (``sounds=FOLDER``), as a zoo file's ``env_kwargs`` or
 ``sb3-davnav train --sounds FOLDER`` would: each process, the evaluation's workers
