@@ -176,10 +176,14 @@ def test_compare_pairs_an_agent_with_a_kept_run_on_the_same_episodes(tmp_path, c
     _kept(tmp_path / "kept" / "davnav-dynamic", "DAV-Nav (small)", {0: 10, 1: 10, 2: 10})
     # The agent was evaluated once, on the first 10 of those episodes: all succeed.
     _kept(tmp_path / "mine", "TinyAV", {0: 10}, episodes=10, seed_folders=False)
+    # Its run folder's evaluation holds the baselines beside it, as train's does: they are left out.
+    episodes = tmp_path / "mine" / "evaluation" / "episodes.json"
+    rows = json.loads(episodes.read_text())
+    episodes.write_text(json.dumps(rows + [{**r, "model": "Oracle", "agent": "oracle", "success": 0.0} for r in rows]))
     assert main(["compare", str(tmp_path / "mine"), "--against", "davnav-dynamic", "--summaries",
                  str(tmp_path / "kept"), "--json", str(tmp_path / "diff.json")]) == 0
     out = capsys.readouterr().out
-    assert "TinyAV" in out and "DAV-Nav (small) (davnav-dynamic)" in out
+    assert "TinyAV" in out and "DAV-Nav (small) (davnav-dynamic)" in out and "Oracle" not in out
     # The kept run also succeeds on each of those 10 episodes: a difference of exactly 0 there.
     assert "heard sounds, clean audio (10 paired episodes): SR +0.0 [+0.0, +0.0], DSPL +0.0 [+0.0, +0.0]" in out
     (row,) = json.loads((tmp_path / "diff.json").read_text())

@@ -35,6 +35,8 @@ from sb3_davnav.evaluation.evaluate import AgentSpec, EvaluationResult, evaluate
 
 __all__ = ["add_arguments", "compare", "load_results", "main"]
 
+_BASELINES = ("random", "oracle")
+
 
 def _condition_key(result: EvaluationResult) -> tuple:
     """What makes two results the same episodes: task, scenes, sound fold, split, sounds, audio."""
@@ -112,7 +114,9 @@ def compare(agent: Sequence[EvaluationResult], kept: Sequence[EvaluationResult])
     """Each condition both played: per metric (SR and the task's path metric) the agent's and
     the kept run's means on the episodes both played, and the agent minus the kept run with its
     paired interval (fractions)."""
-    theirs = {_condition_key(r): r for r in kept if r.agent not in ("random", "oracle")}
+    theirs = {_condition_key(r): r for r in kept if r.agent not in _BASELINES}
+    # A run folder's evaluation holds the baselines beside the model: the model is the agent.
+    agent = [r for r in agent if r.agent not in _BASELINES] or list(agent)
     rows = []
     for mine in agent:
         key = _condition_key(mine)
@@ -146,9 +150,10 @@ def _lines(rows: Sequence[dict], agent_name: str, kept_name: str) -> list[str]:
             name = METRIC_NAMES[metric]
             parts.append(f"{name} {_points(figures['difference'])} [{_points(low)}, {_points(high)}]")
             means.append(f"{name} {format_interval(figures['agent'])} against {format_interval(figures['against'])}")
-        lines.append(f"- {row['scenes']}, {row['task']} task, {row['split']} scenes, {row['sounds']} sounds, "
-                     f"{row['scenario']} audio ({row['pairs']} paired episodes): {', '.join(parts)} "
-                     f"({'; '.join(means)})")
+        who = f"{row['agent']}: " if len({r["agent"] for r in rows}) > 1 else ""
+        episodes = f"{row['pairs']} paired episode{'s' if row['pairs'] != 1 else ''}"
+        lines.append(f"- {who}{row['scenes']}, {row['task']} task, {row['split']} scenes, {row['sounds']} sounds, "
+                     f"{row['scenario']} audio ({episodes}): {', '.join(parts)} ({'; '.join(means)})")
     head = (f"{rows[0]['agent']} ({agent_name}) minus {rows[0]['against']} ({kept_name}), percentage points, with the "
             "paired 95 % interval (the report's statistics):")
     return [head, *lines]
