@@ -25,9 +25,7 @@ Map observations and waypoint actions are wrappers (:mod:`.wrappers`); the env's
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -39,16 +37,14 @@ from sb3_davnav.common.caching import release_freed_memory
 from sb3_davnav.common.errors import InputError, InputTypeError
 from sb3_davnav.common.validation import check_action, check_choice, check_int, check_number
 from sb3_davnav.datasets.base import SceneSource
-from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource
 from sb3_davnav.datasets.episodes import (
-    MIN_START_HOPS,
     Episode,
     EpisodeScenario,
     ScenarioConfig,
     make_episode_set,
     sample_episode,
-    split_role,
 )
+from sb3_davnav.envs import arguments
 from sb3_davnav.envs.actions import ACTION_NAMES, MOVE_FORWARD, STOP, TURN_LEFT, TURN_RIGHT
 from sb3_davnav.envs.metrics import EpisodeRecorder, count_optimal_actions
 from sb3_davnav.envs.motion import MovingSource
@@ -63,38 +59,8 @@ from sb3_davnav.envs.reward import (
 )
 from sb3_davnav.envs.scenarios import spec_augment
 from sb3_davnav.world.scene import Scene
-from sb3_davnav.world.sounds import PITCH_FACTORS, SPLITS, check_fold
 
 __all__ = ["AudioGoalEnv", "bare_env"]
-
-SPECTROGRAM_HIGH = 30.0  # log1p magnitudes stay far below this
-
-
-def _check_pair(name: str, value: Any, what: str = "") -> None:
-    """Raise :class:`InputTypeError` unless ``value`` is a pair (not a string)."""
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != 2:
-        raise InputTypeError(f"{name} must be a pair (low, high){what}, got {value!r}")
-
-
-def _check_start_hops(value: Any) -> tuple[int, int | None]:
-    """``(low, high)`` with ``MIN_START_HOPS <= low``, high None or ``>= low``."""
-    if value is None:
-        return (MIN_START_HOPS, None)
-    _check_pair("start_hops", value)
-    low = check_int("start_hops low", value[0], 1)
-    high = None if value[1] is None else check_int("start_hops high (None for no bound)", value[1], low)
-    return low, high
-
-
-def _check_pitch_range(value: Any) -> tuple[float, float] | None:
-    """``(low, high)`` pitch factors within :data:`PITCH_FACTORS`, ``low <= high``; None off."""
-    if value is None:
-        return None
-    _check_pair("pitch_range", value, " of pitch factors")
-    low = check_number("pitch_range low", value[0], PITCH_FACTORS[0], PITCH_FACTORS[1])
-    high = check_number("pitch_range high", value[1], low, PITCH_FACTORS[1])
-    return (low, high) if (low, high) != (1.0, 1.0) else None
-
 
 # The stream of the pitch draws, apart from the episode's own (motion, scenarios).
 _PITCH_STREAM = 0x50_49_54_43_48
@@ -103,6 +69,7 @@ _PITCH_STREAM = 0x50_49_54_43_48
 MAX_EPISODE_STEPS = 100_000
 
 
+# ---------------------------------------------------------------------------- the env's arguments
 class AudioGoalEnv(gym.Env):
     """The AudioGoal task on the embedded simulator or any :class:`SceneSource`.
 
@@ -179,123 +146,49 @@ class AudioGoalEnv(gym.Env):
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
-        if isinstance(scenes, str):
-            check_choice("scenes", scenes, sorted(FAMILIES))
-            scenes = EmbeddedSceneSource(scenes)
-        elif not isinstance(scenes, SceneSource):
-            raise InputTypeError(
-                f"scenes must be one of {sorted(FAMILIES)} or a SceneSource, got {scenes!r}"
-            )
+        scenes = arguments.scene_source(scenes)
         self.scene_source: SceneSource = scenes
         self.split = check_choice("split", split, list(scenes.splits()))
         self._num_scenes = scenes.count(split)
         if self._num_scenes < 1:
             raise ValueError(f"split {split!r} of {scenes.name} has no scene")
 
-        from sb3_davnav.world.sounds import SPLIT_RULES, SoundBank
-
-        check_choice("sound_split_rule", sound_split_rule, SPLIT_RULES)
-        fold = check_fold(sound_fold)
-        if isinstance(sounds, SoundBank):
-            if sound_fold is not None and fold != sounds.fold:
-                raise InputError(f"sound_fold={sound_fold!r}: a SoundBank has its own fold ({sounds.fold!r}); "
-                                 "make the bank with that fold or leave sound_fold out")
-            self.bank = sounds
-            self.sound_split = check_choice("sound_split", sound_split, SPLITS)
-        elif isinstance(sounds, str) and sounds in SPLITS:
-            if sound_split_file is not None:
-                raise ValueError("sound_split_file needs sounds=<a folder of wav files>")
-            self.bank = SoundBank.default(sound_split_rule, fold)
-            self.sound_split = sounds
-        elif isinstance(sounds, (str, os.PathLike)) and Path(sounds).expanduser().is_dir():
-            self.bank = SoundBank.from_path(sounds, sound_split_file, sound_split_rule, fold)
-            self.sound_split = check_choice("sound_split", sound_split, SPLITS)
-        else:
-            hint = {"train": " ('train' is a scene split: the training sounds are 'heard')",
-                    "test": " ('test' is a scene split: the test sounds are 'unheard')"}.get(str(sounds), "")
-            raise ValueError(
-                f"sounds must be one of {list(SPLITS)}, a folder of wav files or a SoundBank, got {sounds!r}"
-                + (hint or (" (no such folder)" if isinstance(sounds, (str, os.PathLike)) else ""))
-            )
+        self.bank, self.sound_split = arguments.sound_bank(
+            sounds, sound_split, sound_split_file, sound_split_rule, sound_fold
+        )
         self.sound_fold: int | str = self.bank.fold
         self.sound_names: list[str] = list(self.bank.names(self.sound_split))
         if not self.sound_names:
             raise ValueError(f"sound split {self.sound_split!r} of the sound bank is empty")
 
-        if action_space != "raw" or waypoint_grid != 3 or tuple(maps) != ():
-            raise ValueError(
-                "action_space, waypoint_grid and maps other than the defaults are applied by "
-                "wrappers: make the env with gymnasium.make('AudioGoal-v0', ...) or wrap it with "
-                "sb3_davnav.envs.wrappers (got "
-                f"action_space={action_space!r}, waypoint_grid={waypoint_grid!r}, maps={maps!r})"
-            )
+        arguments.check_bare_env(action_space, waypoint_grid, maps)
         if not 0.0 <= move_probability <= 1.0:
             raise ValueError(f"move_probability must be in [0, 1], got {move_probability!r}")
-        if dynamic_fraction is None:
-            dynamic_fraction = (0.5 if split_role(split) == "train" else 1.0) if dynamic else 0.0
-        if not 0.0 <= dynamic_fraction <= 1.0:
-            raise ValueError(f"dynamic_fraction must be in [0, 1], got {dynamic_fraction!r}")
-        if not dynamic and dynamic_fraction > 0:
-            raise ValueError(
-                f"dynamic_fraction={dynamic_fraction} needs dynamic=True (use DynamicAudioGoal-v0)"
-            )
         check_int("max_episode_steps (primitive steps)", max_episode_steps, 1, MAX_EPISODE_STEPS)
         if render_mode is not None:
             check_choice("render_mode", render_mode, self.metadata["render_modes"])
-        scenario_config: ScenarioConfig | None
-        if complex_scenarios is True:
-            scenario_config = ScenarioConfig()
-        elif complex_scenarios is False or complex_scenarios is None:
-            scenario_config = None
-        elif isinstance(complex_scenarios, ScenarioConfig):
-            scenario_config = complex_scenarios
-        else:
-            raise ValueError(
-                f"complex_scenarios must be a bool or a ScenarioConfig, got {complex_scenarios!r}"
-            )
         self.dynamic = bool(dynamic)
-        self.dynamic_fraction = float(dynamic_fraction)
+        self.dynamic_fraction = arguments.dynamic_fraction(dynamic_fraction, self.dynamic, split)
         self.move_probability = float(move_probability)
-        self.scenario_config = scenario_config
+        self.scenario_config = arguments.scenario_config(complex_scenarios)
         self.max_episode_steps = int(max_episode_steps)
         self.reward_scale = check_number("reward_scale", reward_scale)
         self.slack_reward = check_number("slack_reward", slack_reward)
         self.success_reward = check_number("success_reward", success_reward)
         self.wrong_stop_reward = check_number("wrong_stop_reward", wrong_stop_reward)
-        self.start_hops = _check_start_hops(start_hops)
-        self.pitch_range = _check_pitch_range(pitch_range)
+        self.start_hops = arguments.check_start_hops(start_hops)
+        self.pitch_range = arguments.check_pitch_range(pitch_range)
         self.pitch = 1.0  # the current episode's pitch factor
         self.render_mode = render_mode
         self._frame_shape: tuple[int, int] | None = None  # of render(), found on first use
 
         self.episode_seed = check_int("episode_seed", episode_seed, 0, 2**32 - 1)
-        if episodes is None:
-            self._episodes: list[Episode] | None = None
-        elif isinstance(episodes, str):
-            check_choice("episodes", episodes, ["fixed"])
-            self._episodes = self.fixed_episode_set()
-        else:
-            self._episodes = list(episodes) if isinstance(episodes, (list, tuple)) else None
-            wrong = None if self._episodes is None else next(
-                (e for e in self._episodes if not isinstance(e, Episode)), None
-            )
-            if self._episodes is None or wrong is not None:
-                found = type(episodes).__name__ if self._episodes is None else f"a list holding {type(wrong).__name__}"
-                raise InputError(f"episodes must be None, 'fixed' or a list of Episode, got {found}")
-            if not self._episodes:
-                raise ValueError("episodes must not be empty")
+        checked = arguments.check_episodes(episodes)
+        self._episodes: list[Episode] | None = self.fixed_episode_set() if isinstance(checked, str) else checked
         self._episode_cursor = 0
 
         self.sample_rate = int(scenes.sample_rate)
-        from sb3_davnav.world.spectrogram import spectrogram_shape
-
-        spec_shape = spectrogram_shape(self.sample_rate)
-        self.observation_space = spaces.Dict(
-            {
-                "depth": spaces.Box(0.0, 1.0, (128, 128, 1), np.float32),
-                "spectrogram": spaces.Box(0.0, SPECTROGRAM_HIGH, spec_shape, np.float32),
-            }
-        )
+        self.observation_space = arguments.observation_space(self.sample_rate)
         self.action_space = spaces.Discrete(4)
         self._rng = np.random.default_rng()
         self._scene: Scene | None = None
@@ -378,7 +271,7 @@ class AudioGoalEnv(gym.Env):
     def set_start_hops(self, start_hops: Sequence[int | None] | None) -> None:
         """Change the geodesic range of the episodes sampled from the next reset on (a
         curriculum callback calls it through ``VecEnv.env_method``)."""
-        self.start_hops = _check_start_hops(start_hops)
+        self.start_hops = arguments.check_start_hops(start_hops)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -616,7 +509,7 @@ class AudioGoalEnv(gym.Env):
                 cfg.frequency_mask,
                 cfg.time_mask_for(self.sample_rate),
             )
-        return np.minimum(spec, SPECTROGRAM_HIGH, dtype=np.float32)
+        return np.minimum(spec, arguments.SPECTROGRAM_HIGH, dtype=np.float32)
 
     def observation(self) -> dict[str, np.ndarray]:
         """The observation of the current state (depth and spectrogram)."""
