@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from pathlib import Path
@@ -102,6 +104,8 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from sb3_davnav.policies import DAVNavPolicy
+
 
 class TinyAV(BaseFeaturesExtractor):
     """Depth and spectrogram, each flattened and embedded: an extractor of the user's own."""
@@ -115,6 +119,10 @@ class TinyAV(BaseFeaturesExtractor):
 
     def forward(self, observations):
         return th.cat([self.depth(observations["depth"].float()), self.audio(observations["spectrogram"].float())], 1)
+
+
+class TinyPolicy(DAVNavPolicy):
+    """A policy class of the user's own."""
 '''
 
 
@@ -136,6 +144,13 @@ def test_an_own_extractor_is_refused_untrusted_in_one_line_and_admitted_with_tru
     # Its row is named after its class, and it gets only its own extractor kwargs (not the recipe's).
     assert cfg.label == "TinyAV" and cfg.policy_kwargs["features_extractor_kwargs"] == {"features_dim": 8}
     assert cfg.policy == "DAVNavPolicy"
+    # A policy class of one's own, by its dotted path: refused the same way, named after its class.
+    own = _plan(tmp_path, "baselines: []\nruns:\n  p: {model: davnav, policy: mine_extractors.TinyPolicy}\n", "p.yml")
+    with pytest.raises(InputError, match="policy 'mine_extractors.TinyPolicy' is not .*pass --trust-model-file"):
+        learning.run_plan(own, None, tmp_path / "runs", progress=False, summaries=None)
+    learning.run_plan(own, None, tmp_path / "runs", progress=False, summaries=None, trust=True)
+    cfg = learning.run_config(own, own.runs["p"], 0)
+    assert done[-1] == ("p", 0) and cfg.label == "TinyPolicy" and cfg.policy == "mine_extractors.TinyPolicy"
 
 
 def test_a_plain_extractor_gets_no_profile_and_the_projects_get_it(monkeypatch):
@@ -198,6 +213,16 @@ def test_compare_pairs_an_agent_with_a_kept_run_on_the_same_episodes(tmp_path, c
     assert main(["compare", str(tmp_path / "nothing"), "--against", "davnav-dynamic"]) == 2
 
 
+@pytest.mark.slow
+def test_compare_evaluates_a_model_zip_on_the_kept_runs_episodes(tmp_path, tiny_model, capsys):
+    _kept(tmp_path / "kept" / "davnav-dynamic", "DAV-Nav (small)", {0: 2, 1: 2}, episodes=2)
+    assert main(["compare", str(tiny_model), "--against", str(tmp_path / "kept" / "davnav-dynamic"),
+                 "--label", "tiny", "--workers", "1", "--json", str(tmp_path / "diff.json")]) == 0
+    (row,) = json.loads((tmp_path / "diff.json").read_text())  # heard only: the kept run played no other
+    assert row["agent"] == "tiny" and row["pairs"] == 2 and row["sounds"] == "heard"
+    assert "tiny (" in capsys.readouterr().out
+
+
 def learning_compare(agent: Path, kept: Path) -> list[dict]:
     from sb3_davnav.benchmarks.compare import compare, load_results
 
@@ -223,11 +248,13 @@ def local_ray(tmp_path, monkeypatch):
     monkeypatch.setenv("RAY_AUTH_MODE", "disabled")
     if ray.is_initialized():
         pytest.skip("this process already runs a Ray")
-    temp = Path(os.environ.get("TMPDIR", "/tmp")) / f"ray{os.getpid()}"  # Unix sockets: short paths
-    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", _temp_dir=str(temp),
+    # Its session files (Unix sockets among them) need a short path: tmp_path's is too long for them.
+    temp = tempfile.mkdtemp(prefix="ray", dir=os.environ.get("TMPDIR", "/tmp"))
+    ray.init(num_cpus=2, include_dashboard=False, _node_ip_address="127.0.0.1", _temp_dir=temp,
              log_to_driver=False)
     yield ray
     ray.shutdown()
+    shutil.rmtree(temp, ignore_errors=True)
 
 
 def _figures(kept: Path) -> dict:
@@ -248,11 +275,11 @@ def test_ray_writes_the_sequential_summaries_and_retries_a_killed_worker(tmp_pat
     learning.run_plan(plan, None, tmp_path / "seq", progress=False, summaries=tmp_path / "seq-kept", threads=1)
     # Under Ray, the worker of (second, 1) is killed once it has started: Ray runs the task again.
     killed: list[int] = []
+    finished = threading.Event()
 
     def kill_second_worker() -> None:
         lock, run = tmp_path / "ray" / "second-seed1.lock", tmp_path / "ray" / "second-seed1" / "run.json"
-        deadline = time.time() + 300
-        while time.time() < deadline and not killed:
+        while not finished.is_set() and not killed:
             if run.is_file() and lock.is_file() and lock.read_text():
                 pid = json.loads(lock.read_text())["pid"]
                 os.kill(pid, 9)
@@ -261,8 +288,11 @@ def test_ray_writes_the_sequential_summaries_and_retries_a_killed_worker(tmp_pat
 
     killer = threading.Thread(target=kill_second_worker)
     killer.start()
-    learning.run_plan(plan, None, tmp_path / "ray", progress=False, summaries=tmp_path / "ray-kept", ray="")
-    killer.join()
+    try:
+        learning.run_plan(plan, None, tmp_path / "ray", progress=False, summaries=tmp_path / "ray-kept", ray="")
+    finally:
+        finished.set()
+        killer.join()
     assert killed and _figures(tmp_path / "ray-kept") == _figures(tmp_path / "seq-kept")
     bench = json.loads((tmp_path / "ray-kept" / "second" / "seed1" / "bench.json").read_text())
     assert bench["finished"] and bench["executor"] == "ray" and bench["pid"] != os.getpid()
