@@ -161,11 +161,12 @@ def _zoo_args(config: Path, env_id: str, folder: Path) -> list[str]:
     ]
 
 
-def _tensorboard_tags(folder: Path, env_id: str) -> list[str]:
+def _tensorboard_tags(folder: Path, env_id: str, part: str = "") -> list[str]:
+    """The scalar tags of the run's PPO event files (``part="cloning"``: of the cloning's, beside them)."""
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     (run,) = glob.glob(str(folder / "tb" / env_id / "RecurrentPPO_*"))
-    acc = EventAccumulator(run)
+    acc = EventAccumulator(os.path.join(run, part) if part else run)
     acc.Reload()
     return acc.Tags()["scalars"]
 
@@ -187,8 +188,10 @@ def test_every_zoo_file_trains_and_logs_nav_scalars(tmp_path, monkeypatch, path,
     for key in ("success", "spl", "sna", "dspl", "dsna", "episode_length", "collisions"):
         assert f"nav/{key}" in tags
     assert "eval/heard/spl" in tags and "eval/unheard/dspl" in tags
-    if "_small" in path.stem:  # the cpu recipe cloned the oracle first
-        assert "cloning/agreement" in tags and "cloning/behaviour_success" in tags
+    if "_small" in path.stem:  # the cpu recipe cloned the oracle first: in cloning epochs, in event files of its own
+        cloning = _tensorboard_tags(tmp_path, env_id, "cloning")
+        assert "cloning/agreement" in cloning and "cloning/behaviour_success" in cloning
+        assert not [tag for tag in tags if tag.startswith("cloning/")]
     assert (tmp_path / "logs" / "ppo_lstm" / f"{env_id}_1" / f"{env_id}.zip").is_file()
 
 
