@@ -321,7 +321,8 @@ class TrainChoice:
     )
     max_episode_steps: int | None = field(
         default=None,
-        metadata=_help("decisions per episode before truncation (default: none; the env stops at 500 primitive steps)"),
+        metadata=_help("decisions per training episode before truncation (default: none; the env stops at 500 "
+                       "primitive steps); the test evaluation is always the full task"),
     )
     recipe: str = field(
         default="cpu",
