@@ -1,5 +1,6 @@
-"""A restricted unpickler for the pickles of the SoundSpaces data (``graph.pkl``, the
-rendered observations).
+"""The restricted unpickler: pickles others wrote (SoundSpaces' ``graph.pkl`` and rendered
+observations, a run's VecNormalize statistics with the globals its caller allows) read
+without running their code.
 
 ``graph.pkl`` and the observation pickles are loaded with a restricted unpickler
 (:func:`load_pickle_restricted`) that admits only networkx graph and view classes, numpy
@@ -15,8 +16,10 @@ containers the pickle holds (``list(range(10**9))`` is refused), ``bytes``/``byt
 never from a size, numpy arrays never from a shape or a sub-array dtype alone (an empty
 array of at most 4 kB, then exactly the data its shape and dtype declare: an array's state
 must hold ``shape x itemsize`` bytes, or as many objects), numpy scalars only from their
-own bytes, ``_codecs.encode`` only to latin-1; files over :data:`MAX_PICKLE_BYTES` are
-refused unread. Every refusal and every
+own bytes, ``_codecs.encode`` only to latin-1; the classes a caller allows (and networkx's)
+are rebuilt from their state only, never called with arguments (``RunningMeanStd(shape=...)``
+would allocate any shape), and the functions it allows get no callables; files over
+:data:`MAX_PICKLE_BYTES` are refused unread. Every refusal and every
 failure to read is a :class:`~sb3_davnav.common.errors.DataError` (a ValueError) naming the file.
 """
 
