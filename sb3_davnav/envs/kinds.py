@@ -30,6 +30,7 @@ from sb3_davnav.common.errors import InputError
 from sb3_davnav.common.threads import one_thread_in_workers
 from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.datasets.embedded import FAMILIES
+from sb3_davnav.datasets.episodes import split_role
 from sb3_davnav.envs import MODEL_ENV_IDS, MODEL_ENV_KWARGS, PROFILE_MAP_SIZE, model_env_id, register_envs
 from sb3_davnav.world.sounds import SPLITS as SOUND_SPLITS
 from sb3_davnav.world.sounds import check_fold
@@ -342,12 +343,16 @@ class Condition:
 
     sounds: str = field(default="heard", metadata={"help": "heard (the training sounds) or unheard"})
     scenario: str = field(default="clean", metadata={"help": "clean or complex audio"})
-    scene_split: str = field(default="test", metadata={"help": "val or test scenes"})
+    scene_split: str = field(
+        default="test",
+        metadata={"help": "val or test scenes (or a SoundSpaces split of either role: test_telephone...)"},
+    )
 
     def __post_init__(self) -> None:
         check_choice("sounds", self.sounds, SOUNDS)
         check_choice("scenario", self.scenario, SCENARIOS)
-        check_choice("scene_split", self.scene_split, SCENE_SPLITS)
+        if split_role(self.scene_split) not in SCENE_SPLITS:  # by the name's first word, as the env's sets
+            check_choice("scene_split", self.scene_split, SCENE_SPLITS)
 
     @property
     def sound_split(self) -> str:
@@ -356,4 +361,4 @@ class Condition:
         validation during training never touches the test sounds)."""
         if self.sounds == "heard":
             return "heard"
-        return "unheard" if self.scene_split == "test" else "val"
+        return "unheard" if split_role(self.scene_split) == "test" else "val"

@@ -43,7 +43,7 @@ from sb3_davnav.common.files import write_text_atomic
 from sb3_davnav.common.statistics import format_interval, metric_interval
 from sb3_davnav.common.threads import max_processes, one_thread_in_workers
 from sb3_davnav.common.validation import check_int
-from sb3_davnav.datasets.episodes import EVAL_EPISODES
+from sb3_davnav.datasets.episodes import fixed_set_size
 from sb3_davnav.envs.audiogoal import bare_env
 from sb3_davnav.envs.kinds import (
     MODEL_KINDS,
@@ -228,12 +228,16 @@ def make_agent(spec: AgentSpec) -> Agent:
 # ---------------------------------------------------------------------------- episodes
 def fixed_episodes(config: EnvConfig, num_episodes: int | None = None) -> list:
     """The first ``num_episodes`` of the fixed episode set of ``config``'s split (all of
-    it when None: val 500, test 1000): the episodes ``episodes="fixed"`` replays."""
+    it when None: val 500, test 1000; a SoundSpaces split's are its file's): the episodes
+    ``episodes="fixed"`` replays. A split's role is its name's first word (``test_telephone``
+    is a test split: :func:`~sb3_davnav.datasets.episodes.split_role`)."""
     split = config.kwargs.get("split", "train")
-    if split not in EVAL_EPISODES:
-        raise InputError(f"only the {' and '.join(EVAL_EPISODES)} splits have fixed episode sets, got split={split!r}")
+    size = fixed_set_size(split)
+    if size is None:
+        raise InputError(f"only val and test splits (val, test, test_telephone, test_multiple_unheard...) have "
+                         f"fixed episode sets, got split={split!r}")
     if num_episodes is not None:
-        check_int(f"episodes (of the fixed {split} set)", num_episodes, 1, EVAL_EPISODES[split])
+        check_int(f"episodes (of the fixed {split} set)", num_episodes, 1, size)
     env = config.make()
     try:
         return bare_env(env).fixed_episode_set(num_episodes)

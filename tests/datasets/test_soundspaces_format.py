@@ -362,6 +362,18 @@ def test_fixed_episodes_on_soundspaces_split_names(small_export: Path) -> None:
     # The dynamic task has no shipped set: it draws its own, sized by the split's role.
     dynamic = AudioGoalEnv(scenes=reader, split=VAL, sounds="val", dynamic=True)
     assert len(dynamic.fixed_episode_set()) == 500 and dynamic.fixed_episode_set(3)[0].dynamic
+    # Where evaluation names a split: the fixed sets and the conditions take SoundSpaces' names too.
+    from sb3_davnav.envs.kinds import Condition, EnvConfig
+    from sb3_davnav.evaluation.evaluate import fixed_episodes
+
+    config = EnvConfig("AudioGoal-v0", {"scenes": reader, "split": VAL, "sounds": "val"})
+    assert fixed_episodes(config, 2) == shipped[:2]
+    assert Condition("unheard", scene_split=VAL).sound_split == "val"
+    assert Condition("unheard", scene_split="test_multiple_unheard").sound_split == "unheard"
+    with pytest.raises(InputError, match="only val and test splits"):
+        fixed_episodes(EnvConfig("AudioGoal-v0", {"scenes": reader, "split": TRAIN}))
+    with pytest.raises(InputError, match="scene_split must be one of"):
+        Condition(scene_split=TRAIN)
 
 
 def test_shipped_episodes_need_their_sounds(tmp_path: Path) -> None:
