@@ -28,6 +28,14 @@ import numpy as np
 import scipy.io.wavfile
 
 from sb3_davnav.common.caching import LRUCache
+from sb3_davnav.world.sound_families import (
+    FAMILY_SEED,
+    check_family_seed,
+    check_sound_classes,
+    diverse_splits,
+    is_family_class,
+    render_family_sound,
+)
 from sb3_davnav.world.sound_splits import (
     CLASSIC_FOLD,
     FOLD_SEED,
@@ -142,6 +150,10 @@ def _procedural_clip(name: str) -> np.ndarray:
     return _normalise(synthesise(name), name)
 
 
+def _family_clip(name: str, seed: int) -> np.ndarray:
+    return _normalise(render_family_sound(name, seed), name)
+
+
 def _stored_clip(clip: np.ndarray) -> np.ndarray:
     return clip
 
@@ -170,9 +182,14 @@ class SoundBank:
         self.description = description
         self.fold: int | str = CLASSIC_FOLD  # the sound-class fold of the splits (see the module docstring)
         self._default_rule: str | None = None  # set on the shared default banks
+        # Training classes of a diverse bank (None: the hand-made bank), and its families' seed.
+        self.sound_classes: int | None = None
+        self.family_seed: int = FAMILY_SEED
 
     def __reduce__(self) -> tuple:
         if self._default_rule is not None:  # the receiving process's own shared bank
+            if self.sound_classes is not None:
+                return (_default_bank, (self._default_rule, self.fold, self.sound_classes, self.family_seed))
             return (_default_bank, (self._default_rule, self.fold))
         return (_rebuild_bank, (self._native, self._splits, self.description, self.fold))
 
@@ -187,13 +204,28 @@ class SoundBank:
         return name in self._native
 
     @classmethod
-    def procedural(cls, split_rule: str = "classes", fold: int | str | None = None) -> SoundBank:
+    def procedural(
+        cls,
+        split_rule: str = "classes",
+        fold: int | str | None = None,
+        sound_classes: int | None = None,
+        family_seed: int = FAMILY_SEED,
+    ) -> SoundBank:
         """A new bank of the 102 procedural sounds, each synthesised on first use, split by
         ``split_rule`` (``"classes"``: 12 / 2 / 3 whole classes; ``"variants"``: 73 / 11 / 18
         sounds, every class in every split) with seed 0, or by the sound-class ``fold``
-        (0-4; None or ``"classic"``: the split of seed 0)."""
+        (0-4; None or ``"classic"``: the split of seed 0).
+
+        ``sound_classes=N`` makes a *diverse* bank of ``N`` training classes
+        (:func:`~sb3_davnav.world.sound_families.diverse_splits`): the fold's hand-made heard
+        classes (a seeded subset of them when ``N`` is smaller) and generated families of
+        ``family_seed`` (:mod:`~sb3_davnav.world.sound_families`) for the rest; val and unheard
+        hold the fold's hand-made classes and a few generated families each, the same for
+        every ``N``. None (the default) is the hand-made bank as it is."""
         fold = check_fold(fold)
         names = [f"{c}_{i:02d}" for c in SOUND_CLASSES for i in range(1, VARIANTS_PER_CLASS + 1)]
+        if sound_classes is not None:
+            return cls._diverse(names, split_rule, fold, sound_classes, family_seed)
         native: NativeClips = {name: (partial(_procedural_clip, name), SYNTH_RATE) for name in names}
         description = "procedural" if split_rule == "classes" else f"procedural, split by {split_rule}"
         if fold != CLASSIC_FOLD:
@@ -202,13 +234,47 @@ class SoundBank:
         bank.fold = fold
         return bank
 
+    @classmethod
+    def _diverse(cls, names: list[str], split_rule: str, fold: int | str, sound_classes: object,
+                 family_seed: object) -> SoundBank:
+        """:meth:`procedural`'s bank of ``sound_classes`` training classes."""
+        count = check_sound_classes(sound_classes)
+        seed = check_family_seed(family_seed)
+        if split_rule != "classes":
+            from sb3_davnav.common.errors import InputError
+
+            raise InputError(f"sound_classes={count} splits by classes: split_rule must be 'classes', "
+                             f"got {split_rule!r}")
+        assert count is not None
+        splits = diverse_splits(names, fold, count, seed)
+        native: NativeClips = {}
+        for name in sorted(n for part in splits.values() for n in part):
+            clip = partial(_family_clip, name, seed) if is_family_class(sound_class(name)) \
+                else partial(_procedural_clip, name)
+            native[name] = (clip, SYNTH_RATE)
+        description = f"procedural, {count} training classes (families of seed {seed})"
+        if fold != CLASSIC_FOLD:
+            description += f", {fold_name(fold)}"
+        bank = cls(native, splits, description)
+        bank.fold, bank.sound_classes, bank.family_seed = fold, count, seed
+        return bank
+
     @staticmethod
-    def default(split_rule: str = "classes", fold: int | str | None = None) -> SoundBank:
-        """The shared procedural bank: one instance per process (and split rule and fold), so
-        its caches are reused."""
+    def default(
+        split_rule: str = "classes",
+        fold: int | str | None = None,
+        sound_classes: int | None = None,
+        family_seed: int = FAMILY_SEED,
+    ) -> SoundBank:
+        """The shared procedural bank: one instance per process (and split rule, fold,
+        training classes and family seed), so its caches are reused. ``sound_classes`` and
+        ``family_seed``: as :meth:`procedural` has them."""
         if split_rule not in SPLIT_RULES:
             raise ValueError(f"split_rule must be one of {list(SPLIT_RULES)}, got {split_rule!r}")
-        return _default_bank(split_rule, check_fold(fold))
+        count = check_sound_classes(sound_classes)
+        if count is None:
+            return _default_bank(split_rule, check_fold(fold))
+        return _default_bank(split_rule, check_fold(fold), count, check_family_seed(family_seed))
 
     @classmethod
     def from_folder(
@@ -382,9 +448,12 @@ class SoundBank:
             raise ValueError(f"unknown sound {name!r}; this bank has {len(known)} sounds: {shown}")
 
 
-@lru_cache(maxsize=len(SPLIT_RULES) * (SOUND_FOLDS + 1))
-def _default_bank(split_rule: str = "classes", fold: int | str = CLASSIC_FOLD) -> SoundBank:
-    bank = SoundBank.procedural(split_rule, fold)
+@lru_cache(maxsize=len(SPLIT_RULES) * (SOUND_FOLDS + 1) + 16)
+def _default_bank(
+    split_rule: str = "classes", fold: int | str = CLASSIC_FOLD, sound_classes: int | None = None,
+    family_seed: int = FAMILY_SEED,
+) -> SoundBank:
+    bank = SoundBank.procedural(split_rule, fold, sound_classes, family_seed)
     bank._default_rule = split_rule
     return bank
 
