@@ -40,7 +40,7 @@ def _fake_training(monkeypatch):
         (log_dir / "bench.json").write_text(json.dumps({"finished": True, "seconds": 1.0}))
 
     monkeypatch.setattr(runner, "train_one", train_one)
-    monkeypatch.setattr(runner, "_baselines",
+    monkeypatch.setattr(runner, "evaluate_baselines",
                         lambda plan, *key: done.append(("baselines", key[:3])) if plan.baselines else None)
     return done
 

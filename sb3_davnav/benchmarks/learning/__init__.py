@@ -32,7 +32,10 @@ run paired with the run it is judged against); and the learning curves as PNG be
 (``results/``).
 
 The package: :mod:`~sb3_davnav.benchmarks.learning.plan` (the plan file, read and checked),
-:mod:`~sb3_davnav.benchmarks.learning.runner` (training and evaluating its runs),
+:mod:`~sb3_davnav.benchmarks.learning.runner` (its runs one after another, or on Ray:
+:mod:`~sb3_davnav.benchmarks.learning.cluster`), :mod:`~sb3_davnav.benchmarks.learning.jobs`
+(one (run, seed) trained and evaluated) with :mod:`~sb3_davnav.benchmarks.learning.locks`
+(its folder's lock),
 :mod:`~sb3_davnav.benchmarks.learning.summaries` (what a run keeps, read back),
 :mod:`~sb3_davnav.benchmarks.learning.report` with :mod:`~sb3_davnav.benchmarks.learning.analysis`,
 :mod:`~sb3_davnav.benchmarks.learning.pairing` and :mod:`~sb3_davnav.benchmarks.learning.plots`

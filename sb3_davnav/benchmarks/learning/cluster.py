@@ -15,9 +15,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from sb3_davnav.benchmarks.learning.jobs import evaluate_baselines, lock_file, train_one
 from sb3_davnav.benchmarks.learning.locks import RunLock
 from sb3_davnav.benchmarks.learning.plan import LearningPlan, baseline_name, bench_file, run_folder, table_key
-from sb3_davnav.benchmarks.learning.runner import _baselines, lock_file, train_one
 from sb3_davnav.benchmarks.learning.summaries import keep_summary, read_json, summary_dir
 from sb3_davnav.common.errors import InputError
 from sb3_davnav.common.files import write_bytes_atomic, write_text_atomic
@@ -57,7 +57,7 @@ def _job(plan: LearningPlan, name: str, seed: int, log_root: str, trust: bool, t
 
 def _baselines_job(plan: LearningPlan, key: tuple, log_root: str) -> str | None:
     """A Ray task: the baselines of one table, evaluated on this node; their episodes.json."""
-    folder = _baselines(plan, *key, Path(log_root), False)
+    folder = evaluate_baselines(plan, *key, Path(log_root), False)
     return None if folder is None else (folder / "episodes.json").read_text()
 
 
