@@ -255,6 +255,24 @@ def test_a_run_writes_its_hparams_and_gives_every_tag_one_step_unit(tmp_path, ti
     ppo, images, names = _events(ppo_run)
     assert {"recipe", "profile", "timesteps", "n_steps", "clip_range", "ent_coef"} <= names
     assert ppo["eval/heard/success"] == [16, 32] and "eval/heard/topdown" in images
+    # HParams name only figures the run logs, in each event folder.
+    for folder, logged in ((tmp_path / "tb" / "cloning", cloning), (ppo_run, ppo)):
+        named = _hparam_metrics(folder)
+        assert named and named <= set(logged), named - set(logged)
+
+
+def _hparam_metrics(run_dir) -> set[str]:
+    """The metric tags a TensorBoard run folder's HParams name."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    acc = EventAccumulator(str(run_dir))
+    acc.Reload()
+    found = set()
+    for content in acc.PluginTagToContent("hparams").values():
+        data = plugin_data_pb2.HParamsPluginData.FromString(content)
+        found |= {info.name.tag for info in data.experiment.metric_infos}
+    return found
 
 
 def test_the_hparams_metrics_are_what_the_run_s_callbacks_log_and_the_recipe_s_phases_are_said():

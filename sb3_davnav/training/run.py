@@ -481,7 +481,9 @@ def _clone(
 
     cfg = run.config
     logger = configure(str(log_dir / "tb" / "cloning"), ["tensorboard"])
-    log_hparams(logger, {**model_hparams(model), **run_hparams(cfg)}, CLONING_HPARAM_METRICS)
+    # The validation figures only where the cloning plays validation episodes: HParams name what is logged.
+    metrics = CLONING_HPARAM_METRICS if cfg.eval_episodes else ("cloning/agreement",)
+    log_hparams(logger, {**model_hparams(model), **run_hparams(cfg)}, metrics)
     logger.dump(0)
     try:
         summary = clone_oracle(
