@@ -51,6 +51,7 @@ from sb3_davnav.policies.layers import (
     conv_output_size,
     layout_output_hw,
 )
+from sb3_davnav.policies.temporal import TEMPORAL_ENCODERS, temporal_encoder
 
 ACTION_MASK = "action_mask"
 
@@ -154,7 +155,7 @@ class _MultiEncoderExtractor(BaseFeaturesExtractor):
     ) -> None:
         spec = profile_spec(profile)  # validate before building anything
         normalization = SpectrogramNormalization(audio_normalization)
-        check_choice("audio_encoder", audio_encoder, AUDIO_ENCODERS)
+        check_choice("audio_encoder", audio_encoder, AUDIO_ENCODERS + TEMPORAL_ENCODERS)
         super().__init__(observation_space, features_dim=1)  # the real size is set by _finish
         self.profile = profile
         self.spec = spec
@@ -176,6 +177,9 @@ class _MultiEncoderExtractor(BaseFeaturesExtractor):
         if self.audio_encoder_kind == "spectrum":
             box = _box(observation_space, "spectrogram", extractor)
             return SpectrumEncoder(box.shape[2], (box.shape[0], box.shape[1]), dim)
+        if self.audio_encoder_kind in TEMPORAL_ENCODERS:  # sb3_davnav.policies.temporal
+            box = _box(observation_space, "spectrogram", extractor)
+            return temporal_encoder(self.audio_encoder_kind, box.shape[2], (box.shape[0], box.shape[1]), dim)
         return _audio_encoder(observation_space, extractor, channels, dim)
 
     def _with_mask(self, features: th.Tensor, observations: dict[str, th.Tensor]) -> th.Tensor:
