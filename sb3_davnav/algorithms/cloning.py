@@ -183,14 +183,7 @@ def collect_demonstrations(
     started = time.perf_counter()
     obs = cast(dict[str, np.ndarray], venv.reset())  # a Dict observation space
     oracle_actions = _oracle_actions(venv, list(venv.unwrapped.reset_infos), np.ones(venv.num_envs, dtype=bool))
-    room = _room(venv, decisions)
-    if out is None:
-        out = observation_buffer(venv, decisions)
-    for key, value in obs.items():
-        array = out.get(key)
-        if array is None or array.dtype != np.float16 or array.shape[1:] != np.shape(value)[1:] or len(array) < room:
-            raise ValueError(f"out[{key!r}] must be a float16 array of {room} rows of shape {np.shape(value)[1:]}, "
-                             f"got {None if array is None else (array.dtype, array.shape)}")
+    out = _check_out(venv, decisions, obs, out)
     labels: list[int] = []
     current: list[list[int]] = [[] for _ in range(venv.num_envs)]
     episodes: list[np.ndarray] = []
@@ -238,6 +231,22 @@ def collect_demonstrations(
         failure_share=failed_decisions / len(labels),
         handed_over=handed_over,
     )
+
+
+def _check_out(
+    venv: VecEnv, decisions: int, obs: dict[str, np.ndarray], out: dict[str, np.ndarray] | None
+) -> dict[str, np.ndarray]:
+    """``out``, checked to hold a recording of ``decisions`` decisions of ``obs``'s keys (a
+    buffer of its own when None)."""
+    room = _room(venv, decisions)
+    if out is None:
+        return observation_buffer(venv, decisions)
+    for key, value in obs.items():
+        array = out.get(key)
+        if array is None or array.dtype != np.float16 or array.shape[1:] != np.shape(value)[1:] or len(array) < room:
+            raise ValueError(f"out[{key!r}] must be a float16 array of {room} rows of shape {np.shape(value)[1:]}, "
+                             f"got {None if array is None else (array.dtype, array.shape)}")
+    return out
 
 
 def _random_open_action(
