@@ -35,3 +35,20 @@ def test_a_quickstart_that_fails_names_its_log(tmp_path):
     with pytest.raises(RuntimeError, match=r"exit status 2; see .*bad\.log"):
         speed.run_once(None, tmp_path / "bad", cpus=None, args=("quickstart", "--decisions", "0"))
     assert "decisions" in (tmp_path / "bad.log").read_text()
+
+
+def test_the_cpu_of_an_orphaned_grandchild_is_counted():
+    # A child that double-forks a busy grandchild and leaves it, as a forkserver leaves the
+    # env workers it reaped: this process adopts it, so its CPU time counts.
+    import subprocess
+    import sys
+
+    code = ("import os, time\nif os.fork() == 0:\n    if os.fork() == 0:\n        t = time.process_time()\n"
+            "        while time.process_time() - t < 0.6:\n            pass\n        os._exit(0)\n"
+            "    os.wait()\n    time.sleep(0.2)\n    os._exit(0)\nos._exit(0)\n")
+    if not speed._adopt_orphans():
+        pytest.skip("no PR_SET_CHILD_SUBREAPER here")
+    before = speed._cpu_seconds()
+    subprocess.run([sys.executable, "-c", code], check=True)
+    speed._reap_orphans()
+    assert speed._cpu_seconds() - before >= 0.5

@@ -7,10 +7,11 @@ thread, 2 envs, one evaluation worker) as a child process, pinned to the cores `
 names (``taskset``), for this tree and, with ``--old PATH``, for the source tree at PATH (a
 ``git worktree`` of an older commit, run with ``PYTHONPATH=PATH``). The two alternate
 (old, new, new, old, ...), so that a machine that gets busier or quieter meanwhile weighs on
-both alike. Per run: wall seconds, the main process's CPU seconds (its user + system time
-and that of the processes it waits for; the env workers are children of the forkserver and
-not counted), the phases the cloning reports (recording, cloning, validation) and its final
-agreement with the oracle and validation success; the table gives the medians and the
+both alike. Per run: wall seconds, CPU seconds (user + system, of every process of the
+run: this process adopts the orphaned forkserver, with the env workers it reaped; where
+Linux's subreaper is not available, of the main process and those it waits for), the phases
+the cloning reports (recording, cloning, validation) and its final agreement with the
+oracle and validation success; the table gives the medians and the
 ratio new / old of the medians. See ``docs/speed.md``.
 
     sb3-davnav bench speed --old /tmp/old --repeats 3 --cpus 1
@@ -50,6 +51,30 @@ def _cpu_seconds() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
+def _adopt_orphans() -> bool:
+    """Make this process the reaper of its orphaned descendants (Linux ``PR_SET_CHILD_SUBREAPER``):
+    a quickstart's forkserver outlives it by a moment and comes here, with the CPU time of
+    the env workers it reaped, instead of going to init. False where that is not possible."""
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None, use_errno=True).prctl(36, 1, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _reap_orphans(seconds: float = 5.0) -> None:
+    """Wait for the descendants that were reparented here (at most ``seconds``)."""
+    deadline = time.perf_counter() + seconds
+    while time.perf_counter() < deadline:
+        try:
+            pid, _status = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return
+        if pid == 0:
+            time.sleep(0.05)
+
+
 def run_once(tree: Path | None, log_dir: Path, cpus: str | None = None, args: Sequence[str] = QUICKSTART_ARGS) -> dict:
     """One quickstart in a child process: this package, or the one in source tree ``tree``.
     Returns its wall and CPU seconds and the figures of its ``cloning.json``."""
@@ -62,10 +87,14 @@ def run_once(tree: Path | None, log_dir: Path, cpus: str | None = None, args: Se
             raise InputError(f"--cpus {cpus}: taskset is not installed; leave --cpus out")
         command = ["taskset", "-c", cpus, *command]
     log = log_dir.with_suffix(".log")
+    whole_tree = _adopt_orphans()
     cpu, started = _cpu_seconds(), time.perf_counter()
     with log.open("w") as out:
         done = subprocess.run(command, env=env, stdout=out, stderr=subprocess.STDOUT, check=False)
-    wall, cpu = time.perf_counter() - started, _cpu_seconds() - cpu
+    wall = time.perf_counter() - started
+    if whole_tree:
+        _reap_orphans()
+    cpu = _cpu_seconds() - cpu
     if done.returncode != 0:
         raise RuntimeError(f"{' '.join(command)} failed with exit status {done.returncode}; see {log}")
     cloning = json.loads((log_dir / "cloning.json").read_text())
@@ -73,6 +102,7 @@ def run_once(tree: Path | None, log_dir: Path, cpus: str | None = None, args: Se
     return {
         "wall_s": round(wall, 2),
         "cpu_s": round(cpu, 2),
+        "cpu_of": "every process" if whole_tree else "the main process",
         "record_s": last["record_seconds"],
         "clone_s": last["clone_seconds"],
         "validation_s": last["eval_seconds"],
@@ -105,7 +135,7 @@ def run(old: Path | None, repeats: int = 3, cpus: str | None = "1", work_dir: Pa
     return runs
 
 
-_COLUMNS = (("wall_s", "wall s"), ("cpu_s", "main CPU s"), ("record_s", "recording s"), ("clone_s", "cloning s"),
+_COLUMNS = (("wall_s", "wall s"), ("cpu_s", "CPU s"), ("record_s", "recording s"), ("clone_s", "cloning s"),
             ("validation_s", "validation s"), ("agreement", "agreement"),
             ("validation_heard_success", "val. heard SR"))
 
