@@ -59,6 +59,8 @@ from sb3_davnav.envs.reward import (
 )
 from sb3_davnav.envs.scenarios import spec_augment
 from sb3_davnav.world.scene import Scene
+from sb3_davnav.world.sound_augment import AudioAugmentation, EpisodeAudio
+from sb3_davnav.world.sound_families import FAMILY_SEED
 
 __all__ = ["AudioGoalEnv", "bare_env"]
 
@@ -109,6 +111,23 @@ class AudioGoalEnv(gym.Env):
         it (:meth:`SoundBank.pitched`); None (the default) plays the sounds as they are. Drawn
         from the episode's seed on a stream of its own, so episodes still replay exactly and
         motion draws do not move. Training-only: evaluation envs never get it.
+    :param gain_range: ``(low, high)`` dB, a training augmentation: one level per episode
+        (uniform in the range) on the spectrogram, both ears alike
+        (:mod:`sb3_davnav.world.sound_augment`). None (the default) off.
+    :param tilt_range: ``(low, high)`` dB per octave, a training augmentation: one smooth
+        spectral tilt per episode, both ears alike. None (the default) off.
+    :param noise_snr_range: ``(low, high)`` dB, a training augmentation: diffuse pink noise at
+        one signal-to-noise ratio per episode, relative to each step's received audio; its
+        ears by ``noise_ears`` (``"same"`` noise in both, or ``"independent"``). None off.
+        The three draw from the episode's seed, each on a stream of its own, change only the
+        ``spectrogram`` observation (not the acoustic map) and are training-only, as
+        ``pitch_range`` is.
+    :param sound_classes: the number of *training* sound classes (1-1000) of a diverse
+        procedural bank (:meth:`SoundBank.procedural`, :mod:`sb3_davnav.world.sound_families`):
+        the fold's hand-made heard classes (a seeded subset when fewer) and generated families
+        for the rest; val and unheard hold the fold's hand-made classes and a few generated
+        families, the same for every number. None (the default): the hand-made bank. Only
+        with ``sounds`` a split name. ``sound_family_seed`` (0) seeds the families.
     :param episodes: None to sample episodes, ``"fixed"`` for the split's fixed evaluation set
         (replayed in order: see :meth:`fixed_episode_set`), or a list of :class:`Episode`.
     :param episode_seed: the seed of the fixed evaluation set.
@@ -137,12 +156,18 @@ class AudioGoalEnv(gym.Env):
         wrong_stop_reward: float = WRONG_STOP_REWARD,
         start_hops: Sequence[int | None] | None = None,
         pitch_range: Sequence[float] | None = None,
+        gain_range: Sequence[float] | None = None,
+        tilt_range: Sequence[float] | None = None,
+        noise_snr_range: Sequence[float] | None = None,
+        noise_ears: str = "same",
         episodes: str | Sequence[Episode] | None = None,
         episode_seed: int = 0,
         sound_split: str = "heard",
         sound_split_file: str | None = None,
         sound_split_rule: str = "classes",
         sound_fold: int | str | None = None,
+        sound_classes: int | None = None,
+        sound_family_seed: int = FAMILY_SEED,
         render_mode: str | None = None,
     ) -> None:
         super().__init__()
@@ -153,6 +178,8 @@ class AudioGoalEnv(gym.Env):
         if self._num_scenes < 1:
             raise ValueError(f"split {split!r} of {scenes.name} has no scene")
 
+        if sound_classes is not None or sound_family_seed != FAMILY_SEED:  # a diverse bank
+            sounds, sound_split = _diverse_bank(sounds, sound_split_rule, sound_fold, sound_classes, sound_family_seed)
         self.bank, self.sound_split = arguments.sound_bank(
             sounds, sound_split, sound_split_file, sound_split_rule, sound_fold
         )
@@ -179,6 +206,8 @@ class AudioGoalEnv(gym.Env):
         self.start_hops = arguments.check_start_hops(start_hops)
         self.pitch_range = arguments.check_pitch_range(pitch_range)
         self.pitch = 1.0  # the current episode's pitch factor
+        self.augmentation = AudioAugmentation.check(gain_range, tilt_range, noise_snr_range, noise_ears)
+        self.episode_audio: EpisodeAudio | None = None  # the current episode's augmentation draws
         self.render_mode = render_mode
         self._frame_shape: tuple[int, int] | None = None  # of render(), found on first use
 
@@ -296,6 +325,8 @@ class AudioGoalEnv(gym.Env):
         )
         self.scenario = ep.scenario if ep.scenario is not None else EpisodeScenario()
         self._target_key, self._target_clip = self._clip_for(self.scenario.second_sound)
+        if self.augmentation is not None:
+            self.episode_audio = self.augmentation.draw(ep.seed, self.sample_rate, len(self._target_clip))
         self._distractor_audible = False
         self._draw_step_audio()
         self.num_steps = 0
@@ -493,14 +524,18 @@ class AudioGoalEnv(gym.Env):
     def spectrogram(self) -> np.ndarray:
         """The ``spectrogram`` observation of the current state."""
         scene = self.scene
-        if self._distractor_audible:
+        augmented = self.episode_audio
+        if self._distractor_audible or (augmented is not None and augmented.noise is not None):
             from sb3_davnav.world.spectrogram import binaural_spectrogram
 
-            spec = binaural_spectrogram(self.current_audio())
+            audio = self.current_audio()
+            spec = binaural_spectrogram(audio if augmented is None else augmented.add_noise(audio))
         else:
             spec = scene.hear(
                 self._target_key, self._target_clip, self.source.node, self.agent_node, self.agent_heading
             )
+        if augmented is not None:  # level and tilt, both ears alike
+            spec = augmented.apply_to_spectrogram(spec)
         if self.scenario_config is not None and self.episode is not None and self.episode.scenario is not None:
             cfg = self.scenario_config
             spec, _ = spec_augment(
@@ -552,6 +587,20 @@ class AudioGoalEnv(gym.Env):
 
     def close(self) -> None:
         self._scene = None
+
+
+def _diverse_bank(
+    sounds: Any, rule: str, fold: int | str | None, sound_classes: int | None, seed: int
+) -> tuple[Any, str]:
+    """(the diverse bank, its split) of the kwargs ``sound_classes`` and ``sound_family_seed``."""
+    from sb3_davnav.world.sounds import SPLITS, SoundBank, check_fold
+
+    if not (isinstance(sounds, str) and sounds in SPLITS):
+        raise InputError(f"sound_classes={sound_classes!r} makes a procedural bank: sounds must be one of "
+                         f"{list(SPLITS)}, got {sounds!r}")
+    if sound_classes is None:
+        raise InputError(f"sound_family_seed={seed!r} needs sound_classes (the training classes of a diverse bank)")
+    return SoundBank.default(rule, check_fold(fold), sound_classes, seed), sounds
 
 
 def bare_env(env: gym.Env) -> AudioGoalEnv:

@@ -32,6 +32,7 @@ from sb3_davnav.common.validation import check_choice, check_int
 from sb3_davnav.datasets.embedded import FAMILIES
 from sb3_davnav.datasets.episodes import split_role
 from sb3_davnav.envs import MODEL_ENV_IDS, MODEL_ENV_KWARGS, PROFILE_MAP_SIZE, model_env_id, register_envs
+from sb3_davnav.world.sound_augment import AUGMENTATION_KWARGS
 from sb3_davnav.world.sounds import SPLITS as SOUND_SPLITS
 from sb3_davnav.world.sounds import check_fold
 
@@ -66,10 +67,10 @@ SCENE_FAMILIES: tuple[str, ...] = tuple(FAMILIES)
 _CONDITION_KEYS = (
     "split", "sounds", "sound_split", "episodes", "episode_seed", "dynamic_fraction", "complex_scenarios",
 )
-# Env kwargs of a training recipe (reward shaping, curriculum) that evaluation leaves out:
-# the evaluated task is always the thesis's.
+# Env kwargs of a training recipe (reward shaping, curriculum, augmentation) that evaluation
+# leaves out: the evaluated task is always the thesis's.
 TRAINING_ONLY_KEYS = ("slack_reward", "success_reward", "wrong_stop_reward", "start_hops", "oracle_actions",
-                      "pitch_range")
+                      "pitch_range", *AUGMENTATION_KWARGS)
 
 
 # ---------------------------------------------------------------------------- model kinds
@@ -181,8 +182,9 @@ class EnvConfig:
         rule = self.kwargs.get("sound_split_rule", "classes")
         if isinstance(bank, SoundBank):
             found = bank
-        elif bank is None or bank in SOUND_SPLITS:
-            found = SoundBank.default(rule, self.sound_fold)
+        elif bank is None or bank in SOUND_SPLITS:  # with sound_classes, the diverse bank of that many
+            found = SoundBank.default(rule, self.sound_fold, self.kwargs.get("sound_classes"),
+                                      self.kwargs.get("sound_family_seed", 0))
         else:
             found = SoundBank.from_path(bank, self.kwargs.get("sound_split_file"), rule, self.sound_fold)
         return {"fold": self.sound_fold, "classes": {split: found.classes(split) for split in SOUND_SPLITS}}

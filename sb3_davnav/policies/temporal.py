@@ -25,7 +25,7 @@ from __future__ import annotations
 import torch as th
 from torch import nn
 
-__all__ = ["TEMPORAL_ENCODERS", "TemporalSpectrumEncoder", "FramesGRUEncoder", "temporal_encoder"]
+__all__ = ["TEMPORAL_ENCODERS", "FramesGRUEncoder", "TemporalSpectrumEncoder", "temporal_encoder"]
 
 TEMPORAL_ENCODERS: tuple[str, ...] = ("temporal", "frames_gru")
 

@@ -52,19 +52,19 @@ from sb3_davnav.world.sound_synthesis import (
 )
 
 __all__ = [
-    "FAMILY_SEED",
-    "MAX_FAMILIES",
-    "MAX_CREST",
-    "HELDOUT_FAMILIES",
     "FAMILY_PREFIX",
+    "FAMILY_SEED",
+    "HELDOUT_FAMILIES",
+    "MAX_CREST",
+    "MAX_FAMILIES",
     "FamilyRecipe",
+    "check_family_seed",
+    "check_sound_classes",
+    "diverse_splits",
     "family_class",
     "family_recipe",
     "is_family_class",
     "render_family_sound",
-    "diverse_splits",
-    "check_sound_classes",
-    "check_family_seed",
 ]
 
 FAMILY_SEED = 0  # the default seed of the families
