@@ -37,7 +37,7 @@ from sb3_davnav.common.errors import InputError
 from sb3_davnav.common.files import write_text_atomic
 from sb3_davnav.common.validation import check_int
 
-__all__ = ["QUICKSTART_ARGS", "add_arguments", "format_table", "main", "run", "run_once"]
+__all__ = ["QUICKSTART_ARGS", "add_arguments", "format_table", "main", "profile", "run", "run_once"]
 
 # The small quickstart of issue 35 (73-76 s on one core of an idle 2-core AMD EPYC, 9028001).
 QUICKSTART_ARGS: tuple[str, ...] = (
@@ -163,6 +163,115 @@ def format_table(runs: dict[str, list[dict]]) -> str:
     return "\n".join(lines)
 
 
+# The recording's parts in a cProfile of collect_demonstrations: (label, "file.py:function").
+_RECORDING_PARTS = (
+    ("env step, all of it", "dummy_vec_env.py:step_wait"),
+    ("audio: RIR, convolution, spectrogram (uncached states)", "scene.py:hear"),
+    ("  convolution (RIR spectrum, product, inverse FFT)", "hearing.py:hear_many"),
+    ("  spectrogram (STFT, pooling)", "spectrogram.py:binaural_spectrogram"),
+    ("planner: walking to the waypoint", "planner.py:walk_to"),
+    ("waypoint mask (observation and oracle)", "wrappers.py:action_mask"),
+    ("oracle's waypoint", "oracle.py:waypoint_oracle_action"),
+    ("agent's map: ego maps, updates", "planner.py:_on_step"),
+    ("depth images", "scene.py:depth"),
+    ("episode resets", "audiogoal.py:reset"),
+    ("the recorder itself (own time)", "cloning.py:collect_demonstrations"),
+)
+
+
+def _quickstart_model(n_envs: int = 2) -> Any:
+    """The quickstart's training envs (in this process) and its DAVNavPPO (small DAV-Nav, the cpu recipe)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sb3_davnav.algorithms.ppo import DAVNavPPO
+    from sb3_davnav.envs.kinds import env_config_for
+    from sb3_davnav.training.recipes import recipe
+
+    how = recipe("cpu")
+    config = env_config_for("davnav", "dynamic", map_size=64, **how.env_kwargs)
+    venv = config.make_vec(n_envs, 0, subprocess=False)
+    assert isinstance(venv, DummyVecEnv)
+    policy_kwargs = {"profile": "small", **how.policy_kwargs, "features_extractor_kwargs": dict(how.extractor_kwargs)}
+    return DAVNavPPO("DAVNavPolicy", venv, policy_kwargs=policy_kwargs, seed=0, device="cpu")
+
+
+def profile(decisions: int = 1000, out: Path | None = None) -> str:
+    """Where the quickstart's time goes, in this process on one torch thread: a cProfile of
+    recording ``decisions`` decisions (2 envs in this process), a torch.profiler table of one
+    cloning epoch on them, and a batch-1 ``predict`` against the policy's own forward."""
+    import cProfile
+    import io
+    import pstats
+
+    import numpy as np
+    import torch as th
+    from torch.profiler import ProfilerActivity
+    from torch.profiler import profile as torch_profile
+
+    from sb3_davnav.algorithms.cloning import behaviour_clone, collect_demonstrations
+
+    th.set_num_threads(1)
+    model = _quickstart_model()
+    venv = model.get_env()
+    recorder = cProfile.Profile()
+    started = time.perf_counter()
+    recorder.enable()
+    demos = collect_demonstrations(venv, check_int("decisions", decisions, 1), 0.5, seed=0)
+    recorder.disable()
+    seconds = time.perf_counter() - started
+    stats = pstats.Stats(recorder, stream=io.StringIO())
+    totals: dict[str, tuple[float, float]] = {}
+    for (file, _line, name), (_cc, _nc, own, cumulative, _callers) in stats.stats.items():  # type: ignore[attr-defined]
+        key = f"{Path(file).name}:{name}"
+        before = totals.get(key, (0.0, 0.0))
+        totals[key] = (before[0] + own, before[1] + cumulative)
+    lines = [f"recording {len(demos)} decisions: {seconds:.1f} s under cProfile "
+             f"({1e3 * seconds / len(demos):.2f} ms a decision)", "", "| part | s | share |", "|:--|--:|--:|"]
+    for label, key in _RECORDING_PARTS:
+        own, cumulative = totals.get(key, (0.0, 0.0))
+        value = own if key.startswith("cloning.py") else cumulative
+        lines.append(f"| {label} | {value:.2f} | {value / seconds:.0%} |")
+    behaviour_clone(model, demos, epochs=1, seed=0)  # warm-up
+    with torch_profile(activities=[ProfilerActivity.CPU]) as torch_prof:
+        clock = time.perf_counter()
+        behaviour_clone(model, demos, epochs=1, seed=1)
+        epoch = time.perf_counter() - clock
+    lines += ["", f"one cloning epoch on them: {epoch:.1f} s under torch.profiler", "",
+              torch_prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=12)]
+    obs = {k: v[:1] for k, v in _as_dict(venv.reset()).items()}
+    policy = model.policy
+    tensors = {k: th.as_tensor(v) for k, v in obs.items()}
+
+    def timed(call: Any, n: int = 200) -> float:
+        times = []
+        for _ in range(5):
+            clock = time.perf_counter()
+            for _ in range(n):
+                call()
+            times.append((time.perf_counter() - clock) / n)
+        return float(np.median(times)) * 1e3
+
+    def features() -> None:
+        with th.no_grad():
+            policy.extract_features(tensors)
+
+    predict_ms = timed(lambda: model.predict(obs, state=None, episode_start=np.ones(1, dtype=bool), deterministic=True))
+    lines += ["", f"batch-1 inference: model.predict {predict_ms:.2f} ms, of it the extractor's forward "
+              f"{timed(features):.2f} ms (median of 5 x 200 calls)"]
+    venv.close()
+    text = "\n".join(lines)
+    if out is not None:
+        recorder.dump_stats(str(out.with_suffix(".prof")))
+        write_text_atomic(out, text + "\n")
+    return text
+
+
+def _as_dict(obs: Any) -> dict:
+    """A Dict observation as the dict it is."""
+    assert isinstance(obs, dict)
+    return obs
+
+
 def add_arguments(parser: Any) -> None:
     """The options of ``bench speed``."""
     parser.add_argument("--old", metavar="PATH",
@@ -171,6 +280,9 @@ def add_arguments(parser: Any) -> None:
     parser.add_argument("--cpus", default="1",
                         help="bench speed: the cores to pin the runs to (taskset -c; default 1; '' for no pinning)")
     parser.add_argument("--speed-json", metavar="FILE", help="bench speed: also write every run's figures here")
+    parser.add_argument("--profile", metavar="FILE",
+                        help="bench speed: instead, profile the quickstart's recording, cloning and inference in "
+                        "this process (one torch thread) and write the tables to FILE (its cProfile to FILE.prof)")
 
 
 def main(args: argparse.Namespace | None = None, quick: bool = False) -> dict[str, list[dict]]:
@@ -179,6 +291,9 @@ def main(args: argparse.Namespace | None = None, quick: bool = False) -> dict[st
         parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
         add_arguments(parser)
         args = parser.parse_args([])
+    if getattr(args, "profile", None):
+        print(profile(1000 if not quick else 200, Path(args.profile)))
+        return {}
     repeats = 1 if quick else args.repeats
     runs = run(Path(args.old) if args.old else None, repeats, args.cpus or None)
     print(f"small quickstart ({' '.join(QUICKSTART_ARGS[1:])}), cores {args.cpus or 'any'}, "
