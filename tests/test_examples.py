@@ -83,18 +83,6 @@ def test_an_own_extractor_in_the_benchmark_then_compared_with_davnav(tmp_path):
                                                                        for r in rows)
 
 
-def test_an_own_extractor_in_the_benchmark_then_compared_with_davnav(tmp_path):
-    # own_agent.py: its TinyAV through bench learning --trust-model-file, then compare against the kept
-    # davnav-dynamic, on the first 2 test episodes per split.
-    out = _run("own_agent.py", tmp_path, "--decisions", "60", "--epochs", "1", "--episodes", "2")
-    assert "| TinyAV (mine) |" in out
-    assert "TinyAV (mine) (runs/own_agent/kept/tinyav-dynamic) minus DAV-Nav (small) (davnav-dynamic)" in out
-    assert "heard sounds, clean audio (2 paired episodes): SR " in out  # its 2 episodes, against 3 seeds
-    rows = json.loads((tmp_path / "runs" / "own_agent" / "compare.json").read_text())
-    assert {r["sounds"] for r in rows} == {"heard", "unheard"} and all(len(r["metrics"]["success"]["interval"]) == 2
-                                                                       for r in rows)
-
-
 @pytest.mark.parametrize("script", sorted(p.name for p in EXAMPLES.glob("*.py")))
 def test_every_example_is_tested_and_documented(script):
     text = (EXAMPLES / script).read_text()
