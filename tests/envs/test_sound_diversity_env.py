@@ -138,3 +138,14 @@ def test_the_noise_sits_at_the_drawn_snr_and_the_tilt_is_6_db_an_octave_about_1_
     hz = np.clip(centres * 44100 / 512, 125.0, 8000.0)
     np.testing.assert_allclose(gains_db, 6.0 * np.log2(hz / 1000.0), atol=1e-9)  # 0 dB at 1 kHz, +18 at 8
     assert np.all(np.diff(gains_db) >= 0)  # a smooth rise: brighter
+
+
+def test_the_guide_pages_python_blocks_run():
+    import re
+    from pathlib import Path
+
+    page = Path(__file__).resolve().parents[2] / "docs" / "guide" / "sound-diversity.md"
+    blocks = re.findall(r"```python\n(.*?)```", page.read_text(), flags=re.S)
+    assert len(blocks) == 2
+    for block in blocks:
+        exec(compile(block, str(page), "exec"), {})
