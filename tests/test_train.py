@@ -68,6 +68,20 @@ def test_an_interrupted_run_resumes_from_its_last_update_and_extends(tmp_path, t
     assert DAVNavPPO.load(run_training(cfg, tmp_path, resume=True, progress=False).model_path).num_timesteps == 450
 
 
+def test_a_zoo_run_with_an_extractor_of_one_s_own_is_labelled_by_its_class(tmp_path):
+    source = (REPO / "zoo_configs" / "davnav_small.yml").read_text()
+    mine = tmp_path / "mine.yml"
+    mine.write_text(source.replace(
+        "policy_kwargs: \"dict(profile='small', ",
+        "policy_kwargs: \"dict(profile='small', features_extractor_class="
+        "importlib.import_module('stable_baselines3.common.torch_layers').CombinedExtractor, ",
+    ))
+    assert mine.read_text() != source, "the zoo file's policy_kwargs line changed: update this test"
+    cfg = train_config_from_zoo(mine, "dynamic", trust=True, n_envs=1)
+    assert cfg.label == "CombinedExtractor (small)"
+    assert train_config_from_zoo(REPO / "zoo_configs" / "davnav_small.yml", "dynamic", n_envs=1).label == "DAV-Nav (small)"
+
+
 def test_train_reads_an_rl_zoo_config(tmp_path):
     cfg = train_config_from_zoo(REPO / "zoo_configs" / "avwan_complex_small.yml", "static", n_envs=1)
     assert cfg.model == "avwan" and cfg.env.env_id == "AVWaN-Small-Static-v0" and cfg.profile == "small"

@@ -53,16 +53,16 @@ from sb3_davnav.training.recipes import recipe as get_recipe
 from sb3_davnav.world.sounds import CLASSIC_FOLD, check_fold
 
 __all__ = [
-    "THESIS_TIMESTEPS",
-    "QUICKSTART_TIMESTEPS",
     "QUICKSTART_DECISIONS",
     "QUICKSTART_EVAL_EPISODES",
+    "QUICKSTART_TIMESTEPS",
+    "THESIS_TIMESTEPS",
     "VEC_ENVS",
-    "TrainConfig",
-    "ResolvedConfig",
-    "parsed_fields",
-    "TrainChoice",
     "QuickstartConfig",
+    "ResolvedConfig",
+    "TrainChoice",
+    "TrainConfig",
+    "parsed_fields",
     "train_config",
     "train_config_from_zoo",
 ]
@@ -420,6 +420,10 @@ def train_config_from_zoo(
     profile = entry.policy_kwargs.get("profile", "full")
     name = _policy_name(entry.policy)
     model = next((k.name for k in MODEL_KINDS.values() if k.policy == name), name)
+    # A row is labelled by what it is: an extractor of one's own by its class name.
+    extractor = entry.policy_kwargs.get("features_extractor_class")
+    own = isinstance(extractor, str) and not extractor.startswith("sb3_davnav.")
+    labelled = str(extractor).rpartition(".")[2] if own else model
     for key, value in (
         ("timesteps", entry.timesteps),
         ("n_envs", entry.n_envs),
@@ -430,7 +434,7 @@ def train_config_from_zoo(
             settings.setdefault(key, value)
     return TrainConfig(
         model=model,
-        label=_label(model, profile, bool(entry.env_kwargs.get("complex_scenarios"))),
+        label=_label(labelled, profile, bool(entry.env_kwargs.get("complex_scenarios"))),
         env=EnvConfig(entry.env_id, entry.env_kwargs, entry.max_episode_steps),
         policy=entry.policy,
         policy_kwargs=entry.policy_kwargs,
