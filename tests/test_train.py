@@ -79,7 +79,8 @@ def test_a_zoo_run_with_an_extractor_of_one_s_own_is_labelled_by_its_class(tmp_p
     assert mine.read_text() != source, "the zoo file's policy_kwargs line changed: update this test"
     cfg = train_config_from_zoo(mine, "dynamic", trust=True, n_envs=1)
     assert cfg.label == "CombinedExtractor (small)"
-    assert train_config_from_zoo(REPO / "zoo_configs" / "davnav_small.yml", "dynamic", n_envs=1).label == "DAV-Nav (small)"
+    ours = train_config_from_zoo(REPO / "zoo_configs" / "davnav_small.yml", "dynamic", n_envs=1)
+    assert ours.label == "DAV-Nav (small)"
 
 
 def test_train_reads_an_rl_zoo_config(tmp_path):
