@@ -41,8 +41,19 @@ import numpy as np
 from sb3_davnav.common.validation import check_int
 
 __all__ = [
-    "LRUCache", "cached_bytes", "live_caches", "array_bytes", "cache_budget_mb", "set_cache_budget", "group_bytes",
-    "release_freed_memory", "CACHE_MB_ENV", "DEFAULT_CACHE_MB", "BUDGET_SHARES", "TRIM_SECONDS", "TRIM_ENV",
+    "BUDGET_SHARES",
+    "CACHE_MB_ENV",
+    "DEFAULT_CACHE_MB",
+    "TRIM_ENV",
+    "TRIM_SECONDS",
+    "LRUCache",
+    "array_bytes",
+    "cache_budget_mb",
+    "cached_bytes",
+    "group_bytes",
+    "live_caches",
+    "release_freed_memory",
+    "set_cache_budget",
 ]
 
 _LIVE: weakref.WeakSet = weakref.WeakSet()  # every LRUCache of the process

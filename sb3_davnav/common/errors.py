@@ -18,11 +18,11 @@ from __future__ import annotations
 
 __all__ = [
     "DAVNavError",
+    "DataError",
     "InputError",
     "InputTypeError",
     "ModelFileError",
     "UntrustedModelFileError",
-    "DataError",
     "first_line",
 ]
 

@@ -24,16 +24,16 @@ from typing import BinaryIO
 from sb3_davnav.common.errors import DataError, InputError
 
 __all__ = [
-    "atomic_path",
+    "MAX_GZIP_BYTES",
     "atomic_open",
+    "atomic_path",
+    "check_writable",
+    "partial_files",
+    "read_gzip_bounded",
+    "remove_partial_files",
     "write_bytes_atomic",
     "write_text_atomic",
-    "partial_files",
-    "remove_partial_files",
-    "check_writable",
     "zip_size_problem",
-    "read_gzip_bounded",
-    "MAX_GZIP_BYTES",
 ]
 
 # The most a gzipped data file (an episode set) may decompress to.

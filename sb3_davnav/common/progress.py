@@ -7,7 +7,7 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-__all__ = ["progress_bar", "LOG_INTERVAL"]
+__all__ = ["LOG_INTERVAL", "progress_bar"]
 
 LOG_INTERVAL = 30.0  # seconds between the lines written to a file
 

@@ -15,7 +15,7 @@ from gymnasium import spaces
 
 from sb3_davnav.common.validation import check_choice
 
-__all__ = ["SyntheticNavEnv", "ACTION_MAP_SIZES", "REPLICA_SPECTROGRAM_SHAPE", "FULL_MAP_SIZE", "ACOUSTIC_MAP_SIZE"]
+__all__ = ["ACOUSTIC_MAP_SIZE", "ACTION_MAP_SIZES", "FULL_MAP_SIZE", "REPLICA_SPECTROGRAM_SHAPE", "SyntheticNavEnv"]
 
 # Waypoint lattice side of each model's actions (None: the four raw actions).
 ACTION_MAP_SIZES: dict[str, int | None] = {"avnav": None, "avwan": 9, "davnav": 3}
@@ -39,7 +39,7 @@ class SyntheticNavEnv(gym.Env):
     mask forbade. ``action_mask=False`` drops the mask (the waypoints stay).
     """
 
-    metadata: dict[str, Any] = {"render_modes": []}
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012  # Gymnasium declares it so
 
     def __init__(
         self,

@@ -12,8 +12,15 @@ import os
 
 from sb3_davnav.common.validation import check_int
 
-__all__ = ["set_threads", "learner_threads", "one_thread_in_workers", "worker_count", "max_processes", "max_threads",
-           "MAX_DUMMY_ENVS"]
+__all__ = [
+    "MAX_DUMMY_ENVS",
+    "learner_threads",
+    "max_processes",
+    "max_threads",
+    "one_thread_in_workers",
+    "set_threads",
+    "worker_count",
+]
 
 # Envs one process steps in turn (DummyVecEnv): each keeps its scene, maps and audio buffers.
 MAX_DUMMY_ENVS = 256

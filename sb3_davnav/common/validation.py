@@ -18,19 +18,19 @@ import numpy as np
 from sb3_davnav.common.errors import InputError, InputTypeError
 
 __all__ = [
-    "is_int",
-    "is_number",
-    "check_int",
-    "check_number",
-    "check_positive",
-    "check_choice",
-    "check_subset",
-    "check_point",
-    "check_action",
-    "check_device",
     "MAX_SEED",
     "available_memory",
+    "check_action",
+    "check_choice",
+    "check_device",
+    "check_int",
+    "check_number",
+    "check_point",
+    "check_positive",
     "check_rollout_memory",
+    "check_subset",
+    "is_int",
+    "is_number",
 ]
 
 T = TypeVar("T")

@@ -16,7 +16,7 @@ from importlib import metadata
 
 __version__ = "0.1.0"
 
-__all__ = ["__version__", "PINNED_PACKAGES", "environment", "cpu_model"]
+__all__ = ["PINNED_PACKAGES", "__version__", "cpu_model", "environment"]
 
 # The distributions whose versions decide the figures (constraints.txt pins them).
 PINNED_PACKAGES = ("torch", "numpy", "scipy", "gymnasium", "stable-baselines3", "sb3-contrib")

@@ -45,15 +45,15 @@ from sb3_davnav.world.floorplan import (
 from sb3_davnav.world.scene import Scene
 
 __all__ = [
-    "SceneFamily",
-    "EmbeddedSceneSource",
     "FAMILIES",
     "SPLITS",
+    "EmbeddedSceneSource",
+    "SceneFamily",
+    "cache_dir",
+    "floorplan_from_arrays",
+    "floorplan_to_arrays",
     "load_scene",
     "scene_count",
-    "cache_dir",
-    "floorplan_to_arrays",
-    "floorplan_from_arrays",
 ]
 
 # Bump when the generator or the graph builder changes what a seed produces.
@@ -223,7 +223,7 @@ def read_npz_checked(path: Path, address: str = "") -> dict[str, np.ndarray] | N
             if zip_size_problem(data.zip, MAX_CACHE_BYTES, MAX_CACHE_BYTES) is not None:
                 return None
             arrays = {k: data[k] for k in data.files}
-    except Exception:  # noqa: BLE001 - any read error (zlib.error, a bad CRC, a torn header...) means rebuild
+    except Exception:  # any read error (zlib.error, a bad CRC, a torn header...) means rebuild
         return None
     stored = arrays.pop("checksum", None)
     if stored is None or str(stored) != _checksum(arrays, address):

@@ -33,6 +33,7 @@ the env's default ``dynamic_fraction``) goes by it.
 from __future__ import annotations
 
 import gzip
+import itertools
 import json
 import math
 import os
@@ -52,28 +53,28 @@ if TYPE_CHECKING:  # pragma: no cover
     from sb3_davnav.world.scene import Scene
 
 __all__ = [
+    "EVAL_EPISODES",
+    "MIN_GEODESIC_RATIO",
+    "MIN_START_HOPS",
+    "SPLIT_ROLES",
     "Episode",
     "EpisodeScenario",
     "ScenarioConfig",
     "draw_scenario",
-    "sample_episode",
-    "make_episode_set",
-    "save_episodes",
-    "load_episodes",
-    "read_json_gz",
-    "write_json_gz",
-    "own_record",
-    "read_num_action",
     "episode_record",
-    "split_role",
     "fixed_set_size",
+    "load_episodes",
+    "make_episode_set",
+    "own_record",
     "path_action_count",
+    "read_json_gz",
+    "read_num_action",
+    "sample_episode",
+    "save_episodes",
     "shortest_path_action_count",
     "shortest_path_action_range",
-    "EVAL_EPISODES",
-    "SPLIT_ROLES",
-    "MIN_START_HOPS",
-    "MIN_GEODESIC_RATIO",
+    "split_role",
+    "write_json_gz",
 ]
 
 EVAL_EPISODES: dict[str, int] = {"val": 500, "test": 1000}
@@ -323,7 +324,7 @@ def path_action_count(scene: Scene, path: Sequence[int], start_heading: float) -
         raise ValueError("path must hold at least the start node")
     q = heading_index(start_heading, "start_heading")
     count = 1
-    for a, b in zip(path[:-1], path[1:]):
+    for a, b in itertools.pairwise(path):
         move = _move_heading(scene, a, b)
         count += turns_between(q, move) + 1
         q = move

@@ -77,7 +77,7 @@ from sb3_davnav.datasets.soundspaces_layout import DATASETS, habitat_to_mesh, he
 from sb3_davnav.datasets.soundspaces_scene import MAX_DEPTH
 from sb3_davnav.world.scene import Scene
 
-__all__ = ["export_soundspaces", "export_folder_name", "SOUNDSPACES_SPLIT_NAMES", "PICKLE_PROTOCOL", "dumps_compatible"]
+__all__ = ["PICKLE_PROTOCOL", "SOUNDSPACES_SPLIT_NAMES", "dumps_compatible", "export_folder_name", "export_soundspaces"]
 
 logger = logging.getLogger(__name__)
 

@@ -73,18 +73,18 @@ from sb3_davnav.safety.unpickler import load_pickle_restricted
 
 __all__ = [
     "DATASETS",
+    "MAX_DEPTH",
     "DatasetSpec",
     "EpisodeFileCheck",
-    "MAX_DEPTH",
     "SoundSpacesScene",
     "SoundSpacesSource",
-    "load_pickle_restricted",
-    "read_points",
-    "rotation_for_heading",
-    "heading_for_rotation",
-    "rir_azimuth_for_heading",
-    "mesh_to_habitat",
     "habitat_to_mesh",
+    "heading_for_rotation",
+    "load_pickle_restricted",
+    "mesh_to_habitat",
+    "read_points",
+    "rir_azimuth_for_heading",
+    "rotation_for_heading",
     "scene_id_for",
 ]
 

@@ -30,7 +30,7 @@ from sb3_davnav.datasets.soundspaces_scene import MisplacedPosition, SoundSpaces
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_davnav.datasets.soundspaces import SoundSpacesSource
 
-__all__ = ["EpisodeFileCheck", "read_episode_items", "GEODESIC_TOLERANCE"]
+__all__ = ["GEODESIC_TOLERANCE", "EpisodeFileCheck", "read_episode_items"]
 
 # The reader's logger (sb3_davnav.datasets.soundspaces): one name for all it reports.
 logger = logging.getLogger("sb3_davnav.datasets.soundspaces")

@@ -79,12 +79,12 @@ from sb3_davnav.world.headings import GRID_STEPS, HEADINGS, heading_index
 __all__ = [
     "DATASETS",
     "DatasetSpec",
-    "read_points",
-    "rotation_for_heading",
-    "heading_for_rotation",
-    "rir_azimuth_for_heading",
-    "mesh_to_habitat",
     "habitat_to_mesh",
+    "heading_for_rotation",
+    "mesh_to_habitat",
+    "read_points",
+    "rir_azimuth_for_heading",
+    "rotation_for_heading",
     "scene_id_for",
 ]
 

@@ -32,7 +32,7 @@ from sb3_davnav.safety.unpickler import load_pickle_restricted
 from sb3_davnav.world.headings import HEADINGS, heading_index
 from sb3_davnav.world.scene import RIR_CACHE_MB_PER_SCENE, Scene
 
-__all__ = ["SoundSpacesScene", "MisplacedPosition", "DEPTH_RESOLUTION", "MAX_DEPTH"]
+__all__ = ["DEPTH_RESOLUTION", "MAX_DEPTH", "MisplacedPosition", "SoundSpacesScene"]
 
 # The reader's logger (sb3_davnav.datasets.soundspaces): one name for all it reports.
 logger = logging.getLogger("sb3_davnav.datasets.soundspaces")

@@ -28,19 +28,19 @@ from sb3_davnav.envs.audiogoal import AudioGoalEnv
 from sb3_davnav.envs.reward import default_reward_scale
 
 __all__ = [
-    "AudioGoalEnv",
-    "make_audiogoal",
-    "register_envs",
-    "ENV_IDS",
-    "MODEL_ENV_KWARGS",
-    "MODEL_ENV_IDS",
-    "PROFILE_MAP_SIZE",
-    "model_env_id",
     "ACTION_NAMES",
-    "STOP",
+    "ENV_IDS",
+    "MODEL_ENV_IDS",
+    "MODEL_ENV_KWARGS",
     "MOVE_FORWARD",
+    "PROFILE_MAP_SIZE",
+    "STOP",
     "TURN_LEFT",
     "TURN_RIGHT",
+    "AudioGoalEnv",
+    "make_audiogoal",
+    "model_env_id",
+    "register_envs",
 ]
 
 ENV_IDS = ("AudioGoal-v0", "DynamicAudioGoal-v0")

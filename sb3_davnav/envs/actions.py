@@ -12,7 +12,7 @@ these primitive ones.
 
 from __future__ import annotations
 
-__all__ = ["STOP", "MOVE_FORWARD", "TURN_LEFT", "TURN_RIGHT", "ACTIONS", "ACTION_NAMES", "first_action_toward"]
+__all__ = ["ACTIONS", "ACTION_NAMES", "MOVE_FORWARD", "STOP", "TURN_LEFT", "TURN_RIGHT", "first_action_toward"]
 
 STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT = 0, 1, 2, 3
 ACTIONS = (STOP, MOVE_FORWARD, TURN_LEFT, TURN_RIGHT)

@@ -20,6 +20,7 @@ of exactly 90 degrees). All functions here are pure and use numpy only.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -33,15 +34,15 @@ from sb3_davnav.envs.actions import ACTIONS, STOP
 from sb3_davnav.world.headings import heading_index, turns_between
 
 __all__ = [
-    "spl",
-    "sna",
-    "dspl",
-    "dsna",
-    "path_action_count",
-    "count_optimal_actions",
     "DynamicTarget",
-    "dynamic_target",
     "EpisodeRecorder",
+    "count_optimal_actions",
+    "dsna",
+    "dspl",
+    "dynamic_target",
+    "path_action_count",
+    "sna",
+    "spl",
 ]
 
 
@@ -157,7 +158,7 @@ def path_action_count(
             raise ValueError(f"path_nodes entries must be in [0, {len(pos) - 1}], got {n}")
     q = heading_index(start_heading_deg, "start_heading_deg")
     actions = 1  # the final STOP
-    for a, b in zip(nodes[:-1], nodes[1:]):
+    for a, b in itertools.pairwise(nodes):
         dx, dy = pos[b] - pos[a]
         scale = max(abs(dx), abs(dy))
         if scale == 0.0:

@@ -24,7 +24,7 @@ from sb3_davnav.envs.actions import STOP, first_action_toward
 from sb3_davnav.world.headings import heading_index, turns_between
 from sb3_davnav.world.scene import Scene
 
-__all__ = ["ORACLE_KEY", "raw_oracle_action", "waypoint_oracle_action", "OracleActionInfo"]
+__all__ = ["ORACLE_KEY", "OracleActionInfo", "raw_oracle_action", "waypoint_oracle_action"]
 
 ORACLE_KEY = "oracle_action"  # the info key of OracleActionInfo
 

@@ -19,11 +19,11 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
+    "RAW_REWARD_SCALE",
     "SLACK_REWARD",
     "SUCCESS_REWARD",
-    "WRONG_STOP_REWARD",
-    "RAW_REWARD_SCALE",
     "WAYPOINT_REWARD_SCALE",
+    "WRONG_STOP_REWARD",
     "default_reward_scale",
     "progress_reward",
     "stop_reward",

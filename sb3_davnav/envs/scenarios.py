@@ -18,7 +18,7 @@ import numpy as np
 
 from sb3_davnav.datasets.episodes import EpisodeScenario, ScenarioConfig, draw_scenario
 
-__all__ = ["ScenarioConfig", "EpisodeScenario", "draw_scenario", "spec_augment", "SPEC_AUGMENT_MODES"]
+__all__ = ["SPEC_AUGMENT_MODES", "EpisodeScenario", "ScenarioConfig", "draw_scenario", "spec_augment"]
 
 SPEC_AUGMENT_MODES: tuple[str, ...] = ("none", "frequency", "time", "both")
 

@@ -59,18 +59,18 @@ if TYPE_CHECKING:
 
 __all__ = [
     "NAV_METRICS",
-    "NavigationMetricsCallback",
+    "HParamsCallback",
     "NavigationEvalCallback",
-    "UpdateCheckpointCallback",
+    "NavigationMetricsCallback",
     "NavigationProgressCallback",
     "StartDistanceCurriculum",
-    "HParamsCallback",
+    "UpdateCheckpointCallback",
+    "checkpoints",
+    "describe_ppo_phases",
+    "latest_checkpoint",
     "log_hparams",
     "model_hparams",
     "ppo_hparam_metrics",
-    "describe_ppo_phases",
-    "checkpoints",
-    "latest_checkpoint",
 ]
 
 NAV_METRICS: tuple[str, ...] = ("success", "spl", "sna", "dspl", "dsna")
@@ -135,7 +135,7 @@ def _hparam_value(value: Any) -> bool | int | float | str:
     if callable(value):  # an SB3 schedule: its value at the start of training
         try:
             return float(value(1.0))
-        except Exception:  # noqa: BLE001 (a schedule of another shape: say what it is)
+        except Exception:  # a schedule of another shape: say what it is
             return getattr(value, "__name__", type(value).__name__)
     return str(value)
 

@@ -24,8 +24,13 @@ from sb3_davnav.envs.kinds import Condition
 from sb3_davnav.evaluation.evaluate import BASELINES, AgentSpec, ModelAgent, fixed_episodes, make_agent
 
 __all__ = [
-    "record_episodes", "default_output", "ffmpeg_available", "DEFAULT_FPS", "DEFAULT_EPISODES", "OUTCOMES",
+    "DEFAULT_EPISODES",
+    "DEFAULT_FPS",
+    "OUTCOMES",
     "SEARCH_EPISODES",
+    "default_output",
+    "ffmpeg_available",
+    "record_episodes",
 ]
 
 DEFAULT_FPS = 4.0  # frames (decisions) per second

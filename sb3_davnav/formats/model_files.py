@@ -65,24 +65,23 @@ if TYPE_CHECKING:
     from stable_baselines3.common.vec_env import VecNormalize
 
 __all__ = [
+    "MAX_JSON_ENTRY_BYTES",
+    "MAX_MODEL_ENTRY_BYTES",
+    "MAX_MODEL_FILE_BYTES",
+    "MAX_MODEL_TOTAL_BYTES",
     "METADATA_ENTRY",
-    "save_model",
-    "read_metadata",
+    "MODEL_CHOICES",
+    "TRUST_HINT",
+    "check_model_fits_env",
+    "check_saved_counts",
     "load_model",
+    "load_obs_normalizer",
     "load_policy_parameters",
     "read_env_config",
-    "check_model_fits_env",
-    "load_obs_normalizer",
-    "vecnormalize_path",
+    "read_metadata",
     "resolve_model_path",
-    "MODEL_CHOICES",
-    "check_saved_counts",
-    # The model-zip checks, defined in sb3_davnav.safety.model_zip; importable from here too.
-    "TRUST_HINT",
-    "MAX_MODEL_FILE_BYTES",
-    "MAX_MODEL_ENTRY_BYTES",
-    "MAX_MODEL_TOTAL_BYTES",
-    "MAX_JSON_ENTRY_BYTES",
+    "save_model",
+    "vecnormalize_path",
 ]
 
 METADATA_FORMAT = 1
@@ -295,7 +294,7 @@ def _check_network_size(path: Path, content: bytes, policy: type, custom: dict, 
     try:
         with th.device("meta"):
             network = policy(custom["observation_space"], custom["action_space"], lambda _: 0.0, **policy_kwargs)
-    except Exception as error:  # noqa: BLE001 - any failure to build: the kwargs do not fit the policy
+    except Exception as error:  # any failure to build: the kwargs do not fit the policy
         problem = f"{type(error).__name__}: {error}".splitlines()[0]
         raise ModelFileError(f"{path}: its policy_kwargs do not build a {policy.__name__} ({problem})") from None
     tensors = {id(t): t for t in network.state_dict(keep_vars=True).values()}  # shared ones once, as torch saves
@@ -390,7 +389,7 @@ def load_policy_parameters(model: BaseAlgorithm, path: str | os.PathLike) -> Pat
     naming the file otherwise."""
     path = Path(path)
     content = read_file(path)
-    _module, name, data, _policy = policy_class_of(path, content)
+    _module, name, _saved, _policy = policy_class_of(path, content)
     mine = type(model.policy).__name__
     if name != mine:
         raise ModelFileError(

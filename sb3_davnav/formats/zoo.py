@@ -47,30 +47,30 @@ from sb3_davnav.safety.classes import (
 from sb3_davnav.safety.literals import NotPlain, parse_literal, plain_data, plain_policy_kwargs
 
 __all__ = [
+    "MASK_KEYS",
+    "SCHEDULED_KEYS",
+    "TRUST_CONFIG_HINT",
+    "UNNORMALIZED_KEYS",
     "ZooEntry",
-    "load_zoo_config",
-    "read_zoo_entry",
+    "callback_specs",
+    "check_hyperparams",
+    "class_name",
     "eval_policy_kwargs",
+    "import_dotted",
+    "load_zoo_config",
+    "normalize_kwargs",
+    "normalize_spec",
     "parse_zoo_value",
     "plain_policy_kwargs",
-    "resolve_policy_kwargs",
+    "read_run_config",
+    "read_zoo_entry",
     "resolve_class",
-    "class_name",
-    "callback_specs",
-    "wrapper_spec",
-    "normalize_spec",
-    "TRUST_CONFIG_HINT",
-    "import_dotted",
-    "check_hyperparams",
+    "resolve_policy_kwargs",
+    "run_vecnormalize",
     "schedule",
     "scheduled",
-    "SCHEDULED_KEYS",
     "wrapper_from_spec",
-    "read_run_config",
-    "run_vecnormalize",
-    "normalize_kwargs",
-    "MASK_KEYS",
-    "UNNORMALIZED_KEYS",
+    "wrapper_spec",
 ]
 
 # Keys of an rl-zoo hyperparameter entry that are not algorithm arguments.
@@ -332,7 +332,7 @@ def eval_policy_kwargs(text: str, where: str, what: str = "policy_kwargs") -> di
         "nn": nn, "th": th, "np": np, "gym": gym, "spaces": gym.spaces, "importlib": importlib, "sys": sys, "os": os,
     }
     try:
-        value = eval(text, scope)  # noqa: S307 - the user's own config, as rl-zoo does
+        value = eval(text, scope)  # the user's own config, as rl-zoo does
     except Exception as error:
         raise InputError(f"{where}: {what} cannot be evaluated ({type(error).__name__}: {error})") from None
     if not isinstance(value, dict):

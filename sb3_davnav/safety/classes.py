@@ -13,15 +13,15 @@ from sb3_davnav.common.errors import InputError
 
 __all__ = [
     "NAME_KINDS",
-    "TRUST_CONFIG_HINT",
-    "resolve_class",
-    "class_name",
-    "is_class_key",
-    "import_dotted",
-    "resolve_policy_kwargs",
-    "known_policies",
     "POLICY_MODULES",
+    "TRUST_CONFIG_HINT",
     "VECNORMALIZE_GLOBALS",
+    "class_name",
+    "import_dotted",
+    "is_class_key",
+    "known_policies",
+    "resolve_class",
+    "resolve_policy_kwargs",
 ]
 
 # A config names classes by dotted paths. Untrusted, a name is resolved only to a class of

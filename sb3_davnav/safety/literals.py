@@ -12,7 +12,7 @@ from typing import Any, cast
 from sb3_davnav.common.errors import InputError
 from sb3_davnav.safety.classes import class_name, is_class_key, resolve_class
 
-__all__ = ["NotPlain", "parse_literal", "plain_policy_kwargs", "plain_data"]
+__all__ = ["NotPlain", "parse_literal", "plain_data", "plain_policy_kwargs"]
 
 # How rl-zoo's policy_kwargs strings name modules (the names it puts in scope).
 _ALIASES = {"nn": "torch.nn", "th": "torch", "torch": "torch"}

@@ -23,20 +23,20 @@ from sb3_davnav.common.files import zip_size_problem
 from sb3_davnav.safety.classes import known_policies
 
 __all__ = [
+    "MAX_JSON_ENTRY_BYTES",
+    "MAX_MODEL_ENTRY_BYTES",
+    "MAX_MODEL_FILE_BYTES",
+    "MAX_MODEL_TOTAL_BYTES",
     "METADATA_ENTRY",
     "TRUST_HINT",
-    "MAX_MODEL_FILE_BYTES",
-    "MAX_MODEL_ENTRY_BYTES",
-    "MAX_MODEL_TOTAL_BYTES",
-    "MAX_JSON_ENTRY_BYTES",
-    "read_file",
-    "open_model_zip",
-    "read_entry",
-    "read_metadata",
-    "read_data",
     "is_pickled",
+    "open_model_zip",
     "pickled_class",
     "policy_class_of",
+    "read_data",
+    "read_entry",
+    "read_file",
+    "read_metadata",
 ]
 
 METADATA_ENTRY = "sb3_davnav.json"

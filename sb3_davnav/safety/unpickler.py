@@ -35,7 +35,7 @@ from typing import Any
 
 from sb3_davnav.common.errors import DataError
 
-__all__ = ["load_pickle_restricted", "MAX_PICKLE_BYTES"]
+__all__ = ["MAX_PICKLE_BYTES", "load_pickle_restricted"]
 
 # The largest data pickle read (SoundSpaces' rendered observations of a scene are the big ones).
 MAX_PICKLE_BYTES = 8 * 1024**3
@@ -270,7 +270,7 @@ class _RestrictedUnpickler(pickle._Unpickler):
     strings, not opcodes."""
 
     allowed: frozenset[tuple[str, str]] = frozenset()
-    dispatch = dict(pickle._Unpickler.dispatch)
+    dispatch = dict(pickle._Unpickler.dispatch)  # noqa: RUF012  # pickle's own table, copied per class
 
     def load_build(self) -> None:
         import numpy as np
@@ -364,5 +364,5 @@ def load_pickle_restricted(path: str | os.PathLike, allow: frozenset[tuple[str, 
         raise DataError(f"{path} does not exist") from None
     except ImportError:  # networkx missing: the message says what to install
         raise
-    except Exception as err:  # noqa: BLE001 - OverflowError, LookupError, MemoryError...: all mean "not readable"
+    except Exception as err:  # OverflowError, LookupError, MemoryError...: all mean "not readable"
         raise DataError(f"{path} is not a readable pickle: {type(err).__name__}: {err}") from None

@@ -62,7 +62,7 @@ def cloning_settings(settings: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-__all__ = ["Recipe", "RECIPES", "recipe", "CLONING_DEFAULTS", "cloning_settings"]
+__all__ = ["CLONING_DEFAULTS", "RECIPES", "Recipe", "cloning_settings", "recipe"]
 
 
 @dataclass(frozen=True)

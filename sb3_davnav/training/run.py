@@ -49,15 +49,15 @@ if TYPE_CHECKING:
     from sb3_davnav.evaluation.callbacks import UpdateCheckpointCallback
 
 __all__ = [
-    "TrainResult",
-    "make_training_env",
-    "build_model",
-    "run_training",
-    "resumed_config",
     "RESUME_OVERRIDES",
+    "TrainResult",
+    "build_model",
     "default_log_dir",
-    "fresh_log_dir",
     "env_processes",
+    "fresh_log_dir",
+    "make_training_env",
+    "resumed_config",
+    "run_training",
 ]
 
 CLONED = "cloned.zip"  # the policy behaviour cloning gave, in the run's folder

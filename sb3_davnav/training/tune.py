@@ -55,7 +55,13 @@ from sb3_davnav.common.validation import MAX_SEED, check_choice, check_int
 from sb3_davnav.envs.kinds import MODEL_KINDS, task_env_id
 
 __all__ = [
-    "TuneConfig", "sample_hyperparams", "run_study", "add_arguments", "run_from_args", "PRUNERS", "ROLLOUT_STEPS",
+    "PRUNERS",
+    "ROLLOUT_STEPS",
+    "TuneConfig",
+    "add_arguments",
+    "run_from_args",
+    "run_study",
+    "sample_hyperparams",
     "trial_seeded_sampler",
 ]
 

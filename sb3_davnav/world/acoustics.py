@@ -13,6 +13,7 @@ The model in full, what it leaves out, and why it is not pyroomacoustics (with t
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -333,7 +334,7 @@ class BinauralRIRModel:
                 for door, other in self._neighbours[here]:
                     if other in visited:
                         continue
-                    new = route + [(door, other)]
+                    new = [*route, (door, other)]
                     (routes if other == b else grown).append(new)
             frontier = grown
         rows: dict[str, list] = {k: [] for k in DoorPaths.__dataclass_fields__}
@@ -504,7 +505,7 @@ class BinauralRIRModel:
                 centres = np.array(
                     [
                         self._door_centre[next(k for k, other in self._neighbours[here] if other == there)]
-                        for here, there in zip(rooms[:-1], rooms[1:])
+                        for here, there in itertools.pairwise(rooms)
                     ]
                 ).reshape(-1, 3)
                 inner = float(np.linalg.norm(np.diff(centres, axis=0), axis=1).sum()) if len(centres) > 1 else 0.0

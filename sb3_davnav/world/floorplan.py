@@ -28,12 +28,12 @@ import numpy as np
 from scipy.cluster.hierarchy import DisjointSet
 
 __all__ = [
-    "Room",
-    "Doorway",
-    "Furniture",
-    "FloorPlan",
-    "PlanParameters",
     "FURNITURE_KINDS",
+    "Doorway",
+    "FloorPlan",
+    "Furniture",
+    "PlanParameters",
+    "Room",
     "generate_floorplan",
     "largest_plan_side",
 ]

@@ -12,7 +12,7 @@ import math
 
 from sb3_davnav.common.errors import InputError
 
-__all__ = ["HEADINGS", "GRID_STEPS", "heading_quarter", "heading_index", "step_index", "turns_between"]
+__all__ = ["GRID_STEPS", "HEADINGS", "heading_index", "heading_quarter", "step_index", "turns_between"]
 
 HEADINGS: tuple[int, ...] = (0, 90, 180, 270)
 # Unit grid steps (di, dj) per heading index: east, north, west, south.

@@ -31,14 +31,14 @@ from scipy.spatial import cKDTree
 from sb3_davnav.common.validation import check_int
 
 __all__ = [
-    "HRIRSet",
+    "HEAD_RADIUS",
     "KEMAR_PATH",
+    "SPEED_OF_SOUND",
+    "HRIRSet",
+    "default_hrir_set",
     "load_kemar",
     "spherical_head_hrir",
     "spherical_head_set",
-    "default_hrir_set",
-    "HEAD_RADIUS",
-    "SPEED_OF_SOUND",
 ]
 
 KEMAR_PATH = Path(__file__).resolve().parents[1] / "data" / "kemar_hrir.npz"

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["RoomImages", "axis_images", "room_images", "DoorPaths", "side_coverage"]
+__all__ = ["DoorPaths", "RoomImages", "axis_images", "room_images", "side_coverage"]
 
 
 @dataclass(frozen=True)

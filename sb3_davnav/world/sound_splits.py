@@ -68,19 +68,19 @@ import numpy as np
 from sb3_davnav.world.sound_synthesis import sound_class
 
 __all__ = [
-    "SPLITS",
-    "SOUND_FOLDS",
-    "FOLD_SEED",
     "CLASSIC_FOLD",
+    "FOLD_SEED",
+    "NAMED_SPLIT_FILES",
+    "SOUND_FOLDS",
+    "SPLITS",
     "SPLIT_PROPORTIONS",
     "SPLIT_RULES",
-    "NAMED_SPLIT_FILES",
     "check_fold",
     "fold_classes",
     "fold_name",
+    "read_split_file",
     "split_file_path",
     "split_sounds",
-    "read_split_file",
 ]
 
 SPLITS = ("heard", "val", "unheard")  # the sound splits; the scene splits are train / val / test

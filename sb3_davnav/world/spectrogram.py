@@ -27,11 +27,11 @@ import scipy.signal
 from sb3_davnav.world import fft
 
 __all__ = [
-    "N_FFT",
     "HOP_LENGTH",
-    "WIN_LENGTH",
-    "POOL",
     "MIN_SAMPLES",
+    "N_FFT",
+    "POOL",
+    "WIN_LENGTH",
     "binaural_spectrogram",
     "spectrogram_shape",
 ]

@@ -24,18 +24,18 @@ from sb3_davnav.world.floorplan import FloorPlan
 
 __all__ = [
     "BACKGROUND_COLOUR",
-    "ROOM_COLOUR",
     "CORRIDOR_COLOUR",
-    "WALL_COLOUR",
-    "NODE_COLOUR",
     "FURNITURE_BAND_COLOURS",
+    "NODE_COLOUR",
+    "ROOM_COLOUR",
+    "VIDEO_BLOCK",
+    "WALL_COLOUR",
     "furniture_colour",
     "plan_to_pixel",
-    "topdown_margin",
     "render_topdown",
     "save_png",
+    "topdown_margin",
     "video_shape",
-    "VIDEO_BLOCK",
 ]
 
 RGB = tuple[int, int, int]
