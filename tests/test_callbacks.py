@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import glob
 import json
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -42,7 +43,7 @@ TINY = EnvConfig(
 class EpisodeLog(gym.Wrapper):
     """Keeps the last info of every finished episode (an independent record)."""
 
-    finished: list = []
+    finished: ClassVar[list] = []  # shared by the instances: one record of the whole test
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)

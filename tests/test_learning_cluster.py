@@ -146,7 +146,7 @@ def test_an_own_extractor_is_refused_untrusted_in_one_line_and_admitted_with_tru
     assert cfg.policy == "DAVNavPolicy"
     # A policy class of one's own, by its dotted path: refused the same way, named after its class.
     own = _plan(tmp_path, "baselines: []\nruns:\n  p: {model: davnav, policy: mine_extractors.TinyPolicy}\n", "p.yml")
-    with pytest.raises(InputError, match="policy 'mine_extractors.TinyPolicy' is not .*pass --trust-model-file"):
+    with pytest.raises(InputError, match=r"policy 'mine_extractors.TinyPolicy' is not .*pass --trust-model-file"):
         learning.run_plan(own, None, tmp_path / "runs", progress=False, summaries=None)
     learning.run_plan(own, None, tmp_path / "runs", progress=False, summaries=None, trust=True)
     cfg = learning.run_config(own, own.runs["p"], 0)
@@ -296,6 +296,6 @@ def test_ray_writes_the_sequential_summaries_and_retries_a_killed_worker(tmp_pat
     assert killed and _figures(tmp_path / "ray-kept") == _figures(tmp_path / "seq-kept")
     bench = json.loads((tmp_path / "ray-kept" / "second" / "seed1" / "bench.json").read_text())
     assert bench["finished"] and bench["executor"] == "ray" and bench["pid"] != os.getpid()
-    assert [a["pid"] for a in bench["attempts"]][0] == killed[0] and len(bench["attempts"]) == 2
+    assert next(a["pid"] for a in bench["attempts"]) == killed[0] and len(bench["attempts"]) == 2
     assert json.loads((tmp_path / "seq-kept" / "first" / "seed0" / "bench.json").read_text())["executor"] \
         == "sequential"

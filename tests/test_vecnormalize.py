@@ -53,7 +53,7 @@ def test_rl_zoo_s_normalize_entry_is_read_as_rl_zoo_reads_it(tiny):
     assert normalize_kwargs({"norm_obs_keys": ["depth"]}, space, "f") == {"norm_obs_keys": ["depth"]}
     with pytest.raises(InputError, match=r"f: normalize's norm_obs_keys must not name action_mask"):
         normalize_kwargs({"norm_obs_keys": ["depth", "action_mask"]}, space, "f")
-    with pytest.raises(InputError, match="f: unknown normalize key.s. norm_obs_key; allowed: "):
+    with pytest.raises(InputError, match=r"f: unknown normalize key.s. norm_obs_key; allowed: "):
         normalize_kwargs({"norm_obs_key": ["depth"]}, space, "f")
     with pytest.raises(InputError, match="f: normalize must be true, a mapping or a dict"):
         normalize_kwargs(3, space, "f")
@@ -120,7 +120,7 @@ def test_a_vecnormalize_pickle_that_names_other_code_is_refused(tmp_path):
             return (os.system, ("echo owned",))
 
     (tmp_path / env_id / "vecnormalize.pkl").write_bytes(pickle.dumps(Evil()))
-    with pytest.raises(ModelFileError, match="refusing to unpickle: it names the global 'posix.system'"):
+    with pytest.raises(ModelFileError, match=r"refusing to unpickle: it names the global 'posix.system'"):
         load_obs_normalizer(tmp_path / f"{env_id}.zip")
 
 

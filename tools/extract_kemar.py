@@ -40,6 +40,7 @@ import pickle
 import sys
 import tempfile
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -76,7 +77,7 @@ def _numpy_reconstruct():
 class _KemarUnpickler(pickle.Unpickler):
     """Admits only slab's HRTF/Filter (as stand-ins) and numpy's array rebuilding."""
 
-    _ALLOWED = {
+    _ALLOWED: ClassVar[dict] = {
         ("slab.hrtf", "HRTF"): lambda: _HRTF,
         ("slab.filter", "Filter"): lambda: _Filter,
         ("numpy.core.multiarray", "_reconstruct"): _numpy_reconstruct,

@@ -36,7 +36,7 @@ from sb3_davnav.world.hearing import BinauralHearing, convolve_binaural
 from sb3_davnav.world.scene import build_graph
 from sb3_davnav.world.spectrogram import HOP_LENGTH, N_FFT, WIN_LENGTH, binaural_spectrogram
 
-__all__ = ["run", "main", "reference_spectrogram", "pyroomacoustics_ms_per_rir"]
+__all__ = ["main", "pyroomacoustics_ms_per_rir", "reference_spectrogram", "run"]
 
 _MIN_ROOMS = 4  # "multi-room": a home with at least this many rooms
 

@@ -19,7 +19,7 @@ from sb3_davnav.world.depth import DepthRenderer
 from sb3_davnav.world.floorplan import FloorPlan, generate_floorplan
 from sb3_davnav.world.scene import build_graph
 
-__all__ = ["run", "main"]
+__all__ = ["main", "run"]
 
 _MIN_ROOMS = 4  # "multi-room": a home with at least this many rooms
 _BATCH = 16

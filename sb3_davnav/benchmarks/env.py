@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["run", "main", "CONFIGS", "TARGETS"]
+__all__ = ["CONFIGS", "TARGETS", "main", "run"]
 
 # name -> (env id, kwargs)
 CONFIGS: dict[str, tuple[str, dict[str, Any]]] = {

@@ -27,7 +27,7 @@ import numpy as np
 from sb3_davnav.common.caching import cached_bytes
 from sb3_davnav.common.validation import check_int
 
-__all__ = ["CONFIGS", "run", "run_workers", "main", "resident_mib", "open_files"]
+__all__ = ["CONFIGS", "main", "open_files", "resident_mib", "run", "run_workers"]
 
 # name -> (env id, kwargs); cycled through, one block of steps each.
 CONFIGS: dict[str, tuple[str, dict[str, Any]]] = {

@@ -127,7 +127,7 @@ def test_graph_round_trip(exported) -> None:
 def test_forward_moves_follow_soundspaces_rule(exported) -> None:
     """SoundSpaces moves a rotation-r agent to the neighbour whose direction atan2(dz, dx)
     in Habitat's X-Z plane is (270 - r) mod 360; our forward neighbour must be that node."""
-    source, root = exported
+    _source, root = exported
     scene = SoundSpacesSource(root, "replica").scene(TRAIN, 0)
     with open(root / "metadata" / "replica" / scene.scene_name / "graph.pkl", "rb") as f:
         graph = pickle.load(f)  # our own file: a plain load is fine here
@@ -208,7 +208,7 @@ def test_env_runs_on_exported_data(exported) -> None:
     seen = original.depth(info["agent_node"], info["agent_heading"])
     np.testing.assert_allclose(obs["depth"], seen, atol=1e-3)
     for action in (1, 2, 1, 3, 1):
-        obs, reward, terminated, truncated, info = env.step(action)
+        obs, reward, _terminated, _truncated, info = env.step(action)
         assert obs["spectrogram"].shape == (65, 69, 2)
         assert np.isfinite(reward)
     # On an exported pair the observation is the embedded scene's own spectrogram.
@@ -223,7 +223,7 @@ def test_env_runs_on_exported_data(exported) -> None:
 
 
 def test_exported_episodes_read_back(exported) -> None:
-    source, root = exported
+    _source, root = exported
     reader = SoundSpacesSource(root, "replica")
     episodes = reader.episodes(VAL)
     assert len(episodes) == 2 and all(ep.split == VAL and ep.scene_index == 0 for ep in episodes)

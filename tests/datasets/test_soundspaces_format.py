@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import gzip
+import itertools
 import json
 import logging
 import math
@@ -131,7 +132,7 @@ def _count_along(path: list[int], points: dict, rotation_deg: float) -> int:
     """Turns (90 degrees each, 2 for a reversal) + forwards + STOP along a node path."""
     facing = _forward_xz(rotation_deg)
     count = 1
-    for a, b in zip(path[:-1], path[1:]):
+    for a, b in itertools.pairwise(path):
         step = np.array([points[b][0] - points[a][0], points[b][2] - points[a][2]])
         step /= np.linalg.norm(step)
         cos = float(np.clip(facing @ step, -1, 1))
@@ -327,7 +328,7 @@ def test_an_episode_s_optimal_actions_is_sna_s_denominator() -> None:
         for action in (2, 3):  # a left turn and back: two actions no shortest path needs
             info = env.step(action)[4]
         while True:
-            obs, _, terminated, _, info = env.step(env.oracle_action())
+            _obs, _, terminated, _, info = env.step(env.oracle_action())
             if terminated:
                 return info
 
@@ -509,7 +510,7 @@ def test_the_guide_s_python_blocks_run_on_a_data_folder(tmp_path: Path) -> None:
     for block in blocks:
         code = block.replace("/data/soundspaces", str(root)).replace('"/tmp/ss"', repr(str(tmp_path / "ss")))
         namespace: dict = {}
-        exec(compile(code, str(GUIDE), "exec"), namespace)  # noqa: S102 - the guide's own code
+        exec(compile(code, str(GUIDE), "exec"), namespace)  # the guide's own code
         env = namespace.get("env")
         if env is not None:
             env.close()

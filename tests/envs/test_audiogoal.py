@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import itertools
 import warnings
 
 import gymnasium as gym
@@ -80,7 +81,7 @@ def test_actions_move_turn_and_collide_as_soundspaces():
     for _ in range(200):
         before = env.agent_node
         nb = scene.forward_neighbor(before, env.agent_heading)
-        _, _, term, trunc, info = env.step(MOVE_FORWARD)
+        _, _, _term, _trunc, info = env.step(MOVE_FORWARD)
         if nb is None:
             assert info["collision"] and env.agent_node == before
             break
@@ -113,7 +114,7 @@ def test_moving_source_follows_graph_edges_one_node_at_a_time():
         env.step(TURN_LEFT)
     traj = env.source.trajectory
     assert len(traj) == 31
-    for a, b in zip(traj, traj[1:]):
+    for a, b in itertools.pairwise(traj):
         assert scene.hops[a, b] == 1
     # STOP never moves the source.
     node = env.source.node

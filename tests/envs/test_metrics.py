@@ -55,7 +55,7 @@ def all_shortest_paths(neighbors, hops, a, b):
     out = []
     for v in neighbors[a]:
         if v >= 0 and hops[v, b] == hops[a, b] - 1:
-            out += [[a] + p for p in all_shortest_paths(neighbors, hops, int(v), b)]
+            out += [[a, *p] for p in all_shortest_paths(neighbors, hops, int(v), b)]
     return out
 
 
@@ -132,7 +132,7 @@ def test_path_action_count_rejects_bad_paths():
 
 
 def test_count_optimal_actions_minimises_over_shortest_paths():
-    positions, neighbors, hops, idx = grid_graph(4, 4, blocked={(1, 1), (2, 2)})
+    positions, neighbors, hops, _idx = grid_graph(4, 4, blocked={(1, 1), (2, 2)})
     rng = np.random.default_rng(0)
     n = len(positions)
     for _ in range(30):
@@ -218,7 +218,7 @@ def test_recorder_moving_source_by_hand():
     assert out["optimal_actions"] == 6
     assert out["sna"] == pytest.approx(6 / 8)
     # The incremental recorder agrees with the pure function.
-    target = dynamic_target([5] + source, hops[0])
+    target = dynamic_target([5, *source], hops[0])
     assert target.hops * GRID == out["d_star"]
 
 

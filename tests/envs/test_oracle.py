@@ -25,7 +25,7 @@ def test_oracle_catches_moving_sources_with_dspl_in_unit_interval(run_oracle):
     env = gym.make("DynamicAudioGoal-v0", scenes="replica_like", dynamic_fraction=1.0)
     moved = 0
     for seed in range(6):
-        _, _, steps, info = run_oracle(env, seed=seed)
+        _, _, _steps, info = run_oracle(env, seed=seed)
         assert info["success"] == 1.0
         assert 0.0 < info["dspl"] <= 1.0 and 0.0 < info["dsna"] <= 1.0
         moved += len(env.unwrapped.source.trajectory) > 1
@@ -40,7 +40,7 @@ def test_waypoint_oracle_succeeds_with_near_optimal_spl(grid):
         env.reset(seed=seed)
         while True:
             action = env.get_wrapper_attr("oracle_action")()
-            obs, reward, terminated, truncated, info = env.step(action)
+            _obs, _reward, terminated, truncated, info = env.step(action)
             if terminated or truncated:
                 break
         assert info["success"] == 1.0
@@ -52,11 +52,11 @@ def test_oracle_actions_are_the_oracles_and_only_where_asked():
     env = gym.make(
         "DynamicAudioGoal-v0", action_space="waypoints", maps=["geometric"], map_size=32, oracle_actions=True
     )
-    obs, info = env.reset(seed=0)
+    _obs, info = env.reset(seed=0)
     for _ in range(30):
         expected = env.get_wrapper_attr("oracle_action")()
         assert info["oracle_action"] == expected
-        obs, _, terminated, truncated, info = env.step(expected)
+        _obs, _, terminated, truncated, info = env.step(expected)
         if terminated or truncated:
             assert info["success"]
             break

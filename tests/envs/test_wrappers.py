@@ -56,7 +56,7 @@ def test_waypoint_step_sums_primitive_rewards_and_counts_primitive_actions():
     start = env.agent_node
     scene = env.scene
     ahead_open = scene.forward_neighbor(start, env.agent_heading) is not None and obs["action_mask"][1] == 1
-    obs, reward, term, trunc, info = wrapped.step(1 if ahead_open else 7)
+    obs, reward, term, _trunc, info = wrapped.step(1 if ahead_open else 7)
     primitive = env.num_steps - before
     assert 1 <= primitive <= 10
     assert info["num_actions"] == primitive
@@ -172,7 +172,7 @@ def test_continuous_actions_discretise_as_algorithm_3():
     steps = base.num_steps
     # A tiny velocity (0.1 m) is an idle step: time passes, the agent stays.
     node = base.agent_node
-    _, reward, _, _, info = env.step(np.array([-0.8, 0.0], np.float32))
+    _, reward, _, _, _info = env.step(np.array([-0.8, 0.0], np.float32))
     assert base.agent_node == node and base.num_steps == steps + 1 and reward == pytest.approx(-0.01)
     # Walking straight ahead at full speed moves forward when the way is open.
     ahead = base.scene.forward_neighbor(base.agent_node, base.agent_heading)

@@ -64,13 +64,13 @@ def test_resume_refuses_a_run_folder_that_names_code_in_one_line(tmp_path, tiny_
 
 def test_a_trusted_run_folder_may_name_other_classes(tmp_path, tiny_run):
     folder = _run_folder(tmp_path, tiny_run, lambda d: d.update(callbacks=["test_classes.Marker"]))
-    with pytest.raises(InputError, match="'test_classes.Marker' is not a stable_baselines3.*--trust-model-file"):
+    with pytest.raises(InputError, match=r"'test_classes.Marker' is not a stable_baselines3.*--trust-model-file"):
         resumed_config(folder)
     cfg = resumed_config(folder, trust=True)
     assert cfg.resolve(trust=True).callbacks == [(Marker, {})]
     # Trust lifts the package limit, not the kind: a callback must still be a callback.
     folder = _run_folder(tmp_path / "b", tiny_run, lambda d: d.update(callbacks=["subprocess.Popen"]))
-    with pytest.raises(InputError, match="is not a stable_baselines3.common.callbacks.BaseCallback subclass"):
+    with pytest.raises(InputError, match=r"is not a stable_baselines3.common.callbacks.BaseCallback subclass"):
         resumed_config(folder, trust=True)
 
 
@@ -97,7 +97,7 @@ def test_a_zoo_file_naming_code_is_refused_unless_trusted(tmp_path, capsys):
     entry["callback"].insert(0, {"test_classes.Marker": {}})
     config = tmp_path / "zoo.yml"
     config.write_text(yaml.safe_dump(content))
-    with pytest.raises(InputError, match="callback 'test_classes.Marker' is not .*--trust-model-file"):
+    with pytest.raises(InputError, match=r"callback 'test_classes.Marker' is not .*--trust-model-file"):
         train_config_from_zoo(config, "dynamic")
     assert train_config_from_zoo(config, "dynamic", trust=True).callbacks == [{"test_classes.Marker": {}}]
     entry["policy_kwargs"] = "dict(profile=__import__('os').getcwd())"

@@ -30,7 +30,7 @@ def test_every_shipped_policy_kwargs_string_is_read_without_eval_as_eval_would()
     strings = _policy_kwargs_strings()
     assert len(strings) >= 5
     for text in strings:
-        assert parse_zoo_value(text, "test") == eval(text, {})  # noqa: S307 - the shipped, literal strings
+        assert parse_zoo_value(text, "test") == eval(text, {})  # the shipped, literal strings
     # The forms with classes rl-zoo's users write: kept as dotted names, resolved on use.
     text = (
         "dict(net_arch=[64, dict(pi=[64], vf=[-1, 1e-3])], activation_fn=nn.ReLU, optimizer_class=th.optim.Adam, "
@@ -59,6 +59,6 @@ def test_every_shipped_policy_kwargs_string_is_read_without_eval_as_eval_would()
 ])
 def test_a_policy_kwargs_string_that_is_not_plain_data_is_refused_and_runs_nothing(tmp_path, text):
     marker = tmp_path / "ran"
-    with pytest.raises(InputError, match="not a literal, dict.*--trust-model-file"):
+    with pytest.raises(InputError, match=r"not a literal, dict.*--trust-model-file"):
         parse_zoo_value(text.format(marker=marker), "config x.yml")
     assert not marker.exists()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -39,10 +40,10 @@ def two_rooms(door: bool = True) -> FloorPlan:
     """Rooms [0, 5] x [0, 4] and [5, 10] x [0, 4]; the doorway is x = 5, y in [0.5, 1.5]."""
     outer = [[0, 0, 10, 0], [0, 4, 10, 4], [0, 0, 0, 4], [10, 0, 10, 4]]
     if not door:
-        return _plan([Room(0, 0, 5, 4), Room(5, 0, 10, 4)], outer + [[5, 0, 5, 4]])
+        return _plan([Room(0, 0, 5, 4), Room(5, 0, 10, 4)], [*outer, [5, 0, 5, 4]])
     return _plan(
         [Room(0, 0, 5, 4), Room(5, 0, 10, 4)],
-        outer + [[5, 0, 5, 0.5], [5, 1.5, 5, 4]],
+        [*outer, [5, 0, 5, 0.5], [5, 1.5, 5, 4]],
         [Doorway(5, 0.5, 5, 1.5, rooms=(0, 1))],
     )
 
@@ -184,7 +185,7 @@ def test_source_on_the_left_is_louder_and_earlier_on_the_left_and_turning_swaps(
 def test_level_falls_with_distance(room16):
     receiver = (0.5, 2.0)
     energies = [_energy(room16.rir((0.5 + d, 2.0), receiver, 0.0)).sum() for d in (0.5, 1.0, 2.0, 4.0)]
-    assert all(a > b for a, b in zip(energies, energies[1:]))
+    assert all(a > b for a, b in itertools.pairwise(energies))
 
 
 def test_a_source_on_the_listeners_node_stands_out_by_its_level(room16):

@@ -146,7 +146,7 @@ def test_furniture_on_the_left_appears_in_the_left_columns() -> None:
 
 
 def test_furniture_behind_a_wall_is_hidden() -> None:
-    walls = _rect_walls(0, 0, 8, 4) + [[4, 0, 4, 4]]
+    walls = [*_rect_walls(0, 0, 8, 4), [4, 0, 4, 4]]
     rooms = [Room(0, 0, 4, 4), Room(4, 0, 8, 4)]
     hidden = Furniture(5.0, 1.0, 6.0, 3.0, 2.1, "tall_cabinet")
     a = DepthRenderer(_plan(walls, rooms)).render(2.0, 2.0, 0.0)
@@ -156,7 +156,7 @@ def test_furniture_behind_a_wall_is_hidden() -> None:
 
 def test_doorway_shows_the_room_beyond() -> None:
     # Two 4 m rooms side by side, a 1 m doorway in the middle of the wall at x = 4.
-    walls = _rect_walls(0, 0, 8, 4) + [[4, 0, 4, 1.5], [4, 2.5, 4, 4]]
+    walls = [*_rect_walls(0, 0, 8, 4), [4, 0, 4, 1.5], [4, 2.5, 4, 4]]
     renderer = DepthRenderer(_plan(walls, [Room(0, 0, 4, 4), Room(4, 0, 8, 4)]))
     img = renderer.render(2.0, 2.0, 0.0)[..., 0]
     row = HORIZON_ROWS[0]
@@ -241,7 +241,7 @@ def _brute_force_depth(plan: FloorPlan, pose, n: int, max_depth: float = 10.0) -
 
 
 def test_matches_an_independent_brute_force_ray_caster() -> None:
-    walls = _rect_walls(0, 0, 9, 5) + [[5, 0, 5, 2], [5, 3, 5, 5]]
+    walls = [*_rect_walls(0, 0, 9, 5), [5, 0, 5, 2], [5, 3, 5, 5]]
     boxes = [
         Furniture(1.0, 3.8, 2.6, 4.8, 0.55, "bed"),
         Furniture(2.2, 1.0, 3.0, 1.6, 0.4, "low_table"),

@@ -1,7 +1,9 @@
 """SoundBank: the procedural bank, its splits, wav folders and their errors."""
 
+import functools
 import hashlib
 import json
+import operator
 import os
 import subprocess
 import sys
@@ -159,7 +161,7 @@ def test_resampled_to_16k(bank):
 def test_unknown_split_and_name(bank):
     with pytest.raises(ValueError, match=r"sound split must be one of heard, val, unheard, got 'training'$"):
         bank.names("training")
-    with pytest.raises(ValueError, match="unknown sound 'telephone'.*phone_ring_01"):
+    with pytest.raises(ValueError, match=r"unknown sound 'telephone'.*phone_ring_01"):
         bank.get("telephone", 16000)
     with pytest.raises(ValueError, match="sample_rate"):
         bank.get("beep_01", 0)
@@ -243,7 +245,7 @@ def test_from_folder_plain_names_split_by_file(tmp_path):
     bank = SoundBank.from_folder(tmp_path, seed=3)
     sizes = {s: len(bank.names(s)) for s in ("heard", "val", "unheard")}
     assert sizes == {"heard": 14, "val": 2, "unheard": 4}  # 20 * (73, 11, 18) / 102
-    assert sorted(sum((bank.names(s) for s in sizes), [])) == sorted(names)
+    assert sorted(functools.reduce(operator.iadd, (bank.names(s) for s in sizes), [])) == sorted(names)
 
 
 def test_from_folder_small_folder_gets_every_split(tmp_path):
@@ -308,7 +310,7 @@ def test_from_folder_bad_file_is_named(tmp_path, problem):
 def test_from_folder_rejects_missing_or_empty_folders(tmp_path):
     with pytest.raises(ValueError, match="folder of wav files"):
         SoundBank.from_folder(tmp_path / "nowhere")
-    with pytest.raises(ValueError, match="no .wav files"):
+    with pytest.raises(ValueError, match=r"no .wav files"):
         SoundBank.from_folder(tmp_path)
 
 

@@ -162,5 +162,5 @@ def test_fft_backend_can_be_forced_and_a_bad_name_is_named(monkeypatch):
     monkeypatch.setenv("SB3_DAVNAV_FFT", "scipy")
     assert fft._choose_backend() == "scipy"
     monkeypatch.setenv("SB3_DAVNAV_FFT", "fftw")
-    with pytest.raises(ValueError, match="SB3_DAVNAV_FFT='fftw'.*torch, scipy"):
+    with pytest.raises(ValueError, match=r"SB3_DAVNAV_FFT='fftw'.*torch, scipy"):
         fft._choose_backend()

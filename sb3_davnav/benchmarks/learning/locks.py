@@ -57,7 +57,7 @@ class RunLock:
         """Take the lock: True when taken; with ``wait`` False, False at once when another
         process holds it; with ``wait``, block until it is released (saying so once)."""
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        file = open(self.path, "a+")  # noqa: SIM115 - held until release()
+        file = open(self.path, "a+")  # held until release()
         try:
             fcntl.lockf(file, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:

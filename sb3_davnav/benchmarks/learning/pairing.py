@@ -16,7 +16,7 @@ from sb3_davnav.common.statistics import FoldTable
 from sb3_davnav.common.statistics import paired_difference as _difference
 from sb3_davnav.evaluation.evaluate import EvaluationResult
 
-__all__ = ["METRIC_NAMES", "PairedDifference", "paired_difference", "fold_table", "over_folds"]
+__all__ = ["METRIC_NAMES", "PairedDifference", "fold_table", "over_folds", "paired_difference"]
 
 METRIC_NAMES = {"success": "SR", "spl": "SPL", "sna": "SNA", "dspl": "DSPL", "dsna": "DSNA"}
 
