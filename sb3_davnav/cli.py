@@ -209,9 +209,10 @@ def _train_config_from_args(args: argparse.Namespace) -> TrainConfig:
         if given:
             raise InputError(f"{_flags(given)} cannot be combined with --config (the config file sets them)")
         cfg = train_config_from_zoo(args.config, args.task, trust=args.trust_model_file, **settings)
-        if fold is not None:
-            cfg.env.kwargs["sound_fold"] = check_fold(fold, "--sound-fold")
-            cfg.check()
+        if fold is not None:  # a new config, checked as it is made
+            env = EnvConfig(cfg.env.env_id, {**cfg.env.kwargs, "sound_fold": check_fold(fold, "--sound-fold")},
+                            cfg.env.max_episode_steps)
+            cfg = dataclasses.replace(cfg, env=env)
         return cfg
     choice = _given(args, _CHOICE_FLAGS)
     oracle = _given(args, _CLONE_FLAGS)
