@@ -29,9 +29,10 @@ from sb3_davnav.common.caching import DEFAULT_CACHE_MB
 from sb3_davnav.common.errors import DAVNavError, InputError
 from sb3_davnav.common.files import check_writable
 from sb3_davnav.common.threads import set_threads, worker_count
-from sb3_davnav.common.validation import MAX_SEED, check_choice, check_device, check_int
-from sb3_davnav.envs.kinds import MODEL_KINDS, SCENE_FAMILIES, SOUNDS, Condition, EnvConfig, env_config_for
+from sb3_davnav.common.validation import MAX_SEED, check_int
+from sb3_davnav.envs.kinds import SOUNDS, Condition, EnvConfig
 from sb3_davnav.evaluation.evaluate import BASELINES, AgentSpec, evaluate, markdown_tables, write_results
+from sb3_davnav.evaluation.specs import agent_specs, model_files_of
 from sb3_davnav.evaluation.videos import (
     DEFAULT_EPISODES,
     DEFAULT_FPS,
@@ -41,10 +42,6 @@ from sb3_davnav.evaluation.videos import (
     record_episodes,
 )
 from sb3_davnav.formats.model_files import (
-    check_model_fits_env,
-    load_model,
-    load_obs_normalizer,
-    read_env_config,
     resolve_model_path,
 )
 from sb3_davnav.training.config import QuickstartConfig, TrainChoice, TrainConfig, train_config, train_config_from_zoo
@@ -289,74 +286,14 @@ def _cmd_quickstart(args: argparse.Namespace) -> int:
 
 # ---------------------------------------------------------------------------- evaluate, record
 def _resolve_agents(names: Sequence[str], args: argparse.Namespace) -> list[str]:
-    """Model files for the agents named: a run folder (rl-zoo's or sb3-davnav train's) gives
-    the model rl-zoo's enjoy would load (or --load-best's, --load-last-checkpoint's), said on
-    stderr."""
-    choice = "best" if getattr(args, "load_best", False) else None
-    if getattr(args, "load_last_checkpoint", False):
-        if choice:
-            raise InputError("--load-best and --load-last-checkpoint exclude each other")
-        choice = "last-checkpoint"
-    out = []
-    for name in names:
-        if name in BASELINES:
-            out.append(name)
-            continue
-        path, note = resolve_model_path(name, choice if Path(name).suffix != ".zip" else None)
-        if note:
-            print(note, file=sys.stderr)
-        out.append(str(path))
-    return out
+    return model_files_of(names, getattr(args, "load_best", False), getattr(args, "load_last_checkpoint", False))
 
 
 def _agent_specs(names: Sequence[str], args: argparse.Namespace) -> list[AgentSpec]:
-    """The agents named on the command line, each with the env it acts in."""
-    device = check_device("--device", args.device or AgentSpec.device)
-    specs: list[AgentSpec] = []
-    model_envs: list[EnvConfig] = []
-    for name in names:
-        if name in BASELINES:
-            continue
-        trust = bool(getattr(args, "trust_model_file", False))
-        model = load_model(name, device=device, trust=trust)
-        load_obs_normalizer(name)  # its VecNormalize statistics too: refused now, not in the evaluation's workers
-        env_cfg, meta = read_env_config(name, model, trust=trust)
-        if args.task:
-            env_cfg = env_cfg.with_task(args.task)
-        if args.scenes:
-            env_cfg.kwargs["scenes"] = check_choice("scenes", args.scenes, SCENE_FAMILIES)
-        if args.sound_fold is not None:
-            env_cfg.kwargs["sound_fold"] = check_fold(args.sound_fold, "--sound-fold")
-        try:
-            env = env_cfg.make()
-        except ValueError as error:
-            raise InputError(f"{name}: its env cannot be built ({error})") from None
-        try:
-            check_model_fits_env(model, env, name)
-        finally:
-            env.close()
-        model_envs.append(env_cfg)
-        specs.append(AgentSpec(name, env_cfg, meta.get("label") or Path(name).stem, device=device,
-                               trust_model_file=trust))
-    if args.like is not None or not model_envs:
-        like = check_choice("model", args.like or "avnav", MODEL_KINDS)
-        baseline_env = env_config_for(like, **_given(args, ("task", "scenes")))
-        if args.sound_fold is not None:
-            baseline_env.kwargs["sound_fold"] = check_fold(args.sound_fold, "--sound-fold")
-    else:
-        baseline_env = model_envs[0]
-    labels = [s.label for s in specs]
-    for spec in specs:  # two models of one kind: tell them apart by file
-        if labels.count(spec.label) > 1:
-            spec.label = f"{spec.label} [{Path(spec.name).stem}]"
-    seed = AgentSpec.seed if args.seed is None else check_int("--seed", args.seed, 0, MAX_SEED)
-    out = []
-    for name in names:
-        if name in BASELINES:
-            out.append(AgentSpec(name, baseline_env, seed=seed))
-        else:
-            out.append(specs.pop(0))
-    return out
+    return agent_specs(
+        names, device=args.device, trust=bool(getattr(args, "trust_model_file", False)), task=args.task,
+        scenes=args.scenes, sound_fold=args.sound_fold, like=args.like, seed=args.seed,
+    )
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
