@@ -161,20 +161,22 @@ class GRUPolicy(RecurrentMultiInputActorCriticPolicy):
             self.lstm_actor = nn.GRU(  # type: ignore[assignment]
                 self.features_dim, hidden_size, num_layers=n_layers, **recurrent_kwargs
             )
-        self.spectrogram_decoder: nn.Module | None = None
-        if spectrogram_decoder:
-            build = getattr(self.features_extractor, "build_spectrogram_decoder", None)
-            if build is None or "audio" not in getattr(self.features_extractor, "feature_slices", {}):
-                raise ValueError(
-                    f"spectrogram_decoder=True needs an extractor with an audio encoder, "
-                    f"got {type(self.features_extractor).__name__}"
-                )
-            self.spectrogram_decoder = build()
+        self.spectrogram_decoder = self._spectrogram_decoder() if spectrogram_decoder else None
         # The parent built its optimizer before the core and decoder were replaced/added.
         # As SB3 builds it: every torch optimizer takes lr, which Optimizer's own signature does not say.
         self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
             self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
         )
+
+    def _spectrogram_decoder(self) -> nn.Module:
+        """The auxiliary decoder of the spectrogram, which the extractor's audio encoder builds."""
+        build = getattr(self.features_extractor, "build_spectrogram_decoder", None)
+        if build is None or "audio" not in getattr(self.features_extractor, "feature_slices", {}):
+            raise ValueError(
+                f"spectrogram_decoder=True needs an extractor with an audio encoder, "
+                f"got {type(self.features_extractor).__name__}"
+            )
+        return build()
 
     @staticmethod
     def _check_action_mask(observation_space: spaces.Space, action_space: spaces.Space) -> None:
