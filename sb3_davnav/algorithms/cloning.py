@@ -324,17 +324,7 @@ def behaviour_clone(
                 losses.append(loss.item())
                 agreements.append(agreement)
                 weights.append(rows)
-            stats = {
-                "loss": float(np.average(losses, weights=weights)),
-                "agreement": float(np.average(agreements, weights=weights)),
-            }
-            if logger is not None:
-                logger.record("cloning/loss", stats["loss"])
-                logger.record("cloning/agreement", stats["agreement"])
-                logger.dump(epoch)
-            if progress:
-                print(f"behaviour cloning epoch {epoch + 1}/{epochs}: loss {stats['loss']:.3f}, "
-                      f"agreement with the oracle {stats['agreement']:.3f}", flush=True)
+            stats = _epoch_stats(losses, agreements, weights, epoch, epochs, logger, progress)
             if on_epoch is not None:
                 clock = time.perf_counter()
                 policy.set_training_mode(False)
@@ -348,6 +338,26 @@ def behaviour_clone(
             group["lr"] = rate
         policy.set_training_mode(False)
     stats["seconds"] = time.perf_counter() - started - elsewhere
+    return stats
+
+
+def _epoch_stats(
+    losses: list[float], agreements: list[float], weights: list[int], epoch: int, epochs: int, logger: Any,
+    progress: bool,
+) -> dict[str, float]:
+    """An epoch's loss and agreement (means over its batches, weighted by their rows),
+    logged at step ``epoch`` and printed as asked."""
+    stats = {
+        "loss": float(np.average(losses, weights=weights)),
+        "agreement": float(np.average(agreements, weights=weights)),
+    }
+    if logger is not None:
+        logger.record("cloning/loss", stats["loss"])
+        logger.record("cloning/agreement", stats["agreement"])
+        logger.dump(epoch)
+    if progress:
+        print(f"behaviour cloning epoch {epoch + 1}/{epochs}: loss {stats['loss']:.3f}, "
+              f"agreement with the oracle {stats['agreement']:.3f}", flush=True)
     return stats
 
 
