@@ -204,12 +204,8 @@ def collect_demonstrations(
             labels.append(int(oracle_actions[i]))
             if learner is not None and learner_horizon and not handed[i] and len(current[i]) > learner_horizon:
                 handed[i], handed_over = True, handed_over + 1
-            if rng.random() < oracle_share or handed[i]:
-                actions[i] = oracle_actions[i]
-            elif proposed is not None:
-                actions[i] = int(proposed[i])
-            else:
-                actions[i] = _random_open_action(obs, i, n_actions, stop_action, rng)
+            actions[i] = _behaviour_action(obs, i, oracle_actions[i], proposed, bool(handed[i]), oracle_share,
+                                           n_actions, stop_action, rng)
         step_obs, _rewards, dones, infos = venv.step(actions)
         obs = cast(dict[str, np.ndarray], step_obs)
         starts = np.asarray(dones, dtype=bool)
@@ -231,6 +227,21 @@ def collect_demonstrations(
         failure_share=failed_decisions / len(labels),
         handed_over=handed_over,
     )
+
+
+def _behaviour_action(
+    obs: dict[str, np.ndarray], i: int, oracle_action: int, proposed: np.ndarray | None, handed: bool,
+    oracle_share: float, n_actions: int, stop_action: int, rng: np.random.Generator,
+) -> int:
+    """Env ``i``'s action while recording: the oracle's with probability ``oracle_share`` (or
+    once the episode is handed to it), else the learner's ``proposed`` one, else a random open
+    action other than STOP. The share is drawn for every env and decision, so the draws stay in
+    step whoever acts."""
+    if rng.random() < oracle_share or handed:
+        return int(oracle_action)
+    if proposed is not None:
+        return int(proposed[i])
+    return _random_open_action(obs, i, n_actions, stop_action, rng)
 
 
 def _check_out(
