@@ -83,6 +83,15 @@ def test_python_blocks_run_as_they_stand(page, index, block, tmp_path):
     assert done.returncode == 0, done.stderr[-3000:]
 
 
+def test_the_readme_s_headline_rows_are_the_report_s():
+    """The README's results table is copied from docs/results.md, which the benchmark
+    generates: each of its rows is a row of the report as it stands."""
+    readme = (REPO / "README.md").read_text().split("## Results")[1].split("\n## ")[0]
+    rows = [line for line in readme.splitlines() if line.startswith("| ") and "[" in line]
+    report = set((REPO / "docs" / "results.md").read_text().splitlines())
+    assert len(rows) >= 5 and [row for row in rows if row not in report] == []
+
+
 def _commands(page: str) -> list[str]:
     """The ``sb3-davnav ...`` lines of a page's bash blocks, continuation lines joined and
     comments dropped."""
