@@ -25,7 +25,7 @@ train: $(STAMP)
 # Then the docs are built with warnings as errors (a broken link or a stale API entry fails).
 test: $(STAMP)
 	$(PY) -m ruff check sb3_davnav tests examples tools docs/conf.py docs/_ext
-	$(PY) -m mypy sb3_davnav
+	$(PY) -m mypy sb3_davnav tests
 	$(PY) -m pytest -n 2
 	$(PY) -m sphinx -E -W --keep-going -q -b dummy docs docs/_build/dummy
 
@@ -38,4 +38,4 @@ bench: $(STAMP)
 	$(VENV)/bin/sb3-davnav bench all
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info docs/_build
