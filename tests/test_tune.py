@@ -88,7 +88,8 @@ def test_a_trial_whose_updates_are_all_value_warmup_is_refused_or_pruned_naming_
 @pytest.mark.slow
 def test_two_processes_share_one_sqlite_study_and_one_cloned_start(tmp_path):
     storage = f"sqlite:///{tmp_path / 'study.db'}"
-    tiny = ["--trials", "1", "--timesteps", "32", "--max-n-steps", "32", "--evaluations", "2", "--eval-episodes", "1",
+    # 992 steps: 31 PPO updates of 32, one more than the cpu recipe's 30 critic-only ones (tune refuses fewer).
+    tiny = ["--trials", "1", "--timesteps", "992", "--max-n-steps", "32", "--evaluations", "2", "--eval-episodes", "1",
             "--n-envs", "1", "--vec-env", "dummy", "--map-size", "32", "--max-episode-steps", "6", "--storage", storage,
             "--study-name", "shared", "--clone-decisions", "40"]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(REPO)}
