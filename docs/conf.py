@@ -14,7 +14,7 @@ from sb3_davnav import __version__  # noqa: E402
 
 project = "sb3-davnav"
 author = "the sb3-davnav authors"
-copyright = "2026, the sb3-davnav authors"  # noqa: A001
+copyright = "2026, the sb3-davnav authors"  # Sphinx reads this name
 release = version = __version__
 
 extensions = [

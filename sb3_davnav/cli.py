@@ -57,7 +57,7 @@ from sb3_davnav.training.run import (
 )
 from sb3_davnav.world.sounds import check_fold
 
-__all__ = ["main", "build_parser", "add_field_option"]
+__all__ = ["add_field_option", "build_parser", "main"]
 
 
 # ---------------------------------------------------------------------------- options from fields

@@ -16,6 +16,7 @@ spaces), so that the figure is the learner's cost alone.
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -83,7 +84,7 @@ def padding_factor(episode_starts: np.ndarray) -> float:
     lengths = []
     for env in range(n_envs):
         cuts = [0, *[t for t in range(1, n_steps) if episode_starts[t, env] > 0.5], n_steps]
-        lengths += [b - a for a, b in zip(cuts[:-1], cuts[1:])]
+        lengths += [b - a for a, b in itertools.pairwise(cuts)]
     return len(lengths) * max(lengths) / (n_steps * n_envs)
 
 

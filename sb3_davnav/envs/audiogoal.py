@@ -134,7 +134,7 @@ class AudioGoalEnv(gym.Env):
     :param render_mode: None or ``"rgb_array"`` (top-down view with paths).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}  # noqa: RUF012  # Gymnasium declares it so
 
     def __init__(
         self,

@@ -37,25 +37,25 @@ from sb3_davnav.world.sounds import SPLITS as SOUND_SPLITS
 from sb3_davnav.world.sounds import check_fold
 
 __all__ = [
-    "TASKS",
-    "SOUNDS",
-    "SCENARIOS",
-    "SCENE_SPLITS",
-    "SCENE_FAMILIES",
-    "TRAINING_ONLY_KEYS",
-    "PROFILE_MAP_SIZE",
-    "ModelKind",
-    "MODEL_KINDS",
     "KIND_OF_POLICY",
-    "EnvConfig",
+    "MODEL_KINDS",
+    "PROFILE_MAP_SIZE",
+    "SCENARIOS",
+    "SCENE_FAMILIES",
+    "SCENE_SPLITS",
+    "SOUNDS",
+    "TASKS",
+    "TRAINING_ONLY_KEYS",
     "Condition",
+    "EnvConfig",
+    "ModelKind",
     "env_config_for",
-    "task_env_id",
-    "task_of",
-    "primary_metric",
     "env_id_for_task",
     "known_env_ids",
     "model_env_id",
+    "primary_metric",
+    "task_env_id",
+    "task_of",
 ]
 
 TASKS: dict[str, str] = {"static": "AudioGoal-v0", "dynamic": "DynamicAudioGoal-v0"}

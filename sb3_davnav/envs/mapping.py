@@ -32,11 +32,11 @@ from sb3_davnav.common.validation import check_int, check_point, check_positive
 from sb3_davnav.world.headings import GRID_STEPS, heading_quarter
 
 __all__ = [
+    "AcousticMapper",
     "DepthProjector",
-    "ego_map_from_depth",
     "GeometricMapper",
     "audio_intensity",
-    "AcousticMapper",
+    "ego_map_from_depth",
 ]
 
 # Nudge (in cells) before flooring world coordinates, so a point that float arithmetic puts
@@ -275,7 +275,7 @@ def _crop_window(grid: np.ndarray, iy0: int, ix0: int, size: int) -> np.ndarray:
     m = grid.shape[0]
     if 0 <= iy0 and iy0 + size <= m and 0 <= ix0 and ix0 + size <= m:
         return grid[iy0 : iy0 + size, ix0 : ix0 + size]
-    out = np.zeros((size, size) + grid.shape[2:], dtype=grid.dtype)
+    out = np.zeros((size, size, *grid.shape[2:]), dtype=grid.dtype)
     y0, y1 = max(iy0, 0), min(iy0 + size, m)
     x0, x1 = max(ix0, 0), min(ix0 + size, m)
     if y0 < y1 and x0 < x1:

@@ -14,6 +14,7 @@ read the true graph, so it plans only with what the agent has seen.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 
@@ -26,7 +27,7 @@ from sb3_davnav.envs.audiogoal import AudioGoalEnv, bare_env
 from sb3_davnav.envs.mapping import GeometricMapper
 from sb3_davnav.world.headings import GRID_STEPS, heading_index, step_index
 
-__all__ = ["MAP_CELL", "AgentMap", "geometric_mapper", "LatticePlanner"]
+__all__ = ["MAP_CELL", "AgentMap", "LatticePlanner", "geometric_mapper"]
 
 MAP_CELL = 0.1  # metres per geometric-map cell (AV-WaN)
 _MAP_MARGIN = 1.0  # metres of map beyond the plan on each side
@@ -207,7 +208,7 @@ class LatticePlanner:
         path = self._path
         valid = bool(path) and path[0] == (ci, cj) and path[-1] == target
         if valid:
-            for (a, b) in zip(path, path[1:]):
+            for (a, b) in itertools.pairwise(path):
                 if not self.edge_open(a[0], a[1], step_index(b[0] - a[0], b[1] - a[1])):
                     valid = False
                     break

@@ -35,13 +35,13 @@ from sb3_davnav.envs.planner import MAP_CELL, LatticePlanner, geometric_mapper
 from sb3_davnav.world.headings import GRID_STEPS, heading_index
 
 __all__ = [
-    "GeometricMapObservation",
-    "AcousticMapObservation",
-    "WaypointActions",
-    "ContinuousActions",
-    "geometric_mapper",
     "ACOUSTIC_MAP_HIGH",
     "MAP_CELL",
+    "AcousticMapObservation",
+    "ContinuousActions",
+    "GeometricMapObservation",
+    "WaypointActions",
+    "geometric_mapper",
 ]
 
 ACOUSTIC_MAP_HIGH = 100.0

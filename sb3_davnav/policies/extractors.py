@@ -56,13 +56,6 @@ from sb3_davnav.policies.temporal import TEMPORAL_ENCODERS, temporal_encoder
 ACTION_MASK = "action_mask"
 
 __all__ = [
-    "PROFILES",
-    "ProfileSpec",
-    "PROFILE_SPECS",
-    "profile_spec",
-    "AVNavExtractor",
-    "AVWaNExtractor",
-    "DAVNavExtractor",
     # The building blocks, defined in sb3_davnav.policies.layers.
     "ACOUSTIC_MAP_LAYOUT",
     "AUDIO_ENCODERS",
@@ -70,13 +63,19 @@ __all__ = [
     "AVNAV_DEPTH_LAYOUT",
     "MP3D_LAYOUT",
     "MP3D_SPECTROGRAM_HW",
+    "PROFILES",
+    "PROFILE_SPECS",
     "REPLICA_SPECTROGRAM_HW",
     "STRIDE1_LAYOUT",
     "THESIS_LAYOUT",
+    "AVNavExtractor",
+    "AVWaNExtractor",
     "ConvEncoder",
+    "DAVNavExtractor",
     "Layout",
     "PatchConvTranspose2d",
     "PhaseUpsampler",
+    "ProfileSpec",
     "Resize",
     "SpatialAudioEncoder",
     "SpectrogramNormalization",
@@ -84,6 +83,7 @@ __all__ = [
     "choose_layout",
     "conv_output_size",
     "layout_output_hw",
+    "profile_spec",
 ]
 
 PROFILES: tuple[str, ...] = ("full", "small")

@@ -25,6 +25,7 @@ PyTorch's CPU convolutions are several times faster in that layout, backward abo
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import torch as th
 from torch import nn
@@ -33,26 +34,26 @@ from torch.nn import functional as F
 from sb3_davnav.common.validation import check_choice
 
 __all__ = [
-    "Layout",
-    "THESIS_LAYOUT",
+    "ACOUSTIC_MAP_LAYOUT",
+    "AUDIO_ENCODERS",
+    "AUDIO_NORMALIZATIONS",
     "AVNAV_DEPTH_LAYOUT",
     "MP3D_LAYOUT",
-    "ACOUSTIC_MAP_LAYOUT",
-    "STRIDE1_LAYOUT",
-    "REPLICA_SPECTROGRAM_HW",
     "MP3D_SPECTROGRAM_HW",
-    "AUDIO_NORMALIZATIONS",
-    "conv_output_size",
-    "layout_output_hw",
-    "choose_layout",
+    "REPLICA_SPECTROGRAM_HW",
+    "STRIDE1_LAYOUT",
+    "THESIS_LAYOUT",
     "ConvEncoder",
-    "Resize",
+    "Layout",
     "PatchConvTranspose2d",
     "PhaseUpsampler",
+    "Resize",
     "SpatialAudioEncoder",
     "SpectrogramNormalization",
     "SpectrumEncoder",
-    "AUDIO_ENCODERS",
+    "choose_layout",
+    "conv_output_size",
+    "layout_output_hw",
 ]
 
 # (kernels, strides) of three convolutions.
@@ -352,8 +353,10 @@ class SpatialAudioEncoder(nn.Module):
 
     # Models saved before the Replica encoder became a PhaseUpsampler hold its layers as
     # net.0 (ConvTranspose2d) and net.2 (Conv2d); the parameters are the same.
-    _LEGACY_REPLICA_KEYS = {"net.0.weight": "net.0.transposed.weight", "net.0.bias": "net.0.transposed.bias",
-                            "net.2.weight": "net.0.conv.weight", "net.2.bias": "net.0.conv.bias"}
+    _LEGACY_REPLICA_KEYS: ClassVar[dict[str, str]] = {
+        "net.0.weight": "net.0.transposed.weight", "net.0.bias": "net.0.transposed.bias",
+        "net.2.weight": "net.0.conv.weight", "net.2.bias": "net.0.conv.bias",
+    }
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         if isinstance(self.net[0], PhaseUpsampler) and prefix + "net.0.weight" in state_dict:

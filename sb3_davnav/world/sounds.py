@@ -54,22 +54,22 @@ from sb3_davnav.world.sound_splits import (
 from sb3_davnav.world.sound_synthesis import SOUND_CLASSES, SYNTH_RATE, VARIANTS_PER_CLASS, sound_class, synthesise
 
 __all__ = [
-    "SoundBank",
-    "SPLITS",
-    "SOUND_FOLDS",
-    "FOLD_SEED",
     "CLASSIC_FOLD",
+    "FOLD_SEED",
+    "NAMED_SPLIT_FILES",
+    "PITCH_FACTORS",
+    "SOUND_CLASSES",
+    "SOUND_FOLDS",
+    "SPLITS",
+    "SPLIT_PROPORTIONS",
+    "SPLIT_RULES",
+    "SYNTH_RATE",
+    "TARGET_RMS",
+    "SoundBank",
     "check_fold",
     "fold_classes",
     "fold_name",
-    "SPLIT_PROPORTIONS",
-    "SPLIT_RULES",
-    "NAMED_SPLIT_FILES",
     "split_file_path",
-    "TARGET_RMS",
-    "PITCH_FACTORS",
-    "SYNTH_RATE",
-    "SOUND_CLASSES",
 ]
 
 TARGET_RMS = 0.1

@@ -169,7 +169,7 @@ def test_benchmark_run_returns_one_record_per_policy_and_profile(tiny):
     for r in records:
         assert r["steps_per_s"] > 0 and r["padding_factor"] >= 1 and r["parameters"] > 0
     assert "davnav" in format_table(records)
-    with pytest.raises(ValueError, match="profile must be one of .*, got 'medium'"):
+    with pytest.raises(ValueError, match=r"profile must be one of .*, got 'medium'"):
         run(policies=("avnav",), profiles=("medium",), env_factory=tiny.factory)
 
 

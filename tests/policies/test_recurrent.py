@@ -194,7 +194,7 @@ def test_bad_policy_arguments_are_rejected(tiny):
     with pytest.raises(ValueError, match=r"recurrent_type must be one of \['gru', 'lstm'\], got 'rnn'"):
         others = {k: v for k, v in small_policy_kwargs().items() if k != "recurrent_type"}
         GRUPolicy(space, actions, lr, recurrent_type="rnn", **others)
-    with pytest.raises(ValueError, match="profile must be one of .*, got 'big'"):
+    with pytest.raises(ValueError, match=r"profile must be one of .*, got 'big'"):
         DAVNavPolicy(space, actions, lr, profile="big")
     with pytest.raises(ValueError, match="disagrees"):
         DAVNavPolicy(space, actions, lr, profile="full", features_extractor_kwargs={"profile": "small"})

@@ -93,7 +93,7 @@ def _figures_table(task: str, models: _Table) -> list[str]:
         lines.append(f"| {label} | {', '.join(map(str, sorted(folds, key=str)))} | " + " | ".join(cells) + " |")
     if counted is not None:
         lines += ["", f"Per sound split, a model with every fold: {_units(counted)}."]
-    return lines + [""]
+    return [*lines, ""]
 
 
 def _verdicts(task: str, models: _Table) -> list[str]:
@@ -145,8 +145,8 @@ def _class_rows(task: str, models: _Table) -> list[str]:
         cells = [_cell(found[cls][label][1][k]) if label in found[cls] else "-"
                  for label in labels for k in ("success", primary)]
         lines.append(f"| {cls} | {fold} | {count} | " + " | ".join(cells) + " |")
-    return lines + ["", "Episodes: per seed, the fold's unheard test episodes of that class; intervals: the "
-                        "fold's scenes, episodes within a scene and seeds resampled.", ""]
+    return [*lines, "", "Episodes: per seed, the fold's unheard test episodes of that class; intervals: the "
+            "fold's scenes, episodes within a scene and seeds resampled.", ""]
 
 
 def _of_class(result: EvaluationResult, cls: str) -> EvaluationResult:
