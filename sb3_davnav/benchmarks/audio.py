@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import scipy.signal
@@ -136,7 +137,7 @@ def pyroomacoustics_ms_per_rir(
     }
 
 
-def _median_ms(fn: Callable[[object], object], items: Sequence) -> float:
+def _median_ms(fn: Callable[[Any], object], items: Sequence) -> float:
     times = []
     for item in items:
         start = time.perf_counter()
@@ -145,7 +146,7 @@ def _median_ms(fn: Callable[[object], object], items: Sequence) -> float:
     return float(np.median(times) * 1e3)
 
 
-def _triples(rng: np.random.Generator, positions: np.ndarray, count: int) -> list[tuple[np.ndarray, np.ndarray, float]]:
+def _triples(rng: np.random.Generator, positions: np.ndarray, count: int) -> list[tuple[Any, Any, float]]:
     """``count`` random (source position, receiver position, heading) triples on the graph's nodes."""
     nodes = rng.integers(len(positions), size=(count, 2))
     heads = 90.0 * rng.integers(4, size=count)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import itertools
 import os
 import time
-from collections.abc import Iterator
+from collections.abc import Generator
 from typing import Any
 
 import numpy as np
@@ -96,7 +96,7 @@ def _random_action(env: Any, obs: dict, rng: np.random.Generator) -> Any:
 
 def _steps(
     configs: dict[str, tuple[str, dict[str, Any]]], block: int, seed: int
-) -> Iterator[tuple[str, int]]:
+) -> Generator[tuple[str, int], None, None]:
     """Run the configurations in turn, ``block`` steps each; yields (config, episodes
     ended) after every step."""
     import gymnasium as gym

@@ -74,7 +74,8 @@ class _PhaseTimer(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         self.rollout_s += time.perf_counter() - self._start
-        self.padding_factors.append(padding_factor(self.model.rollout_buffer.episode_starts))
+        buffer = self.model.rollout_buffer  # type: ignore[attr-defined]  # an on-policy algorithm's
+        self.padding_factors.append(padding_factor(buffer.episode_starts))
 
 
 def padding_factor(episode_starts: np.ndarray) -> float:
@@ -284,7 +285,7 @@ def main(quick: bool = False, argv: Sequence[str] | None = None) -> list[dict[st
     if args.padding:
         for profile in args.profiles:
             repeats = args.full_repeats if profile == "full" else args.repeats
-            result = compare_padding("davnav", profile, repeats=repeats, **common)  # type: ignore[arg-type]
+            result = compare_padding("davnav", profile, repeats=repeats, **common)
             print(format_table([result["aware"], result["padded"]]))
             print(
                 f"padding-aware speed-up: {result['speedup']:.2f}x overall, "
@@ -294,7 +295,7 @@ def main(quick: bool = False, argv: Sequence[str] | None = None) -> list[dict[st
         return records
     for profile in args.profiles:
         repeats = args.full_repeats if profile == "full" else args.repeats
-        records += run(  # type: ignore[arg-type]
+        records += run(
             args.policies, [profile], repeats=repeats, padding_aware=not args.padded, progress=True, **common
         )
     print(f"training env steps per second incl. updates ({args.env} env, {args.threads} torch thread(s), "

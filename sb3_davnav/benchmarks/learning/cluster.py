@@ -55,9 +55,10 @@ def _job(plan: LearningPlan, name: str, seed: int, log_root: str, trust: bool, t
             "cloned": cloned_file.read_bytes() if give_cloned and cloned_file.is_file() else None}
 
 
-def _baselines_job(plan: LearningPlan, key: tuple, log_root: str) -> str | None:
+def _baselines_job(plan: LearningPlan, key: tuple[str, str, str, int | str], log_root: str) -> str | None:
     """A Ray task: the baselines of one table, evaluated on this node; their episodes.json."""
-    folder = evaluate_baselines(plan, *key, Path(log_root), False)
+    scenes, task, scenario, fold = key
+    folder = evaluate_baselines(plan, scenes, task, scenario, fold, Path(log_root), False)
     return None if folder is None else (folder / "episodes.json").read_text()
 
 

@@ -142,9 +142,9 @@ def _class_rows(task: str, models: _Table) -> list[str]:
     lines = [f"| class | fold | episodes | {head} |", "|:--|:--|--:|" + "--:|" * (2 * len(labels))]
     for cls in sorted(found):
         fold, _cells, count = next(iter(found[cls].values()))
-        cells = [_cell(found[cls][label][1][k]) if label in found[cls] else "-"
-                 for label in labels for k in ("success", primary)]
-        lines.append(f"| {cls} | {fold} | {count} | " + " | ".join(cells) + " |")
+        row = [_cell(found[cls][label][1][k]) if label in found[cls] else "-"
+               for label in labels for k in ("success", primary)]
+        lines.append(f"| {cls} | {fold} | {count} | " + " | ".join(row) + " |")
     return [*lines, "", "Episodes: per seed, the fold's unheard test episodes of that class; intervals: the "
             "fold's scenes, episodes within a scene and seeds resampled.", ""]
 

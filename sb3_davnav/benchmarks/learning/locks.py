@@ -35,7 +35,7 @@ class RunLock:
 
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
-        self._file = None
+        self._file: IO[str] | None = None
         self.taken_over: dict = {}
 
     def holder(self, file: IO[str] | None = None) -> dict:

@@ -8,7 +8,7 @@ episodes within a scene, one episode draw shared by both agents and every seed).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -83,7 +83,7 @@ def fold_table(a: EvaluationResult, b: EvaluationResult | None, key: str) -> Fol
     return FoldTable(values_a, np.array([scene_of[e] for e in episodes]), values_b, paired_seeds=paired)
 
 
-def over_folds(pairs: Mapping[object, tuple[EvaluationResult, EvaluationResult | None]], key: str,
+def over_folds(pairs: Mapping[Any, tuple[EvaluationResult, EvaluationResult | None]], key: str,
                seed: int = 0) -> PairedDifference | None:
     """The paired difference of ``key`` over sound-class folds: ``pairs`` maps each fold to the
     two results of that fold (the second None: the first's mean alone); folds whose results

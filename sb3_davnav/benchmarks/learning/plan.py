@@ -167,12 +167,15 @@ def _runs_of(path: Path, name: str, spec: object, data: dict, seeds: tuple[int, 
     if CLASSIC_FOLD in checked or len(set(checked)) != len(checked):
         raise InputError(f"learning plan {path}: run {name!r} folds must be distinct folds "
                          f"0-{SOUND_FOLDS - 1}, got {folds!r}")
-    linked = {key: getattr(run, key) for key in ("against", "start_from")}
     entries = data["runs"]
+
+    def linked(other: str | None, fold: int | str) -> str | None:  # a run over folds links fold by fold
+        over_folds = other is not None and isinstance(entries.get(other), dict) and "folds" in entries[other]
+        return f"{other}-{fold_name(fold)}" if over_folds else other
+
     return [
         replace(run, name=f"{name}-{fold_name(fold)}", fold=fold, group=name,
-                **{key: (f"{other}-{fold_name(fold)}" if other is not None and isinstance(entries.get(other), dict)
-                         and "folds" in entries[other] else other) for key, other in linked.items()})
+                against=linked(run.against, fold), start_from=linked(run.start_from, fold))
         for fold in checked
     ]
 
@@ -317,8 +320,10 @@ def baseline_name(plan: LearningPlan, scenes: str, task: str, scenario: str, fol
 
 
 def baseline_env(scenes: str, task: str, scenario: str, fold: int | str = CLASSIC_FOLD) -> EnvConfig:
-    return env_config_for("davnav", task=task, scenes=scenes, complex_scenarios=scenario == "complex", map_size=64,
-                          **({} if fold == CLASSIC_FOLD else {"sound_fold": fold}))
+    config = env_config_for("davnav", task=task, scenes=scenes, complex_scenarios=scenario == "complex", map_size=64)
+    if fold != CLASSIC_FOLD:
+        config.kwargs["sound_fold"] = fold
+    return config
 
 
 def default_paths(plan: LearningPlan) -> tuple[Path, Path]:
