@@ -33,3 +33,32 @@ def test_a_report_names_each_seed_s_run_and_the_mean_by_the_run(tmp_path):
     rows = list(csv.DictReader(_results_csv([merged]).splitlines()))
     assert [(row["seed"], row["agent"]) for row in rows] == [
         ("0", "davnav-dynamic-seed0"), ("1", "davnav-dynamic-seed1"), ("mean", "davnav-dynamic")]
+
+
+def test_no_kept_summary_names_a_machine_s_folder():
+    # Every kept run's episodes and table name its model relative to the log root.
+    kept = sorted((REPO / "docs" / "results" / "runs").glob("*/*/evaluation"))
+    assert kept
+    for folder in kept:
+        for name in ("episodes.json", "results.csv"):
+            if (folder / name).is_file():
+                text = (folder / name).read_text()
+                assert "/work/" not in text and "/home/" not in text and "/tmp/" not in text, folder / name
+
+
+def test_keeping_a_summary_names_its_model_relative_to_the_log_root(tmp_path):
+    import json
+
+    from sb3_davnav.benchmarks.learning.summaries import keep_summary
+
+    run = tmp_path / "logs" / "davnav-dynamic-seed1"
+    (run / "evaluation").mkdir(parents=True)
+    model = str(run / "final.zip")
+    (run / "evaluation" / "episodes.json").write_text(json.dumps([{"agent": model, "spl": 0.5}, {"agent": "random"}]))
+    (run / "evaluation" / "results.csv").write_text(f"model,agent,spl\nDAV-Nav (small),{model},0.5\n")
+    (run / "bench.json").write_text(json.dumps({"timesteps": 0}))
+    kept = keep_summary(run, tmp_path / "kept")
+    rows = json.loads((kept / "evaluation" / "episodes.json").read_text())
+    assert [r["agent"] for r in rows] == ["davnav-dynamic-seed1/final.zip", "random"] and rows[0]["spl"] == 0.5
+    table = list(csv.DictReader((kept / "evaluation" / "results.csv").open()))
+    assert table == [{"model": "DAV-Nav (small)", "agent": "davnav-dynamic-seed1/final.zip", "spl": "0.5"}]

@@ -4,6 +4,8 @@ as evaluation results."""
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import shutil
 from collections.abc import Sequence
@@ -59,10 +61,39 @@ def keep_summary(log_dir: Path, target: Path) -> Path:
     for name in ("results.csv", "results.md"):
         if (log_dir / "evaluation" / name).is_file():
             shutil.copyfile(log_dir / "evaluation" / name, target / "evaluation" / name)
+    name_agents_by_run(target)
     bench = read_json(log_dir / "bench.json") or {}
     curves = tensorboard_curves(log_dir, CURVE_TAGS) if bench.get("timesteps") else {tag: [] for tag in CURVE_TAGS}
     write_text_atomic(target / "curves.json", json.dumps(curves, separators=(",", ":")))
     return target
+
+
+def run_relative(agent: str) -> str:
+    """A model file of a run named relative to the run's log root (``<run>-seed<k>/final.zip``),
+    so that a kept summary names no machine's folders; names that are no path stay."""
+    path = Path(agent)
+    return f"{path.parent.name}/{path.name}" if path.is_absolute() else agent
+
+
+def name_agents_by_run(kept: Path) -> None:
+    """Rewrite the ``agent`` of a kept summary's ``evaluation/episodes.json`` and
+    ``results.csv`` with :func:`run_relative` (atomically; the figures are untouched)."""
+    episodes = kept / "evaluation" / "episodes.json"
+    rows = read_json(episodes)
+    if isinstance(rows, list):
+        for row in rows:
+            if isinstance(row, dict) and isinstance(row.get("agent"), str):
+                row["agent"] = run_relative(row["agent"])
+        write_text_atomic(episodes, json.dumps(rows, separators=(",", ":")))
+    table = kept / "evaluation" / "results.csv"
+    if table.is_file():
+        lines = list(csv.DictReader(io.StringIO(table.read_text())))
+        if lines and "agent" in lines[0]:
+            out = io.StringIO()
+            writer = csv.DictWriter(out, fieldnames=list(lines[0]), lineterminator="\n")
+            writer.writeheader()
+            writer.writerows({**line, "agent": run_relative(line["agent"])} for line in lines)
+            write_text_atomic(table, out.getvalue())
 
 
 def baseline_records(results: Sequence[EvaluationResult]) -> list[dict]:
