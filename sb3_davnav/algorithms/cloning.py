@@ -2,7 +2,7 @@
 
 An agent that starts from random weights has to walk a long way by ear before it first
 stands on the source and says STOP, so PPO alone sees almost no successes in the few tens of
-thousands of decisions a CPU affords (``docs/probes.md``). The oracle of the training envs
+thousands of decisions a CPU affords (``docs/learning.md``, the probes in ``docs/probes.jsonl``). The oracle of the training envs
 knows the way; cloning it gives the policy a first idea of both skills - walking toward the
 louder side and stopping where the sound is loudest - in a few minutes, and PPO refines it.
 

@@ -229,7 +229,7 @@ class PhaseUpsampler(nn.Module):
     """``ReLU(Conv2d(ReLU(ConvTranspose2d(x))))`` for a square transposed convolution
     (kernel ``k``, stride ``s``) followed by a 1 x ``t`` convolution, computed in the
     stride's phase domain: the same function and the same parameters (``transposed`` and
-    ``conv``, laid out as PyTorch's layers), about 2x faster on CPUs, backward included.
+    ``conv``, laid out as PyTorch's layers), faster on CPUs, backward included (docs/design.md).
 
     Why: the transposed convolution of a 2-channel spectrogram to a 32 x 200 x 212 map is a
     matrix product with two rows followed by a scatter-add, which PyTorch's CPU kernels run
@@ -312,7 +312,7 @@ class SpatialAudioEncoder(nn.Module):
     ConvT(k8, s3), Conv(k(1,13))) or 65x26 (MP3D: ConvT(k(5,2), s(3,4)),
     ConvT(k(4,2), s(1,2)), Conv(k(1,5))); both give 200x200, resized to M when M != 200.
     The Replica encoder runs as a :class:`PhaseUpsampler` (same layers, same parameters,
-    about 2x faster on CPUs). Otherwise (``exact=False``, or another spectrogram) a cheap
+    faster on CPUs). Otherwise (``exact=False``, or another spectrogram) a cheap
     encoder that never holds a many-channel M x M tensor: a 4x4 stride-4 convolution to ``channels`` coarse cells,
     then a non-overlapping transposed convolution (``PatchConvTranspose2d``) straight to
     the 2 x M x M map. Every layer is followed by a ReLU.
@@ -382,8 +382,7 @@ class SpectrumEncoder(nn.Module):
     are averages over time; the time axis holds the clip's own rhythm, which says nothing
     about where the source is. Averaging first leaves C x F inputs (130 at 65 bins, two
     channels), which a small network learns from in a few thousand samples, where a strided
-    CNN over the whole F x T image needs many more (measured: behaviour cloning of the
-    waypoint oracle, 20k samples, 69 % agreement on unseen scenes and sounds against 48 %).
+    CNN over the whole F x T image needs many more (the measurement: docs/design.md).
     With ``"log"`` normalization the channels are mid and side, so the side input is the
     interaural level difference per band.
     """

@@ -42,8 +42,8 @@ __all__ = [
 METADATA_ENTRY = "sb3_davnav.json"
 TRUST_HINT = "pass --trust-model-file (trust=True) only if you trust the file: unpickling it can run any code"
 # Bounds on what reading a model file may allocate, checked before reading: the file (read
-# whole, once), each entry as its zip declares it (the JSON ones smaller), all of them.
-# The full-profile DAV-Nav (13.2M parameters) with its optimizer state is about 160 MB.
+# whole, once), each entry as its zip declares it (the JSON ones smaller), all of them: far
+# above the largest model the package makes (the full DAV-Nav; its size is in docs/design.md).
 MAX_MODEL_FILE_BYTES = 2 * 1024**3
 MAX_MODEL_ENTRY_BYTES = 2 * 1024**3
 MAX_MODEL_TOTAL_BYTES = 4 * 1024**3
