@@ -2,9 +2,10 @@
 
 An agent that starts from random weights has to walk a long way by ear before it first
 stands on the source and says STOP, so PPO alone sees almost no successes in the few tens of
-thousands of decisions a CPU affords (``docs/learning.md``, the probes in ``docs/probes.jsonl``). The oracle of the training envs
-knows the way; cloning it gives the policy a first idea of both skills - walking toward the
-louder side and stopping where the sound is loudest - in a few minutes, and PPO refines it.
+thousands of decisions a CPU affords (``docs/learning.md``; the probes: ``docs/probes.jsonl``).
+The oracle of the training envs knows the way; cloning it gives the policy a first idea of
+both skills - walking toward the louder side and stopping where the sound is loudest - in a
+few minutes, and PPO refines it.
 
 * :func:`collect_demonstrations` steps a VecEnv whose envs put the oracle's action in
   ``info["oracle_action"]`` (made with ``oracle_actions=True``). Each decision takes the
