@@ -20,12 +20,14 @@ runs:
     model: davnav
     task: dynamic
     fold: 0
+    seeds: [0, 1]
     timesteps: 0
     cloning: {decisions: 10000, epochs: 8}
   clone-temporal:         # the audio encoder that reads time (policies/temporal.py)
     model: davnav
     task: dynamic
     fold: 0
+    seeds: [0, 1]
     timesteps: 0
     cloning: {decisions: 10000, epochs: 8}
     against: clone
