@@ -16,6 +16,7 @@ from sb3_davnav.common.validation import check_choice, check_int, check_number
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.embedded import FAMILIES, EmbeddedSceneSource
 from sb3_davnav.datasets.episodes import MIN_START_HOPS, Episode, ScenarioConfig, split_role
+from sb3_davnav.world.sound_families import FAMILY_SEED
 from sb3_davnav.world.sounds import PITCH_FACTORS, SPLIT_RULES, SPLITS, SoundBank, check_fold
 
 SPECTROGRAM_HIGH = 30.0  # log1p magnitudes stay far below this
@@ -58,10 +59,23 @@ def scene_source(scenes: str | SceneSource) -> SceneSource:
 
 
 def sound_bank(
+    sounds: Any, sound_split: str, sound_split_file: str | None, sound_split_rule: str, sound_fold: int | str | None,
+    sound_classes: int | None = None, sound_family_seed: int = FAMILY_SEED,
+) -> tuple[SoundBank, str]:
+    """(bank, split) of an env's sound kwargs: a split of the default bank (or of a diverse
+    one, with ``sound_classes`` training classes), a folder of wav files or a
+    :class:`SoundBank`, in ``sound_fold``'s splits; the split must hold a sound."""
+    if sound_classes is not None or sound_family_seed != FAMILY_SEED:
+        sounds, sound_split = diverse_bank(sounds, sound_split_rule, sound_fold, sound_classes, sound_family_seed)
+    bank, split = _bank_and_split(sounds, sound_split, sound_split_file, sound_split_rule, sound_fold)
+    if not bank.names(split):
+        raise ValueError(f"sound split {split!r} of the sound bank is empty")
+    return bank, split
+
+
+def _bank_and_split(
     sounds: Any, sound_split: str, sound_split_file: str | None, sound_split_rule: str, sound_fold: int | str | None
 ) -> tuple[SoundBank, str]:
-    """(bank, split) of an env's sound kwargs: a split of the default bank, a folder of wav
-    files or a :class:`SoundBank`, in ``sound_fold``'s splits."""
     check_choice("sound_split_rule", sound_split_rule, SPLIT_RULES)
     fold = check_fold(sound_fold)
     if isinstance(sounds, SoundBank):
@@ -142,3 +156,28 @@ def check_episodes(episodes: str | Sequence[Episode] | None) -> str | list[Episo
     if not given:
         raise ValueError("episodes must not be empty")
     return given
+
+
+def diverse_bank(
+    sounds: Any, rule: str, fold: int | str | None, sound_classes: int | None, seed: int
+) -> tuple[Any, str]:
+    """(the diverse bank, its split) of the kwargs ``sound_classes`` and ``sound_family_seed``."""
+    if not (isinstance(sounds, str) and sounds in SPLITS):
+        raise InputError(f"sound_classes={sound_classes!r} makes a procedural bank: sounds must be one of "
+                         f"{list(SPLITS)}, got {sounds!r}")
+    if sound_classes is None:
+        raise InputError(f"sound_family_seed={seed!r} needs sound_classes (the training classes of a diverse bank)")
+    return SoundBank.default(rule, check_fold(fold), sound_classes, seed), sounds
+
+
+def rewards(scale: float, slack: float, success: float, wrong_stop: float) -> tuple[float, float, float, float]:
+    """The reward's terms (:mod:`sb3_davnav.envs.reward`), each a finite number."""
+    return (check_number("reward_scale", scale), check_number("slack_reward", slack),
+            check_number("success_reward", success), check_number("wrong_stop_reward", wrong_stop))
+
+
+def check_probability(name: str, value: float) -> float:
+    """``value`` in [0, 1]."""
+    if not 0.0 <= value <= 1.0:
+        raise ValueError(f"{name} must be in [0, 1], got {value!r}")
+    return float(value)

@@ -35,7 +35,7 @@ from gymnasium.error import ResetNeeded
 
 from sb3_davnav.common.caching import release_freed_memory
 from sb3_davnav.common.errors import InputError, InputTypeError
-from sb3_davnav.common.validation import check_action, check_choice, check_int, check_number
+from sb3_davnav.common.validation import check_action, check_choice, check_int
 from sb3_davnav.datasets.base import SceneSource
 from sb3_davnav.datasets.episodes import (
     Episode,
@@ -178,42 +178,31 @@ class AudioGoalEnv(gym.Env):
         if self._num_scenes < 1:
             raise ValueError(f"split {split!r} of {scenes.name} has no scene")
 
-        if sound_classes is not None or sound_family_seed != FAMILY_SEED:  # a diverse bank
-            sounds, sound_split = _diverse_bank(sounds, sound_split_rule, sound_fold, sound_classes, sound_family_seed)
         self.bank, self.sound_split = arguments.sound_bank(
-            sounds, sound_split, sound_split_file, sound_split_rule, sound_fold
+            sounds, sound_split, sound_split_file, sound_split_rule, sound_fold, sound_classes, sound_family_seed
         )
         self.sound_fold: int | str = self.bank.fold
         self.sound_names: list[str] = list(self.bank.names(self.sound_split))
-        if not self.sound_names:
-            raise ValueError(f"sound split {self.sound_split!r} of the sound bank is empty")
 
         arguments.check_bare_env(action_space, waypoint_grid, maps)
-        if not 0.0 <= move_probability <= 1.0:
-            raise ValueError(f"move_probability must be in [0, 1], got {move_probability!r}")
-        check_int("max_episode_steps (primitive steps)", max_episode_steps, 1, MAX_EPISODE_STEPS)
-        if render_mode is not None:
-            check_choice("render_mode", render_mode, self.metadata["render_modes"])
+        self.max_episode_steps = check_int("max_episode_steps", max_episode_steps, 1, MAX_EPISODE_STEPS)  # primitive
+        self.render_mode = check_choice("render_mode", render_mode, [None, *self.metadata["render_modes"]])
         self.dynamic = bool(dynamic)
         self.dynamic_fraction = arguments.dynamic_fraction(dynamic_fraction, self.dynamic, split)
-        self.move_probability = float(move_probability)
+        self.move_probability = arguments.check_probability("move_probability", move_probability)
         self.scenario_config = arguments.scenario_config(complex_scenarios)
-        self.max_episode_steps = int(max_episode_steps)
-        self.reward_scale = check_number("reward_scale", reward_scale)
-        self.slack_reward = check_number("slack_reward", slack_reward)
-        self.success_reward = check_number("success_reward", success_reward)
-        self.wrong_stop_reward = check_number("wrong_stop_reward", wrong_stop_reward)
+        self.reward_scale, self.slack_reward, self.success_reward, self.wrong_stop_reward = arguments.rewards(
+            reward_scale, slack_reward, success_reward, wrong_stop_reward
+        )
         self.start_hops = arguments.check_start_hops(start_hops)
         self.pitch_range = arguments.check_pitch_range(pitch_range)
         self.pitch = 1.0  # the current episode's pitch factor
         self.augmentation = AudioAugmentation.check(gain_range, tilt_range, noise_snr_range, noise_ears)
         self.episode_audio: EpisodeAudio | None = None  # the current episode's augmentation draws
-        self.render_mode = render_mode
         self._frame_shape: tuple[int, int] | None = None  # of render(), found on first use
 
         self.episode_seed = check_int("episode_seed", episode_seed, 0, 2**32 - 1)
-        checked = arguments.check_episodes(episodes)
-        self._episodes: list[Episode] | None = self.fixed_episode_set() if isinstance(checked, str) else checked
+        self._episodes = self._episode_list(episodes)
         self._episode_cursor = 0
 
         self.sample_rate = int(scenes.sample_rate)
@@ -226,6 +215,11 @@ class AudioGoalEnv(gym.Env):
         # Called with the env after reset and after every primitive step (the maps of the
         # wrappers follow the agent through them, also between waypoint decisions).
         self.step_hooks: list[Callable[[AudioGoalEnv], None]] = []
+
+    def _episode_list(self, episodes: str | Sequence[Episode] | None) -> list[Episode] | None:
+        """The episodes the env replays: its fixed set for ``"fixed"``, those given, or None to sample."""
+        checked = arguments.check_episodes(episodes)
+        return self.fixed_episode_set() if isinstance(checked, str) else checked
 
     def fixed_episode_set(self, num_episodes: int | None = None) -> list[Episode]:
         """The first ``num_episodes`` of this env's fixed evaluation set (all of it by
@@ -587,20 +581,6 @@ class AudioGoalEnv(gym.Env):
 
     def close(self) -> None:
         self._scene = None
-
-
-def _diverse_bank(
-    sounds: Any, rule: str, fold: int | str | None, sound_classes: int | None, seed: int
-) -> tuple[Any, str]:
-    """(the diverse bank, its split) of the kwargs ``sound_classes`` and ``sound_family_seed``."""
-    from sb3_davnav.world.sounds import SPLITS, SoundBank, check_fold
-
-    if not (isinstance(sounds, str) and sounds in SPLITS):
-        raise InputError(f"sound_classes={sound_classes!r} makes a procedural bank: sounds must be one of "
-                         f"{list(SPLITS)}, got {sounds!r}")
-    if sound_classes is None:
-        raise InputError(f"sound_family_seed={seed!r} needs sound_classes (the training classes of a diverse bank)")
-    return SoundBank.default(rule, check_fold(fold), sound_classes, seed), sounds
 
 
 def bare_env(env: gym.Env) -> AudioGoalEnv:
