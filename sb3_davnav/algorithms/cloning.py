@@ -178,10 +178,8 @@ def collect_demonstrations(
     oracle_share = check_number("oracle_share", oracle_share, 0.0, 1.0)
     learner_horizon = check_int("learner_horizon", learner_horizon, 0)
     n_actions = int(venv.action_space.n)  # type: ignore[attr-defined]
-    if stop_action is None:
-        stop_action = n_actions // 2 if _MASK_KEY in getattr(venv.observation_space, "spaces", {}) else 0
-    rng = np.random.default_rng(seed)
-    started = time.perf_counter()
+    stop_action = _stop_action(venv, n_actions) if stop_action is None else stop_action
+    rng, started = np.random.default_rng(seed), time.perf_counter()
     obs = cast(dict[str, np.ndarray], venv.reset())  # a Dict observation space
     oracle_actions = _oracle_actions(venv, list(venv.unwrapped.reset_infos), np.ones(venv.num_envs, dtype=bool))
     out = _check_out(venv, decisions, obs, out)
@@ -189,15 +187,14 @@ def collect_demonstrations(
     current: list[list[int]] = [[] for _ in range(venv.num_envs)]
     episodes: list[np.ndarray] = []
     successes: list[float] = []
-    failed_decisions, handed_over = 0, 0
+    handed_over = 0
     handed = np.zeros(venv.num_envs, dtype=bool)  # this episode's rest is the oracle's
     state, starts = None, np.ones(venv.num_envs, dtype=bool)
     while len(labels) < decisions:
         proposed = None
         if learner is not None:  # every env steps the learner's state, whoever acts
             proposed, state = learner.predict(obs, state=state, episode_start=starts, deterministic=False)
-        actions = np.empty(venv.num_envs, dtype=np.int64)
-        first = len(labels)  # env i's observation is row first + i: one copy per key for all envs
+        actions, first = np.empty(venv.num_envs, dtype=np.int64), len(labels)  # env i's observation: row first + i
         for key, value in obs.items():
             out[key][first : first + venv.num_envs] = value
         for i in range(venv.num_envs):
@@ -208,15 +205,13 @@ def collect_demonstrations(
             actions[i] = _behaviour_action(obs, i, oracle_actions[i], proposed, bool(handed[i]), oracle_share,
                                            n_actions, stop_action, rng)
         step_obs, _rewards, dones, infos = venv.step(actions)
-        obs = cast(dict[str, np.ndarray], step_obs)
-        starts = np.asarray(dones, dtype=bool)
+        obs, starts = cast(dict[str, np.ndarray], step_obs), np.asarray(dones, dtype=bool)
         oracle_actions = _oracle_actions(venv, infos, dones)
         for i in map(int, np.flatnonzero(dones)):
             episodes.append(np.asarray(current[i], dtype=np.int64))
-            success = bool(infos[i].get("is_success", False))
-            successes.append(float(success))
-            failed_decisions += 0 if success else len(current[i])
+            successes.append(float(bool(infos[i].get("is_success", False))))
             current[i], handed[i] = [], False
+    failed_decisions = sum(len(e) for e, success in zip(episodes, successes) if not success)  # finished ones
     episodes += [np.asarray(c, dtype=np.int64) for c in current if c]
     return Demonstrations(
         observations={key: out[key][: len(labels)] for key in obs},
@@ -228,6 +223,11 @@ def collect_demonstrations(
         failure_share=failed_decisions / len(labels),
         handed_over=handed_over,
     )
+
+
+def _stop_action(venv: VecEnv, n_actions: int) -> int:
+    """The STOP action: the centre waypoint where an action mask is observed, else 0."""
+    return n_actions // 2 if _MASK_KEY in getattr(venv.observation_space, "spaces", {}) else 0
 
 
 def _behaviour_action(
