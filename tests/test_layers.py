@@ -140,15 +140,17 @@ def test_the_layer_test_sees_function_level_imports():
     assert "sb3_davnav.envs.wrappers" in GRAPH["sb3_davnav.envs"]
 
 
-def test_importing_the_package_loads_no_torch_or_stable_baselines3():
-    code = (
-        "import sys, sb3_davnav\n"
-        "heavy = sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'stable_baselines3', 'sb3_contrib'))\n"
-        "print(heavy)"
-    )
+def _loaded_by_import(condition: str) -> str:
+    """The modules ``import sb3_davnav`` loads in a fresh interpreter for which ``condition``
+    (a Python expression of ``m``, a module name) holds, as the printed sorted list."""
+    code = f"import sys, sb3_davnav\nprint(sorted(m for m in sys.modules if {condition}))"
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "[]"
+    return done.stdout.strip()
+
+
+def test_importing_the_package_loads_no_torch_or_stable_baselines3():
+    assert _loaded_by_import("m.split('.')[0] in ('torch', 'stable_baselines3', 'sb3_contrib')") == "[]"
 
 
 def test_every_lazily_exported_name_resolves():
@@ -187,15 +189,10 @@ def test_no_module_imports_the_package_face():
 
 
 def test_importing_the_package_loads_neither_scipy_signal_nor_the_soundspaces_reader():
-    code = (
-        "import sys, sb3_davnav\n"
-        "heavy = sorted(m for m in sys.modules if m == 'scipy.signal' or m == 'sb3_davnav.datasets.export'"
-        " or m.startswith('sb3_davnav.datasets.soundspaces') or m.split('.')[0] == 'networkx')\n"
-        "print(heavy)"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "[]"
+    assert _loaded_by_import(
+        "m == 'scipy.signal' or m == 'sb3_davnav.datasets.export'"
+        " or m.startswith('sb3_davnav.datasets.soundspaces') or m.split('.')[0] == 'networkx'"
+    ) == "[]"
     # ...and they are there when used.
     lazy = "import sb3_davnav.datasets as d; print(d.SoundSpacesSource.__module__, d.export_soundspaces.__module__)"
     done = subprocess.run([sys.executable, "-c", lazy], capture_output=True, text=True, timeout=120)
