@@ -7,6 +7,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from sb3_davnav.common.errors import InputError
 from sb3_davnav.common.validation import MAX_SEED, check_choice, check_device, check_int
@@ -63,7 +64,8 @@ def agent_specs(
         specs.append(AgentSpec(name, env_cfg, label, device=device, trust_model_file=trust))
     if like is not None or not model_envs:
         kind = check_choice("model", like or "avnav", MODEL_KINDS)
-        baseline_env = env_config_for(kind, task=task or "dynamic", scenes=scenes or "replica_like")
+        given: dict[str, Any] = {k: v for k, v in (("task", task), ("scenes", scenes)) if v}
+        baseline_env = env_config_for(kind, **given)  # env_config_for's own defaults for the rest
         if sound_fold is not None:
             baseline_env.kwargs["sound_fold"] = check_fold(sound_fold, "--sound-fold")
     else:
